@@ -1,0 +1,139 @@
+//! `roadlog demo`: the built-in simulated auto rickshaw through the whole pipeline.
+
+use crate::config::{BUILTIN_DYNO_DBC, Vehicle, load_vehicle};
+use crate::core::decode::dbc::DbcDecoder;
+use crate::core::decode::vbox3i::VboxOptions;
+use crate::runtime::clock;
+use crate::runtime::pipeline::{Pipeline, PipelineOptions};
+use crate::runtime::shutdown::Signals;
+use crate::sinks::mcap::{Recorder, RecorderConfig};
+use crate::sources::sim::SimSource;
+use crate::sources::sim::scenario::SimParams;
+use anyhow::Context;
+use std::path::PathBuf;
+
+#[derive(Debug, clap::Args)]
+pub struct DemoArgs {
+    /// Folder for the recording.
+    #[arg(long, default_value = "roadlog-demo")]
+    pub out: PathBuf,
+    /// Stop after this much simulated time (e.g. 90s, 10m, 1.5h). Default: the whole session.
+    #[arg(long, value_parser = super::parse_duration_s)]
+    pub duration: Option<f64>,
+    /// Simulated seconds per real second, or `max` (as fast as it goes).
+    #[arg(long, default_value = "100")]
+    pub speedup: String,
+    /// Real time (same as --speedup 1).
+    #[arg(long)]
+    pub realtime: bool,
+    /// Vehicle parameters file (a `[vehicle]` table). Default: the built-in Table 2.
+    #[arg(long)]
+    pub vehicle: Option<PathBuf>,
+    /// Random seed of the simulated session.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Finish the chunk and fsync at least this often (seconds).
+    #[arg(long, default_value_t = 1.0)]
+    pub flush_interval_s: f64,
+    /// Start a new file after this many MB.
+    #[arg(long)]
+    pub max_file_mb: Option<f64>,
+    /// Start a new file after this many minutes of data.
+    #[arg(long)]
+    pub max_file_minutes: Option<f64>,
+    /// Do not print the live line.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
+    let speedup = if a.realtime {
+        Some(1.0)
+    } else if a.speedup == "max" {
+        None
+    } else {
+        match a.speedup.parse::<f64>() {
+            Ok(v) if v > 0.0 && v.is_finite() => Some(v),
+            _ => anyhow::bail!("--speedup `{}`: use a positive number or `max`", a.speedup),
+        }
+    };
+    if !(a.flush_interval_s > 0.0 && a.flush_interval_s <= 60.0) {
+        anyhow::bail!(
+            "--flush-interval-s {}: use 0 < value <= 60",
+            a.flush_interval_s
+        );
+    }
+    let vehicle = match &a.vehicle {
+        Some(p) => load_vehicle(p)?,
+        None => Vehicle::default(),
+    };
+    let dbc = DbcDecoder::from_text(BUILTIN_DYNO_DBC).context("built-in dyno DBC")?;
+    let signals = Signals::install().context("cannot install signal handlers")?;
+    let mut rc = RecorderConfig::new(&a.out);
+    rc.prefix = "demo".into();
+    rc.flush_interval_ns = (a.flush_interval_s * 1e9) as u64;
+    rc.max_file_bytes = a.max_file_mb.map(|m| (m * 1e6) as u64);
+    rc.max_file_duration_ns = a.max_file_minutes.map(|m| (m * 60e9) as u64);
+    let demo_cfg = format!(
+        "# roadlog demo\nseed = {}\nspeedup = {:?}\nduration_s = {:?}\nflush_interval_s = {}\nmax_file_mb = {:?}\nmax_file_minutes = {:?}\n",
+        a.seed, speedup, a.duration, a.flush_interval_s, a.max_file_mb, a.max_file_minutes
+    );
+    let meta = super::session_metadata(&demo_cfg, &vehicle, "demo");
+    let (recorder, _) = Recorder::start(rc, meta)?;
+    let start = clock::sample();
+    let pipeline = Pipeline::new(
+        start,
+        PipelineOptions {
+            gnss_sources: 1,
+            vbox: VboxOptions::default(),
+            dbc: Some(dbc.clone()),
+            record_unknown_can: true,
+            live_print: !a.quiet,
+        },
+        Some(recorder),
+    );
+    let mut params = SimParams::new(vehicle);
+    params.seed = a.seed;
+    let sim = SimSource {
+        params,
+        start,
+        speedup,
+        duration_s: a.duration,
+        dbc,
+    };
+    let (tx, rx) = crossbeam_channel::bounded(8192);
+    let wall0 = std::time::Instant::now();
+    let handle = std::thread::Builder::new()
+        .name("sim".into())
+        .spawn(move || sim.run(tx))?;
+    let summary = pipeline.run(rx, &signals);
+    let totals = handle
+        .join()
+        .map_err(|_| anyhow::anyhow!("the simulator thread failed"))?;
+    let wall = wall0.elapsed().as_secs_f64();
+    let bytes: u64 = summary
+        .files
+        .iter()
+        .filter_map(|f| std::fs::metadata(f).ok())
+        .map(|m| m.len())
+        .sum();
+    println!(
+        "simulated {:.1} min in {:.1} s: {} GNSS fixes, {} CAN frames, max {:.1} km/h, {:.2} km",
+        totals.simulated_s / 60.0,
+        wall,
+        summary.gnss_fixes,
+        summary.can_frames,
+        summary.max_speed_mps * 3.6,
+        summary.last_distance_m / 1000.0
+    );
+    println!(
+        "recorded {} events into {} file(s), {:.1} MB:",
+        summary.envelopes,
+        summary.files.len(),
+        bytes as f64 / 1e6
+    );
+    for f in &summary.files {
+        println!("  {}", f.display());
+    }
+    Ok(0)
+}

@@ -1,0 +1,209 @@
+//! `roadlog inspect FILE`: channels, schemas, message counts, time range, gaps longer than
+//! twice a channel's nominal period, and whether the file is unfinished.
+
+use mcap::sans_io::LinearReaderOptions;
+use std::collections::BTreeMap;
+use std::io::{Read, Seek, SeekFrom};
+use std::path::PathBuf;
+
+#[derive(Debug, clap::Args)]
+pub struct InspectArgs {
+    pub file: PathBuf,
+    /// Print JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Default, serde::Serialize)]
+pub struct ChannelInfo {
+    pub topic: String,
+    pub schema: String,
+    pub schema_encoding: String,
+    pub message_encoding: String,
+    pub messages: u64,
+    pub first_ns: u64,
+    pub last_ns: u64,
+    pub nominal_period_s: Option<f64>,
+    pub gaps: u64,
+    pub longest_gap_s: f64,
+    #[serde(skip)]
+    times: Vec<u64>,
+}
+
+#[derive(Debug, Default, serde::Serialize)]
+pub struct FileInfo {
+    pub file: String,
+    pub finished: bool,
+    pub problem: Option<String>,
+    pub messages: u64,
+    pub start_ns: Option<u64>,
+    pub end_ns: Option<u64>,
+    pub channels: Vec<ChannelInfo>,
+}
+
+fn has_end_magic(path: &std::path::Path) -> std::io::Result<bool> {
+    let mut f = std::fs::File::open(path)?;
+    let len = f.metadata()?.len();
+    if len < 8 {
+        return Ok(false);
+    }
+    f.seek(SeekFrom::End(-8))?;
+    let mut b = [0u8; 8];
+    f.read_exact(&mut b)?;
+    Ok(b == *mcap::MAGIC)
+}
+
+pub fn inspect(path: &std::path::Path) -> anyhow::Result<FileInfo> {
+    use anyhow::Context;
+    let f =
+        std::fs::File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
+    let mut info = FileInfo {
+        file: path.display().to_string(),
+        ..Default::default()
+    };
+    let mut chans: BTreeMap<String, ChannelInfo> = BTreeMap::new();
+    let reader = mcap::io::MessageReader::new_with_options(
+        std::io::BufReader::new(f),
+        LinearReaderOptions::default().with_skip_end_magic(true),
+    );
+    for m in reader {
+        let m = match m {
+            Ok(m) => m,
+            Err(e) => {
+                info.problem = Some(format!("stops early: {e}"));
+                break;
+            }
+        };
+        let c = chans
+            .entry(m.channel.topic.clone())
+            .or_insert_with(|| ChannelInfo {
+                topic: m.channel.topic.clone(),
+                schema: m
+                    .channel
+                    .schema
+                    .as_ref()
+                    .map(|s| s.name.clone())
+                    .unwrap_or_default(),
+                schema_encoding: m
+                    .channel
+                    .schema
+                    .as_ref()
+                    .map(|s| s.encoding.clone())
+                    .unwrap_or_default(),
+                message_encoding: m.channel.message_encoding.clone(),
+                first_ns: m.log_time,
+                ..Default::default()
+            });
+        c.messages += 1;
+        c.last_ns = c.last_ns.max(m.log_time);
+        c.times.push(m.log_time);
+        info.messages += 1;
+        info.start_ns = Some(info.start_ns.map_or(m.log_time, |s| s.min(m.log_time)));
+        info.end_ns = Some(info.end_ns.map_or(m.log_time, |s| s.max(m.log_time)));
+    }
+    info.finished = has_end_magic(path)? && info.problem.is_none();
+    if info.problem.is_none() && !info.finished {
+        info.problem = Some("no footer: the writer did not finish this file".into());
+    }
+    for (_, mut c) in chans {
+        c.times.sort_unstable();
+        let mut d: Vec<u64> = c.times.windows(2).map(|w| w[1] - w[0]).collect();
+        if d.len() >= 3 {
+            // Nominal period: the 90th percentile interval (robust to bursts of several
+            // messages at one instant and to a few real gaps).
+            let mut s = d.clone();
+            s.sort_unstable();
+            let nominal = s[(s.len() * 9) / 10];
+            if nominal > 0 {
+                c.nominal_period_s = Some(nominal as f64 / 1e9);
+                d.retain(|&x| x > 2 * nominal);
+                c.gaps = d.len() as u64;
+                c.longest_gap_s = d.iter().copied().max().unwrap_or(0) as f64 / 1e9;
+            }
+        }
+        c.times = vec![];
+        info.channels.push(c);
+    }
+    Ok(info)
+}
+
+fn fmt_time(ns: u64) -> String {
+    let s = ns / 1_000_000_000;
+    let (days, rem) = (s / 86_400, s % 86_400);
+    // civil date from days since 1970-01-01 (Howard Hinnant's algorithm)
+    let z = days as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = if m <= 2 { y + 1 } else { y };
+    format!(
+        "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}.{:03}Z",
+        rem / 3600,
+        (rem / 60) % 60,
+        rem % 60,
+        (ns % 1_000_000_000) / 1_000_000
+    )
+}
+
+pub fn run(a: InspectArgs) -> anyhow::Result<u8> {
+    let info = inspect(&a.file)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&info)?);
+        return Ok(0);
+    }
+    println!("file:     {}", info.file);
+    println!(
+        "status:   {}",
+        if info.finished {
+            "finished (footer present)".to_string()
+        } else {
+            format!(
+                "UNFINISHED: {}; run `roadlog recover {}`",
+                info.problem.as_deref().unwrap_or(""),
+                info.file
+            )
+        }
+    );
+    if let (Some(s), Some(e)) = (info.start_ns, info.end_ns) {
+        println!(
+            "time:     {} .. {} ({:.1} s)",
+            fmt_time(s),
+            fmt_time(e),
+            (e - s) as f64 / 1e9
+        );
+    }
+    println!("messages: {}", info.messages);
+    println!(
+        "{:<22} {:<40} {:>9} {:>9} {:>6} {:>10}",
+        "topic", "schema", "messages", "period_s", "gaps", "longest_s"
+    );
+    for c in &info.channels {
+        println!(
+            "{:<22} {:<40} {:>9} {:>9} {:>6} {:>10.3}",
+            c.topic,
+            format!("{} ({})", c.schema, c.schema_encoding),
+            c.messages,
+            c.nominal_period_s.map_or("-".into(), |p| format!("{p:.3}")),
+            c.gaps,
+            c.longest_gap_s
+        );
+    }
+    Ok(0)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn civil_time() {
+        assert_eq!(super::fmt_time(0), "1970-01-01T00:00:00.000Z");
+        assert_eq!(
+            super::fmt_time(1_765_000_000_123_000_000),
+            "2025-12-06T05:46:40.123Z"
+        );
+    }
+}

@@ -1,0 +1,66 @@
+//! Command-line commands. Each returns an exit code: 0 ok, 1 error, 2 usage (clap),
+//! 3 finished but some data could not be kept (the `mcap` CLI's convention).
+
+pub mod demo;
+pub mod inspect;
+pub mod recover;
+pub mod run;
+
+use std::collections::BTreeMap;
+
+/// Exit code: finished, but data was lost.
+pub const EXIT_LOSSY: u8 = 3;
+
+/// Parse a duration like `90`, `90s`, `10m`, `1.5h`.
+pub fn parse_duration_s(s: &str) -> Result<f64, String> {
+    let s = s.trim();
+    let (num, mult) = match s.char_indices().last() {
+        Some((i, 's')) => (&s[..i], 1.0),
+        Some((i, 'm')) => (&s[..i], 60.0),
+        Some((i, 'h')) => (&s[..i], 3600.0),
+        _ => (s, 1.0),
+    };
+    match num.trim().parse::<f64>() {
+        Ok(v) if v.is_finite() && v > 0.0 => Ok(v * mult),
+        _ => Err(format!(
+            "`{s}` is not a duration; use e.g. 90s, 10m or 1.5h"
+        )),
+    }
+}
+
+/// The metadata record written at the start of each file.
+pub fn session_metadata(
+    config_toml: &str,
+    vehicle: &crate::config::Vehicle,
+    mode: &str,
+) -> BTreeMap<String, String> {
+    let mut m = crate::config::vehicle_metadata(vehicle);
+    m.insert("software".into(), format!("roadlog {}", crate::VERSION));
+    m.insert(
+        "host".into(),
+        hostname::get()
+            .map(|h| h.to_string_lossy().into_owned())
+            .unwrap_or_else(|_| "unknown".into()),
+    );
+    m.insert("config".into(), config_toml.to_string());
+    m.insert("mode".into(), mode.into());
+    m.insert(
+        "time_base".into(),
+        "log_time = CLOCK_BOOTTIME + offset; offset from the system clock until GNSS is trusted; see /roadlog/clock".into(),
+    );
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn durations() {
+        assert_eq!(parse_duration_s("90"), Ok(90.0));
+        assert_eq!(parse_duration_s("10m"), Ok(600.0));
+        assert_eq!(parse_duration_s("1.5h"), Ok(5400.0));
+        assert!(parse_duration_s("x").is_err());
+        assert!(parse_duration_s("-1s").is_err());
+    }
+}

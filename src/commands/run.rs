@@ -1,0 +1,127 @@
+//! `roadlog run --config FILE`: the daemon.
+
+use crate::config::Config;
+use crate::core::decode::dbc::DbcDecoder;
+use crate::core::decode::vbox3i::VboxOptions;
+use crate::runtime::clock;
+use crate::runtime::pipeline::{Input, Pipeline, PipelineOptions};
+use crate::runtime::shutdown::Signals;
+use crate::sinks::mcap::{Recorder, RecorderConfig};
+use crate::sources::can::CanSource;
+use crate::sources::serial::SerialSource;
+use anyhow::Context;
+use std::path::PathBuf;
+use std::sync::atomic::Ordering;
+
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// The daemon's configuration file.
+    #[arg(long, short)]
+    pub config: PathBuf,
+    /// Do not print the live line.
+    #[arg(long)]
+    pub quiet: bool,
+}
+
+pub fn run(a: RunArgs) -> anyhow::Result<u8> {
+    let cfg = Config::load(&a.config)?;
+    let dbc = match cfg.can.as_ref().and_then(|c| c.dbc.as_ref()) {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| {
+                format!("{}: cannot read the DBC named by [can] dbc", p.display())
+            })?;
+            Some(
+                DbcDecoder::from_text(&text)
+                    .with_context(|| format!("{}: [can] dbc", p.display()))?,
+            )
+        }
+        None => None,
+    };
+    let signals = Signals::install().context("cannot install signal handlers")?;
+    let recorder = match &cfg.recorder {
+        Some(r) => {
+            let mut rc = RecorderConfig::new(&r.dir);
+            rc.prefix = r.prefix.clone();
+            rc.flush_interval_ns = (r.flush_interval_s * 1e9) as u64;
+            rc.max_file_bytes = r.max_file_mb.map(|m| (m * 1e6) as u64);
+            rc.max_file_duration_ns = r.max_file_minutes.map(|m| (m * 60e9) as u64);
+            let text = std::fs::read_to_string(&a.config).unwrap_or_default();
+            let meta = super::session_metadata(&text, &cfg.vehicle, "run");
+            Some(Recorder::start(rc, meta)?.0)
+        }
+        None => {
+            tracing::warn!("no [recorder] section: nothing will be recorded");
+            None
+        }
+    };
+    let vbox = VboxOptions {
+        accel_0x100_longitudinal: cfg
+            .gnss
+            .as_ref()
+            .is_none_or(|g| g.accel_0x100 == crate::config::AccelOrder::Longitudinal),
+    };
+    let pipeline = Pipeline::new(
+        clock::sample(),
+        PipelineOptions {
+            gnss_sources: 1,
+            vbox,
+            dbc,
+            record_unknown_can: cfg.can.as_ref().is_none_or(|c| c.record_all),
+            live_print: !a.quiet,
+        },
+        recorder,
+    );
+    let (tx, rx) = crossbeam_channel::bounded::<Input>(16_384);
+    let mut threads = vec![];
+    if let Some(g) = cfg.gnss.clone() {
+        let src = SerialSource {
+            path: g.device,
+            baud: g.baud,
+            source: 0,
+        };
+        let (tx, stop) = (tx.clone(), signals.stop.clone());
+        threads.push(
+            std::thread::Builder::new()
+                .name("serial".into())
+                .spawn(move || src.run(tx, stop))?,
+        );
+    }
+    if let Some(c) = cfg.can.clone() {
+        let src = CanSource {
+            interface: c.interface,
+        };
+        let (tx, stop) = (tx.clone(), signals.stop.clone());
+        threads.push(
+            std::thread::Builder::new()
+                .name("can".into())
+                .spawn(move || src.run(tx, stop))?,
+        );
+    }
+    {
+        let (tx, stop) = (tx.clone(), signals.stop.clone());
+        threads.push(
+            std::thread::Builder::new()
+                .name("clock".into())
+                .spawn(move || {
+                    while !stop.load(Ordering::Relaxed) {
+                        clock::sleep_ns(1_000_000_000);
+                        if tx.send(Input::Clock(clock::sample())).is_err() {
+                            return;
+                        }
+                    }
+                })?,
+        );
+    }
+    drop(tx);
+    let summary = pipeline.run(rx, &signals);
+    signals.stop.store(true, Ordering::Relaxed);
+    for t in threads {
+        let _ = t.join();
+    }
+    tracing::info!(
+        "stopped: {} events, {} file(s) closed",
+        summary.envelopes,
+        summary.files.len()
+    );
+    Ok(0)
+}

@@ -1,0 +1,487 @@
+//! Configuration: TOML files read with serde, unknown keys rejected, every error reported as
+//! `FILE:LINE:COLUMN: what is wrong`.
+//!
+//! Sections: `[gnss]`, `[can]`, `[recorder]`, `[live]`, `[vehicle]`. A missing section means
+//! that part is off (except `[vehicle]`, which defaults to the study's Table 2).
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// The built-in vehicle: the study's Bajaj RE (config/vehicle-bajaj-re.toml).
+pub const BUILTIN_VEHICLE: &str = include_str!("../config/vehicle-bajaj-re.toml");
+/// The built-in dyno DBC (config/dyno.dbc), used by the simulator.
+pub const BUILTIN_DYNO_DBC: &str = include_str!("../config/dyno.dbc");
+
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub gnss: Option<GnssConfig>,
+    pub can: Option<CanConfig>,
+    pub recorder: Option<RecorderSection>,
+    pub live: Option<LiveConfig>,
+    #[serde(default)]
+    pub vehicle: Vehicle,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum GnssProtocol {
+    #[default]
+    Auto,
+    Vbox3i,
+    Nmea,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum AccelOrder {
+    #[default]
+    Longitudinal,
+    Lateral,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GnssConfig {
+    pub device: PathBuf,
+    #[serde(default = "default_baud")]
+    pub baud: u32,
+    #[serde(default)]
+    pub protocol: GnssProtocol,
+    /// How mask bit 0x100 is read.
+    #[serde(default)]
+    pub accel_0x100: AccelOrder,
+}
+
+fn default_baud() -> u32 {
+    115_200
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CanConfig {
+    pub interface: String,
+    pub dbc: Option<PathBuf>,
+    #[serde(default = "yes")]
+    pub record_all: bool,
+    #[serde(default)]
+    pub signals: SignalMap,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// Which DBC signals the analyses use, as `Message.Signal`.
+#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SignalMap {
+    pub torque: Option<String>,
+    pub speed: Option<String>,
+    pub gear: Option<String>,
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RecorderSection {
+    pub dir: PathBuf,
+    #[serde(default = "default_prefix")]
+    pub prefix: String,
+    #[serde(default = "default_flush")]
+    pub flush_interval_s: f64,
+    pub max_file_mb: Option<f64>,
+    pub max_file_minutes: Option<f64>,
+}
+
+fn default_prefix() -> String {
+    "roadlog".into()
+}
+fn default_flush() -> f64 {
+    1.0
+}
+
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LiveConfig {
+    #[serde(default = "default_bind")]
+    pub bind: String,
+}
+
+fn default_bind() -> String {
+    "127.0.0.1:8765".into()
+}
+
+/// Vehicle parameters (the study's Table 2 by default).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Vehicle {
+    pub name: String,
+    pub mass_vehicle_kg: f64,
+    pub mass_payload_kg: f64,
+    pub wheel_radius_m: f64,
+    pub g_mps2: f64,
+    pub crr: f64,
+    pub air_density_kgpm3: f64,
+    pub cd: f64,
+    pub frontal_area_m2: f64,
+    pub wind_mps: f64,
+    pub rotational_inertia_factor: f64,
+    #[serde(default)]
+    pub gear_ratios: Vec<f64>,
+    #[serde(default = "default_eff")]
+    pub driveline_efficiency: f64,
+}
+
+fn default_eff() -> f64 {
+    0.9
+}
+
+impl Default for Vehicle {
+    fn default() -> Self {
+        #[derive(Deserialize)]
+        struct W {
+            vehicle: Vehicle,
+        }
+        // The built-in file is part of the binary and covered by a test.
+        toml::from_str::<W>(BUILTIN_VEHICLE)
+            .map(|w| w.vehicle)
+            .unwrap_or_else(|e| panic!("built-in vehicle file is invalid: {e}"))
+    }
+}
+
+impl Vehicle {
+    pub fn total_mass_kg(&self) -> f64 {
+        self.mass_vehicle_kg + self.mass_payload_kg
+    }
+    /// Effective (inertial) mass: rotating parts counted through the vehicle mass factor.
+    pub fn effective_mass_kg(&self) -> f64 {
+        self.rotational_inertia_factor * self.mass_vehicle_kg + self.mass_payload_kg
+    }
+}
+
+/// One problem in a config file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Problem {
+    pub line: usize,
+    pub column: usize,
+    pub message: String,
+}
+
+/// A config that could not be used: every problem, each with its position.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    pub file: PathBuf,
+    pub problems: Vec<Problem>,
+}
+
+impl std::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        for (i, p) in self.problems.iter().enumerate() {
+            if i > 0 {
+                writeln!(f)?;
+            }
+            write!(
+                f,
+                "{}:{}:{}: {}",
+                self.file.display(),
+                p.line,
+                p.column,
+                p.message
+            )?;
+        }
+        Ok(())
+    }
+}
+
+impl std::error::Error for ConfigError {}
+
+fn line_col(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let col = before
+        .rfind('\n')
+        .map_or(before.len(), |i| before.len() - i - 1)
+        + 1;
+    (line, col)
+}
+
+/// Position of `key` inside `[section]` (or of the section header, or 1:1).
+fn locate(text: &str, section: &str, key: &str) -> (usize, usize) {
+    let mut in_section = section.is_empty();
+    let mut section_pos = (1, 1);
+    for (i, line) in text.lines().enumerate() {
+        let t = line.trim_start();
+        if t.starts_with('[') {
+            in_section = t.trim_end().trim_start_matches('[').trim_end_matches(']') == section;
+            if in_section {
+                section_pos = (i + 1, 1);
+            }
+            continue;
+        }
+        if in_section
+            && let Some(rest) = t.strip_prefix(key)
+            && rest.trim_start().starts_with('=')
+        {
+            let col = line.len() - t.len() + 1;
+            let vcol = line.find('=').map_or(col, |p| {
+                p + 2 + line[p + 1..].len() - line[p + 1..].trim_start().len()
+            });
+            return (i + 1, vcol);
+        }
+    }
+    section_pos
+}
+
+impl Config {
+    /// Parse and validate config text; relative paths are resolved against `base_dir`.
+    pub fn from_str_at(text: &str, file: &Path) -> Result<Self, ConfigError> {
+        let mut cfg: Config = toml::from_str(text).map_err(|e| {
+            let (line, column) = e.span().map_or((1, 1), |s| line_col(text, s.start));
+            ConfigError {
+                file: file.to_path_buf(),
+                problems: vec![Problem {
+                    line,
+                    column,
+                    message: e.message().trim().to_string(),
+                }],
+            }
+        })?;
+        let base = file.parent().unwrap_or(Path::new("."));
+        if let Some(can) = cfg.can.as_mut()
+            && let Some(d) = can.dbc.as_mut()
+            && d.is_relative()
+        {
+            *d = base.join(&*d);
+        }
+        if let Some(r) = cfg.recorder.as_mut()
+            && r.dir.is_relative()
+        {
+            r.dir = base.join(&r.dir);
+        }
+        let problems = cfg.validate(text);
+        if problems.is_empty() {
+            Ok(cfg)
+        } else {
+            Err(ConfigError {
+                file: file.to_path_buf(),
+                problems,
+            })
+        }
+    }
+
+    /// Read a config file.
+    pub fn load(file: &Path) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(file).map_err(|e| ConfigError {
+            file: file.to_path_buf(),
+            problems: vec![Problem {
+                line: 1,
+                column: 1,
+                message: format!("cannot read the file: {e}"),
+            }],
+        })?;
+        Self::from_str_at(&text, file)
+    }
+
+    fn validate(&self, text: &str) -> Vec<Problem> {
+        let mut out = vec![];
+        let mut bad = |section: &str, key: &str, msg: String| {
+            let (line, column) = locate(text, section, key);
+            out.push(Problem {
+                line,
+                column,
+                message: format!("{section}.{key}: {msg}"),
+            });
+        };
+        if let Some(r) = &self.recorder {
+            if !(r.flush_interval_s > 0.0 && r.flush_interval_s <= 60.0) {
+                bad(
+                    "recorder",
+                    "flush_interval_s",
+                    format!(
+                        "{} is out of range; use 0 < value <= 60",
+                        r.flush_interval_s
+                    ),
+                );
+            }
+            if let Some(m) = r.max_file_mb
+                && m < 0.1
+            {
+                bad(
+                    "recorder",
+                    "max_file_mb",
+                    format!("{m} is too small; use at least 0.1"),
+                );
+            }
+            if let Some(m) = r.max_file_minutes
+                && m <= 0.0
+            {
+                bad(
+                    "recorder",
+                    "max_file_minutes",
+                    format!("{m} must be positive"),
+                );
+            }
+        }
+        if let Some(g) = &self.gnss
+            && ![
+                4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600,
+            ]
+            .contains(&g.baud)
+        {
+            bad(
+                "gnss",
+                "baud",
+                format!("{} is not a standard baud rate", g.baud),
+            );
+        }
+        if let Some(l) = &self.live
+            && l.bind.parse::<std::net::SocketAddr>().is_err()
+        {
+            bad(
+                "live",
+                "bind",
+                format!("`{}` is not HOST:PORT (e.g. 127.0.0.1:8765)", l.bind),
+            );
+        }
+        let v = &self.vehicle;
+        let positive: [(&str, f64); 8] = [
+            ("mass_vehicle_kg", v.mass_vehicle_kg),
+            ("wheel_radius_m", v.wheel_radius_m),
+            ("g_mps2", v.g_mps2),
+            ("air_density_kgpm3", v.air_density_kgpm3),
+            ("cd", v.cd),
+            ("frontal_area_m2", v.frontal_area_m2),
+            ("rotational_inertia_factor", v.rotational_inertia_factor),
+            ("driveline_efficiency", v.driveline_efficiency),
+        ];
+        for (k, x) in positive {
+            if !(x.is_finite() && x > 0.0) {
+                bad("vehicle", k, format!("{x} must be a positive number"));
+            }
+        }
+        if !(v.crr.is_finite() && (0.0..0.1).contains(&v.crr)) {
+            bad(
+                "vehicle",
+                "crr",
+                format!("{} is out of range; use 0 <= crr < 0.1", v.crr),
+            );
+        }
+        if !(v.mass_payload_kg.is_finite() && v.mass_payload_kg >= 0.0) {
+            bad(
+                "vehicle",
+                "mass_payload_kg",
+                format!("{} must be >= 0", v.mass_payload_kg),
+            );
+        }
+        out
+    }
+
+    /// A flat key → value view for the MCAP metadata record.
+    pub fn to_toml_string(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+}
+
+/// Read a vehicle file (a TOML file with a `[vehicle]` table).
+pub fn load_vehicle(file: &Path) -> Result<Vehicle, ConfigError> {
+    #[derive(Deserialize)]
+    #[serde(deny_unknown_fields)]
+    struct W {
+        vehicle: Vehicle,
+    }
+    let text = std::fs::read_to_string(file).map_err(|e| ConfigError {
+        file: file.to_path_buf(),
+        problems: vec![Problem {
+            line: 1,
+            column: 1,
+            message: format!("cannot read the file: {e}"),
+        }],
+    })?;
+    let w: W = toml::from_str(&text).map_err(|e| {
+        let (line, column) = e.span().map_or((1, 1), |s| line_col(&text, s.start));
+        ConfigError {
+            file: file.to_path_buf(),
+            problems: vec![Problem {
+                line,
+                column,
+                message: e.message().trim().to_string(),
+            }],
+        }
+    })?;
+    let cfg = Config {
+        vehicle: w.vehicle,
+        ..Default::default()
+    };
+    let problems = cfg.validate(&text);
+    if problems.is_empty() {
+        Ok(cfg.vehicle)
+    } else {
+        Err(ConfigError {
+            file: file.to_path_buf(),
+            problems,
+        })
+    }
+}
+
+/// Vehicle parameters as MCAP metadata entries.
+pub fn vehicle_metadata(v: &Vehicle) -> BTreeMap<String, String> {
+    let mut m = BTreeMap::new();
+    m.insert("vehicle".into(), toml::to_string(v).unwrap_or_default());
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn builtin_vehicle_is_table_2() {
+        let v = Vehicle::default();
+        assert_eq!(v.mass_vehicle_kg, 350.0);
+        assert_eq!(v.crr, 0.0109);
+        assert_eq!(v.cd, 0.4792);
+        assert!((v.effective_mass_kg() - 714.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn shipped_vehicle_config_parses() {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/roadlog.toml");
+        let c = Config::load(&p).unwrap();
+        assert_eq!(c.vehicle, Vehicle::default());
+        assert!(c.can.unwrap().dbc.unwrap().ends_with("config/dyno.dbc"));
+    }
+
+    #[test]
+    fn unknown_key_reported_with_line_and_column() {
+        let text = "[recorder]\ndir = \"x\"\nflush_intervall_s = 1\n";
+        let e = Config::from_str_at(text, Path::new("a.toml")).unwrap_err();
+        let s = e.to_string();
+        assert!(
+            s.starts_with("a.toml:3:1: unknown field `flush_intervall_s`"),
+            "{s}"
+        );
+    }
+
+    #[test]
+    fn bad_values_all_reported_at_their_lines() {
+        let text = "[recorder]\ndir = \"x\"\nflush_interval_s = 0\n[live]\nbind = \"nope\"\n";
+        let e = Config::from_str_at(text, Path::new("b.toml")).unwrap_err();
+        assert_eq!(e.problems.len(), 2, "{e}");
+        assert_eq!((e.problems[0].line, e.problems[0].column), (3, 20));
+        assert_eq!(e.problems[1].line, 5);
+    }
+
+    #[test]
+    fn missing_sections_are_off() {
+        let c = Config::from_str_at("", Path::new("c.toml")).unwrap();
+        assert!(c.gnss.is_none() && c.can.is_none() && c.recorder.is_none());
+        assert_eq!(c.vehicle, Vehicle::default());
+    }
+
+    #[test]
+    fn wrong_type_reported() {
+        let e = Config::from_str_at("[gnss]\ndevice = 3\n", Path::new("d.toml")).unwrap_err();
+        assert_eq!(e.problems[0].line, 2, "{e}");
+    }
+}

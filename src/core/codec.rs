@@ -1,0 +1,338 @@
+//! Envelope ⇄ MCAP channel payloads, shared by the recorder (encode) and replay (decode).
+//!
+//! Topics and encodings:
+//! * `/gnss/fix` — `foxglove.LocationFix` (protobuf), for the Foxglove Map panel;
+//! * `/gnss/fields` — every decoded field of each fix (JSON, schema `roadlog.GnssFix`);
+//!   replay reads this channel, not `/gnss/fix`;
+//! * `/can/raw` — raw frames (JSON, `roadlog.CanFrame`);
+//! * `/can/<Message>` — one channel per DBC message, one numeric property per signal, plus
+//!   `_id` and `_labels` (value-table text), so each signal plots by name;
+//! * `/roadlog/clock` — clock anchor pairs (`roadlog.ClockAnchor`);
+//! * `/roadlog/status` — periodic counters per component (`roadlog.Status`);
+//! * `/roadlog/events` — notable occurrences (`roadlog.Notice`).
+
+use crate::core::event::*;
+use foxglove::Encode;
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+
+pub const TOPIC_FIX: &str = "/gnss/fix";
+pub const TOPIC_GNSS_FIELDS: &str = "/gnss/fields";
+pub const TOPIC_CAN_RAW: &str = "/can/raw";
+pub const TOPIC_CLOCK: &str = "/roadlog/clock";
+pub const TOPIC_STATUS: &str = "/roadlog/status";
+pub const TOPIC_EVENTS: &str = "/roadlog/events";
+pub const CAN_SIGNALS_PREFIX: &str = "/can/";
+
+/// Schema and encodings of a channel.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ChannelSpec {
+    pub schema_name: String,
+    pub schema_encoding: String,
+    pub schema_data: Cow<'static, [u8]>,
+    pub message_encoding: String,
+}
+
+/// One MCAP message produced from an envelope.
+#[derive(Debug, Clone)]
+pub struct Encoded {
+    pub topic: Cow<'static, str>,
+    pub data: Vec<u8>,
+    /// Builds the channel's schema the first time the topic is seen in a file.
+    pub spec: fn(&Encoded) -> ChannelSpec,
+}
+
+fn json_spec(name: &str, schema: &'static str) -> ChannelSpec {
+    ChannelSpec {
+        schema_name: name.into(),
+        schema_encoding: "jsonschema".into(),
+        schema_data: Cow::Borrowed(schema.as_bytes()),
+        message_encoding: "json".into(),
+    }
+}
+
+macro_rules! obj_schema {
+    ($title:expr, { $($k:literal : $v:expr),* $(,)? }) => {
+        concat!(r#"{"title":""#, $title, r#"","type":"object","properties":{"#,
+            $( "\"", $k, "\":", $v, "," ,)* r#""_":{}}}"#)
+    };
+}
+
+const GNSS_SCHEMA: &str = obj_schema!("roadlog.GnssFix", {
+    "protocol": r#"{"type":"string"}"#,
+    "time_of_day_s": r#"{"type":["number","null"],"description":"s since UTC midnight"}"#,
+    "utc_ns": r#"{"type":["integer","null"]}"#,
+    "satellites": r#"{"type":["integer","null"]}"#,
+    "dgps": r#"{"type":["boolean","null"]}"#,
+    "brake_trigger": r#"{"type":["boolean","null"]}"#,
+    "dual_antenna": r#"{"type":["boolean","null"]}"#,
+    "latitude_deg": r#"{"type":["number","null"],"description":"North positive"}"#,
+    "longitude_deg": r#"{"type":["number","null"],"description":"East positive"}"#,
+    "height_m": r#"{"type":["number","null"]}"#,
+    "speed_mps": r#"{"type":["number","null"]}"#,
+    "heading_deg": r#"{"type":["number","null"]}"#,
+    "vertical_velocity_mps": r#"{"type":["number","null"]}"#,
+    "longitudinal_accel_g": r#"{"type":["number","null"]}"#,
+    "lateral_accel_g": r#"{"type":["number","null"]}"#,
+    "distance_m": r#"{"type":["number","null"]}"#,
+    "extra": r#"{"type":"object","additionalProperties":{"type":"number"}}"#,
+});
+const CAN_FRAME_SCHEMA: &str = obj_schema!("roadlog.CanFrame", {
+    "interface": r#"{"type":"string"}"#,
+    "id": r#"{"type":"integer","description":"identifier without flag bits"}"#,
+    "extended": r#"{"type":"boolean"}"#,
+    "rtr": r#"{"type":"boolean"}"#,
+    "error": r#"{"type":"boolean"}"#,
+    "fd": r#"{"type":"boolean"}"#,
+    "data": r#"{"type":"string","description":"payload, hex"}"#,
+});
+const CLOCK_SCHEMA: &str = obj_schema!("roadlog.ClockAnchor", {
+    "mono_ns": r#"{"type":"integer"}"#,
+    "wall_ns": r#"{"type":"integer"}"#,
+    "gnss_utc_ns": r#"{"type":["integer","null"]}"#,
+    "offset_ns": r#"{"type":"integer","description":"log_time = mono + offset"}"#,
+    "source": r#"{"type":"string","enum":["system","gnss"]}"#,
+    "system_step_ns": r#"{"type":"integer"}"#,
+    "offset_change_ns": r#"{"type":"integer"}"#,
+});
+const STATUS_SCHEMA: &str = obj_schema!("roadlog.Status", {
+    "component": r#"{"type":"string"}"#,
+    "state": r#"{"type":"string"}"#,
+    "counters": r#"{"type":"object","additionalProperties":{"type":"number"}}"#,
+    "detail": r#"{"type":"string"}"#,
+});
+const NOTICE_SCHEMA: &str = obj_schema!("roadlog.Notice", {
+    "component": r#"{"type":"string"}"#,
+    "kind": r#"{"type":"string"}"#,
+    "detail": r#"{"type":"string"}"#,
+});
+
+fn fix_spec(_: &Encoded) -> ChannelSpec {
+    let s = foxglove::messages::LocationFix::get_schema();
+    ChannelSpec {
+        schema_name: s.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+        schema_encoding: s.as_ref().map(|s| s.encoding.clone()).unwrap_or_default(),
+        schema_data: s.map(|s| s.data).unwrap_or_default(),
+        message_encoding: foxglove::messages::LocationFix::get_message_encoding(),
+    }
+}
+fn gnss_spec(_: &Encoded) -> ChannelSpec {
+    json_spec("roadlog.GnssFix", GNSS_SCHEMA)
+}
+fn can_frame_spec(_: &Encoded) -> ChannelSpec {
+    json_spec("roadlog.CanFrame", CAN_FRAME_SCHEMA)
+}
+fn clock_spec(_: &Encoded) -> ChannelSpec {
+    json_spec("roadlog.ClockAnchor", CLOCK_SCHEMA)
+}
+fn status_spec(_: &Encoded) -> ChannelSpec {
+    json_spec("roadlog.Status", STATUS_SCHEMA)
+}
+fn notice_spec(_: &Encoded) -> ChannelSpec {
+    json_spec("roadlog.Notice", NOTICE_SCHEMA)
+}
+
+/// The schema of a DBC message channel, built from the signal names in its first message.
+fn can_signals_spec(e: &Encoded) -> ChannelSpec {
+    let name = e.topic.trim_start_matches(CAN_SIGNALS_PREFIX);
+    let keys: Vec<String> = serde_json::from_slice::<BTreeMap<String, serde_json::Value>>(&e.data)
+        .map(|m| m.into_keys().filter(|k| !k.starts_with('_')).collect())
+        .unwrap_or_default();
+    let mut props = serde_json::Map::new();
+    for k in keys {
+        props.insert(k, serde_json::json!({"type": "number"}));
+    }
+    props.insert("_id".into(), serde_json::json!({"type": "integer"}));
+    props.insert(
+        "_labels".into(),
+        serde_json::json!({"type":"object","additionalProperties":{"type":"string"}}),
+    );
+    let schema = serde_json::json!({
+        "title": format!("roadlog.can.{name}"),
+        "type": "object",
+        "properties": props,
+        "additionalProperties": {"type": "number"},
+    });
+    ChannelSpec {
+        schema_name: format!("roadlog.can.{name}"),
+        schema_encoding: "jsonschema".into(),
+        schema_data: Cow::Owned(schema.to_string().into_bytes()),
+        message_encoding: "json".into(),
+    }
+}
+
+fn json<T: serde::Serialize>(v: &T) -> Vec<u8> {
+    // Serialising our own plain structs to JSON cannot fail (no maps with non-string keys).
+    serde_json::to_vec(v).unwrap_or_default()
+}
+
+fn location_fix(env: &Envelope, f: &GnssFix) -> Option<Vec<u8>> {
+    let (lat, lon) = (f.latitude_deg?, f.longitude_deg?);
+    let t = env.source_time_ns.unwrap_or(env.log_time_ns);
+    let msg = foxglove::messages::LocationFix {
+        timestamp: Some(foxglove::messages::Timestamp::new(
+            (t / 1_000_000_000).min(u32::MAX as u64) as u32,
+            (t % 1_000_000_000) as u32,
+        )),
+        frame_id: "gnss".into(),
+        latitude: lat,
+        longitude: lon,
+        altitude: f.height_m.unwrap_or(0.0),
+        position_covariance: vec![0.0; 9],
+        position_covariance_type: 0,
+        heading: f.heading_deg.map(f64::to_radians),
+        velocity: None,
+        color: None,
+        metadata: vec![],
+    };
+    let mut buf = Vec::with_capacity(96);
+    msg.encode(&mut buf).ok()?;
+    Some(buf)
+}
+
+/// The MCAP messages for one envelope (a GNSS fix gives two: Map view and full fields).
+pub fn encode(env: &Envelope) -> Vec<Encoded> {
+    let one = |topic: &'static str, data: Vec<u8>, spec: fn(&Encoded) -> ChannelSpec| {
+        vec![Encoded {
+            topic: Cow::Borrowed(topic),
+            data,
+            spec,
+        }]
+    };
+    match &env.payload {
+        Payload::Gnss(f) => {
+            let mut v = Vec::with_capacity(2);
+            if f.has_position()
+                && let Some(d) = location_fix(env, f)
+            {
+                v.push(Encoded {
+                    topic: Cow::Borrowed(TOPIC_FIX),
+                    data: d,
+                    spec: fix_spec,
+                });
+            }
+            v.push(Encoded {
+                topic: Cow::Borrowed(TOPIC_GNSS_FIELDS),
+                data: json(f),
+                spec: gnss_spec,
+            });
+            v
+        }
+        Payload::CanFrame(f) => one(TOPIC_CAN_RAW, json(f), can_frame_spec),
+        Payload::CanSignals(s) => {
+            let mut m = serde_json::Map::new();
+            for (k, v) in &s.signals {
+                m.insert(k.clone(), serde_json::json!(v));
+            }
+            m.insert("_id".into(), serde_json::json!(s.id));
+            if !s.labels.is_empty() {
+                m.insert("_labels".into(), serde_json::json!(s.labels));
+            }
+            vec![Encoded {
+                topic: Cow::Owned(format!("{CAN_SIGNALS_PREFIX}{}", s.message)),
+                data: json(&m),
+                spec: can_signals_spec,
+            }]
+        }
+        Payload::Clock(a) => one(TOPIC_CLOCK, json(a), clock_spec),
+        Payload::Status(s) => one(TOPIC_STATUS, json(s), status_spec),
+        Payload::Event(n) => one(TOPIC_EVENTS, json(n), notice_spec),
+    }
+}
+
+/// Rebuild the payload of a recorded message; `None` for derived or unknown channels.
+pub fn decode(topic: &str, data: &[u8]) -> Option<Payload> {
+    match topic {
+        TOPIC_FIX => None,
+        TOPIC_GNSS_FIELDS => serde_json::from_slice(data).ok().map(Payload::Gnss),
+        TOPIC_CAN_RAW => serde_json::from_slice(data).ok().map(Payload::CanFrame),
+        TOPIC_CLOCK => serde_json::from_slice(data).ok().map(Payload::Clock),
+        TOPIC_STATUS => serde_json::from_slice(data).ok().map(Payload::Status),
+        TOPIC_EVENTS => serde_json::from_slice(data).ok().map(Payload::Event),
+        t if t.starts_with(CAN_SIGNALS_PREFIX) => {
+            let m: BTreeMap<String, serde_json::Value> = serde_json::from_slice(data).ok()?;
+            let mut s = CanSignals {
+                message: t[CAN_SIGNALS_PREFIX.len()..].to_string(),
+                id: 0,
+                signals: BTreeMap::new(),
+                labels: BTreeMap::new(),
+            };
+            for (k, v) in m {
+                match k.as_str() {
+                    "_id" => s.id = v.as_u64()? as u32,
+                    "_labels" => s.labels = serde_json::from_value(v).ok()?,
+                    _ => {
+                        s.signals.insert(k, v.as_f64()?);
+                    }
+                }
+            }
+            Some(Payload::CanSignals(s))
+        }
+        _ => None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn env(p: Payload) -> Envelope {
+        Envelope {
+            t_mono_ns: 1,
+            log_time_ns: 2,
+            source_time_ns: None,
+            payload: p,
+        }
+    }
+
+    #[test]
+    fn every_payload_round_trips_through_its_channel() {
+        let payloads = vec![
+            Payload::Gnss(GnssFix {
+                protocol: "sim".into(),
+                latitude_deg: Some(12.9),
+                longitude_deg: Some(77.6),
+                satellites: Some(9),
+                extra: [("kalman_status".to_string(), 317.0)].into(),
+                ..Default::default()
+            }),
+            Payload::CanFrame(CanFrame::new("can0", 0x123, false, &[1, 2, 3])),
+            Payload::CanSignals(CanSignals {
+                message: "DynoTorque".into(),
+                id: 0x120,
+                signals: [("Torque".to_string(), 12.5)].into(),
+                labels: [("Gear".to_string(), "first".to_string())].into(),
+            }),
+            Payload::Status(Status {
+                component: "x".into(),
+                state: "ok".into(),
+                counters: [("a".to_string(), 1.0)].into(),
+                detail: String::new(),
+            }),
+            Payload::Event(Notice {
+                component: "x".into(),
+                kind: "gap".into(),
+                detail: "d".into(),
+            }),
+        ];
+        for p in payloads {
+            let enc = encode(&env(p.clone()));
+            let last = enc.last().unwrap();
+            let spec = (last.spec)(last);
+            assert!(!spec.schema_data.is_empty());
+            serde_json::from_slice::<serde_json::Value>(&spec.schema_data).unwrap();
+            assert_eq!(decode(&last.topic, &last.data), Some(p));
+        }
+    }
+
+    #[test]
+    fn fix_has_location_fix_channel() {
+        let enc = encode(&env(Payload::Gnss(GnssFix {
+            latitude_deg: Some(12.9),
+            longitude_deg: Some(77.6),
+            ..Default::default()
+        })));
+        assert_eq!(enc[0].topic, TOPIC_FIX);
+        assert_eq!((enc[0].spec)(&enc[0]).schema_name, "foxglove.LocationFix");
+    }
+}

@@ -1,0 +1,344 @@
+//! Run-time CAN signal decoding from a DBC file (parsed by `can-dbc`).
+//!
+//! `can-dbc` parses DBC text but does not decode frames, so the bit extraction lives here:
+//! Intel (little-endian) and Motorola (big-endian, DBC "sawtooth" start bit) byte order,
+//! signed and unsigned integers, IEEE float/double signals (`SIG_VALTYPE_`), factor and
+//! offset, value tables as text, standard and extended IDs, and simple multiplexing.
+
+use crate::core::event::CanSignals;
+use can_dbc::{ByteOrder, Dbc, MessageId, MultiplexIndicator, SignalExtendedValueType, ValueType};
+use std::collections::{BTreeMap, HashMap};
+
+#[derive(Debug, Clone)]
+enum Kind {
+    Int { signed: bool },
+    F32,
+    F64,
+}
+
+#[derive(Debug, Clone)]
+pub struct SignalDef {
+    pub name: String,
+    pub start_bit: u32,
+    pub size: u32,
+    pub little_endian: bool,
+    kind: Kind,
+    pub factor: f64,
+    pub offset: f64,
+    pub unit: String,
+    /// `Some(v)`: only present when the message's multiplexor equals `v`.
+    pub mux_value: Option<u64>,
+    pub is_multiplexor: bool,
+    pub labels: HashMap<i64, String>,
+}
+
+#[derive(Debug, Clone)]
+pub struct MessageDef {
+    pub name: String,
+    pub id: u32,
+    pub extended: bool,
+    pub size: usize,
+    pub signals: Vec<SignalDef>,
+}
+
+/// A compiled DBC, ready to decode frames.
+#[derive(Debug, Clone, Default)]
+pub struct DbcDecoder {
+    messages: HashMap<(u32, bool), MessageDef>,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum DbcLoadError {
+    #[error("DBC does not parse: {0}")]
+    Parse(String),
+}
+
+impl DbcDecoder {
+    /// Compile DBC text.
+    pub fn from_text(text: &str) -> Result<Self, DbcLoadError> {
+        let dbc = Dbc::try_from(text).map_err(|e| DbcLoadError::Parse(format!("{e:?}")))?;
+        let mut messages = HashMap::new();
+        for m in &dbc.messages {
+            let (id, extended) = match m.id {
+                MessageId::Standard(i) => (i as u32, false),
+                MessageId::Extended(i) => (i, true),
+            };
+            let signals = m
+                .signals
+                .iter()
+                .map(|s| {
+                    let kind = match dbc.extended_value_type_for_signal(m.id, &s.name) {
+                        Some(SignalExtendedValueType::IEEEfloat32Bit) => Kind::F32,
+                        Some(SignalExtendedValueType::IEEEdouble64bit) => Kind::F64,
+                        _ => Kind::Int {
+                            signed: s.value_type == ValueType::Signed,
+                        },
+                    };
+                    let labels = dbc
+                        .value_descriptions_for_signal(m.id, &s.name)
+                        .map(|v| v.iter().map(|d| (d.id, d.description.clone())).collect())
+                        .unwrap_or_default();
+                    let (mux_value, is_multiplexor) = match s.multiplexer_indicator {
+                        MultiplexIndicator::Multiplexor => (None, true),
+                        MultiplexIndicator::MultiplexedSignal(v) => (Some(v), false),
+                        MultiplexIndicator::MultiplexorAndMultiplexedSignal(v) => (Some(v), true),
+                        MultiplexIndicator::Plain => (None, false),
+                    };
+                    SignalDef {
+                        name: s.name.clone(),
+                        start_bit: s.start_bit as u32,
+                        size: s.size as u32,
+                        little_endian: s.byte_order == ByteOrder::LittleEndian,
+                        kind,
+                        factor: s.factor,
+                        offset: s.offset,
+                        unit: s.unit.clone(),
+                        mux_value,
+                        is_multiplexor,
+                        labels,
+                    }
+                })
+                .collect();
+            messages.insert(
+                (id, extended),
+                MessageDef {
+                    name: m.name.clone(),
+                    id,
+                    extended,
+                    size: m.size as usize,
+                    signals,
+                },
+            );
+        }
+        Ok(Self { messages })
+    }
+
+    pub fn message(&self, id: u32, extended: bool) -> Option<&MessageDef> {
+        self.messages.get(&(id, extended))
+    }
+
+    pub fn messages(&self) -> impl Iterator<Item = &MessageDef> {
+        self.messages.values()
+    }
+
+    /// Decode a frame; `None` when the ID is not in the DBC.
+    pub fn decode(&self, id: u32, extended: bool, data: &[u8]) -> Option<CanSignals> {
+        let m = self.messages.get(&(id, extended))?;
+        let mux = m
+            .signals
+            .iter()
+            .find(|s| s.is_multiplexor)
+            .and_then(|s| raw_bits(s, data));
+        let mut out = CanSignals {
+            message: m.name.clone(),
+            id,
+            signals: BTreeMap::new(),
+            labels: BTreeMap::new(),
+        };
+        for s in &m.signals {
+            if let Some(v) = s.mux_value
+                && mux != Some(v)
+            {
+                continue;
+            }
+            let Some(raw) = raw_bits(s, data) else {
+                continue;
+            };
+            let value = match s.kind {
+                Kind::Int { signed } => {
+                    let r = if signed && s.size < 64 && s.size > 0 {
+                        let sh = 64 - s.size;
+                        ((raw << sh) as i64 >> sh) as f64
+                    } else if signed {
+                        raw as i64 as f64
+                    } else {
+                        raw as f64
+                    };
+                    if let Some(l) = s.labels.get(&(r as i64)) {
+                        out.labels.insert(s.name.clone(), l.clone());
+                    }
+                    r * s.factor + s.offset
+                }
+                Kind::F32 => f32::from_bits(raw as u32) as f64 * s.factor + s.offset,
+                Kind::F64 => f64::from_bits(raw) * s.factor + s.offset,
+            };
+            out.signals.insert(s.name.clone(), value);
+        }
+        Some(out)
+    }
+}
+
+/// The signal's raw bits; `None` when the frame is too short to hold them.
+fn raw_bits(s: &SignalDef, data: &[u8]) -> Option<u64> {
+    if s.size == 0 || s.size > 64 {
+        return None;
+    }
+    let mut v: u64 = 0;
+    if s.little_endian {
+        let last = s.start_bit + s.size - 1;
+        if (last / 8) as usize >= data.len() {
+            return None;
+        }
+        for i in 0..s.size {
+            let b = s.start_bit + i;
+            let bit = (data[(b / 8) as usize] >> (b % 8)) & 1;
+            v |= (bit as u64) << i;
+        }
+    } else {
+        let mut b = s.start_bit;
+        for _ in 0..s.size {
+            let byte = (b / 8) as usize;
+            if byte >= data.len() {
+                return None;
+            }
+            let bit = (data[byte] >> (b % 8)) & 1;
+            v = (v << 1) | bit as u64;
+            b = if b.is_multiple_of(8) { b + 15 } else { b - 1 };
+        }
+    }
+    Some(v)
+}
+
+/// Encode physical values into a frame by a message definition (the simulator's sender).
+/// Values are rounded to the signal's resolution and saturated to its bit width.
+pub fn encode(m: &MessageDef, values: &BTreeMap<&str, f64>) -> Vec<u8> {
+    let mut data = vec![0u8; m.size];
+    for s in &m.signals {
+        let Some(&phys) = values.get(s.name.as_str()) else {
+            continue;
+        };
+        let raw = match s.kind {
+            Kind::F32 => ((phys - s.offset) / s.factor) as f32 as f64,
+            Kind::F64 => (phys - s.offset) / s.factor,
+            Kind::Int { .. } => ((phys - s.offset) / s.factor).round(),
+        };
+        let bits: u64 = match s.kind {
+            Kind::F32 => (raw as f32).to_bits() as u64,
+            Kind::F64 => raw.to_bits(),
+            Kind::Int { signed } => {
+                let size = s.size.min(64);
+                if signed {
+                    let lim = (1i64 << (size - 1)) as f64;
+                    (raw.clamp(-lim, lim - 1.0) as i64) as u64
+                } else {
+                    let lim = if size == 64 {
+                        u64::MAX as f64
+                    } else {
+                        ((1u64 << size) - 1) as f64
+                    };
+                    raw.clamp(0.0, lim) as u64
+                }
+            }
+        };
+        put_bits(s, &mut data, bits);
+    }
+    data
+}
+
+fn put_bits(s: &SignalDef, data: &mut [u8], v: u64) {
+    if s.little_endian {
+        for i in 0..s.size {
+            let b = s.start_bit + i;
+            if let Some(byte) = data.get_mut((b / 8) as usize)
+                && (v >> i) & 1 == 1
+            {
+                *byte |= 1 << (b % 8);
+            }
+        }
+    } else {
+        let mut b = s.start_bit;
+        for i in (0..s.size).rev() {
+            if let Some(byte) = data.get_mut((b / 8) as usize)
+                && (v >> i) & 1 == 1
+            {
+                *byte |= 1 << (b % 8);
+            }
+            b = if b.is_multiple_of(8) { b + 15 } else { b - 1 };
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DBC: &str = r#"VERSION ""
+
+NS_ :
+
+BS_:
+
+BU_: DYNO
+
+BO_ 256 Intel: 8 DYNO
+ SG_ Torque : 0|16@1- (0.01,0) [-327.68|327.67] "Nm" Vector__XXX
+ SG_ Speed : 16|16@1+ (0.1,0) [0|6553.5] "rpm" Vector__XXX
+ SG_ Gear : 32|4@1+ (1,0) [0|15] "" Vector__XXX
+
+BO_ 2147484433 Moto: 8 DYNO
+ SG_ Big : 7|16@0- (1,0) [-32768|32767] "" Vector__XXX
+ SG_ Odd : 20|5@0+ (1,0) [0|31] "" Vector__XXX
+
+BO_ 512 Muxed: 8 DYNO
+ SG_ Mux M : 0|8@1+ (1,0) [0|255] "" Vector__XXX
+ SG_ A m0 : 8|16@1+ (1,0) [0|65535] "" Vector__XXX
+ SG_ B m1 : 8|16@1+ (2,0) [0|65535] "" Vector__XXX
+
+VAL_ 256 Gear 0 "neutral" 1 "first" 2 "second" ;
+"#;
+
+    #[test]
+    fn intel_signed_with_value_table() {
+        let d = DbcDecoder::from_text(DBC).unwrap();
+        // torque -12.34 Nm = -1234 = 0xfb2e, speed 4500.0 = 45000 = 0xafc8, gear 2
+        let data = [0x2e, 0xfb, 0xc8, 0xaf, 0x02, 0, 0, 0];
+        let s = d.decode(256, false, &data).unwrap();
+        assert!((s.signals["Torque"] + 12.34).abs() < 1e-9);
+        assert!((s.signals["Speed"] - 4500.0).abs() < 1e-9);
+        assert_eq!(s.labels["Gear"], "second");
+        assert!(d.decode(256, true, &data).is_none(), "extended differs");
+    }
+
+    #[test]
+    fn motorola_and_extended_id() {
+        let d = DbcDecoder::from_text(DBC).unwrap();
+        // Big: start bit 7, 16 bits => bytes 0..2 big endian
+        let data = [0xff, 0x38, 0b0001_0110, 0, 0, 0, 0, 0];
+        let s = d.decode(0x311, true, &data).unwrap();
+        assert_eq!(s.signals["Big"], -200.0);
+        // Odd: start bit 20 (byte 2 bit 4), 5 bits: bits 20..16 => 0b10110 = 22
+        assert_eq!(s.signals["Odd"], 22.0);
+    }
+
+    #[test]
+    fn multiplexed_signals_follow_the_switch() {
+        let d = DbcDecoder::from_text(DBC).unwrap();
+        let s = d.decode(512, false, &[1, 10, 0, 0, 0, 0, 0, 0]).unwrap();
+        assert_eq!(s.signals.get("B"), Some(&20.0));
+        assert!(!s.signals.contains_key("A"));
+    }
+
+    #[test]
+    fn encode_decode_round_trip() {
+        let d = DbcDecoder::from_text(DBC).unwrap();
+        for (id, ext) in [(256, false), (0x311, true)] {
+            let m = d.message(id, ext).unwrap();
+            let vals: BTreeMap<&str, f64> = match id {
+                256 => [("Torque", -3.21), ("Speed", 1234.5), ("Gear", 3.0)].into(),
+                _ => [("Big", -1234.0), ("Odd", 17.0)].into(),
+            };
+            let f = encode(m, &vals);
+            let s = d.decode(id, ext, &f).unwrap();
+            for (k, v) in vals {
+                assert!((s.signals[k] - v).abs() < 1e-9, "{k}");
+            }
+        }
+    }
+
+    #[test]
+    fn short_frame_skips_signals_without_panic() {
+        let d = DbcDecoder::from_text(DBC).unwrap();
+        let s = d.decode(256, false, &[1]).unwrap();
+        assert!(s.signals.is_empty());
+    }
+}

@@ -1,0 +1,4 @@
+//! Wire-format decoders: bytes or frames in, typed payloads out.
+
+pub mod dbc;
+pub mod vbox3i;

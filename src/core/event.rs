@@ -1,0 +1,203 @@
+//! The one event type that flows from sources to analyses and sinks.
+//!
+//! Every [`Envelope`] carries the host receive time on the monotonic clock (`t_mono_ns`), the
+//! UTC-anchored time the pipeline assigns from it (`log_time_ns`, becomes MCAP `log_time`), and,
+//! when the source has its own clock, the source's time (`source_time_ns`, becomes MCAP
+//! `publish_time`: GNSS UTC or the CAN kernel timestamp).
+
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+
+/// A timestamped event.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Envelope {
+    /// Host receive time, monotonic clock, ns.
+    pub t_mono_ns: u64,
+    /// UTC-anchored time in ns since the Unix epoch; assigned by the time base.
+    pub log_time_ns: u64,
+    /// The source's own time (GNSS UTC, CAN kernel receive time), ns since the Unix epoch.
+    pub source_time_ns: Option<u64>,
+    pub payload: Payload,
+}
+
+/// What an event says.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Payload {
+    Gnss(GnssFix),
+    CanFrame(CanFrame),
+    CanSignals(CanSignals),
+    Clock(ClockAnchor),
+    Status(Status),
+    Event(Notice),
+}
+
+/// One GNSS epoch with every field the receiver sent. Units are SI; positions are degrees
+/// with East and North positive (the VBOX's West-positive longitude is converted on decode).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GnssFix {
+    /// Which receiver protocol produced it ("vbox3i", "nmea", "vbo", "sim").
+    pub protocol: String,
+    /// Time of day, seconds since UTC midnight, as sent (the VBOX sends no date).
+    pub time_of_day_s: Option<f64>,
+    /// Full UTC time (date resolved), ns since the Unix epoch.
+    pub utc_ns: Option<u64>,
+    pub satellites: Option<u8>,
+    pub dgps: Option<bool>,
+    /// VBOX brake-trigger input active.
+    pub brake_trigger: Option<bool>,
+    pub dual_antenna: Option<bool>,
+    pub latitude_deg: Option<f64>,
+    pub longitude_deg: Option<f64>,
+    pub height_m: Option<f64>,
+    pub speed_mps: Option<f64>,
+    pub heading_deg: Option<f64>,
+    pub vertical_velocity_mps: Option<f64>,
+    pub longitudinal_accel_g: Option<f64>,
+    pub lateral_accel_g: Option<f64>,
+    pub distance_m: Option<f64>,
+    /// Any other decoded field, by name (analogue inputs, Kalman status, ...).
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub extra: BTreeMap<String, f64>,
+}
+
+impl GnssFix {
+    /// A fix is usable for position/time when it has coordinates and at least 4 satellites
+    /// (when the satellite count is known).
+    pub fn has_position(&self) -> bool {
+        self.latitude_deg.is_some()
+            && self.longitude_deg.is_some()
+            && self.satellites.is_none_or(|s| s >= 4)
+    }
+}
+
+/// A raw CAN frame as received.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CanFrame {
+    pub interface: String,
+    /// Identifier without flag bits.
+    pub id: u32,
+    pub extended: bool,
+    #[serde(default)]
+    pub rtr: bool,
+    #[serde(default)]
+    pub error: bool,
+    #[serde(default)]
+    pub fd: bool,
+    /// Payload bytes as lowercase hex.
+    pub data: String,
+}
+
+impl CanFrame {
+    pub fn new(interface: &str, id: u32, extended: bool, data: &[u8]) -> Self {
+        Self {
+            interface: interface.to_string(),
+            id,
+            extended,
+            rtr: false,
+            error: false,
+            fd: false,
+            data: hex_encode(data),
+        }
+    }
+
+    /// The payload bytes (an odd-length or non-hex string yields `None`).
+    pub fn bytes(&self) -> Option<Vec<u8>> {
+        hex_decode(&self.data)
+    }
+}
+
+/// Signals decoded from one CAN message by a DBC.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CanSignals {
+    /// DBC message name; the channel is `/can/<message>`.
+    pub message: String,
+    pub id: u32,
+    pub signals: BTreeMap<String, f64>,
+    /// Value-table text of signals that have one.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub labels: BTreeMap<String, String>,
+}
+
+/// Which clock the UTC anchor currently comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AnchorSource {
+    System,
+    Gnss,
+}
+
+/// A clock anchor pair: one sample of the monotonic and the wall clock (and the GNSS time when
+/// known), with the offset the time base uses to map monotonic to UTC.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClockAnchor {
+    pub mono_ns: u64,
+    pub wall_ns: u64,
+    pub gnss_utc_ns: Option<u64>,
+    /// `log_time = mono + offset`.
+    pub offset_ns: i64,
+    pub source: AnchorSource,
+    /// Non-zero when this sample saw the system clock step, by this much.
+    #[serde(default)]
+    pub system_step_ns: i64,
+    /// Non-zero when the mapping itself changed, by this much.
+    #[serde(default)]
+    pub offset_change_ns: i64,
+}
+
+/// Periodic health of one component: counters and a state word.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Status {
+    pub component: String,
+    pub state: String,
+    pub counters: BTreeMap<String, f64>,
+    #[serde(default)]
+    pub detail: String,
+}
+
+/// A notable occurrence (gap, clock step, rotation, write error, ...).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Notice {
+    pub component: String,
+    pub kind: String,
+    pub detail: String,
+}
+
+pub fn hex_encode(data: &[u8]) -> String {
+    const HEX: &[u8; 16] = b"0123456789abcdef";
+    let mut s = String::with_capacity(data.len() * 2);
+    for b in data {
+        s.push(HEX[(b >> 4) as usize] as char);
+        s.push(HEX[(b & 15) as usize] as char);
+    }
+    s
+}
+
+pub fn hex_decode(s: &str) -> Option<Vec<u8>> {
+    if !s.len().is_multiple_of(2) {
+        return None;
+    }
+    (0..s.len())
+        .step_by(2)
+        .map(|i| u8::from_str_radix(s.get(i..i + 2)?, 16).ok())
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hex_round_trip() {
+        let d = [0u8, 1, 0xab, 0xff];
+        assert_eq!(hex_encode(&d), "0001abff");
+        assert_eq!(hex_decode("0001abff").as_deref(), Some(&d[..]));
+        assert_eq!(hex_decode("abc"), None);
+        assert_eq!(hex_decode("zz"), None);
+    }
+}

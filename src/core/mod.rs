@@ -1,0 +1,10 @@
+//! The pure core: event model, time base, decoders and codecs.
+//!
+//! Nothing under `core` performs I/O, reads a clock or spawns a thread: every time is an input.
+//! That is what lets live capture and replay of a recording give identical results, and what
+//! lets every piece be tested on fixtures alone.
+
+pub mod codec;
+pub mod decode;
+pub mod event;
+pub mod time;

@@ -1,0 +1,12 @@
+//! roadlog: a vehicle data-acquisition daemon and toolkit for electric-powertrain retrofit
+//! studies. See README.md for the data flow; `core` is the pure part, the rest is the I/O shell.
+
+pub mod commands;
+pub mod config;
+pub mod core;
+pub mod runtime;
+pub mod sinks;
+pub mod sources;
+
+/// Software version written into every recording.
+pub const VERSION: &str = env!("CARGO_PKG_VERSION");

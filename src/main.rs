@@ -1,0 +1,67 @@
+//! The `roadlog` command line.
+
+use clap::{Parser, Subcommand};
+use roadlog::commands;
+use std::io::IsTerminal;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "roadlog",
+    version,
+    about = "Vehicle data logger for electric-powertrain retrofit studies"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run the daemon (sources from the config file, recorder, live line).
+    Run(commands::run::RunArgs),
+    /// Drive the built-in simulated auto rickshaw through the whole pipeline.
+    Demo(commands::demo::DemoArgs),
+    /// Show channels, counts, time range, gaps and completeness of an MCAP file.
+    Inspect(commands::inspect::InspectArgs),
+    /// Rebuild a valid MCAP from an unfinished one (exit code 3 if something was lost).
+    Recover(commands::recover::RecoverArgs),
+}
+
+fn init_logging(quiet: bool) {
+    let tty = std::io::stderr().is_terminal();
+    let default = if quiet { "warn" } else { "info" };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let b = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_ansi(tty)
+        .with_target(false);
+    if tty {
+        b.init();
+    } else {
+        // journald stamps lines itself
+        b.without_time().init();
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let quiet = matches!(&cli.command, Command::Demo(a) if a.quiet)
+        || matches!(&cli.command, Command::Run(a) if a.quiet);
+    init_logging(quiet);
+    let r = match cli.command {
+        Command::Run(a) => commands::run::run(a),
+        Command::Demo(a) => commands::demo::run(a),
+        Command::Inspect(a) => commands::inspect::run(a),
+        Command::Recover(a) => commands::recover::run(a),
+    };
+    match r {
+        Ok(code) => ExitCode::from(code),
+        Err(e) => {
+            eprintln!("roadlog: error: {e:#}");
+            ExitCode::from(1)
+        }
+    }
+}

@@ -1,0 +1,381 @@
+//! The pipeline: inputs from every source → decoders → time base → one ordered stream of
+//! envelopes → sinks (recorder, live view).
+//!
+//! It runs on one thread and owns all decoder and time-base state, so the order in which it
+//! takes inputs is the stream's order. Sources run on their own threads and feed it through a
+//! bounded crossbeam channel: real devices `try_send` and count what they drop, the simulator
+//! and replay block (they can wait).
+
+use crate::core::decode::dbc::DbcDecoder;
+use crate::core::decode::vbox3i::{VboxFrame, VboxFramer, VboxOptions};
+use crate::core::event::*;
+use crate::core::time::{ClockSample, TimeBase, resolve_time_of_day};
+use crate::runtime::clock;
+use crate::runtime::live_print::LivePrinter;
+use crate::runtime::shutdown::Signals;
+use crate::sinks::mcap::Recorder;
+use crossbeam_channel::{Receiver, RecvTimeoutError};
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+/// Index of a byte-stream source (GNSS receiver).
+pub type SourceId = usize;
+
+/// What sources send to the pipeline.
+#[derive(Debug, Clone)]
+pub enum Input {
+    /// Bytes read from a serial GNSS source, stamped when the read returned.
+    Bytes {
+        source: SourceId,
+        t_mono_ns: u64,
+        data: Vec<u8>,
+    },
+    /// A CAN frame with its receive time on the monotonic base and, when known, the kernel's
+    /// own (realtime) timestamp.
+    Can {
+        t_mono_ns: u64,
+        kernel_ns: Option<u64>,
+        frame: CanFrame,
+    },
+    /// A clock sample (the runtime's clock thread, or the simulator's virtual clock).
+    Clock(ClockSample),
+    /// A source-level occurrence (gap, reopen, ...); `reset` drops that source's partial frame.
+    Notice {
+        t_mono_ns: u64,
+        notice: Notice,
+        reset: Option<SourceId>,
+    },
+    /// A source's own counters, published on the status channel.
+    Status { t_mono_ns: u64, status: Status },
+}
+
+/// Totals reported at the end of a run.
+#[derive(Debug, Default, Clone)]
+pub struct RunSummary {
+    pub envelopes: u64,
+    pub gnss_fixes: u64,
+    pub can_frames: u64,
+    pub first_mono_ns: Option<u64>,
+    pub last_mono_ns: u64,
+    pub max_speed_mps: f64,
+    pub last_distance_m: f64,
+    pub files: Vec<std::path::PathBuf>,
+}
+
+pub struct PipelineOptions {
+    pub gnss_sources: usize,
+    pub vbox: VboxOptions,
+    pub dbc: Option<DbcDecoder>,
+    pub record_unknown_can: bool,
+    pub live_print: bool,
+}
+
+pub struct Pipeline {
+    tb: TimeBase,
+    framers: Vec<VboxFramer>,
+    dbc: Option<DbcDecoder>,
+    record_unknown_can: bool,
+    recorder: Option<Recorder>,
+    live: LivePrinter,
+    summary: RunSummary,
+    last_t_mono: u64,
+    last_tick_ns: u64,
+    can_unknown: u64,
+}
+
+const TICK_NS: u64 = 50_000_000;
+
+impl Pipeline {
+    pub fn new(first: ClockSample, opts: PipelineOptions, recorder: Option<Recorder>) -> Self {
+        let (tb, anchor) = TimeBase::new(first);
+        let mut p = Self {
+            tb,
+            framers: (0..opts.gnss_sources.max(1))
+                .map(|_| VboxFramer::new(opts.vbox))
+                .collect(),
+            dbc: opts.dbc,
+            record_unknown_can: opts.record_unknown_can,
+            recorder,
+            live: LivePrinter::new(opts.live_print),
+            summary: RunSummary::default(),
+            last_t_mono: first.mono_ns,
+            last_tick_ns: 0,
+            can_unknown: 0,
+        };
+        p.emit(first.mono_ns, None, Payload::Clock(anchor));
+        p
+    }
+
+    fn emit(&mut self, t_mono_ns: u64, source_time_ns: Option<u64>, payload: Payload) {
+        let env = Envelope {
+            t_mono_ns,
+            log_time_ns: self.tb.to_utc(t_mono_ns),
+            source_time_ns,
+            payload,
+        };
+        self.summary.envelopes += 1;
+        self.summary.first_mono_ns.get_or_insert(t_mono_ns);
+        self.summary.last_mono_ns = self.summary.last_mono_ns.max(t_mono_ns);
+        self.last_t_mono = self.last_t_mono.max(t_mono_ns);
+        self.live.update(&env);
+        if let Some(r) = self.recorder.as_mut() {
+            r.write(&env);
+        }
+    }
+
+    fn emit_notice(&mut self, t: u64, n: Notice) {
+        tracing::info!("{}: {}: {}", n.component, n.kind, n.detail);
+        self.emit(t, None, Payload::Event(n));
+    }
+
+    fn drain_recorder_notices(&mut self) {
+        for _ in 0..8 {
+            let Some(r) = self.recorder.as_mut() else {
+                return;
+            };
+            let ns = r.take_notices();
+            if ns.is_empty() {
+                return;
+            }
+            let t = self.last_t_mono;
+            for n in ns {
+                self.emit(t, None, Payload::Event(n));
+            }
+        }
+    }
+
+    fn on_time_change(&mut self, delta: i64) {
+        if delta != 0
+            && let Some(r) = self.recorder.as_mut()
+        {
+            r.on_time_base_change(delta);
+        }
+    }
+
+    /// Handle one input.
+    pub fn handle(&mut self, input: Input) {
+        match input {
+            Input::Bytes {
+                source,
+                t_mono_ns,
+                data,
+            } => {
+                let Some(fr) = self.framers.get_mut(source) else {
+                    return;
+                };
+                fr.push(&data);
+                while let Some(frame) = self.framers[source].next_frame() {
+                    self.on_vbox_frame(t_mono_ns, frame);
+                }
+            }
+            Input::Can {
+                t_mono_ns,
+                kernel_ns,
+                frame,
+            } => self.on_can(t_mono_ns, kernel_ns, frame),
+            Input::Clock(s) => {
+                let a = self.tb.on_system_sample(s);
+                let (step, change) = (a.system_step_ns, a.offset_change_ns);
+                self.on_time_change(change);
+                self.emit(s.mono_ns, Some(a.wall_ns), Payload::Clock(a));
+                if step != 0 {
+                    self.emit_notice(
+                        s.mono_ns,
+                        Notice {
+                            component: "clock".into(),
+                            kind: "system_clock_step".into(),
+                            detail: format!("system clock stepped by {:.3} s", step as f64 / 1e9),
+                        },
+                    );
+                }
+                self.publish_status(s.mono_ns);
+            }
+            Input::Notice {
+                t_mono_ns,
+                notice,
+                reset,
+            } => {
+                if let Some(i) = reset
+                    && let Some(f) = self.framers.get_mut(i)
+                {
+                    f.reset();
+                }
+                self.emit_notice(t_mono_ns, notice);
+            }
+            Input::Status { t_mono_ns, status } => {
+                self.emit(t_mono_ns, None, Payload::Status(status))
+            }
+        }
+        self.drain_recorder_notices();
+    }
+
+    fn on_vbox_frame(&mut self, t: u64, frame: VboxFrame) {
+        match frame {
+            VboxFrame::Fix(mut fix) => {
+                let mut source_time = None;
+                if let Some(tod) = fix.time_of_day_s
+                    && let Some(utc) = resolve_time_of_day(tod, self.tb.to_utc(t))
+                {
+                    fix.utc_ns = Some(utc);
+                    source_time = Some(utc);
+                    if let Some(a) = self.tb.on_gnss(t, utc, fix.has_position()) {
+                        let change = a.offset_change_ns;
+                        self.on_time_change(change);
+                        self.emit(t, Some(utc), Payload::Clock(a));
+                        self.emit_notice(
+                            t,
+                            Notice {
+                                component: "clock".into(),
+                                kind: "anchored_to_gnss".into(),
+                                detail: format!("log_time moved by {:.3} s", change as f64 / 1e9),
+                            },
+                        );
+                    }
+                }
+                self.summary.gnss_fixes += 1;
+                if let Some(v) = fix.speed_mps {
+                    self.summary.max_speed_mps = self.summary.max_speed_mps.max(v);
+                }
+                if let Some(d) = fix.distance_m {
+                    self.summary.last_distance_m = d;
+                }
+                self.emit(t, source_time, Payload::Gnss(*fix));
+            }
+            VboxFrame::NewCan { values, .. } => {
+                let signals: BTreeMap<String, f64> = values
+                    .into_iter()
+                    .map(|(b, v)| (format!("ch{b:02}"), v as f64))
+                    .collect();
+                self.emit(
+                    t,
+                    None,
+                    Payload::CanSignals(CanSignals {
+                        message: "VBOX_NEWCAN".into(),
+                        id: 0,
+                        signals,
+                        labels: BTreeMap::new(),
+                    }),
+                );
+            }
+        }
+    }
+
+    fn on_can(&mut self, t: u64, kernel_ns: Option<u64>, frame: CanFrame) {
+        self.summary.can_frames += 1;
+        let decoded = match (&self.dbc, frame.bytes()) {
+            (Some(d), Some(bytes)) if !frame.error && !frame.rtr => {
+                d.decode(frame.id, frame.extended, &bytes)
+            }
+            _ => None,
+        };
+        if decoded.is_none() {
+            self.can_unknown += 1;
+        }
+        if decoded.is_some() || self.record_unknown_can {
+            self.emit(t, kernel_ns, Payload::CanFrame(frame));
+        }
+        if let Some(s) = decoded {
+            self.emit(t, kernel_ns, Payload::CanSignals(s));
+        }
+    }
+
+    fn publish_status(&mut self, t: u64) {
+        let statuses: Vec<Status> = self
+            .framers
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                let c = &f.counters;
+                Status {
+                    component: format!("gnss{i}"),
+                    state: "ok".into(),
+                    counters: BTreeMap::from([
+                        ("frames".to_string(), c.frames as f64),
+                        ("newcan_frames".to_string(), c.newcan_frames as f64),
+                        ("crc_failures".to_string(), c.crc_failures as f64),
+                        ("reserved_rejected".to_string(), c.reserved_rejected as f64),
+                        ("bytes_skipped".to_string(), c.bytes_skipped as f64),
+                    ]),
+                    detail: String::new(),
+                }
+            })
+            .chain(std::iter::once(Status {
+                component: "can".into(),
+                state: "ok".into(),
+                counters: BTreeMap::from([
+                    ("frames".to_string(), self.summary.can_frames as f64),
+                    ("unknown_id".to_string(), self.can_unknown as f64),
+                ]),
+                detail: String::new(),
+            }))
+            .chain(self.recorder.as_ref().map(|r| r.status(clock::mono_ns())))
+            .collect();
+        for s in statuses {
+            self.live.update_status(&s);
+            self.emit(t, None, Payload::Status(s));
+        }
+    }
+
+    /// Real-time housekeeping: flush timer, live print.
+    pub fn tick(&mut self) {
+        let now = clock::mono_ns();
+        if now.saturating_sub(self.last_tick_ns) < TICK_NS {
+            return;
+        }
+        self.last_tick_ns = now;
+        if let Some(r) = self.recorder.as_mut() {
+            r.tick(now);
+        }
+        self.drain_recorder_notices();
+        self.live.maybe_print(now);
+    }
+
+    /// Start a new file (SIGHUP).
+    pub fn rotate(&mut self, reason: &str) {
+        if let Some(r) = self.recorder.as_mut() {
+            r.rotate(reason);
+        }
+        self.drain_recorder_notices();
+    }
+
+    /// Run until every source has hung up or a stop is requested; then close the files.
+    pub fn run(mut self, rx: Receiver<Input>, signals: &Signals) -> RunSummary {
+        loop {
+            if signals.stop_requested() {
+                tracing::info!("stop requested; closing files");
+                break;
+            }
+            if signals.take_hup() {
+                self.rotate("SIGHUP");
+            }
+            match rx.recv_timeout(Duration::from_millis(20)) {
+                Ok(i) => {
+                    self.handle(i);
+                    // Take whatever is already queued before housekeeping.
+                    for i in rx.try_iter().take(256) {
+                        self.handle(i);
+                    }
+                }
+                Err(RecvTimeoutError::Timeout) => {}
+                Err(RecvTimeoutError::Disconnected) => break,
+            }
+            self.tick();
+        }
+        self.finish()
+    }
+
+    /// Close the recorder and return the totals.
+    pub fn finish(mut self) -> RunSummary {
+        let t = self.last_t_mono;
+        self.publish_status(t);
+        self.live.finish();
+        if let Some(r) = self.recorder.take() {
+            self.summary.files = r.close();
+        }
+        self.summary
+    }
+
+    pub fn summary(&self) -> &RunSummary {
+        &self.summary
+    }
+}

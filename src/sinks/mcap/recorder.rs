@@ -1,0 +1,550 @@
+//! The recorder sink: writes the event stream to rotating MCAP files.
+//!
+//! * Files are `DIR/PREFIX-sSSSS-NNN.mcap.active` while open and renamed to `.mcap` when
+//!   closed (session number `SSSS` = one more than any in DIR; split number `NNN`).
+//! * Chunks are zstd-compressed and indexed; the current chunk is finished and the file fsync'd
+//!   every `flush_interval` (driven by [`Recorder::tick`] with the caller's real-time clock).
+//! * A new file starts when the current one reaches `max_file_bytes` or spans
+//!   `max_file_duration` of monotonic time; the message that triggers it is the first of the new
+//!   file, so nothing is lost or duplicated. MCAP `sequence` counts per topic across the whole
+//!   session, so concatenated files show any gap.
+//! * `log_time` never goes backwards per channel within a file: small backward steps of the
+//!   time base are clamped, large ones start a new file.
+//! * Write errors (disk full, I/O) are returned by every `mcap` call here (unlike the foxglove
+//!   channel API, which hides them): the file is abandoned as `.active`, the error is reported
+//!   as a notice, messages are counted as dropped while no file is open, and a new file is
+//!   tried every `retry_interval`. Abandoned files are recovered when writing works again.
+//! * At start every leftover `.active` file in DIR is recovered to a valid `.mcap`.
+
+use super::file::{FileStats, SyncFile, sync_dir};
+use super::recover::{RecoverReport, describe, output_path_for, recover_file};
+use crate::core::codec::{self, ChannelSpec, Encoded};
+use crate::core::event::{Envelope, Notice, Status};
+use mcap::records::MessageHeader;
+use std::collections::{BTreeMap, HashMap};
+use std::fs::OpenOptions;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::Ordering;
+
+/// A backward step of the time base larger than this starts a new file instead of clamping.
+pub const MAX_CLAMP_NS: i64 = 1_000_000_000;
+
+#[derive(Debug, Clone)]
+pub struct RecorderConfig {
+    pub dir: PathBuf,
+    pub prefix: String,
+    pub flush_interval_ns: u64,
+    pub max_file_bytes: Option<u64>,
+    pub max_file_duration_ns: Option<u64>,
+    pub retry_interval_ns: u64,
+    pub chunk_size: u64,
+    /// Test hook: every file fails like a full disk after this many bytes.
+    pub fail_after_bytes: Option<u64>,
+}
+
+impl RecorderConfig {
+    pub fn new(dir: impl Into<PathBuf>) -> Self {
+        Self {
+            dir: dir.into(),
+            prefix: "roadlog".into(),
+            flush_interval_ns: 1_000_000_000,
+            max_file_bytes: None,
+            max_file_duration_ns: None,
+            retry_interval_ns: 5_000_000_000,
+            chunk_size: 1024 * 1024,
+            fail_after_bytes: None,
+        }
+    }
+}
+
+struct OpenFile {
+    writer: mcap::Writer<SyncFile>,
+    path_active: PathBuf,
+    stats: Arc<FileStats>,
+    channels: HashMap<String, u16>,
+    last_log_time: HashMap<u16, u64>,
+    first_mono: Option<u64>,
+    messages: u64,
+    dirty: bool,
+}
+
+/// Counters for the status channel.
+#[derive(Debug, Default, Clone)]
+struct Counters {
+    messages: u64,
+    dropped: u64,
+    files_closed: u64,
+    write_errors: u64,
+    flushes: u64,
+    clamped: u64,
+}
+
+pub struct Recorder {
+    cfg: RecorderConfig,
+    metadata: BTreeMap<String, String>,
+    session: u32,
+    split: u32,
+    file: Option<OpenFile>,
+    sequences: HashMap<String, u32>,
+    last_flush_ns: Option<u64>,
+    last_retry_ns: Option<u64>,
+    abandoned: Vec<PathBuf>,
+    closed: Vec<PathBuf>,
+    notices: Vec<Notice>,
+    counters: Counters,
+    last_error: Option<String>,
+}
+
+fn notice(kind: &str, detail: String) -> Notice {
+    Notice {
+        component: "recorder".into(),
+        kind: kind.into(),
+        detail,
+    }
+}
+
+/// Session numbers already used in `dir` (from file names `PREFIX-sNNNN-…`).
+fn max_session(dir: &Path, prefix: &str) -> u32 {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return 0;
+    };
+    let pat = format!("{prefix}-s");
+    rd.filter_map(|e| e.ok())
+        .filter_map(|e| {
+            let name = e.file_name().to_string_lossy().to_string();
+            let rest = name.strip_prefix(&pat)?;
+            rest.get(..4)?.parse::<u32>().ok()
+        })
+        .max()
+        .unwrap_or(0)
+}
+
+/// Recover every `*.mcap.active` file in `dir`.
+pub fn recover_leftovers(dir: &Path) -> Vec<anyhow::Result<RecoverReport>> {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return vec![];
+    };
+    let mut paths: Vec<PathBuf> = rd
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.to_string_lossy().ends_with(".mcap.active"))
+        .collect();
+    paths.sort();
+    paths
+        .into_iter()
+        .map(|p| {
+            let out = output_path_for(&p);
+            let r = recover_file(&p, &out)?;
+            std::fs::remove_file(&p)?;
+            Ok(r)
+        })
+        .collect()
+}
+
+impl Recorder {
+    /// Create the directory, recover leftovers, open the first file.
+    pub fn start(
+        cfg: RecorderConfig,
+        metadata: BTreeMap<String, String>,
+    ) -> anyhow::Result<(Self, Vec<RecoverReport>)> {
+        use anyhow::Context;
+        std::fs::create_dir_all(&cfg.dir).with_context(|| {
+            format!(
+                "recording folder {}: cannot create it; set [recorder] dir to a writable folder",
+                cfg.dir.display()
+            )
+        })?;
+        let mut reports = vec![];
+        let mut notices = vec![];
+        for r in recover_leftovers(&cfg.dir) {
+            match r {
+                Ok(r) => {
+                    tracing::warn!("recovered leftover {}", describe(&r));
+                    notices.push(notice("recovered", describe(&r)));
+                    reports.push(r);
+                }
+                Err(e) => {
+                    tracing::error!("could not recover a leftover file: {e:#}");
+                    notices.push(notice("recover_failed", format!("{e:#}")));
+                }
+            }
+        }
+        let session = max_session(&cfg.dir, &cfg.prefix) + 1;
+        let mut rec = Self {
+            cfg,
+            metadata,
+            session,
+            split: 0,
+            file: None,
+            sequences: HashMap::new(),
+            last_flush_ns: None,
+            last_retry_ns: None,
+            abandoned: vec![],
+            closed: vec![],
+            notices,
+            counters: Counters::default(),
+            last_error: None,
+        };
+        rec.open_next().with_context(|| {
+            format!(
+                "recording folder {}: cannot open a new file",
+                rec.cfg.dir.display()
+            )
+        })?;
+        Ok((rec, reports))
+    }
+
+    pub fn session(&self) -> u32 {
+        self.session
+    }
+
+    /// Files closed so far (renamed to `.mcap`).
+    pub fn closed_files(&self) -> &[PathBuf] {
+        &self.closed
+    }
+
+    pub fn current_file(&self) -> Option<&Path> {
+        self.file.as_ref().map(|f| f.path_active.as_path())
+    }
+
+    /// Notices produced since the last call (rotation, errors, recovery).
+    pub fn take_notices(&mut self) -> Vec<Notice> {
+        std::mem::take(&mut self.notices)
+    }
+
+    fn open_next(&mut self) -> anyhow::Result<()> {
+        self.split += 1;
+        let name = format!(
+            "{}-s{:04}-{:03}.mcap.active",
+            self.cfg.prefix, self.session, self.split
+        );
+        let path = self.cfg.dir.join(name);
+        let file = OpenOptions::new()
+            .write(true)
+            .create_new(true)
+            .open(&path)?;
+        let stats = Arc::new(FileStats::default());
+        let sync = SyncFile::new(file, stats.clone(), self.cfg.fail_after_bytes);
+        let opts = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .compression_threads(0)
+            .chunk_size(Some(self.cfg.chunk_size))
+            .profile("")
+            .library(concat!("roadlog/", env!("CARGO_PKG_VERSION")));
+        let mut writer = mcap::Writer::with_options(sync, opts)?;
+        let mut meta = self.metadata.clone();
+        meta.insert("session".into(), self.session.to_string());
+        meta.insert("split".into(), self.split.to_string());
+        writer.write_metadata(&mcap::records::Metadata {
+            name: "roadlog".into(),
+            metadata: meta,
+        })?;
+        writer.flush()?;
+        sync_dir(&self.cfg.dir)?;
+        tracing::info!("recording to {}", path.display());
+        self.file = Some(OpenFile {
+            writer,
+            path_active: path,
+            stats,
+            channels: HashMap::new(),
+            last_log_time: HashMap::new(),
+            first_mono: None,
+            messages: 0,
+            dirty: false,
+        });
+        Ok(())
+    }
+
+    fn fail(&mut self, what: &str, err: impl std::fmt::Display) {
+        let msg = format!("{what}: {err}");
+        tracing::error!("recorder: {msg}; recording paused, will retry");
+        self.counters.write_errors += 1;
+        self.last_error = Some(msg.clone());
+        self.notices.push(notice("write_error", msg));
+        if let Some(f) = self.file.take() {
+            // The writer is in its failed state; its file stays as `.active` for recovery.
+            drop(f.writer.into_inner());
+            self.abandoned.push(f.path_active);
+        }
+    }
+
+    /// Finish the current file and rename it. Errors are reported, not returned.
+    fn close_current(&mut self, reason: &str) {
+        let Some(mut f) = self.file.take() else {
+            return;
+        };
+        match f.writer.finish() {
+            Ok(_) => {
+                drop(f.writer.into_inner());
+                let done = f.path_active.with_extension("");
+                match std::fs::rename(&f.path_active, &done).and_then(|_| sync_dir(&self.cfg.dir)) {
+                    Ok(()) => {
+                        self.counters.files_closed += 1;
+                        tracing::info!("closed {} ({reason})", done.display());
+                        self.notices.push(notice(
+                            "file_closed",
+                            format!("{} ({reason}, {} messages)", done.display(), f.messages),
+                        ));
+                        self.closed.push(done);
+                    }
+                    Err(e) => {
+                        self.file = None;
+                        self.fail("rename", e);
+                        self.abandoned.push(f.path_active);
+                    }
+                }
+            }
+            Err(e) => {
+                self.file = Some(f);
+                self.fail("finish", e);
+            }
+        }
+    }
+
+    /// Start a new file now (SIGHUP, clock step).
+    pub fn rotate(&mut self, reason: &str) {
+        if self.file.is_none() {
+            return;
+        }
+        self.close_current(reason);
+        if let Err(e) = self.open_next() {
+            self.fail("open", e);
+        }
+    }
+
+    /// The time base changed by `delta_ns`; a large backward change starts a new file.
+    pub fn on_time_base_change(&mut self, delta_ns: i64) {
+        if delta_ns < -MAX_CLAMP_NS {
+            self.rotate("clock stepped back");
+        }
+    }
+
+    fn needs_rotation(&self, f: &OpenFile, t_mono: u64) -> Option<&'static str> {
+        if f.messages == 0 {
+            return None;
+        }
+        if let Some(max) = self.cfg.max_file_bytes
+            && f.stats.bytes.load(Ordering::Relaxed) >= max
+        {
+            return Some("size limit");
+        }
+        if let (Some(max), Some(first)) = (self.cfg.max_file_duration_ns, f.first_mono)
+            && t_mono.saturating_sub(first) >= max
+        {
+            return Some("duration limit");
+        }
+        None
+    }
+
+    /// Record one envelope (all its channels).
+    pub fn write(&mut self, env: &Envelope) {
+        let encoded = codec::encode(env);
+        if let Some(reason) = self
+            .file
+            .as_ref()
+            .and_then(|f| self.needs_rotation(f, env.t_mono_ns))
+        {
+            self.rotate(reason);
+        }
+        for e in &encoded {
+            self.write_encoded(env, e);
+        }
+    }
+
+    fn write_encoded(&mut self, env: &Envelope, e: &Encoded) {
+        let seq = {
+            let s = self.sequences.entry(e.topic.to_string()).or_insert(0);
+            *s = s.wrapping_add(1);
+            *s
+        };
+        let Some(f) = self.file.as_mut() else {
+            self.counters.dropped += 1;
+            return;
+        };
+        let cid = match f.channels.get(e.topic.as_ref()) {
+            Some(&c) => c,
+            None => {
+                let ChannelSpec {
+                    schema_name,
+                    schema_encoding,
+                    schema_data,
+                    message_encoding,
+                } = (e.spec)(e);
+                let r = f
+                    .writer
+                    .add_schema(&schema_name, &schema_encoding, &schema_data)
+                    .and_then(|sid| {
+                        f.writer
+                            .add_channel(sid, &e.topic, &message_encoding, &BTreeMap::new())
+                    });
+                match r {
+                    Ok(c) => {
+                        f.channels.insert(e.topic.to_string(), c);
+                        c
+                    }
+                    Err(err) => {
+                        self.counters.dropped += 1;
+                        self.fail("write", err);
+                        return;
+                    }
+                }
+            }
+        };
+        let last = f.last_log_time.entry(cid).or_insert(0);
+        let log_time = if env.log_time_ns < *last {
+            self.counters.clamped += 1;
+            *last
+        } else {
+            env.log_time_ns
+        };
+        *last = log_time;
+        let header = MessageHeader {
+            channel_id: cid,
+            sequence: seq,
+            log_time,
+            publish_time: env.source_time_ns.unwrap_or(log_time),
+        };
+        match f.writer.write_to_known_channel(&header, &e.data) {
+            Ok(()) => {
+                f.messages += 1;
+                f.dirty = true;
+                f.first_mono.get_or_insert(env.t_mono_ns);
+                self.counters.messages += 1;
+            }
+            Err(err) => {
+                self.counters.dropped += 1;
+                self.fail("write", err);
+            }
+        }
+    }
+
+    /// Flush + fsync when due; retry after errors. `now_ns` is the real monotonic time.
+    pub fn tick(&mut self, now_ns: u64) {
+        if let Some(f) = self.file.as_mut() {
+            let due = self
+                .last_flush_ns
+                .is_none_or(|t| now_ns.saturating_sub(t) >= self.cfg.flush_interval_ns);
+            if due {
+                self.last_flush_ns = Some(now_ns);
+                if f.dirty {
+                    match f.writer.flush() {
+                        Ok(()) => {
+                            f.dirty = false;
+                            self.counters.flushes += 1;
+                        }
+                        Err(e) => self.fail("flush", e),
+                    }
+                }
+            }
+        } else {
+            let due = self
+                .last_retry_ns
+                .is_none_or(|t| now_ns.saturating_sub(t) >= self.cfg.retry_interval_ns);
+            if due {
+                self.last_retry_ns = Some(now_ns);
+                self.retry();
+            }
+        }
+    }
+
+    fn retry(&mut self) {
+        let mut still = vec![];
+        for p in std::mem::take(&mut self.abandoned) {
+            let out = output_path_for(&p);
+            match recover_file(&p, &out).and_then(|r| {
+                std::fs::remove_file(&p)?;
+                Ok(r)
+            }) {
+                Ok(r) => self.notices.push(notice("recovered", describe(&r))),
+                Err(_) => {
+                    let _ = std::fs::remove_file(out.with_extension("mcap.recovering"));
+                    still.push(p)
+                }
+            }
+        }
+        self.abandoned = still;
+        match self.open_next() {
+            Ok(()) => {
+                tracing::info!("recorder: writing again");
+                self.last_error = None;
+                self.notices
+                    .push(notice("resumed", format!("split {}", self.split)));
+            }
+            Err(e) => {
+                // Leave nothing half-made behind.
+                let name = format!(
+                    "{}-s{:04}-{:03}.mcap.active",
+                    self.cfg.prefix, self.session, self.split
+                );
+                let p = self.cfg.dir.join(name);
+                if p.exists() {
+                    self.abandoned.push(p);
+                }
+                tracing::warn!("recorder: still cannot write: {e}");
+            }
+        }
+    }
+
+    /// Status for the status channel.
+    pub fn status(&self, now_ns: u64) -> Status {
+        let c = &self.counters;
+        let mut counters = BTreeMap::from([
+            ("messages".to_string(), c.messages as f64),
+            ("dropped".to_string(), c.dropped as f64),
+            ("files_closed".to_string(), c.files_closed as f64),
+            ("write_errors".to_string(), c.write_errors as f64),
+            ("flushes".to_string(), c.flushes as f64),
+            ("clamped_log_times".to_string(), c.clamped as f64),
+        ]);
+        if let Some(f) = &self.file {
+            counters.insert(
+                "file_bytes".into(),
+                f.stats.bytes.load(Ordering::Relaxed) as f64,
+            );
+            counters.insert(
+                "fsyncs".into(),
+                f.stats.syncs.load(Ordering::Relaxed) as f64,
+            );
+        }
+        if let Some(t) = self.last_flush_ns {
+            counters.insert(
+                "since_flush_s".into(),
+                now_ns.saturating_sub(t) as f64 / 1e9,
+            );
+        }
+        Status {
+            component: "recorder".into(),
+            state: if self.file.is_some() {
+                "recording".into()
+            } else {
+                "failed".into()
+            },
+            counters,
+            detail: match (&self.file, &self.last_error) {
+                (Some(f), _) => f.path_active.display().to_string(),
+                (None, Some(e)) => e.clone(),
+                (None, None) => String::new(),
+            },
+        }
+    }
+
+    /// Finish and rename the current file. Returns the closed files of the session.
+    pub fn close(mut self) -> Vec<PathBuf> {
+        self.close_current("shutdown");
+        if self.file.is_none() && !self.abandoned.is_empty() {
+            self.retry_recover_only();
+        }
+        self.closed
+    }
+
+    fn retry_recover_only(&mut self) {
+        for p in std::mem::take(&mut self.abandoned) {
+            let out = output_path_for(&p);
+            if recover_file(&p, &out).is_ok() {
+                let _ = std::fs::remove_file(&p);
+                self.closed.push(out);
+            }
+        }
+    }
+}

@@ -1,0 +1,6 @@
+//! Sources: where inputs come from (serial GNSS, SocketCAN, MCAP replay, the simulator).
+
+pub mod can;
+pub mod replay;
+pub mod serial;
+pub mod sim;

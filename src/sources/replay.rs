@@ -1,0 +1,171 @@
+//! Replay: one or many MCAP files back into the event stream, in `log_time` order.
+//!
+//! Files are streamed (memory bounded by a chunk and a reorder window), merged across files,
+//! and within a file re-sorted over a window of [`REORDER_WINDOW_NS`] (messages of different
+//! channels are written in arrival order, which may differ slightly from `log_time` order).
+//! Replayed envelopes carry `t_mono_ns = log_time` (the recorded stream's time base).
+
+use crate::core::codec;
+use crate::core::event::Envelope;
+use mcap::sans_io::LinearReaderOptions;
+use std::cmp::Reverse;
+use std::collections::BinaryHeap;
+use std::fs::File;
+use std::io::BufReader;
+use std::path::{Path, PathBuf};
+
+pub const REORDER_WINDOW_NS: u64 = 5_000_000_000;
+
+/// One recorded message, as replay yields it.
+#[derive(Debug, Clone)]
+pub struct Recorded {
+    pub topic: String,
+    pub log_time_ns: u64,
+    pub publish_time_ns: u64,
+    pub sequence: u32,
+    pub data: Vec<u8>,
+}
+
+impl Recorded {
+    /// The envelope for this message; `None` for derived or unknown channels.
+    pub fn envelope(&self) -> Option<Envelope> {
+        let payload = codec::decode(&self.topic, &self.data)?;
+        Some(Envelope {
+            t_mono_ns: self.log_time_ns,
+            log_time_ns: self.log_time_ns,
+            source_time_ns: (self.publish_time_ns != self.log_time_ns)
+                .then_some(self.publish_time_ns),
+            payload,
+        })
+    }
+}
+
+struct FileStream {
+    path: PathBuf,
+    reader: mcap::io::MessageReader<BufReader<File>>,
+    done: bool,
+    last_t: u64,
+}
+
+/// Problems met while replaying (the replay goes on).
+#[derive(Debug, Clone, Default)]
+pub struct ReplayReport {
+    /// Files that ended without a footer or with a damaged record: (file, reason).
+    pub unfinished: Vec<(PathBuf, String)>,
+    pub messages: u64,
+}
+
+#[derive(PartialEq, Eq, PartialOrd, Ord)]
+struct Key(u64, u64); // (log_time, arrival counter)
+
+/// Merged, ordered messages from many files.
+pub struct Replay {
+    files: Vec<FileStream>,
+    heap: BinaryHeap<Reverse<(Key, usize)>>,
+    items: Vec<Option<Recorded>>,
+    free: Vec<usize>,
+    counter: u64,
+    pub report: ReplayReport,
+}
+
+impl Replay {
+    pub fn open(paths: &[impl AsRef<Path>]) -> anyhow::Result<Self> {
+        use anyhow::Context;
+        let mut files = vec![];
+        for p in paths {
+            let p = p.as_ref();
+            let f = File::open(p).with_context(|| format!("{}: cannot open", p.display()))?;
+            files.push(FileStream {
+                path: p.to_path_buf(),
+                reader: mcap::io::MessageReader::new_with_options(
+                    BufReader::new(f),
+                    LinearReaderOptions::default().with_skip_end_magic(true),
+                ),
+                done: false,
+                last_t: 0,
+            });
+        }
+        Ok(Self {
+            files,
+            heap: BinaryHeap::new(),
+            items: vec![],
+            free: vec![],
+            counter: 0,
+            report: ReplayReport::default(),
+        })
+    }
+
+    fn pull(&mut self, i: usize) -> bool {
+        let f = &mut self.files[i];
+        if f.done {
+            return false;
+        }
+        match f.reader.next() {
+            Some(Ok(m)) => {
+                let r = Recorded {
+                    topic: m.channel.topic.clone(),
+                    log_time_ns: m.log_time,
+                    publish_time_ns: m.publish_time,
+                    sequence: m.sequence,
+                    data: m.data.into_owned(),
+                };
+                f.last_t = f.last_t.max(r.log_time_ns);
+                self.counter += 1;
+                let key = Key(r.log_time_ns, self.counter);
+                let slot = match self.free.pop() {
+                    Some(s) => {
+                        self.items[s] = Some(r);
+                        s
+                    }
+                    None => {
+                        self.items.push(Some(r));
+                        self.items.len() - 1
+                    }
+                };
+                self.heap.push(Reverse((key, slot)));
+                true
+            }
+            Some(Err(e)) => {
+                self.report.unfinished.push((f.path.clone(), e.to_string()));
+                f.done = true;
+                false
+            }
+            None => {
+                f.done = true;
+                false
+            }
+        }
+    }
+
+    /// The open file that has been read least far, and how far.
+    fn laggard(&self) -> Option<(usize, u64)> {
+        self.files
+            .iter()
+            .enumerate()
+            .filter(|(_, f)| !f.done)
+            .map(|(i, f)| (i, f.last_t))
+            .min_by_key(|&(_, t)| t)
+    }
+}
+
+impl Iterator for Replay {
+    type Item = Recorded;
+
+    fn next(&mut self) -> Option<Recorded> {
+        loop {
+            let laggard = self.laggard();
+            if let Some(Reverse((Key(t, _), _))) = self.heap.peek() {
+                // Safe to release once every open file has read past it by the window.
+                let safe = laggard.is_none_or(|(_, lt)| lt.saturating_sub(*t) > REORDER_WINDOW_NS);
+                if safe {
+                    let Reverse((_, slot)) = self.heap.pop()?;
+                    self.free.push(slot);
+                    self.report.messages += 1;
+                    return self.items[slot].take();
+                }
+            }
+            let (i, _) = laggard?;
+            self.pull(i);
+        }
+    }
+}

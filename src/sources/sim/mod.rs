@@ -1,0 +1,153 @@
+//! The simulated vehicle (`roadlog demo`): raw `$VBOX3i` serial frames and dyno CAN frames
+//! (encoded by `config/dyno.dbc`), fed through the same decoders as hardware.
+//!
+//! Time is virtual: sample `k` is received at `start.mono + k·10 ms + 20 ms` (a nominal
+//! receiver latency), its GNSS time is `start.wall + k·10 ms`, and a clock sample is sent every
+//! virtual second. `speedup` paces virtual time against the real clock (`None` = as fast as
+//! the pipeline takes it); 1.0 is real time.
+
+pub mod cycle;
+pub mod scenario;
+
+use crate::core::decode::dbc::{DbcDecoder, encode};
+use crate::core::decode::vbox3i::{bit, encode_frame};
+use crate::core::event::{CanFrame, GnssFix};
+use crate::core::time::ClockSample;
+use crate::runtime::clock;
+use crate::runtime::pipeline::Input;
+use crossbeam_channel::Sender;
+use scenario::{Sample, Scenario, SimParams};
+use std::collections::BTreeMap;
+
+/// The channel mask the simulated VBOX sends.
+pub const SIM_MASK: u32 = bit::SATS
+    | bit::TIME
+    | bit::LAT
+    | bit::LON
+    | bit::VELOCITY
+    | bit::HEADING
+    | bit::HEIGHT
+    | bit::VERT_VEL
+    | bit::ACCEL_A
+    | bit::ACCEL_B
+    | bit::DISTANCE;
+const LATENCY_NS: u64 = 20_000_000;
+const NS_PER_S: f64 = 1e9;
+
+pub struct SimSource {
+    pub params: SimParams,
+    pub start: ClockSample,
+    pub speedup: Option<f64>,
+    pub duration_s: Option<f64>,
+    pub dbc: DbcDecoder,
+}
+
+/// What the simulator sent.
+#[derive(Debug, Default, Clone)]
+pub struct SimTotals {
+    pub samples: u64,
+    pub vbox_frames: u64,
+    pub can_frames: u64,
+    pub simulated_s: f64,
+}
+
+fn fix_of(s: &Sample, g: f64, start_wall_ns: u64) -> GnssFix {
+    let utc_ns = start_wall_ns + (s.t_s * NS_PER_S).round() as u64;
+    let tod = (utc_ns % 86_400_000_000_000) as f64 / NS_PER_S;
+    GnssFix {
+        protocol: "vbox3i".into(),
+        time_of_day_s: Some(tod),
+        satellites: Some(s.satellites),
+        brake_trigger: Some(s.brake),
+        dgps: Some(false),
+        dual_antenna: Some(false),
+        latitude_deg: Some(s.lat_deg),
+        longitude_deg: Some(s.lon_deg),
+        height_m: Some(s.height_m),
+        speed_mps: Some(s.gnss_speed_mps),
+        heading_deg: Some(s.heading_deg),
+        vertical_velocity_mps: Some(s.vertical_velocity_mps),
+        longitudinal_accel_g: Some(s.accel_mps2 / g),
+        lateral_accel_g: Some(s.speed_mps * s.yaw_rate_dps.to_radians() / g),
+        distance_m: Some(s.distance_m),
+        ..Default::default()
+    }
+}
+
+impl SimSource {
+    /// Run the simulation, sending inputs until done or the receiver hangs up.
+    pub fn run(self, tx: Sender<Input>) -> SimTotals {
+        let g = self.params.vehicle.g_mps2;
+        let torque_msg = self.dbc.message(0x120, false).cloned();
+        let roller_msg = self.dbc.message(0x121, false).cloned();
+        let real_start = clock::mono_ns();
+        let mut totals = SimTotals::default();
+        let mut next_clock_s = 1.0;
+        for s in Scenario::new(self.params.clone()) {
+            if self.duration_s.is_some_and(|d| s.t_s > d) {
+                break;
+            }
+            let t_ns = (s.t_s * NS_PER_S).round() as u64;
+            if let Some(speedup) = self.speedup {
+                let due = real_start + (t_ns as f64 / speedup) as u64;
+                let now = clock::mono_ns();
+                if due > now + 2_000_000 {
+                    clock::sleep_ns(due - now);
+                }
+            }
+            let mono = self.start.mono_ns + t_ns;
+            if s.t_s >= next_clock_s {
+                next_clock_s += 1.0;
+                let c = ClockSample {
+                    mono_ns: mono,
+                    wall_ns: self.start.wall_ns + t_ns,
+                };
+                if tx.send(Input::Clock(c)).is_err() {
+                    break;
+                }
+            }
+            let frame = encode_frame(SIM_MASK, &fix_of(&s, g, self.start.wall_ns));
+            if tx
+                .send(Input::Bytes {
+                    source: 0,
+                    t_mono_ns: mono + LATENCY_NS,
+                    data: frame,
+                })
+                .is_err()
+            {
+                break;
+            }
+            totals.vbox_frames += 1;
+            if let (Some(d), Some(tm), Some(rm)) = (s.dyno, &torque_msg, &roller_msg) {
+                let a: BTreeMap<&str, f64> = [
+                    ("EngineTorque", d.engine_torque_nm),
+                    ("EngineSpeed", d.engine_rpm),
+                    ("Gear", d.gear as f64),
+                    ("Mode", d.mode as f64),
+                ]
+                .into();
+                let b: BTreeMap<&str, f64> = [
+                    ("RollerSpeed", d.roller_rpm),
+                    ("WheelTorque", d.wheel_torque_nm),
+                    ("RollerPower", d.roller_power_kw),
+                ]
+                .into();
+                for (k, (m, vals)) in [(tm, a), (rm, b)].into_iter().enumerate() {
+                    let t = mono + 1_000_000 * (k as u64 + 1);
+                    let input = Input::Can {
+                        t_mono_ns: t,
+                        kernel_ns: Some(self.start.wall_ns + t_ns + 1_000_000 * (k as u64 + 1)),
+                        frame: CanFrame::new("sim0", m.id, m.extended, &encode(m, &vals)),
+                    };
+                    if tx.send(input).is_err() {
+                        return totals;
+                    }
+                    totals.can_frames += 1;
+                }
+            }
+            totals.samples += 1;
+            totals.simulated_s = s.t_s;
+        }
+        totals
+    }
+}

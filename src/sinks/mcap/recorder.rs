@@ -456,7 +456,10 @@ impl Recorder {
                 std::fs::remove_file(&p)?;
                 Ok(r)
             }) {
-                Ok(r) => self.notices.push(notice("recovered", describe(&r))),
+                Ok(r) => {
+                    self.notices.push(notice("recovered", describe(&r)));
+                    self.closed.push(out);
+                }
                 Err(_) => {
                     let _ = std::fs::remove_file(out.with_extension("mcap.recovering"));
                     still.push(p)
@@ -532,9 +535,8 @@ impl Recorder {
     /// Finish and rename the current file. Returns the closed files of the session.
     pub fn close(mut self) -> Vec<PathBuf> {
         self.close_current("shutdown");
-        if self.file.is_none() && !self.abandoned.is_empty() {
-            self.retry_recover_only();
-        }
+        self.retry_recover_only();
+        self.closed.sort();
         self.closed
     }
 
@@ -546,5 +548,142 @@ impl Recorder {
                 self.closed.push(out);
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::event::{GnssFix, Payload};
+
+    fn fix_env(i: u64) -> Envelope {
+        Envelope {
+            t_mono_ns: i * 10_000_000,
+            log_time_ns: 1_765_000_000_000_000_000 + i * 10_000_000,
+            source_time_ns: None,
+            payload: Payload::Gnss(GnssFix {
+                protocol: "test".into(),
+                latitude_deg: Some(12.9),
+                longitude_deg: Some(77.6),
+                speed_mps: Some(i as f64),
+                ..Default::default()
+            }),
+        }
+    }
+
+    fn read_all(paths: &[PathBuf]) -> Vec<(String, u32, u64)> {
+        let mut out = vec![];
+        for p in paths {
+            let f = std::fs::File::open(p).unwrap();
+            for m in mcap::io::MessageReader::new(std::io::BufReader::new(f)) {
+                let m = m.unwrap();
+                out.push((m.channel.topic.clone(), m.sequence, m.log_time));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn disk_full_is_reported_then_recording_resumes_in_a_new_file() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = RecorderConfig::new(dir.path());
+        cfg.fail_after_bytes = Some(40_000);
+        cfg.retry_interval_ns = 1_000_000_000;
+        let (mut r, _) = Recorder::start(cfg, BTreeMap::new()).unwrap();
+        let mut now = 0;
+        let mut failed_seen = false;
+        for i in 0..3000 {
+            r.write(&fix_env(i));
+            if i % 100 == 0 {
+                now += 500_000_000;
+                r.tick(now);
+            }
+            if r.status(now).state == "failed" {
+                failed_seen = true;
+            }
+        }
+        let notices = r.take_notices();
+        assert!(failed_seen);
+        assert!(notices.iter().any(|n| n.kind == "write_error"), "{notices:?}");
+        assert!(notices.iter().any(|n| n.kind == "resumed"), "{notices:?}");
+        let st = r.status(now);
+        assert!(st.counters["write_errors"] >= 1.0);
+        assert!(st.counters["dropped"] >= 1.0);
+        let closed = r.close();
+        // Every file left behind is valid and readable; abandoned ones were recovered.
+        let all: Vec<PathBuf> = std::fs::read_dir(dir.path())
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .collect();
+        assert!(all.iter().all(|p| p.extension().is_some_and(|e| e == "mcap")), "{all:?}");
+        assert!(closed.len() >= 2);
+        let msgs = read_all(&all);
+        assert!(!msgs.is_empty());
+    }
+
+    #[test]
+    fn rotation_by_size_keeps_sequences_continuous() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = RecorderConfig::new(dir.path());
+        cfg.max_file_bytes = Some(30_000);
+        cfg.chunk_size = 8 * 1024;
+        let (mut r, _) = Recorder::start(cfg, BTreeMap::new()).unwrap();
+        for i in 0..5000 {
+            r.write(&fix_env(i));
+        }
+        let files = r.close();
+        assert!(files.len() > 3, "{}", files.len());
+        let msgs = read_all(&files);
+        for topic in ["/gnss/fix", "/gnss/fields"] {
+            let seqs: Vec<u32> = msgs.iter().filter(|m| m.0 == topic).map(|m| m.1).collect();
+            assert_eq!(seqs, (1..=5000).collect::<Vec<u32>>(), "{topic}");
+        }
+    }
+
+    #[test]
+    fn backward_time_is_clamped_within_a_file_and_large_steps_rotate() {
+        let dir = tempfile::tempdir().unwrap();
+        let (mut r, _) = Recorder::start(RecorderConfig::new(dir.path()), BTreeMap::new()).unwrap();
+        let mut e = fix_env(10);
+        r.write(&e);
+        e.log_time_ns -= 300_000_000; // small step back: clamped
+        r.write(&e);
+        r.on_time_base_change(-3_600_000_000_000); // large: new file
+        e.log_time_ns -= 3_600_000_000_000;
+        r.write(&e);
+        let files = r.close();
+        assert_eq!(files.len(), 2);
+        let a = read_all(&files[..1]);
+        let fix: Vec<u64> = a.iter().filter(|m| m.0 == "/gnss/fix").map(|m| m.2).collect();
+        assert_eq!(fix.len(), 2);
+        assert_eq!(fix[0], fix[1], "clamped, not backwards");
+    }
+
+    #[test]
+    fn leftover_active_file_is_recovered_at_start_with_metadata() {
+        let dir = tempfile::tempdir().unwrap();
+        let (mut r, _) = Recorder::start(
+            RecorderConfig::new(dir.path()),
+            BTreeMap::from([("software".to_string(), "test".to_string())]),
+        )
+        .unwrap();
+        for i in 0..500 {
+            r.write(&fix_env(i));
+        }
+        r.tick(0); // flush: these messages are durable
+        for i in 500..520 {
+            r.write(&fix_env(i));
+        }
+        let active = r.current_file().unwrap().to_path_buf();
+        std::mem::forget(r); // like SIGKILL: nothing more is written
+        let (r2, reports) =
+            Recorder::start(RecorderConfig::new(dir.path()), BTreeMap::new()).unwrap();
+        assert_eq!(reports.len(), 1);
+        assert!(!active.exists());
+        let rec = &reports[0];
+        assert!(rec.messages >= 1000, "{rec:?}");
+        assert_eq!(rec.metadata, 1);
+        assert_eq!(r2.session(), 2);
+        drop(r2);
     }
 }

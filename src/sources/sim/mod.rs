@@ -84,7 +84,7 @@ impl SimSource {
         let mut totals = SimTotals::default();
         let mut next_clock_s = 1.0;
         for s in Scenario::new(self.params.clone()) {
-            if self.duration_s.is_some_and(|d| s.t_s > d) {
+            if self.duration_s.is_some_and(|d| s.t_s > d + 1e-6) {
                 break;
             }
             let t_ns = (s.t_s * NS_PER_S).round() as u64;

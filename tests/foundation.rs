@@ -43,7 +43,10 @@ fn read_messages(path: &Path) -> Vec<Msg> {
 
 fn python_check(file: &Path, extra: &[&str]) -> serde_json::Value {
     let out = Command::new("python3")
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/py/check_mcap.py"))
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/py/check_mcap.py"
+        ))
         .arg(file)
         .args(extra)
         .output()
@@ -79,7 +82,10 @@ fn demo_recording_passes_the_python_mcap_reader() {
     let stdout = String::from_utf8_lossy(&out.stdout);
     let files = mcaps(dir.path());
     assert_eq!(files.len(), 1, "{stdout}");
-    assert!(stdout.contains(&*files[0].to_string_lossy()), "summary names the file");
+    assert!(
+        stdout.contains(&*files[0].to_string_lossy()),
+        "summary names the file"
+    );
     let v = python_check(
         &files[0],
         &[
@@ -113,7 +119,10 @@ fn demo_recording_passes_the_python_mcap_reader() {
 fn sigkill_loses_at_most_the_last_flush_interval() {
     let dir = tempfile::tempdir().unwrap();
     // A random moment between 2.5 and 6 s (seeded from the clock; printed for reruns).
-    let nanos = SystemTime::now().duration_since(UNIX_EPOCH).unwrap().subsec_nanos() as u64;
+    let nanos = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap()
+        .subsec_nanos() as u64;
     let wait_ms = 2500 + nanos % 3500;
     eprintln!("killing after {wait_ms} ms");
     let mut child = bin()
@@ -124,7 +133,10 @@ fn sigkill_loses_at_most_the_last_flush_interval() {
         .spawn()
         .unwrap();
     std::thread::sleep(Duration::from_millis(wait_ms));
-    let kill_ns = SystemTime::now().duration_since(UNIX_EPOCH).unwrap().as_nanos() as u64;
+    let kill_ns = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
     child.kill().unwrap(); // SIGKILL
     child.wait().unwrap();
     let active: Vec<_> = std::fs::read_dir(dir.path())
@@ -132,7 +144,11 @@ fn sigkill_loses_at_most_the_last_flush_interval() {
         .map(|e| e.unwrap().path())
         .filter(|p| p.to_string_lossy().ends_with(".mcap.active"))
         .collect();
-    assert_eq!(active.len(), 1, "the killed recording left its .active file");
+    assert_eq!(
+        active.len(),
+        1,
+        "the killed recording left its .active file"
+    );
     // Restart: the recorder recovers the leftover at start.
     demo(dir.path(), &["--speedup", "max", "--duration", "2s"]);
     assert!(!active[0].exists(), "leftover was turned into a .mcap");
@@ -150,17 +166,17 @@ fn sigkill_loses_at_most_the_last_flush_interval() {
         let missing_s = (kill_ns as f64 - last as f64) / 1e9;
         eprintln!("{topic}: last kept message {missing_s:.3} s before the kill");
         if topic != "/roadlog/clock" {
-            assert!(missing_s < 1.5, "{topic}: lost {missing_s:.3} s before the kill");
+            assert!(
+                missing_s < 1.5,
+                "{topic}: lost {missing_s:.3} s before the kill"
+            );
         }
     }
 }
 
 #[test]
 fn rotation_by_size_and_duration_has_no_gap_and_no_duplicate() {
-    for args in [
-        ["--max-file-mb", "1.5"],
-        ["--max-file-minutes", "4"],
-    ] {
+    for args in [["--max-file-mb", "1.5"], ["--max-file-minutes", "4"]] {
         let dir = tempfile::tempdir().unwrap();
         let mut a = vec!["--speedup", "max", "--duration", "20m"];
         a.extend_from_slice(&args);
@@ -174,20 +190,40 @@ fn rotation_by_size_and_duration_has_no_gap_and_no_duplicate() {
             python_check(f, &[]);
             for m in read_messages(f) {
                 let prev = last_seq.insert(m.topic.clone(), m.sequence).unwrap_or(0);
-                assert_eq!(m.sequence, prev + 1, "{args:?} {}: gap or duplicate in {}", m.topic, f.display());
+                assert_eq!(
+                    m.sequence,
+                    prev + 1,
+                    "{args:?} {}: gap or duplicate in {}",
+                    m.topic,
+                    f.display()
+                );
                 let pt = last_time.insert(m.topic.clone(), m.log_time).unwrap_or(0);
                 assert!(m.log_time >= pt, "{}: log_time back across files", m.topic);
                 fixes += (m.topic == "/gnss/fix") as u32;
             }
         }
-        assert_eq!(fixes, 20 * 60 * 100, "{args:?}: every fix of 20 min at 100 Hz");
+        assert_eq!(
+            fixes,
+            20 * 60 * 100,
+            "{args:?}: every fix of 20 min at 100 Hz"
+        );
     }
 }
 
 #[test]
 fn recover_keeps_what_the_independent_reader_sees_and_exits_3_when_lossy() {
     let dir = tempfile::tempdir().unwrap();
-    demo(dir.path(), &["--speedup", "max", "--duration", "5m", "--max-file-mb", "100"]);
+    demo(
+        dir.path(),
+        &[
+            "--speedup",
+            "max",
+            "--duration",
+            "5m",
+            "--max-file-mb",
+            "100",
+        ],
+    );
     let full = &mcaps(dir.path())[0];
     let bytes = std::fs::read(full).unwrap();
     for frac in [0.31, 0.57, 0.88] {
@@ -213,11 +249,18 @@ fn recover_keeps_what_the_independent_reader_sees_and_exits_3_when_lossy() {
         // messages, in order.
         let got = read_messages(&rec);
         assert!(py_count > 0);
-        assert!(got.len() >= py_count, "cut at {cut}: {} < {py_count}", got.len());
+        assert!(
+            got.len() >= py_count,
+            "cut at {cut}: {} < {py_count}",
+            got.len()
+        );
         let orig = read_messages(full);
         assert!(got.len() < orig.len());
         for (a, b) in got.iter().zip(orig.iter()) {
-            assert_eq!((&a.topic, a.sequence, a.log_time), (&b.topic, b.sequence, b.log_time));
+            assert_eq!(
+                (&a.topic, a.sequence, a.log_time),
+                (&b.topic, b.sequence, b.log_time)
+            );
         }
     }
     // A finished file recovers losslessly: exit 0.
@@ -228,7 +271,12 @@ fn recover_keeps_what_the_independent_reader_sees_and_exits_3_when_lossy() {
         .arg(dir.path().join("copy.mcap"))
         .output()
         .unwrap();
-    assert_eq!(out.status.code(), Some(0), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert_eq!(
         read_messages(&dir.path().join("copy.mcap")).len(),
         read_messages(full).len()
@@ -240,7 +288,11 @@ fn inspect_reports_channels_gaps_and_unfinished_files() {
     let dir = tempfile::tempdir().unwrap();
     demo(dir.path(), &["--speedup", "max", "--duration", "2m"]);
     let full = &mcaps(dir.path())[0];
-    let out = bin().args(["inspect", "--json"]).arg(full).output().unwrap();
+    let out = bin()
+        .args(["inspect", "--json"])
+        .arg(full)
+        .output()
+        .unwrap();
     assert!(out.status.success());
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["finished"], true);
@@ -269,21 +321,35 @@ fn inspect_reports_channels_gaps_and_unfinished_files() {
 fn user_errors_are_one_clear_line() {
     let dir = tempfile::tempdir().unwrap();
     let missing = dir.path().join("nope.toml");
-    let out = bin().args(["run", "--config"]).arg(&missing).output().unwrap();
+    let out = bin()
+        .args(["run", "--config"])
+        .arg(&missing)
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(1));
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(err.trim().lines().count(), 1, "{err}");
-    assert!(err.contains("nope.toml") && err.contains("cannot read"), "{err}");
+    assert!(
+        err.contains("nope.toml") && err.contains("cannot read"),
+        "{err}"
+    );
 
     let bad = dir.path().join("bad.toml");
     std::fs::write(&bad, "[recorder]\ndir = \"x\"\nflush_every = 2\n").unwrap();
     let out = bin().args(["run", "--config"]).arg(&bad).output().unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(1));
-    assert!(err.contains("bad.toml:3:1: unknown field `flush_every`"), "{err}");
+    assert!(
+        err.contains("bad.toml:3:1: unknown field `flush_every`"),
+        "{err}"
+    );
     assert!(!err.contains("panicked"));
 
-    let out = bin().args(["recover"]).arg(dir.path().join("x.mcap.active")).output().unwrap();
+    let out = bin()
+        .args(["recover"])
+        .arg(dir.path().join("x.mcap.active"))
+        .output()
+        .unwrap();
     assert_eq!(out.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&out.stderr).contains("no such file"));
 
@@ -308,7 +374,10 @@ fn clock_steps_keep_log_time_monotonic_per_channel_in_every_file() {
     let wall0: u64 = 1_765_000_000_000_000_000;
     let hour: i64 = 3_600_000_000_000;
     let mut p = Pipeline::new(
-        ClockSample { mono_ns: 0, wall_ns: wall0 },
+        ClockSample {
+            mono_ns: 0,
+            wall_ns: wall0,
+        },
         PipelineOptions {
             gnss_sources: 1,
             vbox: VboxOptions::default(),
@@ -339,17 +408,29 @@ fn clock_steps_keep_log_time_monotonic_per_channel_in_every_file() {
             longitude_deg: Some(77.59),
             ..Default::default()
         };
-        p.handle(Input::Bytes { source: 0, t_mono_ns: mono, data: encode_frame(0xff, &fix) });
+        p.handle(Input::Bytes {
+            source: 0,
+            t_mono_ns: mono,
+            data: encode_frame(0xff, &fix),
+        });
     }
     let summary = p.finish();
-    assert!(summary.files.len() >= 2, "the backward step starts a new file");
+    assert!(
+        summary.files.len() >= 2,
+        "the backward step starts a new file"
+    );
     let mut fixes = 0;
     let mut steps = 0;
     for f in &summary.files {
         let mut last: std::collections::HashMap<String, u64> = Default::default();
         for m in read_messages(f) {
             let prev = last.insert(m.topic.clone(), m.log_time).unwrap_or(0);
-            assert!(m.log_time >= prev, "{}: log_time went back in {}", m.topic, f.display());
+            assert!(
+                m.log_time >= prev,
+                "{}: log_time went back in {}",
+                m.topic,
+                f.display()
+            );
             fixes += (m.topic == "/gnss/fields") as u32;
             steps += (m.topic == "/roadlog/events"
                 && String::from_utf8_lossy(&m.data).contains("system_clock_step"))
@@ -367,7 +448,17 @@ fn replay_merges_files_in_log_time_order() {
     use roadlog::core::event::Payload;
     use roadlog::sources::replay::Replay;
     let dir = tempfile::tempdir().unwrap();
-    demo(dir.path(), &["--speedup", "max", "--duration", "6m", "--max-file-minutes", "1"]);
+    demo(
+        dir.path(),
+        &[
+            "--speedup",
+            "max",
+            "--duration",
+            "6m",
+            "--max-file-minutes",
+            "1",
+        ],
+    );
     let files = mcaps(dir.path());
     assert!(files.len() >= 6);
     // Give the files in reverse order: replay must still merge by time.
@@ -391,4 +482,75 @@ fn replay_merges_files_in_log_time_order() {
     assert!(replay.report.unfinished.is_empty());
     assert_eq!(fixes, 6 * 60 * 100);
     assert!(max_speed > 5.0);
+}
+
+/// The daemon on a pseudo-terminal: VBOX 3i frames written to the master arrive as fixes;
+/// SIGTERM closes the file cleanly (footer written, `.active` renamed) within 2 s.
+#[test]
+fn daemon_records_a_serial_vbox_and_closes_cleanly_on_sigterm() {
+    use roadlog::core::decode::vbox3i::encode_frame;
+    use roadlog::core::event::GnssFix;
+    use std::io::Write;
+    let dir = tempfile::tempdir().unwrap();
+    let (mut master, slave) = serialport::TTYPort::pair().expect("pty pair");
+    let slave_path = serialport::SerialPort::name(&slave).expect("pty name");
+    let cfg = dir.path().join("roadlog.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[gnss]\ndevice = \"{slave_path}\"\nprotocol = \"vbox3i\"\n[recorder]\ndir = \"rec\"\nflush_interval_s = 0.5\n"
+        ),
+    )
+    .unwrap();
+    let mut child = bin()
+        .args(["run", "--quiet", "--config"])
+        .arg(&cfg)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(700)); // let it open the port
+    let now = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
+    let n = 300u64;
+    for i in 0..n {
+        let fix = GnssFix {
+            satellites: Some(10),
+            time_of_day_s: Some(((now + i * 10_000_000) % 86_400_000_000_000) as f64 / 1e9),
+            latitude_deg: Some(12.97 + i as f64 * 1e-6),
+            longitude_deg: Some(77.59),
+            speed_mps: Some(10.0),
+            ..Default::default()
+        };
+        let mut bytes = b"\xff\x00garbage$VB".to_vec();
+        bytes.extend_from_slice(&encode_frame(0xff, &fix));
+        master.write_all(&bytes).unwrap();
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    master.flush().unwrap();
+    std::thread::sleep(Duration::from_millis(800));
+    let t0 = std::time::Instant::now();
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let status = child.wait().unwrap();
+    let took = t0.elapsed();
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert!(status.success(), "{err}");
+    assert!(took < Duration::from_secs(2), "closed in {took:?}");
+    let files = mcaps(&dir.path().join("rec"));
+    assert_eq!(files.len(), 1, "{err}");
+    let v = python_check(&files[0], &["--expect-topic", "/roadlog/status"]);
+    assert_eq!(v["counts"]["/gnss/fields"], n, "{err}");
+    let msgs = read_messages(&files[0]);
+    let status_gnss = msgs
+        .iter()
+        .rfind(|m| {
+            m.topic == "/roadlog/status" && String::from_utf8_lossy(&m.data).contains("\"gnss0\"")
+        })
+        .unwrap();
+    let s: serde_json::Value = serde_json::from_slice(&status_gnss.data).unwrap();
+    assert_eq!(s["counters"]["frames"], n as f64);
+    assert!(s["counters"]["bytes_skipped"].as_f64().unwrap() >= (n * 11) as f64);
+    drop(slave);
 }

@@ -604,7 +604,10 @@ mod tests {
         }
         let notices = r.take_notices();
         assert!(failed_seen);
-        assert!(notices.iter().any(|n| n.kind == "write_error"), "{notices:?}");
+        assert!(
+            notices.iter().any(|n| n.kind == "write_error"),
+            "{notices:?}"
+        );
         assert!(notices.iter().any(|n| n.kind == "resumed"), "{notices:?}");
         let st = r.status(now);
         assert!(st.counters["write_errors"] >= 1.0);
@@ -615,7 +618,11 @@ mod tests {
             .unwrap()
             .map(|e| e.unwrap().path())
             .collect();
-        assert!(all.iter().all(|p| p.extension().is_some_and(|e| e == "mcap")), "{all:?}");
+        assert!(
+            all.iter()
+                .all(|p| p.extension().is_some_and(|e| e == "mcap")),
+            "{all:?}"
+        );
         assert!(closed.len() >= 2);
         let msgs = read_all(&all);
         assert!(!msgs.is_empty());
@@ -654,7 +661,11 @@ mod tests {
         let files = r.close();
         assert_eq!(files.len(), 2);
         let a = read_all(&files[..1]);
-        let fix: Vec<u64> = a.iter().filter(|m| m.0 == "/gnss/fix").map(|m| m.2).collect();
+        let fix: Vec<u64> = a
+            .iter()
+            .filter(|m| m.0 == "/gnss/fix")
+            .map(|m| m.2)
+            .collect();
         assert_eq!(fix.len(), 2);
         assert_eq!(fix[0], fix[1], "clamped, not backwards");
     }

@@ -261,7 +261,11 @@ impl Scenario {
     }
 
     fn step_coast(&mut self) -> (f64, f64, f64, bool) {
-        let grade_sign = if self.coast_run.is_multiple_of(2) { 1.0 } else { -1.0 };
+        let grade_sign = if self.coast_run.is_multiple_of(2) {
+            1.0
+        } else {
+            -1.0
+        };
         let grade = self.p.coast_grade * grade_sign;
         let v_start = self.p.coast_start_kmh / 3.6;
         let v_end = self.p.coast_end_kmh / 3.6;

@@ -24,6 +24,10 @@ enum Command {
     Demo(commands::demo::DemoArgs),
     /// Show channels, counts, time range, gaps and completeness of an MCAP file.
     Inspect(commands::inspect::InspectArgs),
+    /// Import recordings (.vbo, raw VBOX 3i serial captures) into one MCAP file.
+    Import(commands::import::ImportArgs),
+    /// Export recordings to other tools' formats (.vbo).
+    Export(commands::export::ExportArgs),
     /// Rebuild a valid MCAP from an unfinished one (exit code 3 if something was lost).
     Recover(commands::recover::RecoverArgs),
 }
@@ -56,6 +60,8 @@ fn main() -> ExitCode {
         Command::Demo(a) => commands::demo::run(a),
         Command::Inspect(a) => commands::inspect::run(a),
         Command::Recover(a) => commands::recover::run(a),
+        Command::Import(a) => commands::import::run(a),
+        Command::Export(a) => commands::export::run(a),
     };
     match r {
         Ok(code) => ExitCode::from(code),

@@ -58,3 +58,118 @@ fn fixture_payloads_round_trip_through_the_codec() {
     assert!(replay.report.unfinished.is_empty());
     assert!(checked > 6000, "{checked}");
 }
+
+fn haversine_m(a: (f64, f64), b: (f64, f64)) -> f64 {
+    let r = 6_371_008.8;
+    let (la1, lo1, la2, lo2) = (
+        a.0.to_radians(),
+        a.1.to_radians(),
+        b.0.to_radians(),
+        b.1.to_radians(),
+    );
+    let h = ((la2 - la1) / 2.0).sin().powi(2)
+        + la1.cos() * la2.cos() * ((lo2 - lo1) / 2.0).sin().powi(2);
+    2.0 * r * h.sqrt().asin()
+}
+
+fn imported_fixes(mcap: &Path) -> Vec<roadlog::core::event::GnssFix> {
+    use roadlog::core::event::Payload;
+    roadlog::sources::replay::Replay::open(&[mcap])
+        .unwrap()
+        .filter_map(|r| match r.envelope()?.payload {
+            Payload::Gnss(f) => Some(f),
+            _ => None,
+        })
+        .collect()
+}
+
+/// A real Video VBOX HD2 file (MIT, Road America) imports to its known place, with distance
+/// and max speed equal to an independent computation (tests/py/vbo_reference.py, committed in
+/// fixtures/road-america-run05-60s.expected.json); export → import gives the fixes back within
+/// the format's resolution.
+#[test]
+fn real_vbo_imports_to_road_america_and_round_trips_through_export() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("ra.mcap");
+    let st = Command::new(env!("CARGO_BIN_EXE_roadlog"))
+        .arg("import")
+        .arg(fixture("road-america-run05-60s.vbo"))
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let exp: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(fixture("road-america-run05-60s.expected.json")).unwrap(),
+    )
+    .unwrap();
+    let fixes = imported_fixes(&out);
+    assert_eq!(fixes.len() as u64, exp["rows"].as_u64().unwrap());
+    let f0 = &fixes[0];
+    assert!((f0.latitude_deg.unwrap() - 43.797).abs() < 0.001);
+    assert!(
+        (f0.longitude_deg.unwrap() + 87.990).abs() < 0.001,
+        "West is negative"
+    );
+    let dist: f64 = fixes
+        .windows(2)
+        .map(|w| {
+            haversine_m(
+                (w[0].latitude_deg.unwrap(), w[0].longitude_deg.unwrap()),
+                (w[1].latitude_deg.unwrap(), w[1].longitude_deg.unwrap()),
+            )
+        })
+        .sum();
+    let max_kmh = fixes
+        .iter()
+        .map(|f| f.speed_mps.unwrap() * 3.6)
+        .fold(0.0, f64::max);
+    let ed = exp["distance_m"].as_f64().unwrap();
+    assert!((dist - ed).abs() / ed < 1e-6, "{dist} vs {ed}");
+    assert!((max_kmh - exp["max_speed_kmh"].as_f64().unwrap()).abs() < 1e-6);
+    // utc from the creation date (local time in the file) and the rows' UTC time of day
+    let t0 = f0.utc_ns.unwrap() / 1_000_000_000;
+    assert_eq!(t0, 1_754_077_940, "2025-08-01T19:52:20Z");
+
+    let vbo = dir.path().join("back.vbo");
+    let st = Command::new(env!("CARGO_BIN_EXE_roadlog"))
+        .arg("export")
+        .arg(&out)
+        .args(["--format", "vbo", "--out"])
+        .arg(&vbo)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let again = dir.path().join("again.mcap");
+    let st = Command::new(env!("CARGO_BIN_EXE_roadlog"))
+        .arg("import")
+        .arg(&vbo)
+        .arg("--out")
+        .arg(&again)
+        .output()
+        .unwrap();
+    assert!(
+        st.status.success(),
+        "{}",
+        String::from_utf8_lossy(&st.stderr)
+    );
+    let back = imported_fixes(&again);
+    assert_eq!(back.len(), fixes.len());
+    for (a, b) in fixes.iter().zip(&back) {
+        // resolution: 1e-8 minute, 0.001 km/h, 0.001 deg, 0.01 m, 10 ms
+        assert!((a.latitude_deg.unwrap() - b.latitude_deg.unwrap()).abs() < 1e-9);
+        assert!((a.longitude_deg.unwrap() - b.longitude_deg.unwrap()).abs() < 1e-9);
+        assert!((a.speed_mps.unwrap() - b.speed_mps.unwrap()).abs() < 0.0006 / 3.6);
+        assert!((a.heading_deg.unwrap() - b.heading_deg.unwrap()).abs() < 0.0006);
+        assert!((a.height_m.unwrap() - b.height_m.unwrap()).abs() < 0.006);
+        assert!(a.utc_ns.unwrap().abs_diff(b.utc_ns.unwrap()) <= 5_000_000);
+    }
+}

@@ -2,6 +2,8 @@
 //! 3 finished but some data could not be kept (the `mcap` CLI's convention).
 
 pub mod demo;
+pub mod export;
+pub mod import;
 pub mod inspect;
 pub mod recover;
 pub mod run;

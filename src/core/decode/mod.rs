@@ -1,4 +1,5 @@
 //! Wire-format decoders: bytes or frames in, typed payloads out.
 
 pub mod dbc;
+pub mod vbo;
 pub mod vbox3i;

@@ -41,6 +41,8 @@ pub struct RecorderConfig {
     pub chunk_size: u64,
     /// Test hook: every file fails like a full disk after this many bytes.
     pub fail_after_bytes: Option<u64>,
+    /// Write exactly this one file (import/export): no session numbering, no rotation.
+    pub single_file: Option<PathBuf>,
 }
 
 impl RecorderConfig {
@@ -54,6 +56,7 @@ impl RecorderConfig {
             retry_interval_ns: 5_000_000_000,
             chunk_size: 1024 * 1024,
             fail_after_bytes: None,
+            single_file: None,
         }
     }
 }
@@ -157,7 +160,12 @@ impl Recorder {
         })?;
         let mut reports = vec![];
         let mut notices = vec![];
-        for r in recover_leftovers(&cfg.dir) {
+        let leftovers = if cfg.single_file.is_some() {
+            vec![]
+        } else {
+            recover_leftovers(&cfg.dir)
+        };
+        for r in leftovers {
             match r {
                 Ok(r) => {
                     tracing::warn!("recovered leftover {}", describe(&r));
@@ -215,11 +223,17 @@ impl Recorder {
 
     fn open_next(&mut self) -> anyhow::Result<()> {
         self.split += 1;
-        let name = format!(
-            "{}-s{:04}-{:03}.mcap.active",
-            self.cfg.prefix, self.session, self.split
-        );
-        let path = self.cfg.dir.join(name);
+        let path = match &self.cfg.single_file {
+            Some(p) => {
+                let mut s = p.clone().into_os_string();
+                s.push(".active");
+                PathBuf::from(s)
+            }
+            None => self.cfg.dir.join(format!(
+                "{}-s{:04}-{:03}.mcap.active",
+                self.cfg.prefix, self.session, self.split
+            )),
+        };
         let file = OpenOptions::new()
             .write(true)
             .create_new(true)
@@ -321,7 +335,7 @@ impl Recorder {
     }
 
     fn needs_rotation(&self, f: &OpenFile, t_mono: u64) -> Option<&'static str> {
-        if f.messages == 0 {
+        if f.messages == 0 || self.cfg.single_file.is_some() {
             return None;
         }
         if let Some(max) = self.cfg.max_file_bytes

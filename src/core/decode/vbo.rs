@@ -1,0 +1,307 @@
+//! Racelogic `.vbo` text files: parse into fixes, and write them.
+//!
+//! Format facts (`../shared/reference/vbox3i-protocol.md` §4): sections `[header]`,
+//! `[channel units]`, `[comments]`, `[column names]`, `[data]`, ...; coordinates are **total
+//! minutes**, West positive (not NMEA `DDMM.MMMM`); `time` is `HHMMSS.SS[S]` text split by
+//! digit position (never a float of seconds); the creation line uses `@` or `at`, with or
+//! without seconds, and may be local time; files are Latin-1 or UTF-8 with CRLF and trailing
+//! spaces; column names may repeat (a repeat gets `_2`, `_3`...) and come in any order; the
+//! velocity unit comes from the `[header]` line `velocity kmh` / `velocity mph`. Every other
+//! numeric column is kept in `GnssFix::extra` under its column name.
+
+use crate::core::event::GnssFix;
+use crate::core::time::resolve_time_of_day;
+
+/// A parsed file.
+#[derive(Debug, Default, Clone)]
+pub struct VboFile {
+    pub columns: Vec<String>,
+    /// Creation stamp from the first line, as UTC-ish ns (may really be local time).
+    pub created_ns: Option<u64>,
+    pub fixes: Vec<GnssFix>,
+    /// Data rows that could not be used (wrong field count, unparsable numbers).
+    pub malformed_rows: u64,
+    pub rows: u64,
+}
+
+/// Bytes to text: UTF-8 when valid, else Latin-1 (every byte is a char).
+pub fn decode_text(bytes: &[u8]) -> String {
+    match std::str::from_utf8(bytes) {
+        Ok(s) => s.to_string(),
+        Err(_) => bytes.iter().map(|&b| b as char).collect(),
+    }
+}
+
+fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
+    let y = if m <= 2 { y - 1 } else { y };
+    let era = y.div_euclid(400);
+    let yoe = y - era * 400;
+    let mp = (m + 9) % 12;
+    let doy = (153 * mp + 2) / 5 + d - 1;
+    let doe = yoe * 365 + yoe / 4 - yoe / 100 + doy;
+    era * 146_097 + doe - 719_468
+}
+
+/// "File created on 01/08/2025 @ 14:52:19" (DD/MM/YYYY, `@` or `at`, seconds optional).
+pub fn parse_created(line: &str) -> Option<u64> {
+    let rest = line.trim().strip_prefix("File created on")?.trim();
+    let (date, time) = rest.split_once('@').or_else(|| rest.split_once(" at "))?;
+    let mut d = date.trim().split('/').map(|x| x.trim().parse::<i64>());
+    let (day, month, year) = (d.next()?.ok()?, d.next()?.ok()?, d.next()?.ok()?);
+    let mut t = time.trim().split(':').map(|x| x.trim().parse::<i64>());
+    let (h, mi) = (t.next()?.ok()?, t.next()?.ok()?);
+    let s = t.next().and_then(|x| x.ok()).unwrap_or(0);
+    if !(1..=12).contains(&month) || !(1..=31).contains(&day) || h > 23 || mi > 59 || s > 60 {
+        return None;
+    }
+    let days = days_from_civil(year, month, day);
+    let secs = days * 86_400 + h * 3600 + mi * 60 + s;
+    u64::try_from(secs).ok().map(|s| s * 1_000_000_000)
+}
+
+/// `HHMMSS.SS[S]` → seconds since midnight.
+pub fn parse_time(s: &str) -> Option<f64> {
+    let s = s.trim();
+    if s.len() < 6 || !s.is_char_boundary(6) {
+        return None;
+    }
+    let h: f64 = s[0..2].parse().ok()?;
+    let m: f64 = s[2..4].parse().ok()?;
+    let sec: f64 = s[4..].parse().ok()?;
+    if h > 23.0 || m > 59.0 || !(0.0..61.0).contains(&sec) {
+        return None;
+    }
+    Some(h * 3600.0 + m * 60.0 + sec)
+}
+
+/// Parse a whole file.
+pub fn parse(bytes: &[u8]) -> VboFile {
+    let text = decode_text(bytes);
+    let mut out = VboFile::default();
+    let mut section = String::new();
+    let mut header: Vec<String> = vec![];
+    let mut vel_factor = 1.0 / 3.6; // km/h unless the header says otherwise
+    for (i, raw) in text.lines().enumerate() {
+        let line = raw.trim_end_matches(['\r', ' ', '\t']);
+        if i == 0 && line.trim_start().starts_with("File created") {
+            out.created_ns = parse_created(line);
+            continue;
+        }
+        let t = line.trim();
+        if t.starts_with('[') && t.ends_with(']') {
+            section = t[1..t.len() - 1].to_ascii_lowercase();
+            continue;
+        }
+        if t.is_empty() {
+            continue;
+        }
+        match section.as_str() {
+            "header" => {
+                let h = t.to_ascii_lowercase();
+                if h.starts_with("velocity") {
+                    if h.contains("mph") {
+                        vel_factor = 0.447_04;
+                    } else if h.contains("knot") {
+                        vel_factor = 1852.0 / 3600.0;
+                    }
+                }
+                header.push(h);
+            }
+            "column names" => {
+                let mut seen = std::collections::HashMap::<String, u32>::new();
+                out.columns = t
+                    .split_whitespace()
+                    .map(|c| {
+                        let n = seen.entry(c.to_string()).or_insert(0);
+                        *n += 1;
+                        if *n == 1 {
+                            c.to_string()
+                        } else {
+                            format!("{c}_{n}")
+                        }
+                    })
+                    .collect();
+            }
+            "data" => {
+                out.rows += 1;
+                match parse_row(&out.columns, t, vel_factor) {
+                    Some(mut f) => {
+                        if let (Some(tod), Some(c)) = (f.time_of_day_s, out.created_ns) {
+                            f.utc_ns = resolve_time_of_day(tod, c);
+                        }
+                        out.fixes.push(f);
+                    }
+                    None => out.malformed_rows += 1,
+                }
+            }
+            _ => {}
+        }
+    }
+    // Rows cross UTC midnight: keep each fix's date following the previous one.
+    let mut prev: Option<u64> = None;
+    for f in out.fixes.iter_mut() {
+        if let (Some(tod), Some(p)) = (f.time_of_day_s, prev) {
+            f.utc_ns = resolve_time_of_day(tod, p);
+        }
+        prev = f.utc_ns.or(prev);
+    }
+    out
+}
+
+fn parse_row(columns: &[String], line: &str, vel_factor: f64) -> Option<GnssFix> {
+    let fields: Vec<&str> = line.split_whitespace().collect();
+    if columns.is_empty() || fields.len() != columns.len() {
+        return None;
+    }
+    let mut f = GnssFix {
+        protocol: "vbo".into(),
+        ..Default::default()
+    };
+    for (name, v) in columns.iter().zip(fields) {
+        match name.as_str() {
+            "time" => f.time_of_day_s = Some(parse_time(v)?),
+            "sats" => {
+                let s: f64 = v.parse().ok()?;
+                f.satellites = Some((s as u32 & 0x3f).min(255) as u8);
+            }
+            "lat" => f.latitude_deg = Some(v.parse::<f64>().ok()? / 60.0),
+            "long" => f.longitude_deg = Some(-v.parse::<f64>().ok()? / 60.0),
+            "velocity" => f.speed_mps = Some(v.parse::<f64>().ok()? * vel_factor),
+            "heading" => f.heading_deg = Some(v.parse().ok()?),
+            "height" => f.height_m = Some(v.parse().ok()?),
+            "vert-vel" => f.vertical_velocity_mps = Some(v.parse().ok()?),
+            _ => {
+                if let Ok(x) = v.parse::<f64>() {
+                    f.extra.insert(name.clone(), x);
+                }
+            }
+        }
+    }
+    if f.latitude_deg.is_none() || f.longitude_deg.is_none() {
+        return None;
+    }
+    Some(f)
+}
+
+fn fmt_time(tod: f64) -> String {
+    let cs = (tod * 100.0).round() as u64;
+    let (h, m, s, c) = (cs / 360_000, (cs / 6000) % 60, (cs / 100) % 60, cs % 100);
+    format!("{h:02}{m:02}{s:02}.{c:02}")
+}
+
+/// Write fixes as a `.vbo` file (VBOX Tools conventions: CRLF, total minutes, West positive).
+pub fn write(fixes: &[GnssFix], created_utc_ns: u64) -> String {
+    let secs = created_utc_ns / 1_000_000_000;
+    let days = (secs / 86_400) as i64;
+    let (y, mo, d) = civil_from_days(days);
+    let tod = secs % 86_400;
+    let mut s = format!(
+        "File created on {d:02}/{mo:02}/{y:04} @ {:02}:{:02}:{:02}\r\n\r\n",
+        tod / 3600,
+        (tod / 60) % 60,
+        tod % 60
+    );
+    s.push_str("[header]\r\nsatellites\r\ntime\r\nlatitude\r\nlongitude\r\nvelocity kmh\r\nheading\r\nheight\r\nvertical velocity m/s\r\n\r\n");
+    s.push_str("[comments]\r\nWritten by roadlog\r\n\r\n");
+    s.push_str(
+        "[column names]\r\nsats time lat long velocity heading height vert-vel\r\n\r\n[data]\r\n",
+    );
+    for f in fixes {
+        s.push_str(&format!(
+            "{:03} {} {:+014.8} {:+014.8} {:07.3} {:07.3} {:+09.2} {:+08.2}\r\n",
+            f.satellites.unwrap_or(0),
+            fmt_time(f.time_of_day_s.unwrap_or(0.0)),
+            f.latitude_deg.unwrap_or(0.0) * 60.0,
+            -f.longitude_deg.unwrap_or(0.0) * 60.0,
+            f.speed_mps.unwrap_or(0.0) * 3.6,
+            f.heading_deg.unwrap_or(0.0),
+            f.height_m.unwrap_or(0.0),
+            f.vertical_velocity_mps.unwrap_or(0.0),
+        ));
+    }
+    s
+}
+
+fn civil_from_days(days: i64) -> (i64, i64, i64) {
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let y = yoe + era * 400;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    (if m <= 2 { y + 1 } else { y }, m, d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn creation_line_variants() {
+        let a = parse_created("File created on 01/08/2025 @ 14:52:19").unwrap();
+        let b = parse_created("File created on 01/08/2025 at 14:52").unwrap();
+        assert_eq!(a - b, 19_000_000_000);
+        // 2025-08-01 14:52:19 UTC
+        assert_eq!(a / 1_000_000_000, 1_754_059_939);
+        assert!(parse_created("File created on 41/08/2025 @ 14:52").is_none());
+    }
+
+    #[test]
+    fn time_by_digit_position() {
+        assert_eq!(
+            parse_time("195220.880"),
+            Some(19.0 * 3600.0 + 52.0 * 60.0 + 20.88)
+        );
+        assert_eq!(parse_time("000001.5"), Some(1.5));
+        assert!(parse_time("12.5").is_none());
+        assert!(parse_time("996000.00").is_none());
+    }
+
+    #[test]
+    fn latin1_crlf_duplicates_and_units() {
+        let mut b = b"File created on 02/01/2026 @ 23:59\r\n\r\n[header]\r\nvelocity mph\r\n\r\n[channel units]\r\n\xb0C\r\n\r\n[column names]\r\nsats time lat long velocity Temp Temp \r\n\r\n[data]\r\n".to_vec();
+        b.extend_from_slice(b"011 235959.90 +3141.68909263 -4655.4 010.000 +1.5 +2.5   \r\n");
+        b.extend_from_slice(b"011 000000.10 +3141.68909263 -4655.4 010.000 +1.5 +2.5\r\n");
+        b.extend_from_slice(b"011 000000.20 +3141.6890 garbage\r\n");
+        let v = parse(&b);
+        assert_eq!(v.fixes.len(), 2);
+        assert_eq!(v.malformed_rows, 1);
+        let f = &v.fixes[0];
+        assert!((f.latitude_deg.unwrap() - 3141.68909263 / 60.0).abs() < 1e-12);
+        assert!(
+            (f.longitude_deg.unwrap() - 4655.4 / 60.0).abs() < 1e-12,
+            "East positive"
+        );
+        assert!((f.speed_mps.unwrap() - 4.4704).abs() < 1e-9);
+        assert_eq!(f.extra["Temp_2"], 2.5);
+        // across midnight: 0.2 s apart
+        let dt = v.fixes[1].utc_ns.unwrap() - v.fixes[0].utc_ns.unwrap();
+        assert_eq!(dt, 200_000_000);
+    }
+
+    #[test]
+    fn write_then_parse_round_trips() {
+        let fix = GnssFix {
+            satellites: Some(9),
+            time_of_day_s: Some(45_296.12),
+            latitude_deg: Some(12.9716),
+            longitude_deg: Some(77.5946),
+            speed_mps: Some(12.345),
+            heading_deg: Some(271.5),
+            height_m: Some(920.4),
+            vertical_velocity_mps: Some(-0.12),
+            ..Default::default()
+        };
+        let text = write(std::slice::from_ref(&fix), 1_765_000_000_000_000_000);
+        let v = parse(text.as_bytes());
+        assert_eq!(v.fixes.len(), 1);
+        let g = &v.fixes[0];
+        assert!((g.latitude_deg.unwrap() - 12.9716).abs() < 1e-9);
+        assert!((g.longitude_deg.unwrap() - 77.5946).abs() < 1e-9);
+        assert!((g.speed_mps.unwrap() - 12.345).abs() < 0.001 / 3.6 + 1e-9);
+        assert_eq!(g.time_of_day_s, Some(45_296.12));
+    }
+}

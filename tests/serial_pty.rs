@@ -1,0 +1,175 @@
+//! A VBOX 3i byte stream through a real pseudo-terminal into the daemon: 100 Hz frames at
+//! 115200-baud pace, random garbage bursts and bad-CRC frames between them, and the device
+//! unplugged (pty closed) and plugged back (a new pty behind the same symlink, as udev does
+//! for /dev/serial/by-id/) in the middle. Every good frame must be recorded exactly once, no
+//! bad one, with East-positive positions near Bengaluru, and a gap event recorded.
+
+use rand::{Rng, SeedableRng};
+use roadlog::core::decode::vbox3i::encode_frame;
+use roadlog::core::event::GnssFix;
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::process::{Command, Stdio};
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+const MASK: u32 = 0xff; // sats, time, lat, lon, velocity, heading, height, vertical velocity
+
+fn frame(i: u64, t0_ns: u64) -> Vec<u8> {
+    let fix = GnssFix {
+        satellites: Some(10),
+        time_of_day_s: Some(((t0_ns + i * 10_000_000) % 86_400_000_000_000) as f64 / 1e9),
+        latitude_deg: Some(12.97 + i as f64 * 1e-5),
+        longitude_deg: Some(77.59),
+        speed_mps: Some(8.0),
+        heading_deg: Some(45.0),
+        height_m: Some(920.0),
+        ..Default::default()
+    };
+    encode_frame(MASK, &fix)
+}
+
+/// `TTYPort::pair()` opens the master without O_CLOEXEC; a spawned daemon would inherit it and
+/// keep the pty alive after the test closes its end, hiding the unplug.
+fn pair() -> (serialport::TTYPort, serialport::TTYPort) {
+    use std::os::fd::AsRawFd;
+    let (m, s) = serialport::TTYPort::pair().unwrap();
+    for fd in [m.as_raw_fd(), s.as_raw_fd()] {
+        unsafe { libc::fcntl(fd, libc::F_SETFD, libc::FD_CLOEXEC) };
+    }
+    (m, s)
+}
+
+/// Write at 115200 baud (11.52 bytes per ms).
+fn paced_write(w: &mut impl Write, bytes: &[u8]) {
+    for c in bytes.chunks(64) {
+        w.write_all(c).unwrap();
+        std::thread::sleep(Duration::from_micros((c.len() as u64 * 1_000_000) / 11_520));
+    }
+}
+
+#[test]
+fn every_good_frame_once_through_garbage_and_replug() {
+    let dir = tempfile::tempdir().unwrap();
+    let link = dir.path().join("vbox");
+    let (mut master, slave) = pair();
+    let name = serialport::SerialPort::name(&slave).unwrap();
+    std::os::unix::fs::symlink(&name, &link).unwrap();
+    let cfg = dir.path().join("c.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[gnss]\ndevice = \"{}\"\n[recorder]\ndir = \"rec\"\n",
+            link.display()
+        ),
+    )
+    .unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_roadlog"))
+        .args(["run", "--quiet", "--config"])
+        .arg(&cfg)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(700));
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(42);
+    let t0 = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
+    let mut good = vec![];
+    let mut bad = 0;
+    let mut send = |w: &mut serialport::TTYPort,
+                    range: std::ops::Range<u64>,
+                    rng: &mut rand_chacha::ChaCha8Rng| {
+        let mut buf = vec![];
+        for i in range {
+            let f = frame(i, t0);
+            match rng.random_range(0..10) {
+                0 => {
+                    // garbage burst, sometimes with a fake header inside
+                    let n = rng.random_range(1..80);
+                    for _ in 0..n {
+                        buf.push(rng.random());
+                    }
+                    if rng.random_bool(0.5) {
+                        buf.extend_from_slice(b"$VBOX3i,");
+                    }
+                    buf.extend_from_slice(&f);
+                    good.push(i);
+                }
+                1 => {
+                    // corrupted frame: bad CRC, must not be recorded
+                    let mut c = f.clone();
+                    let k = rng.random_range(17..c.len());
+                    c[k] ^= 0x5a;
+                    buf.extend_from_slice(&c);
+                    bad += 1;
+                }
+                _ => {
+                    buf.extend_from_slice(&f);
+                    good.push(i);
+                }
+            }
+            if buf.len() > 512 {
+                paced_write(w, &buf);
+                buf.clear();
+            }
+        }
+        paced_write(w, &buf);
+    };
+    send(&mut master, 0..300, &mut rng);
+    std::thread::sleep(Duration::from_millis(400)); // let the daemon read everything
+    // Unplug: close both ends; plug back: a new pty behind the same name.
+    drop(master);
+    drop(slave);
+    let (mut master2, slave2) = pair();
+    let name2 = serialport::SerialPort::name(&slave2).unwrap();
+    std::fs::remove_file(&link).unwrap();
+    std::os::unix::fs::symlink(&name2, &link).unwrap();
+    std::thread::sleep(Duration::from_millis(1500)); // reopen backoff
+    send(&mut master2, 300..600, &mut rng);
+    std::thread::sleep(Duration::from_millis(600));
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    assert!(child.wait().unwrap().success());
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+
+    let rec = dir.path().join("rec");
+    // The fake GNSS clock of this test pauses while the device is unplugged, so the time base
+    // may re-anchor and start a new file: read them all.
+    let mut files: Vec<_> = std::fs::read_dir(&rec)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    files.sort();
+    assert!(!files.is_empty(), "no file; {err}");
+    let mut seen: BTreeMap<u64, u32> = BTreeMap::new();
+    let mut gaps = 0;
+    for m in files.iter().flat_map(|p| {
+        mcap::io::MessageReader::new(std::io::BufReader::new(std::fs::File::open(p).unwrap()))
+    }) {
+        let m = m.unwrap();
+        match m.channel.topic.as_str() {
+            "/gnss/fields" => {
+                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                let lat = v["latitude_deg"].as_f64().unwrap();
+                let lon = v["longitude_deg"].as_f64().unwrap();
+                assert!((lon - 77.59).abs() < 1e-6, "East positive: {lon}");
+                let i = ((lat - 12.97) / 1e-5).round() as u64;
+                *seen.entry(i).or_insert(0) += 1;
+            }
+            "/roadlog/events" => {
+                gaps += String::from_utf8_lossy(&m.data).contains("\"gap\"") as u32;
+            }
+            _ => {}
+        }
+    }
+    let dup: Vec<_> = seen.iter().filter(|(_, n)| **n > 1).collect();
+    assert!(dup.is_empty(), "duplicates: {dup:?}");
+    let got: Vec<u64> = seen.keys().copied().collect();
+    assert_eq!(
+        got, good,
+        "every good frame exactly once ({bad} bad ones sent); {err}"
+    );
+    assert!(gaps >= 1, "the unplug is recorded as a gap");
+}

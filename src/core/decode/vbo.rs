@@ -1,6 +1,6 @@
 //! Racelogic `.vbo` text files: parse into fixes, and write them.
 //!
-//! Format facts (`../shared/reference/vbox3i-protocol.md` §4): sections `[header]`,
+//! Format facts (the project's VBOX 3i protocol reference, §4): sections `[header]`,
 //! `[channel units]`, `[comments]`, `[column names]`, `[data]`, ...; coordinates are **total
 //! minutes**, West positive (not NMEA `DDMM.MMMM`); `time` is `HHMMSS.SS[S]` text split by
 //! digit position (never a float of seconds); the creation line uses `@` or `at`, with or
@@ -222,7 +222,8 @@ pub fn write(fixes: &[GnssFix], created_utc_ns: u64) -> String {
     s
 }
 
-fn civil_from_days(days: i64) -> (i64, i64, i64) {
+/// (year, month, day) of a day count since 1970-01-01 (Howard Hinnant's algorithm).
+pub fn civil_from_days(days: i64) -> (i64, i64, i64) {
     let z = days + 719_468;
     let era = z.div_euclid(146_097);
     let doe = z - era * 146_097;

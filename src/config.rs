@@ -376,11 +376,6 @@ impl Config {
         }
         out
     }
-
-    /// A flat key → value view for the MCAP metadata record.
-    pub fn to_toml_string(&self) -> String {
-        toml::to_string(self).unwrap_or_default()
-    }
 }
 
 /// Read a vehicle file (a TOML file with a `[vehicle]` table).

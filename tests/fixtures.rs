@@ -1,7 +1,10 @@
 //! Golden replay fixtures: recorded MCAP files in `fixtures/` with their expected outputs.
 
+mod common;
+
+use common::roadlog_ok;
+use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -14,12 +17,7 @@ fn fixture(name: &str) -> PathBuf {
 #[test]
 fn fixture_inspection_matches_expected() {
     let f = fixture("sim-drive-60s.mcap");
-    let out = Command::new(env!("CARGO_BIN_EXE_roadlog"))
-        .args(["inspect", "--json"])
-        .arg(&f)
-        .output()
-        .unwrap();
-    assert!(out.status.success());
+    let out = roadlog_ok([OsStr::new("inspect"), OsStr::new("--json"), f.as_os_str()]);
     let mut v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     v.as_object_mut().unwrap().remove("file");
     let got = serde_json::to_string_pretty(&v).unwrap() + "\n";
@@ -91,18 +89,13 @@ fn imported_fixes(mcap: &Path) -> Vec<roadlog::core::event::GnssFix> {
 fn real_vbo_imports_to_road_america_and_round_trips_through_export() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("ra.mcap");
-    let st = Command::new(env!("CARGO_BIN_EXE_roadlog"))
-        .arg("import")
-        .arg(fixture("road-america-run05-60s.vbo"))
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    let vbo_in = fixture("road-america-run05-60s.vbo");
+    roadlog_ok([
+        OsStr::new("import"),
+        vbo_in.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
     let exp: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(fixture("road-america-run05-60s.expected.json")).unwrap(),
     )
@@ -136,31 +129,21 @@ fn real_vbo_imports_to_road_america_and_round_trips_through_export() {
     assert_eq!(t0, 1_754_077_940, "2025-08-01T19:52:20Z");
 
     let vbo = dir.path().join("back.vbo");
-    let st = Command::new(env!("CARGO_BIN_EXE_roadlog"))
-        .arg("export")
-        .arg(&out)
-        .args(["--format", "vbo", "--out"])
-        .arg(&vbo)
-        .output()
-        .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    roadlog_ok([
+        OsStr::new("export"),
+        out.as_os_str(),
+        "--format".as_ref(),
+        "vbo".as_ref(),
+        "--out".as_ref(),
+        vbo.as_os_str(),
+    ]);
     let again = dir.path().join("again.mcap");
-    let st = Command::new(env!("CARGO_BIN_EXE_roadlog"))
-        .arg("import")
-        .arg(&vbo)
-        .arg("--out")
-        .arg(&again)
-        .output()
-        .unwrap();
-    assert!(
-        st.status.success(),
-        "{}",
-        String::from_utf8_lossy(&st.stderr)
-    );
+    roadlog_ok([
+        OsStr::new("import"),
+        vbo.as_os_str(),
+        "--out".as_ref(),
+        again.as_os_str(),
+    ]);
     let back = imported_fixes(&again);
     assert_eq!(back.len(), fixes.len());
     for (a, b) in fixes.iter().zip(&back) {

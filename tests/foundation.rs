@@ -1,64 +1,12 @@
 //! End-to-end tests of the recording pipeline, through the real binary, the real file system
 //! and Python's `mcap` reader as an independent check.
 
+mod common;
+
+use common::{Msg, bin, mcaps, pty_pair, python_check, read_messages};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_roadlog"))
-}
-
-fn mcaps(dir: &Path) -> Vec<PathBuf> {
-    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
-        .collect();
-    v.sort();
-    v
-}
-
-struct Msg {
-    topic: String,
-    sequence: u32,
-    log_time: u64,
-    data: Vec<u8>,
-}
-
-fn read_messages(path: &Path) -> Vec<Msg> {
-    let f = std::fs::File::open(path).unwrap();
-    mcap::io::MessageReader::new(std::io::BufReader::new(f))
-        .map(|m| {
-            let m = m.unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-            Msg {
-                topic: m.channel.topic.clone(),
-                sequence: m.sequence,
-                log_time: m.log_time,
-                data: m.data.into_owned(),
-            }
-        })
-        .collect()
-}
-
-fn python_check(file: &Path, extra: &[&str]) -> serde_json::Value {
-    let out = Command::new("python3")
-        .arg(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/tests/py/check_mcap.py"
-        ))
-        .arg(file)
-        .args(extra)
-        .output()
-        .expect("python3 runs (install: pip install mcap==1.6.0 mcap-protobuf-support==0.6.0)");
-    assert!(
-        out.status.success(),
-        "Python mcap check failed on {}: {}",
-        file.display(),
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
-}
 
 fn demo(dir: &Path, args: &[&str]) -> std::process::Output {
     let out = bin()
@@ -492,7 +440,7 @@ fn daemon_records_a_serial_vbox_and_closes_cleanly_on_sigterm() {
     use roadlog::core::event::GnssFix;
     use std::io::Write;
     let dir = tempfile::tempdir().unwrap();
-    let (mut master, slave) = serialport::TTYPort::pair().expect("pty pair");
+    let (mut master, slave) = pty_pair();
     let slave_path = serialport::SerialPort::name(&slave).expect("pty name");
     let cfg = dir.path().join("roadlog.toml");
     std::fs::write(

@@ -4,6 +4,9 @@
 //! for /dev/serial/by-id/) in the middle. Every good frame must be recorded exactly once, no
 //! bad one, with East-positive positions near Bengaluru, and a gap event recorded.
 
+mod common;
+
+use common::{mcaps, pty_pair};
 use rand::{Rng, SeedableRng};
 use roadlog::core::decode::vbox3i::encode_frame;
 use roadlog::core::event::GnssFix;
@@ -28,17 +31,6 @@ fn frame(i: u64, t0_ns: u64) -> Vec<u8> {
     encode_frame(MASK, &fix)
 }
 
-/// `TTYPort::pair()` opens the master without O_CLOEXEC; a spawned daemon would inherit it and
-/// keep the pty alive after the test closes its end, hiding the unplug.
-fn pair() -> (serialport::TTYPort, serialport::TTYPort) {
-    use std::os::fd::AsRawFd;
-    let (m, s) = serialport::TTYPort::pair().unwrap();
-    for fd in [m.as_raw_fd(), s.as_raw_fd()] {
-        unsafe { libc::fcntl(fd, libc::F_SETFD, libc::FD_CLOEXEC) };
-    }
-    (m, s)
-}
-
 /// Write at 115200 baud (11.52 bytes per ms).
 fn paced_write(w: &mut impl Write, bytes: &[u8]) {
     for c in bytes.chunks(64) {
@@ -51,7 +43,7 @@ fn paced_write(w: &mut impl Write, bytes: &[u8]) {
 fn every_good_frame_once_through_garbage_and_replug() {
     let dir = tempfile::tempdir().unwrap();
     let link = dir.path().join("vbox");
-    let (mut master, slave) = pair();
+    let (mut master, slave) = pty_pair();
     let name = serialport::SerialPort::name(&slave).unwrap();
     std::os::unix::fs::symlink(&name, &link).unwrap();
     let cfg = dir.path().join("c.toml");
@@ -121,7 +113,7 @@ fn every_good_frame_once_through_garbage_and_replug() {
     // Unplug: close both ends; plug back: a new pty behind the same name.
     drop(master);
     drop(slave);
-    let (mut master2, slave2) = pair();
+    let (mut master2, slave2) = pty_pair();
     let name2 = serialport::SerialPort::name(&slave2).unwrap();
     std::fs::remove_file(&link).unwrap();
     std::os::unix::fs::symlink(&name2, &link).unwrap();
@@ -136,12 +128,7 @@ fn every_good_frame_once_through_garbage_and_replug() {
     let rec = dir.path().join("rec");
     // The fake GNSS clock of this test pauses while the device is unplugged, so the time base
     // may re-anchor and start a new file: read them all.
-    let mut files: Vec<_> = std::fs::read_dir(&rec)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
-        .collect();
-    files.sort();
+    let files = mcaps(&rec);
     assert!(!files.is_empty(), "no file; {err}");
     let mut seen: BTreeMap<u64, u32> = BTreeMap::new();
     let mut gaps = 0;

@@ -67,10 +67,6 @@ impl TimeBase {
         self.source
     }
 
-    pub fn offset_ns(&self) -> i64 {
-        self.offset_ns
-    }
-
     /// UTC (ns since the Unix epoch) for a monotonic instant; saturates at 0.
     pub fn to_utc(&self, mono_ns: u64) -> u64 {
         (mono_ns as i64).saturating_add(self.offset_ns).max(0) as u64

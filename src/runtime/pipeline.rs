@@ -374,8 +374,4 @@ impl Pipeline {
         }
         self.summary
     }
-
-    pub fn summary(&self) -> &RunSummary {
-        &self.summary
-    }
 }

@@ -117,10 +117,6 @@ impl DbcDecoder {
         self.messages.get(&(id, extended))
     }
 
-    pub fn messages(&self) -> impl Iterator<Item = &MessageDef> {
-        self.messages.values()
-    }
-
     /// Decode a frame; `None` when the ID is not in the DBC.
     pub fn decode(&self, id: u32, extended: bool, data: &[u8]) -> Option<CanSignals> {
         let m = self.messages.get(&(id, extended))?;

@@ -207,11 +207,6 @@ impl Recorder {
         self.session
     }
 
-    /// Files closed so far (renamed to `.mcap`).
-    pub fn closed_files(&self) -> &[PathBuf] {
-        &self.closed
-    }
-
     pub fn current_file(&self) -> Option<&Path> {
         self.file.as_ref().map(|f| f.path_active.as_path())
     }
@@ -238,6 +233,13 @@ impl Recorder {
             .write(true)
             .create_new(true)
             .open(&path)?;
+        // A file created but not initialised is abandoned, and recovered or removed later.
+        self.init_file(file, path.clone())
+            .inspect_err(|_| self.abandoned.push(path))
+    }
+
+    /// Header, metadata record and first fsync of a newly created file.
+    fn init_file(&mut self, file: std::fs::File, path: PathBuf) -> anyhow::Result<()> {
         let stats = Arc::new(FileStats::default());
         let sync = SyncFile::new(file, stats.clone(), self.cfg.fail_after_bytes);
         let opts = mcap::WriteOptions::new()
@@ -462,7 +464,8 @@ impl Recorder {
         }
     }
 
-    fn retry(&mut self) {
+    /// Turn abandoned `.active` files into valid `.mcap` files; keep those that still fail.
+    fn recover_abandoned(&mut self) {
         let mut still = vec![];
         for p in std::mem::take(&mut self.abandoned) {
             let out = output_path_for(&p);
@@ -481,6 +484,10 @@ impl Recorder {
             }
         }
         self.abandoned = still;
+    }
+
+    fn retry(&mut self) {
+        self.recover_abandoned();
         match self.open_next() {
             Ok(()) => {
                 tracing::info!("recorder: writing again");
@@ -489,15 +496,6 @@ impl Recorder {
                     .push(notice("resumed", format!("split {}", self.split)));
             }
             Err(e) => {
-                // Leave nothing half-made behind.
-                let name = format!(
-                    "{}-s{:04}-{:03}.mcap.active",
-                    self.cfg.prefix, self.session, self.split
-                );
-                let p = self.cfg.dir.join(name);
-                if p.exists() {
-                    self.abandoned.push(p);
-                }
                 tracing::warn!("recorder: still cannot write: {e}");
             }
         }
@@ -549,19 +547,9 @@ impl Recorder {
     /// Finish and rename the current file. Returns the closed files of the session.
     pub fn close(mut self) -> Vec<PathBuf> {
         self.close_current("shutdown");
-        self.retry_recover_only();
+        self.recover_abandoned();
         self.closed.sort();
         self.closed
-    }
-
-    fn retry_recover_only(&mut self) {
-        for p in std::mem::take(&mut self.abandoned) {
-            let out = output_path_for(&p);
-            if recover_file(&p, &out).is_ok() {
-                let _ = std::fs::remove_file(&p);
-                self.closed.push(out);
-            }
-        }
     }
 }
 

@@ -7,7 +7,7 @@
 use super::file::sync_dir;
 use mcap::records::{MessageHeader, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
-use std::collections::{BTreeMap, HashMap};
+use std::collections::HashMap;
 use std::fs::File;
 use std::io::{BufWriter, Read};
 use std::path::{Path, PathBuf};
@@ -79,6 +79,7 @@ pub fn recover_file(input: &Path, output: &Path) -> anyhow::Result<RecoverReport
                         Ok(g) => break g,
                         Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
                         Err(e) => {
+                            report.lossy = true;
                             report.stop_reason = Some(format!("read error: {e}"));
                             break 0;
                         }
@@ -150,9 +151,6 @@ pub fn recover_file(input: &Path, output: &Path) -> anyhow::Result<RecoverReport
             }
         }
     }
-    if report.stop_reason.is_some() && !report.lossy {
-        report.lossy = true;
-    }
     w.finish()?;
     let out = w.into_inner();
     let file = out.into_inner().map_err(|e| e.into_error())?;
@@ -186,15 +184,4 @@ pub fn describe(r: &RecoverReport) -> String {
         ));
     }
     s
-}
-
-/// Counts per topic of a recovered or finished file (used by tests and `inspect`).
-pub fn topic_counts(path: &Path) -> anyhow::Result<BTreeMap<String, u64>> {
-    let f = File::open(path)?;
-    let mut counts = BTreeMap::new();
-    for m in mcap::io::MessageReader::new(std::io::BufReader::new(f)) {
-        let m = m?;
-        *counts.entry(m.channel.topic.clone()).or_insert(0) += 1;
-    }
-    Ok(counts)
 }

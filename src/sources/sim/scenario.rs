@@ -208,11 +208,6 @@ impl Scenario {
         }
     }
 
-    /// Simulated seconds the whole session lasts (drive cycle + estimated rest).
-    pub fn drive_cycle_s(&self) -> f64 {
-        self.drive_end_s
-    }
-
     fn cycle_speed(&self, t: f64) -> f64 {
         let idx = self
             .trip_starts

@@ -1,0 +1,92 @@
+//! Helpers shared by the integration test binaries.
+#![allow(dead_code)]
+
+use std::ffi::OsStr;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+pub fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_roadlog"))
+}
+
+/// Run `roadlog ARGS...` and require success (stderr in the failure message).
+pub fn roadlog_ok<I, S>(args: I) -> Output
+where
+    I: IntoIterator<Item = S>,
+    S: AsRef<OsStr>,
+{
+    let out = bin().args(args).output().unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+/// The finished `.mcap` files in a folder, sorted by name.
+pub fn mcaps(dir: &Path) -> Vec<PathBuf> {
+    let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    v.sort();
+    v
+}
+
+pub struct Msg {
+    pub topic: String,
+    pub sequence: u32,
+    pub log_time: u64,
+    pub data: Vec<u8>,
+}
+
+/// Every message of a file, in file order (Rust `mcap` reader).
+pub fn read_messages(path: &Path) -> Vec<Msg> {
+    let f = std::fs::File::open(path).unwrap();
+    mcap::io::MessageReader::new(std::io::BufReader::new(f))
+        .map(|m| {
+            let m = m.unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            Msg {
+                topic: m.channel.topic.clone(),
+                sequence: m.sequence,
+                log_time: m.log_time,
+                data: m.data.into_owned(),
+            }
+        })
+        .collect()
+}
+
+/// The independent check with Python's `mcap` reader (tests/py/check_mcap.py).
+pub fn python_check(file: &Path, extra: &[&str]) -> serde_json::Value {
+    let out = Command::new("python3")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/py/check_mcap.py"
+        ))
+        .arg(file)
+        .args(extra)
+        .output()
+        .expect("python3 runs (install: pip install mcap==1.6.0 mcap-protobuf-support==0.6.0)");
+    assert!(
+        out.status.success(),
+        "Python mcap check failed on {}: {}",
+        file.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// A pseudo-terminal pair. `TTYPort::pair()` opens the master without O_CLOEXEC; a spawned
+/// daemon would inherit it and keep the pty alive after the test closes its end, hiding an
+/// unplug — so both ends are marked close-on-exec.
+pub fn pty_pair() -> (serialport::TTYPort, serialport::TTYPort) {
+    use std::os::fd::AsRawFd;
+    let (m, s) = serialport::TTYPort::pair().expect("pty pair");
+    for fd in [m.as_raw_fd(), s.as_raw_fd()] {
+        // SAFETY: setting a descriptor flag on fds we own.
+        unsafe { libc::fcntl(fd, libc::F_SETFD, libc::FD_CLOEXEC) };
+    }
+    (m, s)
+}

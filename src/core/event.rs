@@ -56,6 +56,15 @@ pub struct GnssFix {
     pub longitudinal_accel_g: Option<f64>,
     pub lateral_accel_g: Option<f64>,
     pub distance_m: Option<f64>,
+    /// The receiver's own verdict on the fix (NMEA RMC status / GGA quality), when it gives one.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fix_valid: Option<bool>,
+    /// Derived: road grade (rise/run) from vertical over horizontal speed, smoothed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub grade: Option<f64>,
+    /// Derived: distance travelled since the source started, m (integrated speed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cumulative_distance_m: Option<f64>,
     /// Any other decoded field, by name (analogue inputs, Kalman status, ...).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub extra: BTreeMap<String, f64>,
@@ -67,6 +76,7 @@ impl GnssFix {
     pub fn has_position(&self) -> bool {
         self.latitude_deg.is_some()
             && self.longitude_deg.is_some()
+            && self.fix_valid != Some(false)
             && self.satellites.is_none_or(|s| s >= 4)
     }
 }

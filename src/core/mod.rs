@@ -6,5 +6,6 @@
 
 pub mod codec;
 pub mod decode;
+pub mod derive;
 pub mod event;
 pub mod time;

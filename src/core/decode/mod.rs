@@ -1,5 +1,6 @@
 //! Wire-format decoders: bytes or frames in, typed payloads out.
 
 pub mod dbc;
+pub mod nmea;
 pub mod vbo;
 pub mod vbox3i;

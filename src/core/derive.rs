@@ -15,9 +15,12 @@ const MIN_SPEED_FOR_GRADE: f64 = 1.0;
 const GRADE_TAU_S: f64 = 1.0;
 const MAX_INTEGRATION_GAP_S: f64 = 1.0;
 
+/// (time s, speed m/s, position) of the previous fix.
+type Previous = (f64, f64, Option<(f64, f64)>);
+
 #[derive(Debug, Default, Clone)]
 pub struct Derive {
-    last: Option<(f64, f64, Option<(f64, f64)>)>, // (time s, speed, position)
+    last: Option<Previous>,
     grade: Option<f64>,
     distance_m: f64,
 }

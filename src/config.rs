@@ -52,6 +52,19 @@ pub struct GnssConfig {
     /// How mask bit 0x100 is read.
     #[serde(default)]
     pub accel_0x100: AccelOrder,
+    /// UTC date `YYYY-MM-DD` for a receiver that sends only a time of day (the VBOX), when the
+    /// host clock cannot be trusted. Default: the host clock, then GNSS.
+    pub date: Option<String>,
+}
+
+/// `YYYY-MM-DD` → ns since the Unix epoch at 12:00 UTC that day.
+pub fn parse_date_noon(s: &str) -> Option<u64> {
+    let p: Vec<&str> = s.trim().split('-').collect();
+    if p.len() != 3 || p[0].len() != 4 {
+        return None;
+    }
+    let line = format!("File created on {}/{}/{} @ 12:00", p[2], p[1], p[0]);
+    crate::core::decode::vbo::parse_created(&line)
 }
 
 fn default_baud() -> u32 {

@@ -24,7 +24,7 @@ enum Command {
     Demo(commands::demo::DemoArgs),
     /// Show channels, counts, time range, gaps and completeness of an MCAP file.
     Inspect(commands::inspect::InspectArgs),
-    /// Import recordings (.vbo, raw VBOX 3i serial captures) into one MCAP file.
+    /// Import recordings (.vbo, raw VBOX 3i serial captures, NMEA logs) into one MCAP file.
     Import(commands::import::ImportArgs),
     /// Export recordings to other tools' formats (.vbo).
     Export(commands::export::ExportArgs),

@@ -328,6 +328,8 @@ fn clock_steps_keep_log_time_monotonic_per_channel_in_every_file() {
         },
         PipelineOptions {
             gnss_sources: 1,
+            gnss_protocol: roadlog::core::decode::gnss::Protocol::Vbox3i,
+            gnss_date_noon_ns: None,
             vbox: VboxOptions::default(),
             dbc: None,
             record_unknown_can: true,

@@ -160,3 +160,78 @@ fn every_good_frame_once_through_garbage_and_replug() {
     );
     assert!(gaps >= 1, "the unplug is recorded as a gap");
 }
+
+/// `protocol = "auto"` on a port that speaks NMEA: detected within the first sentences, every
+/// epoch recorded, bad-checksum sentences counted, not recorded.
+#[test]
+fn auto_detects_nmea_on_a_pty() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut master, slave) = pty_pair();
+    let name = serialport::SerialPort::name(&slave).unwrap();
+    let cfg = dir.path().join("c.toml");
+    std::fs::write(
+        &cfg,
+        format!("[gnss]\ndevice = \"{name}\"\nprotocol = \"auto\"\n[recorder]\ndir = \"rec\"\n"),
+    )
+    .unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_roadlog"))
+        .args(["run", "--quiet", "--config"])
+        .arg(&cfg)
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(700));
+    let sentence = |body: String| {
+        let sum = body.bytes().fold(0u8, |a, b| a ^ b);
+        format!("${body}*{sum:02X}\r\n")
+    };
+    let mut text = String::from("\u{1}\u{2}noise before the first sentence\r\n");
+    let n = 200;
+    for i in 0..n {
+        let t = format!("1200{:02}.{:02}", i / 10, (i % 10) * 10);
+        text += &sentence(format!(
+            "GPRMC,{t},A,1258.{:05},N,07735.67000,E,12.0,45.0,141226,,,A",
+            10_000 + i
+        ));
+        text += &sentence(format!(
+            "GPGGA,{t},1258.{:05},N,07735.67000,E,1,09,0.9,920.0,M,-86.0,M,,",
+            10_000 + i
+        ));
+        if i % 17 == 0 {
+            text += "$GPRMC,120000.00,A,1258.0,N,07735.0,E,0,0,141226,,,A*00\r\n"; // bad checksum
+        }
+    }
+    paced_write(&mut master, text.as_bytes());
+    std::thread::sleep(Duration::from_millis(600));
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    assert!(child.wait().unwrap().success());
+    let files = mcaps(&dir.path().join("rec"));
+    let mut epochs = 0;
+    let mut state = String::new();
+    let mut crc_failures = 0.0;
+    for p in &files {
+        let f = std::fs::File::open(p).unwrap();
+        for m in mcap::io::MessageReader::new(std::io::BufReader::new(f)) {
+            let m = m.unwrap();
+            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_default();
+            if m.channel.topic == "/gnss/fields" {
+                assert_eq!(v["protocol"], "nmea");
+                assert_eq!(v["satellites"], 9);
+                assert!(v["longitude_deg"].as_f64().unwrap() > 77.0, "East positive");
+                epochs += 1;
+            } else if m.channel.topic == "/roadlog/status" && v["component"] == "gnss0" {
+                state = v["state"].as_str().unwrap().to_string();
+                crc_failures = v["counters"]["crc_failures"].as_f64().unwrap();
+            }
+        }
+    }
+    // The last epoch, still open when the daemon stops, is ended at shutdown.
+    assert_eq!(epochs, n);
+    assert_eq!(state, "nmea");
+    assert_eq!(
+        crc_failures,
+        ((n + 16) / 17) as f64,
+        "every bad checksum counted"
+    );
+    drop(slave);
+}

@@ -85,6 +85,8 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
         start,
         PipelineOptions {
             gnss_sources: 1,
+            gnss_protocol: crate::core::decode::gnss::Protocol::Vbox3i,
+            gnss_date_noon_ns: None,
             vbox: VboxOptions::default(),
             dbc: Some(dbc.clone()),
             record_unknown_can: true,

@@ -1,9 +1,12 @@
 //! `roadlog import FILE... --out X.mcap`: recordings from other tools into one MCAP file,
 //! format detected from the content: Racelogic `.vbo` text, or a raw VBOX 3i serial capture
-//! (`$VBOX3i` binary). NMEA logs are not imported yet (see README status).
+//! (`$VBOX3i` binary), or an NMEA 0183 log. Derived values (grade, cumulative distance) are
+//! added as the daemon adds them live.
 
+use crate::core::decode::nmea::NmeaDecoder;
 use crate::core::decode::vbo;
 use crate::core::decode::vbox3i::{VboxFrame, VboxFramer, VboxOptions};
+use crate::core::derive::Derive;
 use crate::core::event::{Envelope, GnssFix, Notice, Payload};
 use crate::core::time::resolve_time_of_day;
 use crate::sinks::mcap::{Recorder, RecorderConfig};
@@ -45,16 +48,6 @@ pub fn detect(bytes: &[u8]) -> Option<Format> {
     }
 }
 
-fn parse_date(s: &str) -> anyhow::Result<u64> {
-    let p: Vec<&str> = s.split('-').collect();
-    let bad = || anyhow::anyhow!("--date `{s}`: use YYYY-MM-DD");
-    if p.len() != 3 {
-        return Err(bad());
-    }
-    let line = format!("File created on {}/{}/{} @ 12:00", p[2], p[1], p[0]);
-    vbo::parse_created(&line).ok_or_else(bad)
-}
-
 /// The fixes of one input file, with counts of what could not be used.
 pub fn read_fixes(path: &Path, date_noon_ns: Option<u64>) -> anyhow::Result<(Vec<GnssFix>, u64)> {
     let bytes = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
@@ -89,10 +82,30 @@ pub fn read_fixes(path: &Path, date_noon_ns: Option<u64>) -> anyhow::Result<(Vec
             let c = &fr.counters;
             Ok((fixes, c.crc_failures + c.reserved_rejected))
         }
-        Some(Format::Nmea) => bail!(
-            "{}: NMEA import is not implemented yet (roadlog supports .vbo and raw VBOX 3i captures)",
-            path.display()
-        ),
+        Some(Format::Nmea) => {
+            let mut d = NmeaDecoder::default();
+            d.push(&bytes);
+            d.flush();
+            let mut fixes = vec![];
+            let mut reference = date_noon_ns;
+            while let Some(mut f) = d.next_fix() {
+                if f.utc_ns.is_none()
+                    && let (Some(tod), Some(r)) = (f.time_of_day_s, reference)
+                {
+                    f.utc_ns = resolve_time_of_day(tod, r);
+                }
+                reference = f.utc_ns.or(reference);
+                fixes.push(f);
+            }
+            if fixes.iter().all(|f| f.utc_ns.is_none()) {
+                bail!(
+                    "{}: the NMEA log has no RMC/ZDA date; pass --date YYYY-MM-DD",
+                    path.display()
+                );
+            }
+            let c = &d.counters;
+            Ok((fixes, c.checksum_errors + c.parse_errors + c.truncated))
+        }
         None => bail!(
             "{}: unknown format (expected a .vbo file or a raw VBOX 3i capture)",
             path.display()
@@ -101,13 +114,23 @@ pub fn read_fixes(path: &Path, date_noon_ns: Option<u64>) -> anyhow::Result<(Vec
 }
 
 pub fn run(a: ImportArgs) -> anyhow::Result<u8> {
-    let noon = a.date.as_deref().map(parse_date).transpose()?;
+    let noon = match a.date.as_deref() {
+        Some(d) => Some(
+            crate::config::parse_date_noon(d)
+                .ok_or_else(|| anyhow::anyhow!("--date `{d}`: use YYYY-MM-DD"))?,
+        ),
+        None => None,
+    };
     if a.out.exists() {
         bail!("{}: already exists; choose another --out", a.out.display());
     }
     let mut all = vec![];
     for f in &a.files {
-        let (fixes, bad) = read_fixes(f, noon)?;
+        let (mut fixes, bad) = read_fixes(f, noon)?;
+        let mut derive = Derive::default();
+        for (i, x) in fixes.iter_mut().enumerate() {
+            derive.apply(x, i as u64);
+        }
         println!(
             "{}: {} fixes, {} malformed rows skipped",
             f.display(),

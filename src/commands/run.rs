@@ -1,7 +1,8 @@
 //! `roadlog run --config FILE`: the daemon.
 
-use crate::config::Config;
+use crate::config::{Config, GnssProtocol};
 use crate::core::decode::dbc::DbcDecoder;
+use crate::core::decode::gnss::Protocol;
 use crate::core::decode::vbox3i::VboxOptions;
 use crate::runtime::clock;
 use crate::runtime::pipeline::{Input, Pipeline, PipelineOptions};
@@ -64,6 +65,16 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         clock::sample(),
         PipelineOptions {
             gnss_sources: 1,
+            gnss_protocol: match cfg.gnss.as_ref().map(|g| g.protocol) {
+                Some(GnssProtocol::Vbox3i) => Protocol::Vbox3i,
+                Some(GnssProtocol::Nmea) => Protocol::Nmea,
+                _ => Protocol::Auto,
+            },
+            gnss_date_noon_ns: cfg
+                .gnss
+                .as_ref()
+                .and_then(|g| g.date.as_deref())
+                .and_then(crate::config::parse_date_noon),
             vbox,
             dbc,
             record_unknown_can: cfg.can.as_ref().is_none_or(|c| c.record_all),

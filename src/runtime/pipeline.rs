@@ -7,7 +7,9 @@
 //! and replay block (they can wait).
 
 use crate::core::decode::dbc::DbcDecoder;
-use crate::core::decode::vbox3i::{VboxFrame, VboxFramer, VboxOptions};
+use crate::core::decode::gnss::{GnssStream, Protocol};
+use crate::core::decode::vbox3i::{VboxFrame, VboxOptions};
+use crate::core::derive::Derive;
 use crate::core::event::*;
 use crate::core::time::{ClockSample, TimeBase, resolve_time_of_day};
 use crate::runtime::clock;
@@ -64,6 +66,10 @@ pub struct RunSummary {
 
 pub struct PipelineOptions {
     pub gnss_sources: usize,
+    pub gnss_protocol: Protocol,
+    /// A UTC date (ns at noon) for receivers that send only a time of day; `None`: the
+    /// time base's estimate (host clock, then GNSS).
+    pub gnss_date_noon_ns: Option<u64>,
     pub vbox: VboxOptions,
     pub dbc: Option<DbcDecoder>,
     pub record_unknown_can: bool,
@@ -72,7 +78,9 @@ pub struct PipelineOptions {
 
 pub struct Pipeline {
     tb: TimeBase,
-    framers: Vec<VboxFramer>,
+    gnss: Vec<GnssStream>,
+    derive: Vec<Derive>,
+    gnss_date_noon_ns: Option<u64>,
     dbc: Option<DbcDecoder>,
     record_unknown_can: bool,
     recorder: Option<Recorder>,
@@ -90,9 +98,11 @@ impl Pipeline {
         let (tb, anchor) = TimeBase::new(first);
         let mut p = Self {
             tb,
-            framers: (0..opts.gnss_sources.max(1))
-                .map(|_| VboxFramer::new(opts.vbox))
+            gnss: (0..opts.gnss_sources.max(1))
+                .map(|_| GnssStream::new(opts.gnss_protocol, opts.vbox))
                 .collect(),
+            derive: vec![Derive::default(); opts.gnss_sources.max(1)],
+            gnss_date_noon_ns: opts.gnss_date_noon_ns,
             dbc: opts.dbc,
             record_unknown_can: opts.record_unknown_can,
             recorder,
@@ -160,12 +170,12 @@ impl Pipeline {
                 t_mono_ns,
                 data,
             } => {
-                let Some(fr) = self.framers.get_mut(source) else {
+                let Some(g) = self.gnss.get_mut(source) else {
                     return;
                 };
-                fr.push(&data);
-                while let Some(frame) = self.framers[source].next_frame() {
-                    self.on_vbox_frame(t_mono_ns, frame);
+                g.push(&data);
+                while let Some(frame) = self.gnss[source].next_frame() {
+                    self.on_gnss_frame(source, t_mono_ns, frame);
                 }
             }
             Input::Can {
@@ -196,9 +206,9 @@ impl Pipeline {
                 reset,
             } => {
                 if let Some(i) = reset
-                    && let Some(f) = self.framers.get_mut(i)
+                    && let Some(g) = self.gnss.get_mut(i)
                 {
-                    f.reset();
+                    g.reset();
                 }
                 self.emit_notice(t_mono_ns, notice);
             }
@@ -209,13 +219,18 @@ impl Pipeline {
         self.drain_recorder_notices();
     }
 
-    fn on_vbox_frame(&mut self, t: u64, frame: VboxFrame) {
+    fn on_gnss_frame(&mut self, source: SourceId, t: u64, frame: VboxFrame) {
         match frame {
             VboxFrame::Fix(mut fix) => {
                 let mut source_time = None;
-                if let Some(tod) = fix.time_of_day_s
-                    && let Some(utc) = resolve_time_of_day(tod, self.tb.to_utc(t))
-                {
+                let reference = self.gnss_date_noon_ns.unwrap_or_else(|| self.tb.to_utc(t));
+                // NMEA with a date already carries its UTC; a time of day alone gets the date
+                // from config or the time base.
+                let utc = fix.utc_ns.or_else(|| {
+                    fix.time_of_day_s
+                        .and_then(|tod| resolve_time_of_day(tod, reference))
+                });
+                if let Some(utc) = utc {
                     fix.utc_ns = Some(utc);
                     source_time = Some(utc);
                     if let Some(a) = self.tb.on_gnss(t, utc, fix.has_position()) {
@@ -231,6 +246,9 @@ impl Pipeline {
                             },
                         );
                     }
+                }
+                if let Some(d) = self.derive.get_mut(source) {
+                    d.apply(&mut fix, t);
                 }
                 self.summary.gnss_fixes += 1;
                 if let Some(v) = fix.speed_mps {
@@ -281,23 +299,19 @@ impl Pipeline {
 
     fn publish_status(&mut self, t: u64) {
         let statuses: Vec<Status> = self
-            .framers
+            .gnss
             .iter()
             .enumerate()
-            .map(|(i, f)| {
-                let c = &f.counters;
-                Status {
-                    component: format!("gnss{i}"),
-                    state: "ok".into(),
-                    counters: BTreeMap::from([
-                        ("frames".to_string(), c.frames as f64),
-                        ("newcan_frames".to_string(), c.newcan_frames as f64),
-                        ("crc_failures".to_string(), c.crc_failures as f64),
-                        ("reserved_rejected".to_string(), c.reserved_rejected as f64),
-                        ("bytes_skipped".to_string(), c.bytes_skipped as f64),
-                    ]),
-                    detail: String::new(),
+            .map(|(i, g)| Status {
+                component: format!("gnss{i}"),
+                state: match g.protocol() {
+                    Protocol::Auto => "detecting",
+                    Protocol::Vbox3i => "vbox3i",
+                    Protocol::Nmea => "nmea",
                 }
+                .into(),
+                counters: g.counters(),
+                detail: String::new(),
             })
             .chain(std::iter::once(Status {
                 component: "can".into(),
@@ -367,6 +381,13 @@ impl Pipeline {
     /// Close the recorder and return the totals.
     pub fn finish(mut self) -> RunSummary {
         let t = self.last_t_mono;
+        // The epoch in progress of an NMEA stream ends only when the next begins: end it now.
+        for i in 0..self.gnss.len() {
+            self.gnss[i].flush();
+            while let Some(frame) = self.gnss[i].next_frame() {
+                self.on_gnss_frame(i, t, frame);
+            }
+        }
         self.publish_status(t);
         self.live.finish();
         if let Some(r) = self.recorder.take() {

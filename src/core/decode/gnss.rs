@@ -119,6 +119,7 @@ impl GnssStream {
                 put("unknown_skipped", n.unknown_skipped);
                 put("truncated", n.truncated);
                 put("leap_seconds", n.leap_seconds);
+                put("parser_panics", n.parser_panics);
                 put("bytes_skipped", n.bytes_skipped);
             }
         }

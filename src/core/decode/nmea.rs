@@ -12,6 +12,9 @@
 //! * **Leap second**: `nmea` 0.8 rejects a seconds field of `60`; such a sentence is parsed as
 //!   `:59` and the second added back, so `23:59:60` gives the right UTC.
 //! * **Date**: from RMC or ZDA; later epochs without one keep following it across midnight.
+//! * **GST and GSA** are parsed here: `nmea` 0.6 has no GST, and panics on a GSA with more
+//!   than 12 satellite fields. (Versions 0.7/0.8 pin `serde_with` to an older minor than the
+//!   foxglove SDK needs, so Cargo cannot resolve them together.)
 //! * Unknown and proprietary (`$P...`) sentences are counted and skipped; a bad checksum or an
 //!   unparsable sentence is counted and never costs the next good sentence.
 
@@ -33,6 +36,8 @@ pub struct NmeaCounters {
     pub truncated: u64,
     pub bytes_skipped: u64,
     pub leap_seconds: u64,
+    /// Sentences on which the `nmea` crate panicked (caught; the sentence is dropped).
+    pub parser_panics: u64,
 }
 
 #[derive(Debug, Default)]
@@ -60,22 +65,19 @@ fn day_ns(d: &NaiveDate) -> Option<u64> {
     u64::try_from(days * 86_400).ok().map(|s| s * 1_000_000_000)
 }
 
-/// Rewrite an `hhmm60[.ss]` time field (first field after the address) to `hhmm59`; returns
-/// the new sentence when it did.
+/// Rewrite an `hhmm60[.ss]` time field (first field after the address) to `hhmm59`, with the
+/// checksum recomputed; `None` when the sentence has no leap second (or a bad checksum, which
+/// must stay a checksum error).
 fn leap_fix(s: &str) -> Option<String> {
-    let comma = s.find(',')?;
-    let field = s.get(comma + 1..comma + 7)?;
-    if field.len() == 6 && field.bytes().all(|b| b.is_ascii_digit()) && &field[4..6] == "60" {
-        let mut out = s.to_string();
-        out.replace_range(comma + 5..comma + 7, "59");
-        // The checksum covers the changed digits: '6'^'0' vs '5'^'9' differ, fix it.
-        let star = out.rfind('*')?;
-        let sum = out[1..star].bytes().fold(0u8, |a, b| a ^ b);
-        checked_body(s)?; // a bad checksum stays a checksum error
-        out.replace_range(star + 1..star + 3, &format!("{sum:02X}"));
-        return Some(out);
+    let body = checked_body(s)?;
+    let comma = body.find(',')?;
+    let field = body.get(comma + 1..comma + 7)?;
+    if !(field.bytes().all(|b| b.is_ascii_digit()) && &field[4..6] == "60") {
+        return None;
     }
-    None
+    let fixed = format!("{}59{}", &body[..comma + 5], &body[comma + 7..]);
+    let sum = fixed.bytes().fold(0u8, |a, b| a ^ b);
+    Some(format!("${fixed}*{sum:02X}"))
 }
 
 impl NmeaDecoder {
@@ -161,11 +163,21 @@ impl NmeaDecoder {
             Some(t) => (t, true),
             None => (text.to_string(), false),
         };
-        if owned.get(3..6) == Some("GST") {
-            self.gst(&owned, leap);
-            return;
+        match owned.get(3..6) {
+            Some("GST") => return self.gst(&owned, leap),
+            Some("GSA") => return self.gsa(&owned),
+            _ => {}
         }
-        let parsed = match nmea::parse_str(&owned) {
+        // A panic inside the third-party parser (0.6 had one, see `gsa`) must cost one
+        // sentence, not the daemon.
+        let parsed = match std::panic::catch_unwind(|| nmea::parse_str(&owned)) {
+            Ok(r) => r,
+            Err(_) => {
+                self.counters.parser_panics += 1;
+                return;
+            }
+        };
+        let parsed = match parsed {
             Ok(p) => p,
             Err(nmea::Error::ChecksumMismatch { .. }) => {
                 self.counters.checksum_errors += 1;
@@ -255,15 +267,33 @@ impl NmeaDecoder {
                     self.epoch().date_ns = day_ns(&date);
                 }
             }
-            ParseResult::GSA(g) => {
-                let f = &mut self.epoch().fix;
-                for (k, v) in [("pdop", g.pdop), ("hdop", g.hdop), ("vdop", g.vdop)] {
-                    if let Some(v) = v {
-                        f.extra.insert(k.into(), v as f64);
-                    }
-                }
-            }
             _ => self.counters.unknown_skipped += 1,
+        }
+    }
+
+    /// GSA (DOP and active satellites), parsed here: `nmea` 0.6 panics on a GSA with more
+    /// than 12 satellite fields (found by our fuzzer). Only the DOPs are kept: the last three
+    /// fields (an NMEA 4.1 system id, when present, comes after them).
+    fn gsa(&mut self, s: &str) {
+        let Some(body) = checked_body(s) else {
+            if s.contains('*') {
+                self.counters.checksum_errors += 1;
+            } else {
+                self.counters.truncated += 1;
+            }
+            return;
+        };
+        let f: Vec<&str> = body.split(',').collect();
+        if f.len() != 18 && f.len() != 19 {
+            self.counters.parse_errors += 1;
+            return;
+        }
+        self.counters.sentences += 1;
+        let fix = &mut self.epoch().fix;
+        for (k, v) in ["pdop", "hdop", "vdop"].iter().zip(&f[15..18]) {
+            if let Ok(x) = v.parse::<f64>() {
+                fix.extra.insert((*k).into(), x);
+            }
         }
     }
 
@@ -459,6 +489,38 @@ mod tests {
         assert_eq!(t[1] - t[0], 500_000_000);
         assert_eq!(t[2] - t[0], 1_000_000_000);
         assert_eq!(t[2] / 1_000_000_000, 1_483_228_800);
+    }
+
+    #[test]
+    fn text_after_the_checksum_does_not_confuse_the_leap_second_fix() {
+        // Found by the fuzzer: a second `*` after a valid checksum.
+        let s = format!(
+            "{}6,00,00*\r\n",
+            with_checksum("GPZDA,235960.00,31,12,2016,00,00").trim_end()
+        );
+        let (v, c) = decode_all(s.as_bytes());
+        assert_eq!(c.leap_seconds, 1, "{c:?}");
+        assert_eq!(v.len(), 1);
+    }
+
+    #[test]
+    fn gsa_with_too_many_satellite_fields_does_not_panic() {
+        // Found by the fuzzer: `nmea` 0.6 panics on more than 12 PRN fields.
+        let s = with_checksum("GPGSA,A,3,01,02,03,,,,,,,,,,,510..9,1.2");
+        let (_, c) = decode_all(s.as_bytes());
+        assert_eq!(c.sentences + c.parse_errors, 1, "{c:?}");
+        let good = with_checksum("GPGSA,A,3,01,02,03,,,,,,,,,,1.5,0.9,1.2");
+        let mut d = NmeaDecoder::default();
+        d.push(
+            with_checksum("GPRMC,120000.00,A,1258.29,N,07735.67,E,0.0,0.0,010126,,,A").as_bytes(),
+        );
+        d.push(good.as_bytes());
+        d.flush();
+        let f = d.next_fix().unwrap();
+        assert_eq!(
+            (f.extra["pdop"], f.extra["hdop"], f.extra["vdop"]),
+            (1.5, 0.9, 1.2)
+        );
     }
 
     #[test]

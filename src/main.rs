@@ -28,6 +28,8 @@ enum Command {
     Import(commands::import::ImportArgs),
     /// Export recordings to other tools' formats (.vbo).
     Export(commands::export::ExportArgs),
+    /// Print benchmark figures (decode throughput beside the peer tools).
+    Bench(commands::bench::BenchArgs),
     /// Rebuild a valid MCAP from an unfinished one (exit code 3 if something was lost).
     Recover(commands::recover::RecoverArgs),
 }
@@ -62,6 +64,7 @@ fn main() -> ExitCode {
         Command::Recover(a) => commands::recover::run(a),
         Command::Import(a) => commands::import::run(a),
         Command::Export(a) => commands::export::run(a),
+        Command::Bench(a) => commands::bench::run(a),
     };
     match r {
         Ok(code) => ExitCode::from(code),

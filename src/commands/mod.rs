@@ -1,6 +1,7 @@
 //! Command-line commands. Each returns an exit code: 0 ok, 1 error, 2 usage (clap),
 //! 3 finished but some data could not be kept (the `mcap` CLI's convention).
 
+pub mod bench;
 pub mod demo;
 pub mod export;
 pub mod import;

@@ -504,3 +504,55 @@ fn daemon_records_a_serial_vbox_and_closes_cleanly_on_sigterm() {
     assert!(s["counters"]["bytes_skipped"].as_f64().unwrap() >= (n * 11) as f64);
     drop(slave);
 }
+
+/// `[gnss] date`: a VBOX sends only a time of day; with a configured date the fix's UTC (and
+/// so `publish_time`) is on that date whatever the host clock says.
+#[test]
+fn configured_date_dates_vbox_fixes() {
+    use roadlog::core::decode::vbox3i::{VboxOptions, encode_frame};
+    use roadlog::core::event::{GnssFix, Payload};
+    use roadlog::core::time::ClockSample;
+    use roadlog::runtime::pipeline::{Input, Pipeline, PipelineOptions};
+    use roadlog::sinks::mcap::{Recorder, RecorderConfig};
+    let dir = tempfile::tempdir().unwrap();
+    let (rec, _) = Recorder::start(RecorderConfig::new(dir.path()), Default::default()).unwrap();
+    let noon = roadlog::config::parse_date_noon("2018-10-18").unwrap();
+    let mut p = Pipeline::new(
+        ClockSample {
+            mono_ns: 0,
+            wall_ns: 1_765_000_000_000_000_000,
+        }, // host says 2025
+        PipelineOptions {
+            gnss_sources: 1,
+            gnss_protocol: roadlog::core::decode::gnss::Protocol::Vbox3i,
+            gnss_date_noon_ns: Some(noon),
+            vbox: VboxOptions::default(),
+            dbc: None,
+            record_unknown_can: true,
+            live_print: false,
+        },
+        Some(rec),
+    );
+    let fix = GnssFix {
+        satellites: Some(2),
+        time_of_day_s: Some(30_000.0),
+        latitude_deg: Some(12.97),
+        longitude_deg: Some(77.59),
+        ..Default::default()
+    };
+    p.handle(Input::Bytes {
+        source: 0,
+        t_mono_ns: 1_000,
+        data: encode_frame(0xff, &fix),
+    });
+    let files = p.finish().files;
+    let replay = roadlog::sources::replay::Replay::open(&files).unwrap();
+    let utc: Vec<u64> = replay
+        .filter_map(|r| match r.envelope()?.payload {
+            Payload::Gnss(f) => f.utc_ns,
+            _ => None,
+        })
+        .collect();
+    // 2018-10-18T08:20:00Z
+    assert_eq!(utc, vec![1_539_850_800_000_000_000]);
+}

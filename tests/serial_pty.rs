@@ -1,5 +1,5 @@
-//! A VBOX 3i byte stream through a real pseudo-terminal into the daemon: 100 Hz frames at
-//! 115200-baud pace, random garbage bursts and bad-CRC frames between them, and the device
+//! A VBOX 3i byte stream through a real pseudo-terminal into the daemon: 100 Hz frames, each
+//! written at 115200-baud pace, random garbage bursts and bad-CRC frames between them, and the device
 //! unplugged (pty closed) and plugged back (a new pty behind the same symlink, as udev does
 //! for /dev/serial/by-id/) in the middle. Every good frame must be recorded exactly once, no
 //! bad one, with East-positive positions near Bengaluru, and a gap event recorded.
@@ -73,6 +73,8 @@ fn every_good_frame_once_through_garbage_and_replug() {
                     range: std::ops::Range<u64>,
                     rng: &mut rand_chacha::ChaCha8Rng| {
         let mut buf = vec![];
+        let start = std::time::Instant::now();
+        let first = range.start;
         for i in range {
             let f = frame(i, t0);
             match rng.random_range(0..10) {
@@ -101,12 +103,14 @@ fn every_good_frame_once_through_garbage_and_replug() {
                     good.push(i);
                 }
             }
-            if buf.len() > 512 {
-                paced_write(w, &buf);
-                buf.clear();
+            // Each frame's bytes at 115200 baud, one frame every 10 ms (100 Hz).
+            paced_write(w, &buf);
+            buf.clear();
+            let due = start + Duration::from_millis(10 * (i - first + 1));
+            if let Some(wait) = due.checked_duration_since(std::time::Instant::now()) {
+                std::thread::sleep(wait);
             }
         }
-        paced_write(w, &buf);
     };
     send(&mut master, 0..300, &mut rng);
     std::thread::sleep(Duration::from_millis(400)); // let the daemon read everything

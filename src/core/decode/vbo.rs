@@ -284,6 +284,23 @@ mod tests {
     }
 
     #[test]
+    fn columns_in_another_order_map_by_name() {
+        // RaceBox-style: time first, satellites last, UTF-8, `at` without seconds.
+        let t = "File created on 05/07/2026 at 11:03\n\n[column names]\ntime lat long velocity heading height sats Lap\n\n[data]\n090358.200 +2677.500 -655.000 100.000 45.0 +00034.00 017 3\n";
+        let v = parse(t.as_bytes());
+        assert_eq!(v.fixes.len(), 1);
+        let f = &v.fixes[0];
+        assert_eq!(f.satellites, Some(17));
+        assert!((f.longitude_deg.unwrap() - 655.0 / 60.0).abs() < 1e-12);
+        assert_eq!(f.extra["Lap"], 3.0);
+        assert_eq!(f.time_of_day_s, Some(9.0 * 3600.0 + 3.0 * 60.0 + 58.2));
+        assert_eq!(
+            f.utc_ns.unwrap() / 1_000_000_000 % 86_400,
+            9 * 3600 + 3 * 60 + 58
+        );
+    }
+
+    #[test]
     fn write_then_parse_round_trips() {
         let fix = GnssFix {
             satellites: Some(9),

@@ -1,8 +1,10 @@
 //! `roadlog import FILE... --out X.mcap`: recordings from other tools into one MCAP file,
 //! format detected from the content: Racelogic `.vbo` text, or a raw VBOX 3i serial capture
-//! (`$VBOX3i` binary), or an NMEA 0183 log. Derived values (grade, cumulative distance) are
+//! (`$VBOX3i` binary), an NMEA 0183 log, or a candump log (`--dbc` decodes its signals). Derived values (grade, cumulative distance) are
 //! added as the daemon adds them live.
 
+use crate::core::decode::candump;
+use crate::core::decode::dbc::DbcDecoder;
 use crate::core::decode::nmea::NmeaDecoder;
 use crate::core::decode::vbo;
 use crate::core::decode::vbox3i::{VboxFrame, VboxFramer, VboxOptions};
@@ -25,10 +27,14 @@ pub struct ImportArgs {
     /// UTC date (YYYY-MM-DD) for inputs that carry only a time of day (raw VBOX captures).
     #[arg(long)]
     pub date: Option<String>,
+    /// DBC file to decode candump logs with (signals on `/can/<Message>`).
+    #[arg(long)]
+    pub dbc: Option<PathBuf>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {
+    Candump,
     Vbo,
     VboxBinary,
     Nmea,
@@ -37,7 +43,11 @@ pub enum Format {
 pub fn detect(bytes: &[u8]) -> Option<Format> {
     let head = &bytes[..bytes.len().min(64 * 1024)];
     let has = |n: &[u8]| head.windows(n.len()).any(|w| w == n);
-    if head.starts_with(b"File created") || (has(b"[header]") && has(b"[column names]")) {
+    let candump_line =
+        head.first() == Some(&b'(') && head.iter().take_while(|&&b| b != b'\n').any(|&b| b == b'#');
+    if candump_line {
+        Some(Format::Candump)
+    } else if head.starts_with(b"File created") || (has(b"[header]") && has(b"[column names]")) {
         Some(Format::Vbo)
     } else if has(b"$VBOX3i,") {
         Some(Format::VboxBinary)
@@ -82,6 +92,7 @@ pub fn read_fixes(path: &Path, date_noon_ns: Option<u64>) -> anyhow::Result<(Vec
             let c = &fr.counters;
             Ok((fixes, c.crc_failures + c.reserved_rejected))
         }
+        Some(Format::Candump) => bail!("{}: a candump log has no GNSS fixes", path.display()),
         Some(Format::Nmea) => {
             let mut d = NmeaDecoder::default();
             d.push(&bytes);
@@ -113,6 +124,61 @@ pub fn read_fixes(path: &Path, date_noon_ns: Option<u64>) -> anyhow::Result<(Vec
     }
 }
 
+/// Everything one input file contributes, as envelopes (log_time = the file's UTC).
+fn envelopes_of(
+    path: &Path,
+    date_noon_ns: Option<u64>,
+    dbc: Option<&DbcDecoder>,
+) -> anyhow::Result<(Vec<Envelope>, String)> {
+    let bytes = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    let mut out = vec![];
+    let env = |t: u64, p: Payload| Envelope {
+        t_mono_ns: t,
+        log_time_ns: t,
+        source_time_ns: Some(t),
+        payload: p,
+    };
+    if detect(&bytes) == Some(Format::Candump) {
+        let (frames, bad) = candump::parse(&bytes);
+        let mut decoded = 0;
+        for l in &frames {
+            out.push(env(l.t_ns, Payload::CanFrame(l.frame.clone())));
+            if let (Some(d), Some(data)) = (dbc, l.frame.bytes())
+                && !l.frame.error
+                && !l.frame.rtr
+                && let Some(s) = d.decode(l.frame.id, l.frame.extended, &data)
+            {
+                out.push(env(l.t_ns, Payload::CanSignals(s)));
+                decoded += 1;
+            }
+        }
+        let summary = format!(
+            "{}: {} CAN frames ({decoded} decoded by the DBC), {bad} malformed lines skipped",
+            path.display(),
+            frames.len()
+        );
+        return Ok((out, summary));
+    }
+    let (mut fixes, bad) = read_fixes(path, date_noon_ns)?;
+    let mut derive = Derive::default();
+    let mut last = 0;
+    for (i, mut f) in fixes.drain(..).enumerate() {
+        derive.apply(&mut f, i as u64);
+        let t = f.utc_ns.unwrap_or(last);
+        last = t;
+        out.push(Envelope {
+            source_time_ns: f.utc_ns,
+            ..env(t, Payload::Gnss(f))
+        });
+    }
+    let summary = format!(
+        "{}: {} fixes, {bad} malformed rows skipped",
+        path.display(),
+        out.len()
+    );
+    Ok((out, summary))
+}
+
 pub fn run(a: ImportArgs) -> anyhow::Result<u8> {
     let noon = match a.date.as_deref() {
         Some(d) => Some(
@@ -124,21 +190,33 @@ pub fn run(a: ImportArgs) -> anyhow::Result<u8> {
     if a.out.exists() {
         bail!("{}: already exists; choose another --out", a.out.display());
     }
+    let dbc = match &a.dbc {
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("{}: cannot read the DBC", p.display()))?;
+            Some(DbcDecoder::from_text(&text).with_context(|| format!("{}", p.display()))?)
+        }
+        None => None,
+    };
     let mut all = vec![];
     for f in &a.files {
-        let (mut fixes, bad) = read_fixes(f, noon)?;
-        let mut derive = Derive::default();
-        for (i, x) in fixes.iter_mut().enumerate() {
-            derive.apply(x, i as u64);
-        }
-        println!(
-            "{}: {} fixes, {} malformed rows skipped",
-            f.display(),
-            fixes.len(),
-            bad
-        );
-        all.push((f.clone(), fixes, bad));
+        let (envs, summary) = envelopes_of(f, noon, dbc.as_ref())?;
+        println!("{summary}");
+        let last = envs.last().map_or(0, |e| e.log_time_ns);
+        all.extend(envs);
+        all.push(Envelope {
+            t_mono_ns: last,
+            log_time_ns: last,
+            source_time_ns: None,
+            payload: Payload::Event(Notice {
+                component: "import".into(),
+                kind: "imported".into(),
+                detail: summary,
+            }),
+        });
     }
+    // Several inputs become one stream in time order (stable: a file's own order is kept).
+    all.sort_by_key(|e| e.log_time_ns);
     let mut rc = RecorderConfig::new(a.out.parent().unwrap_or(Path::new(".")));
     rc.single_file = Some(a.out.clone());
     let meta = BTreeMap::from([
@@ -157,35 +235,13 @@ pub fn run(a: ImportArgs) -> anyhow::Result<u8> {
         ),
     ]);
     let (mut rec, _) = Recorder::start(rc, meta)?;
-    let mut n = 0;
-    for (path, fixes, bad) in all {
-        let mut last = 0;
-        for f in fixes {
-            let t = f.utc_ns.unwrap_or(last);
-            last = t;
-            rec.write(&Envelope {
-                t_mono_ns: t,
-                log_time_ns: t,
-                source_time_ns: f.utc_ns,
-                payload: Payload::Gnss(f),
-            });
-            n += 1;
-        }
-        rec.write(&Envelope {
-            t_mono_ns: last,
-            log_time_ns: last,
-            source_time_ns: None,
-            payload: Payload::Event(Notice {
-                component: "import".into(),
-                kind: "imported".into(),
-                detail: format!("{}: {bad} malformed rows skipped", path.display()),
-            }),
-        });
+    for e in &all {
+        rec.write(e);
     }
     let files = rec.close();
     let Some(out) = files.first() else {
         bail!("{}: the output could not be written", a.out.display());
     };
-    println!("wrote {n} fixes to {}", out.display());
+    println!("wrote {} events to {}", all.len(), out.display());
     Ok(0)
 }

@@ -97,6 +97,12 @@ pub struct CanFrame {
     pub fd: bool,
     /// Payload bytes as lowercase hex.
     pub data: String,
+    /// Data length code of a remote (RTR) frame, which carries no data.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dlc: Option<u8>,
+    /// CAN FD flags (BRS 0x1, ESI 0x2, FDF 0x4) of an FD frame.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fd_flags: Option<u8>,
 }
 
 impl CanFrame {
@@ -109,6 +115,8 @@ impl CanFrame {
             error: false,
             fd: false,
             data: hex_encode(data),
+            dlc: None,
+            fd_flags: None,
         }
     }
 

@@ -1,5 +1,6 @@
 //! Wire-format decoders: bytes or frames in, typed payloads out.
 
+pub mod candump;
 pub mod dbc;
 pub mod gnss;
 pub mod nmea;

@@ -1,0 +1,146 @@
+//! candump log files (`candump -L` format, `(sec.usec) iface ID#DATA`): read with the
+//! `socketcan` crate's parser (standard and extended IDs, RTR, CAN FD `##`, error frames), and
+//! written with its `Display`, which is the format `canplayer` reads.
+
+use crate::core::event::CanFrame;
+use socketcan::dump::{CanDumpRecord, Reader};
+use socketcan::id::FdFlags;
+use socketcan::{
+    CanAnyFrame, CanDataFrame, CanErrorFrame, CanFdFrame, CanRemoteFrame, EmbeddedFrame,
+    ExtendedId, Frame, Id, StandardId,
+};
+
+/// One logged frame with its (realtime) timestamp.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Logged {
+    pub t_ns: u64,
+    pub frame: CanFrame,
+}
+
+/// Parse a whole log; lines that do not parse are counted, not fatal.
+pub fn parse(bytes: &[u8]) -> (Vec<Logged>, u64) {
+    let mut r = Reader::from_reader(bytes);
+    let mut out = vec![];
+    let mut bad = 0;
+    loop {
+        match r.next_record() {
+            Ok(Some(rec)) => out.push(Logged {
+                t_ns: rec.t_us * 1000,
+                frame: from_any(&rec.device, &rec.frame),
+            }),
+            Ok(None) => break,
+            Err(socketcan::dump::ParseError::Io(_)) => {
+                bad += 1;
+                break;
+            }
+            Err(_) => bad += 1,
+        }
+    }
+    (out, bad)
+}
+
+fn from_any(iface: &str, f: &CanAnyFrame) -> CanFrame {
+    let id_bits = |raw: u32, ext: bool| if ext { raw & 0x1fff_ffff } else { raw & 0x7ff };
+    match f {
+        CanAnyFrame::Normal(d) => CanFrame::new(
+            iface,
+            id_bits(d.raw_id(), d.is_extended()),
+            d.is_extended(),
+            d.data(),
+        ),
+        CanAnyFrame::Remote(r) => {
+            let mut c = CanFrame::new(
+                iface,
+                id_bits(r.raw_id(), r.is_extended()),
+                r.is_extended(),
+                &[],
+            );
+            c.rtr = true;
+            c.dlc = Some(r.dlc() as u8);
+            c
+        }
+        CanAnyFrame::Error(e) => {
+            let mut c = CanFrame::new(iface, e.error_bits(), true, e.data());
+            c.error = true;
+            c
+        }
+        CanAnyFrame::Fd(d) => {
+            let mut c = CanFrame::new(
+                iface,
+                id_bits(d.raw_id(), d.is_extended()),
+                d.is_extended(),
+                d.data(),
+            );
+            c.fd = true;
+            c.fd_flags = Some(d.flags().bits());
+            c
+        }
+    }
+}
+
+fn to_any(f: &CanFrame) -> Option<CanAnyFrame> {
+    let data = f.bytes()?;
+    let id: Id = if f.extended {
+        ExtendedId::new(f.id)?.into()
+    } else {
+        StandardId::new(u16::try_from(f.id).ok()?)?.into()
+    };
+    Some(if f.error {
+        CanAnyFrame::Error(CanErrorFrame::new_error(f.id, &data).ok()?)
+    } else if f.rtr {
+        CanAnyFrame::Remote(CanRemoteFrame::new_remote(id, f.dlc.unwrap_or(0) as usize)?)
+    } else if f.fd {
+        let flags = FdFlags::from_bits_truncate(f.fd_flags.unwrap_or(0));
+        CanAnyFrame::Fd(CanFdFrame::with_flags(id, &data, flags)?)
+    } else {
+        CanAnyFrame::Normal(CanDataFrame::new(id, &data)?)
+    })
+}
+
+/// One candump line (without the newline); `None` for a frame that cannot be expressed
+/// (an ID out of range, too much data).
+pub fn format_line(t_ns: u64, f: &CanFrame) -> Option<String> {
+    let rec = CanDumpRecord {
+        t_us: t_ns / 1000,
+        device: if f.interface.is_empty() {
+            "can0".into()
+        } else {
+            f.interface.clone()
+        },
+        frame: to_any(f)?,
+        direction: None,
+    };
+    Some(rec.to_string())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LOG: &str = "(1735270496.916858) can0 110#00112233\n\
+(1735270588.936508) can0 120##500112233445566778899AABB\n\
+(1735279041.257318) can1 104#R\n\
+(1735279048.349278) can1 110#R4\n\
+(1469439874.299654) can1 104#\n\
+(1785099856.242430) can1 20000004#000C000000000000\n\
+(1785099856.242431) can1 1ABCDEF0#DEADBEEF\n\
+this is not a frame\n\
+(1785099856.242432) can1 7FF#0102\n";
+
+    #[test]
+    fn every_kind_parses_and_writes_back_identically() {
+        let (recs, bad) = parse(LOG.as_bytes());
+        assert_eq!(bad, 1);
+        assert_eq!(recs.len(), 8);
+        assert!(recs[1].frame.fd && recs[1].frame.fd_flags == Some(5));
+        assert!(recs[2].frame.rtr && recs[3].frame.dlc == Some(4));
+        assert!(recs[5].frame.error);
+        assert!(recs[6].frame.extended && recs[6].frame.id == 0x1ABCDEF0);
+        let back: Vec<String> = recs
+            .iter()
+            .map(|r| format_line(r.t_ns, &r.frame).unwrap())
+            .collect();
+        let want: Vec<&str> = LOG.lines().filter(|l| l.starts_with('(')).collect();
+        assert_eq!(back, want);
+    }
+}

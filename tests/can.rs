@@ -145,7 +145,7 @@ fn property_decoder_inverts_an_independent_encoder() {
                     data[(bit / 8) as usize] |= (v as u8) << (bit % 8);
                     bit = if s.byte_order == can_dbc::ByteOrder::LittleEndian {
                         bit + 1
-                    } else if bit % 8 == 0 {
+                    } else if bit.is_multiple_of(8) {
                         bit + 15
                     } else {
                         bit - 1

@@ -38,6 +38,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         }
         None => None,
     };
+    let dbc_ids = dbc.as_ref().map(|d| d.message_ids());
     let signals = Signals::install().context("cannot install signal handlers")?;
     let recorder = match &cfg.recorder {
         Some(r) => {
@@ -100,6 +101,10 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
     if let Some(c) = cfg.can.clone() {
         let src = CanSource {
             interface: c.interface,
+            filters: match (&dbc_ids, c.record_all) {
+                (Some(ids), false) => Some(ids.clone()),
+                _ => None,
+            },
         };
         let (tx, stop) = (tx.clone(), signals.stop.clone());
         threads.push(

@@ -357,6 +357,10 @@ impl Pipeline {
         loop {
             if signals.stop_requested() {
                 tracing::info!("stop requested; closing files");
+                // What the sources already queued is data: record it before closing.
+                for i in rx.try_iter() {
+                    self.handle(i);
+                }
                 break;
             }
             if signals.take_hup() {

@@ -1,22 +1,150 @@
-//! SocketCAN source: reads raw CAN frames with the kernel's receive timestamp on its own
-//! thread and sends them to the pipeline.
+//! SocketCAN source: raw CAN frames with the kernel's receive timestamp, read on their own
+//! thread and sent to the pipeline.
 //!
-//! The kernel stamps frames on the realtime clock (`SO_TIMESTAMP`); they are moved onto the
-//! monotonic base as `mono = kernel_rt − (rt_now − mono_now)`, sampled right after the read,
-//! so queueing in the socket does not distort the receive instant. The interface going down
-//! or disappearing records a gap and the socket is reopened with backoff.
+//! * Kernel filters are built from the DBC's messages (unless `record_all`); error frames are
+//!   always delivered (error filter: all classes) and decoded into notices: bus-off,
+//!   error-passive/warning (controller problems), restarted.
+//! * A 4 MiB receive buffer (`SO_RCVBUFFORCE`, else `SO_RCVBUF` as far as `rmem_max` allows):
+//!   the default buffer loses a burst (measured: 278 of 1000 frames kept).
+//! * Frames are read with our own `recvmsg`, because `socketcan` 4 keeps only the timestamp
+//!   control messages and drops `SO_RXQ_OVFL`, the kernel's count of frames it discarded for
+//!   this socket; that count is published and every increase is a notice.
+//! * The kernel stamps frames on the realtime clock (`SO_TIMESTAMPNS`); they are moved onto the
+//!   monotonic base as `mono = kernel_rt − (rt_now − mono_now)`, sampled right after the read.
+//! * The interface going down, bus-off or the interface disappearing never stops the daemon: a
+//!   gap is recorded and the socket reopened with backoff (0.2 s doubling to 5 s).
 
-use crate::core::event::{CanFrame, Notice};
+use crate::core::event::{CanFrame, Notice, Status};
 use crate::runtime::clock;
 use crate::runtime::pipeline::Input;
 use crossbeam_channel::{Sender, TrySendError};
-use socketcan::{CanSocket, EmbeddedFrame, Frame, Socket, SocketOptions};
+use socketcan::{CanErrorFrame, CanFilter, CanSocket, Socket, SocketOptions};
+use std::collections::BTreeMap;
+use std::os::fd::AsRawFd;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::time::{Duration, UNIX_EPOCH};
+use std::time::Duration;
+
+pub const RCVBUF_BYTES: i32 = 4 * 1024 * 1024;
+const CAN_EFF_FLAG: u32 = 0x8000_0000;
+const CAN_RTR_FLAG: u32 = 0x4000_0000;
+const CAN_ERR_FLAG: u32 = 0x2000_0000;
+const CAN_EFF_MASK: u32 = 0x1fff_ffff;
+const CAN_SFF_MASK: u32 = 0x7ff;
 
 pub struct CanSource {
     pub interface: String,
+    /// Kernel filters: only these (id, extended) are delivered. `None`: everything.
+    pub filters: Option<Vec<(u32, bool)>>,
+}
+
+#[derive(Default)]
+struct Counters {
+    frames: u64,
+    error_frames: u64,
+    kernel_drops: u64,
+    queue_drops: u64,
+    opens: u64,
+    gaps: u64,
+}
+
+/// One received frame, its kernel timestamp and the socket's cumulative drop count.
+struct Received {
+    frame: libc::can_frame,
+    kernel_ns: Option<u64>,
+    dropped_total: Option<u32>,
+}
+
+fn setsockopt_int(fd: i32, opt: i32, v: i32) -> std::io::Result<()> {
+    // SAFETY: a plain integer socket option on a socket we own.
+    let rc = unsafe {
+        libc::setsockopt(
+            fd,
+            libc::SOL_SOCKET,
+            opt,
+            &v as *const i32 as *const libc::c_void,
+            std::mem::size_of::<i32>() as libc::socklen_t,
+        )
+    };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+fn recv(fd: i32) -> std::io::Result<Received> {
+    // SAFETY: recvmsg into buffers we own and sized; control messages are walked with the libc
+    // CMSG macros within `msg_controllen`.
+    unsafe {
+        let mut frame: libc::can_frame = std::mem::zeroed();
+        let mut iov = libc::iovec {
+            iov_base: &mut frame as *mut _ as *mut libc::c_void,
+            iov_len: std::mem::size_of::<libc::can_frame>(),
+        };
+        let mut cbuf = [0u64; 32];
+        let mut msg: libc::msghdr = std::mem::zeroed();
+        msg.msg_iov = &mut iov;
+        msg.msg_iovlen = 1;
+        msg.msg_control = cbuf.as_mut_ptr() as *mut libc::c_void;
+        msg.msg_controllen = std::mem::size_of_val(&cbuf) as _;
+        let n = libc::recvmsg(fd, &mut msg, 0);
+        if n < 0 {
+            return Err(std::io::Error::last_os_error());
+        }
+        if (n as usize) < std::mem::size_of::<libc::can_frame>() {
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::InvalidData,
+                "short CAN frame",
+            ));
+        }
+        let mut out = Received {
+            frame,
+            kernel_ns: None,
+            dropped_total: None,
+        };
+        let mut c = libc::CMSG_FIRSTHDR(&msg);
+        while !c.is_null() {
+            let data = libc::CMSG_DATA(c);
+            if (*c).cmsg_level == libc::SOL_SOCKET {
+                if (*c).cmsg_type == libc::SCM_TIMESTAMPNS {
+                    let ts = std::ptr::read_unaligned(data as *const libc::timespec);
+                    out.kernel_ns = Some(ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64);
+                } else if (*c).cmsg_type == libc::SO_RXQ_OVFL {
+                    out.dropped_total = Some(std::ptr::read_unaligned(data as *const u32));
+                }
+            }
+            c = libc::CMSG_NXTHDR(&msg, c);
+        }
+        Ok(out)
+    }
+}
+
+fn error_notices(frame: &libc::can_frame) -> Vec<(&'static str, String)> {
+    let id = frame.can_id & CAN_EFF_MASK;
+    let Ok(e) = CanErrorFrame::new_error(id, &frame.data[..(frame.can_dlc as usize).min(8)]) else {
+        return vec![];
+    };
+    let err = e.into_error();
+    let mut out = vec![];
+    for c in err.causes() {
+        use socketcan::errors::ErrorCause::*;
+        let kind = match c {
+            BusOff => "bus_off",
+            Restarted => "restarted",
+            Controller(_) => "controller_problem",
+            NoAck => "no_ack",
+            BusError => "bus_error",
+            Protocol { .. } => "protocol_violation",
+            TransmitTimeout => "transmit_timeout",
+            LostArbitration(_) => "lost_arbitration",
+            Transceiver { .. } => "transceiver",
+            Counters { .. } => continue,
+            _ => "unknown_error",
+        };
+        out.push((kind, format!("{c:?}")));
+    }
+    out
 }
 
 impl CanSource {
@@ -32,24 +160,66 @@ impl CanSource {
         }
     }
 
+    fn status(&self, c: &Counters, state: &str) -> Input {
+        Input::Status {
+            t_mono_ns: clock::mono_ns(),
+            status: Status {
+                component: "can_socket".into(),
+                state: state.into(),
+                counters: BTreeMap::from([
+                    ("frames".to_string(), c.frames as f64),
+                    ("error_frames".to_string(), c.error_frames as f64),
+                    ("kernel_drops".to_string(), c.kernel_drops as f64),
+                    ("queue_drops".to_string(), c.queue_drops as f64),
+                    ("opens".to_string(), c.opens as f64),
+                    ("gaps".to_string(), c.gaps as f64),
+                ]),
+                detail: self.interface.clone(),
+            },
+        }
+    }
+
+    fn open(&self) -> std::io::Result<CanSocket> {
+        let s = CanSocket::open(&self.interface)?;
+        s.set_read_timeout(Duration::from_millis(200))?;
+        let fd = s.as_raw_fd();
+        setsockopt_int(fd, libc::SO_TIMESTAMPNS, 1)?;
+        setsockopt_int(fd, libc::SO_RXQ_OVFL, 1)?;
+        if setsockopt_int(fd, libc::SO_RCVBUFFORCE, RCVBUF_BYTES).is_err() {
+            // Without CAP_NET_ADMIN: as much as net.core.rmem_max allows.
+            setsockopt_int(fd, libc::SO_RCVBUF, RCVBUF_BYTES)?;
+        }
+        if let Some(list) = &self.filters {
+            let f: Vec<CanFilter> = list
+                .iter()
+                .map(|&(id, ext)| {
+                    if ext {
+                        CanFilter::new(id | CAN_EFF_FLAG, CAN_EFF_MASK | CAN_EFF_FLAG)
+                    } else {
+                        CanFilter::new(id, CAN_SFF_MASK | CAN_EFF_FLAG)
+                    }
+                })
+                .collect();
+            s.set_filters(&f)?;
+        }
+        s.set_error_filter_accept_all()?;
+        Ok(s)
+    }
+
     pub fn run(self, tx: Sender<Input>, stop: Arc<AtomicBool>) {
         let mut backoff = Duration::from_millis(200);
         let mut reported = false;
-        let mut dropped = 0u64;
+        let mut c = Counters::default();
+        let mut last_status = 0u64;
         while !stop.load(Ordering::Relaxed) {
-            let sock = CanSocket::open(&self.interface).and_then(|s| {
-                s.set_read_timeout(Duration::from_millis(200))?;
-                s.set_recv_timestamp(true)?;
-                s.set_error_filter_accept_all()?;
-                Ok(s)
-            });
-            let sock = match sock {
+            let sock = match self.open() {
                 Ok(s) => s,
                 Err(e) => {
                     if !reported {
                         tracing::warn!("{}: cannot open ({e}); retrying", self.interface);
                         let _ =
                             tx.send(self.notice("open_failed", format!("{}: {e}", self.interface)));
+                        let _ = tx.send(self.status(&c, "waiting"));
                         reported = true;
                     }
                     std::thread::sleep(backoff);
@@ -57,56 +227,109 @@ impl CanSource {
                     continue;
                 }
             };
+            c.opens += 1;
             reported = false;
             backoff = Duration::from_millis(200);
-            let _ = tx.send(self.notice("opened", self.interface.clone()));
+            tracing::info!("{}: open", self.interface);
+            if tx
+                .send(self.notice("opened", self.interface.clone()))
+                .is_err()
+            {
+                return;
+            }
+            let fd = sock.as_raw_fd();
+            let mut dropped_seen: Option<u32> = None;
             let reason = loop {
                 if stop.load(Ordering::Relaxed) {
                     return;
                 }
-                match sock.read_frame_with_timestamp() {
-                    Ok((f, ts)) => {
-                        let wall = clock::wall_ns();
-                        let mono = clock::mono_ns();
-                        let k = ts
-                            .duration_since(UNIX_EPOCH)
-                            .map(|d| d.as_nanos() as u64)
-                            .unwrap_or(wall);
-                        let t_mono = (mono as i128 - (wall as i128 - k as i128)).max(0) as u64;
-                        let mut frame = CanFrame::new(
-                            &self.interface,
-                            f.raw_id() & 0x1fff_ffff,
-                            f.is_extended(),
-                            f.data(),
-                        );
-                        frame.rtr = f.is_remote_frame();
-                        frame.error = f.is_error_frame();
-                        let input = Input::Can {
-                            t_mono_ns: t_mono,
-                            kernel_ns: Some(k),
-                            frame,
-                        };
-                        match tx.try_send(input) {
-                            Ok(()) => {}
-                            Err(TrySendError::Full(_)) => dropped += 1,
-                            Err(TrySendError::Disconnected(_)) => return,
-                        }
+                let now = clock::mono_ns();
+                if now.saturating_sub(last_status) > 1_000_000_000 {
+                    last_status = now;
+                    if tx.send(self.status(&c, "open")).is_err() {
+                        return;
                     }
+                }
+                let r = match recv(fd) {
+                    Ok(r) => r,
                     Err(e)
                         if matches!(
                             e.kind(),
-                            std::io::ErrorKind::WouldBlock | std::io::ErrorKind::TimedOut
-                        ) => {}
+                            std::io::ErrorKind::WouldBlock
+                                | std::io::ErrorKind::TimedOut
+                                | std::io::ErrorKind::Interrupted
+                        ) =>
+                    {
+                        continue;
+                    }
                     Err(e) => break e.to_string(),
+                };
+                let wall = clock::wall_ns();
+                let mono = clock::mono_ns();
+                if let Some(total) = r.dropped_total {
+                    let prev = dropped_seen.unwrap_or(0);
+                    if total > prev {
+                        c.kernel_drops += (total - prev) as u64;
+                        let _ = tx.send(self.notice(
+                            "kernel_drops",
+                            format!(
+                                "{} frames dropped by the kernel (socket buffer full)",
+                                total - prev
+                            ),
+                        ));
+                    }
+                    dropped_seen = Some(total);
+                }
+                let k = r.kernel_ns.unwrap_or(wall);
+                let t_mono = (mono as i128 - (wall as i128 - k as i128)).max(0) as u64;
+                let id_word = r.frame.can_id;
+                let ext = id_word & CAN_EFF_FLAG != 0;
+                let is_err = id_word & CAN_ERR_FLAG != 0;
+                let dlc = (r.frame.can_dlc as usize).min(8);
+                let mut frame = CanFrame::new(
+                    &self.interface,
+                    if ext || is_err {
+                        id_word & CAN_EFF_MASK
+                    } else {
+                        id_word & CAN_SFF_MASK
+                    },
+                    ext,
+                    if id_word & CAN_RTR_FLAG != 0 {
+                        &[]
+                    } else {
+                        &r.frame.data[..dlc]
+                    },
+                );
+                frame.rtr = id_word & CAN_RTR_FLAG != 0;
+                if frame.rtr {
+                    frame.dlc = Some(r.frame.can_dlc);
+                }
+                frame.error = is_err;
+                if is_err {
+                    c.error_frames += 1;
+                    for (kind, detail) in error_notices(&r.frame) {
+                        tracing::warn!("{}: {kind}: {detail}", self.interface);
+                        let _ = tx.send(self.notice(kind, format!("{}: {detail}", self.interface)));
+                    }
+                } else {
+                    c.frames += 1;
+                }
+                let input = Input::Can {
+                    t_mono_ns: t_mono,
+                    kernel_ns: Some(k),
+                    frame,
+                };
+                match tx.try_send(input) {
+                    Ok(()) => {}
+                    Err(TrySendError::Full(_)) => c.queue_drops += 1,
+                    Err(TrySendError::Disconnected(_)) => return,
                 }
             };
-            let _ = tx.send(self.notice(
-                "gap",
-                format!(
-                    "{}: {reason} (queue drops so far: {dropped})",
-                    self.interface
-                ),
-            ));
+            c.gaps += 1;
+            tracing::warn!("{}: lost ({reason}); reopening", self.interface);
+            let _ = tx.send(self.notice("gap", format!("{}: {reason}", self.interface)));
+            let _ = tx.send(self.status(&c, "reopening"));
+            drop(sock);
             std::thread::sleep(backoff);
         }
     }

@@ -117,6 +117,13 @@ impl DbcDecoder {
         self.messages.get(&(id, extended))
     }
 
+    /// (id, extended) of every message, for kernel receive filters.
+    pub fn message_ids(&self) -> Vec<(u32, bool)> {
+        let mut v: Vec<_> = self.messages.keys().copied().collect();
+        v.sort_unstable();
+        v
+    }
+
     /// Decode a frame; `None` when the ID is not in the DBC.
     pub fn decode(&self, id: u32, extended: bool, data: &[u8]) -> Option<CanSignals> {
         let m = self.messages.get(&(id, extended))?;

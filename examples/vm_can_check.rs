@@ -1,0 +1,154 @@
+//! Runs inside the test VM (tests/vm/run.sh boots it): a real kernel's vcan, roadlog's CAN
+//! source, pipeline and recorder. Sends 100 000 frames in bursts, takes the interface down and
+//! up, injects a bus-off error frame, then reads the recording back and prints one line
+//! `VMRESULT {json}` for the host-side test (tests/can_vm.rs) to check.
+
+use roadlog::core::decode::gnss::Protocol;
+use roadlog::core::decode::vbox3i::VboxOptions;
+use roadlog::core::event::Payload;
+use roadlog::runtime::clock;
+use roadlog::runtime::pipeline::{Pipeline, PipelineOptions};
+use roadlog::runtime::shutdown::Signals;
+use roadlog::sinks::mcap::{Recorder, RecorderConfig};
+use roadlog::sources::can::CanSource;
+use roadlog::sources::replay::Replay;
+use socketcan::{CanDataFrame, CanInterface, CanSocket, EmbeddedFrame, Socket, StandardId};
+use std::os::fd::AsRawFd;
+use std::time::Duration;
+
+const FRAMES: u32 = 100_000;
+const BURST: u32 = 1_000;
+
+fn send_all(sock: &CanSocket, from: u32, to: u32) -> u64 {
+    let mut retries = 0;
+    for i in from..to {
+        let id = StandardId::new(0x100 + (i % 16) as u16).expect("id");
+        let mut data = i.to_le_bytes().to_vec();
+        data.extend_from_slice(&[0xa5, 0x5a, (i >> 8) as u8, i as u8]);
+        let f = CanDataFrame::new(id, &data).expect("frame");
+        while sock.write_frame(&f).is_err() {
+            retries += 1;
+            std::thread::sleep(Duration::from_micros(200));
+        }
+        if (i + 1) % BURST == 0 {
+            std::thread::sleep(Duration::from_millis(2));
+        }
+    }
+    retries
+}
+
+/// A bus-off error frame, written raw (socketcan's frame types do not send error frames).
+fn inject_bus_off(sock: &CanSocket) -> bool {
+    // SAFETY: writing one can_frame struct to a raw CAN socket.
+    unsafe {
+        let mut f: libc::can_frame = std::mem::zeroed();
+        f.can_id = 0x2000_0000 | 0x0000_0040; // CAN_ERR_FLAG | CAN_ERR_BUSOFF
+        f.can_dlc = 8;
+        let n = libc::write(
+            sock.as_raw_fd(),
+            &f as *const _ as *const libc::c_void,
+            std::mem::size_of::<libc::can_frame>(),
+        );
+        n == std::mem::size_of::<libc::can_frame>() as isize
+    }
+}
+
+fn main() {
+    let iface = match CanInterface::create_vcan("vcan0", None) {
+        Ok(i) => i,
+        Err(e) => {
+            println!("VMRESULT {{\"error\":\"create_vcan: {e:?}\"}}");
+            return;
+        }
+    };
+    iface.bring_up().expect("vcan0 up");
+    let dir = std::path::PathBuf::from("/tmp/rec");
+    let (rec, _) =
+        Recorder::start(RecorderConfig::new(&dir), Default::default()).expect("recorder");
+    let pipeline = Pipeline::new(
+        clock::sample(),
+        PipelineOptions {
+            gnss_sources: 1,
+            gnss_protocol: Protocol::Vbox3i,
+            gnss_date_noon_ns: None,
+            vbox: VboxOptions::default(),
+            dbc: None,
+            record_unknown_can: true,
+            live_print: false,
+        },
+        Some(rec),
+    );
+    let signals = Signals::default();
+    let (tx, rx) = crossbeam_channel::bounded(16_384);
+    let stop = signals.stop.clone();
+    let source = std::thread::spawn(move || {
+        CanSource {
+            interface: "vcan0".into(),
+            filters: None,
+        }
+        .run(tx, stop)
+    });
+    let sig = signals.clone();
+    let pipe = std::thread::spawn(move || pipeline.run(rx, &sig));
+    std::thread::sleep(Duration::from_millis(500)); // the source opens its socket
+    let sender = CanSocket::open("vcan0").expect("sender socket");
+    let mut retries = send_all(&sender, 0, FRAMES / 2);
+    std::thread::sleep(Duration::from_millis(300));
+    let injected = inject_bus_off(&sender);
+    std::thread::sleep(Duration::from_millis(300));
+    // Interface down and up: the source sees an error, records a gap and reopens.
+    iface.bring_down().expect("down");
+    std::thread::sleep(Duration::from_millis(500));
+    iface.bring_up().expect("up");
+    std::thread::sleep(Duration::from_millis(2000));
+    let sender = CanSocket::open("vcan0").expect("sender socket after up");
+    retries += send_all(&sender, FRAMES / 2, FRAMES);
+    std::thread::sleep(Duration::from_millis(1000));
+    signals
+        .stop
+        .store(true, std::sync::atomic::Ordering::Relaxed);
+    let summary = pipe.join().expect("pipeline");
+    let _ = source.join();
+
+    let mut seq = vec![];
+    let mut kernel_ts = vec![];
+    let mut kinds = std::collections::BTreeMap::<String, u32>::new();
+    let mut last_socket_status = serde_json::Value::Null;
+    for r in Replay::open(&summary.files).expect("replay") {
+        match r.envelope().map(|e| (e.source_time_ns, e.payload)) {
+            Some((ts, Payload::CanFrame(f))) if !f.error => {
+                let b = f.bytes().unwrap_or_default();
+                if b.len() == 8 {
+                    seq.push(u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+                    kernel_ts.push(ts.unwrap_or(0));
+                }
+            }
+            Some((_, Payload::Event(n))) if n.component == "can" => {
+                *kinds.entry(n.kind).or_insert(0) += 1;
+            }
+            Some((_, Payload::Status(s))) if s.component == "can_socket" => {
+                last_socket_status = serde_json::to_value(&s.counters).unwrap_or_default();
+            }
+            _ => {}
+        }
+    }
+    let in_order = seq.windows(2).all(|w| w[1] == w[0] + 1);
+    let ts_monotonic = kernel_ts.windows(2).all(|w| w[1] >= w[0]);
+    let uname = std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default();
+    let out = serde_json::json!({
+        "kernel": uname.trim(),
+        "sent": FRAMES,
+        "send_retries": retries,
+        "recorded": seq.len(),
+        "first": seq.first(),
+        "last": seq.last(),
+        "in_order": in_order,
+        "kernel_ts_monotonic": ts_monotonic,
+        "kernel_ts_present": kernel_ts.iter().all(|&t| t > 0),
+        "bus_off_injected": injected,
+        "events": kinds,
+        "socket_status": last_socket_status,
+        "files": summary.files.len(),
+    });
+    println!("VMRESULT {out}");
+}

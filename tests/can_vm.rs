@@ -1,0 +1,38 @@
+//! Checks the result of the real-kernel CAN test (tests/vm/run.sh sets ROADLOG_VM_RESULT).
+//! Without it (a plain `cargo test`), says so and passes: the VM run is its own CI step.
+
+#[test]
+fn vcan_in_a_real_kernel_records_every_frame_and_survives_faults() {
+    let Ok(path) = std::env::var("ROADLOG_VM_RESULT") else {
+        eprintln!("SKIP: run tests/vm/run.sh for the real-kernel CAN test");
+        return;
+    };
+    let text = std::fs::read_to_string(&path).expect("VM result file");
+    let v: serde_json::Value = serde_json::from_str(text.trim()).expect("VM result JSON");
+    assert!(v.get("error").is_none(), "{v}");
+    assert!(v["kernel"].as_str().unwrap().starts_with("6."), "{v}");
+    let sent = v["sent"].as_u64().unwrap();
+    assert_eq!(v["recorded"].as_u64().unwrap(), sent, "none lost: {v}");
+    assert_eq!(v["first"], 0);
+    assert_eq!(v["last"].as_u64().unwrap(), sent - 1);
+    assert_eq!(v["in_order"], true, "none reordered");
+    assert_eq!(v["kernel_ts_present"], true);
+    assert_eq!(v["kernel_ts_monotonic"], true);
+    let ev = &v["events"];
+    assert!(
+        ev["gap"].as_u64().unwrap_or(0) >= 1,
+        "interface down recorded: {v}"
+    );
+    assert!(
+        ev["opened"].as_u64().unwrap_or(0) >= 2,
+        "capture resumed: {v}"
+    );
+    if v["bus_off_injected"] == true {
+        assert!(
+            ev["bus_off"].as_u64().unwrap_or(0) >= 1,
+            "bus-off recorded: {v}"
+        );
+    }
+    assert_eq!(v["socket_status"]["kernel_drops"], 0.0, "{v}");
+    assert_eq!(v["socket_status"]["queue_drops"], 0.0, "{v}");
+}

@@ -73,6 +73,7 @@ fn main() {
             gnss_date_noon_ns: None,
             vbox: VboxOptions::default(),
             dbc: None,
+            vbox_can: false,
             record_unknown_can: true,
             live_print: false,
         },

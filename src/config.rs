@@ -78,6 +78,9 @@ pub struct CanConfig {
     pub dbc: Option<PathBuf>,
     #[serde(default = "yes")]
     pub record_all: bool,
+    /// A VBOX 3i is on this bus: decode its CAN output (0x301–0x309, 0x32B) into GNSS fixes.
+    #[serde(default)]
+    pub vbox: bool,
     #[serde(default)]
     pub signals: SignalMap,
 }

@@ -244,3 +244,77 @@ fn candump_export_then_import_round_trips_every_frame() {
         std::fs::read_to_string(&again).unwrap()
     );
 }
+
+/// A VBOX 3i wired to CAN feeds `/gnss/fix` (East positive near Bengaluru) through the
+/// built-in DBC, and its decoded messages are recorded on `/can/VBOX_*`.
+#[test]
+fn vbox_on_can_feeds_gnss_fix() {
+    use roadlog::core::decode::dbc::encode;
+    use roadlog::core::decode::vbox_can::VBOX_CAN_DBC;
+    use roadlog::core::event::CanFrame;
+    use roadlog::core::time::ClockSample;
+    use roadlog::runtime::pipeline::{Input, Pipeline, PipelineOptions};
+    use roadlog::sinks::mcap::{Recorder, RecorderConfig};
+    let dir = tempfile::tempdir().unwrap();
+    let (rec, _) = Recorder::start(RecorderConfig::new(dir.path()), Default::default()).unwrap();
+    let mut p = Pipeline::new(
+        ClockSample {
+            mono_ns: 0,
+            wall_ns: 1_765_000_000_000_000_000,
+        },
+        PipelineOptions {
+            gnss_sources: 1,
+            gnss_protocol: roadlog::core::decode::gnss::Protocol::Vbox3i,
+            gnss_date_noon_ns: None,
+            vbox: Default::default(),
+            dbc: None,
+            vbox_can: true,
+            record_unknown_can: true,
+            live_print: false,
+        },
+        Some(rec),
+    );
+    let d = DbcDecoder::from_text(VBOX_CAN_DBC).unwrap();
+    for i in 0..100u64 {
+        let t = i * 10_000_000;
+        let frames: [(u32, BTreeMap<&str, f64>); 2] = [
+            (
+                0x301,
+                [
+                    ("Satellites", 10.0),
+                    ("TimeSinceMidnight", 3600.0 + i as f64 * 0.01),
+                    ("Latitude", 12.97),
+                ]
+                .into(),
+            ),
+            (
+                0x302,
+                [("Longitude", 77.59), ("Velocity", 5.0), ("Heading", 10.0)].into(),
+            ),
+        ];
+        for (id, vals) in frames {
+            let data = encode(d.message(id, false).unwrap(), &vals);
+            p.handle(Input::Can {
+                t_mono_ns: t,
+                kernel_ns: None,
+                frame: CanFrame::new("can0", id, false, &data),
+            });
+        }
+    }
+    // (GNSS time 01:00 vs the host's 05:46 re-anchors the time base backwards: a new file.)
+    let files = p.finish().files;
+    let msgs: Vec<_> = files.iter().flat_map(|f| read_messages(f)).collect();
+    let fixes: Vec<serde_json::Value> = msgs
+        .iter()
+        .filter(|m| m.topic == "/gnss/fields")
+        .map(|m| serde_json::from_slice(&m.data).unwrap())
+        .collect();
+    assert_eq!(fixes.len(), 100, "the last epoch is ended at shutdown");
+    assert!((fixes[0]["longitude_deg"].as_f64().unwrap() - 77.59).abs() < 1e-6);
+    assert_eq!(fixes[0]["protocol"], "vbox3i-can");
+    assert_eq!(msgs.iter().filter(|m| m.topic == "/gnss/fix").count(), 100);
+    assert_eq!(
+        msgs.iter().filter(|m| m.topic == "/can/VBOX_1").count(),
+        100
+    );
+}

@@ -89,6 +89,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
             gnss_date_noon_ns: None,
             vbox: VboxOptions::default(),
             dbc: Some(dbc.clone()),
+            vbox_can: false,
             record_unknown_can: true,
             live_print: !a.quiet,
         },

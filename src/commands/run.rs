@@ -38,7 +38,12 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         }
         None => None,
     };
-    let dbc_ids = dbc.as_ref().map(|d| d.message_ids());
+    let mut dbc_ids = dbc.as_ref().map(|d| d.message_ids());
+    if cfg.can.as_ref().is_some_and(|c| c.vbox)
+        && let Ok(v) = DbcDecoder::from_text(crate::core::decode::vbox_can::VBOX_CAN_DBC)
+    {
+        dbc_ids.get_or_insert_with(Vec::new).extend(v.message_ids());
+    }
     let signals = Signals::install().context("cannot install signal handlers")?;
     let recorder = match &cfg.recorder {
         Some(r) => {
@@ -78,6 +83,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
                 .and_then(crate::config::parse_date_noon),
             vbox,
             dbc,
+            vbox_can: cfg.can.as_ref().is_some_and(|c| c.vbox),
             record_unknown_can: cfg.can.as_ref().is_none_or(|c| c.record_all),
             live_print: !a.quiet,
         },

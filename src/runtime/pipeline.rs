@@ -8,6 +8,7 @@
 
 use crate::core::decode::dbc::DbcDecoder;
 use crate::core::decode::gnss::{GnssStream, Protocol};
+use crate::core::decode::vbox_can::{VBOX_CAN_DBC, VboxCanAssembler};
 use crate::core::decode::vbox3i::{VboxFrame, VboxOptions};
 use crate::core::derive::Derive;
 use crate::core::event::*;
@@ -72,6 +73,8 @@ pub struct PipelineOptions {
     pub gnss_date_noon_ns: Option<u64>,
     pub vbox: VboxOptions,
     pub dbc: Option<DbcDecoder>,
+    /// Decode VBOX 3i CAN output (0x301–0x309, 0x32B) into GNSS fixes.
+    pub vbox_can: bool,
     pub record_unknown_can: bool,
     pub live_print: bool,
 }
@@ -82,6 +85,7 @@ pub struct Pipeline {
     derive: Vec<Derive>,
     gnss_date_noon_ns: Option<u64>,
     dbc: Option<DbcDecoder>,
+    vbox_can: Option<(DbcDecoder, VboxCanAssembler)>,
     record_unknown_can: bool,
     recorder: Option<Recorder>,
     live: LivePrinter,
@@ -101,9 +105,15 @@ impl Pipeline {
             gnss: (0..opts.gnss_sources.max(1))
                 .map(|_| GnssStream::new(opts.gnss_protocol, opts.vbox))
                 .collect(),
-            derive: vec![Derive::default(); opts.gnss_sources.max(1)],
+            // one more for a VBOX on CAN
+            derive: vec![Derive::default(); opts.gnss_sources.max(1) + 1],
             gnss_date_noon_ns: opts.gnss_date_noon_ns,
             dbc: opts.dbc,
+            vbox_can: opts
+                .vbox_can
+                .then(|| DbcDecoder::from_text(VBOX_CAN_DBC).ok())
+                .flatten()
+                .map(|d| (d, VboxCanAssembler::default())),
             record_unknown_can: opts.record_unknown_can,
             recorder,
             live: LivePrinter::new(opts.live_print),
@@ -280,12 +290,19 @@ impl Pipeline {
 
     fn on_can(&mut self, t: u64, kernel_ns: Option<u64>, frame: CanFrame) {
         self.summary.can_frames += 1;
-        let decoded = match (&self.dbc, frame.bytes()) {
-            (Some(d), Some(bytes)) if !frame.error && !frame.rtr => {
-                d.decode(frame.id, frame.extended, &bytes)
-            }
+        let bytes = frame.bytes().filter(|_| !frame.error && !frame.rtr);
+        let mut decoded = match (&self.dbc, &bytes) {
+            (Some(d), Some(b)) => d.decode(frame.id, frame.extended, b),
             _ => None,
         };
+        let mut vbox_fix = None;
+        if decoded.is_none()
+            && let (Some((d, asm)), Some(b)) = (self.vbox_can.as_mut(), &bytes)
+            && let Some(s) = d.decode(frame.id, frame.extended, b)
+        {
+            vbox_fix = asm.push(&s);
+            decoded = Some(s);
+        }
         if decoded.is_none() {
             self.can_unknown += 1;
         }
@@ -294,6 +311,10 @@ impl Pipeline {
         }
         if let Some(s) = decoded {
             self.emit(t, kernel_ns, Payload::CanSignals(s));
+        }
+        if let Some(fix) = vbox_fix {
+            let can_source = self.derive.len() - 1;
+            self.on_gnss_frame(can_source, t, VboxFrame::Fix(Box::new(fix)));
         }
     }
 
@@ -391,6 +412,10 @@ impl Pipeline {
             while let Some(frame) = self.gnss[i].next_frame() {
                 self.on_gnss_frame(i, t, frame);
             }
+        }
+        if let Some(fix) = self.vbox_can.as_mut().and_then(|(_, a)| a.finish()) {
+            let can_source = self.derive.len() - 1;
+            self.on_gnss_frame(can_source, t, VboxFrame::Fix(Box::new(fix)));
         }
         self.publish_status(t);
         self.live.finish();

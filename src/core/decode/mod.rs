@@ -6,3 +6,4 @@ pub mod gnss;
 pub mod nmea;
 pub mod vbo;
 pub mod vbox3i;
+pub mod vbox_can;

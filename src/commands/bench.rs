@@ -1,5 +1,6 @@
-//! `roadlog bench gnss`: decode throughput of the `$VBOX3i` framer and the NMEA decoder, and
-//! of Python's `pynmea2` on the same NMEA bytes in the same run. Prints figures; asserts
+//! `roadlog bench gnss|can`: decode throughput of the `$VBOX3i` framer and the NMEA decoder
+//! beside Python's `pynmea2`, and candump decode+record beside `cantools decode`, on the same
+//! input in the same run. Prints figures; asserts
 //! nothing (timings are not tests).
 
 use crate::core::decode::nmea::NmeaDecoder;
@@ -18,14 +19,17 @@ pub struct BenchArgs {
     /// An NMEA log to decode (default: RMC+GGA sentences generated from the simulator).
     #[arg(long)]
     pub nmea: Option<PathBuf>,
-    /// Simulated fixes to generate.
+    /// Simulated fixes (gnss) or frames (can) to generate.
     #[arg(long, default_value_t = 200_000)]
     pub fixes: usize,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 pub enum BenchWhat {
+    /// VBOX 3i and NMEA decoding, beside pynmea2.
     Gnss,
+    /// candump decode + record to MCAP, beside `cantools decode`.
+    Can,
 }
 
 fn checksum(body: &str) -> String {
@@ -92,8 +96,100 @@ fn best_of<F: FnMut() -> u64>(runs: usize, mut f: F) -> (u64, f64) {
     (items, best)
 }
 
+/// candump log → DBC decode → MCAP file, against `python3 -m cantools decode` on the same log.
+fn bench_can(frames: usize) -> anyhow::Result<u8> {
+    use crate::config::BUILTIN_DYNO_DBC;
+    use crate::core::decode::candump;
+    use crate::core::decode::dbc::{DbcDecoder, encode};
+    use crate::core::event::{CanFrame, Envelope, Payload};
+    use crate::sinks::mcap::{Recorder, RecorderConfig};
+    use rand::{Rng, SeedableRng};
+    let dbc = DbcDecoder::from_text(BUILTIN_DYNO_DBC)?;
+    let ids = dbc.message_ids();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let mut log = String::new();
+    let t0 = 1_765_000_000_000_000u64;
+    for i in 0..frames {
+        let (id, _) = ids[i % ids.len()];
+        let m = dbc.message(id, false).expect("id from the DBC");
+        let vals: std::collections::BTreeMap<&str, f64> = m
+            .signals
+            .iter()
+            .map(|s| (s.name.as_str(), rng.random_range(0.0..100.0)))
+            .collect();
+        let f = CanFrame::new("can0", id, false, &encode(m, &vals));
+        log.push_str(&candump::format_line((t0 + i as u64 * 125) * 1000, &f).unwrap_or_default());
+        log.push('\n');
+    }
+    let dir = std::env::temp_dir().join(format!("roadlog-bench-can-{}", std::process::id()));
+    std::fs::create_dir_all(&dir)?;
+    let log_path = dir.join("bench.log");
+    let dbc_path = dir.join("dyno.dbc");
+    std::fs::write(&log_path, &log)?;
+    std::fs::write(&dbc_path, BUILTIN_DYNO_DBC)?;
+    println!(
+        "CAN decode + record benchmark: {frames} frames, {:.1} MB candump log",
+        log.len() as f64 / 1e6
+    );
+    let t = Instant::now();
+    let bytes = std::fs::read(&log_path)?;
+    let (recs, _) = candump::parse(&bytes);
+    let mut rc = RecorderConfig::new(&dir);
+    rc.single_file = Some(dir.join("bench.mcap"));
+    let (mut rec, _) = Recorder::start(rc, Default::default())?;
+    let mut decoded = 0u64;
+    for r in &recs {
+        let env = |p| Envelope {
+            t_mono_ns: r.t_ns,
+            log_time_ns: r.t_ns,
+            source_time_ns: Some(r.t_ns),
+            payload: p,
+        };
+        rec.write(&env(Payload::CanFrame(r.frame.clone())));
+        if let Some(b) = r.frame.bytes()
+            && let Some(s) = dbc.decode(r.frame.id, r.frame.extended, &b)
+        {
+            rec.write(&env(Payload::CanSignals(s)));
+            decoded += 1;
+        }
+    }
+    rec.close();
+    let ours = t.elapsed().as_secs_f64();
+    println!(
+        "{:<34} {:>10.0} frames/s  ({decoded} decoded, {:.3} s)",
+        "roadlog (parse+decode+MCAP write)",
+        recs.len() as f64 / ours,
+        ours
+    );
+    let t = Instant::now();
+    let out = std::process::Command::new("python3")
+        .args(["-m", "cantools", "decode", "--single-line"])
+        .arg(&dbc_path)
+        .stdin(std::fs::File::open(&log_path)?)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .status();
+    let theirs = t.elapsed().as_secs_f64();
+    match out {
+        Ok(s) if s.success() => {
+            println!(
+                "{:<34} {:>10.0} frames/s  ({:.3} s, decode to text only)",
+                "cantools decode",
+                frames as f64 / theirs,
+                theirs
+            );
+            println!("roadlog is {:.0}x faster", theirs / ours);
+        }
+        _ => println!("cantools: not measured; install it with `pip install cantools`"),
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+    Ok(0)
+}
+
 pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
-    let BenchWhat::Gnss = a.what;
+    if let BenchWhat::Can = a.what {
+        return bench_can(a.fixes);
+    }
     let fixes = sim_fixes(a.fixes);
     let vbox: Vec<u8> = fixes
         .iter()

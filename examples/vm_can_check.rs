@@ -116,18 +116,21 @@ fn main() {
     let mut kinds = std::collections::BTreeMap::<String, u32>::new();
     let mut last_socket_status = serde_json::Value::Null;
     for r in Replay::open(&summary.files).expect("replay") {
-        match r.envelope().map(|e| (e.source_time_ns, e.payload)) {
-            Some((ts, Payload::CanFrame(f))) if !f.error => {
+        // publish_time is the kernel timestamp (it equals log_time when the clocks agree,
+        // so read it from the record, not from the envelope's optional source time).
+        let ts = r.publish_time_ns;
+        match r.envelope().map(|e| e.payload) {
+            Some(Payload::CanFrame(f)) if !f.error => {
                 let b = f.bytes().unwrap_or_default();
                 if b.len() == 8 {
                     seq.push(u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
-                    kernel_ts.push(ts.unwrap_or(0));
+                    kernel_ts.push(ts);
                 }
             }
-            Some((_, Payload::Event(n))) if n.component == "can" => {
+            Some(Payload::Event(n)) if n.component == "can" => {
                 *kinds.entry(n.kind).or_insert(0) += 1;
             }
-            Some((_, Payload::Status(s))) if s.component == "can_socket" => {
+            Some(Payload::Status(s)) if s.component == "can_socket" => {
                 last_socket_status = serde_json::to_value(&s.counters).unwrap_or_default();
             }
             _ => {}

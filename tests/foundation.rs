@@ -558,3 +558,24 @@ fn configured_date_dates_vbox_fixes() {
     // 2018-10-18T08:20:00Z
     assert_eq!(utc, vec![1_539_850_800_000_000_000]);
 }
+
+/// A `[can.signals]` entry that the DBC does not have is one clear error line.
+#[test]
+fn signal_mapping_must_name_dbc_signals() {
+    let dir = tempfile::tempdir().unwrap();
+    let cfg = dir.path().join("c.toml");
+    std::fs::write(&cfg, format!(
+        "[can]\ninterface = \"vcan9\"\ndbc = \"{}/config/dyno.dbc\"\n[can.signals]\ntorque = \"DynoTorque.Torq\"\n",
+        env!("CARGO_MANIFEST_DIR")
+    ))
+    .unwrap();
+    let out = bin()
+        .args(["run", "--quiet", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("DynoTorque.Torq"), "{err}");
+}

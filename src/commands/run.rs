@@ -38,6 +38,23 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         }
         None => None,
     };
+    if let (Some(d), Some(c)) = (&dbc, &cfg.can) {
+        let m = &c.signals;
+        for (key, v) in [
+            ("torque", &m.torque),
+            ("speed", &m.speed),
+            ("gear", &m.gear),
+        ] {
+            if let Some(q) = v
+                && !d.has_signal(q)
+            {
+                anyhow::bail!(
+                    "{}: [can.signals] {key} = \"{q}\" is not a signal of the DBC; use Message.Signal as the DBC names them",
+                    a.config.display()
+                );
+            }
+        }
+    }
     let mut dbc_ids = dbc.as_ref().map(|d| d.message_ids());
     if cfg.can.as_ref().is_some_and(|c| c.vbox)
         && let Ok(v) = DbcDecoder::from_text(crate::core::decode::vbox_can::VBOX_CAN_DBC)

@@ -117,6 +117,16 @@ impl DbcDecoder {
         self.messages.get(&(id, extended))
     }
 
+    /// Whether `Message.Signal` names a signal of this DBC.
+    pub fn has_signal(&self, qualified: &str) -> bool {
+        let Some((m, sig)) = qualified.split_once('.') else {
+            return false;
+        };
+        self.messages
+            .values()
+            .any(|d| d.name == m && d.signals.iter().any(|s| s.name == sig))
+    }
+
     /// (id, extended) of every message, for kernel receive filters.
     pub fn message_ids(&self) -> Vec<(u32, bool)> {
         let mut v: Vec<_> = self.messages.keys().copied().collect();
@@ -336,6 +346,14 @@ VAL_ 256 Gear 0 "neutral" 1 "first" 2 "second" ;
                 assert!((s.signals[k] - v).abs() < 1e-9, "{k}");
             }
         }
+    }
+
+    #[test]
+    fn qualified_signal_names() {
+        let d = DbcDecoder::from_text(DBC).unwrap();
+        assert!(d.has_signal("Intel.Torque"));
+        assert!(!d.has_signal("Intel.Nope"));
+        assert!(!d.has_signal("Torque"));
     }
 
     #[test]

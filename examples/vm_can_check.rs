@@ -37,6 +37,27 @@ fn send_all(sock: &CanSocket, from: u32, to: u32) -> u64 {
     retries
 }
 
+/// Send `rate` frames/s for `secs` seconds (sequence numbers from `from`), paced per ms.
+fn pace(sock: &CanSocket, from: u32, rate: u32, secs: u32) -> u32 {
+    let start = std::time::Instant::now();
+    let n = rate * secs;
+    for k in 0..n {
+        let due = Duration::from_secs_f64(k as f64 / rate as f64);
+        if let Some(w) = due.checked_sub(start.elapsed()) {
+            std::thread::sleep(w);
+        }
+        let i = from + k;
+        let id = StandardId::new(0x100 + (i % 16) as u16).expect("id");
+        let mut data = i.to_le_bytes().to_vec();
+        data.extend_from_slice(&[0xa5, 0x5a, (i >> 8) as u8, i as u8]);
+        let f = CanDataFrame::new(id, &data).expect("frame");
+        while sock.write_frame(&f).is_err() {
+            std::thread::sleep(Duration::from_micros(200));
+        }
+    }
+    n
+}
+
 /// A bus-off error frame, written raw (socketcan's frame types do not send error frames).
 fn inject_bus_off(sock: &CanSocket) -> bool {
     // SAFETY: writing one can_frame struct to a raw CAN socket.
@@ -104,7 +125,11 @@ fn main() {
     std::thread::sleep(Duration::from_millis(2000));
     let sender = CanSocket::open("vcan0").expect("sender socket after up");
     retries += send_all(&sender, FRAMES / 2, FRAMES);
-    std::thread::sleep(Duration::from_millis(1000));
+    std::thread::sleep(Duration::from_millis(1500));
+    // A full 1 Mbit/s bus: 8 000 frames/s for 5 s, paced; the source's own CPU time (on its
+    // status channel, once a second) over that time is its load. Under TCG it is inflated.
+    let load_frames = pace(&sender, FRAMES, 8_000, 5);
+    std::thread::sleep(Duration::from_millis(1500));
     signals
         .stop
         .store(true, std::sync::atomic::Ordering::Relaxed);
@@ -115,6 +140,8 @@ fn main() {
     let mut kernel_ts = vec![];
     let mut kinds = std::collections::BTreeMap::<String, u32>::new();
     let mut last_socket_status = serde_json::Value::Null;
+    // (log_time s, cpu_s) of every can_socket status, to find the load phase's CPU use.
+    let mut cpu_samples: Vec<(f64, f64)> = vec![];
     for r in Replay::open(&summary.files).expect("replay") {
         // publish_time is the kernel timestamp (it equals log_time when the clocks agree,
         // so read it from the record, not from the envelope's optional source time).
@@ -131,17 +158,34 @@ fn main() {
                 *kinds.entry(n.kind).or_insert(0) += 1;
             }
             Some(Payload::Status(s)) if s.component == "can_socket" => {
+                if let Some(c) = s.counters.get("cpu_s") {
+                    cpu_samples.push((r.log_time_ns as f64 / 1e9, *c));
+                }
                 last_socket_status = serde_json::to_value(&s.counters).unwrap_or_default();
             }
             _ => {}
         }
     }
     let in_order = seq.windows(2).all(|w| w[1] == w[0] + 1);
+    // The load phase is the last 5 s of frames: take the status samples inside it.
+    let load_start_t = kernel_ts
+        .get(seq.len().saturating_sub(load_frames as usize))
+        .map_or(0.0, |&t| t as f64 / 1e9);
+    let inside: Vec<&(f64, f64)> = cpu_samples
+        .iter()
+        .filter(|(t, _)| *t >= load_start_t && *t <= load_start_t + 5.0)
+        .collect();
+    let load_cpu_fraction = match (inside.first(), inside.last()) {
+        (Some(a), Some(b)) if b.0 > a.0 => Some((b.1 - a.1) / (b.0 - a.0)),
+        _ => None,
+    };
     let ts_monotonic = kernel_ts.windows(2).all(|w| w[1] >= w[0]);
     let uname = std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default();
     let out = serde_json::json!({
         "kernel": uname.trim(),
-        "sent": FRAMES,
+        "sent": FRAMES + load_frames,
+        "load_rate_fps": 8000,
+        "load_cpu_fraction_of_one_core": load_cpu_fraction,
         "send_retries": retries,
         "recorded": seq.len(),
         "first": seq.first(),

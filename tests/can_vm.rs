@@ -35,4 +35,9 @@ fn vcan_in_a_real_kernel_records_every_frame_and_survives_faults() {
     }
     assert_eq!(v["socket_status"]["kernel_drops"], 0.0, "{v}");
     assert_eq!(v["socket_status"]["queue_drops"], 0.0, "{v}");
+    // Measured, not asserted (a figure, and TCG emulation inflates it):
+    eprintln!(
+        "CAN source CPU at {} frames/s: {:?} of one core (emulated)",
+        v["load_rate_fps"], v["load_cpu_fraction_of_one_core"]
+    );
 }

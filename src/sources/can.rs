@@ -55,6 +55,19 @@ struct Received {
     dropped_total: Option<u32>,
 }
 
+/// CPU time used by the calling thread, s (`getrusage(RUSAGE_THREAD)`).
+pub fn thread_cpu_s() -> f64 {
+    // SAFETY: getrusage fills the struct we pass.
+    unsafe {
+        let mut u: libc::rusage = std::mem::zeroed();
+        if libc::getrusage(libc::RUSAGE_THREAD, &mut u) != 0 {
+            return 0.0;
+        }
+        let t = |v: libc::timeval| v.tv_sec as f64 + v.tv_usec as f64 / 1e6;
+        t(u.ru_utime) + t(u.ru_stime)
+    }
+}
+
 fn setsockopt_int(fd: i32, opt: i32, v: i32) -> std::io::Result<()> {
     // SAFETY: a plain integer socket option on a socket we own.
     let rc = unsafe {
@@ -173,6 +186,7 @@ impl CanSource {
                     ("queue_drops".to_string(), c.queue_drops as f64),
                     ("opens".to_string(), c.opens as f64),
                     ("gaps".to_string(), c.gaps as f64),
+                    ("cpu_s".to_string(), thread_cpu_s()),
                 ]),
                 detail: self.interface.clone(),
             },
@@ -239,12 +253,15 @@ impl CanSource {
             }
             let fd = sock.as_raw_fd();
             let mut dropped_seen: Option<u32> = None;
+            let mut offset_at = 0u64;
+            let mut rt_minus_mono: i128 = 0;
             let reason = loop {
                 if stop.load(Ordering::Relaxed) {
                     return;
                 }
                 let now = clock::mono_ns();
                 if now.saturating_sub(last_status) > 1_000_000_000 {
+                    offset_at = 0; // and re-read the clocks at least once a second
                     last_status = now;
                     if tx.send(self.status(&c, "open")).is_err() {
                         return;
@@ -264,8 +281,15 @@ impl CanSource {
                     }
                     Err(e) => break e.to_string(),
                 };
-                let wall = clock::wall_ns();
-                let mono = clock::mono_ns();
+                // rt − mono changes only when the clock is stepped or slewed: refresh it every
+                // 100 ms rather than reading both clocks for every frame.
+                let mono_now = clock::mono_ns();
+                if mono_now.saturating_sub(offset_at) > 100_000_000 {
+                    offset_at = mono_now;
+                    rt_minus_mono = clock::wall_ns() as i128 - mono_now as i128;
+                }
+                let wall = (mono_now as i128 + rt_minus_mono).max(0) as u64;
+                let mono = mono_now;
                 if let Some(total) = r.dropped_total {
                     let prev = dropped_seen.unwrap_or(0);
                     if total > prev {

@@ -62,7 +62,8 @@ pub fn parse_created(line: &str) -> Option<u64> {
 /// `HHMMSS.SS[S]` → seconds since midnight.
 pub fn parse_time(s: &str) -> Option<f64> {
     let s = s.trim();
-    if s.len() < 6 || !s.is_char_boundary(6) {
+    // Digit positions: only ASCII can be split by byte index (found by the fuzzer).
+    if s.len() < 6 || !s.is_ascii() {
         return None;
     }
     let h: f64 = s[0..2].parse().ok()?;
@@ -258,6 +259,10 @@ mod tests {
         );
         assert_eq!(parse_time("000001.5"), Some(1.5));
         assert!(parse_time("12.5").is_none());
+        assert!(
+            parse_time("1\u{e9}2345.00").is_none(),
+            "non-ASCII: no panic"
+        );
         assert!(parse_time("996000.00").is_none());
     }
 

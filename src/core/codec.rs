@@ -166,6 +166,43 @@ fn json<T: serde::Serialize>(v: &T) -> Vec<u8> {
     serde_json::to_vec(v).unwrap_or_default()
 }
 
+/// `{"Signal":value,...,"_id":id,"_labels":{...}}` with keys in sorted order — the bytes a
+/// sorted `serde_json::Map` gives, written without building one (this is the CAN hot path).
+fn can_signals_json(s: &CanSignals) -> Vec<u8> {
+    enum Item {
+        Signal(f64),
+        Id,
+        Labels,
+    }
+    let mut items: Vec<(&str, Item)> = s
+        .signals
+        .iter()
+        .map(|(k, v)| (k.as_str(), Item::Signal(*v)))
+        .collect();
+    items.push(("_id", Item::Id));
+    if !s.labels.is_empty() {
+        items.push(("_labels", Item::Labels));
+    }
+    items.sort_by(|a, b| a.0.cmp(b.0));
+    let mut out = Vec::with_capacity(24 * items.len());
+    out.push(b'{');
+    for (i, (k, item)) in items.iter().enumerate() {
+        if i > 0 {
+            out.push(b',');
+        }
+        // Writing into a Vec cannot fail.
+        let _ = serde_json::to_writer(&mut out, k);
+        out.push(b':');
+        let _ = match item {
+            Item::Signal(v) => serde_json::to_writer(&mut out, v),
+            Item::Id => serde_json::to_writer(&mut out, &s.id),
+            Item::Labels => serde_json::to_writer(&mut out, &s.labels),
+        };
+    }
+    out.push(b'}');
+    out
+}
+
 fn location_fix(env: &Envelope, f: &GnssFix) -> Option<Vec<u8>> {
     let (lat, lon) = (f.latitude_deg?, f.longitude_deg?);
     let t = env.source_time_ns.unwrap_or(env.log_time_ns);
@@ -219,21 +256,11 @@ pub fn encode(env: &Envelope) -> Vec<Encoded> {
             v
         }
         Payload::CanFrame(f) => one(TOPIC_CAN_RAW, json(f), can_frame_spec),
-        Payload::CanSignals(s) => {
-            let mut m = serde_json::Map::new();
-            for (k, v) in &s.signals {
-                m.insert(k.clone(), serde_json::json!(v));
-            }
-            m.insert("_id".into(), serde_json::json!(s.id));
-            if !s.labels.is_empty() {
-                m.insert("_labels".into(), serde_json::json!(s.labels));
-            }
-            vec![Encoded {
-                topic: Cow::Owned(format!("{CAN_SIGNALS_PREFIX}{}", s.message)),
-                data: json(&m),
-                spec: can_signals_spec,
-            }]
-        }
+        Payload::CanSignals(s) => vec![Encoded {
+            topic: Cow::Owned(format!("{CAN_SIGNALS_PREFIX}{}", s.message)),
+            data: can_signals_json(s),
+            spec: can_signals_spec,
+        }],
         Payload::Clock(a) => one(TOPIC_CLOCK, json(a), clock_spec),
         Payload::Status(s) => one(TOPIC_STATUS, json(s), status_spec),
         Payload::Event(n) => one(TOPIC_EVENTS, json(n), notice_spec),
@@ -323,6 +350,28 @@ mod tests {
             serde_json::from_slice::<serde_json::Value>(&spec.schema_data).unwrap();
             assert_eq!(decode(&last.topic, &last.data), Some(p));
         }
+    }
+
+    #[test]
+    fn hand_written_can_json_equals_a_sorted_map() {
+        let s = CanSignals {
+            message: "M".into(),
+            id: 291,
+            signals: [
+                ("b".to_string(), 1.5),
+                ("A".to_string(), -2.0),
+                ("z_".to_string(), 1e-7),
+            ]
+            .into(),
+            labels: [("A".to_string(), "x\"y".to_string())].into(),
+        };
+        let mut m = serde_json::Map::new();
+        for (k, v) in &s.signals {
+            m.insert(k.clone(), serde_json::json!(v));
+        }
+        m.insert("_id".into(), serde_json::json!(s.id));
+        m.insert("_labels".into(), serde_json::json!(s.labels));
+        assert_eq!(can_signals_json(&s), serde_json::to_vec(&m).unwrap());
     }
 
     #[test]

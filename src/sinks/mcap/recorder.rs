@@ -369,10 +369,15 @@ impl Recorder {
     }
 
     fn write_encoded(&mut self, env: &Envelope, e: &Encoded) {
-        let seq = {
-            let s = self.sequences.entry(e.topic.to_string()).or_insert(0);
-            *s = s.wrapping_add(1);
-            *s
+        let seq = match self.sequences.get_mut(e.topic.as_ref()) {
+            Some(s) => {
+                *s = s.wrapping_add(1);
+                *s
+            }
+            None => {
+                self.sequences.insert(e.topic.to_string(), 1);
+                1
+            }
         };
         let Some(f) = self.file.as_mut() else {
             self.counters.dropped += 1;

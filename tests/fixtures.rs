@@ -3,6 +3,7 @@
 mod common;
 
 use common::roadlog_ok;
+use roadlog::core::derive::haversine_m;
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 
@@ -55,19 +56,6 @@ fn fixture_payloads_round_trip_through_the_codec() {
     }
     assert!(replay.report.unfinished.is_empty());
     assert!(checked > 6000, "{checked}");
-}
-
-fn haversine_m(a: (f64, f64), b: (f64, f64)) -> f64 {
-    let r = 6_371_008.8;
-    let (la1, lo1, la2, lo2) = (
-        a.0.to_radians(),
-        a.1.to_radians(),
-        b.0.to_radians(),
-        b.1.to_radians(),
-    );
-    let h = ((la2 - la1) / 2.0).sin().powi(2)
-        + la1.cos() * la2.cos() * ((lo2 - lo1) / 2.0).sin().powi(2);
-    2.0 * r * h.sqrt().asin()
 }
 
 fn imported_fixes(mcap: &Path) -> Vec<roadlog::core::event::GnssFix> {

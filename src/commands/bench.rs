@@ -57,20 +57,10 @@ fn sim_fixes(n: usize) -> Vec<GnssFix> {
     let mut p = SimParams::new(crate::config::Vehicle::default());
     p.coastdown = false;
     p.dyno = false;
+    let g = p.vehicle.g_mps2;
     Scenario::new(p)
         .take(n)
-        .map(|s| GnssFix {
-            satellites: Some(s.satellites),
-            time_of_day_s: Some(43_200.0 + s.t_s),
-            latitude_deg: Some(s.lat_deg),
-            longitude_deg: Some(s.lon_deg),
-            height_m: Some(s.height_m),
-            speed_mps: Some(s.gnss_speed_mps),
-            heading_deg: Some(s.heading_deg),
-            vertical_velocity_mps: Some(s.vertical_velocity_mps),
-            distance_m: Some(s.distance_m),
-            ..Default::default()
-        })
+        .map(|s| crate::sources::sim::fix_of(&s, g, 43_200_000_000_000))
         .collect()
 }
 

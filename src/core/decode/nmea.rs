@@ -271,19 +271,29 @@ impl NmeaDecoder {
         }
     }
 
+    /// The comma-separated fields of a sentence whose checksum is good; a bad or missing
+    /// checksum is counted.
+    fn checked_fields<'a>(&mut self, s: &'a str) -> Option<Vec<&'a str>> {
+        match checked_body(s) {
+            Some(body) => Some(body.split(',').collect()),
+            None => {
+                if s.contains('*') {
+                    self.counters.checksum_errors += 1;
+                } else {
+                    self.counters.truncated += 1;
+                }
+                None
+            }
+        }
+    }
+
     /// GSA (DOP and active satellites), parsed here: `nmea` 0.6 panics on a GSA with more
     /// than 12 satellite fields (found by our fuzzer). Only the DOPs are kept: the last three
     /// fields (an NMEA 4.1 system id, when present, comes after them).
     fn gsa(&mut self, s: &str) {
-        let Some(body) = checked_body(s) else {
-            if s.contains('*') {
-                self.counters.checksum_errors += 1;
-            } else {
-                self.counters.truncated += 1;
-            }
+        let Some(f) = self.checked_fields(s) else {
             return;
         };
-        let f: Vec<&str> = body.split(',').collect();
         if f.len() != 18 && f.len() != 19 {
             self.counters.parse_errors += 1;
             return;
@@ -300,15 +310,9 @@ impl NmeaDecoder {
     /// GST (pseudorange error statistics): not in `nmea` 0.6, parsed here.
     /// `$xxGST,hhmmss.ss,rms,semi_major,semi_minor,orientation,lat_sd,lon_sd,alt_sd*hh`
     fn gst(&mut self, s: &str, leap: bool) {
-        let Some(body) = checked_body(s) else {
-            if s.contains('*') {
-                self.counters.checksum_errors += 1;
-            } else {
-                self.counters.truncated += 1;
-            }
+        let Some(f) = self.checked_fields(s) else {
             return;
         };
-        let f: Vec<&str> = body.split(',').collect();
         if f.len() < 9 {
             self.counters.parse_errors += 1;
             return;

@@ -51,7 +51,8 @@ pub struct SimTotals {
     pub simulated_s: f64,
 }
 
-fn fix_of(s: &Sample, g: f64, start_wall_ns: u64) -> GnssFix {
+/// What the simulated VBOX reports for a sample, its UTC `start_wall_ns + t`.
+pub fn fix_of(s: &Sample, g: f64, start_wall_ns: u64) -> GnssFix {
     let utc_ns = start_wall_ns + (s.t_s * NS_PER_S).round() as u64;
     let tod = (utc_ns % 86_400_000_000_000) as f64 / NS_PER_S;
     GnssFix {

@@ -148,7 +148,7 @@ fn main() {
         let ts = r.publish_time_ns;
         match r.envelope().map(|e| e.payload) {
             Some(Payload::CanFrame(f)) if !f.error => {
-                let b = f.bytes().unwrap_or_default();
+                let b = &f.data;
                 if b.len() == 8 {
                     seq.push(u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
                     kernel_ts.push(ts);

@@ -42,7 +42,7 @@ fn decoded_signals_equal_cantools() {
     let raw: Vec<serde_json::Value> = msgs
         .iter()
         .filter(|m| m.topic == "/can/raw")
-        .map(|m| serde_json::from_slice(&m.data).unwrap())
+        .map(|m| raw_frame_json(&m.data))
         .collect();
     assert_eq!(
         raw.len(),
@@ -164,10 +164,10 @@ fn property_decoder_inverts_an_independent_encoder() {
             let got = dec.decode(id, ext, &data).unwrap();
             for (k, w) in &want {
                 assert!(
-                    close(got.signals[k], *w),
+                    close(got.signals[k.as_str()], *w),
                     "{}.{k}: {} vs {w}",
                     m.name,
-                    got.signals[k]
+                    got.signals[k.as_str()]
                 );
                 checked += 1;
             }
@@ -215,7 +215,7 @@ fn candump_export_then_import_round_trips_every_frame() {
             .into_iter()
             .filter(|m| m.topic == "/can/raw")
             .map(|m| {
-                let mut v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                let mut v = raw_frame_json(&m.data);
                 v.as_object_mut().unwrap().remove("interface");
                 v
             })
@@ -317,4 +317,12 @@ fn vbox_on_can_feeds_gnss_fix() {
         msgs.iter().filter(|m| m.topic == "/can/VBOX_1").count(),
         100
     );
+}
+
+/// A `/can/raw` record (protobuf) as the frame's JSON form (payload as hex).
+fn raw_frame_json(data: &[u8]) -> serde_json::Value {
+    match roadlog::core::codec::decode("/can/raw", data) {
+        Some(roadlog::core::event::Payload::CanFrame(f)) => serde_json::to_value(f).unwrap(),
+        other => panic!("/can/raw record does not decode: {other:?}"),
+    }
 }

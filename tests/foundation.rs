@@ -61,6 +61,20 @@ fn demo_recording_passes_the_python_mcap_reader() {
     let fixes = v["counts"]["/gnss/fix"].as_u64().unwrap();
     assert!(fixes > 500_000, "{fixes}");
     assert!(v["counts"]["/can/DynoTorque"].as_u64().unwrap() > 5_000);
+    // The compact /can/raw protobuf reads the same in Python as in our codec.
+    let ours: Vec<serde_json::Value> = read_messages(&files[0])
+        .into_iter()
+        .filter(|m| m.topic == "/can/raw")
+        .take(5)
+        .map(|m| match roadlog::core::codec::decode(&m.topic, &m.data) {
+            Some(roadlog::core::event::Payload::CanFrame(f)) => serde_json::json!({
+                "id": f.id, "extended": f.extended, "data": roadlog::core::event::hex_encode(&f.data)
+            }),
+            other => panic!("{other:?}"),
+        })
+        .collect();
+    assert_eq!(ours.len(), 5);
+    assert_eq!(v["can_raw_first"], serde_json::Value::Array(ours));
 }
 
 #[test]

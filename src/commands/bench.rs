@@ -105,7 +105,7 @@ fn bench_can(frames: usize) -> anyhow::Result<u8> {
         let vals: std::collections::BTreeMap<&str, f64> = m
             .signals
             .iter()
-            .map(|s| (s.name.as_str(), rng.random_range(0.0..100.0)))
+            .map(|s| (&*s.name, rng.random_range(0.0..100.0)))
             .collect();
         let f = CanFrame::new("can0", id, false, &encode(m, &vals));
         log.push_str(&candump::format_line((t0 + i as u64 * 125) * 1000, &f).unwrap_or_default());
@@ -128,17 +128,17 @@ fn bench_can(frames: usize) -> anyhow::Result<u8> {
     rc.single_file = Some(dir.join("bench.mcap"));
     let (mut rec, _) = Recorder::start(rc, Default::default())?;
     let mut decoded = 0u64;
-    for r in &recs {
+    let mut ceiling_input: Vec<(u64, bool, Vec<u8>)> = Vec::with_capacity(2 * recs.len());
+    for r in recs {
         let env = |p| Envelope {
             t_mono_ns: r.t_ns,
             log_time_ns: r.t_ns,
             source_time_ns: Some(r.t_ns),
             payload: p,
         };
-        rec.write(&env(Payload::CanFrame(r.frame.clone())));
-        if let Some(b) = r.frame.bytes()
-            && let Some(s) = dbc.decode(r.frame.id, r.frame.extended, &b)
-        {
+        let signals = dbc.decode(r.frame.id, r.frame.extended, &r.frame.data);
+        rec.write(&env(Payload::CanFrame(r.frame)));
+        if let Some(s) = signals {
             rec.write(&env(Payload::CanSignals(s)));
             decoded += 1;
         }
@@ -148,8 +148,49 @@ fn bench_can(frames: usize) -> anyhow::Result<u8> {
     println!(
         "{:<34} {:>10.0} frames/s  ({decoded} decoded, {:.3} s)",
         "roadlog (parse+decode+MCAP write)",
-        recs.len() as f64 / ours,
+        frames as f64 / ours,
         ours
+    );
+    // The ceiling the `mcap` crate sets: the same messages, already encoded, written straight
+    // through `mcap::Writer` with the recorder's options (zstd, 1 MiB chunks).
+    for r in candump::parse(&bytes).0 {
+        let env = |p| Envelope {
+            t_mono_ns: r.t_ns,
+            log_time_ns: r.t_ns,
+            source_time_ns: Some(r.t_ns),
+            payload: p,
+        };
+        let signals = dbc.decode(r.frame.id, r.frame.extended, &r.frame.data);
+        for e in crate::core::codec::encode(&env(Payload::CanFrame(r.frame))) {
+            ceiling_input.push((r.t_ns, false, e.data));
+        }
+        if let Some(s) = signals {
+            for e in crate::core::codec::encode(&env(Payload::CanSignals(s))) {
+                ceiling_input.push((r.t_ns, true, e.data));
+            }
+        }
+    }
+    let t = Instant::now();
+    let mut n_signals = 0usize;
+    for r in candump::parse(&bytes).0 {
+        if let Some(s) = dbc.decode(r.frame.id, r.frame.extended, &r.frame.data) {
+            n_signals += s.signals.len();
+        }
+    }
+    let decode_only = t.elapsed().as_secs_f64();
+    println!(
+        "{:<34} {:>10.0} frames/s  ({n_signals} signal values, {:.3} s, nothing written)",
+        "roadlog parse+decode only",
+        frames as f64 / decode_only,
+        decode_only
+    );
+    let ceiling = mcap_writer_alone(&dir.join("ceiling.mcap"), &ceiling_input)?;
+    println!(
+        "{:<34} {:>10.0} frames/s  ({} messages, {:.3} s: the mcap crate's own cost)",
+        "mcap::Writer alone, same messages",
+        frames as f64 / ceiling,
+        ceiling_input.len(),
+        ceiling
     );
     let t = Instant::now();
     let out = std::process::Command::new("python3")
@@ -168,12 +209,43 @@ fn bench_can(frames: usize) -> anyhow::Result<u8> {
                 frames as f64 / theirs,
                 theirs
             );
-            println!("roadlog is {:.0}x faster", theirs / ours);
+            println!(
+                "roadlog is {:.1}x faster (decode only: {:.1}x); the mcap writer alone would be {:.1}x",
+                theirs / ours,
+                theirs / decode_only,
+                theirs / ceiling
+            );
         }
         _ => println!("cantools: not measured; install it with `pip install cantools`"),
     }
     let _ = std::fs::remove_dir_all(&dir);
     Ok(0)
+}
+
+/// Seconds to write pre-encoded messages (`(log_time, is_signals, bytes)`) to a new MCAP file.
+fn mcap_writer_alone(path: &std::path::Path, msgs: &[(u64, bool, Vec<u8>)]) -> anyhow::Result<f64> {
+    let t = Instant::now();
+    let mut w = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_threads(0)
+        .chunk_size(Some(1024 * 1024))
+        .create(std::io::BufWriter::new(std::fs::File::create(path)?))?;
+    let none = Default::default();
+    let raw_schema = w.add_schema("roadlog.CanFrame", "protobuf", b"-")?;
+    let raw = w.add_channel(raw_schema, "/can/raw", "protobuf", &none)?;
+    let sig_schema = w.add_schema("roadlog.can", "jsonschema", b"{}")?;
+    let sig = w.add_channel(sig_schema, "/can/signals", "json", &none)?;
+    for (i, (t_ns, is_sig, data)) in msgs.iter().enumerate() {
+        let header = mcap::records::MessageHeader {
+            channel_id: if *is_sig { sig } else { raw },
+            sequence: i as u32,
+            log_time: *t_ns,
+            publish_time: *t_ns,
+        };
+        w.write_to_known_channel(&header, data)?;
+    }
+    w.finish()?;
+    Ok(t.elapsed().as_secs_f64())
 }
 
 pub fn run(a: BenchArgs) -> anyhow::Result<u8> {

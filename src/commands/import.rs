@@ -143,10 +143,10 @@ fn envelopes_of(
         let mut decoded = 0;
         for l in &frames {
             out.push(env(l.t_ns, Payload::CanFrame(l.frame.clone())));
-            if let (Some(d), Some(data)) = (dbc, l.frame.bytes())
+            if let Some(d) = dbc
                 && !l.frame.error
                 && !l.frame.rtr
-                && let Some(s) = d.decode(l.frame.id, l.frame.extended, &data)
+                && let Some(s) = d.decode(l.frame.id, l.frame.extended, &l.frame.data)
             {
                 out.push(env(l.t_ns, Payload::CanSignals(s)));
                 decoded += 1;

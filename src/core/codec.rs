@@ -4,7 +4,7 @@
 //! * `/gnss/fix` — `foxglove.LocationFix` (protobuf), for the Foxglove Map panel;
 //! * `/gnss/fields` — every decoded field of each fix (JSON, schema `roadlog.GnssFix`);
 //!   replay reads this channel, not `/gnss/fix`;
-//! * `/can/raw` — raw frames (JSON, `roadlog.CanFrame`);
+//! * `/can/raw` — raw frames (protobuf `roadlog.CanFrame`: compact, and readable by Foxglove);
 //! * `/can/<Message>` — one channel per DBC message, one numeric property per signal, plus
 //!   `_id` and `_labels` (value-table text), so each signal plots by name;
 //! * `/roadlog/clock` — clock anchor pairs (`roadlog.ClockAnchor`);
@@ -77,15 +77,6 @@ const GNSS_SCHEMA: &str = obj_schema!("roadlog.GnssFix", {
     "distance_m": r#"{"type":["number","null"]}"#,
     "extra": r#"{"type":"object","additionalProperties":{"type":"number"}}"#,
 });
-const CAN_FRAME_SCHEMA: &str = obj_schema!("roadlog.CanFrame", {
-    "interface": r#"{"type":"string"}"#,
-    "id": r#"{"type":"integer","description":"identifier without flag bits"}"#,
-    "extended": r#"{"type":"boolean"}"#,
-    "rtr": r#"{"type":"boolean"}"#,
-    "error": r#"{"type":"boolean"}"#,
-    "fd": r#"{"type":"boolean"}"#,
-    "data": r#"{"type":"string","description":"payload, hex"}"#,
-});
 const CLOCK_SCHEMA: &str = obj_schema!("roadlog.ClockAnchor", {
     "mono_ns": r#"{"type":"integer"}"#,
     "wall_ns": r#"{"type":"integer"}"#,
@@ -120,7 +111,53 @@ fn gnss_spec(_: &Encoded) -> ChannelSpec {
     json_spec("roadlog.GnssFix", GNSS_SCHEMA)
 }
 fn can_frame_spec(_: &Encoded) -> ChannelSpec {
-    json_spec("roadlog.CanFrame", CAN_FRAME_SCHEMA)
+    ChannelSpec {
+        schema_name: "roadlog.CanFrame".into(),
+        schema_encoding: "protobuf".into(),
+        schema_data: Cow::Owned(can_frame_descriptor()),
+        message_encoding: "protobuf".into(),
+    }
+}
+
+/// The `FileDescriptorSet` of `roadlog.CanFrame`, matching the prost field tags on
+/// [`CanFrame`]. Declared proto2 so `dlc` and `fd_flags` keep their presence; every other
+/// field reads as its default when absent, which is what prost's proto3 encoding omits.
+pub fn can_frame_descriptor() -> Vec<u8> {
+    use prost::Message;
+    use prost_types::field_descriptor_proto::{Label, Type};
+    use prost_types::{
+        DescriptorProto, FieldDescriptorProto, FileDescriptorProto, FileDescriptorSet,
+    };
+    let field = |name: &str, number: i32, ty: Type| FieldDescriptorProto {
+        name: Some(name.into()),
+        number: Some(number),
+        label: Some(Label::Optional as i32),
+        r#type: Some(ty as i32),
+        json_name: Some(name.into()),
+        ..Default::default()
+    };
+    let file = FileDescriptorProto {
+        name: Some("roadlog/CanFrame.proto".into()),
+        package: Some("roadlog".into()),
+        syntax: Some("proto2".into()),
+        message_type: vec![DescriptorProto {
+            name: Some("CanFrame".into()),
+            field: vec![
+                field("interface", 1, Type::String),
+                field("id", 2, Type::Uint32),
+                field("extended", 3, Type::Bool),
+                field("rtr", 4, Type::Bool),
+                field("error", 5, Type::Bool),
+                field("fd", 6, Type::Bool),
+                field("data", 7, Type::Bytes),
+                field("dlc", 8, Type::Uint32),
+                field("fd_flags", 9, Type::Uint32),
+            ],
+            ..Default::default()
+        }],
+        ..Default::default()
+    };
+    FileDescriptorSet { file: vec![file] }.encode_to_vec()
 }
 fn clock_spec(_: &Encoded) -> ChannelSpec {
     json_spec("roadlog.ClockAnchor", CLOCK_SCHEMA)
@@ -177,7 +214,7 @@ fn can_signals_json(s: &CanSignals) -> Vec<u8> {
     let mut items: Vec<(&str, Item)> = s
         .signals
         .iter()
-        .map(|(k, v)| (k.as_str(), Item::Signal(*v)))
+        .map(|(k, v)| (&**k, Item::Signal(*v)))
         .collect();
     items.push(("_id", Item::Id));
     if !s.labels.is_empty() {
@@ -255,7 +292,11 @@ pub fn encode(env: &Envelope) -> Vec<Encoded> {
             });
             v
         }
-        Payload::CanFrame(f) => one(TOPIC_CAN_RAW, json(f), can_frame_spec),
+        Payload::CanFrame(f) => one(
+            TOPIC_CAN_RAW,
+            prost::Message::encode_to_vec(f),
+            can_frame_spec,
+        ),
         Payload::CanSignals(s) => vec![Encoded {
             topic: Cow::Owned(format!("{CAN_SIGNALS_PREFIX}{}", s.message)),
             data: can_signals_json(s),
@@ -272,14 +313,21 @@ pub fn decode(topic: &str, data: &[u8]) -> Option<Payload> {
     match topic {
         TOPIC_FIX => None,
         TOPIC_GNSS_FIELDS => serde_json::from_slice(data).ok().map(Payload::Gnss),
-        TOPIC_CAN_RAW => serde_json::from_slice(data).ok().map(Payload::CanFrame),
+        // Files from roadlog 0.1 before the protobuf channel hold JSON; a protobuf CanFrame
+        // never starts with `{` (that would be field 15, which it does not have).
+        TOPIC_CAN_RAW if data.first() == Some(&b'{') => {
+            serde_json::from_slice(data).ok().map(Payload::CanFrame)
+        }
+        TOPIC_CAN_RAW => <CanFrame as prost::Message>::decode(data)
+            .ok()
+            .map(Payload::CanFrame),
         TOPIC_CLOCK => serde_json::from_slice(data).ok().map(Payload::Clock),
         TOPIC_STATUS => serde_json::from_slice(data).ok().map(Payload::Status),
         TOPIC_EVENTS => serde_json::from_slice(data).ok().map(Payload::Event),
         t if t.starts_with(CAN_SIGNALS_PREFIX) => {
             let m: BTreeMap<String, serde_json::Value> = serde_json::from_slice(data).ok()?;
             let mut s = CanSignals {
-                message: t[CAN_SIGNALS_PREFIX.len()..].to_string(),
+                message: t[CAN_SIGNALS_PREFIX.len()..].into(),
                 id: 0,
                 signals: BTreeMap::new(),
                 labels: BTreeMap::new(),
@@ -289,7 +337,7 @@ pub fn decode(topic: &str, data: &[u8]) -> Option<Payload> {
                     "_id" => s.id = v.as_u64()? as u32,
                     "_labels" => s.labels = serde_json::from_value(v).ok()?,
                     _ => {
-                        s.signals.insert(k, v.as_f64()?);
+                        s.signals.insert(k.into(), v.as_f64()?);
                     }
                 }
             }
@@ -327,8 +375,8 @@ mod tests {
             Payload::CanSignals(CanSignals {
                 message: "DynoTorque".into(),
                 id: 0x120,
-                signals: [("Torque".to_string(), 12.5)].into(),
-                labels: [("Gear".to_string(), "first".to_string())].into(),
+                signals: [("Torque".into(), 12.5)].into(),
+                labels: [("Gear".into(), "first".into())].into(),
             }),
             Payload::Status(Status {
                 component: "x".into(),
@@ -347,7 +395,13 @@ mod tests {
             let last = enc.last().unwrap();
             let spec = (last.spec)(last);
             assert!(!spec.schema_data.is_empty());
-            serde_json::from_slice::<serde_json::Value>(&spec.schema_data).unwrap();
+            if spec.schema_encoding == "jsonschema" {
+                serde_json::from_slice::<serde_json::Value>(&spec.schema_data).unwrap();
+            } else {
+                assert_eq!(spec.schema_encoding, "protobuf");
+                <prost_types::FileDescriptorSet as prost::Message>::decode(&spec.schema_data[..])
+                    .unwrap();
+            }
             assert_eq!(decode(&last.topic, &last.data), Some(p));
         }
     }
@@ -357,21 +411,36 @@ mod tests {
         let s = CanSignals {
             message: "M".into(),
             id: 291,
-            signals: [
-                ("b".to_string(), 1.5),
-                ("A".to_string(), -2.0),
-                ("z_".to_string(), 1e-7),
-            ]
-            .into(),
-            labels: [("A".to_string(), "x\"y".to_string())].into(),
+            signals: [("b".into(), 1.5), ("A".into(), -2.0), ("z_".into(), 1e-7)].into(),
+            labels: [("A".into(), "x\"y".into())].into(),
         };
         let mut m = serde_json::Map::new();
         for (k, v) in &s.signals {
-            m.insert(k.clone(), serde_json::json!(v));
+            m.insert(k.to_string(), serde_json::json!(v));
         }
         m.insert("_id".into(), serde_json::json!(s.id));
         m.insert("_labels".into(), serde_json::json!(s.labels));
         assert_eq!(can_signals_json(&s), serde_json::to_vec(&m).unwrap());
+    }
+
+    #[test]
+    fn raw_frames_are_compact_protobuf_and_older_json_still_reads() {
+        let mut f = CanFrame::new("can0", 0x1abcdef, true, &[0xde, 0xad, 0xbe, 0xef]);
+        f.fd = true;
+        f.fd_flags = Some(5);
+        let enc = encode(&env(Payload::CanFrame(f.clone())));
+        assert!(enc[0].data.len() < 24, "{} bytes", enc[0].data.len());
+        assert_eq!(
+            decode(TOPIC_CAN_RAW, &enc[0].data),
+            Some(Payload::CanFrame(f.clone()))
+        );
+        let legacy = serde_json::to_vec(&f).unwrap();
+        assert_eq!(decode(TOPIC_CAN_RAW, &legacy), Some(Payload::CanFrame(f)));
+        assert_eq!(
+            decode(TOPIC_CAN_RAW, b"\xff\xff"),
+            None,
+            "garbage is not a frame"
+        );
     }
 
     #[test]

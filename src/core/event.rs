@@ -7,6 +7,7 @@
 
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 /// A timestamped event.
 #[derive(Debug, Clone, PartialEq)]
@@ -81,28 +82,40 @@ impl GnssFix {
     }
 }
 
-/// A raw CAN frame as received.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// A raw CAN frame as received. It is also the protobuf message `roadlog.CanFrame` of the
+/// compact `/can/raw` channel (prost derive; field numbers are the schema's, see
+/// `codec::can_frame_descriptor`), and serialises to JSON with the payload as hex.
+#[derive(Clone, PartialEq, Serialize, Deserialize, prost::Message)]
 #[serde(deny_unknown_fields)]
 pub struct CanFrame {
+    #[prost(string, tag = "1")]
     pub interface: String,
     /// Identifier without flag bits.
+    #[prost(uint32, tag = "2")]
     pub id: u32,
+    #[prost(bool, tag = "3")]
     pub extended: bool,
     #[serde(default)]
+    #[prost(bool, tag = "4")]
     pub rtr: bool,
     #[serde(default)]
+    #[prost(bool, tag = "5")]
     pub error: bool,
     #[serde(default)]
+    #[prost(bool, tag = "6")]
     pub fd: bool,
-    /// Payload bytes as lowercase hex.
-    pub data: String,
+    /// Payload bytes (JSON: lowercase hex).
+    #[serde(with = "hex_bytes")]
+    #[prost(bytes = "vec", tag = "7")]
+    pub data: Vec<u8>,
     /// Data length code of a remote (RTR) frame, which carries no data.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub dlc: Option<u8>,
+    #[prost(uint32, optional, tag = "8")]
+    pub dlc: Option<u32>,
     /// CAN FD flags (BRS 0x1, ESI 0x2, FDF 0x4) of an FD frame.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub fd_flags: Option<u8>,
+    #[prost(uint32, optional, tag = "9")]
+    pub fd_flags: Option<u32>,
 }
 
 impl CanFrame {
@@ -114,15 +127,23 @@ impl CanFrame {
             rtr: false,
             error: false,
             fd: false,
-            data: hex_encode(data),
+            data: data.to_vec(),
             dlc: None,
             fd_flags: None,
         }
     }
+}
 
-    /// The payload bytes (an odd-length or non-hex string yields `None`).
-    pub fn bytes(&self) -> Option<Vec<u8>> {
-        hex_decode(&self.data)
+/// Payload bytes as a lowercase hex string in JSON.
+mod hex_bytes {
+    use serde::{Deserialize, Deserializer, Serializer, de::Error};
+    pub fn serialize<S: Serializer>(v: &[u8], s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_str(&super::hex_encode(v))
+    }
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u8>, D::Error> {
+        let s = String::deserialize(d)?;
+        super::hex_decode(&s)
+            .ok_or_else(|| D::Error::custom("CAN data is not an even-length hex string"))
     }
 }
 
@@ -131,12 +152,13 @@ impl CanFrame {
 #[serde(deny_unknown_fields)]
 pub struct CanSignals {
     /// DBC message name; the channel is `/can/<message>`.
-    pub message: String,
+    pub message: Arc<str>,
     pub id: u32,
-    pub signals: BTreeMap<String, f64>,
+    /// Names are shared with the DBC definition (no allocation per frame).
+    pub signals: BTreeMap<Arc<str>, f64>,
     /// Value-table text of signals that have one.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
-    pub labels: BTreeMap<String, String>,
+    pub labels: BTreeMap<Arc<str>, Arc<str>>,
 }
 
 /// Which clock the UTC anchor currently comes from.

@@ -270,9 +270,9 @@ impl Pipeline {
                 self.emit(t, source_time, Payload::Gnss(*fix));
             }
             VboxFrame::NewCan { values, .. } => {
-                let signals: BTreeMap<String, f64> = values
+                let signals: BTreeMap<std::sync::Arc<str>, f64> = values
                     .into_iter()
-                    .map(|(b, v)| (format!("ch{b:02}"), v as f64))
+                    .map(|(b, v)| (format!("ch{b:02}").into(), v as f64))
                     .collect();
                 self.emit(
                     t,
@@ -290,7 +290,7 @@ impl Pipeline {
 
     fn on_can(&mut self, t: u64, kernel_ns: Option<u64>, frame: CanFrame) {
         self.summary.can_frames += 1;
-        let bytes = frame.bytes().filter(|_| !frame.error && !frame.rtr);
+        let bytes = Some(&frame.data[..]).filter(|_| !frame.error && !frame.rtr);
         let mut decoded = match (&self.dbc, &bytes) {
             (Some(d), Some(b)) => d.decode(frame.id, frame.extended, b),
             _ => None,

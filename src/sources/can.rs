@@ -326,7 +326,7 @@ impl CanSource {
                 );
                 frame.rtr = id_word & CAN_RTR_FLAG != 0;
                 if frame.rtr {
-                    frame.dlc = Some(r.frame.can_dlc);
+                    frame.dlc = Some(r.frame.can_dlc as u32);
                 }
                 frame.error = is_err;
                 if is_err {

@@ -55,6 +55,12 @@ def main():
             fail("no /gnss/fix channel")
         if summary.schemas[fix.schema_id].name != "foxglove.LocationFix":
             fail("/gnss/fix schema is not foxglove.LocationFix")
+        raw = topics.get("/can/raw")
+        if raw is not None:
+            sch = summary.schemas[raw.schema_id]
+            if (sch.name, sch.encoding, raw.message_encoding) != ("roadlog.CanFrame", "protobuf", "protobuf"):
+                fail(f"/can/raw is {sch.name} {sch.encoding}/{raw.message_encoding}")
+        can_raw_first = []
         counts = {}
         last = {}
         fix_times = []
@@ -65,6 +71,9 @@ def main():
             if prev is not None and message.log_time < prev:
                 fail(f"{channel.topic}: log_time goes backwards")
             last[channel.topic] = message.log_time
+            if channel.topic == "/can/raw" and len(can_raw_first) < 5:
+                can_raw_first.append({"id": decoded.id, "extended": decoded.extended,
+                                      "data": decoded.data.hex()})
             if channel.topic == "/gnss/fix":
                 fix_times.append(message.log_time)
                 if len(lat_lon) < 5 or len(fix_times) % 1000 == 0:
@@ -81,7 +90,7 @@ def main():
         if a.gnss_rate is not None and (rate is None or abs(rate - a.gnss_rate) > 0.02 * a.gnss_rate):
             fail(f"/gnss/fix rate {rate} Hz, expected {a.gnss_rate}")
         print(json.dumps({"counts": counts, "gnss_rate_hz": rate, "lat_lon": lat_lon[:10],
-                          "chunks": len(summary.chunk_indexes)}))
+                          "chunks": len(summary.chunk_indexes), "can_raw_first": can_raw_first}))
 
 
 main()

@@ -56,7 +56,7 @@ fn from_any(iface: &str, f: &CanAnyFrame) -> CanFrame {
                 &[],
             );
             c.rtr = true;
-            c.dlc = Some(r.dlc() as u8);
+            c.dlc = Some(r.dlc() as u32);
             c
         }
         CanAnyFrame::Error(e) => {
@@ -72,28 +72,28 @@ fn from_any(iface: &str, f: &CanAnyFrame) -> CanFrame {
                 d.data(),
             );
             c.fd = true;
-            c.fd_flags = Some(d.flags().bits());
+            c.fd_flags = Some(d.flags().bits() as u32);
             c
         }
     }
 }
 
 fn to_any(f: &CanFrame) -> Option<CanAnyFrame> {
-    let data = f.bytes()?;
+    let data = &f.data;
     let id: Id = if f.extended {
         ExtendedId::new(f.id)?.into()
     } else {
         StandardId::new(u16::try_from(f.id).ok()?)?.into()
     };
     Some(if f.error {
-        CanAnyFrame::Error(CanErrorFrame::new_error(f.id, &data).ok()?)
+        CanAnyFrame::Error(CanErrorFrame::new_error(f.id, data).ok()?)
     } else if f.rtr {
         CanAnyFrame::Remote(CanRemoteFrame::new_remote(id, f.dlc.unwrap_or(0) as usize)?)
     } else if f.fd {
-        let flags = FdFlags::from_bits_truncate(f.fd_flags.unwrap_or(0));
-        CanAnyFrame::Fd(CanFdFrame::with_flags(id, &data, flags)?)
+        let flags = FdFlags::from_bits_truncate(f.fd_flags.unwrap_or(0) as u8);
+        CanAnyFrame::Fd(CanFdFrame::with_flags(id, data, flags)?)
     } else {
-        CanAnyFrame::Normal(CanDataFrame::new(id, &data)?)
+        CanAnyFrame::Normal(CanDataFrame::new(id, data)?)
     })
 }
 

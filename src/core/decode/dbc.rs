@@ -8,6 +8,7 @@
 use crate::core::event::CanSignals;
 use can_dbc::{ByteOrder, Dbc, MessageId, MultiplexIndicator, SignalExtendedValueType, ValueType};
 use std::collections::{BTreeMap, HashMap};
+use std::sync::Arc;
 
 #[derive(Debug, Clone)]
 enum Kind {
@@ -18,7 +19,8 @@ enum Kind {
 
 #[derive(Debug, Clone)]
 pub struct SignalDef {
-    pub name: String,
+    /// Shared so a decoded frame names its signals without allocating.
+    pub name: Arc<str>,
     pub start_bit: u32,
     pub size: u32,
     pub little_endian: bool,
@@ -29,12 +31,12 @@ pub struct SignalDef {
     /// `Some(v)`: only present when the message's multiplexor equals `v`.
     pub mux_value: Option<u64>,
     pub is_multiplexor: bool,
-    pub labels: HashMap<i64, String>,
+    pub labels: HashMap<i64, Arc<str>>,
 }
 
 #[derive(Debug, Clone)]
 pub struct MessageDef {
-    pub name: String,
+    pub name: Arc<str>,
     pub id: u32,
     pub extended: bool,
     pub size: usize,
@@ -76,7 +78,11 @@ impl DbcDecoder {
                     };
                     let labels = dbc
                         .value_descriptions_for_signal(m.id, &s.name)
-                        .map(|v| v.iter().map(|d| (d.id, d.description.clone())).collect())
+                        .map(|v| {
+                            v.iter()
+                                .map(|d| (d.id, Arc::from(d.description.as_str())))
+                                .collect()
+                        })
                         .unwrap_or_default();
                     let (mux_value, is_multiplexor) = match s.multiplexer_indicator {
                         MultiplexIndicator::Multiplexor => (None, true),
@@ -85,7 +91,7 @@ impl DbcDecoder {
                         MultiplexIndicator::Plain => (None, false),
                     };
                     SignalDef {
-                        name: s.name.clone(),
+                        name: Arc::from(s.name.as_str()),
                         start_bit: s.start_bit as u32,
                         size: s.size as u32,
                         little_endian: s.byte_order == ByteOrder::LittleEndian,
@@ -102,7 +108,7 @@ impl DbcDecoder {
             messages.insert(
                 (id, extended),
                 MessageDef {
-                    name: m.name.clone(),
+                    name: Arc::from(m.name.as_str()),
                     id,
                     extended,
                     size: m.size as usize,
@@ -124,7 +130,7 @@ impl DbcDecoder {
         };
         self.messages
             .values()
-            .any(|d| d.name == m && d.signals.iter().any(|s| s.name == sig))
+            .any(|d| &*d.name == m && d.signals.iter().any(|s| &*s.name == sig))
     }
 
     /// (id, extended) of every message, for kernel receive filters.
@@ -182,34 +188,41 @@ impl DbcDecoder {
 }
 
 /// The signal's raw bits; `None` when the frame is too short to hold them.
+///
+/// The bytes the signal spans (at most 9) are loaded as one integer and shifted, instead of
+/// walking bit by bit (this is on the CAN hot path). Motorola signals are counted in
+/// MSB-first order: bit `7 - b % 8` of byte `b / 8` is the start (most significant) bit.
 fn raw_bits(s: &SignalDef, data: &[u8]) -> Option<u64> {
     if s.size == 0 || s.size > 64 {
         return None;
     }
-    let mut v: u64 = 0;
-    if s.little_endian {
-        let last = s.start_bit + s.size - 1;
-        if (last / 8) as usize >= data.len() {
-            return None;
-        }
-        for i in 0..s.size {
-            let b = s.start_bit + i;
-            let bit = (data[(b / 8) as usize] >> (b % 8)) & 1;
-            v |= (bit as u64) << i;
-        }
+    let mask = if s.size == 64 {
+        u64::MAX
     } else {
-        let mut b = s.start_bit;
-        for _ in 0..s.size {
-            let byte = (b / 8) as usize;
-            if byte >= data.len() {
-                return None;
-            }
-            let bit = (data[byte] >> (b % 8)) & 1;
-            v = (v << 1) | bit as u64;
-            b = if b.is_multiple_of(8) { b + 15 } else { b - 1 };
+        (1u64 << s.size) - 1
+    };
+    if s.little_endian {
+        let first = (s.start_bit / 8) as usize;
+        let last = ((s.start_bit + s.size - 1) / 8) as usize;
+        let bytes = data.get(first..=last)?;
+        let mut acc: u128 = 0;
+        for (i, b) in bytes.iter().enumerate() {
+            acc |= (*b as u128) << (8 * i);
         }
+        Some((acc >> (s.start_bit % 8)) as u64 & mask)
+    } else {
+        let msb = (s.start_bit / 8) * 8 + (7 - s.start_bit % 8);
+        let end = msb + s.size; // one past the least significant bit, MSB-first
+        let first = (msb / 8) as usize;
+        let last = ((end - 1) / 8) as usize;
+        let bytes = data.get(first..=last)?;
+        let mut acc: u128 = 0;
+        for b in bytes {
+            acc = (acc << 8) | *b as u128;
+        }
+        let trailing = (last as u32 + 1) * 8 - end;
+        Some((acc >> trailing) as u64 & mask)
     }
-    Some(v)
 }
 
 /// Encode physical values into a frame by a message definition (the simulator's sender).
@@ -217,7 +230,7 @@ fn raw_bits(s: &SignalDef, data: &[u8]) -> Option<u64> {
 pub fn encode(m: &MessageDef, values: &BTreeMap<&str, f64>) -> Vec<u8> {
     let mut data = vec![0u8; m.size];
     for s in &m.signals {
-        let Some(&phys) = values.get(s.name.as_str()) else {
+        let Some(&phys) = values.get(&*s.name) else {
             continue;
         };
         let raw = match s.kind {
@@ -308,7 +321,7 @@ VAL_ 256 Gear 0 "neutral" 1 "first" 2 "second" ;
         let s = d.decode(256, false, &data).unwrap();
         assert!((s.signals["Torque"] + 12.34).abs() < 1e-9);
         assert!((s.signals["Speed"] - 4500.0).abs() < 1e-9);
-        assert_eq!(s.labels["Gear"], "second");
+        assert_eq!(&*s.labels["Gear"], "second");
         assert!(d.decode(256, true, &data).is_none(), "extended differs");
     }
 

@@ -27,7 +27,7 @@ impl VboxCanAssembler {
     pub fn push(&mut self, s: &CanSignals) -> Option<GnssFix> {
         let g = |k: &str| s.signals.get(k).copied();
         let mut done = None;
-        if s.message == "VBOX_1" {
+        if &*s.message == "VBOX_1" {
             let tod = g("TimeSinceMidnight");
             if self
                 .current
@@ -47,12 +47,12 @@ impl VboxCanAssembler {
             return done;
         }
         let Some(f) = self.current.as_mut() else {
-            if s.message == "VBOX_2B" {
+            if &*s.message == "VBOX_2B" {
                 self.gps_day = g("GpsDay").map(|d| d as u64);
             }
             return None;
         };
-        match s.message.as_str() {
+        match &*s.message {
             "VBOX_2" => {
                 f.longitude_deg = g("Longitude");
                 f.speed_mps = g("Velocity");

@@ -22,6 +22,42 @@ pub struct Config {
     pub live: Option<LiveConfig>,
     #[serde(default)]
     pub vehicle: Vehicle,
+    #[serde(default)]
+    pub coastdown: CoastdownConfig,
+    /// The candidate motor for the motor check (default: the study's VOL-BL400C48).
+    #[serde(default)]
+    pub motor: crate::core::analysis::motor::Motor,
+}
+
+/// Coast-down detection and acceptance (see `core::analysis::coastdown`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CoastdownConfig {
+    /// |drive torque| at or below this counts as no drive, N·m.
+    pub torque_max_nm: f64,
+    /// The heading may wander this far from the run's start heading, degrees.
+    pub heading_tol_deg: f64,
+    pub min_duration_s: f64,
+    /// v_start² / v_end² at least this.
+    pub min_v2_ratio: f64,
+    /// Fit f1 (N per m/s); false fixes it to 0 (the TAP-115/116 and EPA motorcycle form).
+    pub fit_f1: bool,
+    pub min_pairs: usize,
+    pub max_precision_pct: f64,
+}
+
+impl Default for CoastdownConfig {
+    fn default() -> Self {
+        Self {
+            torque_max_nm: 1.0,
+            heading_tol_deg: 10.0,
+            min_duration_s: 4.0,
+            min_v2_ratio: 2.0,
+            fit_f1: true,
+            min_pairs: 3,
+            max_precision_pct: 2.0,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
@@ -90,12 +126,17 @@ fn yes() -> bool {
 }
 
 /// Which DBC signals the analyses use, as `Message.Signal`.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SignalMap {
+    /// Drive torque (roller, wheel or engine torque), N·m.
     pub torque: Option<String>,
+    /// Engine or motor speed, rpm.
     pub speed: Option<String>,
+    /// Gear number (0 = neutral), when the dyno sends it.
     pub gear: Option<String>,
+    /// Roller speed, rpm: lets the gear be inferred from the speed ratio.
+    pub roller_speed: Option<String>,
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]
@@ -381,6 +422,25 @@ impl Config {
                 "vehicle",
                 "crr",
                 format!("{} is out of range; use 0 <= crr < 0.1", v.crr),
+            );
+        }
+        let m = &self.motor;
+        for (k, x) in [
+            ("rated_power_kw", m.rated_power_kw),
+            ("max_torque_nm", m.max_torque_nm),
+            ("reduction_ratio", m.reduction_ratio),
+        ] {
+            if !(x.is_finite() && x > 0.0) {
+                bad("motor", k, format!("{x} must be a positive number"));
+            }
+        }
+        let c = &self.coastdown;
+        if !(c.min_v2_ratio > 1.0 && c.min_duration_s > 0.0 && c.max_precision_pct > 0.0) {
+            bad(
+                "coastdown",
+                "min_v2_ratio",
+                "min_v2_ratio must exceed 1, min_duration_s and max_precision_pct be positive"
+                    .into(),
             );
         }
         if !(v.mass_payload_kg.is_finite() && v.mass_payload_kg >= 0.0) {

@@ -4,6 +4,7 @@
 //! That is what lets live capture and replay of a recording give identical results, and what
 //! lets every piece be tested on fixtures alone.
 
+pub mod analysis;
 pub mod codec;
 pub mod decode;
 pub mod derive;

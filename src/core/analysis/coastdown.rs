@@ -1,0 +1,442 @@
+//! Online coast-down detection and road-load fit.
+//!
+//! **Detection.** A candidate run starts on the first smoothed sample that is decelerating
+//! (a < −0.02 m/s²) above 2 m/s with the brake-trigger off and, when a drive-torque signal
+//! is mapped, |torque| below `torque_max_nm` (the last value within 1 s); it lasts while those
+//! hold and the heading stays within ±`heading_tol_deg` of its start. Candidates of 2 s or
+//! more are reported, valid or not with the first failing rule:
+//! duration ≥ `min_duration_s` (4 s), v_start²/v_end² ≥ `min_v2_ratio` (2),
+//! peak deceleration ≤ 0.2 g, mean deceleration between ⅓ and 3× what the configured road
+//! load (plus the measured grade) predicts, and a fit that converges to f0 > 0, f2 > 0.
+//!
+//! **Fit (per run).** Levenberg–Marquardt of the integrated solution of
+//! `m_eff·dv/dt = −(f0 + f1·v + f2·v²) − m·g·sin θ` to the raw GNSS speeds (v0, f0, f1, f2;
+//! f1 fixed to 0 when `fit_f1 = false`), θ from the fix grade. Nothing differentiates raw
+//! speed. The regulatory time-in-band method (5 km/h bands of ±2.5 km/h on the smoothed
+//! speed, F_j = m_eff·2Δv/Δt_j − m·g·sin θ̄, least squares in v) is computed as a cross-check.
+//!
+//! **Set.** Consecutive valid runs whose headings differ by 180 ± 25° form a pair; a pair's
+//! coefficients are the mean of its two runs (grade and the wind term linear in v cancel;
+//! a w²·f2 share of the wind stays in f0). The set is the mean over pairs, its precision
+//! `p = t95(n)/√n · s/x̄` (70/220/EEC form) for f0 and f2, the larger reported. Accepted
+//! when pairs ≥ `min_pairs` and p ≤ `max_precision_pct`. Without any pair, single runs are
+//! averaged and `paired` is false. Crr = f0/(m·g), Cd = 2·f2/(ρ·A).
+
+use super::fit::{self, RoadLoad};
+use super::smooth::Kin;
+use crate::config::{CoastdownConfig, Vehicle};
+use serde::{Deserialize, Serialize};
+
+const START_DECEL: f64 = -0.02;
+const MIN_SPEED: f64 = 2.0;
+const REPORT_MIN_S: f64 = 2.0;
+const TORQUE_FRESH_S: f64 = 1.0;
+
+/// A fitted road load.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Coefficients {
+    pub f0_n: f64,
+    pub f1_n_per_mps: f64,
+    pub f2_n_per_mps2: f64,
+}
+
+/// One candidate run and its verdict.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CoastRun {
+    pub index: usize,
+    /// Seconds since the first fix of the stream.
+    pub start_s: f64,
+    pub end_s: f64,
+    pub v_start_kmh: f64,
+    pub v_end_kmh: f64,
+    pub heading_deg: Option<f64>,
+    pub mean_grade: f64,
+    pub valid: bool,
+    /// Why the run is invalid, or "ok".
+    pub reason: String,
+    /// What ended the candidate (brake, torque, slow, not decelerating, turning, gap, end).
+    pub ended_by: String,
+    /// Levenberg–Marquardt fit of v(t).
+    pub fit: Option<Coefficients>,
+    pub fit_rmse_mps: Option<f64>,
+    /// Time-in-band cross-check.
+    pub time_in_band: Option<Coefficients>,
+}
+
+/// The set of runs so far.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CoastSet {
+    pub runs: usize,
+    pub valid_runs: usize,
+    pub pairs: usize,
+    pub paired: bool,
+    pub f0_n: Option<f64>,
+    pub f1_n_per_mps: Option<f64>,
+    pub f2_n_per_mps2: Option<f64>,
+    pub crr: Option<f64>,
+    pub cd: Option<f64>,
+    pub precision_pct: Option<f64>,
+    /// The same from the time-in-band method (mean over the same runs).
+    pub time_in_band_crr: Option<f64>,
+    pub time_in_band_cd: Option<f64>,
+    pub accepted: bool,
+    pub rule: String,
+}
+
+#[derive(Debug, Clone)]
+struct Candidate {
+    samples: Vec<Kin>,
+    heading0: Option<f64>,
+}
+
+#[derive(Debug, Clone)]
+pub struct CoastDown {
+    v: Vehicle,
+    cfg: CoastdownConfig,
+    origin_s: Option<f64>,
+    cur: Option<Candidate>,
+    runs: Vec<CoastRun>,
+    torque: Option<(f64, f64)>,
+    pub short_candidates: u64,
+}
+
+fn heading_diff(a: f64, b: f64) -> f64 {
+    ((a - b + 540.0).rem_euclid(360.0) - 180.0).abs()
+}
+
+impl CoastDown {
+    pub fn new(v: Vehicle, cfg: CoastdownConfig) -> Self {
+        Self {
+            v,
+            cfg,
+            origin_s: None,
+            cur: None,
+            runs: vec![],
+            torque: None,
+            short_candidates: 0,
+        }
+    }
+
+    pub fn runs(&self) -> &[CoastRun] {
+        &self.runs
+    }
+
+    /// The latest drive torque (N·m) at time `t_s`.
+    pub fn on_torque(&mut self, t_s: f64, torque_nm: f64) {
+        self.torque = Some((t_s, torque_nm));
+    }
+
+    /// Sets the stream origin (first fix time) so run times are relative to it.
+    pub fn set_origin(&mut self, t_s: f64) {
+        self.origin_s.get_or_insert(t_s);
+    }
+
+    /// Feed one smoothed sample; returns a finished run when one ends here.
+    pub fn push(&mut self, k: &Kin) -> Option<CoastRun> {
+        self.set_origin(k.raw.t_s);
+        let torque_ok = match self.torque {
+            Some((t, q)) if k.raw.t_s - t <= TORQUE_FRESH_S => q.abs() <= self.cfg.torque_max_nm,
+            _ => true,
+        };
+        let stop_reason = if k.raw.brake == Some(true) {
+            Some("brake")
+        } else if !torque_ok {
+            Some("drive torque")
+        } else if k.v_mps < MIN_SPEED {
+            Some("slow")
+        } else if k.a_mps2 >= START_DECEL {
+            Some("not decelerating")
+        } else {
+            None
+        };
+        let mut finished = None;
+        if let Some(c) = self.cur.as_mut() {
+            let turning = match (c.heading0, k.raw.heading_deg) {
+                (Some(h0), Some(h)) => heading_diff(h, h0) > self.cfg.heading_tol_deg,
+                _ => false,
+            };
+            let gap = c
+                .samples
+                .last()
+                .is_some_and(|l| k.raw.t_s - l.raw.t_s > super::smooth::MAX_GAP_S);
+            let reason = stop_reason
+                .or(turning.then_some("turning"))
+                .or(gap.then_some("gap"));
+            match reason {
+                Some(r) => {
+                    let c = self.cur.take().expect("candidate present");
+                    finished = self.close(c, r);
+                }
+                None => c.samples.push(*k),
+            }
+        }
+        if self.cur.is_none() && stop_reason.is_none() && finished.is_none() {
+            self.cur = Some(Candidate {
+                samples: vec![*k],
+                heading0: k.raw.heading_deg,
+            });
+        }
+        finished
+    }
+
+    /// End of stream: close a run in progress.
+    pub fn finish(&mut self) -> Option<CoastRun> {
+        let c = self.cur.take()?;
+        self.close(c, "end of data")
+    }
+
+    fn close(&mut self, c: Candidate, ended_by: &str) -> Option<CoastRun> {
+        let (first, last) = (c.samples.first()?, c.samples.last()?);
+        let duration = last.raw.t_s - first.raw.t_s;
+        if duration < REPORT_MIN_S {
+            self.short_candidates += 1;
+            return None;
+        }
+        let run = self.evaluate(&c, ended_by);
+        self.runs.push(run.clone());
+        Some(run)
+    }
+
+    fn evaluate(&self, c: &Candidate, ended_by: &str) -> CoastRun {
+        let s = &c.samples;
+        let origin = self.origin_s.unwrap_or(0.0);
+        let (first, last) = (s[0], s[s.len() - 1]);
+        let v_start = first.v_mps;
+        let v_end = last.v_mps;
+        let duration = last.raw.t_s - first.raw.t_s;
+        let mean_grade = s.iter().map(|k| k.raw.grade).sum::<f64>() / s.len() as f64;
+        let m = self.v.total_mass_kg();
+        let m_eff = self.v.effective_mass_kg();
+        let g = self.v.g_mps2;
+        let prior_f0 = m * g * self.v.crr;
+        let prior_f2 = 0.5 * self.v.air_density_kgpm3 * self.v.cd * self.v.frontal_area_m2;
+        let mut run = CoastRun {
+            index: self.runs.len(),
+            start_s: first.raw.t_s - origin,
+            end_s: last.raw.t_s - origin,
+            v_start_kmh: v_start * 3.6,
+            v_end_kmh: v_end * 3.6,
+            heading_deg: c.heading0,
+            mean_grade,
+            valid: false,
+            reason: String::new(),
+            ended_by: ended_by.into(),
+            fit: None,
+            fit_rmse_mps: None,
+            time_in_band: None,
+        };
+        let fail = |mut r: CoastRun, why: String| {
+            r.reason = why;
+            r
+        };
+        if duration < self.cfg.min_duration_s {
+            return fail(
+                run,
+                format!("too short: {duration:.1} s < {} s", self.cfg.min_duration_s),
+            );
+        }
+        let ratio = (v_start / v_end.max(1e-3)).powi(2);
+        if ratio < self.cfg.min_v2_ratio {
+            return fail(
+                run,
+                format!(
+                    "speed range too narrow: v² ratio {ratio:.2} < {}",
+                    self.cfg.min_v2_ratio
+                ),
+            );
+        }
+        let peak = s.iter().map(|k| -k.a_mps2).fold(0.0, f64::max);
+        if peak > 0.2 * g {
+            return fail(
+                run,
+                format!("deceleration {peak:.2} m/s² above 0.2 g: braking?"),
+            );
+        }
+        let mean_a = s.iter().map(|k| -k.a_mps2).sum::<f64>() / s.len() as f64;
+        let expected = s
+            .iter()
+            .map(|k| {
+                let vr = k.v_mps + self.v.wind_mps;
+                (prior_f0 + prior_f2 * vr * vr + m * g * k.raw.grade.atan().sin()) / m_eff
+            })
+            .sum::<f64>()
+            / s.len() as f64;
+        if expected > 0.0 && !(expected / 3.0..=expected * 3.0).contains(&mean_a) {
+            return fail(
+                run,
+                format!(
+                    "mean deceleration {mean_a:.3} m/s² is not road load (expected about {expected:.3}): braking, drive or wrong vehicle mass?"
+                ),
+            );
+        }
+        // Levenberg–Marquardt on the raw speeds.
+        let t: Vec<f64> = s.iter().map(|k| k.raw.t_s - first.raw.t_s).collect();
+        let vr: Vec<f64> = s.iter().map(|k| k.raw.v_mps).collect();
+        let sin: Vec<f64> = s.iter().map(|k| k.raw.grade.atan().sin()).collect();
+        let fit_f1 = self.cfg.fit_f1;
+        let to_rl = |p: &[f64]| RoadLoad {
+            f0: p[1],
+            f1: if fit_f1 { p[3] } else { 0.0 },
+            f2: p[2],
+        };
+        let residuals = |p: &[f64]| -> Vec<f64> {
+            fit::coast_speeds(to_rl(p), p[0], &t, &sin, m_eff, m * g)
+                .iter()
+                .zip(&vr)
+                .map(|(a, b)| a - b)
+                .collect()
+        };
+        let mut start = vec![v_start, prior_f0, prior_f2];
+        let mut h = vec![1e-5, 1e-3, 1e-5];
+        if fit_f1 {
+            start.push(0.0);
+            h.push(1e-4);
+        }
+        let r = fit::levenberg_marquardt(residuals, &start, &h, 200);
+        let rl = to_rl(&r.params);
+        run.fit = Some(Coefficients {
+            f0_n: rl.f0,
+            f1_n_per_mps: rl.f1,
+            f2_n_per_mps2: rl.f2,
+        });
+        run.fit_rmse_mps = Some(r.rmse);
+        run.time_in_band = self.time_in_band(s, m_eff, m * g);
+        if !r.converged || !(rl.f0 > 0.0 && rl.f2 > 0.0) {
+            return fail(
+                run,
+                format!(
+                    "fit did not give a physical road load (f0 {:.1} N, f2 {:.4} N/(m/s)²)",
+                    rl.f0, rl.f2
+                ),
+            );
+        }
+        run.valid = true;
+        run.reason = "ok".into();
+        run
+    }
+
+    fn time_in_band(&self, s: &[Kin], m_eff: f64, m_g: f64) -> Option<Coefficients> {
+        let half = 2.5 / 3.6;
+        let crossing = |u: f64| -> Option<(usize, f64)> {
+            let i = s.iter().position(|k| k.v_mps <= u)?;
+            if i == 0 {
+                return None;
+            }
+            let (a, b) = (s[i - 1], s[i]);
+            let f = (a.v_mps - u) / (a.v_mps - b.v_mps).max(1e-12);
+            Some((i, a.raw.t_s + f * (b.raw.t_s - a.raw.t_s)))
+        };
+        let (v_hi, v_lo) = (s[0].v_mps * 3.6, s[s.len() - 1].v_mps * 3.6);
+        let mut rows = vec![];
+        let mut y = vec![];
+        let mut c = ((v_lo + 2.5) / 5.0).ceil() * 5.0;
+        while c + 2.5 <= v_hi {
+            let (u_hi, u_lo) = (c / 3.6 + half, c / 3.6 - half);
+            if let (Some((i0, t0)), Some((i1, t1))) = (crossing(u_hi), crossing(u_lo))
+                && t1 > t0
+            {
+                let sin = s[i0..i1.max(i0 + 1)]
+                    .iter()
+                    .map(|k| k.raw.grade.atan().sin())
+                    .sum::<f64>()
+                    / (i1.max(i0 + 1) - i0) as f64;
+                let f = m_eff * 2.0 * half / (t1 - t0) - m_g * sin;
+                let v = c / 3.6;
+                rows.push(if self.cfg.fit_f1 {
+                    vec![1.0, v * v, v]
+                } else {
+                    vec![1.0, v * v]
+                });
+                y.push(f);
+            }
+            c += 5.0;
+        }
+        if rows.len() < 3 {
+            return None;
+        }
+        let b = fit::least_squares(&rows, &y)?;
+        Some(Coefficients {
+            f0_n: b[0],
+            f1_n_per_mps: b.get(2).copied().unwrap_or(0.0),
+            f2_n_per_mps2: b[1],
+        })
+    }
+
+    /// The set's road load from the runs so far.
+    pub fn set(&self) -> CoastSet {
+        let valid: Vec<&CoastRun> = self.runs.iter().filter(|r| r.valid).collect();
+        let mut groups: Vec<Vec<&CoastRun>> = vec![];
+        let mut i = 0;
+        while i + 1 < valid.len() {
+            let (a, b) = (valid[i], valid[i + 1]);
+            let opposite = match (a.heading_deg, b.heading_deg) {
+                (Some(x), Some(y)) => (heading_diff(x, y) - 180.0).abs() <= 25.0,
+                _ => false,
+            };
+            if opposite {
+                groups.push(vec![a, b]);
+                i += 2;
+            } else {
+                i += 1;
+            }
+        }
+        let paired = !groups.is_empty();
+        if !paired {
+            groups = valid.iter().map(|r| vec![*r]).collect();
+        }
+        let mean_of = |g: &Vec<&CoastRun>, f: &dyn Fn(&Coefficients) -> f64, tib: bool| {
+            let xs: Vec<f64> = g
+                .iter()
+                .filter_map(|r| if tib { r.time_in_band } else { r.fit })
+                .map(|c| f(&c))
+                .collect();
+            (xs.len() == g.len()).then(|| xs.iter().sum::<f64>() / xs.len() as f64)
+        };
+        let column = |f: &dyn Fn(&Coefficients) -> f64, tib: bool| -> Vec<f64> {
+            groups.iter().filter_map(|g| mean_of(g, f, tib)).collect()
+        };
+        let f0s = column(&|c| c.f0_n, false);
+        let f1s = column(&|c| c.f1_n_per_mps, false);
+        let f2s = column(&|c| c.f2_n_per_mps2, false);
+        let mean = |x: &[f64]| (!x.is_empty()).then(|| x.iter().sum::<f64>() / x.len() as f64);
+        let precision = |x: &[f64]| -> Option<f64> {
+            if x.len() < 2 {
+                return None;
+            }
+            let m = mean(x)?;
+            let sd = (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (x.len() - 1) as f64).sqrt();
+            Some(fit::student_t95(x.len()) / (x.len() as f64).sqrt() * sd / m.abs() * 100.0)
+        };
+        let p = match (precision(&f0s), precision(&f2s)) {
+            (Some(a), Some(b)) => Some(a.max(b)),
+            _ => None,
+        };
+        let mg = self.v.total_mass_kg() * self.v.g_mps2;
+        let half_rho_a = 0.5 * self.v.air_density_kgpm3 * self.v.frontal_area_m2;
+        let (f0, f2) = (mean(&f0s), mean(&f2s));
+        let tib0 = mean(&column(&|c| c.f0_n, true));
+        let tib2 = mean(&column(&|c| c.f2_n_per_mps2, true));
+        let n_pairs = if paired { groups.len() } else { 0 };
+        let accepted =
+            n_pairs >= self.cfg.min_pairs && p.is_some_and(|p| p <= self.cfg.max_precision_pct);
+        CoastSet {
+            runs: self.runs.len(),
+            valid_runs: valid.len(),
+            pairs: n_pairs,
+            paired,
+            f0_n: f0,
+            f1_n_per_mps: mean(&f1s),
+            f2_n_per_mps2: f2,
+            crr: f0.map(|f| f / mg),
+            cd: f2.map(|f| f / half_rho_a),
+            precision_pct: p,
+            time_in_band_crr: tib0.map(|f| f / mg),
+            time_in_band_cd: tib2.map(|f| f / half_rho_a),
+            accepted,
+            rule: format!(
+                "at least {} opposite-direction pairs and precision t95/sqrt(n)*s/mean <= {} % for f0 and f2",
+                self.cfg.min_pairs, self.cfg.max_precision_pct
+            ),
+        }
+    }
+}

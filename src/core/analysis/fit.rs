@@ -1,0 +1,288 @@
+//! Small numerical tools for the coast-down fit: the coasting vehicle's speed by integrating
+//! `m_eff·dv/dt = −(f0 + f1·v + f2·v²) − m·g·sin θ` (RK4 between sample times), the analytic
+//! coast time of the same equation (θ = 0), a Levenberg–Marquardt least-squares solver for a
+//! handful of parameters, and ordinary least squares for the band forces.
+//!
+//! Written here because the fit has 3–4 parameters and needs no matrix library; an external
+//! optimisation crate would add more than it saves.
+
+/// Road-load coefficients: F = f0 + f1·v + f2·v² (N, v in m/s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RoadLoad {
+    pub f0: f64,
+    pub f1: f64,
+    pub f2: f64,
+}
+
+/// Model speeds at the times `t` from `v0` at `t[0]`, with `sin_theta[i]` held over each step.
+pub fn coast_speeds(
+    rl: RoadLoad,
+    v0: f64,
+    t: &[f64],
+    sin_theta: &[f64],
+    m_eff: f64,
+    m_g: f64,
+) -> Vec<f64> {
+    let mut out = Vec::with_capacity(t.len());
+    let mut v = v0;
+    out.push(v);
+    for i in 1..t.len() {
+        let h = t[i] - t[i - 1];
+        let s = sin_theta[i - 1];
+        let f = |v: f64| -(rl.f0 + rl.f1 * v + rl.f2 * v * v.abs() + m_g * s) / m_eff;
+        let k1 = f(v);
+        let k2 = f(v + 0.5 * h * k1);
+        let k3 = f(v + 0.5 * h * k2);
+        let k4 = f(v + h * k3);
+        v += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+        out.push(v);
+    }
+    out
+}
+
+/// Time to coast from `v1` down to `v2` on a level road (closed form; needs 4·f0·f2 > f1²).
+pub fn coast_time(m_eff: f64, rl: RoadLoad, v1: f64, v2: f64) -> Option<f64> {
+    if rl.f0 == 0.0 && rl.f1 == 0.0 && rl.f2 > 0.0 {
+        // Pure quadratic drag: dv/dt = −f2·v²/m.
+        return Some(m_eff / rl.f2 * (1.0 / v2 - 1.0 / v1));
+    }
+    let q2 = 4.0 * rl.f0 * rl.f2 - rl.f1 * rl.f1;
+    if q2 <= 0.0 || rl.f2 <= 0.0 {
+        return None;
+    }
+    let q = q2.sqrt();
+    let at = |v: f64| ((2.0 * rl.f2 * v + rl.f1) / q).atan();
+    Some(2.0 * m_eff / q * (at(v1) - at(v2)))
+}
+
+/// Solve `a·x = b` (n ≤ 8) by Gaussian elimination with partial pivoting.
+pub fn solve(mut a: Vec<Vec<f64>>, mut b: Vec<f64>) -> Option<Vec<f64>> {
+    let n = b.len();
+    for c in 0..n {
+        let p = (c..n).max_by(|&i, &j| a[i][c].abs().total_cmp(&a[j][c].abs()))?;
+        if a[p][c].abs() < 1e-300 {
+            return None;
+        }
+        a.swap(c, p);
+        b.swap(c, p);
+        for r in c + 1..n {
+            let f = a[r][c] / a[c][c];
+            for k in c..n {
+                a[r][k] -= f * a[c][k];
+            }
+            b[r] -= f * b[c];
+        }
+    }
+    let mut x = vec![0.0; n];
+    for c in (0..n).rev() {
+        let s: f64 = (c + 1..n).map(|k| a[c][k] * x[k]).sum();
+        x[c] = (b[c] - s) / a[c][c];
+    }
+    x.iter().all(|v| v.is_finite()).then_some(x)
+}
+
+/// Outcome of a least-squares fit.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LmResult {
+    pub params: Vec<f64>,
+    /// Root-mean-square residual.
+    pub rmse: f64,
+    pub iterations: usize,
+    pub converged: bool,
+}
+
+/// Levenberg–Marquardt on `residuals(p)` with forward-difference Jacobian steps `h`.
+pub fn levenberg_marquardt<F: Fn(&[f64]) -> Vec<f64>>(
+    residuals: F,
+    start: &[f64],
+    h: &[f64],
+    max_iter: usize,
+) -> LmResult {
+    let n = start.len();
+    let mut p = start.to_vec();
+    let mut r = residuals(&p);
+    let ss = |r: &[f64]| r.iter().map(|x| x * x).sum::<f64>();
+    let mut cost = ss(&r);
+    let mut lambda = 1e-3;
+    let mut converged = false;
+    let mut it = 0;
+    while it < max_iter {
+        it += 1;
+        // Jacobian columns.
+        let mut j = Vec::with_capacity(n);
+        for k in 0..n {
+            let mut q = p.clone();
+            q[k] += h[k];
+            let rk = residuals(&q);
+            j.push(
+                rk.iter()
+                    .zip(&r)
+                    .map(|(a, b)| (a - b) / h[k])
+                    .collect::<Vec<_>>(),
+            );
+        }
+        let mut jtj = vec![vec![0.0; n]; n];
+        let mut jtr = vec![0.0; n];
+        for a in 0..n {
+            for b in 0..=a {
+                let s: f64 = j[a].iter().zip(&j[b]).map(|(x, y)| x * y).sum();
+                jtj[a][b] = s;
+                jtj[b][a] = s;
+            }
+            jtr[a] = -j[a].iter().zip(&r).map(|(x, y)| x * y).sum::<f64>();
+        }
+        let mut improved = false;
+        for _ in 0..12 {
+            let mut m = jtj.clone();
+            for (d, row) in m.iter_mut().enumerate() {
+                row[d] += lambda * jtj[d][d].max(1e-12);
+            }
+            let Some(step) = solve(m, jtr.clone()) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let q: Vec<f64> = p.iter().zip(&step).map(|(a, b)| a + b).collect();
+            let rq = residuals(&q);
+            let cq = ss(&rq);
+            if cq.is_finite() && cq < cost {
+                let rel = (cost - cq) / cost.max(1e-300);
+                let small_step = step
+                    .iter()
+                    .zip(&q)
+                    .all(|(s, v)| s.abs() <= 1e-9 * v.abs().max(1e-6));
+                p = q;
+                r = rq;
+                cost = cq;
+                lambda = (lambda / 10.0).max(1e-12);
+                improved = true;
+                if rel < 1e-12 || small_step {
+                    converged = true;
+                }
+                break;
+            }
+            lambda *= 10.0;
+        }
+        if !improved {
+            // No downhill step at any damping: at the minimum (to working precision).
+            converged = true;
+        }
+        if converged {
+            break;
+        }
+    }
+    LmResult {
+        rmse: (cost / r.len().max(1) as f64).sqrt(),
+        params: p,
+        iterations: it,
+        converged,
+    }
+}
+
+/// Ordinary least squares `y ≈ X·β` (columns of X given as rows of `x`).
+pub fn least_squares(x: &[Vec<f64>], y: &[f64]) -> Option<Vec<f64>> {
+    let n = x.first()?.len();
+    if y.len() < n {
+        return None;
+    }
+    let mut a = vec![vec![0.0; n]; n];
+    let mut b = vec![0.0; n];
+    for (row, yi) in x.iter().zip(y) {
+        for i in 0..n {
+            b[i] += row[i] * yi;
+            for k in 0..n {
+                a[i][k] += row[i] * row[k];
+            }
+        }
+    }
+    solve(a, b)
+}
+
+/// Two-sided 95 % Student t for `n` samples (n − 1 degrees of freedom).
+pub fn student_t95(n: usize) -> f64 {
+    const T: [f64; 14] = [
+        12.706, 4.303, 3.182, 2.776, 2.571, 2.447, 2.365, 2.306, 2.262, 2.228, 2.201, 2.179, 2.160,
+        2.145,
+    ];
+    match n {
+        0 | 1 => f64::INFINITY,
+        n if n - 2 < T.len() => T[n - 2],
+        _ => 1.96,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// 40 CFR 86.529-98 motorcycle road-load table: F = A + C·V² (V km/h), the 70→60 km/h
+    /// coast time of the equivalent inertia, to 0.05 s (the reference reproduces it to 0.01).
+    #[test]
+    fn epa_motorcycle_table_coast_times() {
+        let rows = [
+            (100.0, 0.0, 0.0224, 2.95),
+            (200.0, 8.69, 0.0252, 4.85),
+            (300.0, 17.43, 0.0279, 6.18),
+            (340.0, 20.92, 0.0290, 6.60),
+        ];
+        for (m, a, c, want) in rows {
+            // C is per (km/h)²: per (m/s)² multiply by 3.6².
+            let rl = RoadLoad {
+                f0: a,
+                f1: 0.0,
+                f2: c * 3.6 * 3.6,
+            };
+            let t = coast_time(m, rl, 70.0 / 3.6, 60.0 / 3.6).unwrap();
+            assert!((t - want).abs() < 0.05, "{m} kg: {t} s, table {want} s");
+            // The integrator agrees with the closed form.
+            let ts: Vec<f64> = (0..=10_000).map(|i| i as f64 * t / 10_000.0).collect();
+            let v = coast_speeds(rl, 70.0 / 3.6, &ts, &vec![0.0; ts.len()], m, 0.0);
+            assert!((v.last().unwrap() - 60.0 / 3.6).abs() < 1e-6, "{m}");
+        }
+    }
+
+    #[test]
+    fn lm_recovers_road_load_from_a_clean_coast() {
+        let (m_eff, truth) = (
+            714.0,
+            RoadLoad {
+                f0: 74.85,
+                f1: 0.0,
+                f2: 0.6009,
+            },
+        );
+        let t: Vec<f64> = (0..2500).map(|i| i as f64 * 0.01).collect();
+        let s = vec![0.0; t.len()];
+        let v = coast_speeds(truth, 15.0, &t, &s, m_eff, 0.0);
+        let fit = levenberg_marquardt(
+            |p| {
+                let rl = RoadLoad {
+                    f0: p[1],
+                    f1: 0.0,
+                    f2: p[2],
+                };
+                coast_speeds(rl, p[0], &t, &s, m_eff, 0.0)
+                    .iter()
+                    .zip(&v)
+                    .map(|(a, b)| a - b)
+                    .collect()
+            },
+            &[14.0, 40.0, 0.3],
+            &[1e-5, 1e-4, 1e-6],
+            100,
+        );
+        assert!(fit.converged);
+        assert!((fit.params[1] - 74.85).abs() < 1e-3, "{:?}", fit.params);
+        assert!((fit.params[2] - 0.6009).abs() < 1e-5, "{:?}", fit.params);
+    }
+
+    #[test]
+    fn solver_and_least_squares() {
+        let x = solve(vec![vec![2.0, 1.0], vec![1.0, 3.0]], vec![3.0, 5.0]).unwrap();
+        assert!((x[0] - 0.8).abs() < 1e-12 && (x[1] - 1.4).abs() < 1e-12);
+        assert!(solve(vec![vec![1.0, 2.0], vec![2.0, 4.0]], vec![1.0, 2.0]).is_none());
+        let rows: Vec<Vec<f64>> = (0..5).map(|i| vec![1.0, i as f64]).collect();
+        let y: Vec<f64> = (0..5).map(|i| 2.0 + 3.0 * i as f64).collect();
+        let b = least_squares(&rows, &y).unwrap();
+        assert!((b[0] - 2.0).abs() < 1e-9 && (b[1] - 3.0).abs() < 1e-9);
+    }
+}

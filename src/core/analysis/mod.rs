@@ -1,0 +1,306 @@
+//! The study's analyses as one pure stage: envelopes in, analysis outputs out.
+//!
+//! The daemon feeds every envelope it records (`Analyses::on_envelope`) and publishes what
+//! comes out on `/analysis/*` channels; `roadlog analyze` feeds the envelopes of recorded
+//! files to the same code. No I/O, clock or thread here: time is the fix's GNSS time
+//! (`utc_ns`, else the envelope's log time) and, for CAN signals, the envelope's log time.
+//!
+//! Stages: [`smooth`] (1 s local fit of speed) → [`power`] (forces, torque, power, RMS),
+//! [`coastdown`] (detector, Levenberg–Marquardt fit, pairs), [`cycle`] (micro-trips);
+//! CAN signals → [`dyno`] curves and the coast-down's torque gate; at the end [`motor`].
+
+pub mod coastdown;
+pub mod cycle;
+pub mod dyno;
+pub mod fit;
+pub mod motor;
+pub mod power;
+pub mod smooth;
+
+use crate::config::{CoastdownConfig, SignalMap, Vehicle};
+use crate::core::event::{CanSignals, Envelope, GnssFix, Payload};
+use serde::{Deserialize, Serialize};
+
+/// Everything the analyses are configured with.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct AnalysisSetup {
+    pub vehicle: Vehicle,
+    pub signals: SignalMap,
+    pub coastdown: CoastdownConfig,
+    pub motor: motor::Motor,
+}
+
+/// One analysis result, published on its own channel.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Output {
+    Power(power::PowerSample),
+    PowerStats(power::PowerStats),
+    CoastRun(coastdown::CoastRun),
+    CoastSet(coastdown::CoastSet),
+    MicroTrip(cycle::MicroTrip),
+    Dyno(dyno::DynoSummary),
+    Report(Box<Report>),
+}
+
+impl Output {
+    pub fn topic(&self) -> &'static str {
+        match self {
+            Output::Power(_) => "/analysis/power",
+            Output::PowerStats(_) => "/analysis/power_stats",
+            Output::CoastRun(_) => "/analysis/coastdown/run",
+            Output::CoastSet(_) => "/analysis/coastdown",
+            Output::MicroTrip(_) => "/analysis/microtrip",
+            Output::Dyno(_) => "/analysis/dyno",
+            Output::Report(_) => "/analysis/report",
+        }
+    }
+}
+
+/// Every topic an [`Output`] can have.
+pub const TOPICS: [&str; 7] = [
+    "/analysis/power",
+    "/analysis/power_stats",
+    "/analysis/coastdown/run",
+    "/analysis/coastdown",
+    "/analysis/microtrip",
+    "/analysis/dyno",
+    "/analysis/report",
+];
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DriveCycleReport {
+    pub duration_s: f64,
+    pub distance_km: f64,
+    pub max_speed_kmh: f64,
+    pub mean_speed_kmh: f64,
+    pub trailing_idle_s: f64,
+    pub excluded_coastdown_microtrips: usize,
+    pub microtrips: Vec<cycle::MicroTrip>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CoastdownReport {
+    pub runs: Vec<coastdown::CoastRun>,
+    #[serde(flatten)]
+    pub set: coastdown::CoastSet,
+}
+
+/// The whole result (`roadlog analyze --json`); absent data is `null`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Report {
+    pub drive_cycle: Option<DriveCycleReport>,
+    pub power: Option<power::PowerStats>,
+    /// Which samples `power` covers.
+    pub power_scope: String,
+    pub coastdown: CoastdownReport,
+    pub dyno: Option<dyno::DynoSummary>,
+    pub motor: motor::MotorCheck,
+}
+
+/// All analyses, fed in stream order.
+#[derive(Debug, Clone)]
+pub struct Analyses {
+    setup: AnalysisSetup,
+    smoother: smooth::Smoother,
+    power: power::PowerEstimator,
+    /// The micro-trip in progress, and the drive cycle's closed trips (coast-downs left out).
+    trip_power: power::PowerEstimator,
+    cycle_power: power::PowerEstimator,
+    coast: coastdown::CoastDown,
+    cycle: cycle::DriveCycle,
+    dyno: dyno::DynoCurves,
+    kin: Vec<smooth::Kin>,
+    last_stats_s: Option<f64>,
+    last_dyno_s: Option<f64>,
+    dyno_dirty: bool,
+    speed: Option<f64>,
+    gear: Option<f64>,
+    roller: Option<f64>,
+}
+
+fn split(q: &Option<String>) -> Option<(&str, &str)> {
+    q.as_deref()?.split_once('.')
+}
+
+fn signal(s: &CanSignals, q: &Option<String>) -> Option<f64> {
+    let (m, sig) = split(q)?;
+    (&*s.message == m).then(|| s.signals.get(sig).copied())?
+}
+
+/// The time of a fix, seconds: GNSS UTC when known, else the envelope's log time.
+pub fn fix_time_s(env: &Envelope, f: &GnssFix) -> f64 {
+    f.utc_ns.unwrap_or(env.log_time_ns) as f64 / 1e9
+}
+
+impl Analyses {
+    pub fn new(setup: AnalysisSetup) -> Self {
+        Self {
+            smoother: smooth::Smoother::default(),
+            power: power::PowerEstimator::new(setup.vehicle.clone()),
+            trip_power: power::PowerEstimator::new(setup.vehicle.clone()),
+            cycle_power: power::PowerEstimator::new(setup.vehicle.clone()),
+            coast: coastdown::CoastDown::new(setup.vehicle.clone(), setup.coastdown.clone()),
+            cycle: cycle::DriveCycle::default(),
+            dyno: dyno::DynoCurves::default(),
+            kin: vec![],
+            last_stats_s: None,
+            last_dyno_s: None,
+            dyno_dirty: false,
+            speed: None,
+            gear: None,
+            roller: None,
+            setup,
+        }
+    }
+
+    pub fn setup(&self) -> &AnalysisSetup {
+        &self.setup
+    }
+
+    /// Feed one envelope; results are appended to `out`.
+    pub fn on_envelope(&mut self, env: &Envelope, out: &mut Vec<Output>) {
+        match &env.payload {
+            Payload::Gnss(f) => {
+                let Some(v) = f.speed_mps else { return };
+                if f.fix_valid == Some(false) {
+                    return;
+                }
+                let raw = smooth::Raw {
+                    t_s: fix_time_s(env, f),
+                    v_mps: v.max(0.0),
+                    grade: f.grade.unwrap_or(0.0),
+                    heading_deg: f.heading_deg,
+                    brake: f.brake_trigger,
+                };
+                self.smoother.push(raw, &mut self.kin);
+                self.drain(out, false);
+            }
+            Payload::CanSignals(s) => self.on_signals(env.log_time_ns as f64 / 1e9, s, out),
+            _ => {}
+        }
+    }
+
+    fn on_signals(&mut self, t_s: f64, s: &CanSignals, out: &mut Vec<Output>) {
+        let m = &self.setup.signals;
+        if let Some(x) = signal(s, &m.speed) {
+            self.speed = Some(x);
+        }
+        if let Some(x) = signal(s, &m.gear) {
+            self.gear = Some(x);
+        }
+        if let Some(x) = signal(s, &m.roller_speed) {
+            self.roller = Some(x);
+        }
+        if let Some(q) = signal(s, &m.torque) {
+            self.coast.on_torque(t_s, q);
+            if let Some(rpm) = self.speed {
+                self.dyno.push(q, rpm, self.gear, self.roller);
+                self.dyno_dirty = true;
+            }
+        }
+        if self.dyno_dirty && self.last_dyno_s.is_none_or(|l| t_s - l >= 1.0) {
+            self.last_dyno_s = Some(t_s);
+            self.dyno_dirty = false;
+            out.extend(self.dyno.summary().map(Output::Dyno));
+        }
+    }
+
+    fn drain(&mut self, out: &mut Vec<Output>, end: bool) {
+        let ks = std::mem::take(&mut self.kin);
+        for k in &ks {
+            out.push(Output::Power(self.power.push(k)));
+            if let Some(run) = self.coast.push(k) {
+                if run.valid {
+                    self.cycle.mark_coastdown();
+                }
+                out.push(Output::CoastRun(run));
+                out.push(Output::CoastSet(self.coast.set()));
+            }
+            if let Some(m) = self.cycle.push(k) {
+                self.close_trip_power(&m);
+                out.push(Output::MicroTrip(m));
+            }
+            self.trip_power.push(k);
+            if self.last_stats_s.is_none_or(|l| k.raw.t_s - l >= 1.0) {
+                self.last_stats_s = Some(k.raw.t_s);
+                out.push(Output::PowerStats(self.power.stats()));
+            }
+        }
+        if end {
+            if let Some(run) = self.coast.finish() {
+                if run.valid {
+                    self.cycle.mark_coastdown();
+                }
+                out.push(Output::CoastRun(run));
+                out.push(Output::CoastSet(self.coast.set()));
+            }
+            if let Some(m) = self.cycle.finish() {
+                self.close_trip_power(&m);
+                out.push(Output::MicroTrip(m));
+            }
+        }
+    }
+
+    fn close_trip_power(&mut self, m: &cycle::MicroTrip) {
+        let fresh = power::PowerEstimator::new(self.setup.vehicle.clone());
+        let trip = std::mem::replace(&mut self.trip_power, fresh);
+        if !m.coastdown {
+            self.cycle_power.merge(&trip);
+        }
+    }
+
+    /// End of stream: release held samples, close runs and trips, publish the report.
+    pub fn finish(&mut self, out: &mut Vec<Output>) {
+        self.smoother.flush(&mut self.kin);
+        self.drain(out, true);
+        out.push(Output::PowerStats(self.power.stats()));
+        out.extend(self.dyno.summary().map(Output::Dyno));
+        out.push(Output::Report(Box::new(self.report())));
+    }
+
+    /// The 1 Hz smoothed speed trace (seconds since the first fix, m/s).
+    pub fn trace_1hz(&self) -> &[(i64, f64)] {
+        &self.cycle.trace_1hz
+    }
+
+    pub fn report(&self) -> Report {
+        // The motor is sized on the drive cycle; without closed micro-trips, on everything.
+        let (stats, scope) = if self.cycle.summary().is_some() {
+            (
+                self.cycle_power.stats(),
+                "drive-cycle micro-trips (coast-downs, trailing idle and dyno time left out)",
+            )
+        } else {
+            (self.power.stats(), "all samples")
+        };
+        let cycle = self.cycle.summary().map(|s| DriveCycleReport {
+            duration_s: s.duration_s,
+            distance_km: s.distance_km,
+            max_speed_kmh: s.max_speed_kmh,
+            mean_speed_kmh: s.mean_speed_kmh,
+            trailing_idle_s: s.trailing_idle_s,
+            excluded_coastdown_microtrips: s.excluded_coastdown_microtrips,
+            microtrips: self.cycle.trips().to_vec(),
+        });
+        let dyno = self.dyno.summary();
+        let power = (stats.samples > 0).then_some(stats);
+        let motor = motor::check(
+            &self.setup.motor,
+            power.as_ref().and_then(|p| p.rms_kw),
+            dyno.as_ref().map(|d| d.peak_torque_nm),
+            self.setup.vehicle.driveline_efficiency,
+        );
+        Report {
+            drive_cycle: cycle,
+            power_scope: scope.into(),
+            power,
+            coastdown: CoastdownReport {
+                runs: self.coast.runs().to_vec(),
+                set: self.coast.set(),
+            },
+            dyno,
+            motor,
+        }
+    }
+}

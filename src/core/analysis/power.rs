@@ -1,0 +1,249 @@
+//! Road-load (tractive) force, wheel torque and power per smoothed GNSS sample, and the
+//! running statistics a motor is sized from.
+//!
+//! Physics (correcting the paper's slips, see README "Physics"):
+//! * `F_roll = m·g·Crr·cos θ`, `F_grade = m·g·sin θ` (the paper wrote cos for grade);
+//! * `F_aero = ½·ρ·Cd·A·(v + v_w)·|v + v_w|` (the paper dropped v²), `v_w` the head wind;
+//! * `F_inertia = (γ·m_vehicle + m_payload)·a`, `a` from the smoother's 1 s fit;
+//! * wheel torque `T = F·r_wheel` with every force, grade included (the paper left grade out);
+//! * `P = F·v` is a rate; energy is its integral (the paper wrote power as an integral).
+//!
+//! θ comes from the fix's grade (rise over run, from the GNSS vertical velocity).
+
+use super::smooth::Kin;
+use crate::config::Vehicle;
+use serde::{Deserialize, Serialize};
+
+/// Forces and power at one sample.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PowerSample {
+    pub t_s: f64,
+    pub speed_mps: f64,
+    pub accel_mps2: f64,
+    pub grade: f64,
+    pub f_roll_n: f64,
+    pub f_aero_n: f64,
+    pub f_grade_n: f64,
+    pub f_inertia_n: f64,
+    pub f_total_n: f64,
+    pub wheel_torque_nm: f64,
+    pub power_kw: f64,
+}
+
+/// Edges of the time-at-power histogram, kW: below the first and above the last are the
+/// first and last bins.
+pub const HIST_EDGES_KW: [f64; 13] = [
+    -10.0, -6.0, -4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0, 4.0, 6.0, 8.0, 10.0,
+];
+
+/// Running statistics, all time-weighted (each sample weighs the time to the next fix), idle
+/// time included.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PowerStats {
+    pub duration_s: f64,
+    pub samples: u64,
+    /// √(mean P²) over every sample: braking power squared too (a motor that regenerates
+    /// everything).
+    pub rms_kw: Option<f64>,
+    /// √(mean max(P,0)²): braking clipped to zero (friction brakes only).
+    pub rms_positive_kw: Option<f64>,
+    pub peak_kw: Option<f64>,
+    /// Mean of P over the time P > 0 (the mean traction power while pulling).
+    pub mean_positive_kw: Option<f64>,
+    pub energy_traction_wh: f64,
+    /// Energy at the wheel while P < 0: what regeneration could recover at most.
+    pub energy_braking_wh: f64,
+    pub peak_wheel_torque_nm: Option<f64>,
+    pub hist_edges_kw: Vec<f64>,
+    /// Seconds in each bin: `(-inf, e0), [e0, e1), …, [e_last, inf)`.
+    pub hist_seconds: Vec<f64>,
+}
+
+#[derive(Debug, Clone)]
+pub struct PowerEstimator {
+    v: Vehicle,
+    t: f64,
+    sum_p2: f64,
+    sum_pos2: f64,
+    t_pos: f64,
+    e_pos_j: f64,
+    e_neg_j: f64,
+    peak_kw: Option<f64>,
+    peak_torque: Option<f64>,
+    samples: u64,
+    hist: Vec<f64>,
+}
+
+impl PowerEstimator {
+    pub fn new(v: Vehicle) -> Self {
+        Self {
+            v,
+            t: 0.0,
+            sum_p2: 0.0,
+            sum_pos2: 0.0,
+            t_pos: 0.0,
+            e_pos_j: 0.0,
+            e_neg_j: 0.0,
+            peak_kw: None,
+            peak_torque: None,
+            samples: 0,
+            hist: vec![0.0; HIST_EDGES_KW.len() + 1],
+        }
+    }
+
+    /// Forces for one sample (no state).
+    pub fn forces(v: &Vehicle, k: &Kin) -> PowerSample {
+        let m = v.total_mass_kg();
+        let g = v.g_mps2;
+        let theta = k.raw.grade.atan();
+        let speed = k.v_mps;
+        let vr = speed + v.wind_mps;
+        let f_roll = if speed > 0.0 {
+            m * g * v.crr * theta.cos()
+        } else {
+            0.0
+        };
+        let f_aero = 0.5 * v.air_density_kgpm3 * v.cd * v.frontal_area_m2 * vr * vr.abs();
+        let f_grade = m * g * theta.sin();
+        let f_inertia = v.effective_mass_kg() * k.a_mps2;
+        let f = f_roll + f_aero + f_grade + f_inertia;
+        PowerSample {
+            t_s: k.raw.t_s,
+            speed_mps: speed,
+            accel_mps2: k.a_mps2,
+            grade: k.raw.grade,
+            f_roll_n: f_roll,
+            f_aero_n: f_aero,
+            f_grade_n: f_grade,
+            f_inertia_n: f_inertia,
+            f_total_n: f,
+            wheel_torque_nm: f * v.wheel_radius_m,
+            power_kw: f * speed / 1000.0,
+        }
+    }
+
+    pub fn push(&mut self, k: &Kin) -> PowerSample {
+        let s = Self::forces(&self.v, k);
+        let w = k.dt_s;
+        let p = s.power_kw;
+        self.samples += 1;
+        self.t += w;
+        self.sum_p2 += p * p * w;
+        if p > 0.0 {
+            self.sum_pos2 += p * p * w;
+            self.t_pos += w;
+            self.e_pos_j += p * 1000.0 * w;
+        } else {
+            self.e_neg_j -= p * 1000.0 * w;
+        }
+        self.peak_kw = Some(self.peak_kw.map_or(p, |x: f64| x.max(p)));
+        self.peak_torque = Some(
+            self.peak_torque
+                .map_or(s.wheel_torque_nm, |x: f64| x.max(s.wheel_torque_nm)),
+        );
+        let bin = HIST_EDGES_KW.partition_point(|&e| e <= p);
+        self.hist[bin] += w;
+        s
+    }
+
+    /// Add another estimator's statistics (same vehicle) to this one.
+    pub fn merge(&mut self, o: &PowerEstimator) {
+        self.t += o.t;
+        self.sum_p2 += o.sum_p2;
+        self.sum_pos2 += o.sum_pos2;
+        self.t_pos += o.t_pos;
+        self.e_pos_j += o.e_pos_j;
+        self.e_neg_j += o.e_neg_j;
+        self.samples += o.samples;
+        let max = |a: Option<f64>, b: Option<f64>| match (a, b) {
+            (Some(x), Some(y)) => Some(x.max(y)),
+            (x, None) => x,
+            (None, y) => y,
+        };
+        self.peak_kw = max(self.peak_kw, o.peak_kw);
+        self.peak_torque = max(self.peak_torque, o.peak_torque);
+        for (a, b) in self.hist.iter_mut().zip(&o.hist) {
+            *a += b;
+        }
+    }
+
+    pub fn stats(&self) -> PowerStats {
+        let some = |x: f64| (self.t > 0.0).then_some(x);
+        PowerStats {
+            duration_s: self.t,
+            samples: self.samples,
+            rms_kw: some((self.sum_p2 / self.t).sqrt()),
+            rms_positive_kw: some((self.sum_pos2 / self.t).sqrt()),
+            peak_kw: self.peak_kw,
+            mean_positive_kw: (self.t_pos > 0.0).then(|| self.e_pos_j / 1000.0 / self.t_pos),
+            energy_traction_wh: self.e_pos_j / 3600.0,
+            energy_braking_wh: self.e_neg_j / 3600.0,
+            peak_wheel_torque_nm: self.peak_torque,
+            hist_edges_kw: HIST_EDGES_KW.to_vec(),
+            hist_seconds: self.hist.clone(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::analysis::smooth::Raw;
+
+    fn kin(v: f64, a: f64, grade: f64, dt: f64) -> Kin {
+        Kin {
+            raw: Raw {
+                t_s: 0.0,
+                v_mps: v,
+                grade,
+                heading_deg: None,
+                brake: None,
+            },
+            v_mps: v,
+            a_mps2: a,
+            dt_s: dt,
+        }
+    }
+
+    #[test]
+    fn forces_by_hand() {
+        let v = Vehicle::default();
+        let s = PowerEstimator::forces(&v, &kin(10.0, 0.5, 0.05, 0.01));
+        let th = 0.05f64.atan();
+        assert!((s.f_roll_n - 700.0 * 9.81 * 0.0109 * th.cos()).abs() < 1e-9);
+        assert!((s.f_grade_n - 700.0 * 9.81 * th.sin()).abs() < 1e-9);
+        assert!((s.f_aero_n - 0.5 * 1.2 * 0.4792 * 2.09 * 144.0).abs() < 1e-9);
+        assert!((s.f_inertia_n - (1.04 * 350.0 + 350.0) * 0.5).abs() < 1e-9);
+        assert!((s.wheel_torque_nm - s.f_total_n * 0.2365).abs() < 1e-9);
+        assert!((s.power_kw - s.f_total_n * 10.0 / 1000.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rms_two_ways_and_energies() {
+        let mut e = PowerEstimator::new(Vehicle {
+            wind_mps: 0.0,
+            ..Vehicle::default()
+        });
+        // 10 s pulling, 10 s braking hard at the same speed.
+        for _ in 0..1000 {
+            e.push(&kin(10.0, 0.5, 0.0, 0.01));
+        }
+        for _ in 0..1000 {
+            e.push(&kin(10.0, -1.0, 0.0, 0.01));
+        }
+        let s = e.stats();
+        let v = Vehicle {
+            wind_mps: 0.0,
+            ..Vehicle::default()
+        };
+        let p1 = PowerEstimator::forces(&v, &kin(10.0, 0.5, 0.0, 0.0)).power_kw;
+        let p2 = PowerEstimator::forces(&v, &kin(10.0, -1.0, 0.0, 0.0)).power_kw;
+        assert!(p1 > 0.0 && p2 < 0.0);
+        assert!((s.rms_kw.unwrap() - ((p1 * p1 + p2 * p2) / 2.0).sqrt()).abs() < 1e-9);
+        assert!((s.rms_positive_kw.unwrap() - (p1 * p1 / 2.0).sqrt()).abs() < 1e-9);
+        assert!((s.mean_positive_kw.unwrap() - p1).abs() < 1e-9);
+        assert!((s.energy_traction_wh - p1 * 10.0 / 3.6).abs() < 1e-6);
+        assert!((s.energy_braking_wh + p2 * 10.0 / 3.6).abs() < 1e-6);
+        assert!((s.hist_seconds.iter().sum::<f64>() - 20.0).abs() < 1e-9);
+    }
+}

@@ -78,7 +78,12 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
         "# roadlog demo\nseed = {}\nspeedup = {:?}\nduration_s = {:?}\nflush_interval_s = {}\nmax_file_mb = {:?}\nmax_file_minutes = {:?}\n",
         a.seed, speedup, a.duration, a.flush_interval_s, a.max_file_mb, a.max_file_minutes
     );
-    let meta = super::session_metadata(&demo_cfg, &vehicle, "demo");
+    let setup = crate::core::analysis::AnalysisSetup {
+        vehicle: vehicle.clone(),
+        signals: demo_signal_map(),
+        ..Default::default()
+    };
+    let meta = super::session_metadata(&demo_cfg, &setup, "demo");
     let (recorder, _) = Recorder::start(rc, meta)?;
     let start = clock::sample();
     let pipeline = Pipeline::new(
@@ -92,6 +97,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
             vbox_can: false,
             record_unknown_can: true,
             live_print: !a.quiet,
+            analyses: Some(setup),
         },
         Some(recorder),
     );
@@ -139,4 +145,14 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
         println!("  {}", f.display());
     }
     Ok(0)
+}
+
+/// The built-in dyno DBC's signals for the analyses.
+pub fn demo_signal_map() -> crate::config::SignalMap {
+    crate::config::SignalMap {
+        torque: Some("DynoTorque.EngineTorque".into()),
+        speed: Some("DynoTorque.EngineSpeed".into()),
+        gear: Some("DynoTorque.Gear".into()),
+        roller_speed: Some("DynoRoller.RollerSpeed".into()),
+    }
 }

@@ -1,6 +1,7 @@
 //! Command-line commands. Each returns an exit code: 0 ok, 1 error, 2 usage (clap),
 //! 3 finished but some data could not be kept (the `mcap` CLI's convention).
 
+pub mod analyze;
 pub mod bench;
 pub mod demo;
 pub mod export;
@@ -34,10 +35,15 @@ pub fn parse_duration_s(s: &str) -> Result<f64, String> {
 /// The metadata record written at the start of each file.
 pub fn session_metadata(
     config_toml: &str,
-    vehicle: &crate::config::Vehicle,
+    setup: &crate::core::analysis::AnalysisSetup,
     mode: &str,
 ) -> BTreeMap<String, String> {
-    let mut m = crate::config::vehicle_metadata(vehicle);
+    let mut m = crate::config::vehicle_metadata(&setup.vehicle);
+    // What the live analyses ran with, so `roadlog analyze` can run them the same way.
+    m.insert(
+        "analysis_setup".into(),
+        serde_json::to_string(setup).unwrap_or_default(),
+    );
     m.insert("software".into(), format!("roadlog {}", crate::VERSION));
     m.insert(
         "host".into(),

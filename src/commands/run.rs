@@ -44,6 +44,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
             ("torque", &m.torque),
             ("speed", &m.speed),
             ("gear", &m.gear),
+            ("roller_speed", &m.roller_speed),
         ] {
             if let Some(q) = v
                 && !d.has_signal(q)
@@ -70,7 +71,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
             rc.max_file_bytes = r.max_file_mb.map(|m| (m * 1e6) as u64);
             rc.max_file_duration_ns = r.max_file_minutes.map(|m| (m * 60e9) as u64);
             let text = std::fs::read_to_string(&a.config).unwrap_or_default();
-            let meta = super::session_metadata(&text, &cfg.vehicle, "run");
+            let meta = super::session_metadata(&text, &analysis_setup(&cfg), "run");
             Some(Recorder::start(rc, meta)?.0)
         }
         None => {
@@ -103,6 +104,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
             vbox_can: cfg.can.as_ref().is_some_and(|c| c.vbox),
             record_unknown_can: cfg.can.as_ref().is_none_or(|c| c.record_all),
             live_print: !a.quiet,
+            analyses: Some(analysis_setup(&cfg)),
         },
         recorder,
     );
@@ -163,4 +165,18 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         summary.files.len()
     );
     Ok(0)
+}
+
+/// The analyses' configuration from the daemon's config file.
+pub fn analysis_setup(cfg: &crate::config::Config) -> crate::core::analysis::AnalysisSetup {
+    crate::core::analysis::AnalysisSetup {
+        vehicle: cfg.vehicle.clone(),
+        signals: cfg
+            .can
+            .as_ref()
+            .map(|c| c.signals.clone())
+            .unwrap_or_default(),
+        coastdown: cfg.coastdown.clone(),
+        motor: cfg.motor.clone(),
+    }
 }

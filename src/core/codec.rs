@@ -9,7 +9,8 @@
 //!   `_id` and `_labels` (value-table text), so each signal plots by name;
 //! * `/roadlog/clock` — clock anchor pairs (`roadlog.ClockAnchor`);
 //! * `/roadlog/status` — periodic counters per component (`roadlog.Status`);
-//! * `/roadlog/events` — notable occurrences (`roadlog.Notice`).
+//! * `/roadlog/events` — notable occurrences (`roadlog.Notice`);
+//! * `/analysis/...` — analysis results (JSON, tagged by `kind`; see `core::analysis::Output`).
 
 use crate::core::event::*;
 use foxglove::Encode;
@@ -169,6 +170,36 @@ fn notice_spec(_: &Encoded) -> ChannelSpec {
     json_spec("roadlog.Notice", NOTICE_SCHEMA)
 }
 
+/// The schema of an analysis channel: the first message's top-level fields and their JSON
+/// types (numbers plot by name in Foxglove).
+fn analysis_spec(e: &Encoded) -> ChannelSpec {
+    let name = format!(
+        "roadlog.analysis.{}",
+        e.topic.trim_start_matches("/analysis/").replace('/', ".")
+    );
+    let mut props = serde_json::Map::new();
+    if let Ok(serde_json::Value::Object(m)) = serde_json::from_slice(&e.data) {
+        for (k, v) in m {
+            let ty = match v {
+                serde_json::Value::Number(_) => "number",
+                serde_json::Value::String(_) => "string",
+                serde_json::Value::Bool(_) => "boolean",
+                serde_json::Value::Array(_) => "array",
+                serde_json::Value::Object(_) => "object",
+                serde_json::Value::Null => continue,
+            };
+            props.insert(k, serde_json::json!({ "type": ty }));
+        }
+    }
+    let schema = serde_json::json!({"title": name, "type": "object", "properties": props});
+    ChannelSpec {
+        schema_name: name,
+        schema_encoding: "jsonschema".into(),
+        schema_data: Cow::Owned(schema.to_string().into_bytes()),
+        message_encoding: "json".into(),
+    }
+}
+
 /// The schema of a DBC message channel, built from the signal names in its first message.
 fn can_signals_spec(e: &Encoded) -> ChannelSpec {
     let name = e.topic.trim_start_matches(CAN_SIGNALS_PREFIX);
@@ -305,6 +336,11 @@ pub fn encode(env: &Envelope) -> Vec<Encoded> {
         Payload::Clock(a) => one(TOPIC_CLOCK, json(a), clock_spec),
         Payload::Status(s) => one(TOPIC_STATUS, json(s), status_spec),
         Payload::Event(n) => one(TOPIC_EVENTS, json(n), notice_spec),
+        Payload::Analysis(o) => vec![Encoded {
+            topic: Cow::Borrowed(o.topic()),
+            data: json(o),
+            spec: analysis_spec,
+        }],
     }
 }
 
@@ -324,6 +360,9 @@ pub fn decode(topic: &str, data: &[u8]) -> Option<Payload> {
         TOPIC_CLOCK => serde_json::from_slice(data).ok().map(Payload::Clock),
         TOPIC_STATUS => serde_json::from_slice(data).ok().map(Payload::Status),
         TOPIC_EVENTS => serde_json::from_slice(data).ok().map(Payload::Event),
+        t if t.starts_with("/analysis/") => {
+            serde_json::from_slice(data).ok().map(Payload::Analysis)
+        }
         t if t.starts_with(CAN_SIGNALS_PREFIX) => {
             let m: BTreeMap<String, serde_json::Value> = serde_json::from_slice(data).ok()?;
             let mut s = CanSignals {

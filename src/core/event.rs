@@ -30,6 +30,8 @@ pub enum Payload {
     Clock(ClockAnchor),
     Status(Status),
     Event(Notice),
+    /// A result of the analyses (`core::analysis`), on its `/analysis/*` channel.
+    Analysis(crate::core::analysis::Output),
 }
 
 /// One GNSS epoch with every field the receiver sent. Units are SI; positions are degrees

@@ -6,6 +6,7 @@
 //! bounded crossbeam channel: real devices `try_send` and count what they drop, the simulator
 //! and replay block (they can wait).
 
+use crate::core::analysis::Analyses;
 use crate::core::decode::dbc::DbcDecoder;
 use crate::core::decode::gnss::{GnssStream, Protocol};
 use crate::core::decode::vbox_can::{VBOX_CAN_DBC, VboxCanAssembler};
@@ -77,6 +78,8 @@ pub struct PipelineOptions {
     pub vbox_can: bool,
     pub record_unknown_can: bool,
     pub live_print: bool,
+    /// Run the analyses live and publish their results (`None`: off).
+    pub analyses: Option<crate::core::analysis::AnalysisSetup>,
 }
 
 pub struct Pipeline {
@@ -93,6 +96,7 @@ pub struct Pipeline {
     last_t_mono: u64,
     last_tick_ns: u64,
     can_unknown: u64,
+    analyses: Option<Analyses>,
 }
 
 const TICK_NS: u64 = 50_000_000;
@@ -121,6 +125,7 @@ impl Pipeline {
             last_t_mono: first.mono_ns,
             last_tick_ns: 0,
             can_unknown: 0,
+            analyses: opts.analyses.map(Analyses::new),
         };
         p.emit(first.mono_ns, None, Payload::Clock(anchor));
         p
@@ -140,6 +145,15 @@ impl Pipeline {
         self.live.update(&env);
         if let Some(r) = self.recorder.as_mut() {
             r.write(&env);
+        }
+        if matches!(env.payload, Payload::Gnss(_) | Payload::CanSignals(_))
+            && let Some(a) = self.analyses.as_mut()
+        {
+            let mut out = vec![];
+            a.on_envelope(&env, &mut out);
+            for o in out {
+                self.emit(t_mono_ns, None, Payload::Analysis(o));
+            }
         }
     }
 
@@ -416,6 +430,13 @@ impl Pipeline {
         if let Some(fix) = self.vbox_can.as_mut().and_then(|(_, a)| a.finish()) {
             let can_source = self.derive.len() - 1;
             self.on_gnss_frame(can_source, t, VboxFrame::Fix(Box::new(fix)));
+        }
+        if let Some(mut a) = self.analyses.take() {
+            let mut out = vec![];
+            a.finish(&mut out);
+            for o in out {
+                self.emit(t, None, Payload::Analysis(o));
+            }
         }
         self.publish_status(t);
         self.live.finish();

@@ -169,3 +169,29 @@ impl Iterator for Replay {
         }
     }
 }
+
+/// The `roadlog` metadata record of a file (written right after the header), if any.
+pub fn read_metadata(path: &Path) -> Option<std::collections::BTreeMap<String, String>> {
+    use std::io::Read;
+    let mut buf = vec![];
+    File::open(path)
+        .ok()?
+        .take(4 << 20)
+        .read_to_end(&mut buf)
+        .ok()?;
+    let reader = mcap::read::LinearReader::new_with_options(
+        &buf,
+        mcap::read::Options::IgnoreEndMagic.into(),
+    )
+    .ok()?;
+    for rec in reader {
+        match rec {
+            Ok(mcap::records::Record::Metadata(m)) if m.name == "roadlog" => {
+                return Some(m.metadata);
+            }
+            Ok(mcap::records::Record::Chunk { .. }) | Err(_) => return None,
+            Ok(_) => {}
+        }
+    }
+    None
+}

@@ -66,7 +66,8 @@ pub struct CoastRun {
 /// The set of runs so far.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CoastSet {
-    pub runs: usize,
+    /// Candidate runs reported so far (valid or not).
+    pub candidates: usize,
     pub valid_runs: usize,
     pub pairs: usize,
     pub paired: bool,
@@ -269,10 +270,18 @@ impl CoastDown {
                 ),
             );
         }
-        // Levenberg–Marquardt on the raw speeds.
-        let t: Vec<f64> = s.iter().map(|k| k.raw.t_s - first.raw.t_s).collect();
-        let vr: Vec<f64> = s.iter().map(|k| k.raw.v_mps).collect();
-        let sin: Vec<f64> = s.iter().map(|k| k.raw.grade.atan().sin()).collect();
+        // Levenberg–Marquardt on the raw speeds. The detector decides on smoothed values, so
+        // the candidate's first and last half window may hold samples from before the coast
+        // began or after it ended: they are left out of the fit.
+        let half = super::smooth::WINDOW_S / 2.0;
+        let core: Vec<&Kin> = s
+            .iter()
+            .filter(|k| k.raw.t_s >= first.raw.t_s + half && k.raw.t_s <= last.raw.t_s - half)
+            .collect();
+        let t0 = core.first().map_or(first.raw.t_s, |k| k.raw.t_s);
+        let t: Vec<f64> = core.iter().map(|k| k.raw.t_s - t0).collect();
+        let vr: Vec<f64> = core.iter().map(|k| k.raw.v_mps).collect();
+        let sin: Vec<f64> = core.iter().map(|k| k.raw.grade.atan().sin()).collect();
         let fit_f1 = self.cfg.fit_f1;
         let to_rl = |p: &[f64]| RoadLoad {
             f0: p[1],
@@ -286,7 +295,7 @@ impl CoastDown {
                 .map(|(a, b)| a - b)
                 .collect()
         };
-        let mut start = vec![v_start, prior_f0, prior_f2];
+        let mut start = vec![vr.first().copied().unwrap_or(v_start), prior_f0, prior_f2];
         let mut h = vec![1e-5, 1e-3, 1e-5];
         if fit_f1 {
             start.push(0.0);
@@ -420,7 +429,7 @@ impl CoastDown {
         let accepted =
             n_pairs >= self.cfg.min_pairs && p.is_some_and(|p| p <= self.cfg.max_precision_pct);
         CoastSet {
-            runs: self.runs.len(),
+            candidates: self.runs.len(),
             valid_runs: valid.len(),
             pairs: n_pairs,
             paired,

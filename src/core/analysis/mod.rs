@@ -209,7 +209,7 @@ impl Analyses {
     fn drain(&mut self, out: &mut Vec<Output>, end: bool) {
         let ks = std::mem::take(&mut self.kin);
         for k in &ks {
-            out.push(Output::Power(self.power.push(k)));
+            out.push(Output::Power(self.power.push(k).rounded()));
             if let Some(run) = self.coast.push(k) {
                 if run.valid {
                     self.cycle.mark_coastdown();
@@ -302,5 +302,19 @@ impl Analyses {
             dyno,
             motor,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_output_round_trips_through_json() {
+        let a = Analyses::new(AnalysisSetup::default());
+        let r = Output::Report(Box::new(a.report()));
+        let j = serde_json::to_vec(&r).unwrap();
+        let back: Result<Output, _> = serde_json::from_slice(&j);
+        assert_eq!(back.map_err(|e| e.to_string()), Ok(r));
     }
 }

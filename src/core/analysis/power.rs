@@ -30,6 +30,27 @@ pub struct PowerSample {
     pub power_kw: f64,
 }
 
+impl PowerSample {
+    /// The sample as published: every value rounded to 4 decimals (0.1 mN, 0.1 W, 0.1 ms),
+    /// which keeps the 100 Hz channel small; statistics use the unrounded values.
+    pub fn rounded(&self) -> Self {
+        let r = |x: f64| (x * 1e4).round() / 1e4;
+        Self {
+            t_s: self.t_s,
+            speed_mps: r(self.speed_mps),
+            accel_mps2: r(self.accel_mps2),
+            grade: r(self.grade),
+            f_roll_n: r(self.f_roll_n),
+            f_aero_n: r(self.f_aero_n),
+            f_grade_n: r(self.f_grade_n),
+            f_inertia_n: r(self.f_inertia_n),
+            f_total_n: r(self.f_total_n),
+            wheel_torque_nm: r(self.wheel_torque_nm),
+            power_kw: r(self.power_kw),
+        }
+    }
+}
+
 /// Edges of the time-at-power histogram, kW: below the first and above the last are the
 /// first and last bins.
 pub const HIST_EDGES_KW: [f64; 13] = [

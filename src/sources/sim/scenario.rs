@@ -107,6 +107,8 @@ pub enum Phase {
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum CoastStep {
+    /// Standing before the first run (a stop between the drive cycle and the coast-downs).
+    Wait(f64),
     Accelerate,
     Hold(f64),
     Coast,
@@ -197,7 +199,7 @@ impl Scenario {
             heading_target: heading,
             next_turn_at_m: 400.0,
             dist: 0.0,
-            coast_step: CoastStep::Accelerate,
+            coast_step: CoastStep::Wait(10.0),
             coast_run: 0,
             coast_origin_m: 0.0,
             dyno_t: 0.0,
@@ -266,6 +268,14 @@ impl Scenario {
         let v_end = self.p.coast_end_kmh / 3.6;
         let heading = self.heading;
         let (v_new, brake) = match self.coast_step {
+            CoastStep::Wait(left) => {
+                self.coast_step = if left <= DT {
+                    CoastStep::Accelerate
+                } else {
+                    CoastStep::Wait(left - DT)
+                };
+                (0.0, false)
+            }
             CoastStep::Accelerate => {
                 let v = (self.v + 1.2 * DT).min(v_start);
                 if v >= v_start {

@@ -1,0 +1,302 @@
+//! `roadlog analyze FILE.mcap...`: run the analyses over recordings and print the result
+//! (readable, or one JSON object with `--json`).
+//!
+//! The analyses are configured as the recording was: the `analysis_setup` the daemon wrote
+//! into each file's metadata, else the built-in vehicle with the demo's signal names.
+//! `--vehicle` and `--config` override it. When the files hold the analysis channels the
+//! daemon published live and the setup is unchanged, every recomputed message is compared
+//! with the recorded one (`replay_check`): live and replay run the same code on the same
+//! stream, so they must be equal.
+
+use crate::config::{Config, load_vehicle};
+use crate::core::analysis::{Analyses, AnalysisSetup, Output, Report};
+use crate::core::event::Payload;
+use crate::sources::replay::{Replay, read_metadata};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, clap::Args)]
+pub struct AnalyzeArgs {
+    /// Recorded MCAP files (one session, any order).
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+    /// Vehicle parameters (a TOML file with a [vehicle] table) instead of the recorded ones.
+    #[arg(long)]
+    pub vehicle: Option<PathBuf>,
+    /// A roadlog config file: its [vehicle], [can.signals], [coastdown] and [motor] are used.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Print one JSON object (keys documented in the README).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Comparison of the recomputed analysis messages with those recorded live.
+#[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
+pub struct ReplayCheck {
+    pub recorded: u64,
+    pub recomputed: u64,
+    pub differing: u64,
+    pub first_difference: Option<String>,
+}
+
+/// The result of an analysis run over files.
+pub struct Analysis {
+    pub report: Report,
+    pub setup: AnalysisSetup,
+    pub check: Option<ReplayCheck>,
+    pub trace_1hz: Vec<(i64, f64)>,
+    pub unfinished: Vec<(PathBuf, String)>,
+}
+
+/// The setup recorded in the first file that has one.
+pub fn recorded_setup(files: &[PathBuf]) -> Option<AnalysisSetup> {
+    files
+        .iter()
+        .filter_map(|f| read_metadata(f))
+        .find_map(|m| serde_json::from_str(m.get("analysis_setup")?).ok())
+}
+
+/// Run the analyses over `files` with `setup` (`None`: the recorded setup, else defaults).
+pub fn analyze_files(files: &[PathBuf], setup: Option<AnalysisSetup>) -> anyhow::Result<Analysis> {
+    let recorded = recorded_setup(files);
+    let compare = setup.is_none() || setup == recorded;
+    let setup = setup.or(recorded).unwrap_or_else(|| AnalysisSetup {
+        signals: super::demo::demo_signal_map(),
+        ..Default::default()
+    });
+    let mut a = Analyses::new(setup.clone());
+    let mut replay = Replay::open(files)?;
+    let mut recorded_out: BTreeMap<&'static str, Vec<Output>> = BTreeMap::new();
+    let mut ours: BTreeMap<&'static str, Vec<Output>> = BTreeMap::new();
+    let mut out = vec![];
+    for r in replay.by_ref() {
+        let Some(env) = r.envelope() else { continue };
+        match env.payload {
+            Payload::Analysis(o) => recorded_out.entry(o.topic()).or_default().push(o),
+            Payload::Gnss(_) | Payload::CanSignals(_) => a.on_envelope(&env, &mut out),
+            _ => {}
+        }
+        for o in out.drain(..) {
+            ours.entry(o.topic()).or_default().push(o);
+        }
+    }
+    a.finish(&mut out);
+    for o in out.drain(..) {
+        ours.entry(o.topic()).or_default().push(o);
+    }
+    let check = (compare && !recorded_out.is_empty()).then(|| {
+        let mut c = ReplayCheck::default();
+        for topic in crate::core::analysis::TOPICS {
+            let (x, y) = (
+                recorded_out.get(topic).map_or(&[][..], |v| &v[..]),
+                ours.get(topic).map_or(&[][..], |v| &v[..]),
+            );
+            c.recorded += x.len() as u64;
+            c.recomputed += y.len() as u64;
+            let n_diff =
+                x.iter().zip(y).filter(|(a, b)| a != b).count() + x.len().abs_diff(y.len());
+            if n_diff > 0 && c.first_difference.is_none() {
+                let i = x.iter().zip(y).position(|(a, b)| a != b);
+                c.first_difference = Some(match i {
+                    Some(i) => format!("{topic} message {i} differs"),
+                    None => format!("{topic}: {} recorded, {} recomputed", x.len(), y.len()),
+                });
+            }
+            c.differing += n_diff as u64;
+        }
+        c
+    });
+    Ok(Analysis {
+        report: a.report(),
+        setup,
+        check,
+        trace_1hz: a.trace_1hz().to_vec(),
+        unfinished: replay.report.unfinished.clone(),
+    })
+}
+
+fn setup_from_args(a: &AnalyzeArgs) -> anyhow::Result<Option<AnalysisSetup>> {
+    let mut setup = None;
+    if let Some(c) = &a.config {
+        let cfg = Config::load(c)?;
+        setup = Some(super::run::analysis_setup(&cfg));
+    }
+    if let Some(v) = &a.vehicle {
+        let vehicle = load_vehicle(v)?;
+        let mut s = setup
+            .or_else(|| recorded_setup(&a.files))
+            .unwrap_or_else(|| AnalysisSetup {
+                signals: super::demo::demo_signal_map(),
+                ..Default::default()
+            });
+        s.vehicle = vehicle;
+        setup = Some(s);
+    }
+    Ok(setup)
+}
+
+fn opt(x: Option<f64>, digits: usize, unit: &str) -> String {
+    x.map_or("n/a".into(), |v| format!("{v:.digits$} {unit}"))
+}
+
+fn print_text(r: &Analysis, files: &[PathBuf]) {
+    let names: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
+    println!("roadlog analyze: {}", names.join(", "));
+    println!("vehicle: {}", r.setup.vehicle.name);
+    let rep = &r.report;
+    match &rep.drive_cycle {
+        Some(c) => {
+            println!(
+                "drive cycle: {} micro-trips, {:.1} min, {:.2} km, max {:.1} km/h, mean {:.1} km/h ({} coast-down micro-trips left out)",
+                c.microtrips.iter().filter(|m| !m.coastdown).count(),
+                c.duration_s / 60.0,
+                c.distance_km,
+                c.max_speed_kmh,
+                c.mean_speed_kmh,
+                c.excluded_coastdown_microtrips
+            );
+            println!(
+                "  #   start_s  dur_s  dist_m  max_kmh mean_kmh run_kmh idle acc  cru  crp  dec  RPA   PKE"
+            );
+            for m in &c.microtrips {
+                println!(
+                    "  {:<3} {:>7.1} {:>6.1} {:>7.1} {:>7.1} {:>7.1} {:>7} {:>4.2} {:>4.2} {:>4.2} {:>4.2} {:>4.2} {:>5} {:>5}{}",
+                    m.index,
+                    m.start_s,
+                    m.duration_s,
+                    m.distance_m,
+                    m.max_speed_kmh,
+                    m.mean_speed_kmh,
+                    m.running_speed_kmh
+                        .map_or("-".into(), |v| format!("{v:.1}")),
+                    m.idle_share,
+                    m.accel_share,
+                    m.cruise_share,
+                    m.creep_share,
+                    m.decel_share,
+                    m.rpa_mps2.map_or("-".into(), |v| format!("{v:.3}")),
+                    m.pke_mps2.map_or("-".into(), |v| format!("{v:.3}")),
+                    if m.coastdown { "  coast-down" } else { "" }
+                );
+            }
+        }
+        None => println!("drive cycle: no micro-trip"),
+    }
+    match &rep.power {
+        Some(p) => println!(
+            "power ({}): RMS {} (P>=0: {}), peak {}, mean positive {}, traction {:.1} Wh, braking {:.1} Wh, peak wheel torque {}",
+            rep.power_scope,
+            opt(p.rms_kw, 2, "kW"),
+            opt(p.rms_positive_kw, 2, "kW"),
+            opt(p.peak_kw, 2, "kW"),
+            opt(p.mean_positive_kw, 2, "kW"),
+            p.energy_traction_wh,
+            p.energy_braking_wh,
+            opt(p.peak_wheel_torque_nm, 1, "N·m")
+        ),
+        None => println!("power: no GNSS speed"),
+    }
+    let c = &rep.coastdown;
+    println!(
+        "coast-down: {} runs ({} valid), {} pairs; f0 {}, f1 {}, f2 {}; Crr {}, Cd {}; precision {}; {}",
+        c.runs.len(),
+        c.set.valid_runs,
+        c.set.pairs,
+        opt(c.set.f0_n, 2, "N"),
+        opt(c.set.f1_n_per_mps, 3, "N/(m/s)"),
+        opt(c.set.f2_n_per_mps2, 4, "N/(m/s)²"),
+        opt(c.set.crr, 5, ""),
+        opt(c.set.cd, 4, ""),
+        opt(c.set.precision_pct, 2, "%"),
+        if c.set.accepted {
+            "accepted"
+        } else {
+            "not accepted"
+        }
+    );
+    for run in c.runs.iter().filter(|r| r.valid || r.v_start_kmh > 30.0) {
+        println!(
+            "  run {:<3} {:>7.1}–{:<7.1} s {:>5.1}→{:<5.1} km/h heading {:>5} {}",
+            run.index,
+            run.start_s,
+            run.end_s,
+            run.v_start_kmh,
+            run.v_end_kmh,
+            run.heading_deg.map_or("-".into(), |h| format!("{h:.0}°")),
+            if run.valid {
+                "valid".to_string()
+            } else {
+                format!("invalid: {}", run.reason)
+            }
+        );
+    }
+    let shown = c
+        .runs
+        .iter()
+        .filter(|r| r.valid || r.v_start_kmh > 30.0)
+        .count();
+    if shown < c.runs.len() {
+        println!(
+            "  ({} more candidates below 30 km/h, all invalid; see --json)",
+            c.runs.len() - shown
+        );
+    }
+    match &rep.dyno {
+        Some(d) => {
+            println!(
+                "dyno: peak {:.2} N·m at {:.0} rpm; gears {}",
+                d.peak_torque_nm, d.peak_torque_rpm, d.gear_source
+            );
+            for g in &d.gears {
+                println!(
+                    "  gear {}: peak {:.2} N·m at {:.0} rpm{}",
+                    g.gear,
+                    g.peak_torque_nm,
+                    g.peak_torque_rpm,
+                    g.ratio.map_or(String::new(), |r| format!(", ratio {r:.2}"))
+                );
+            }
+        }
+        None => println!("dyno: no torque signal"),
+    }
+    println!("motor: {}", rep.motor.verdict);
+    if let Some(k) = &r.check {
+        println!(
+            "replay check: {} recorded analysis messages, {} recomputed, {} differ{}",
+            k.recorded,
+            k.recomputed,
+            k.differing,
+            k.first_difference
+                .as_ref()
+                .map_or(String::new(), |d| format!(" (first: {d})"))
+        );
+    }
+    for (f, why) in &r.unfinished {
+        println!("warning: {} ends early: {why}", f.display());
+    }
+}
+
+pub fn run(a: AnalyzeArgs) -> anyhow::Result<u8> {
+    for f in &a.files {
+        if !Path::new(f).is_file() {
+            anyhow::bail!("{}: no such file", f.display());
+        }
+    }
+    let setup = setup_from_args(&a)?;
+    let r = analyze_files(&a.files, setup)?;
+    if a.json {
+        let mut v = serde_json::to_value(&r.report)?;
+        if let serde_json::Value::Object(m) = &mut v {
+            m.insert("replay_check".into(), serde_json::to_value(&r.check)?);
+            m.insert("vehicle".into(), serde_json::to_value(&r.setup.vehicle)?);
+        }
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        print_text(&r, &a.files);
+    }
+    Ok(match &r.check {
+        Some(c) if c.differing > 0 => 4,
+        _ => 0,
+    })
+}

@@ -97,6 +97,7 @@ fn main() {
             vbox_can: false,
             record_unknown_can: true,
             live_print: false,
+            analyses: None,
         },
         Some(rec),
     );

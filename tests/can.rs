@@ -271,6 +271,7 @@ fn vbox_on_can_feeds_gnss_fix() {
             vbox_can: true,
             record_unknown_can: true,
             live_print: false,
+            analyses: None,
         },
         Some(rec),
     );

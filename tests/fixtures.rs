@@ -144,3 +144,84 @@ fn real_vbo_imports_to_road_america_and_round_trips_through_export() {
         assert!(a.utc_ns.unwrap().abs_diff(b.utc_ns.unwrap()) <= 5_000_000);
     }
 }
+
+/// Equal JSON, numbers within `rel` relative (or 1e-9 absolute near zero); the path of the
+/// first difference otherwise.
+fn json_close(
+    a: &serde_json::Value,
+    b: &serde_json::Value,
+    rel: f64,
+    path: &str,
+) -> Result<(), String> {
+    use serde_json::Value as V;
+    match (a, b) {
+        (V::Number(x), V::Number(y)) => {
+            let (x, y) = (x.as_f64().unwrap(), y.as_f64().unwrap());
+            if (x - y).abs() <= rel * x.abs().max(y.abs()) || (x - y).abs() < 1e-9 {
+                Ok(())
+            } else {
+                Err(format!("{path}: {x} != {y}"))
+            }
+        }
+        (V::Array(x), V::Array(y)) => {
+            if x.len() != y.len() {
+                return Err(format!("{path}: {} items != {}", x.len(), y.len()));
+            }
+            x.iter()
+                .zip(y)
+                .enumerate()
+                .try_for_each(|(i, (p, q))| json_close(p, q, rel, &format!("{path}[{i}]")))
+        }
+        (V::Object(x), V::Object(y)) => {
+            let kx: Vec<_> = x.keys().collect();
+            let ky: Vec<_> = y.keys().collect();
+            if kx != ky {
+                return Err(format!("{path}: keys {kx:?} != {ky:?}"));
+            }
+            x.iter()
+                .try_for_each(|(k, v)| json_close(v, &y[k], rel, &format!("{path}.{k}")))
+        }
+        _ if a == b => Ok(()),
+        _ => Err(format!("{path}: {a} != {b}")),
+    }
+}
+
+/// `roadlog analyze --json` of each golden fixture equals its committed expected output:
+/// numbers within 1e-9 relative (the analyses are deterministic; the tolerance only absorbs
+/// the last digit of float formatting), everything else exactly.
+#[test]
+fn analyze_json_of_golden_fixtures_matches_expected() {
+    for name in ["sim-coastdown-dyno", "sim-drive-60s"] {
+        let f = fixture(&format!("{name}.mcap"));
+        let out = roadlog_ok([OsStr::new("analyze"), OsStr::new("--json"), f.as_os_str()]);
+        let got: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let expected_path = fixture(&format!("{name}.analyze.json"));
+        if std::env::var_os("ROADLOG_BLESS").is_some() {
+            std::fs::write(
+                &expected_path,
+                serde_json::to_string_pretty(&got).unwrap() + "\n",
+            )
+            .unwrap();
+        }
+        let text = std::fs::read_to_string(&expected_path)
+            .unwrap_or_else(|_| panic!("missing expected file {}", expected_path.display()));
+        let expected: serde_json::Value = serde_json::from_str(&text).unwrap();
+        if let Err(e) = json_close(&got, &expected, 1e-9, name) {
+            panic!("analyze output of {name} changed ({e}); bless it if intended");
+        }
+    }
+    // The coast-down fixture's numbers are the simulator's truth within the stated limits.
+    let text = std::fs::read_to_string(fixture("sim-coastdown-dyno.analyze.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let crr = v["coastdown"]["crr"].as_f64().unwrap();
+    let cd = v["coastdown"]["cd"].as_f64().unwrap();
+    assert!((crr / 0.0109 - 1.0).abs() < 0.05, "{crr}");
+    assert!((cd / 0.4792 - 1.0).abs() < 0.05, "{cd}");
+    assert_eq!(v["coastdown"]["pairs"], 1);
+    assert!((v["dyno"]["peak_torque_nm"].as_f64().unwrap() - 12.9).abs() < 0.2);
+    assert_eq!(v["dyno"]["gears"].as_array().unwrap().len(), 4);
+    assert!(
+        v["drive_cycle"].is_null(),
+        "no drive in this fixture: null, not zero"
+    );
+}

@@ -75,6 +75,61 @@ fn demo_recording_passes_the_python_mcap_reader() {
         .collect();
     assert_eq!(ours.len(), 5);
     assert_eq!(v["can_raw_first"], serde_json::Value::Array(ours));
+
+    // Determinism: what the daemon's analyses published live equals what `analyze` computes
+    // from the recorded inputs, message for message.
+    let out = common::roadlog_ok([
+        std::ffi::OsStr::new("analyze"),
+        std::ffi::OsStr::new("--json"),
+        files[0].as_os_str(),
+    ]);
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let check = &r["replay_check"];
+    assert_eq!(check["differing"], 0, "{check}");
+    assert!(check["recorded"].as_u64().unwrap() > 500_000, "{check}");
+    assert_eq!(check["recorded"], check["recomputed"]);
+    // The simulated session's truth: Table 1's eight micro-trips, the coast-downs' road load.
+    let dc = &r["drive_cycle"];
+    assert_eq!(
+        dc["microtrips"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter(|m| m["coastdown"] == false)
+            .count(),
+        8
+    );
+    assert!(
+        (dc["duration_s"].as_f64().unwrap() - 4852.0).abs() < 2.0,
+        "{}",
+        dc["duration_s"]
+    );
+    assert!(
+        (dc["distance_km"].as_f64().unwrap() - 25.387).abs() < 0.1,
+        "{}",
+        dc["distance_km"]
+    );
+    assert!((dc["max_speed_kmh"].as_f64().unwrap() - 57.9).abs() < 0.5);
+    let cd = &r["coastdown"];
+    assert_eq!(cd["pairs"], 3, "{cd}");
+    assert!((cd["cd"].as_f64().unwrap() / 0.4792 - 1.0).abs() < 0.05);
+    assert!((cd["crr"].as_f64().unwrap() / 0.0109 - 1.0).abs() < 0.05);
+    for key in [
+        "rms_kw",
+        "rms_positive_kw",
+        "peak_kw",
+        "mean_positive_kw",
+        "energy_traction_wh",
+        "peak_wheel_torque_nm",
+    ] {
+        assert!(r["power"][key].as_f64().unwrap() > 0.0, "{key}");
+    }
+    assert!(
+        r["motor"]["verdict"]
+            .as_str()
+            .unwrap()
+            .contains("VOL-BL400C48")
+    );
 }
 
 #[test]
@@ -349,6 +404,7 @@ fn clock_steps_keep_log_time_monotonic_per_channel_in_every_file() {
             vbox_can: false,
             record_unknown_can: true,
             live_print: false,
+            analyses: None,
         },
         Some(rec),
     );
@@ -546,6 +602,7 @@ fn configured_date_dates_vbox_fixes() {
             vbox_can: false,
             record_unknown_can: true,
             live_print: false,
+            analyses: None,
         },
         Some(rec),
     );

@@ -44,6 +44,15 @@ pub struct DemoArgs {
     /// Do not print the live line.
     #[arg(long)]
     pub quiet: bool,
+    /// Which parts of the session to simulate, comma-separated: drive, coastdown, dyno.
+    #[arg(long, default_value = "drive,coastdown,dyno")]
+    pub parts: String,
+    /// Number of coast-down runs (alternating directions).
+    #[arg(long, default_value_t = 6)]
+    pub coast_runs: usize,
+    /// Do not run the analyses live (the recording then holds only the sources' channels).
+    #[arg(long)]
+    pub no_analysis: bool,
 }
 
 pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
@@ -62,6 +71,13 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
             "--flush-interval-s {}: use 0 < value <= 60",
             a.flush_interval_s
         );
+    }
+    let parts: Vec<&str> = a.parts.split(',').map(str::trim).collect();
+    if let Some(bad) = parts
+        .iter()
+        .find(|p| !["drive", "coastdown", "dyno"].contains(p))
+    {
+        anyhow::bail!("--parts: `{bad}` is not one of drive, coastdown, dyno");
     }
     let vehicle = match &a.vehicle {
         Some(p) => load_vehicle(p)?,
@@ -97,12 +113,16 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
             vbox_can: false,
             record_unknown_can: true,
             live_print: !a.quiet,
-            analyses: Some(setup),
+            analyses: (!a.no_analysis).then_some(setup),
         },
         Some(recorder),
     );
     let mut params = SimParams::new(vehicle);
     params.seed = a.seed;
+    params.coast_runs = a.coast_runs;
+    params.drive_cycle = parts.contains(&"drive");
+    params.coastdown = parts.contains(&"coastdown");
+    params.dyno = parts.contains(&"dyno");
     let sim = SimSource {
         params,
         start,

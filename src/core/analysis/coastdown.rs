@@ -7,7 +7,8 @@
 //! more are reported, valid or not with the first failing rule:
 //! duration ≥ `min_duration_s` (4 s), v_start²/v_end² ≥ `min_v2_ratio` (2),
 //! peak deceleration ≤ 0.2 g, mean deceleration between ⅓ and 3× what the configured road
-//! load (plus the measured grade) predicts, and a fit that converges to f0 > 0, f2 > 0.
+//! load (plus the measured grade) predicts, a fit that converges to f0 > 0, f2 > 0, and
+//! fitted f0 and f2 each within 0.2–5× the configured vehicle's (braking shows as a huge f0).
 //!
 //! **Fit (per run).** Levenberg–Marquardt of the integrated solution of
 //! `m_eff·dv/dt = −(f0 + f1·v + f2·v²) − m·g·sin θ` to the raw GNSS speeds (v0, f0, f1, f2;
@@ -316,6 +317,16 @@ impl CoastDown {
                 format!(
                     "fit did not give a physical road load (f0 {:.1} N, f2 {:.4} N/(m/s)²)",
                     rl.f0, rl.f2
+                ),
+            );
+        }
+        // Braking or drive shows up as a road load far from any plausible one.
+        let (k0, k2) = (rl.f0 / prior_f0, rl.f2 / prior_f2);
+        if !(0.2..=5.0).contains(&k0) || !(0.2..=5.0).contains(&k2) {
+            return fail(
+                run,
+                format!(
+                    "fitted road load implausible ({k0:.1}× the configured rolling resistance, {k2:.1}× the aerodynamic drag): braking or drive?"
                 ),
             );
         }

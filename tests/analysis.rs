@@ -100,3 +100,115 @@ fn coastdown_wind_and_grade_paired_within_5_percent() {
     check_coast(2.0, 0.01, false, 0.05);
     check_coast(2.0, 0.01, true, 0.05);
 }
+
+/// The same speed trace and parameters through NREL FASTSim 3.1 (reference numbers committed
+/// in fixtures/fastsim/, made by tests/py/fastsim_reference.py) and through roadlog's
+/// estimator agree within 1 % on tractive power (mean positive, traction energy) and on RMS.
+/// FASTSim has no wind and its own ρ and g: the reference records both and they are used here.
+#[test]
+fn power_agrees_with_fastsim_within_1_percent() {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/fastsim");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("reference.json")).unwrap())
+            .unwrap();
+    let trace = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    let vehicle = Vehicle {
+        wind_mps: 0.0,
+        g_mps2: r["fastsim_g_mps2"].as_f64().unwrap(),
+        air_density_kgpm3: r["fastsim_air_density_kgpm3"].as_f64().unwrap(),
+        ..Vehicle::default()
+    };
+    for (k, v) in r["vehicle"].as_object().unwrap() {
+        let ours = serde_json::to_value(&vehicle).unwrap()[k].as_f64().unwrap();
+        assert_eq!(
+            ours,
+            v.as_f64().unwrap(),
+            "{k}: same parameters as the reference"
+        );
+    }
+    let mut a = Analyses::new(AnalysisSetup {
+        vehicle,
+        ..Default::default()
+    });
+    let mut out = vec![];
+    let mut ours = vec![];
+    for line in trace.lines().skip(1) {
+        let f: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        let t = T0 + (f[0] * 1e9).round() as u64;
+        let fix = roadlog::core::event::GnssFix {
+            protocol: "sim".into(),
+            utc_ns: Some(t),
+            speed_mps: Some(f[1]),
+            grade: Some(f[2]),
+            ..Default::default()
+        };
+        let env = Envelope {
+            t_mono_ns: t,
+            log_time_ns: t,
+            source_time_ns: Some(t),
+            payload: Payload::Gnss(fix),
+        };
+        a.on_envelope(&env, &mut out);
+        ours.append(&mut out);
+    }
+    a.finish(&mut out);
+    ours.append(&mut out);
+    // All samples, idle included, as FASTSim averages (the report's `power` leaves the
+    // trailing idle out, being the drive cycle's micro-trips).
+    let p = ours
+        .iter()
+        .rev()
+        .find_map(|o| match o {
+            Output::PowerStats(s) => Some(s.clone()),
+            _ => None,
+        })
+        .unwrap();
+    let theirs: Vec<f64> = r["pwr_tractive_kw"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
+    let samples: Vec<f64> = ours
+        .iter()
+        .filter_map(|o| match o {
+            Output::Power(s) => Some(s.power_kw),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(samples.len(), theirs.len());
+    for (name, mine, fs) in [
+        ("rms_kw", p.rms_kw.unwrap(), r["rms_kw"].as_f64().unwrap()),
+        (
+            "rms_positive_kw",
+            p.rms_positive_kw.unwrap(),
+            r["rms_positive_kw"].as_f64().unwrap(),
+        ),
+        (
+            "mean_positive_kw",
+            p.mean_positive_kw.unwrap(),
+            r["mean_positive_kw"].as_f64().unwrap(),
+        ),
+        (
+            "energy_traction_wh",
+            p.energy_traction_wh,
+            r["energy_traction_wh"].as_f64().unwrap(),
+        ),
+    ] {
+        eprintln!(
+            "{name}: roadlog {mine:.4}, FASTSim {fs:.4} ({:+.3} %)",
+            (mine / fs - 1.0) * 100.0
+        );
+        assert!(rel(mine, fs) < 0.01, "{name}: {mine} vs FASTSim {fs}");
+    }
+    // Sample by sample (FASTSim's step i covers t[i-1]..t[i]; ours is at t[i]): the typical
+    // difference is small against the RMS.
+    let mad = samples
+        .iter()
+        .zip(&theirs)
+        .map(|(a, b)| (a - b).abs())
+        .sum::<f64>()
+        / samples.len() as f64;
+    eprintln!("mean |difference| per sample {mad:.4} kW");
+    assert!(mad < 0.02 * p.rms_kw.unwrap(), "{mad}");
+}

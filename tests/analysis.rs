@@ -212,3 +212,37 @@ fn power_agrees_with_fastsim_within_1_percent() {
     eprintln!("mean |difference| per sample {mad:.4} kW");
     assert!(mad < 0.02 * p.rms_kw.unwrap(), "{mad}");
 }
+
+/// `export --format cycle-csv` writes the drive cycle at 1 Hz: one row per second of the
+/// micro-trips, and its integral is the cycle's distance.
+#[test]
+fn cycle_csv_export_is_the_1hz_drive_cycle() {
+    let fx = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/sim-drive-60s.mcap");
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("cycle.csv");
+    let st = std::process::Command::new(env!("CARGO_BIN_EXE_roadlog"))
+        .args(["export", "--format", "cycle-csv", "--out"])
+        .arg(&out)
+        .arg(&fx)
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let text = std::fs::read_to_string(&out).unwrap();
+    let rows: Vec<(u64, f64)> = text
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let (t, v) = l.split_once(',').unwrap();
+            (t.parse().unwrap(), v.parse().unwrap())
+        })
+        .collect();
+    assert_eq!(text.lines().next(), Some("time_s,speed_kmh"));
+    assert_eq!(rows.len(), 60);
+    assert!(rows.iter().enumerate().all(|(i, r)| r.0 == i as u64));
+    let km: f64 = rows.iter().map(|r| r.1 / 3600.0).sum();
+    let rep = roadlog::commands::analyze::analyze_files(&[fx], None)
+        .unwrap()
+        .report;
+    let d = rep.drive_cycle.unwrap().distance_km;
+    assert!((km - d).abs() / d < 0.03, "{km} vs {d}");
+}

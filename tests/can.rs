@@ -308,7 +308,7 @@ fn vbox_on_can_feeds_gnss_fix() {
     let fixes: Vec<serde_json::Value> = msgs
         .iter()
         .filter(|m| m.topic == "/gnss/fields")
-        .map(|m| serde_json::from_slice(&m.data).unwrap())
+        .map(|m| common::payload_json(&m.topic, &m.data))
         .collect();
     assert_eq!(fixes.len(), 100, "the last epoch is ended at shutdown");
     assert!((fixes[0]["longitude_deg"].as_f64().unwrap() - 77.59).abs() < 1e-6);

@@ -40,7 +40,7 @@ fn every_real_recording_imports() {
         let fixes: Vec<serde_json::Value> = read_messages(&out)
             .into_iter()
             .filter(|m| m.topic == "/gnss/fields")
-            .map(|m| serde_json::from_slice(&m.data).unwrap())
+            .map(|m| common::payload_json(&m.topic, &m.data))
             .collect();
         assert!(fixes.len() > 1000, "{}: {}", p.display(), fixes.len());
         if ext.as_deref() == Some("nmea") {

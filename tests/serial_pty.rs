@@ -142,7 +142,7 @@ fn every_good_frame_once_through_garbage_and_replug() {
         let m = m.unwrap();
         match m.channel.topic.as_str() {
             "/gnss/fields" => {
-                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap();
+                let v = common::payload_json(&m.channel.topic, &m.data);
                 let lat = v["latitude_deg"].as_f64().unwrap();
                 let lon = v["longitude_deg"].as_f64().unwrap();
                 assert!((lon - 77.59).abs() < 1e-6, "East positive: {lon}");
@@ -217,7 +217,7 @@ fn auto_detects_nmea_on_a_pty() {
         let f = std::fs::File::open(p).unwrap();
         for m in mcap::io::MessageReader::new(std::io::BufReader::new(f)) {
             let m = m.unwrap();
-            let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_default();
+            let v = common::payload_json(&m.channel.topic, &m.data);
             if m.channel.topic == "/gnss/fields" {
                 assert_eq!(v["protocol"], "nmea");
                 assert_eq!(v["satellites"], 9);

@@ -10,8 +10,11 @@
 
 use crate::config::{Config, load_vehicle};
 use crate::core::analysis::{Analyses, AnalysisSetup, Output, Report};
+use crate::core::codec;
+use crate::core::event::Envelope;
 use crate::core::event::Payload;
-use crate::sources::replay::{Replay, read_metadata};
+use crate::sources::replay::read_metadata;
+use anyhow::Context;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -57,28 +60,93 @@ pub fn recorded_setup(files: &[PathBuf]) -> Option<AnalysisSetup> {
         .find_map(|m| serde_json::from_str(m.get("analysis_setup")?).ok())
 }
 
+/// Whether the files say the daemon ran no analyses live (then there is nothing to compare
+/// and the recomputed messages need not be kept). Unknown (older files): assume it did.
+fn recorded_without_analyses(files: &[PathBuf]) -> bool {
+    files.iter().all(|f| {
+        read_metadata(f).is_some_and(|m| m.get("live_analyses").is_some_and(|v| v == "false"))
+    })
+}
+
+/// The files in the order they were recorded (by their first message's log time): the
+/// daemon fed its analyses in the order it wrote the messages, so reading each file front to
+/// back, file after file, gives the analyses exactly the stream they saw live.
+fn in_recording_order(files: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
+    let mut keyed = vec![];
+    for f in files {
+        let file =
+            std::fs::File::open(f).with_context(|| format!("{}: cannot open", f.display()))?;
+        let first = mcap::io::MessageReader::new_with_options(
+            std::io::BufReader::new(file),
+            mcap::sans_io::LinearReaderOptions::default().with_skip_end_magic(true),
+        )
+        .find_map(|m| m.ok().map(|m| m.log_time))
+        .unwrap_or(u64::MAX);
+        keyed.push((first, f.clone()));
+    }
+    keyed.sort();
+    Ok(keyed.into_iter().map(|(_, f)| f).collect())
+}
+
 /// Run the analyses over `files` with `setup` (`None`: the recorded setup, else defaults).
 pub fn analyze_files(files: &[PathBuf], setup: Option<AnalysisSetup>) -> anyhow::Result<Analysis> {
     let recorded = recorded_setup(files);
-    let compare = setup.is_none() || setup == recorded;
+    let compare = (setup.is_none() || setup == recorded) && !recorded_without_analyses(files);
     let setup = setup.or(recorded).unwrap_or_else(|| AnalysisSetup {
         signals: super::demo::demo_signal_map(),
         ..Default::default()
     });
     let mut a = Analyses::new(setup.clone());
-    let mut replay = Replay::open(files)?;
     let mut recorded_out: BTreeMap<&'static str, Vec<Output>> = BTreeMap::new();
     let mut ours: BTreeMap<&'static str, Vec<Output>> = BTreeMap::new();
     let mut out = vec![];
-    for r in replay.by_ref() {
-        let Some(env) = r.envelope() else { continue };
-        match env.payload {
-            Payload::Analysis(o) => recorded_out.entry(o.topic()).or_default().push(o),
-            Payload::Gnss(_) | Payload::CanSignals(_) => a.on_envelope(&env, &mut out),
-            _ => {}
-        }
-        for o in out.drain(..) {
-            ours.entry(o.topic()).or_default().push(o);
+    let mut unfinished = vec![];
+    for file in in_recording_order(files)? {
+        let f = std::fs::File::open(&file)
+            .with_context(|| format!("{}: cannot open", file.display()))?;
+        let reader = mcap::io::MessageReader::new_with_options(
+            std::io::BufReader::with_capacity(1 << 20, f),
+            mcap::sans_io::LinearReaderOptions::default().with_skip_end_magic(true),
+        );
+        for m in reader {
+            let m = match m {
+                Ok(m) => m,
+                Err(e) => {
+                    unfinished.push((file.clone(), e.to_string()));
+                    break;
+                }
+            };
+            let topic = m.channel.topic.as_str();
+            // Only what the analyses read, and what they published live.
+            let wanted = topic == codec::TOPIC_GNSS_FIELDS
+                || (topic.starts_with(codec::CAN_SIGNALS_PREFIX) && topic != codec::TOPIC_CAN_RAW)
+                || topic.starts_with("/analysis/");
+            if !wanted {
+                continue;
+            }
+            let payload = if topic == codec::TOPIC_GNSS_FIELDS && m.data.first() == Some(&b'{') {
+                crate::core::analysis::decode_fix_for_analysis(&m.data).map(Payload::Gnss)
+            } else {
+                codec::decode(topic, &m.data)
+            };
+            let Some(payload) = payload else { continue };
+            let env = Envelope {
+                t_mono_ns: m.log_time,
+                log_time_ns: m.log_time,
+                source_time_ns: None,
+                payload,
+            };
+            match env.payload {
+                Payload::Analysis(o) => recorded_out.entry(o.topic()).or_default().push(o),
+                _ => a.on_envelope(&env, &mut out),
+            }
+            if compare {
+                for o in out.drain(..) {
+                    ours.entry(o.topic()).or_default().push(o);
+                }
+            } else {
+                out.clear();
+            }
         }
     }
     a.finish(&mut out);
@@ -112,7 +180,7 @@ pub fn analyze_files(files: &[PathBuf], setup: Option<AnalysisSetup>) -> anyhow:
         setup,
         check,
         trace_1hz: a.trace_1hz().to_vec(),
-        unfinished: replay.report.unfinished.clone(),
+        unfinished,
     })
 }
 

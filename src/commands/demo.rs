@@ -99,7 +99,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
         signals: demo_signal_map(),
         ..Default::default()
     };
-    let meta = super::session_metadata(&demo_cfg, &setup, "demo");
+    let meta = super::session_metadata(&demo_cfg, &setup, !a.no_analysis, "demo");
     let (recorder, _) = Recorder::start(rc, meta)?;
     let start = clock::sample();
     let pipeline = Pipeline::new(

@@ -1,6 +1,6 @@
-//! `roadlog export FILE.mcap... --format vbo|candump --out F`: the recorded GNSS fixes as a
-//! Racelogic `.vbo` file that VBOX tools open, or the CAN frames as a candump log that
-//! can-utils' `canplayer` replays.
+//! `roadlog export FILE.mcap... --format vbo|candump|cycle-csv --out F`: the recorded GNSS
+//! fixes as a Racelogic `.vbo` file that VBOX tools open, the CAN frames as a candump log that
+//! can-utils' `canplayer` replays, or the drive cycle as a 1 Hz speed–time CSV.
 
 use crate::core::decode::{candump, vbo};
 use crate::core::event::Payload;
@@ -14,6 +14,9 @@ pub enum ExportFormat {
     Vbo,
     /// candump -L log (CAN frames), replayable by can-utils' canplayer.
     Candump,
+    /// The drive cycle as a 1 Hz speed–time CSV for a dyno schedule: the smoothed speed of
+    /// the drive-cycle micro-trips (coast-down runs left out), time counted from 0.
+    CycleCsv,
 }
 
 #[derive(Debug, clap::Args)]
@@ -26,7 +29,37 @@ pub struct ExportArgs {
     pub out: PathBuf,
 }
 
+/// `time_s,speed_kmh` lines of the drive cycle's micro-trips, re-timed from 0.
+pub fn cycle_csv(files: &[PathBuf]) -> anyhow::Result<(String, usize)> {
+    let r = super::analyze::analyze_files(files, None)?;
+    let Some(dc) = &r.report.drive_cycle else {
+        bail!("no drive-cycle micro-trip in the input (a GNSS speed is needed)");
+    };
+    let mut out = String::from("time_s,speed_kmh\n");
+    let mut n = 0usize;
+    for m in dc.microtrips.iter().filter(|m| !m.coastdown) {
+        let (a, b) = (m.start_s, m.start_s + m.duration_s);
+        for (s, v) in r
+            .trace_1hz
+            .iter()
+            .filter(|(s, _)| (*s as f64) >= a && (*s as f64) < b)
+        {
+            let _ = s;
+            out.push_str(&format!("{n},{:.2}\n", v * 3.6));
+            n += 1;
+        }
+    }
+    Ok((out, n))
+}
+
 pub fn run(a: ExportArgs) -> anyhow::Result<u8> {
+    if let ExportFormat::CycleCsv = a.format {
+        let (text, n) = cycle_csv(&a.files)?;
+        std::fs::write(&a.out, text)
+            .with_context(|| format!("{}: cannot write", a.out.display()))?;
+        println!("wrote a {n} s drive cycle (1 Hz) to {}", a.out.display());
+        return Ok(0);
+    }
     let mut replay = Replay::open(&a.files)?;
     let mut fixes = vec![];
     let mut lines = String::new();
@@ -75,6 +108,7 @@ pub fn run(a: ExportArgs) -> anyhow::Result<u8> {
             }
             return Ok(0);
         }
+        ExportFormat::CycleCsv => unreachable!("handled above"),
         ExportFormat::Vbo => {
             if fixes.is_empty() {
                 bail!("no GNSS fixes (/gnss/fields) in the input");

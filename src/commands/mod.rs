@@ -36,9 +36,11 @@ pub fn parse_duration_s(s: &str) -> Result<f64, String> {
 pub fn session_metadata(
     config_toml: &str,
     setup: &crate::core::analysis::AnalysisSetup,
+    live_analyses: bool,
     mode: &str,
 ) -> BTreeMap<String, String> {
     let mut m = crate::config::vehicle_metadata(&setup.vehicle);
+    m.insert("live_analyses".into(), live_analyses.to_string());
     // What the live analyses ran with, so `roadlog analyze` can run them the same way.
     m.insert(
         "analysis_setup".into(),

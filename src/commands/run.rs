@@ -71,7 +71,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
             rc.max_file_bytes = r.max_file_mb.map(|m| (m * 1e6) as u64);
             rc.max_file_duration_ns = r.max_file_minutes.map(|m| (m * 60e9) as u64);
             let text = std::fs::read_to_string(&a.config).unwrap_or_default();
-            let meta = super::session_metadata(&text, &analysis_setup(&cfg), "run");
+            let meta = super::session_metadata(&text, &analysis_setup(&cfg), true, "run");
             Some(Recorder::start(rc, meta)?.0)
         }
         None => {

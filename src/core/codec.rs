@@ -2,7 +2,7 @@
 //!
 //! Topics and encodings:
 //! * `/gnss/fix` — `foxglove.LocationFix` (protobuf), for the Foxglove Map panel;
-//! * `/gnss/fields` — every decoded field of each fix (JSON, schema `roadlog.GnssFix`);
+//! * `/gnss/fields` — every decoded field of each fix (protobuf `roadlog.GnssFix`);
 //!   replay reads this channel, not `/gnss/fix`;
 //! * `/can/raw` — raw frames (protobuf `roadlog.CanFrame`: compact, and readable by Foxglove);
 //! * `/can/<Message>` — one channel per DBC message, one numeric property per signal, plus
@@ -59,25 +59,6 @@ macro_rules! obj_schema {
     };
 }
 
-const GNSS_SCHEMA: &str = obj_schema!("roadlog.GnssFix", {
-    "protocol": r#"{"type":"string"}"#,
-    "time_of_day_s": r#"{"type":["number","null"],"description":"s since UTC midnight"}"#,
-    "utc_ns": r#"{"type":["integer","null"]}"#,
-    "satellites": r#"{"type":["integer","null"]}"#,
-    "dgps": r#"{"type":["boolean","null"]}"#,
-    "brake_trigger": r#"{"type":["boolean","null"]}"#,
-    "dual_antenna": r#"{"type":["boolean","null"]}"#,
-    "latitude_deg": r#"{"type":["number","null"],"description":"North positive"}"#,
-    "longitude_deg": r#"{"type":["number","null"],"description":"East positive"}"#,
-    "height_m": r#"{"type":["number","null"]}"#,
-    "speed_mps": r#"{"type":["number","null"]}"#,
-    "heading_deg": r#"{"type":["number","null"]}"#,
-    "vertical_velocity_mps": r#"{"type":["number","null"]}"#,
-    "longitudinal_accel_g": r#"{"type":["number","null"]}"#,
-    "lateral_accel_g": r#"{"type":["number","null"]}"#,
-    "distance_m": r#"{"type":["number","null"]}"#,
-    "extra": r#"{"type":"object","additionalProperties":{"type":"number"}}"#,
-});
 const CLOCK_SCHEMA: &str = obj_schema!("roadlog.ClockAnchor", {
     "mono_ns": r#"{"type":"integer"}"#,
     "wall_ns": r#"{"type":"integer"}"#,
@@ -108,9 +89,6 @@ fn fix_spec(_: &Encoded) -> ChannelSpec {
         message_encoding: foxglove::messages::LocationFix::get_message_encoding(),
     }
 }
-fn gnss_spec(_: &Encoded) -> ChannelSpec {
-    json_spec("roadlog.GnssFix", GNSS_SCHEMA)
-}
 fn can_frame_spec(_: &Encoded) -> ChannelSpec {
     ChannelSpec {
         schema_name: "roadlog.CanFrame".into(),
@@ -120,46 +98,110 @@ fn can_frame_spec(_: &Encoded) -> ChannelSpec {
     }
 }
 
-/// The `FileDescriptorSet` of `roadlog.CanFrame`, matching the prost field tags on
-/// [`CanFrame`]. Declared proto2 so `dlc` and `fd_flags` keep their presence; every other
-/// field reads as its default when absent, which is what prost's proto3 encoding omits.
-pub fn can_frame_descriptor() -> Vec<u8> {
-    use prost::Message;
-    use prost_types::field_descriptor_proto::{Label, Type};
-    use prost_types::{
-        DescriptorProto, FieldDescriptorProto, FileDescriptorProto, FileDescriptorSet,
-    };
-    let field = |name: &str, number: i32, ty: Type| FieldDescriptorProto {
+fn gnss_spec(_: &Encoded) -> ChannelSpec {
+    ChannelSpec {
+        schema_name: "roadlog.GnssFix".into(),
+        schema_encoding: "protobuf".into(),
+        schema_data: Cow::Owned(gnss_fix_descriptor()),
+        message_encoding: "protobuf".into(),
+    }
+}
+
+use prost_types::field_descriptor_proto::{Label, Type};
+use prost_types::{DescriptorProto, FieldDescriptorProto, FileDescriptorProto, FileDescriptorSet};
+
+fn pb_field(name: &str, number: i32, ty: Type) -> FieldDescriptorProto {
+    FieldDescriptorProto {
         name: Some(name.into()),
         number: Some(number),
         label: Some(Label::Optional as i32),
         r#type: Some(ty as i32),
         json_name: Some(name.into()),
         ..Default::default()
-    };
+    }
+}
+
+/// A one-message `FileDescriptorSet` in package `roadlog`. Declared proto2 so optional
+/// fields keep their presence; a field prost leaves out (a proto3 default) reads as that
+/// default.
+fn pb_file(message: DescriptorProto) -> Vec<u8> {
+    use prost::Message;
+    let name = message.name.clone().unwrap_or_default();
     let file = FileDescriptorProto {
-        name: Some("roadlog/CanFrame.proto".into()),
+        name: Some(format!("roadlog/{name}.proto")),
         package: Some("roadlog".into()),
         syntax: Some("proto2".into()),
-        message_type: vec![DescriptorProto {
-            name: Some("CanFrame".into()),
-            field: vec![
-                field("interface", 1, Type::String),
-                field("id", 2, Type::Uint32),
-                field("extended", 3, Type::Bool),
-                field("rtr", 4, Type::Bool),
-                field("error", 5, Type::Bool),
-                field("fd", 6, Type::Bool),
-                field("data", 7, Type::Bytes),
-                field("dlc", 8, Type::Uint32),
-                field("fd_flags", 9, Type::Uint32),
-            ],
-            ..Default::default()
-        }],
+        message_type: vec![message],
         ..Default::default()
     };
     FileDescriptorSet { file: vec![file] }.encode_to_vec()
 }
+
+/// The schema of `roadlog.CanFrame`, matching the prost tags on [`CanFrame`].
+pub fn can_frame_descriptor() -> Vec<u8> {
+    pb_file(DescriptorProto {
+        name: Some("CanFrame".into()),
+        field: vec![
+            pb_field("interface", 1, Type::String),
+            pb_field("id", 2, Type::Uint32),
+            pb_field("extended", 3, Type::Bool),
+            pb_field("rtr", 4, Type::Bool),
+            pb_field("error", 5, Type::Bool),
+            pb_field("fd", 6, Type::Bool),
+            pb_field("data", 7, Type::Bytes),
+            pb_field("dlc", 8, Type::Uint32),
+            pb_field("fd_flags", 9, Type::Uint32),
+        ],
+        ..Default::default()
+    })
+}
+
+/// The schema of `roadlog.GnssFix`, matching the prost tags on [`GnssFix`].
+pub fn gnss_fix_descriptor() -> Vec<u8> {
+    let d = Type::Double;
+    let b = Type::Bool;
+    let mut field = vec![
+        pb_field("protocol", 1, Type::String),
+        pb_field("time_of_day_s", 2, d),
+        pb_field("utc_ns", 3, Type::Uint64),
+        pb_field("satellites", 4, Type::Uint32),
+        pb_field("dgps", 5, b),
+        pb_field("brake_trigger", 6, b),
+        pb_field("dual_antenna", 7, b),
+        pb_field("latitude_deg", 8, d),
+        pb_field("longitude_deg", 9, d),
+        pb_field("height_m", 10, d),
+        pb_field("speed_mps", 11, d),
+        pb_field("heading_deg", 12, d),
+        pb_field("vertical_velocity_mps", 13, d),
+        pb_field("longitudinal_accel_g", 14, d),
+        pb_field("lateral_accel_g", 15, d),
+        pb_field("distance_m", 16, d),
+        pb_field("fix_valid", 17, b),
+        pb_field("grade", 18, d),
+        pb_field("cumulative_distance_m", 19, d),
+    ];
+    let mut extra = pb_field("extra", 20, Type::Message);
+    extra.label = Some(Label::Repeated as i32);
+    extra.type_name = Some(".roadlog.GnssFix.ExtraEntry".into());
+    field.push(extra);
+    let entry = DescriptorProto {
+        name: Some("ExtraEntry".into()),
+        field: vec![pb_field("key", 1, Type::String), pb_field("value", 2, d)],
+        options: Some(prost_types::MessageOptions {
+            map_entry: Some(true),
+            ..Default::default()
+        }),
+        ..Default::default()
+    };
+    pb_file(DescriptorProto {
+        name: Some("GnssFix".into()),
+        field,
+        nested_type: vec![entry],
+        ..Default::default()
+    })
+}
+
 fn clock_spec(_: &Encoded) -> ChannelSpec {
     json_spec("roadlog.ClockAnchor", CLOCK_SCHEMA)
 }
@@ -318,7 +360,7 @@ pub fn encode(env: &Envelope) -> Vec<Encoded> {
             }
             v.push(Encoded {
                 topic: Cow::Borrowed(TOPIC_GNSS_FIELDS),
-                data: json(f),
+                data: prost::Message::encode_to_vec(f),
                 spec: gnss_spec,
             });
             v
@@ -348,7 +390,14 @@ pub fn encode(env: &Envelope) -> Vec<Encoded> {
 pub fn decode(topic: &str, data: &[u8]) -> Option<Payload> {
     match topic {
         TOPIC_FIX => None,
-        TOPIC_GNSS_FIELDS => serde_json::from_slice(data).ok().map(Payload::Gnss),
+        // Files from before the protobuf channel hold JSON (a GnssFix never starts with `{`,
+        // which would be field 15 with the group wire type).
+        TOPIC_GNSS_FIELDS if data.first() == Some(&b'{') => {
+            serde_json::from_slice(data).ok().map(Payload::Gnss)
+        }
+        TOPIC_GNSS_FIELDS => <GnssFix as prost::Message>::decode(data)
+            .ok()
+            .map(Payload::Gnss),
         // Files from roadlog 0.1 before the protobuf channel hold JSON; a protobuf CanFrame
         // never starts with `{` (that would be field 15, which it does not have).
         TOPIC_CAN_RAW if data.first() == Some(&b'{') => {
@@ -480,6 +529,33 @@ mod tests {
             None,
             "garbage is not a frame"
         );
+    }
+
+    #[test]
+    fn fields_are_protobuf_and_older_json_still_reads() {
+        let f = GnssFix {
+            protocol: "vbox3i".into(),
+            utc_ns: Some(1_765_000_000_123_000_000),
+            satellites: Some(0),
+            speed_mps: Some(0.0),
+            latitude_deg: Some(12.97),
+            extra: [("kalman".to_string(), 3.0)].into(),
+            ..Default::default()
+        };
+        let enc = encode(&env(Payload::Gnss(f.clone())));
+        let fields = enc.iter().find(|e| e.topic == TOPIC_GNSS_FIELDS).unwrap();
+        assert_ne!(fields.data.first(), Some(&b'{'));
+        let back = decode(TOPIC_GNSS_FIELDS, &fields.data);
+        assert_eq!(
+            back,
+            Some(Payload::Gnss(f.clone())),
+            "zeros keep their presence"
+        );
+        let legacy = serde_json::to_vec(&f).unwrap();
+        assert_eq!(decode(TOPIC_GNSS_FIELDS, &legacy), Some(Payload::Gnss(f)));
+        let spec = (fields.spec)(fields);
+        assert_eq!(spec.schema_name, "roadlog.GnssFix");
+        <prost_types::FileDescriptorSet as prost::Message>::decode(&spec.schema_data[..]).unwrap();
     }
 
     #[test]

@@ -36,40 +36,62 @@ pub enum Payload {
 
 /// One GNSS epoch with every field the receiver sent. Units are SI; positions are degrees
 /// with East and North positive (the VBOX's West-positive longitude is converted on decode).
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+/// It is also the protobuf message `roadlog.GnssFix` of `/gnss/fields` (prost derive; the
+/// schema is `codec::gnss_fix_descriptor`).
+#[derive(Clone, PartialEq, Serialize, Deserialize, prost::Message)]
 #[serde(deny_unknown_fields)]
 pub struct GnssFix {
     /// Which receiver protocol produced it ("vbox3i", "nmea", "vbo", "sim").
+    #[prost(string, tag = "1")]
     pub protocol: String,
     /// Time of day, seconds since UTC midnight, as sent (the VBOX sends no date).
+    #[prost(double, optional, tag = "2")]
     pub time_of_day_s: Option<f64>,
     /// Full UTC time (date resolved), ns since the Unix epoch.
+    #[prost(uint64, optional, tag = "3")]
     pub utc_ns: Option<u64>,
-    pub satellites: Option<u8>,
+    #[prost(uint32, optional, tag = "4")]
+    pub satellites: Option<u32>,
+    #[prost(bool, optional, tag = "5")]
     pub dgps: Option<bool>,
     /// VBOX brake-trigger input active.
+    #[prost(bool, optional, tag = "6")]
     pub brake_trigger: Option<bool>,
+    #[prost(bool, optional, tag = "7")]
     pub dual_antenna: Option<bool>,
+    #[prost(double, optional, tag = "8")]
     pub latitude_deg: Option<f64>,
+    #[prost(double, optional, tag = "9")]
     pub longitude_deg: Option<f64>,
+    #[prost(double, optional, tag = "10")]
     pub height_m: Option<f64>,
+    #[prost(double, optional, tag = "11")]
     pub speed_mps: Option<f64>,
+    #[prost(double, optional, tag = "12")]
     pub heading_deg: Option<f64>,
+    #[prost(double, optional, tag = "13")]
     pub vertical_velocity_mps: Option<f64>,
+    #[prost(double, optional, tag = "14")]
     pub longitudinal_accel_g: Option<f64>,
+    #[prost(double, optional, tag = "15")]
     pub lateral_accel_g: Option<f64>,
+    #[prost(double, optional, tag = "16")]
     pub distance_m: Option<f64>,
     /// The receiver's own verdict on the fix (NMEA RMC status / GGA quality), when it gives one.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[prost(bool, optional, tag = "17")]
     pub fix_valid: Option<bool>,
     /// Derived: road grade (rise/run) from vertical over horizontal speed, smoothed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[prost(double, optional, tag = "18")]
     pub grade: Option<f64>,
     /// Derived: distance travelled since the source started, m (integrated speed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[prost(double, optional, tag = "19")]
     pub cumulative_distance_m: Option<f64>,
     /// Any other decoded field, by name (analogue inputs, Kalman status, ...).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    #[prost(btree_map = "string, double", tag = "20")]
     pub extra: BTreeMap<String, f64>,
 }
 

@@ -53,7 +53,7 @@ impl LivePrinter {
                 self.log_ns = env.log_time_ns;
                 self.speed_kmh = f.speed_mps.unwrap_or(0.0) * 3.6;
                 self.distance_km = f.distance_m.unwrap_or(0.0) / 1000.0;
-                self.sats = f.satellites.unwrap_or(0);
+                self.sats = f.satellites.unwrap_or(0).min(255) as u8;
             }
             Payload::CanSignals(s) => {
                 if let Some(t) = s.signals.get("EngineTorque") {

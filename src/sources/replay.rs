@@ -65,6 +65,8 @@ pub struct Replay {
     items: Vec<Option<Recorded>>,
     free: Vec<usize>,
     counter: u64,
+    /// Only topics this accepts are yielded (the others are skipped before any copy).
+    filter: Option<fn(&str) -> bool>,
     pub report: ReplayReport,
 }
 
@@ -91,8 +93,15 @@ impl Replay {
             items: vec![],
             free: vec![],
             counter: 0,
+            filter: None,
             report: ReplayReport::default(),
         })
+    }
+
+    /// Yield only messages whose topic `keep` accepts.
+    pub fn with_topic_filter(mut self, keep: fn(&str) -> bool) -> Self {
+        self.filter = Some(keep);
+        self
     }
 
     fn pull(&mut self, i: usize) -> bool {
@@ -101,6 +110,10 @@ impl Replay {
             return false;
         }
         match f.reader.next() {
+            Some(Ok(m)) if self.filter.is_some_and(|keep| !keep(&m.channel.topic)) => {
+                f.last_t = f.last_t.max(m.log_time);
+                true
+            }
             Some(Ok(m)) => {
                 let r = Recorded {
                     topic: m.channel.topic.clone(),

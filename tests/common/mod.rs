@@ -90,3 +90,19 @@ pub fn pty_pair() -> (serialport::TTYPort, serialport::TTYPort) {
     }
     (m, s)
 }
+
+/// A recorded message as JSON, whatever its encoding (decoded by our codec; the payload's
+/// serde form, e.g. a GnssFix's field names). `Null` for channels the codec does not decode.
+pub fn payload_json(topic: &str, data: &[u8]) -> serde_json::Value {
+    use roadlog::core::event::Payload;
+    match roadlog::core::codec::decode(topic, data) {
+        Some(Payload::Gnss(f)) => serde_json::to_value(f).unwrap(),
+        Some(Payload::CanFrame(f)) => serde_json::to_value(f).unwrap(),
+        Some(Payload::CanSignals(s)) => serde_json::to_value(s).unwrap(),
+        Some(Payload::Status(s)) => serde_json::to_value(s).unwrap(),
+        Some(Payload::Event(n)) => serde_json::to_value(n).unwrap(),
+        Some(Payload::Clock(c)) => serde_json::to_value(c).unwrap(),
+        Some(Payload::Analysis(o)) => serde_json::to_value(o).unwrap(),
+        None => serde_json::from_slice(data).unwrap_or_default(),
+    }
+}

@@ -12,8 +12,8 @@
 //!
 //! **Fit (per run).** Levenberg–Marquardt of the integrated solution of
 //! `m_eff·dv/dt = −(f0 + f1·v + f2·v²) − m·g·sin θ` to the raw GNSS speeds (v0, f0, f1, f2;
-//! f1 fixed to 0 when `fit_f1 = false`), θ from the fix grade. Nothing differentiates raw
-//! speed. The regulatory time-in-band method (5 km/h bands of ±2.5 km/h on the smoothed
+//! f1 fixed to 0 when `fit_f1 = false`), θ from the fix grade, on one sample per 40 ms.
+//! Nothing differentiates raw speed. The regulatory time-in-band method (5 km/h bands of ±2.5 km/h on the smoothed
 //! speed, F_j = m_eff·2Δv/Δt_j − m·g·sin θ̄, least squares in v) is computed as a cross-check.
 //!
 //! **Set.** Consecutive valid runs whose headings differ by 180 ± 25° form a pair; a pair's
@@ -32,6 +32,7 @@ const START_DECEL: f64 = -0.02;
 const MIN_SPEED: f64 = 2.0;
 const REPORT_MIN_S: f64 = 2.0;
 const TORQUE_FRESH_S: f64 = 1.0;
+const FIT_PERIOD_S: f64 = 0.04;
 
 /// A fitted road load.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -274,11 +275,21 @@ impl CoastDown {
         // Levenberg–Marquardt on the raw speeds. The detector decides on smoothed values, so
         // the candidate's first and last half window may hold samples from before the coast
         // began or after it ended: they are left out of the fit.
+        // Successive GNSS speeds are correlated (the receiver smooths them), so the fit uses
+        // one sample per 40 ms (25 Hz), the top of the 10–25 Hz the literature advises.
         let half = super::smooth::WINDOW_S / 2.0;
-        let core: Vec<&Kin> = s
+        let mut core: Vec<&Kin> = vec![];
+        for k in s
             .iter()
             .filter(|k| k.raw.t_s >= first.raw.t_s + half && k.raw.t_s <= last.raw.t_s - half)
-            .collect();
+        {
+            if core
+                .last()
+                .is_none_or(|p| k.raw.t_s - p.raw.t_s >= FIT_PERIOD_S - 1e-6)
+            {
+                core.push(k);
+            }
+        }
         let t0 = core.first().map_or(first.raw.t_s, |k| k.raw.t_s);
         let t: Vec<f64> = core.iter().map(|k| k.raw.t_s - t0).collect();
         let vr: Vec<f64> = core.iter().map(|k| k.raw.v_mps).collect();
@@ -311,7 +322,7 @@ impl CoastDown {
         });
         run.fit_rmse_mps = Some(r.rmse);
         run.time_in_band = self.time_in_band(s, m_eff, m * g);
-        if !r.converged || !(rl.f0 > 0.0 && rl.f2 > 0.0) {
+        if !(r.converged && rl.f0 > 0.0 && rl.f2 > 0.0) {
             return fail(
                 run,
                 format!(

@@ -128,6 +128,37 @@ fn signal(s: &CanSignals, q: &Option<String>) -> Option<f64> {
     (&*s.message == m).then(|| s.signals.get(sig).copied())?
 }
 
+/// The fields of a JSON `/gnss/fields` record (files from before the protobuf channel) the
+/// analyses read, decoded without building the rest (skipping JSON values is much cheaper
+/// than parsing them). The analyses give the same results on this as on the full fix.
+pub fn decode_fix_for_analysis(data: &[u8]) -> Option<GnssFix> {
+    #[derive(Deserialize)]
+    struct Light {
+        #[serde(default)]
+        utc_ns: Option<u64>,
+        #[serde(default)]
+        speed_mps: Option<f64>,
+        #[serde(default)]
+        heading_deg: Option<f64>,
+        #[serde(default)]
+        brake_trigger: Option<bool>,
+        #[serde(default)]
+        fix_valid: Option<bool>,
+        #[serde(default)]
+        grade: Option<f64>,
+    }
+    let l: Light = serde_json::from_slice(data).ok()?;
+    Some(GnssFix {
+        utc_ns: l.utc_ns,
+        speed_mps: l.speed_mps,
+        heading_deg: l.heading_deg,
+        brake_trigger: l.brake_trigger,
+        fix_valid: l.fix_valid,
+        grade: l.grade,
+        ..Default::default()
+    })
+}
+
 /// The time of a fix, seconds: GNSS UTC when known, else the envelope's log time.
 pub fn fix_time_s(env: &Envelope, f: &GnssFix) -> f64 {
     f.utc_ns.unwrap_or(env.log_time_ns) as f64 / 1e9

@@ -116,16 +116,18 @@ impl PowerEstimator {
     pub fn forces(v: &Vehicle, k: &Kin) -> PowerSample {
         let m = v.total_mass_kg();
         let g = v.g_mps2;
-        let theta = k.raw.grade.atan();
+        // θ = atan(grade): cos θ = 1/√(1+grade²), sin θ = grade/√(1+grade²).
+        let sec = (1.0 + k.raw.grade * k.raw.grade).sqrt();
+        let (cos_t, sin_t) = (1.0 / sec, k.raw.grade / sec);
         let speed = k.v_mps;
         let vr = speed + v.wind_mps;
         let f_roll = if speed > 0.0 {
-            m * g * v.crr * theta.cos()
+            m * g * v.crr * cos_t
         } else {
             0.0
         };
         let f_aero = 0.5 * v.air_density_kgpm3 * v.cd * v.frontal_area_m2 * vr * vr.abs();
-        let f_grade = m * g * theta.sin();
+        let f_grade = m * g * sin_t;
         let f_inertia = v.effective_mass_kg() * k.a_mps2;
         let f = f_roll + f_aero + f_grade + f_inertia;
         PowerSample {
@@ -231,7 +233,9 @@ mod tests {
         let v = Vehicle::default();
         let s = PowerEstimator::forces(&v, &kin(10.0, 0.5, 0.05, 0.01));
         let th = 0.05f64.atan();
+        // (the estimator computes cos and sin of atan algebraically: equal to rounding)
         assert!((s.f_roll_n - 700.0 * 9.81 * 0.0109 * th.cos()).abs() < 1e-9);
+        assert!((s.f_grade_n - 700.0 * 9.81 * th.sin()).abs() < 1e-9);
         assert!((s.f_grade_n - 700.0 * 9.81 * th.sin()).abs() < 1e-9);
         assert!((s.f_aero_n - 0.5 * 1.2 * 0.4792 * 2.09 * 144.0).abs() < 1e-9);
         assert!((s.f_inertia_n - (1.04 * 350.0 + 350.0) * 0.5).abs() < 1e-9);

@@ -35,24 +35,60 @@ pub struct Kin {
     pub dt_s: f64,
 }
 
+/// Sums of the local fit over the current window, with time relative to `t_ref`.
+#[derive(Debug, Default, Clone, Copy)]
+struct Sums {
+    n: f64,
+    sx: f64,
+    sv: f64,
+    sxx: f64,
+    sxv: f64,
+}
+
+impl Sums {
+    fn add(&mut self, x: f64, v: f64, sign: f64) {
+        self.n += sign;
+        self.sx += sign * x;
+        self.sv += sign * v;
+        self.sxx += sign * x * x;
+        self.sxv += sign * x * v;
+    }
+}
+
+/// Rebuild the running sums exactly this often (bounds rounding drift; deterministic).
+const REBUILD_EVERY: u32 = 128;
+
 #[derive(Debug, Default, Clone)]
 pub struct Smoother {
     buf: VecDeque<Raw>,
     /// Index in `buf` of the next sample to release.
     next: usize,
+    /// The window `[lo, hi)` of the last release, and its sums (running, not rescanned: the
+    /// smoother is on the hot path of `analyze`).
+    lo: usize,
+    hi: usize,
+    sums: Sums,
+    t_ref: f64,
+    since_rebuild: u32,
 }
 
 impl Smoother {
     /// Add a sample; released samples are appended to `out` in time order. A sample that does
     /// not move time forward is ignored (duplicate fix).
     pub fn push(&mut self, r: Raw, out: &mut Vec<Kin>) {
+        if !r.t_s.is_finite() || !r.v_mps.is_finite() {
+            return;
+        }
         if let Some(last) = self.buf.back() {
-            if r.t_s <= last.t_s || !r.t_s.is_finite() || !r.v_mps.is_finite() {
+            if r.t_s <= last.t_s {
                 return;
             }
             if r.t_s - last.t_s > MAX_GAP_S {
                 self.flush(out);
             }
+        }
+        if self.buf.is_empty() {
+            self.t_ref = r.t_s;
         }
         self.buf.push_back(r);
         let half = WINDOW_S / 2.0;
@@ -65,7 +101,14 @@ impl Smoother {
         }
         // Keep only what future windows can reach.
         while self.next > 0 && self.buf.front().is_some_and(|f| r.t_s - f.t_s > WINDOW_S) {
-            self.buf.pop_front();
+            let Some(f) = self.buf.pop_front() else { break };
+            if self.lo > 0 {
+                self.lo -= 1;
+                self.hi -= 1;
+            } else if self.hi > 0 {
+                self.sums.add(f.t_s - self.t_ref, f.v_mps, -1.0);
+                self.hi -= 1;
+            }
             self.next -= 1;
         }
     }
@@ -77,41 +120,57 @@ impl Smoother {
         }
         self.buf.clear();
         self.next = 0;
+        self.lo = 0;
+        self.hi = 0;
+        self.sums = Sums::default();
     }
 
-    fn release(&mut self, out: &mut Vec<Kin>, more_follow: bool) {
+    fn release(&mut self, out: &mut Vec<Kin>, _more_follow: bool) {
         let c = self.buf[self.next];
-        let half = WINDOW_S / 2.0;
-        let (mut n, mut st, mut sv, mut stt, mut stv) = (0.0, 0.0, 0.0, 0.0, 0.0);
-        for s in self
-            .buf
-            .iter()
-            .filter(|s| (s.t_s - c.t_s).abs() <= half + 1e-9)
-        {
-            let x = s.t_s - c.t_s;
-            n += 1.0;
-            st += x;
-            sv += s.v_mps;
-            stt += x * x;
-            stv += x * s.v_mps;
+        let half = WINDOW_S / 2.0 + 1e-9;
+        while self.hi < self.buf.len() && self.buf[self.hi].t_s - c.t_s <= half {
+            let s = self.buf[self.hi];
+            self.sums.add(s.t_s - self.t_ref, s.v_mps, 1.0);
+            self.hi += 1;
         }
-        let den = n * stt - st * st;
-        let (v, a) = if n >= 3.0 && den > 1e-12 {
-            let slope = (n * stv - st * sv) / den;
-            let intercept = (sv - slope * st) / n;
-            (intercept, slope)
+        while self.lo < self.hi && c.t_s - self.buf[self.lo].t_s > half {
+            let s = self.buf[self.lo];
+            self.sums.add(s.t_s - self.t_ref, s.v_mps, -1.0);
+            self.lo += 1;
+        }
+        self.since_rebuild += 1;
+        if self.since_rebuild >= REBUILD_EVERY {
+            self.since_rebuild = 0;
+            let mut fresh = Sums::default();
+            for s in self.buf.range(self.lo..self.hi) {
+                fresh.add(s.t_s - self.t_ref, s.v_mps, 1.0);
+            }
+            self.sums = fresh;
+        }
+        let Sums {
+            n,
+            sx,
+            sv,
+            sxx,
+            sxv,
+        } = self.sums;
+        let den = n * sxx - sx * sx;
+        // Relative to the window's spread: below this the times are (numerically) equal.
+        let (v, a) = if n >= 3.0 && den > 1e-12 * n * n {
+            let slope = (n * sxv - sx * sv) / den;
+            let xc = c.t_s - self.t_ref;
+            (sv / n + slope * (xc - sx / n), slope)
         } else {
             (c.v_mps, 0.0)
         };
-        let dt = match self.buf.get(self.next + 1) {
-            Some(nx) => nx.t_s - c.t_s,
-            None if more_follow => 0.0,
-            None => 0.0,
-        };
+        let dt = self.buf.get(self.next + 1).map_or(0.0, |nx| nx.t_s - c.t_s);
+        // Running sums leave rounding residue where the data are exactly constant (a vehicle
+        // standing still): snap it away so a stop is exactly 0 m/s and 0 m/s².
+        let snap = |x: f64| if x.abs() < 1e-9 { 0.0 } else { x };
         out.push(Kin {
             raw: c,
-            v_mps: v.max(0.0),
-            a_mps2: a,
+            v_mps: snap(v).max(0.0),
+            a_mps2: snap(a),
             dt_s: dt,
         });
         self.next += 1;

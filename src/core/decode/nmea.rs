@@ -235,7 +235,7 @@ impl NmeaDecoder {
                 let f = &mut self.epoch().fix;
                 f.latitude_deg = g.latitude.or(f.latitude_deg);
                 f.longitude_deg = g.longitude.or(f.longitude_deg);
-                f.satellites = g.fix_satellites.map(|n| n.min(255) as u8).or(f.satellites);
+                f.satellites = g.fix_satellites.or(f.satellites);
                 if let Some(a) = g.altitude {
                     f.height_m = Some(a as f64);
                 }

@@ -163,7 +163,7 @@ fn parse_row(columns: &[String], line: &str, vel_factor: f64) -> Option<GnssFix>
             "time" => f.time_of_day_s = Some(parse_time(v)?),
             "sats" => {
                 let s: f64 = v.parse().ok()?;
-                f.satellites = Some((s as u32 & 0x3f).min(255) as u8);
+                f.satellites = Some(s as u32 & 0x3f);
             }
             "lat" => f.latitude_deg = Some(v.parse::<f64>().ok()? / 60.0),
             "long" => f.longitude_deg = Some(-v.parse::<f64>().ok()? / 60.0),

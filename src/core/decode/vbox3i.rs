@@ -248,7 +248,7 @@ pub fn decode_fields(mask: u32, payload: &[u8], opts: VboxOptions) -> GnssFix {
         match b {
             0 => {
                 let s = f[0];
-                fix.satellites = Some(s & 0x1f);
+                fix.satellites = Some((s & 0x1f) as u32);
                 fix.dual_antenna = Some(s & 0x20 != 0);
                 fix.brake_trigger = Some(s & 0x40 != 0);
                 fix.dgps = Some(s & 0x80 != 0);

@@ -41,7 +41,7 @@ impl VboxCanAssembler {
                 ..Default::default()
             });
             f.time_of_day_s = tod;
-            f.satellites = g("Satellites").map(|v| v as u8);
+            f.satellites = g("Satellites").map(|v| v as u32);
             // With fewer than 3 satellites the VBOX sends only 0x301, bytes 2-8 zero.
             f.latitude_deg = g("Latitude").filter(|_| f.satellites.unwrap_or(0) >= 3);
             return done;

@@ -58,7 +58,7 @@ pub fn fix_of(s: &Sample, g: f64, start_wall_ns: u64) -> GnssFix {
     GnssFix {
         protocol: "vbox3i".into(),
         time_of_day_s: Some(tod),
-        satellites: Some(s.satellites),
+        satellites: Some(s.satellites as u32),
         brake_trigger: Some(s.brake),
         dgps: Some(false),
         dual_antenna: Some(false),

@@ -98,6 +98,7 @@ fn main() {
             record_unknown_can: true,
             live_print: false,
             analyses: None,
+            live: None,
         },
         Some(rec),
     );

@@ -163,6 +163,13 @@ fn default_flush() -> f64 {
 pub struct LiveConfig {
     #[serde(default = "default_bind")]
     pub bind: String,
+    /// Messages queued per client before its oldest are dropped.
+    #[serde(default = "default_backlog")]
+    pub backlog: usize,
+}
+
+fn default_backlog() -> usize {
+    1024
 }
 
 fn default_bind() -> String {

@@ -272,6 +272,7 @@ fn vbox_on_can_feeds_gnss_fix() {
             record_unknown_can: true,
             live_print: false,
             analyses: None,
+            live: None,
         },
         Some(rec),
     );

@@ -405,6 +405,7 @@ fn clock_steps_keep_log_time_monotonic_per_channel_in_every_file() {
             record_unknown_can: true,
             live_print: false,
             analyses: None,
+            live: None,
         },
         Some(rec),
     );
@@ -603,6 +604,7 @@ fn configured_date_dates_vbox_fixes() {
             record_unknown_can: true,
             live_print: false,
             analyses: None,
+            live: None,
         },
         Some(rec),
     );

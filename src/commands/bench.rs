@@ -272,6 +272,8 @@ fn bench_analyze() -> anyhow::Result<u8> {
         parts: "drive,dyno".into(),
         coast_runs: 6,
         no_analysis: true,
+        live: String::new(),
+        no_live: true,
     })?;
     let files: Vec<PathBuf> = std::fs::read_dir(&dir)?
         .filter_map(|e| e.ok().map(|e| e.path()))

@@ -53,6 +53,12 @@ pub struct DemoArgs {
     /// Do not run the analyses live (the recording then holds only the sources' channels).
     #[arg(long)]
     pub no_analysis: bool,
+    /// Serve the live view (Foxglove WebSocket) on HOST:PORT; port 0 picks one.
+    #[arg(long, value_name = "HOST:PORT", default_value = "127.0.0.1:8765")]
+    pub live: String,
+    /// No live server.
+    #[arg(long)]
+    pub no_live: bool,
 }
 
 pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
@@ -114,6 +120,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
             record_unknown_can: true,
             live_print: !a.quiet,
             analyses: (!a.no_analysis).then_some(setup),
+            live: super::start_live((!a.no_live).then(|| a.live.clone()), 1024),
         },
         Some(recorder),
     );

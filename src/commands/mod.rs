@@ -32,6 +32,26 @@ pub fn parse_duration_s(s: &str) -> Result<f64, String> {
     }
 }
 
+/// Start the live server when a bind address is given. A failure (port in use, bad address)
+/// is reported and the run goes on without it: recording matters more than the live view.
+pub fn start_live(bind: Option<String>, backlog: usize) -> Option<crate::sinks::live::LiveSink> {
+    let bind = bind?;
+    match crate::sinks::live::LiveSink::start(&bind, backlog) {
+        Ok(l) => {
+            // Machine-readable for tests and scripts (port 0 picks a port).
+            eprintln!(
+                "live view: ws://{} (Foxglove: open connection, Foxglove WebSocket)",
+                l.addr
+            );
+            Some(l)
+        }
+        Err(e) => {
+            tracing::warn!("no live view: {e:#}");
+            None
+        }
+    }
+}
+
 /// The metadata record written at the start of each file.
 pub fn session_metadata(
     config_toml: &str,

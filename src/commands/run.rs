@@ -22,6 +22,9 @@ pub struct RunArgs {
     /// Do not print the live line.
     #[arg(long)]
     pub quiet: bool,
+    /// Serve the live view on HOST:PORT (overrides `[live] bind`; port 0 picks one).
+    #[arg(long, value_name = "HOST:PORT")]
+    pub live: Option<String>,
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<u8> {
@@ -105,6 +108,12 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
             record_unknown_can: cfg.can.as_ref().is_none_or(|c| c.record_all),
             live_print: !a.quiet,
             analyses: Some(analysis_setup(&cfg)),
+            live: super::start_live(
+                a.live
+                    .clone()
+                    .or_else(|| cfg.live.as_ref().map(|l| l.bind.clone())),
+                cfg.live.as_ref().map_or(1024, |l| l.backlog),
+            ),
         },
         recorder,
     );

@@ -5,3 +5,4 @@ pub mod clock;
 pub mod live_print;
 pub mod pipeline;
 pub mod shutdown;
+pub mod ws_client;

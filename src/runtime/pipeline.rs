@@ -80,6 +80,8 @@ pub struct PipelineOptions {
     pub live_print: bool,
     /// Run the analyses live and publish their results (`None`: off).
     pub analyses: Option<crate::core::analysis::AnalysisSetup>,
+    /// The live WebSocket server (`None`: off).
+    pub live: Option<crate::sinks::live::LiveSink>,
 }
 
 pub struct Pipeline {
@@ -97,6 +99,7 @@ pub struct Pipeline {
     last_tick_ns: u64,
     can_unknown: u64,
     analyses: Option<Analyses>,
+    live_sink: Option<crate::sinks::live::LiveSink>,
 }
 
 const TICK_NS: u64 = 50_000_000;
@@ -126,6 +129,7 @@ impl Pipeline {
             last_tick_ns: 0,
             can_unknown: 0,
             analyses: opts.analyses.map(Analyses::new),
+            live_sink: opts.live,
         };
         p.emit(first.mono_ns, None, Payload::Clock(anchor));
         p
@@ -145,6 +149,9 @@ impl Pipeline {
         self.live.update(&env);
         if let Some(r) = self.recorder.as_mut() {
             r.write(&env);
+        }
+        if let Some(l) = &self.live_sink {
+            l.send(&env);
         }
         if matches!(env.payload, Payload::Gnss(_) | Payload::CanSignals(_))
             && let Some(a) = self.analyses.as_mut()
@@ -358,6 +365,7 @@ impl Pipeline {
                 detail: String::new(),
             }))
             .chain(self.recorder.as_ref().map(|r| r.status(clock::mono_ns())))
+            .chain(self.live_sink.as_ref().map(|l| l.status()))
             .collect();
         for s in statuses {
             self.live.update_status(&s);
@@ -442,6 +450,9 @@ impl Pipeline {
         self.live.finish();
         if let Some(r) = self.recorder.take() {
             self.summary.files = r.close();
+        }
+        if let Some(mut l) = self.live_sink.take() {
+            l.stop();
         }
         self.summary
     }

@@ -1,3 +1,4 @@
-//! Sinks: where the event stream goes (the MCAP recorder; the live server comes later).
+//! Sinks: where the event stream goes — the MCAP recorder and the live WebSocket server.
 
+pub mod live;
 pub mod mcap;

@@ -1,0 +1,205 @@
+//! The live view over a real WebSocket connection: a client (tokio-tungstenite, subprotocol
+//! `foxglove.sdk.v1`) against a running `roadlog demo`, a Python `websockets` client, and a
+//! stalled client that must cost the recording nothing.
+
+mod common;
+
+use roadlog::core::codec;
+use roadlog::core::event::Payload;
+use roadlog::runtime::ws_client::{self, Flow};
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Start a demo with the live server on an ephemeral port; returns the child and the URL.
+fn demo_with_live(dir: &std::path::Path, extra: &[&str]) -> (Child, String) {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_roadlog"))
+        .args(["demo", "--quiet", "--live", "127.0.0.1:0", "--out"])
+        .arg(dir)
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let stderr = child.stderr.take().unwrap();
+    let (tx, rx) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+            if let Some(rest) = line.strip_prefix("live view: ") {
+                let url = rest.split_whitespace().next().unwrap_or("").to_string();
+                let _ = tx.send(url);
+            }
+        }
+    });
+    let url = rx
+        .recv_timeout(Duration::from_secs(30))
+        .expect("the demo prints its live URL");
+    (child, url)
+}
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap()
+}
+
+#[test]
+fn websocket_client_receives_fixes_power_and_dyno_values() {
+    let dir = tempfile::tempdir().unwrap();
+    // 100 s of the drive at 10× real time: the rickshaw pulls away after its idle.
+    let (mut child, url) = demo_with_live(dir.path(), &["--speedup", "10", "--duration", "100s"]);
+    let mut fixes = vec![];
+    let mut fields = vec![];
+    let mut power = vec![];
+    let started = Instant::now();
+    let stopped = rt()
+        .block_on(ws_client::run(
+            &url,
+            |t| ["/gnss/fix", "/gnss/fields", "/analysis/power"].contains(&t),
+            |m| {
+                match m.topic.as_str() {
+                    "/gnss/fix" => {
+                        use prost::Message;
+                        let f = foxglove::messages::LocationFix::decode(&m.data[..]).unwrap();
+                        fixes.push((f.latitude, f.longitude, m.log_time_ns));
+                    }
+                    t => match codec::decode(t, &m.data) {
+                        Some(Payload::Gnss(f)) => fields.push(f),
+                        Some(Payload::Analysis(roadlog::core::analysis::Output::Power(p))) => {
+                            power.push(p)
+                        }
+                        other => panic!("{t}: {other:?}"),
+                    },
+                }
+                let moving = power.iter().filter(|p| p.speed_mps > 1.0).count();
+                if (moving > 200 && fixes.len() > 500)
+                    || started.elapsed() > Duration::from_secs(25)
+                {
+                    Flow::Stop
+                } else {
+                    Flow::Continue
+                }
+            },
+        ))
+        .unwrap();
+    assert!(stopped, "the stream ended before enough data came");
+    let _ = child.kill();
+    let _ = child.wait();
+    // Positions near Bengaluru, East positive; log times increase.
+    assert!(fixes.len() > 500, "{}", fixes.len());
+    for (lat, lon, _) in &fixes {
+        assert!(
+            (lat - 12.97).abs() < 0.1 && (lon - 77.59).abs() < 0.1,
+            "{lat} {lon}"
+        );
+    }
+    assert!(fixes.windows(2).all(|w| w[1].2 >= w[0].2));
+    assert!(!fields.is_empty());
+    assert!(fields.iter().all(|f| f.protocol == "vbox3i"));
+    // Power values are the physics of the moving vehicle: positive while accelerating.
+    let moving: Vec<_> = power.iter().filter(|p| p.speed_mps > 1.0).collect();
+    assert!(moving.len() > 200);
+    assert!(
+        moving
+            .iter()
+            .all(|p| p.power_kw.is_finite() && p.f_roll_n > 70.0)
+    );
+    assert!(
+        moving.iter().any(|p| p.power_kw > 0.5),
+        "pulling away takes power"
+    );
+}
+
+/// Counts per topic of a finished recording.
+fn topic_counts(dir: &std::path::Path) -> std::collections::BTreeMap<String, u64> {
+    let mut c = std::collections::BTreeMap::new();
+    for f in common::mcaps(dir) {
+        for m in common::read_messages(&f) {
+            *c.entry(m.topic).or_insert(0) += 1;
+        }
+    }
+    c
+}
+
+#[test]
+fn a_stalled_client_costs_the_recording_nothing() {
+    // 600 s of the session at 100× real time (6 s: 100 times the vehicle's data rate), once
+    // with a client that subscribes to everything and never reads, once without a client.
+    let args = ["--speedup", "100", "--duration", "600s", "--seed", "2"];
+    let with = tempfile::tempdir().unwrap();
+    let (mut child, url) = demo_with_live(with.path(), &args);
+    let stall = std::thread::spawn(move || {
+        let _ = rt().block_on(ws_client::run(
+            &url,
+            |_| true,
+            |_| {
+                // Stop reading: the socket fills, the server's backlog for this client
+                // overflows; hold it until the demo has finished.
+                std::thread::sleep(Duration::from_secs(30));
+                Flow::Stop
+            },
+        ));
+    });
+    let status = child.wait().unwrap();
+    assert!(status.success());
+    let without = tempfile::tempdir().unwrap();
+    // The same run with the live server on but no client.
+    let (mut child, _) = demo_with_live(without.path(), &args);
+    assert!(child.wait().unwrap().success());
+    let a = topic_counts(with.path());
+    let b = topic_counts(without.path());
+    assert!(a["/gnss/fields"] >= 59_000, "{a:?}");
+    assert_eq!(a, b, "the stalled client changed what was recorded");
+    // The live server reported itself on the status channel, with the stalled client.
+    let files = common::mcaps(with.path());
+    let live: Vec<serde_json::Value> = common::read_messages(&files[0])
+        .into_iter()
+        .filter(|m| m.topic == "/roadlog/status")
+        .map(|m| serde_json::from_slice::<serde_json::Value>(&m.data).unwrap())
+        .filter(|v| v["component"] == "live")
+        .collect();
+    assert!(!live.is_empty());
+    assert!(
+        live.iter().any(|v| v["counters"]["clients"] == 1.0),
+        "{:?}",
+        live.last()
+    );
+    drop(stall);
+}
+
+/// The Python `websockets` client (PyPI) with subprotocol foxglove.sdk.v1 receives /gnss/fix
+/// and power messages and decodes them (tests/py/ws_client.py).
+#[test]
+fn python_websockets_client_receives_fix_and_power() {
+    let have = Command::new("python3")
+        .args(["-c", "import websockets, google.protobuf"])
+        .status()
+        .is_ok_and(|s| s.success());
+    assert!(
+        have,
+        "install the test tools: pip install websockets==15.0.1 mcap-protobuf-support==0.6.0"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let (mut child, url) = demo_with_live(dir.path(), &["--speedup", "10", "--duration", "100s"]);
+    let out = Command::new("python3")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/py/ws_client.py"
+        ))
+        .arg(&url)
+        .output()
+        .unwrap();
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(v["fix"].as_u64().unwrap() >= 100, "{v}");
+    assert!(v["power"].as_u64().unwrap() >= 100, "{v}");
+    assert!((v["lat"].as_f64().unwrap() - 12.97).abs() < 0.1, "{v}");
+    assert!(v["max_power_kw"].as_f64().unwrap() > 0.5, "{v}");
+}

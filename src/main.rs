@@ -30,6 +30,8 @@ enum Command {
     Export(commands::export::ExportArgs),
     /// Print benchmark figures (decode throughput beside the peer tools).
     Bench(commands::bench::BenchArgs),
+    /// Terminal live view of a running daemon (over its Foxglove WebSocket server).
+    Watch(commands::watch::WatchArgs),
     /// Run the analyses (drive cycle, power, coast-down, dyno, motor) over recordings.
     Analyze(commands::analyze::AnalyzeArgs),
     /// Rebuild a valid MCAP from an unfinished one (exit code 3 if something was lost).
@@ -68,6 +70,7 @@ fn main() -> ExitCode {
         Command::Export(a) => commands::export::run(a),
         Command::Bench(a) => commands::bench::run(a),
         Command::Analyze(a) => commands::analyze::run(a),
+        Command::Watch(a) => commands::watch::run(a),
     };
     match r {
         Ok(code) => ExitCode::from(code),

@@ -203,3 +203,85 @@ fn python_websockets_client_receives_fix_and_power() {
     assert!((v["lat"].as_f64().unwrap() - 12.97).abs() < 0.1, "{v}");
     assert!(v["max_power_kw"].as_f64().unwrap() > 0.5, "{v}");
 }
+
+/// `roadlog watch` started before the daemon: it shows that it is disconnected and retrying,
+/// connects when the daemon comes up, and its screens show changing live values.
+#[test]
+fn watch_reconnects_and_shows_changing_values() {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let url = format!("ws://127.0.0.1:{port}");
+    let watch = Command::new(env!("CARGO_BIN_EXE_roadlog"))
+        .args(["watch", &url, "--count", "8", "--interval-s", "0.5"])
+        .stdout(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(2500));
+    let dir = tempfile::tempdir().unwrap();
+    let bind = format!("127.0.0.1:{port}");
+    let mut demo = Command::new(env!("CARGO_BIN_EXE_roadlog"))
+        .args([
+            "demo",
+            "--quiet",
+            "--speedup",
+            "20",
+            "--duration",
+            "600s",
+            "--live",
+            &bind,
+            "--out",
+        ])
+        .arg(dir.path())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let out = watch.wait_with_output().unwrap();
+    let _ = demo.kill();
+    let _ = demo.wait();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("disconnected, retrying"), "{text}");
+    let screens: Vec<&str> = text
+        .split("roadlog watch")
+        .filter(|s| s.contains(" connected "))
+        .collect();
+    assert!(screens.len() >= 3, "{text}");
+    let speeds: Vec<&str> = screens
+        .iter()
+        .filter_map(|s| s.lines().find(|l| l.starts_with("so far")))
+        .collect();
+    assert!(speeds.len() >= 3, "{text}");
+    assert!(
+        speeds.windows(2).any(|w| w[0] != w[1]),
+        "values change: {speeds:?}"
+    );
+    assert!(text.contains("recording  recording"), "{text}");
+    assert!(text.contains("source     gnss0"), "{text}");
+}
+
+#[test]
+fn watch_exits_cleanly_on_ctrl_c() {
+    let mut watch = Command::new(env!("CARGO_BIN_EXE_roadlog"))
+        .args(["watch", "ws://127.0.0.1:9"])
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: signalling the child we spawned.
+    unsafe { libc::kill(watch.id() as i32, libc::SIGINT) };
+    let t = Instant::now();
+    loop {
+        if let Some(s) = watch.try_wait().unwrap() {
+            assert!(s.success(), "{s:?}");
+            break;
+        }
+        assert!(
+            t.elapsed() < Duration::from_secs(10),
+            "watch did not exit on SIGINT"
+        );
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}

@@ -9,6 +9,7 @@ pub mod import;
 pub mod inspect;
 pub mod recover;
 pub mod run;
+pub mod watch;
 
 use std::collections::BTreeMap;
 

@@ -40,7 +40,18 @@ pub enum Output {
     CoastSet(coastdown::CoastSet),
     MicroTrip(cycle::MicroTrip),
     Dyno(dyno::DynoSummary),
+    CoastState(CoastState),
     Report(Box<Report>),
+}
+
+/// Whether a coast-down candidate is in progress (published when it changes).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CoastState {
+    /// "idle" or "in run".
+    pub state: String,
+    /// Start of the candidate (seconds since the first fix) and its speed then.
+    pub since_s: Option<f64>,
+    pub v_start_kmh: Option<f64>,
 }
 
 impl Output {
@@ -52,13 +63,15 @@ impl Output {
             Output::CoastSet(_) => "/analysis/coastdown",
             Output::MicroTrip(_) => "/analysis/microtrip",
             Output::Dyno(_) => "/analysis/dyno",
+            Output::CoastState(_) => "/analysis/coastdown/state",
             Output::Report(_) => "/analysis/report",
         }
     }
 }
 
 /// Every topic an [`Output`] can have.
-pub const TOPICS: [&str; 7] = [
+pub const TOPICS: [&str; 8] = [
+    "/analysis/coastdown/state",
     "/analysis/power",
     "/analysis/power_stats",
     "/analysis/coastdown/run",
@@ -241,7 +254,17 @@ impl Analyses {
         let ks = std::mem::take(&mut self.kin);
         for k in &ks {
             out.push(Output::Power(self.power.push(k).rounded()));
-            if let Some(run) = self.coast.push(k) {
+            let was = self.coast.in_run().is_some();
+            let finished = self.coast.push(k);
+            let now = self.coast.in_run();
+            if was != now.is_some() {
+                out.push(Output::CoastState(CoastState {
+                    state: if now.is_some() { "in run" } else { "idle" }.into(),
+                    since_s: now.map(|n| n.0),
+                    v_start_kmh: now.map(|n| n.1),
+                }));
+            }
+            if let Some(run) = finished {
                 if run.valid {
                     self.cycle.mark_coastdown();
                 }

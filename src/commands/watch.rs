@@ -250,7 +250,7 @@ pub fn run(a: WatchArgs) -> anyhow::Result<u8> {
             }
         };
         if tty {
-            print!("\x1b[?25h\n");
+            println!("\x1b[?25h");
         }
         result
     })

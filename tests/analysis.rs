@@ -246,3 +246,89 @@ fn cycle_csv_export_is_the_1hz_drive_cycle() {
     let d = rep.drive_cycle.unwrap().distance_km;
     assert!((km - d).abs() / d < 0.03, "{km} vs {d}");
 }
+
+/// config/foxglove-layout.json: every panel in the layout tree has a config, and every topic
+/// and message path it names is a channel (and, for paths, a field) the demo records.
+#[test]
+fn foxglove_layout_names_only_recorded_channels_and_fields() {
+    let text = std::fs::read_to_string(
+        std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("config/foxglove-layout.json"),
+    )
+    .unwrap();
+    let layout: serde_json::Value = serde_json::from_str(&text).unwrap();
+    fn leaves(v: &serde_json::Value, out: &mut Vec<String>) {
+        match v {
+            serde_json::Value::String(s) => out.push(s.clone()),
+            serde_json::Value::Object(m) => {
+                leaves(&m["first"], out);
+                leaves(&m["second"], out);
+            }
+            _ => panic!("bad layout node {v}"),
+        }
+    }
+    let mut panels = vec![];
+    leaves(&layout["layout"], &mut panels);
+    let configs = layout["configById"].as_object().unwrap();
+    assert_eq!(panels.len(), configs.len());
+    for p in &panels {
+        assert!(configs.contains_key(p), "{p} has no config");
+    }
+    // Topics and fields of a short demo recording (drive, coast-down and dyno).
+    let dir = tempfile::tempdir().unwrap();
+    let st = std::process::Command::new(env!("CARGO_BIN_EXE_roadlog"))
+        .args(["demo", "--quiet", "--no-live", "--speedup", "max", "--parts", "coastdown,dyno", "--coast-runs", "2", "--out"])
+        .arg(dir.path())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let file = std::fs::read_dir(dir.path())
+        .unwrap()
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .find(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .unwrap();
+    let mut fields: std::collections::BTreeMap<String, std::collections::BTreeSet<String>> =
+        Default::default();
+    let f = std::fs::File::open(&file).unwrap();
+    for m in mcap::io::MessageReader::new(std::io::BufReader::new(f)) {
+        let m = m.unwrap();
+        let topic = m.channel.topic.clone();
+        let e = fields.entry(topic.clone()).or_default();
+        if e.is_empty()
+            && let Some(p) = roadlog::core::codec::decode(&topic, &m.data)
+        {
+            let v = match p {
+                roadlog::core::event::Payload::Gnss(f) => serde_json::to_value(f).unwrap(),
+                roadlog::core::event::Payload::CanSignals(s) => {
+                    serde_json::to_value(&s.signals).unwrap()
+                }
+                roadlog::core::event::Payload::Analysis(o) => serde_json::to_value(o).unwrap(),
+                _ => serde_json::json!({}),
+            };
+            if let Some(o) = v.as_object() {
+                e.extend(o.keys().cloned());
+            }
+        }
+    }
+    for (id, cfg) in configs {
+        let mut paths: Vec<String> = cfg["paths"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .map(|p| p["value"].as_str().unwrap().to_string())
+            .collect();
+        paths.extend(cfg["topicPath"].as_str().map(str::to_string));
+        paths.extend(cfg["followTopic"].as_str().map(str::to_string));
+        for p in paths {
+            let (topic, field) = match p.rsplit_once('.') {
+                Some((t, f)) if !t.is_empty() => (t.to_string(), Some(f.to_string())),
+                _ => (p.clone(), None),
+            };
+            let known = fields
+                .get(&topic)
+                .unwrap_or_else(|| panic!("{id}: {topic} is not recorded"));
+            if let Some(f) = field {
+                assert!(known.contains(&f), "{id}: {topic} has no field {f}: {known:?}");
+            }
+        }
+    }
+}

@@ -276,7 +276,18 @@ fn foxglove_layout_names_only_recorded_channels_and_fields() {
     // Topics and fields of a short demo recording (drive, coast-down and dyno).
     let dir = tempfile::tempdir().unwrap();
     let st = std::process::Command::new(env!("CARGO_BIN_EXE_roadlog"))
-        .args(["demo", "--quiet", "--no-live", "--speedup", "max", "--parts", "coastdown,dyno", "--coast-runs", "2", "--out"])
+        .args([
+            "demo",
+            "--quiet",
+            "--no-live",
+            "--speedup",
+            "max",
+            "--parts",
+            "coastdown,dyno",
+            "--coast-runs",
+            "2",
+            "--out",
+        ])
         .arg(dir.path())
         .status()
         .unwrap();
@@ -327,7 +338,10 @@ fn foxglove_layout_names_only_recorded_channels_and_fields() {
                 .get(&topic)
                 .unwrap_or_else(|| panic!("{id}: {topic} is not recorded"));
             if let Some(f) = field {
-                assert!(known.contains(&f), "{id}: {topic} has no field {f}: {known:?}");
+                assert!(
+                    known.contains(&f),
+                    "{id}: {topic} has no field {f}: {known:?}"
+                );
             }
         }
     }

@@ -124,11 +124,22 @@ fn topic_counts(dir: &std::path::Path) -> std::collections::BTreeMap<String, u64
 
 #[test]
 fn a_stalled_client_costs_the_recording_nothing() {
-    // 600 s of the session at 100× real time (6 s: 100 times the vehicle's data rate), once
-    // with a client that subscribes to everything and never reads, once without a client.
-    let args = ["--speedup", "100", "--duration", "600s", "--seed", "2"];
+    // 600 s of the session at 10× real time: a client that subscribes to everything and
+    // stops reading for the whole minute (at ten times the vehicle's data rate); then the
+    // same session without a client (as fast as it goes: what is recorded depends on the
+    // simulated time only).
+    let args = [
+        "--duration",
+        "600s",
+        "--seed",
+        "2",
+        "--start-unix-s",
+        "1765000000",
+    ];
     let with = tempfile::tempdir().unwrap();
-    let (mut child, url) = demo_with_live(with.path(), &args);
+    let mut with_args = args.to_vec();
+    with_args.extend(["--speedup", "10"]);
+    let (mut child, url) = demo_with_live(with.path(), &with_args);
     let stall = std::thread::spawn(move || {
         let _ = rt().block_on(ws_client::run(
             &url,
@@ -136,7 +147,7 @@ fn a_stalled_client_costs_the_recording_nothing() {
             |_| {
                 // Stop reading: the socket fills, the server's backlog for this client
                 // overflows; hold it until the demo has finished.
-                std::thread::sleep(Duration::from_secs(30));
+                std::thread::sleep(Duration::from_secs(90));
                 Flow::Stop
             },
         ));
@@ -145,7 +156,9 @@ fn a_stalled_client_costs_the_recording_nothing() {
     assert!(status.success());
     let without = tempfile::tempdir().unwrap();
     // The same run with the live server on but no client.
-    let (mut child, _) = demo_with_live(without.path(), &args);
+    let mut without_args = args.to_vec();
+    without_args.extend(["--speedup", "max"]);
+    let (mut child, _) = demo_with_live(without.path(), &without_args);
     assert!(child.wait().unwrap().success());
     let a = topic_counts(with.path());
     let b = topic_counts(without.path());

@@ -276,6 +276,7 @@ fn bench_analyze() -> anyhow::Result<u8> {
         no_analysis: true,
         live: String::new(),
         no_live: true,
+        start_unix_s: None,
     })?;
     let files: Vec<PathBuf> = std::fs::read_dir(&dir)?
         .filter_map(|e| e.ok().map(|e| e.path()))

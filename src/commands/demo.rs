@@ -59,6 +59,10 @@ pub struct DemoArgs {
     /// No live server.
     #[arg(long)]
     pub no_live: bool,
+    /// Start the simulated session at this UTC time (seconds since 1970) instead of now:
+    /// two runs with the same seed and start are then identical, times included.
+    #[arg(long)]
+    pub start_unix_s: Option<u64>,
 }
 
 pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
@@ -107,7 +111,10 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
     };
     let meta = super::session_metadata(&demo_cfg, &setup, !a.no_analysis, "demo");
     let (recorder, _) = Recorder::start(rc, meta)?;
-    let start = clock::sample();
+    let mut start = clock::sample();
+    if let Some(s) = a.start_unix_s {
+        start.wall_ns = s.saturating_mul(1_000_000_000);
+    }
     let pipeline = Pipeline::new(
         start,
         PipelineOptions {

@@ -120,11 +120,13 @@ impl CoastDown {
         }
     }
 
-    /// The candidate in progress: (start time since the first fix, start speed km/h).
+    /// The candidate in progress once it has lasted the 2 s that make it reportable:
+    /// (start time since the first fix, start speed km/h).
     pub fn in_run(&self) -> Option<(f64, f64)> {
         let c = self.cur.as_ref()?;
-        let k = c.samples.first()?;
-        Some((k.raw.t_s - self.origin_s.unwrap_or(0.0), k.v_mps * 3.6))
+        let (k, last) = (c.samples.first()?, c.samples.last()?);
+        (last.raw.t_s - k.raw.t_s >= REPORT_MIN_S)
+            .then(|| (k.raw.t_s - self.origin_s.unwrap_or(0.0), k.v_mps * 3.6))
     }
 
     pub fn runs(&self) -> &[CoastRun] {

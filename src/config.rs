@@ -271,7 +271,7 @@ fn line_col(text: &str, offset: usize) -> (usize, usize) {
 }
 
 /// Position of `key` inside `[section]` (or of the section header, or 1:1).
-fn locate(text: &str, section: &str, key: &str) -> (usize, usize) {
+pub fn locate(text: &str, section: &str, key: &str) -> (usize, usize) {
     let mut in_section = section.is_empty();
     let mut section_pos = (1, 1);
     for (i, line) in text.lines().enumerate() {

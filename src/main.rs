@@ -30,6 +30,8 @@ enum Command {
     Export(commands::export::ExportArgs),
     /// Print benchmark figures (decode throughput beside the peer tools).
     Bench(commands::bench::BenchArgs),
+    /// Check a config file: types, ranges, and the files, devices and folders it names.
+    CheckConfig(commands::check_config::CheckConfigArgs),
     /// Terminal live view of a running daemon (over its Foxglove WebSocket server).
     Watch(commands::watch::WatchArgs),
     /// Run the analyses (drive cycle, power, coast-down, dyno, motor) over recordings.
@@ -71,6 +73,7 @@ fn main() -> ExitCode {
         Command::Bench(a) => commands::bench::run(a),
         Command::Analyze(a) => commands::analyze::run(a),
         Command::Watch(a) => commands::watch::run(a),
+        Command::CheckConfig(a) => commands::check_config::run(a),
     };
     match r {
         Ok(code) => ExitCode::from(code),

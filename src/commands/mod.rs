@@ -3,6 +3,7 @@
 
 pub mod analyze;
 pub mod bench;
+pub mod check_config;
 pub mod demo;
 pub mod export;
 pub mod import;

@@ -1,0 +1,148 @@
+//! `roadlog check-config FILE`: everything `run` would refuse or trip over, found before the
+//! vehicle leaves: TOML types and ranges (as `run` checks them), then the things the config
+//! names — the DBC file (readable, parses, has the mapped signals), the GNSS device, the CAN
+//! interface, the recording folder (exists or can be made, writable). Every problem is printed
+//! as `FILE:LINE:COLUMN: message`; exit code 1 when there is any.
+
+use crate::config::{Config, ConfigError, Problem, locate};
+use crate::core::decode::dbc::DbcDecoder;
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, clap::Args)]
+pub struct CheckConfigArgs {
+    /// The configuration file to check.
+    pub file: PathBuf,
+}
+
+/// Every problem of a config file (empty: it is fine).
+pub fn check(file: &Path) -> Vec<String> {
+    let cfg = match Config::load(file) {
+        Ok(c) => c,
+        Err(e) => return e.to_string().lines().map(str::to_string).collect(),
+    };
+    let text = std::fs::read_to_string(file).unwrap_or_default();
+    let mut problems = vec![];
+    let mut bad = |section: &str, key: &str, message: String| {
+        let (line, column) = locate(&text, section, key);
+        problems.push(Problem {
+            line,
+            column,
+            message,
+        });
+    };
+    if let Some(can) = &cfg.can {
+        match &can.dbc {
+            Some(p) => match std::fs::read_to_string(p) {
+                Err(e) => bad(
+                    "can",
+                    "dbc",
+                    format!("{}: cannot read the DBC: {e}", p.display()),
+                ),
+                Ok(t) => match DbcDecoder::from_text(&t) {
+                    Err(e) => bad("can", "dbc", format!("{}: {e}", p.display())),
+                    Ok(d) => {
+                        let m = &can.signals;
+                        for (key, v) in [
+                            ("torque", &m.torque),
+                            ("speed", &m.speed),
+                            ("gear", &m.gear),
+                            ("roller_speed", &m.roller_speed),
+                        ] {
+                            if let Some(q) = v
+                                && !d.has_signal(q)
+                            {
+                                bad(
+                                    "can.signals",
+                                    key,
+                                    format!(
+                                        "`{q}` is not a signal of the DBC; use Message.Signal as the DBC names them"
+                                    ),
+                                );
+                            }
+                        }
+                    }
+                },
+            },
+            None => {
+                if can.signals.torque.is_some() || can.signals.speed.is_some() {
+                    bad(
+                        "can",
+                        "interface",
+                        "[can.signals] names signals but [can] has no dbc to find them in".into(),
+                    );
+                }
+            }
+        }
+        if !Path::new("/sys/class/net").join(&can.interface).exists() {
+            bad(
+                "can",
+                "interface",
+                format!(
+                    "no network interface `{}` on this machine now (ip link show; for a test bus: ip link add {} type vcan)",
+                    can.interface, can.interface
+                ),
+            );
+        }
+    }
+    if let Some(g) = &cfg.gnss
+        && !g.device.exists()
+    {
+        bad(
+            "gnss",
+            "device",
+            format!(
+                "{} does not exist now (plugged in? a /dev/serial/by-id/ name survives re-plugging)",
+                g.device.display()
+            ),
+        );
+    }
+    if let Some(r) = &cfg.recorder {
+        // The folder, or the nearest existing parent `run` would create it in, must be
+        // writable (checked with access(2): nothing is created).
+        let existing = r.dir.ancestors().find(|p| p.exists());
+        let writable = existing.is_some_and(|p| p.is_dir())
+            && existing.is_some_and(|p| {
+                use std::os::unix::ffi::OsStrExt;
+                let c = std::ffi::CString::new(p.as_os_str().as_bytes()).unwrap_or_default();
+                // SAFETY: access(2) on a NUL-terminated path.
+                unsafe { libc::access(c.as_ptr(), libc::W_OK) == 0 }
+            });
+        if !writable {
+            bad(
+                "recorder",
+                "dir",
+                format!(
+                    "{}: not writable by this user ({}); the systemd unit's StateDirectory= makes /var/lib/roadlog",
+                    r.dir.display(),
+                    existing.map_or("no existing parent".into(), |p| if p.is_dir() {
+                        format!("{} is not writable", p.display())
+                    } else {
+                        format!("{} is not a folder", p.display())
+                    })
+                ),
+            );
+        }
+    }
+    problems.sort_by_key(|p| (p.line, p.column));
+    let e = ConfigError {
+        file: file.to_path_buf(),
+        problems,
+    };
+    if e.problems.is_empty() {
+        vec![]
+    } else {
+        e.to_string().lines().map(str::to_string).collect()
+    }
+}
+
+pub fn run(a: CheckConfigArgs) -> anyhow::Result<u8> {
+    let problems = check(&a.file);
+    if problems.is_empty() {
+        println!("{}: ok", a.file.display());
+        return Ok(0);
+    }
+    for p in &problems {
+        eprintln!("{p}");
+    }
+    Ok(1)
+}

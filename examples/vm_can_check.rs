@@ -99,6 +99,7 @@ fn main() {
             live_print: false,
             analyses: None,
             live: None,
+            systemd_notify: false,
         },
         Some(rec),
     );

@@ -273,6 +273,7 @@ fn vbox_on_can_feeds_gnss_fix() {
             live_print: false,
             analyses: None,
             live: None,
+            systemd_notify: false,
         },
         Some(rec),
     );

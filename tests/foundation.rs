@@ -406,6 +406,7 @@ fn clock_steps_keep_log_time_monotonic_per_channel_in_every_file() {
             live_print: false,
             analyses: None,
             live: None,
+            systemd_notify: false,
         },
         Some(rec),
     );
@@ -605,6 +606,7 @@ fn configured_date_dates_vbox_fixes() {
             live_print: false,
             analyses: None,
             live: None,
+            systemd_notify: false,
         },
         Some(rec),
     );

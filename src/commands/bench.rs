@@ -396,6 +396,7 @@ fn bench_live_once(clients: usize, seconds: f64) -> anyhow::Result<Vec<f64>> {
                 ..Default::default()
             }),
             live: Some(live),
+            systemd_notify: false,
         },
         Some(recorder),
     );

@@ -128,6 +128,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
             live_print: !a.quiet,
             analyses: (!a.no_analysis).then_some(setup),
             live: super::start_live((!a.no_live).then(|| a.live.clone()), 1024),
+            systemd_notify: false,
         },
         Some(recorder),
     );

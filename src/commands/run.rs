@@ -114,6 +114,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
                     .or_else(|| cfg.live.as_ref().map(|l| l.bind.clone())),
                 cfg.live.as_ref().map_or(1024, |l| l.backlog),
             ),
+            systemd_notify: true,
         },
         recorder,
     );
@@ -154,7 +155,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
                 .name("clock".into())
                 .spawn(move || {
                     while !stop.load(Ordering::Relaxed) {
-                        clock::sleep_ns(1_000_000_000);
+                        clock::sleep_unless(std::time::Duration::from_secs(1), &stop);
                         if tx.send(Input::Clock(clock::sample())).is_err() {
                             return;
                         }

@@ -43,3 +43,16 @@ pub fn sample() -> ClockSample {
 pub fn sleep_ns(ns: u64) {
     std::thread::sleep(std::time::Duration::from_nanos(ns));
 }
+
+/// Sleep for `d`, waking early (within 50 ms) once `stop` is set: a source backing off before
+/// a reopen must not hold up a shutdown.
+pub fn sleep_unless(d: std::time::Duration, stop: &std::sync::atomic::AtomicBool) {
+    let end = std::time::Instant::now() + d;
+    while !stop.load(std::sync::atomic::Ordering::Relaxed) {
+        let left = end.saturating_duration_since(std::time::Instant::now());
+        if left.is_zero() {
+            return;
+        }
+        std::thread::sleep(left.min(std::time::Duration::from_millis(50)));
+    }
+}

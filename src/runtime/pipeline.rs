@@ -82,6 +82,17 @@ pub struct PipelineOptions {
     pub analyses: Option<crate::core::analysis::AnalysisSetup>,
     /// The live WebSocket server (`None`: off).
     pub live: Option<crate::sinks::live::LiveSink>,
+    /// Tell systemd (`sd_notify`): READY when running, STATUS every 5 s, WATCHDOG pings from
+    /// the pipeline loop itself (a stuck pipeline stops them), STOPPING at the end. No-op
+    /// outside systemd (no NOTIFY_SOCKET).
+    pub systemd_notify: bool,
+}
+
+/// sd_notify state of the pipeline.
+struct Notifier {
+    watchdog_ns: Option<u64>,
+    last_ping_ns: u64,
+    last_status_ns: u64,
 }
 
 pub struct Pipeline {
@@ -100,6 +111,7 @@ pub struct Pipeline {
     can_unknown: u64,
     analyses: Option<Analyses>,
     live_sink: Option<crate::sinks::live::LiveSink>,
+    notifier: Option<Notifier>,
 }
 
 const TICK_NS: u64 = 50_000_000;
@@ -130,6 +142,11 @@ impl Pipeline {
             can_unknown: 0,
             analyses: opts.analyses.map(Analyses::new),
             live_sink: opts.live,
+            notifier: opts.systemd_notify.then(|| Notifier {
+                watchdog_ns: sd_notify::watchdog_enabled().map(|d| d.as_nanos() as u64),
+                last_ping_ns: 0,
+                last_status_ns: 0,
+            }),
         };
         p.emit(first.mono_ns, None, Payload::Clock(anchor));
         p
@@ -385,6 +402,34 @@ impl Pipeline {
         }
         self.drain_recorder_notices();
         self.live.maybe_print(now);
+        self.notify_systemd(now);
+    }
+
+    fn notify_systemd(&mut self, now: u64) {
+        let Some(n) = self.notifier.as_mut() else {
+            return;
+        };
+        // Ping at half the watchdog period: only this loop pings, so a pipeline that stops
+        // making progress (stuck write, deadlock) lets systemd restart it.
+        if let Some(w) = n.watchdog_ns
+            && now.saturating_sub(n.last_ping_ns) >= w / 2
+        {
+            n.last_ping_ns = now;
+            let _ = sd_notify::notify(&[sd_notify::NotifyState::Watchdog]);
+        }
+        if now.saturating_sub(n.last_status_ns) >= 5_000_000_000 {
+            n.last_status_ns = now;
+            let file = self
+                .recorder
+                .as_ref()
+                .map(|r| r.status(now).detail)
+                .unwrap_or_else(|| "not recording".into());
+            let status = format!(
+                "{} fixes, {} CAN frames; {file}",
+                self.summary.gnss_fixes, self.summary.can_frames
+            );
+            let _ = sd_notify::notify(&[sd_notify::NotifyState::Status(&status)]);
+        }
     }
 
     /// Start a new file (SIGHUP).
@@ -397,6 +442,12 @@ impl Pipeline {
 
     /// Run until every source has hung up or a stop is requested; then close the files.
     pub fn run(mut self, rx: Receiver<Input>, signals: &Signals) -> RunSummary {
+        if self.notifier.is_some() {
+            let _ = sd_notify::notify(&[
+                sd_notify::NotifyState::Ready,
+                sd_notify::NotifyState::Status("running"),
+            ]);
+        }
         loop {
             if signals.stop_requested() {
                 tracing::info!("stop requested; closing files");
@@ -427,6 +478,9 @@ impl Pipeline {
 
     /// Close the recorder and return the totals.
     pub fn finish(mut self) -> RunSummary {
+        if self.notifier.is_some() {
+            let _ = sd_notify::notify(&[sd_notify::NotifyState::Stopping]);
+        }
         let t = self.last_t_mono;
         // The epoch in progress of an NMEA stream ends only when the next begins: end it now.
         for i in 0..self.gnss.len() {

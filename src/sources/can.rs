@@ -236,7 +236,7 @@ impl CanSource {
                         let _ = tx.send(self.status(&c, "waiting"));
                         reported = true;
                     }
-                    std::thread::sleep(backoff);
+                    crate::runtime::clock::sleep_unless(backoff, &stop);
                     backoff = (backoff * 2).min(Duration::from_secs(5));
                     continue;
                 }
@@ -354,7 +354,7 @@ impl CanSource {
             let _ = tx.send(self.notice("gap", format!("{}: {reason}", self.interface)));
             let _ = tx.send(self.status(&c, "reopening"));
             drop(sock);
-            std::thread::sleep(backoff);
+            crate::runtime::clock::sleep_unless(backoff, &stop);
         }
     }
 }

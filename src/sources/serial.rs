@@ -87,7 +87,7 @@ impl SerialSource {
                         let _ = tx.send(self.status(&c, false));
                         reported_wait = true;
                     }
-                    std::thread::sleep(backoff);
+                    crate::runtime::clock::sleep_unless(backoff, &stop);
                     backoff = (backoff * 2).min(Duration::from_secs(5));
                     continue;
                 }
@@ -144,7 +144,7 @@ impl SerialSource {
                 return;
             }
             drop(port);
-            std::thread::sleep(backoff);
+            crate::runtime::clock::sleep_unless(backoff, &stop);
         }
     }
 }

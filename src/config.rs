@@ -149,6 +149,8 @@ pub struct RecorderSection {
     pub flush_interval_s: f64,
     pub max_file_mb: Option<f64>,
     pub max_file_minutes: Option<f64>,
+    /// Keep the folder's recordings under this size: the oldest finished files go first.
+    pub max_total_gb: Option<f64>,
 }
 
 fn default_prefix() -> String {
@@ -375,6 +377,15 @@ impl Config {
                     "recorder",
                     "max_file_mb",
                     format!("{m} is too small; use at least 0.1"),
+                );
+            }
+            if let Some(g) = r.max_total_gb
+                && !(g.is_finite() && g > 0.0)
+            {
+                bad(
+                    "recorder",
+                    "max_total_gb",
+                    format!("{g} must be a positive number of GB"),
                 );
             }
             if let Some(m) = r.max_file_minutes

@@ -72,6 +72,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
             rc.prefix = r.prefix.clone();
             rc.flush_interval_ns = (r.flush_interval_s * 1e9) as u64;
             rc.max_file_bytes = r.max_file_mb.map(|m| (m * 1e6) as u64);
+            rc.max_total_bytes = r.max_total_gb.map(|g| (g * 1e9) as u64);
             rc.max_file_duration_ns = r.max_file_minutes.map(|m| (m * 60e9) as u64);
             let text = std::fs::read_to_string(&a.config).unwrap_or_default();
             let meta = super::session_metadata(&text, &analysis_setup(&cfg), true, "run");

@@ -43,6 +43,9 @@ pub struct RecorderConfig {
     pub fail_after_bytes: Option<u64>,
     /// Write exactly this one file (import/export): no session numbering, no rotation.
     pub single_file: Option<PathBuf>,
+    /// Keep the folder's finished recordings (`PREFIX-s*.mcap`) under this many bytes, with
+    /// the open file counted: the oldest finished files are deleted first, never an open one.
+    pub max_total_bytes: Option<u64>,
 }
 
 impl RecorderConfig {
@@ -57,6 +60,7 @@ impl RecorderConfig {
             chunk_size: 1024 * 1024,
             fail_after_bytes: None,
             single_file: None,
+            max_total_bytes: None,
         }
     }
 }
@@ -78,6 +82,7 @@ struct Counters {
     messages: u64,
     dropped: u64,
     files_closed: u64,
+    deleted_for_quota: u64,
     write_errors: u64,
     flushes: u64,
     clamped: u64,
@@ -303,6 +308,7 @@ impl Recorder {
                             format!("{} ({reason}, {} messages)", done.display(), f.messages),
                         ));
                         self.closed.push(done);
+                        self.enforce_quota();
                     }
                     Err(e) => {
                         self.file = None;
@@ -314,6 +320,51 @@ impl Recorder {
             Err(e) => {
                 self.file = Some(f);
                 self.fail("finish", e);
+            }
+        }
+    }
+
+    /// Delete the oldest finished recordings of this prefix until the folder is under
+    /// `max_total_bytes` (the open file counts but is never deleted).
+    fn enforce_quota(&mut self) {
+        let Some(max) = self.cfg.max_total_bytes else {
+            return;
+        };
+        let prefix = format!("{}-s", self.cfg.prefix);
+        let Ok(dir) = std::fs::read_dir(&self.cfg.dir) else {
+            return;
+        };
+        let mut finished: Vec<(PathBuf, u64)> = dir
+            .flatten()
+            .filter_map(|e| {
+                let name = e.file_name().to_string_lossy().into_owned();
+                (name.starts_with(&prefix) && name.ends_with(".mcap"))
+                    .then(|| Some((e.path(), e.metadata().ok()?.len())))?
+            })
+            .collect();
+        // Names carry the zero-padded session and split: name order is recording order.
+        finished.sort();
+        let open = self
+            .file
+            .as_ref()
+            .map_or(0, |f| f.stats.bytes.load(Ordering::Relaxed));
+        let mut total: u64 = finished.iter().map(|f| f.1).sum::<u64>() + open;
+        for (path, len) in finished {
+            if total <= max {
+                break;
+            }
+            match std::fs::remove_file(&path) {
+                Ok(()) => {
+                    total -= len;
+                    self.counters.deleted_for_quota += 1;
+                    tracing::info!("deleted {} (folder over max_total_gb)", path.display());
+                    self.notices.push(notice(
+                        "deleted_for_quota",
+                        format!("{} ({len} bytes)", path.display()),
+                    ));
+                    self.closed.retain(|p| p != &path);
+                }
+                Err(e) => tracing::warn!("{}: cannot delete for the quota: {e}", path.display()),
             }
         }
     }
@@ -513,6 +564,7 @@ impl Recorder {
             ("messages".to_string(), c.messages as f64),
             ("dropped".to_string(), c.dropped as f64),
             ("files_closed".to_string(), c.files_closed as f64),
+            ("deleted_for_quota".to_string(), c.deleted_for_quota as f64),
             ("write_errors".to_string(), c.write_errors as f64),
             ("flushes".to_string(), c.flushes as f64),
             ("clamped_log_times".to_string(), c.clamped as f64),
@@ -652,6 +704,54 @@ mod tests {
             let seqs: Vec<u32> = msgs.iter().filter(|m| m.0 == topic).map(|m| m.1).collect();
             assert_eq!(seqs, (1..=5000).collect::<Vec<u32>>(), "{topic}");
         }
+    }
+
+    #[test]
+    fn quota_deletes_the_oldest_finished_files_never_the_open_one() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = RecorderConfig::new(dir.path());
+        cfg.max_file_bytes = Some(30_000);
+        cfg.chunk_size = 8 * 1024;
+        cfg.max_total_bytes = Some(100_000);
+        let (mut r, _) = Recorder::start(cfg, BTreeMap::new()).unwrap();
+        let mut max_seen = 0u64;
+        for i in 0..8000 {
+            r.write(&fix_env(i));
+            if i % 500 == 0 {
+                let total: u64 = std::fs::read_dir(dir.path())
+                    .unwrap()
+                    .flatten()
+                    .map(|e| e.metadata().unwrap().len())
+                    .sum();
+                max_seen = max_seen.max(total);
+                assert!(
+                    r.current_file().is_some_and(|p| p.exists()),
+                    "open file kept"
+                );
+            }
+        }
+        let notices = r.take_notices();
+        let kept = r.close();
+        let deleted: Vec<_> = notices
+            .iter()
+            .filter(|n| n.kind == "deleted_for_quota")
+            .collect();
+        assert!(deleted.len() >= 3, "{}", deleted.len());
+        // The folder stayed near the quota (one file's worth of slack while it is open).
+        assert!(max_seen <= 100_000 + 40_000, "{max_seen}");
+        // What is left is the newest files, contiguous up to the end of the recording.
+        let msgs = read_all(&kept);
+        let seqs: Vec<u32> = msgs
+            .iter()
+            .filter(|m| m.0 == "/gnss/fix")
+            .map(|m| m.1)
+            .collect();
+        assert_eq!(*seqs.last().unwrap(), 8000);
+        assert!(
+            seqs.windows(2).all(|w| w[1] == w[0] + 1),
+            "no hole inside what is kept"
+        );
+        assert!(seqs[0] > 1, "the oldest were deleted");
     }
 
     #[test]

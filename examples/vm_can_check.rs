@@ -4,7 +4,6 @@
 //! `VMRESULT {json}` for the host-side test (tests/can_vm.rs) to check.
 
 use roadlog::core::decode::gnss::Protocol;
-use roadlog::core::decode::vbox3i::VboxOptions;
 use roadlog::core::event::Payload;
 use roadlog::runtime::clock;
 use roadlog::runtime::pipeline::{Pipeline, PipelineOptions};
@@ -89,17 +88,9 @@ fn main() {
     let pipeline = Pipeline::new(
         clock::sample(),
         PipelineOptions {
-            gnss_sources: 1,
             gnss_protocol: Protocol::Vbox3i,
-            gnss_date_noon_ns: None,
-            vbox: VboxOptions::default(),
             dbc: None,
-            vbox_can: false,
-            record_unknown_can: true,
-            live_print: false,
-            analyses: None,
-            live: None,
-            systemd_notify: false,
+            ..Default::default()
         },
         Some(rec),
     );

@@ -139,6 +139,21 @@ pub struct SignalMap {
     pub roller_speed: Option<String>,
 }
 
+impl SignalMap {
+    /// (config key, `Message.Signal`) of every signal named.
+    pub fn named(&self) -> Vec<(&'static str, &str)> {
+        [
+            ("torque", &self.torque),
+            ("speed", &self.speed),
+            ("gear", &self.gear),
+            ("roller_speed", &self.roller_speed),
+        ]
+        .into_iter()
+        .filter_map(|(k, v)| Some((k, v.as_deref()?)))
+        .collect()
+    }
+}
+
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct RecorderSection {

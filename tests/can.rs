@@ -263,17 +263,11 @@ fn vbox_on_can_feeds_gnss_fix() {
             wall_ns: 1_765_000_000_000_000_000,
         },
         PipelineOptions {
-            gnss_sources: 1,
             gnss_protocol: roadlog::core::decode::gnss::Protocol::Vbox3i,
-            gnss_date_noon_ns: None,
             vbox: Default::default(),
             dbc: None,
             vbox_can: true,
-            record_unknown_can: true,
-            live_print: false,
-            analyses: None,
-            live: None,
-            systemd_notify: false,
+            ..Default::default()
         },
         Some(rec),
     );

@@ -380,7 +380,7 @@ fn user_errors_are_one_clear_line() {
 /// the steps are recorded on /roadlog/clock and /roadlog/events, and no fix is lost.
 #[test]
 fn clock_steps_keep_log_time_monotonic_per_channel_in_every_file() {
-    use roadlog::core::decode::vbox3i::{VboxOptions, encode_frame};
+    use roadlog::core::decode::vbox3i::encode_frame;
     use roadlog::core::event::GnssFix;
     use roadlog::core::time::ClockSample;
     use roadlog::runtime::pipeline::{Input, Pipeline, PipelineOptions};
@@ -396,17 +396,9 @@ fn clock_steps_keep_log_time_monotonic_per_channel_in_every_file() {
             wall_ns: wall0,
         },
         PipelineOptions {
-            gnss_sources: 1,
             gnss_protocol: roadlog::core::decode::gnss::Protocol::Vbox3i,
-            gnss_date_noon_ns: None,
-            vbox: VboxOptions::default(),
             dbc: None,
-            vbox_can: false,
-            record_unknown_can: true,
-            live_print: false,
-            analyses: None,
-            live: None,
-            systemd_notify: false,
+            ..Default::default()
         },
         Some(rec),
     );
@@ -582,7 +574,7 @@ fn daemon_records_a_serial_vbox_and_closes_cleanly_on_sigterm() {
 /// so `publish_time`) is on that date whatever the host clock says.
 #[test]
 fn configured_date_dates_vbox_fixes() {
-    use roadlog::core::decode::vbox3i::{VboxOptions, encode_frame};
+    use roadlog::core::decode::vbox3i::encode_frame;
     use roadlog::core::event::{GnssFix, Payload};
     use roadlog::core::time::ClockSample;
     use roadlog::runtime::pipeline::{Input, Pipeline, PipelineOptions};
@@ -596,17 +588,10 @@ fn configured_date_dates_vbox_fixes() {
             wall_ns: 1_765_000_000_000_000_000,
         }, // host says 2025
         PipelineOptions {
-            gnss_sources: 1,
             gnss_protocol: roadlog::core::decode::gnss::Protocol::Vbox3i,
             gnss_date_noon_ns: Some(noon),
-            vbox: VboxOptions::default(),
             dbc: None,
-            vbox_can: false,
-            record_unknown_can: true,
-            live_print: false,
-            analyses: None,
-            live: None,
-            systemd_notify: false,
+            ..Default::default()
         },
         Some(rec),
     );

@@ -383,20 +383,14 @@ fn bench_live_once(clients: usize, seconds: f64) -> anyhow::Result<Vec<f64>> {
     let pipeline = Pipeline::new(
         clock::sample(),
         PipelineOptions {
-            gnss_sources: 1,
             gnss_protocol: crate::core::decode::gnss::Protocol::Vbox3i,
-            gnss_date_noon_ns: None,
-            vbox: VboxOptions::default(),
             dbc: Some(dbc.clone()),
-            vbox_can: false,
-            record_unknown_can: true,
-            live_print: false,
             analyses: Some(crate::core::analysis::AnalysisSetup {
                 signals: super::demo::demo_signal_map(),
                 ..Default::default()
             }),
             live: Some(live),
-            systemd_notify: false,
+            ..Default::default()
         },
         Some(recorder),
     );

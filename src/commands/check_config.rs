@@ -41,16 +41,8 @@ pub fn check(file: &Path) -> Vec<String> {
                 Ok(t) => match DbcDecoder::from_text(&t) {
                     Err(e) => bad("can", "dbc", format!("{}: {e}", p.display())),
                     Ok(d) => {
-                        let m = &can.signals;
-                        for (key, v) in [
-                            ("torque", &m.torque),
-                            ("speed", &m.speed),
-                            ("gear", &m.gear),
-                            ("roller_speed", &m.roller_speed),
-                        ] {
-                            if let Some(q) = v
-                                && !d.has_signal(q)
-                            {
+                        for (key, q) in can.signals.named() {
+                            if !d.has_signal(q) {
                                 bad(
                                     "can.signals",
                                     key,
@@ -64,7 +56,7 @@ pub fn check(file: &Path) -> Vec<String> {
                 },
             },
             None => {
-                if can.signals.torque.is_some() || can.signals.speed.is_some() {
+                if !can.signals.named().is_empty() {
                     bad(
                         "can",
                         "interface",

@@ -42,16 +42,8 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         None => None,
     };
     if let (Some(d), Some(c)) = (&dbc, &cfg.can) {
-        let m = &c.signals;
-        for (key, v) in [
-            ("torque", &m.torque),
-            ("speed", &m.speed),
-            ("gear", &m.gear),
-            ("roller_speed", &m.roller_speed),
-        ] {
-            if let Some(q) = v
-                && !d.has_signal(q)
-            {
+        for (key, q) in c.signals.named() {
+            if !d.has_signal(q) {
                 anyhow::bail!(
                     "{}: [can.signals] {key} = \"{q}\" is not a signal of the DBC; use Message.Signal as the DBC names them",
                     a.config.display()

@@ -88,6 +88,26 @@ pub struct PipelineOptions {
     pub systemd_notify: bool,
 }
 
+impl Default for PipelineOptions {
+    /// One GNSS source of autodetected protocol, no DBC, unknown CAN IDs recorded, nothing
+    /// else on (no analyses, live server, live line or systemd notification).
+    fn default() -> Self {
+        Self {
+            gnss_sources: 1,
+            gnss_protocol: Protocol::default(),
+            gnss_date_noon_ns: None,
+            vbox: VboxOptions::default(),
+            dbc: None,
+            vbox_can: false,
+            record_unknown_can: true,
+            live_print: false,
+            analyses: None,
+            live: None,
+            systemd_notify: false,
+        }
+    }
+}
+
 /// sd_notify state of the pipeline.
 struct Notifier {
     watchdog_ns: Option<u64>,

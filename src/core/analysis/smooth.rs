@@ -97,7 +97,7 @@ impl Smoother {
             if r.t_s - t < half {
                 break;
             }
-            self.release(out, true);
+            self.release(out);
         }
         // Keep only what future windows can reach.
         while self.next > 0 && self.buf.front().is_some_and(|f| r.t_s - f.t_s > WINDOW_S) {
@@ -116,7 +116,7 @@ impl Smoother {
     /// Release everything held (end of stream or a gap).
     pub fn flush(&mut self, out: &mut Vec<Kin>) {
         while self.next < self.buf.len() {
-            self.release(out, false);
+            self.release(out);
         }
         self.buf.clear();
         self.next = 0;
@@ -125,7 +125,7 @@ impl Smoother {
         self.sums = Sums::default();
     }
 
-    fn release(&mut self, out: &mut Vec<Kin>, _more_follow: bool) {
+    fn release(&mut self, out: &mut Vec<Kin>) {
         let c = self.buf[self.next];
         let half = WINDOW_S / 2.0 + 1e-9;
         while self.hi < self.buf.len() && self.buf[self.hi].t_s - c.t_s <= half {

@@ -7,6 +7,9 @@
 //! * Distance integrates speed with the trapezoid rule between fixes; across a gap of more
 //!   than 1 s it adds the great-circle distance between the positions instead.
 //!
+//! * A frame without a solution ([`GnssFix::has_solution`]) carries the totals unchanged and
+//!   is not integrated: across an outage, distance comes from the positions either side.
+//!
 //! Pure: fix times come from the fixes (`utc_ns`, else the receive time passed in).
 
 use crate::core::event::GnssFix;
@@ -42,6 +45,12 @@ pub fn haversine_m(a: (f64, f64), b: (f64, f64)) -> f64 {
 impl Derive {
     /// Fill `grade` and `cumulative_distance_m` of `fix`, received at `t_rx_ns`.
     pub fn apply(&mut self, fix: &mut GnssFix, t_rx_ns: u64) {
+        if !fix.has_solution() {
+            // Zeros from a receiver without a solution: carry the totals, integrate nothing.
+            fix.grade = self.grade;
+            fix.cumulative_distance_m = Some(self.distance_m);
+            return;
+        }
         let t = fix.utc_ns.unwrap_or(t_rx_ns) as f64 / 1e9;
         let v = fix.speed_mps.unwrap_or(0.0).max(0.0);
         let pos = fix.latitude_deg.zip(fix.longitude_deg);
@@ -117,5 +126,27 @@ mod tests {
         d.apply(&mut far, 0);
         let jump = far.cumulative_distance_m.unwrap() - c.cumulative_distance_m.unwrap();
         assert!((jump - 1111.95).abs() < 1.0, "{jump}");
+    }
+
+    #[test]
+    fn frames_without_a_solution_add_nothing_and_the_outage_is_bridged_by_positions() {
+        let mut d = Derive::default();
+        let mut a = fix(0.0, 10.0, 0.0);
+        d.apply(&mut a, 0);
+        // A tunnel: the receiver sends zeros (position 0, 0; 0 satellites) for 5 s.
+        for i in 1..=50 {
+            let mut z = fix(i as f64 * 0.1, 0.0, 0.0);
+            (z.latitude_deg, z.longitude_deg, z.satellites) = (Some(0.0), Some(0.0), Some(0));
+            d.apply(&mut z, 0);
+            assert_eq!(z.cumulative_distance_m, Some(0.0));
+        }
+        let mut b = fix(5.1, 10.0, 0.0);
+        b.latitude_deg = Some(12.97 + 51.0 / 111_195.0); // 51 m north
+        d.apply(&mut b, 0);
+        let dist = b.cumulative_distance_m.unwrap();
+        assert!(
+            (dist - 51.0).abs() < 0.1,
+            "{dist}: not a jump to (0, 0) and back"
+        );
     }
 }

@@ -99,10 +99,14 @@ impl GnssFix {
     /// A fix is usable for position/time when it has coordinates and at least 4 satellites
     /// (when the satellite count is known).
     pub fn has_position(&self) -> bool {
-        self.latitude_deg.is_some()
-            && self.longitude_deg.is_some()
-            && self.fix_valid != Some(false)
-            && self.satellites.is_none_or(|s| s >= 4)
+        self.latitude_deg.is_some() && self.longitude_deg.is_some() && self.has_solution()
+    }
+
+    /// The receiver reports a navigation solution: not flagged invalid and, when it says how
+    /// many satellites it uses, at least 4. Speed and position of a frame without one (a VBOX
+    /// in a tunnel sends zeros) are not measurements.
+    pub fn has_solution(&self) -> bool {
+        self.fix_valid != Some(false) && self.satellites.is_none_or(|s| s >= 4)
     }
 }
 

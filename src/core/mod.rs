@@ -9,4 +9,5 @@ pub mod codec;
 pub mod decode;
 pub mod derive;
 pub mod event;
+pub mod fix_watch;
 pub mod time;

@@ -13,6 +13,7 @@ use crate::core::decode::vbox_can::{VBOX_CAN_DBC, VboxCanAssembler};
 use crate::core::decode::vbox3i::{VboxFrame, VboxOptions};
 use crate::core::derive::Derive;
 use crate::core::event::*;
+use crate::core::fix_watch::{FixChange, FixWatch};
 use crate::core::time::{ClockSample, TimeBase, resolve_time_of_day};
 use crate::runtime::clock;
 use crate::runtime::live_print::LivePrinter;
@@ -119,6 +120,8 @@ pub struct Pipeline {
     tb: TimeBase,
     gnss: Vec<GnssStream>,
     derive: Vec<Derive>,
+    /// Fix acquired/lost/regained per GNSS source (same index as `derive`).
+    fix_watch: Vec<FixWatch>,
     gnss_date_noon_ns: Option<u64>,
     dbc: Option<DbcDecoder>,
     vbox_can: Option<(DbcDecoder, VboxCanAssembler)>,
@@ -146,6 +149,7 @@ impl Pipeline {
                 .collect(),
             // one more for a VBOX on CAN
             derive: vec![Derive::default(); opts.gnss_sources.max(1) + 1],
+            fix_watch: vec![FixWatch::default(); opts.gnss_sources.max(1) + 1],
             gnss_date_noon_ns: opts.gnss_date_noon_ns,
             dbc: opts.dbc,
             vbox_can: opts
@@ -206,6 +210,20 @@ impl Pipeline {
         self.emit(t, None, Payload::Event(n));
     }
 
+    fn emit_fix_change(&mut self, source: SourceId, t: u64, c: FixChange) {
+        if matches!(c, FixChange::Lost { .. }) {
+            tracing::warn!("gnss{source}: fix lost: {}", c.detail());
+        }
+        self.emit_notice(
+            t,
+            Notice {
+                component: format!("gnss{source}"),
+                kind: c.kind().into(),
+                detail: c.detail(),
+            },
+        );
+    }
+
     fn drain_recorder_notices(&mut self) {
         for _ in 0..8 {
             let Some(r) = self.recorder.as_mut() else {
@@ -256,6 +274,12 @@ impl Pipeline {
                 let (step, change) = (a.system_step_ns, a.offset_change_ns);
                 self.on_time_change(change);
                 self.emit(s.mono_ns, Some(a.wall_ns), Payload::Clock(a));
+                for i in 0..self.fix_watch.len() {
+                    let skipped = self.gnss.get(i).map_or(0, |g| g.skipped_bytes());
+                    if let Some(c) = self.fix_watch[i].on_time(s.mono_ns, skipped) {
+                        self.emit_fix_change(i, s.mono_ns, c);
+                    }
+                }
                 if step != 0 {
                     self.emit_notice(
                         s.mono_ns,
@@ -325,7 +349,15 @@ impl Pipeline {
                 if let Some(d) = fix.distance_m {
                     self.summary.last_distance_m = d;
                 }
+                let skipped = self.gnss.get(source).map_or(0, |g| g.skipped_bytes());
+                let change = self
+                    .fix_watch
+                    .get_mut(source)
+                    .and_then(|w| w.on_frame(t, fix.has_position(), skipped));
                 self.emit(t, source_time, Payload::Gnss(*fix));
+                if let Some(c) = change {
+                    self.emit_fix_change(source, t, c);
+                }
             }
             VboxFrame::NewCan { values, .. } => {
                 let signals: BTreeMap<std::sync::Arc<str>, f64> = values
@@ -381,16 +413,22 @@ impl Pipeline {
             .gnss
             .iter()
             .enumerate()
-            .map(|(i, g)| Status {
-                component: format!("gnss{i}"),
-                state: match g.protocol() {
-                    Protocol::Auto => "detecting",
-                    Protocol::Vbox3i => "vbox3i",
-                    Protocol::Nmea => "nmea",
+            .map(|(i, g)| {
+                let mut counters = g.counters();
+                let w = &self.fix_watch[i];
+                counters.insert("fix_losses".into(), w.losses as f64);
+                counters.insert("no_fix_s".into(), w.no_fix_ns as f64 / 1e9);
+                Status {
+                    component: format!("gnss{i}"),
+                    state: match g.protocol() {
+                        Protocol::Auto => "detecting",
+                        Protocol::Vbox3i => "vbox3i",
+                        Protocol::Nmea => "nmea",
+                    }
+                    .into(),
+                    counters,
+                    detail: if w.is_lost() { "no fix" } else { "" }.into(),
                 }
-                .into(),
-                counters: g.counters(),
-                detail: String::new(),
             })
             .chain(std::iter::once(Status {
                 component: "can".into(),

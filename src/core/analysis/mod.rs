@@ -207,7 +207,7 @@ impl Analyses {
         match &env.payload {
             Payload::Gnss(f) => {
                 let Some(v) = f.speed_mps else { return };
-                if f.fix_valid == Some(false) {
+                if !f.has_solution() {
                     return;
                 }
                 let raw = smooth::Raw {

@@ -94,6 +94,20 @@ impl GnssStream {
         self.nmea.reset();
     }
 
+    /// Bytes the decoder(s) could not use so far (garbage, frames failing their check).
+    pub fn skipped_bytes(&self) -> u64 {
+        let (v, n) = (
+            self.vbox.counters.bytes_skipped,
+            self.nmea.counters.bytes_skipped,
+        );
+        match self.mode {
+            Protocol::Vbox3i => v,
+            Protocol::Nmea => n,
+            // Both saw the same bytes while detecting.
+            Protocol::Auto => v.max(n),
+        }
+    }
+
     /// Counters for the status channel.
     pub fn counters(&self) -> BTreeMap<String, f64> {
         let v = &self.vbox.counters;

@@ -326,3 +326,97 @@ fn a_source_sending_garbage_for_minutes_is_counted_and_survived() {
     assert!(statuses >= 18, "{statuses} gnss0 statuses in 20 s");
     assert!(max_rss < 40 * 1024, "RSS {max_rss} KiB while fed garbage");
 }
+
+/// A small seeded generator for kill moments (seed printed; `ROADLOG_KILL_SEED` reruns one).
+fn kill_seed() -> u64 {
+    std::env::var("ROADLOG_KILL_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or_else(|| now_ns() % 1_000_000)
+}
+
+/// Power cut 50 times: the daemon (here the demo's full pipeline at real time) is SIGKILLed at
+/// a random moment, restarted as systemd would, and every file must then be readable by the
+/// independent reader, with at most the flush interval (1 s) + 0.5 s lost at each kill.
+#[test]
+fn sigkill_at_50_random_moments_loses_at_most_flush_plus_half_a_second() {
+    let dir = tempfile::tempdir().unwrap();
+    let seed = kill_seed();
+    eprintln!("ROADLOG_KILL_SEED={seed}");
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut kills = vec![]; // (session, spawned, killed) in ns since the epoch
+    for session in 1..=50u32 {
+        let wait = Duration::from_millis(rng.random_range(200..3000));
+        let spawned = now_ns();
+        let mut child = bin()
+            .args(["demo", "--quiet", "--realtime", "--no-live", "--out"])
+            .arg(dir.path())
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap();
+        std::thread::sleep(wait);
+        let killed = now_ns();
+        child.kill().unwrap(); // SIGKILL
+        child.wait().unwrap();
+        kills.push((session, spawned, killed));
+    }
+    // The restart after the last kill recovers its leftover too.
+    let out = bin()
+        .args([
+            "demo",
+            "--quiet",
+            "--no-live",
+            "--speedup",
+            "max",
+            "--duration",
+            "1s",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| !n.ends_with(".mcap"))
+        .collect();
+    assert!(leftovers.is_empty(), "not recovered: {leftovers:?}");
+
+    let files = mcaps(dir.path());
+    let mut worst = (0.0f64, 0u32);
+    for (session, spawned, killed) in kills {
+        let tag = format!("-s{session:04}-");
+        let mine: Vec<&PathBuf> = files
+            .iter()
+            .filter(|p| p.to_string_lossy().contains(&tag))
+            .collect();
+        let mut last_kept = None;
+        for f in &mine {
+            python_check(f, &["--may-be-empty"]);
+            let msgs = read_messages(f);
+            let m = msgs.iter().filter(|m| m.topic == "/gnss/fix");
+            for (i, x) in m.clone().enumerate() {
+                assert_eq!(x.sequence as usize, i + 1, "{}: hole", f.display());
+            }
+            last_kept = last_kept.max(m.map(|m| m.log_time).max());
+        }
+        // Nothing kept (killed while starting): everything since the spawn counts as lost.
+        let lost_s = (killed - last_kept.unwrap_or(spawned).max(spawned)) as f64 / 1e9;
+        let life_s = (killed - spawned) as f64 / 1e9;
+        eprintln!(
+            "kill {session:2}: after {life_s:.2} s, {} file(s), lost {lost_s:.3} s",
+            mine.len()
+        );
+        if lost_s > worst.0 {
+            worst = (lost_s, session);
+        }
+    }
+    eprintln!("worst loss {:.3} s (kill {})", worst.0, worst.1);
+    assert!(worst.0 <= 1.5, "lost {:.3} s at kill {}", worst.0, worst.1);
+}

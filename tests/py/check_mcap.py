@@ -1,7 +1,10 @@
 #!/usr/bin/env python3
 """Independent check of a finished roadlog MCAP file with the official Python reader.
 
-Usage: check_mcap.py FILE [--expect-topic T ...] [--gnss-rate HZ]
+Usage: check_mcap.py FILE [--expect-topic T ...] [--gnss-rate HZ] [--may-be-empty]
+
+--may-be-empty: a file cut short right after it was opened (a kill at start) may hold no
+messages; it must still be a valid, fully readable file.
 Prints a JSON summary on stdout; exits non-zero with a reason when a check fails.
 """
 import argparse
@@ -30,6 +33,7 @@ def main():
     ap.add_argument("file")
     ap.add_argument("--expect-topic", action="append", default=[])
     ap.add_argument("--gnss-rate", type=float, default=None)
+    ap.add_argument("--may-be-empty", action="store_true")
     a = ap.parse_args()
     with open(a.file, "rb") as f:
         r = make_reader(f, validate_crcs=True,
@@ -39,7 +43,7 @@ def main():
             fail("no summary section")
         if summary.statistics is None:
             fail("no statistics record")
-        if not summary.chunk_indexes:
+        if not summary.chunk_indexes and not a.may_be_empty:
             fail("no chunk indexes")
         for cid, ch in summary.channels.items():
             if ch.schema_id == 0 or ch.schema_id not in summary.schemas:
@@ -51,9 +55,9 @@ def main():
             if t not in topics:
                 fail(f"topic {t} missing; have {sorted(topics)}")
         fix = topics.get("/gnss/fix")
-        if fix is None:
+        if fix is None and not a.may_be_empty:
             fail("no /gnss/fix channel")
-        if summary.schemas[fix.schema_id].name != "foxglove.LocationFix":
+        if fix is not None and summary.schemas[fix.schema_id].name != "foxglove.LocationFix":
             fail("/gnss/fix schema is not foxglove.LocationFix")
         raw = topics.get("/can/raw")
         if raw is not None:

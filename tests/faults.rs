@@ -420,3 +420,255 @@ fn sigkill_at_50_random_moments_loses_at_most_flush_plus_half_a_second() {
     eprintln!("worst loss {:.3} s (kill {})", worst.0, worst.1);
     assert!(worst.0 <= 1.5, "lost {:.3} s at kill {}", worst.0, worst.1);
 }
+
+/// A small real filesystem (tmpfs, mounted for the test; needs root, as CI has) unmounted
+/// when the test ends.
+struct SmallFs {
+    dir: tempfile::TempDir,
+}
+
+impl SmallFs {
+    fn mount(kib: u64) -> Self {
+        let dir = tempfile::tempdir().unwrap();
+        let out = std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={kib}k"), "tmpfs"])
+            .arg(dir.path())
+            .output()
+            .expect("mount(8) runs");
+        assert!(
+            out.status.success(),
+            "mounting a {kib} KiB tmpfs for the disk-full test needs root (CI runs as root): {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        SmallFs { dir }
+    }
+
+    fn path(&self) -> &Path {
+        self.dir.path()
+    }
+
+    fn free_bytes(&self) -> u64 {
+        let c = std::ffi::CString::new(self.path().as_os_str().as_encoded_bytes()).unwrap();
+        let mut s: libc::statvfs = unsafe { std::mem::zeroed() };
+        assert_eq!(unsafe { libc::statvfs(c.as_ptr(), &mut s) }, 0);
+        s.f_bavail as u64 * s.f_frsize as u64
+    }
+}
+
+impl Drop for SmallFs {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount")
+            .arg(self.dir.path())
+            .status();
+    }
+}
+
+/// The recording folder fills up: the recorder says so on its status channel and in the log,
+/// the live view and the analyses carry on, recording resumes by itself when space returns,
+/// and every file written before, during and after is intact (Python reader; sequences only
+/// miss what the recorder counted as dropped).
+#[test]
+fn disk_full_on_a_real_filesystem_keeps_live_and_analyses_and_resumes() {
+    use roadlog::core::codec;
+    use roadlog::core::event::Payload;
+    use roadlog::runtime::ws_client::{self, Flow};
+    use std::io::{BufRead, BufReader};
+    use std::sync::{Arc, Mutex};
+    use std::time::Instant;
+
+    let fs = SmallFs::mount(2048);
+    let rec = fs.path().join("rec");
+    std::fs::create_dir(&rec).unwrap();
+    // Leave ~300 KiB: a few seconds of the demo at 4× real time.
+    let filler = fs.path().join("filler");
+    let keep = 300 * 1024;
+    std::fs::write(&filler, vec![0u8; (fs.free_bytes() - keep) as usize]).unwrap();
+
+    let mut child = bin()
+        .args(["demo", "--speedup", "4", "--live", "127.0.0.1:0", "--out"])
+        .arg(&rec)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let log = Arc::new(Mutex::new(Vec::<String>::new()));
+    let (url_tx, url_rx) = std::sync::mpsc::channel();
+    {
+        let log = log.clone();
+        let stderr = child.stderr.take().unwrap();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                if let Some(rest) = line.strip_prefix("live view: ") {
+                    let _ = url_tx.send(rest.split_whitespace().next().unwrap_or("").to_string());
+                }
+                log.lock().unwrap().push(line);
+            }
+        });
+    }
+    let url = url_rx
+        .recv_timeout(Duration::from_secs(30))
+        .expect("the demo prints its live URL");
+
+    // What the live client sees, with its arrival time.
+    #[derive(Default)]
+    struct Seen {
+        failed_at: Option<Instant>,
+        failed_detail: String,
+        resumed_at: Option<Instant>,
+        fixes: Vec<Instant>,
+        power: Vec<Instant>,
+    }
+    let seen = Arc::new(Mutex::new(Seen::default()));
+    let client = {
+        let seen = seen.clone();
+        std::thread::spawn(move || {
+            let rt = tokio::runtime::Builder::new_current_thread()
+                .enable_all()
+                .build()
+                .unwrap();
+            let _ = rt.block_on(ws_client::run(
+                &url,
+                |t| {
+                    [
+                        "/gnss/fields",
+                        "/analysis/power",
+                        "/roadlog/status",
+                        "/roadlog/events",
+                    ]
+                    .contains(&t)
+                },
+                |m| {
+                    let now = Instant::now();
+                    let mut s = seen.lock().unwrap();
+                    match codec::decode(&m.topic, &m.data) {
+                        Some(Payload::Gnss(_)) => s.fixes.push(now),
+                        Some(Payload::Analysis(_)) => s.power.push(now),
+                        Some(Payload::Status(st)) if st.component == "recorder" => {
+                            if st.state == "failed" && s.failed_at.is_none() {
+                                s.failed_at = Some(now);
+                                s.failed_detail = st.detail.clone();
+                            }
+                        }
+                        Some(Payload::Event(n))
+                            if n.component == "recorder" && n.kind == "resumed" =>
+                        {
+                            s.resumed_at.get_or_insert(now);
+                        }
+                        _ => {}
+                    }
+                    if s.resumed_at
+                        .is_some_and(|r| now - r > Duration::from_secs(3))
+                    {
+                        Flow::Stop
+                    } else {
+                        Flow::Continue
+                    }
+                },
+            ));
+        })
+    };
+
+    let wait_for = |what: &str, f: &dyn Fn(&Seen) -> bool, secs: u64| {
+        let t0 = Instant::now();
+        while !f(&seen.lock().unwrap()) {
+            assert!(
+                t0.elapsed() < Duration::from_secs(secs),
+                "timed out waiting for {what}"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    };
+    wait_for(
+        "the recorder to report the full disk",
+        &|s| s.failed_at.is_some(),
+        90,
+    );
+    std::thread::sleep(Duration::from_secs(3)); // full for a while
+    std::fs::remove_file(&filler).unwrap(); // space returns
+    let freed = Instant::now();
+    wait_for("recording to resume", &|s| s.resumed_at.is_some(), 30);
+    client.join().unwrap();
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    assert!(child.wait().unwrap().success());
+    std::thread::sleep(Duration::from_millis(200)); // the stderr reader drains
+    let log = log.lock().unwrap().join("\n");
+
+    let s = seen.lock().unwrap();
+    let failed = s.failed_at.unwrap();
+    let resumed = s.resumed_at.unwrap();
+    assert!(
+        s.failed_detail.contains("No space left on device"),
+        "status detail: {}",
+        s.failed_detail
+    );
+    assert!(
+        log.lines()
+            .any(|l| l.contains("recorder") && l.contains("No space left on device")),
+        "the log says so:\n{log}"
+    );
+    assert!(
+        resumed - freed < Duration::from_secs(7),
+        "resumed {:?} after space returned",
+        resumed - freed
+    );
+    // Live view and analyses carried on while the disk was full.
+    let during = |v: &Vec<Instant>| v.iter().filter(|t| **t > failed && **t < freed).count();
+    let secs = (freed - failed).as_secs_f64();
+    eprintln!(
+        "full for {secs:.1} s: {} fixes and {} analysis messages live meanwhile",
+        during(&s.fixes),
+        during(&s.power)
+    );
+    assert!(
+        during(&s.fixes) as f64 > 100.0 * 4.0 * secs * 0.8,
+        "fixes stalled"
+    );
+    assert!(during(&s.power) > 0, "analyses stalled");
+
+    // Everything on disk is a valid file; nothing is left as `.active`.
+    let names: Vec<String> = std::fs::read_dir(&rec)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| n.ends_with(".mcap")), "{names:?}");
+    let files = mcaps(&rec);
+    assert!(files.len() >= 2, "{names:?}");
+    let mut seqs = vec![];
+    let mut dropped = 0.0;
+    for f in &files {
+        python_check(f, &["--may-be-empty"]);
+        for m in read_messages(f) {
+            if m.topic == "/gnss/fields" {
+                seqs.push(m.sequence);
+            }
+            if m.topic == "/roadlog/status" {
+                let v = payload_json(&m.topic, &m.data);
+                if v["component"] == "recorder" {
+                    dropped = v["counters"]["dropped"].as_f64().unwrap();
+                }
+            }
+        }
+    }
+    // The fixes recorded are in order with one hole: the full-disk time.
+    let holes: Vec<(u32, u32)> = seqs
+        .windows(2)
+        .filter(|w| w[1] != w[0] + 1)
+        .map(|w| (w[0], w[1]))
+        .collect();
+    assert_eq!(
+        seqs[0], 1,
+        "the first fix, written before the disk filled, is intact"
+    );
+    assert!(
+        !holes.is_empty() && holes.iter().all(|(a, b)| b > a),
+        "{holes:?}"
+    );
+    assert!(
+        dropped > 0.0,
+        "the recorder counted what it could not write"
+    );
+    eprintln!(
+        "{} files; fix sequence holes {holes:?}; {dropped} messages dropped",
+        files.len()
+    );
+}

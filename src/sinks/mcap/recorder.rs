@@ -104,6 +104,21 @@ pub struct Recorder {
     last_error: Option<String>,
 }
 
+/// An error shown with every cause under it, `outer: inner: root`.
+fn chain(err: &dyn std::error::Error) -> String {
+    let mut s = err.to_string();
+    let mut cause = err.source();
+    while let Some(c) = cause {
+        let c_s = c.to_string();
+        if !s.contains(&c_s) {
+            s.push_str(": ");
+            s.push_str(&c_s);
+        }
+        cause = c.source();
+    }
+    s
+}
+
 fn notice(kind: &str, detail: String) -> Notice {
     Notice {
         component: "recorder".into(),
@@ -277,7 +292,9 @@ impl Recorder {
         Ok(())
     }
 
-    fn fail(&mut self, what: &str, err: impl std::fmt::Display) {
+    /// `err` with its causes: the `mcap` crate's I/O error says only "I/O error from writing",
+    /// the cause underneath says "No space left on device".
+    fn fail(&mut self, what: &str, err: String) {
         let msg = format!("{what}: {err}");
         tracing::error!("recorder: {msg}; recording paused, will retry");
         self.counters.write_errors += 1;
@@ -312,14 +329,14 @@ impl Recorder {
                     }
                     Err(e) => {
                         self.file = None;
-                        self.fail("rename", e);
+                        self.fail("rename", chain(&e));
                         self.abandoned.push(f.path_active);
                     }
                 }
             }
             Err(e) => {
                 self.file = Some(f);
-                self.fail("finish", e);
+                self.fail("finish", chain(&e));
             }
         }
     }
@@ -376,7 +393,7 @@ impl Recorder {
         }
         self.close_current(reason);
         if let Err(e) = self.open_next() {
-            self.fail("open", e);
+            self.fail("open", format!("{e:#}"));
         }
     }
 
@@ -457,7 +474,7 @@ impl Recorder {
                     }
                     Err(err) => {
                         self.counters.dropped += 1;
-                        self.fail("write", err);
+                        self.fail("write", chain(&err));
                         return;
                     }
                 }
@@ -486,7 +503,7 @@ impl Recorder {
             }
             Err(err) => {
                 self.counters.dropped += 1;
-                self.fail("write", err);
+                self.fail("write", chain(&err));
             }
         }
     }
@@ -505,7 +522,7 @@ impl Recorder {
                             f.dirty = false;
                             self.counters.flushes += 1;
                         }
-                        Err(e) => self.fail("flush", e),
+                        Err(e) => self.fail("flush", chain(&e)),
                     }
                 }
             }

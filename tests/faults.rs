@@ -543,11 +543,13 @@ fn disk_full_on_a_real_filesystem_keeps_live_and_analyses_and_resumes() {
                     match codec::decode(&m.topic, &m.data) {
                         Some(Payload::Gnss(_)) => s.fixes.push(now),
                         Some(Payload::Analysis(_)) => s.power.push(now),
-                        Some(Payload::Status(st)) if st.component == "recorder" => {
-                            if st.state == "failed" && s.failed_at.is_none() {
-                                s.failed_at = Some(now);
-                                s.failed_detail = st.detail.clone();
-                            }
+                        Some(Payload::Status(st))
+                            if st.component == "recorder"
+                                && st.state == "failed"
+                                && s.failed_at.is_none() =>
+                        {
+                            s.failed_at = Some(now);
+                            s.failed_detail = st.detail.clone();
                         }
                         Some(Payload::Event(n))
                             if n.component == "recorder" && n.kind == "resumed" =>

@@ -164,7 +164,7 @@ impl Pipeline {
             last_t_mono: first.mono_ns,
             last_tick_ns: 0,
             can_unknown: 0,
-            analyses: opts.analyses.map(Analyses::new),
+            analyses: opts.analyses.map(|s| Analyses::new(s).without_trace()),
             live_sink: opts.live,
             notifier: opts.systemd_notify.then(|| Notifier {
                 watchdog_ns: sd_notify::watchdog_enabled().map(|d| d.as_nanos() as u64),

@@ -75,8 +75,12 @@ pub struct DriveCycle {
     origin: Option<f64>,
     cur: Acc,
     trips: Vec<MicroTrip>,
-    /// Smoothed speed at each whole second since the origin: (s, m/s).
+    /// Smoothed speed at each whole second since the origin: (s, m/s). Empty when
+    /// `drop_trace` (the live daemon: it grows by 16 bytes per second and nothing live reads it).
     pub trace_1hz: Vec<(i64, f64)>,
+    /// The last whole second sampled.
+    last_sec: Option<i64>,
+    pub drop_trace: bool,
 }
 
 impl DriveCycle {
@@ -128,8 +132,11 @@ impl DriveCycle {
             }
         }
         let sec = t.floor() as i64;
-        if self.trace_1hz.last().is_none_or(|l| l.0 < sec) {
-            self.trace_1hz.push((sec, k.v_mps));
+        if self.last_sec.is_none_or(|l| l < sec) {
+            self.last_sec = Some(sec);
+            if !self.drop_trace {
+                self.trace_1hz.push((sec, k.v_mps));
+            }
             if let Some((_, v_prev)) = c.last_1hz {
                 c.pke += (k.v_mps * k.v_mps - v_prev * v_prev).max(0.0);
             }

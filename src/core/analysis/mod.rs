@@ -198,6 +198,13 @@ impl Analyses {
         }
     }
 
+    /// For a long-running daemon: do not keep the 1 Hz speed trace (offline `analyze` and
+    /// `export` use it; nothing live does). Every published result is unchanged.
+    pub fn without_trace(mut self) -> Self {
+        self.cycle.drop_trace = true;
+        self
+    }
+
     pub fn setup(&self) -> &AnalysisSetup {
         &self.setup
     }

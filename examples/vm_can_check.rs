@@ -1,7 +1,9 @@
 //! Runs inside the test VM (tests/vm/run.sh boots it): a real kernel's vcan, roadlog's CAN
 //! source, pipeline and recorder. Sends 100 000 frames in bursts, takes the interface down and
-//! up, injects a bus-off error frame, then reads the recording back and prints one line
-//! `VMRESULT {json}` for the host-side test (tests/can_vm.rs) to check.
+//! up, injects a bus-off error frame, unplugs and replugs a serial VBOX (a pseudo-terminal
+//! closed and reopened behind the same name) while CAN frames keep coming, then reads the
+//! recording back and prints one line `VMRESULT {json}` for the host-side test
+//! (tests/can_vm.rs) to check.
 
 use roadlog::core::decode::gnss::Protocol;
 use roadlog::core::event::Payload;
@@ -11,6 +13,7 @@ use roadlog::runtime::shutdown::Signals;
 use roadlog::sinks::mcap::{Recorder, RecorderConfig};
 use roadlog::sources::can::CanSource;
 use roadlog::sources::replay::Replay;
+use roadlog::sources::serial::SerialSource;
 use socketcan::{CanDataFrame, CanInterface, CanSocket, EmbeddedFrame, Socket, StandardId};
 use std::os::fd::AsRawFd;
 use std::time::Duration;
@@ -57,6 +60,62 @@ fn pace(sock: &CanSocket, from: u32, rate: u32, secs: u32) -> u32 {
     n
 }
 
+/// A VBOX 3i frame `k` of a 100 Hz stream starting at `t0_ns` (UTC).
+fn vbox_frame(t0_ns: u64, k: u64) -> Vec<u8> {
+    let t = t0_ns + k * 10_000_000;
+    let fix = roadlog::core::event::GnssFix {
+        satellites: Some(10),
+        time_of_day_s: Some((t % 86_400_000_000_000) as f64 / 1e9),
+        latitude_deg: Some(12.97),
+        longitude_deg: Some(77.59),
+        speed_mps: Some(5.0),
+        ..Default::default()
+    };
+    roadlog::core::decode::vbox3i::encode_frame(0xff, &fix)
+}
+
+/// A pseudo-terminal behind the name `link` (as udev's `/dev/serial/by-id/` link).
+fn plug(link: &std::path::Path) -> (serialport::TTYPort, serialport::TTYPort) {
+    let (master, slave) = serialport::TTYPort::pair().expect("pty pair");
+    let name = serialport::SerialPort::name(&slave).expect("pty name");
+    let _ = std::fs::remove_file(link);
+    std::os::unix::fs::symlink(&name, link).expect("symlink");
+    (master, slave)
+}
+
+/// The serial VBOX: `n` frames at 100 Hz into the plugged pty, then unplugged (both ends
+/// closed), 0.5 s later plugged back (a new pty behind the same name) and `n` more frames.
+/// Returns the frames sent.
+fn serial_unplug_replug(
+    link: &std::path::Path,
+    first: (serialport::TTYPort, serialport::TTYPort),
+    n: u64,
+) -> u64 {
+    use std::io::Write;
+    let t0 = clock::sample().wall_ns;
+    let mut k = 0;
+    let mut pair = Some(first);
+    for round in 0..2 {
+        let (mut master, slave) = match pair.take() {
+            Some(p) => p,
+            None => plug(link),
+        };
+        if round == 1 {
+            std::thread::sleep(Duration::from_millis(1500)); // the source's backoff reopens it
+        }
+        for _ in 0..n {
+            let _ = master.write_all(&vbox_frame(t0, k));
+            k += 1;
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        std::thread::sleep(Duration::from_millis(300)); // read before the unplug
+        drop(master);
+        drop(slave);
+        std::thread::sleep(Duration::from_millis(500));
+    }
+    k
+}
+
 /// A bus-off error frame, written raw (socketcan's frame types do not send error frames).
 fn inject_bus_off(sock: &CanSocket) -> bool {
     // SAFETY: writing one can_frame struct to a raw CAN socket.
@@ -97,13 +156,28 @@ fn main() {
     let signals = Signals::default();
     let (tx, rx) = crossbeam_channel::bounded(16_384);
     let stop = signals.stop.clone();
+    let can_tx = tx.clone();
     let source = std::thread::spawn(move || {
+        let tx = can_tx;
         CanSource {
             interface: "vcan0".into(),
             filters: None,
         }
         .run(tx, stop)
     });
+    let link = std::path::PathBuf::from("/tmp/vbox");
+    let first_pty = plug(&link);
+    let serial = {
+        let (tx, stop, link) = (tx.clone(), signals.stop.clone(), link.clone());
+        std::thread::spawn(move || {
+            SerialSource {
+                path: link,
+                baud: 115_200,
+                source: 0,
+            }
+            .run(tx, stop)
+        })
+    };
     let sig = signals.clone();
     let pipe = std::thread::spawn(move || pipeline.run(rx, &sig));
     std::thread::sleep(Duration::from_millis(500)); // the source opens its socket
@@ -120,20 +194,36 @@ fn main() {
     let sender = CanSocket::open("vcan0").expect("sender socket after up");
     retries += send_all(&sender, FRAMES / 2, FRAMES);
     std::thread::sleep(Duration::from_millis(1500));
+    // The serial VBOX unplugged and plugged back while 1 000 CAN frames/s keep coming: the
+    // CAN recording must not notice (no CAN event, every frame in order).
+    let serial_t0 = clock::sample().wall_ns;
+    let gnss_writer = {
+        let link = link.clone();
+        std::thread::spawn(move || serial_unplug_replug(&link, first_pty, 150))
+    };
+    let serial_can = pace(&sender, FRAMES, 1_000, 5);
+    let gnss_sent = gnss_writer.join().expect("serial writer");
+    let serial_t1 = clock::sample().wall_ns;
+    std::thread::sleep(Duration::from_millis(500));
     // A full 1 Mbit/s bus: 8 000 frames/s for 5 s, paced; the source's own CPU time (on its
     // status channel, once a second) over that time is its load. Under TCG it is inflated.
-    let load_frames = pace(&sender, FRAMES, 8_000, 5);
+    let load_frames = pace(&sender, FRAMES + serial_can, 8_000, 5);
     std::thread::sleep(Duration::from_millis(1500));
     signals
         .stop
         .store(true, std::sync::atomic::Ordering::Relaxed);
+    drop(tx);
     let summary = pipe.join().expect("pipeline");
     let _ = source.join();
+    let _ = serial.join();
 
     let mut seq = vec![];
     let mut kernel_ts = vec![];
     let mut kinds = std::collections::BTreeMap::<String, u32>::new();
     let mut last_socket_status = serde_json::Value::Null;
+    let mut serial_kinds = std::collections::BTreeMap::<String, u32>::new();
+    let mut can_events_during_serial_unplug = 0u32;
+    let mut gnss_recorded = 0u64;
     // (log_time s, cpu_s) of every can_socket status, to find the load phase's CPU use.
     let mut cpu_samples: Vec<(f64, f64)> = vec![];
     for r in Replay::open(&summary.files).expect("replay") {
@@ -149,8 +239,15 @@ fn main() {
                 }
             }
             Some(Payload::Event(n)) if n.component == "can" => {
+                if (serial_t0..serial_t1).contains(&r.log_time_ns) {
+                    can_events_during_serial_unplug += 1;
+                }
                 *kinds.entry(n.kind).or_insert(0) += 1;
             }
+            Some(Payload::Event(n)) if n.component == "gnss0" => {
+                *serial_kinds.entry(n.kind).or_insert(0) += 1;
+            }
+            Some(Payload::Gnss(_)) => gnss_recorded += 1,
             Some(Payload::Status(s)) if s.component == "can_socket" => {
                 if let Some(c) = s.counters.get("cpu_s") {
                     cpu_samples.push((r.log_time_ns as f64 / 1e9, *c));
@@ -177,7 +274,7 @@ fn main() {
     let uname = std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default();
     let out = serde_json::json!({
         "kernel": uname.trim(),
-        "sent": FRAMES + load_frames,
+        "sent": FRAMES + serial_can + load_frames,
         "load_rate_fps": 8000,
         "load_cpu_fraction_of_one_core": load_cpu_fraction,
         "send_retries": retries,
@@ -191,6 +288,13 @@ fn main() {
         "events": kinds,
         "socket_status": last_socket_status,
         "files": summary.files.len(),
+        "serial": {
+            "sent": gnss_sent,
+            "recorded": gnss_recorded,
+            "events": serial_kinds,
+            "can_frames_meanwhile": serial_can,
+            "can_events_meanwhile": can_events_during_serial_unplug,
+        },
     });
     println!("VMRESULT {out}");
 }

@@ -58,6 +58,10 @@ fn init_logging(quiet: bool) {
     }
 }
 
+/// mimalloc instead of glibc malloc: see runtime::memory.
+#[global_allocator]
+static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let quiet = matches!(&cli.command, Command::Demo(a) if a.quiet)

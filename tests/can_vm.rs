@@ -35,6 +35,24 @@ fn vcan_in_a_real_kernel_records_every_frame_and_survives_faults() {
     }
     assert_eq!(v["socket_status"]["kernel_drops"], 0.0, "{v}");
     assert_eq!(v["socket_status"]["queue_drops"], 0.0, "{v}");
+    // The serial VBOX unplugged and plugged back meanwhile: a gap, a reopen, every frame
+    // sent while plugged recorded; the CAN recording did not notice (no CAN event in that
+    // time, and every CAN frame is in order above).
+    let serial = &v["serial"];
+    assert_eq!(serial["recorded"], serial["sent"], "{serial}");
+    assert!(
+        serial["events"]["gap"].as_u64().unwrap_or(0) >= 1,
+        "{serial}"
+    );
+    assert!(
+        serial["events"]["opened"].as_u64().unwrap_or(0) >= 2,
+        "{serial}"
+    );
+    assert_eq!(serial["can_events_meanwhile"], 0, "{serial}");
+    assert!(
+        serial["can_frames_meanwhile"].as_u64().unwrap() >= 5000,
+        "{serial}"
+    );
     // Measured, not asserted (a figure, and TCG emulation inflates it):
     eprintln!(
         "CAN source CPU at {} frames/s: {:?} of one core (emulated)",

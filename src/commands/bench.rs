@@ -22,6 +22,18 @@ pub struct BenchArgs {
     /// Simulated fixes (gnss) or frames (can) to generate.
     #[arg(long, default_value_t = 200_000)]
     pub fixes: usize,
+    /// soak: hours of simulated data.
+    #[arg(long, default_value_t = 24.0)]
+    pub hours: f64,
+    /// soak: minutes of data per line of the memory curve.
+    #[arg(long, default_value_t = 60.0)]
+    pub segment_min: f64,
+    /// soak: keep the recording folder under this many GB (the quota deletes the oldest).
+    #[arg(long, default_value_t = 2.0)]
+    pub max_total_gb: f64,
+    /// soak: print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -34,6 +46,9 @@ pub enum BenchWhat {
     Analyze,
     /// Live-view latency from source read to a WebSocket client, 1 and 10 clients.
     Live,
+    /// The whole daemon for --hours of data (100 Hz VBOX + 1 kHz CAN) at full speed: memory
+    /// curve, CPU per data hour, nothing lost.
+    Soak,
 }
 
 fn checksum(body: &str) -> String {
@@ -277,6 +292,10 @@ fn bench_analyze() -> anyhow::Result<u8> {
         live: String::new(),
         no_live: true,
         start_unix_s: None,
+        repeat: false,
+        can_hz: None,
+        progress_every_s: None,
+        max_total_gb: None,
     })?;
     let files: Vec<PathBuf> = std::fs::read_dir(&dir)?
         .filter_map(|e| e.ok().map(|e| e.path()))
@@ -514,6 +533,13 @@ pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
     }
     if let BenchWhat::Analyze = a.what {
         return bench_analyze();
+    }
+    if let BenchWhat::Soak = a.what {
+        if !(a.hours > 0.0 && a.segment_min > 0.0 && a.max_total_gb > 0.0) {
+            anyhow::bail!("bench soak: --hours, --segment-min and --max-total-gb must be positive");
+        }
+        let r = super::soak::soak(a.hours, a.segment_min * 60.0, a.max_total_gb)?;
+        return super::soak::print(&r, a.json);
     }
     let fixes = sim_fixes(a.fixes);
     let vbox: Vec<u8> = fixes

@@ -63,6 +63,18 @@ pub struct DemoArgs {
     /// two runs with the same seed and start are then identical, times included.
     #[arg(long)]
     pub start_unix_s: Option<u64>,
+    /// Soak: start the session again (next seed) when it ends, until --duration.
+    #[arg(long, hide = true)]
+    pub repeat: bool,
+    /// Soak: dyno CAN at this many frames per second throughout (a multiple of 100).
+    #[arg(long, hide = true)]
+    pub can_hz: Option<u32>,
+    /// Soak: print `sim progress` on stderr every this many simulated seconds.
+    #[arg(long, hide = true)]
+    pub progress_every_s: Option<f64>,
+    /// Keep the folder under this many GB (oldest finished files deleted first).
+    #[arg(long)]
+    pub max_total_gb: Option<f64>,
 }
 
 pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
@@ -100,6 +112,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
     rc.flush_interval_ns = (a.flush_interval_s * 1e9) as u64;
     rc.max_file_bytes = a.max_file_mb.map(|m| (m * 1e6) as u64);
     rc.max_file_duration_ns = a.max_file_minutes.map(|m| (m * 60e9) as u64);
+    rc.max_total_bytes = a.max_total_gb.map(|g| (g * 1e9) as u64);
     let demo_cfg = format!(
         "# roadlog demo\nseed = {}\nspeedup = {:?}\nduration_s = {:?}\nflush_interval_s = {}\nmax_file_mb = {:?}\nmax_file_minutes = {:?}\n",
         a.seed, speedup, a.duration, a.flush_interval_s, a.max_file_mb, a.max_file_minutes
@@ -144,6 +157,9 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
         speedup,
         duration_s: a.duration,
         dbc,
+        repeat: a.repeat,
+        can_hz: a.can_hz,
+        progress_every_s: a.progress_every_s,
     };
     let (tx, rx) = crossbeam_channel::bounded(8192);
     let wall0 = std::time::Instant::now();
@@ -176,6 +192,20 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
         summary.files.len(),
         bytes as f64 / 1e6
     );
+    println!(
+        "simulator: sent {} VBOX frames, {} CAN frames",
+        totals.vbox_frames, totals.can_frames
+    );
+    println!(
+        "recorder: {} messages written, {} dropped, {} old file(s) deleted for the quota",
+        summary.recorder_written, summary.recorder_dropped, summary.recorder_deleted
+    );
+    if !a.no_live {
+        println!(
+            "live: {} envelopes queued for the live view, {} dropped (queue full)",
+            summary.live_queued, summary.live_dropped
+        );
+    }
     for f in &summary.files {
         println!("  {}", f.display());
     }

@@ -10,6 +10,7 @@ pub mod import;
 pub mod inspect;
 pub mod recover;
 pub mod run;
+pub mod soak;
 pub mod watch;
 
 use std::collections::BTreeMap;

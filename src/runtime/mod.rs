@@ -3,6 +3,7 @@
 
 pub mod clock;
 pub mod live_print;
+pub mod memory;
 pub mod pipeline;
 pub mod shutdown;
 pub mod ws_client;

@@ -65,6 +65,14 @@ pub struct RunSummary {
     pub max_speed_mps: f64,
     pub last_distance_m: f64,
     pub files: Vec<std::path::PathBuf>,
+    /// The recorder's own counts at the end: messages written, dropped (no file open),
+    /// finished files deleted for the folder quota.
+    pub recorder_written: u64,
+    pub recorder_dropped: u64,
+    pub recorder_deleted: u64,
+    /// The live server's queue at the end: envelopes queued, dropped because it was full.
+    pub live_queued: u64,
+    pub live_dropped: u64,
 }
 
 pub struct PipelineOptions {
@@ -441,6 +449,12 @@ impl Pipeline {
             }))
             .chain(self.recorder.as_ref().map(|r| r.status(clock::mono_ns())))
             .chain(self.live_sink.as_ref().map(|l| l.status()))
+            .chain(std::iter::once(Status {
+                component: "process".into(),
+                state: "running".into(),
+                counters: crate::runtime::memory::counters(),
+                detail: String::new(),
+            }))
             .collect();
         for s in statuses {
             self.live.update_status(&s);
@@ -561,10 +575,18 @@ impl Pipeline {
         self.publish_status(t);
         self.live.finish();
         if let Some(r) = self.recorder.take() {
+            let c = r.status(clock::mono_ns()).counters;
+            let get = |k: &str| c.get(k).copied().unwrap_or(0.0) as u64;
+            self.summary.recorder_written = get("messages");
+            self.summary.recorder_dropped = get("dropped");
+            self.summary.recorder_deleted = get("deleted_for_quota");
             self.summary.files = r.close();
         }
         if let Some(mut l) = self.live_sink.take() {
             l.stop();
+            let c = l.status().counters;
+            self.summary.live_queued = c.get("queued").copied().unwrap_or(0.0) as u64;
+            self.summary.live_dropped = c.get("dropped").copied().unwrap_or(0.0) as u64;
         }
         self.summary
     }

@@ -26,7 +26,7 @@ bin="$root/target/x86_64-unknown-linux-gnu/release/examples/vm_can_check"
 
 rm -rf initrd && mkdir -p initrd/{bin,dev,proc,sys,tmp,mods}
 cp /bin/busybox initrd/bin/
-for a in sh mount insmod poweroff echo cat sleep; do ln -s busybox "initrd/bin/$a"; done
+for a in sh mount mkdir insmod poweroff echo cat sleep; do ln -s busybox "initrd/bin/$a"; done
 for m in $mods; do cp "$m" initrd/mods/; done
 cp "$bin" initrd/vm_can_check
 cat > initrd/init <<'INIT'
@@ -34,6 +34,7 @@ cat > initrd/init <<'INIT'
 mount -t proc proc /proc
 mount -t sysfs sys /sys
 mount -t devtmpfs dev /dev
+mkdir -p /dev/pts && mount -t devpts devpts /dev/pts
 mount -t tmpfs tmp /tmp
 for m in can can-raw can-dev vcan; do insmod /mods/$m.ko || echo "insmod $m failed"; done
 /vm_can_check

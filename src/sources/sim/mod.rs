@@ -5,6 +5,10 @@
 //! receiver latency), its GNSS time is `start.wall + k·10 ms`, and a clock sample is sent every
 //! virtual second. `speedup` paces virtual time against the real clock (`None` = as fast as
 //! the pipeline takes it); 1.0 is real time.
+//!
+//! For the soak benchmark the session can `repeat` (a new seed each lap, time running on) and
+//! the dyno CAN can be sent at `can_hz` throughout (the two dyno messages alternating, 1 ms
+//! apart within each 10 ms sample; zeros outside the dyno part).
 
 pub mod cycle;
 pub mod scenario;
@@ -40,6 +44,12 @@ pub struct SimSource {
     pub speedup: Option<f64>,
     pub duration_s: Option<f64>,
     pub dbc: DbcDecoder,
+    /// Start the session again (next seed) when it ends, until `duration_s`.
+    pub repeat: bool,
+    /// Dyno CAN frames per second throughout (a multiple of 100); `None`: the session's own.
+    pub can_hz: Option<u32>,
+    /// Print `sim progress t_s=…` on stderr every this many simulated seconds.
+    pub progress_every_s: Option<f64>,
 }
 
 /// What the simulator sent.
@@ -84,9 +94,37 @@ impl SimSource {
         let real_start = clock::mono_ns();
         let mut totals = SimTotals::default();
         let mut next_clock_s = 1.0;
-        for s in Scenario::new(self.params.clone()) {
+        let mut next_progress_s = self.progress_every_s.unwrap_or(f64::INFINITY);
+        let mut lap = 0u64;
+        let mut offset_s = 0.0;
+        let mut lap_starts_at: Option<f64> = None;
+        let mut scenario = Scenario::new(self.params.clone());
+        loop {
+            let Some(mut s) = scenario.next() else {
+                if !self.repeat {
+                    break;
+                }
+                lap += 1;
+                lap_starts_at = Some(totals.simulated_s + 0.01);
+                let mut p = self.params.clone();
+                p.seed = p.seed.wrapping_add(lap);
+                scenario = Scenario::new(p);
+                continue;
+            };
+            // A new lap's first sample comes 10 ms after the last one: no gap, no overlap.
+            if let Some(t) = lap_starts_at.take() {
+                offset_s = t - s.t_s;
+            }
+            s.t_s += offset_s;
             if self.duration_s.is_some_and(|d| s.t_s > d + 1e-6) {
                 break;
+            }
+            if s.t_s >= next_progress_s {
+                next_progress_s += self.progress_every_s.unwrap_or(f64::INFINITY);
+                eprintln!(
+                    "sim progress t_s={:.0} vbox_frames={} can_frames={}",
+                    s.t_s, totals.vbox_frames, totals.can_frames
+                );
             }
             let t_ns = (s.t_s * NS_PER_S).round() as u64;
             if let Some(speedup) = self.speedup {
@@ -119,7 +157,13 @@ impl SimSource {
                 break;
             }
             totals.vbox_frames += 1;
-            if let (Some(d), Some(tm), Some(rm)) = (s.dyno, &torque_msg, &roller_msg) {
+            let per_sample = self.can_hz.map_or(2, |hz| (hz / 100).max(1)) as u64;
+            let dyno = match (s.dyno, self.can_hz) {
+                (Some(d), _) => Some(d),
+                (None, Some(_)) => Some(scenario::DynoSample::default()),
+                (None, None) => None,
+            };
+            if let (Some(d), Some(tm), Some(rm)) = (dyno, &torque_msg, &roller_msg) {
                 let a: BTreeMap<&str, f64> = [
                     ("EngineTorque", d.engine_torque_nm),
                     ("EngineSpeed", d.engine_rpm),
@@ -133,12 +177,19 @@ impl SimSource {
                     ("RollerPower", d.roller_power_kw),
                 ]
                 .into();
-                for (k, (m, vals)) in [(tm, a), (rm, b)].into_iter().enumerate() {
-                    let t = mono + 1_000_000 * (k as u64 + 1);
+                let frames = [(tm, encode(tm, &a)), (rm, encode(rm, &b))];
+                for k in 0..per_sample {
+                    let (m, data) = &frames[(k % 2) as usize];
+                    // 1 ms apart after the VBOX frame; at a set rate, spread over the sample.
+                    let dt = match self.can_hz {
+                        Some(_) => 10_000_000 * (k + 1) / (per_sample + 1),
+                        None => 1_000_000 * (k + 1),
+                    };
+                    let t = mono + dt;
                     let input = Input::Can {
                         t_mono_ns: t,
-                        kernel_ns: Some(self.start.wall_ns + t_ns + 1_000_000 * (k as u64 + 1)),
-                        frame: CanFrame::new("sim0", m.id, m.extended, &encode(m, &vals)),
+                        kernel_ns: Some(self.start.wall_ns + t_ns + dt),
+                        frame: CanFrame::new("sim0", m.id, m.extended, data),
                     };
                     if tx.send(input).is_err() {
                         return totals;

@@ -65,7 +65,7 @@ impl SimParams {
 }
 
 /// The dyno's readings at one instant.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct DynoSample {
     pub engine_torque_nm: f64,
     pub engine_rpm: f64,

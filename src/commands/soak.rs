@@ -1,0 +1,396 @@
+//! `roadlog bench soak`: the whole daemon for many hours of simulated vehicle data at full
+//! speed — 100 Hz `$VBOX3i` frames and dyno CAN at 1 kHz through the decoders, time base,
+//! analyses, recorder (with its folder quota) and live server — run as a child process and
+//! watched from outside through `/proc`: resident memory per segment of data time (the
+//! curve), CPU seconds per data hour (what it would cost at real-time rates), and counts
+//! that show nothing was lost. The simulator's own CPU is measured alone on the same data, so
+//! the daemon's share can be told apart.
+
+use serde::Serialize;
+use std::io::{BufRead, BufReader};
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::{Duration, Instant};
+
+/// Frames per second of the simulated dyno CAN bus.
+pub const CAN_HZ: u32 = 1000;
+/// The first full simulated session (drive cycle, coast-downs, dyno) is over by then.
+pub const FIRST_SESSION_S: f64 = 7200.0;
+
+/// Fixes per second of the simulated VBOX.
+pub const GNSS_HZ: u64 = 100;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Segment {
+    /// Data time at the end of the segment (s).
+    pub data_end_s: f64,
+    pub max_rss_kib: u64,
+    /// Child CPU (user + system) spent while in this segment (s).
+    pub cpu_s: f64,
+    pub wall_s: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct SoakReport {
+    pub hours: f64,
+    pub segment_s: f64,
+    pub segments: Vec<Segment>,
+    pub wall_s: f64,
+    pub cpu_s: f64,
+    pub max_rss_kib: u64,
+    pub expected_fixes: u64,
+    pub expected_can_frames: u64,
+    /// What the simulator sent, and what the pipeline decoded of it.
+    pub sent_vbox_frames: u64,
+    pub sent_can_frames: u64,
+    pub fixes: u64,
+    pub can_frames: u64,
+    pub recorder_written: u64,
+    pub recorder_dropped: u64,
+    pub files_deleted_for_quota: u64,
+    /// The live server's queue (no client connected): what it dropped when full. At full
+    /// speed it falls behind by design (it never slows the recorder); at real time it drops
+    /// nothing.
+    pub live_queued: u64,
+    pub live_dropped: u64,
+    /// Messages in the files still on disk (their summary statistics).
+    pub messages_in_kept_files: u64,
+    /// The simulator alone generating one hour of the same data (s of CPU).
+    pub sim_cpu_s_per_hour: f64,
+    /// max RSS of the last segment / of the first.
+    pub rss_last_over_first: f64,
+    /// max RSS of the last segment / the highest of the first session (the first
+    /// [`FIRST_SESSION_S`]: the simulated session's drive, coast-downs and dyno sweep take 1.54 h,
+    /// so the first hour alone has seen no dyno sweep, no rotation and no quota yet).
+    pub rss_last_over_first_session: f64,
+    pub cpu_s_per_data_hour: f64,
+    /// Share of one core at real-time rates, daemon + simulator, and daemon alone.
+    pub core_share_real_time: f64,
+    pub core_share_real_time_without_sim: f64,
+}
+
+fn proc_rss_kib(pid: u32) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    s.lines()
+        .find_map(|l| l.strip_prefix("VmRSS:"))?
+        .trim()
+        .trim_end_matches("kB")
+        .trim()
+        .parse()
+        .ok()
+}
+
+/// User + system CPU of a running process (s), from `/proc/PID/stat`.
+fn proc_cpu_s(pid: u32) -> Option<f64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the command name (which may hold spaces) start at state (field 3).
+    let rest = &s[s.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let hz = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    Some(ticks / hz)
+}
+
+/// CPU seconds of the simulator alone generating `seconds` of the soak's data (its frames
+/// built and handed to a channel whose reader drops them).
+fn sim_alone_cpu_s(seconds: f64) -> anyhow::Result<f64> {
+    use crate::core::decode::dbc::DbcDecoder;
+    use crate::sources::sim::SimSource;
+    use crate::sources::sim::scenario::SimParams;
+    let (tx, rx) = crossbeam_channel::bounded(8192);
+    let sink = std::thread::spawn(move || for _ in rx {});
+    let sim = SimSource {
+        params: SimParams::new(crate::config::Vehicle::default()),
+        start: crate::runtime::clock::sample(),
+        speedup: None,
+        duration_s: Some(seconds),
+        dbc: DbcDecoder::from_text(crate::config::BUILTIN_DYNO_DBC)?,
+        repeat: true,
+        can_hz: Some(CAN_HZ),
+        progress_every_s: None,
+    };
+    let cpu = std::thread::spawn(move || {
+        let t0 = thread_cpu_s();
+        sim.run(tx);
+        thread_cpu_s() - t0
+    })
+    .join()
+    .map_err(|_| anyhow::anyhow!("simulator thread failed"))?;
+    let _ = sink.join();
+    Ok(cpu)
+}
+
+fn thread_cpu_s() -> f64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: a valid out-pointer.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
+}
+
+/// Messages in the MCAP files of `dir` (from each file's statistics record).
+fn messages_in(dir: &Path) -> anyhow::Result<u64> {
+    let mut n = 0;
+    for e in std::fs::read_dir(dir)? {
+        let p = e?.path();
+        if p.extension().is_some_and(|x| x == "mcap") {
+            let bytes = std::fs::read(&p)?;
+            let s = mcap::Summary::read(&bytes)?
+                .ok_or_else(|| anyhow::anyhow!("{}: no summary", p.display()))?;
+            n += s.stats.map_or(0, |s| s.message_count);
+        }
+    }
+    Ok(n)
+}
+
+fn number_after(line: &str, key: &str) -> Option<u64> {
+    let i = line.find(key)?;
+    line[..i].split_whitespace().last()?.parse().ok()
+}
+
+/// Run the soak: `hours` of data, memory and CPU per `segment_s` of data time.
+pub fn soak(hours: f64, segment_s: f64, max_total_gb: f64) -> anyhow::Result<SoakReport> {
+    let dir = std::env::temp_dir().join(format!("roadlog-soak-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let duration_s = hours * 3600.0;
+    let exe = std::env::current_exe()?;
+    let wall0 = Instant::now();
+    let mut child = Command::new(exe)
+        .args([
+            "demo",
+            "--quiet",
+            "--speedup",
+            "max",
+            "--repeat",
+            "--live",
+            "127.0.0.1:0",
+        ])
+        .arg("--can-hz")
+        .arg(CAN_HZ.to_string())
+        .arg("--duration")
+        .arg(format!("{duration_s}s"))
+        .arg("--progress-every-s")
+        .arg((segment_s / 10.0).to_string())
+        .args(["--max-file-mb", "200"])
+        .arg("--max-total-gb")
+        .arg(max_total_gb.to_string())
+        .arg("--out")
+        .arg(&dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()?;
+    let pid = child.id();
+    // Data time reached, in ms, as the simulator reports it.
+    let data_ms = Arc::new(AtomicU64::new(0));
+    let stderr = child
+        .stderr
+        .take()
+        .ok_or_else(|| anyhow::anyhow!("no stderr"))?;
+    let reader = {
+        let data_ms = data_ms.clone();
+        std::thread::spawn(move || {
+            let mut other = vec![];
+            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
+                match line
+                    .strip_prefix("sim progress t_s=")
+                    .and_then(|r| r.split_whitespace().next()?.parse::<f64>().ok())
+                {
+                    Some(t) => data_ms.store((t * 1000.0) as u64, Ordering::Relaxed),
+                    None => other.push(line),
+                }
+            }
+            other
+        })
+    };
+    let mut segments: Vec<Segment> = vec![];
+    let (mut seg_rss, mut seg_cpu0, mut seg_wall0) = (0u64, 0.0, Instant::now());
+    let mut last_cpu = 0.0;
+    let status = loop {
+        if let Some(st) = child.try_wait()? {
+            break st;
+        }
+        let t = data_ms.load(Ordering::Relaxed) as f64 / 1000.0;
+        let (rss, cpu) = (proc_rss_kib(pid), proc_cpu_s(pid));
+        if let Some(c) = cpu {
+            last_cpu = c;
+        }
+        let seg_end = (segments.len() + 1) as f64 * segment_s;
+        if t >= seg_end - 1e-6 {
+            segments.push(Segment {
+                data_end_s: seg_end,
+                max_rss_kib: seg_rss,
+                cpu_s: last_cpu - seg_cpu0,
+                wall_s: seg_wall0.elapsed().as_secs_f64(),
+            });
+            (seg_rss, seg_cpu0, seg_wall0) = (0, last_cpu, Instant::now());
+        }
+        seg_rss = seg_rss.max(rss.unwrap_or(0));
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let wall_s = wall0.elapsed().as_secs_f64();
+    let log = reader.join().unwrap_or_default();
+    let mut out = String::new();
+    if let Some(mut o) = child.stdout.take() {
+        std::io::Read::read_to_string(&mut o, &mut out)?;
+    }
+    if !status.success() {
+        anyhow::bail!("the daemon failed ({status}): {}", log.join("\n"));
+    }
+    // The last partial segment (the run ends at the whole duration).
+    if segments
+        .last()
+        .is_none_or(|s| s.data_end_s < duration_s - 1e-6)
+        && seg_rss > 0
+    {
+        segments.push(Segment {
+            data_end_s: duration_s,
+            max_rss_kib: seg_rss,
+            cpu_s: last_cpu - seg_cpu0,
+            wall_s: seg_wall0.elapsed().as_secs_f64(),
+        });
+    }
+    let line = |key: &str| out.lines().find(|l| l.contains(key)).unwrap_or("");
+    let sim_line = line("GNSS fixes");
+    let rec_line = line("messages written");
+    let sent_line = line("simulator: sent");
+    let sent_vbox_frames = number_after(sent_line, "VBOX frames").unwrap_or(0);
+    let sent_can_frames = number_after(sent_line, "CAN frames").unwrap_or(0);
+    let fixes = number_after(sim_line, "GNSS fixes").unwrap_or(0);
+    let can_frames = number_after(sim_line, "CAN frames").unwrap_or(0);
+    let recorder_written = number_after(rec_line, "messages written").unwrap_or(0);
+    let recorder_dropped = number_after(rec_line, "dropped").unwrap_or(u64::MAX);
+    let files_deleted_for_quota = number_after(rec_line, "old file(s)").unwrap_or(0);
+    let live_line = line("queued for the live view");
+    let live_queued = number_after(live_line, "envelopes queued").unwrap_or(0);
+    let live_dropped = number_after(live_line, "dropped").unwrap_or(0);
+    let messages_in_kept_files = messages_in(&dir)?;
+    let _ = std::fs::remove_dir_all(&dir);
+    // The whole child's CPU, from the kernel's accounting of waited-for children.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: a valid out-pointer.
+    unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut ru) };
+    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    let cpu_s = tv(ru.ru_utime) + tv(ru.ru_stime);
+    let sim_cpu_s_per_hour =
+        sim_alone_cpu_s(3600.0_f64.min(duration_s))? * 3600.0 / 3600.0_f64.min(duration_s);
+    let cpu_s_per_data_hour = cpu_s / hours;
+    let first = segments.first().map_or(0, |s| s.max_rss_kib);
+    let last = segments.last().map_or(0, |s| s.max_rss_kib);
+    let first_session = segments
+        .iter()
+        .filter(|s| s.data_end_s <= FIRST_SESSION_S + 1e-6)
+        .map(|s| s.max_rss_kib)
+        .max()
+        .unwrap_or(first);
+    Ok(SoakReport {
+        hours,
+        segment_s,
+        max_rss_kib: segments.iter().map(|s| s.max_rss_kib).max().unwrap_or(0),
+        wall_s,
+        cpu_s,
+        expected_fixes: (duration_s as u64) * GNSS_HZ,
+        expected_can_frames: (duration_s as u64) * CAN_HZ as u64,
+        sent_vbox_frames,
+        sent_can_frames,
+        fixes,
+        can_frames,
+        recorder_written,
+        recorder_dropped,
+        files_deleted_for_quota,
+        live_queued,
+        live_dropped,
+        messages_in_kept_files,
+        sim_cpu_s_per_hour,
+        rss_last_over_first: if first > 0 {
+            last as f64 / first as f64
+        } else {
+            f64::NAN
+        },
+        rss_last_over_first_session: if first_session > 0 {
+            last as f64 / first_session as f64
+        } else {
+            f64::NAN
+        },
+        cpu_s_per_data_hour,
+        core_share_real_time: cpu_s_per_data_hour / 3600.0,
+        core_share_real_time_without_sim: (cpu_s_per_data_hour - sim_cpu_s_per_hour) / 3600.0,
+        segments,
+    })
+}
+
+/// Print the report; exit code 1 when a target is missed.
+pub fn print(r: &SoakReport, json: bool) -> anyhow::Result<u8> {
+    // Expected counts are printed for orientation (the simulator's last sample may fall a hair
+    // either side of the duration); loss is what was sent and not decoded or not recorded.
+    let lost = r.fixes != r.sent_vbox_frames
+        || r.can_frames != r.sent_can_frames
+        || r.recorder_dropped != 0;
+    let flat = (r.rss_last_over_first_session - 1.0).abs() <= 0.05;
+    let small = r.max_rss_kib < 30 * 1024;
+    let cheap = r.core_share_real_time < 0.02;
+    if json {
+        println!("{}", serde_json::to_string_pretty(r)?);
+    } else {
+        println!(
+            "soak: {:.1} h of data (100 Hz VBOX 3i + {CAN_HZ} Hz dyno CAN, analyses, recorder, live server) in {:.0} s",
+            r.hours, r.wall_s
+        );
+        println!("  data time   max RSS    CPU     wall");
+        for s in &r.segments {
+            println!(
+                "  {:>7.2} h  {:>6.1} MB  {:>5.1} s  {:>5.1} s",
+                s.data_end_s / 3600.0,
+                s.max_rss_kib as f64 / 1024.0,
+                s.cpu_s,
+                s.wall_s
+            );
+        }
+        println!(
+            "  counts: {} fixes of {} sent ({} expected), {} CAN frames of {} sent ({}); recorder wrote {} messages, dropped {}; \
+             {} old files deleted for the quota, {} messages in the files kept; \
+             live queue {} queued, {} dropped",
+            r.fixes,
+            r.sent_vbox_frames,
+            r.expected_fixes,
+            r.can_frames,
+            r.sent_can_frames,
+            r.expected_can_frames,
+            r.recorder_written,
+            r.recorder_dropped,
+            r.files_deleted_for_quota,
+            r.messages_in_kept_files,
+            r.live_queued,
+            r.live_dropped
+        );
+        println!(
+            "  CPU per data hour: {:.1} s = {:.2} % of one core at real time \
+             (the simulator alone: {:.1} s per hour; without it {:.2} %)",
+            r.cpu_s_per_data_hour,
+            r.core_share_real_time * 100.0,
+            r.sim_cpu_s_per_hour,
+            r.core_share_real_time_without_sim * 100.0
+        );
+        let mark = |ok: bool| if ok { "ok" } else { "MISSED" };
+        println!(
+            "  targets: nothing lost {}; RSS flat: last hour / first session {:.3} {} \
+             (last / first hour {:.3}); max RSS {:.1} MB < 30 MB {}; < 2 % of a core {}",
+            mark(!lost),
+            r.rss_last_over_first_session,
+            mark(flat),
+            r.rss_last_over_first,
+            r.max_rss_kib as f64 / 1024.0,
+            mark(small),
+            mark(cheap)
+        );
+    }
+    Ok(if !lost && flat && small && cheap {
+        0
+    } else {
+        1
+    })
+}

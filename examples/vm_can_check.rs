@@ -60,9 +60,8 @@ fn pace(sock: &CanSocket, from: u32, rate: u32, secs: u32) -> u32 {
     n
 }
 
-/// A VBOX 3i frame `k` of a 100 Hz stream starting at `t0_ns` (UTC).
-fn vbox_frame(t0_ns: u64, k: u64) -> Vec<u8> {
-    let t = t0_ns + k * 10_000_000;
+/// A VBOX 3i frame with the fix time `t` (UTC ns).
+fn vbox_frame(t: u64) -> Vec<u8> {
     let fix = roadlog::core::event::GnssFix {
         satellites: Some(10),
         time_of_day_s: Some((t % 86_400_000_000_000) as f64 / 1e9),
@@ -92,7 +91,6 @@ fn serial_unplug_replug(
     n: u64,
 ) -> u64 {
     use std::io::Write;
-    let t0 = clock::sample().wall_ns;
     let mut k = 0;
     let mut pair = Some(first);
     for round in 0..2 {
@@ -104,7 +102,9 @@ fn serial_unplug_replug(
             std::thread::sleep(Duration::from_millis(1500)); // the source's backoff reopens it
         }
         for _ in 0..n {
-            let _ = master.write_all(&vbox_frame(t0, k));
+            // The fix time is now, on the 10 ms grid, as a receiver's would be.
+            let now = clock::sample().wall_ns;
+            let _ = master.write_all(&vbox_frame(now - now % 10_000_000));
             k += 1;
             std::thread::sleep(Duration::from_millis(10));
         }
@@ -224,6 +224,7 @@ fn main() {
     let mut serial_kinds = std::collections::BTreeMap::<String, u32>::new();
     let mut can_events_during_serial_unplug = 0u32;
     let mut gnss_recorded = 0u64;
+    let mut other_events: Vec<String> = vec![];
     // (log_time s, cpu_s) of every can_socket status, to find the load phase's CPU use.
     let mut cpu_samples: Vec<(f64, f64)> = vec![];
     for r in Replay::open(&summary.files).expect("replay") {
@@ -248,6 +249,9 @@ fn main() {
                 *serial_kinds.entry(n.kind).or_insert(0) += 1;
             }
             Some(Payload::Gnss(_)) => gnss_recorded += 1,
+            Some(Payload::Event(n)) if n.component == "clock" || n.component == "recorder" => {
+                other_events.push(format!("{} {}: {}", n.component, n.kind, n.detail));
+            }
             Some(Payload::Status(s)) if s.component == "can_socket" => {
                 if let Some(c) = s.counters.get("cpu_s") {
                     cpu_samples.push((r.log_time_ns as f64 / 1e9, *c));
@@ -288,6 +292,7 @@ fn main() {
         "events": kinds,
         "socket_status": last_socket_status,
         "files": summary.files.len(),
+        "clock_and_recorder_events": other_events,
         "serial": {
             "sent": gnss_sent,
             "recorded": gnss_recorded,

@@ -1,18 +1,20 @@
-//! The short soak (CI's version of `roadlog bench soak --hours 24`): three hours of simulated
-//! vehicle data (100 Hz VBOX 3i + 1 kHz dyno CAN) through the whole daemon — analyses,
+//! The short soak (CI's version of `roadlog bench soak --hours 24`): two hours of simulated
+//! vehicle data (100 Hz VBOX 3i + 1 kHz dyno CAN) after the 2 h warm-up, through the whole daemon — analyses,
 //! recorder with rotation and quota, live server — at full speed, watched through `/proc`.
 //! Memory is asserted (flat, bounded); CPU is printed, never asserted.
 
 mod common;
 
 #[test]
-fn three_hours_of_data_lose_nothing_and_memory_stays_flat() {
+fn two_hours_after_warm_up_lose_nothing_and_memory_stays_flat() {
     let out = common::bin()
         .args([
             "bench",
             "soak",
             "--hours",
-            "3",
+            "2",
+            "--warmup-hours",
+            "2",
             "--segment-min",
             "60",
             "--json",
@@ -44,21 +46,27 @@ fn three_hours_of_data_lose_nothing_and_memory_stays_flat() {
     assert_eq!(
         n("recorder_written"),
         n("messages_in_kept_files"),
-        "every message the recorder wrote is in the files (no quota deletion at 3 h)"
+        "every message the recorder wrote is in the files (no quota deletion at 4 h)"
     );
     let segs = r["segments"].as_array().unwrap();
-    assert_eq!(segs.len(), 3, "one memory figure per data hour");
+    assert_eq!(
+        segs.len(),
+        4,
+        "one memory figure per data hour, warm-up included"
+    );
+    assert_eq!(segs[1]["warmup"], true);
+    assert_eq!(segs[2]["warmup"], false);
     let rss: Vec<u64> = segs
         .iter()
         .map(|s| s["max_rss_kib"].as_u64().unwrap())
         .collect();
     assert!(rss.iter().all(|k| *k < 30 * 1024), "{rss:?} KiB");
-    // The third hour against the first session (hours 1–2: drive cycle, coast-downs, dyno
-    // sweep, first rotation): no creep.
-    let ratio = rss[2] as f64 / rss[0].max(rss[1]) as f64;
+    // The last hour against the first after the warm-up (which saw the drive cycle, the
+    // coast-downs, the dyno sweep and the first rotation): no creep.
+    let ratio = rss[3] as f64 / rss[2] as f64;
     assert!(
         (ratio - 1.0).abs() <= 0.05,
-        "max RSS of hour 3 / first session = {ratio:.3} ({rss:?} KiB)"
+        "max RSS of hour 4 / hour 3 = {ratio:.3} ({rss:?} KiB)"
     );
-    assert_eq!(r["rss_last_over_first_session"].as_f64().unwrap(), ratio);
+    assert_eq!(r["rss_last_over_first"].as_f64().unwrap(), ratio);
 }

@@ -25,6 +25,9 @@ pub struct BenchArgs {
     /// soak: hours of simulated data.
     #[arg(long, default_value_t = 24.0)]
     pub hours: f64,
+    /// soak: hours of data run first as a warm-up, printed but not judged.
+    #[arg(long, default_value_t = 2.0)]
+    pub warmup_hours: f64,
     /// soak: minutes of data per line of the memory curve.
     #[arg(long, default_value_t = 60.0)]
     pub segment_min: f64,
@@ -535,10 +538,18 @@ pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
         return bench_analyze();
     }
     if let BenchWhat::Soak = a.what {
-        if !(a.hours > 0.0 && a.segment_min > 0.0 && a.max_total_gb > 0.0) {
-            anyhow::bail!("bench soak: --hours, --segment-min and --max-total-gb must be positive");
+        if !(a.hours > 0.0 && a.segment_min > 0.0 && a.max_total_gb > 0.0 && a.warmup_hours >= 0.0)
+        {
+            anyhow::bail!(
+                "bench soak: --hours, --segment-min and --max-total-gb must be positive, --warmup-hours not negative"
+            );
         }
-        let r = super::soak::soak(a.hours, a.segment_min * 60.0, a.max_total_gb)?;
+        let r = super::soak::soak(
+            a.hours,
+            a.warmup_hours,
+            a.segment_min * 60.0,
+            a.max_total_gb,
+        )?;
         return super::soak::print(&r, a.json);
     }
     let fixes = sim_fixes(a.fixes);

@@ -5,6 +5,11 @@
 //! curve), CPU seconds per data hour (what it would cost at real-time rates), and counts
 //! that show nothing was lost. The simulator's own CPU is measured alone on the same data, so
 //! the daemon's share can be told apart.
+//!
+//! A warm-up (default 2 h of data: the simulated session — drive cycle, coast-downs, dyno
+//! sweep — takes 1.54 h) runs first and is printed but not judged: the first hour of a cold
+//! daemon has seen no dyno sweep, file rotation or quota yet, so it is not a baseline for
+//! "flat". Flat means the max RSS of the last hour is within 5 % of the first hour after it.
 
 use serde::Serialize;
 use std::io::{BufRead, BufReader};
@@ -16,9 +21,6 @@ use std::time::{Duration, Instant};
 
 /// Frames per second of the simulated dyno CAN bus.
 pub const CAN_HZ: u32 = 1000;
-/// The first full simulated session (drive cycle, coast-downs, dyno) is over by then.
-pub const FIRST_SESSION_S: f64 = 7200.0;
-
 /// Fixes per second of the simulated VBOX.
 pub const GNSS_HZ: u64 = 100;
 
@@ -30,11 +32,14 @@ pub struct Segment {
     /// Child CPU (user + system) spent while in this segment (s).
     pub cpu_s: f64,
     pub wall_s: f64,
+    /// Part of the warm-up (not judged).
+    pub warmup: bool,
 }
 
 #[derive(Debug, Clone, Serialize)]
 pub struct SoakReport {
     pub hours: f64,
+    pub warmup_hours: f64,
     pub segment_s: f64,
     pub segments: Vec<Segment>,
     pub wall_s: f64,
@@ -59,12 +64,10 @@ pub struct SoakReport {
     pub messages_in_kept_files: u64,
     /// The simulator alone generating one hour of the same data (s of CPU).
     pub sim_cpu_s_per_hour: f64,
-    /// max RSS of the last segment / of the first.
+    /// max RSS of the last segment / of the first after the warm-up (the target: within 5 %).
     pub rss_last_over_first: f64,
-    /// max RSS of the last segment / the highest of the first session (the first
-    /// [`FIRST_SESSION_S`]: the simulated session's drive, coast-downs and dyno sweep take 1.54 h,
-    /// so the first hour alone has seen no dyno sweep, no rotation and no quota yet).
-    pub rss_last_over_first_session: f64,
+    /// max RSS of the last segment / of the very first, cold one (for the record).
+    pub rss_last_over_cold_start: f64,
     pub cpu_s_per_data_hour: f64,
     /// Share of one core at real-time rates, daemon + simulator, and daemon alone.
     pub core_share_real_time: f64,
@@ -154,10 +157,16 @@ fn number_after(line: &str, key: &str) -> Option<u64> {
 }
 
 /// Run the soak: `hours` of data, memory and CPU per `segment_s` of data time.
-pub fn soak(hours: f64, segment_s: f64, max_total_gb: f64) -> anyhow::Result<SoakReport> {
+pub fn soak(
+    hours: f64,
+    warmup_hours: f64,
+    segment_s: f64,
+    max_total_gb: f64,
+) -> anyhow::Result<SoakReport> {
     let dir = std::env::temp_dir().join(format!("roadlog-soak-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
-    let duration_s = hours * 3600.0;
+    let warmup_s = warmup_hours * 3600.0;
+    let duration_s = (hours + warmup_hours) * 3600.0;
     let exe = std::env::current_exe()?;
     let wall0 = Instant::now();
     let mut child = Command::new(exe)
@@ -226,6 +235,7 @@ pub fn soak(hours: f64, segment_s: f64, max_total_gb: f64) -> anyhow::Result<Soa
                 max_rss_kib: seg_rss,
                 cpu_s: last_cpu - seg_cpu0,
                 wall_s: seg_wall0.elapsed().as_secs_f64(),
+                warmup: seg_end <= warmup_s + 1e-6,
             });
             (seg_rss, seg_cpu0, seg_wall0) = (0, last_cpu, Instant::now());
         }
@@ -252,6 +262,7 @@ pub fn soak(hours: f64, segment_s: f64, max_total_gb: f64) -> anyhow::Result<Soa
             max_rss_kib: seg_rss,
             cpu_s: last_cpu - seg_cpu0,
             wall_s: seg_wall0.elapsed().as_secs_f64(),
+            warmup: false,
         });
     }
     let line = |key: &str| out.lines().find(|l| l.contains(key)).unwrap_or("");
@@ -278,17 +289,17 @@ pub fn soak(hours: f64, segment_s: f64, max_total_gb: f64) -> anyhow::Result<Soa
     let cpu_s = tv(ru.ru_utime) + tv(ru.ru_stime);
     let sim_cpu_s_per_hour =
         sim_alone_cpu_s(3600.0_f64.min(duration_s))? * 3600.0 / 3600.0_f64.min(duration_s);
-    let cpu_s_per_data_hour = cpu_s / hours;
-    let first = segments.first().map_or(0, |s| s.max_rss_kib);
-    let last = segments.last().map_or(0, |s| s.max_rss_kib);
-    let first_session = segments
+    let cpu_s_per_data_hour = cpu_s / (hours + warmup_hours);
+    let cold = segments.first().map_or(0, |s| s.max_rss_kib);
+    let first = segments
         .iter()
-        .filter(|s| s.data_end_s <= FIRST_SESSION_S + 1e-6)
-        .map(|s| s.max_rss_kib)
-        .max()
-        .unwrap_or(first);
+        .find(|s| !s.warmup)
+        .map_or(0, |s| s.max_rss_kib);
+    let last = segments.last().map_or(0, |s| s.max_rss_kib);
+    let ratio = |a: u64, b: u64| if b > 0 { a as f64 / b as f64 } else { f64::NAN };
     Ok(SoakReport {
         hours,
+        warmup_hours,
         segment_s,
         max_rss_kib: segments.iter().map(|s| s.max_rss_kib).max().unwrap_or(0),
         wall_s,
@@ -306,16 +317,8 @@ pub fn soak(hours: f64, segment_s: f64, max_total_gb: f64) -> anyhow::Result<Soa
         live_dropped,
         messages_in_kept_files,
         sim_cpu_s_per_hour,
-        rss_last_over_first: if first > 0 {
-            last as f64 / first as f64
-        } else {
-            f64::NAN
-        },
-        rss_last_over_first_session: if first_session > 0 {
-            last as f64 / first_session as f64
-        } else {
-            f64::NAN
-        },
+        rss_last_over_first: ratio(last, first),
+        rss_last_over_cold_start: ratio(last, cold),
         cpu_s_per_data_hour,
         core_share_real_time: cpu_s_per_data_hour / 3600.0,
         core_share_real_time_without_sim: (cpu_s_per_data_hour - sim_cpu_s_per_hour) / 3600.0,
@@ -330,24 +333,25 @@ pub fn print(r: &SoakReport, json: bool) -> anyhow::Result<u8> {
     let lost = r.fixes != r.sent_vbox_frames
         || r.can_frames != r.sent_can_frames
         || r.recorder_dropped != 0;
-    let flat = (r.rss_last_over_first_session - 1.0).abs() <= 0.05;
+    let flat = (r.rss_last_over_first - 1.0).abs() <= 0.05;
     let small = r.max_rss_kib < 30 * 1024;
     let cheap = r.core_share_real_time < 0.02;
     if json {
         println!("{}", serde_json::to_string_pretty(r)?);
     } else {
         println!(
-            "soak: {:.1} h of data (100 Hz VBOX 3i + {CAN_HZ} Hz dyno CAN, analyses, recorder, live server) in {:.0} s",
-            r.hours, r.wall_s
+            "soak: {:.1} h of data after {:.1} h of warm-up (100 Hz VBOX 3i + {CAN_HZ} Hz dyno CAN, analyses, recorder, live server) in {:.0} s",
+            r.hours, r.warmup_hours, r.wall_s
         );
         println!("  data time   max RSS    CPU     wall");
         for s in &r.segments {
             println!(
-                "  {:>7.2} h  {:>6.1} MB  {:>5.1} s  {:>5.1} s",
+                "  {:>7.2} h  {:>6.1} MB  {:>5.1} s  {:>5.1} s{}",
                 s.data_end_s / 3600.0,
                 s.max_rss_kib as f64 / 1024.0,
                 s.cpu_s,
-                s.wall_s
+                s.wall_s,
+                if s.warmup { "  (warm-up)" } else { "" }
             );
         }
         println!(
@@ -377,12 +381,12 @@ pub fn print(r: &SoakReport, json: bool) -> anyhow::Result<u8> {
         );
         let mark = |ok: bool| if ok { "ok" } else { "MISSED" };
         println!(
-            "  targets: nothing lost {}; RSS flat: last hour / first session {:.3} {} \
-             (last / first hour {:.3}); max RSS {:.1} MB < 30 MB {}; < 2 % of a core {}",
+            "  targets: nothing lost {}; RSS flat: last hour / first hour after warm-up {:.3} {} \
+             (last / cold first hour {:.3}); max RSS {:.1} MB < 30 MB {}; < 2 % of a core {}",
             mark(!lost),
-            r.rss_last_over_first_session,
-            mark(flat),
             r.rss_last_over_first,
+            mark(flat),
+            r.rss_last_over_cold_start,
             r.max_rss_kib as f64 / 1024.0,
             mark(small),
             mark(cheap)

@@ -30,6 +30,26 @@ struct Counters {
     logged: AtomicU64,
     clients: AtomicU64,
     channels: AtomicU64,
+    /// High-rate envelopes not queued because no client was connected.
+    idle_skipped: AtomicU64,
+}
+
+/// The channels that come many times a second (fixes, CAN, instantaneous power). With no
+/// client connected they are not queued at all: queueing wakes the live thread a thousand
+/// times a second for nothing (measured at real time: 0.55 % of a core of the 2.15 % the
+/// whole demo took). They reappear on the next message after a client connects; everything
+/// else (status, events, analysis results) is always queued, so its channels are advertised
+/// to a client that connects later.
+fn is_high_rate(p: &crate::core::event::Payload) -> bool {
+    use crate::core::analysis::Output;
+    use crate::core::event::Payload;
+    matches!(
+        p,
+        Payload::Gnss(_)
+            | Payload::CanFrame(_)
+            | Payload::CanSignals(_)
+            | Payload::Analysis(Output::Power(_))
+    )
 }
 
 /// The running live server.
@@ -78,6 +98,10 @@ impl LiveSink {
     /// Offer an envelope to the live view; never blocks.
     pub fn send(&self, env: &Envelope) {
         let Some(tx) = &self.tx else { return };
+        if self.counters.clients.load(Ordering::Relaxed) == 0 && is_high_rate(&env.payload) {
+            self.counters.idle_skipped.fetch_add(1, Ordering::Relaxed);
+            return;
+        }
         match tx.try_send(env.clone()) {
             Ok(()) => {
                 self.counters.queued.fetch_add(1, Ordering::Relaxed);
@@ -104,6 +128,10 @@ impl LiveSink {
                 (
                     "dropped".to_string(),
                     c.dropped.load(Ordering::Relaxed) as f64,
+                ),
+                (
+                    "skipped_no_client".to_string(),
+                    c.idle_skipped.load(Ordering::Relaxed) as f64,
                 ),
                 (
                     "logged".to_string(),

@@ -249,7 +249,7 @@ fn garbage(rng: &mut impl Rng, n: usize) -> (Vec<u8>, u64) {
     (out, bad_frames)
 }
 
-/// 2.3 MB of garbage (3.3 minutes at 115 200 baud), sent at ten times the line rate before the
+/// About 2.4 MB of garbage (3.5 minutes at 115 200 baud), sent at ten times the line rate before the
 /// receiver was ever detected and again after: nothing decodes from it, the daemon stays up
 /// with bounded memory, one `fix_lost` names the garbage, and capture resumes at once.
 #[test]

@@ -3,7 +3,9 @@
 
 mod common;
 
-use common::{Msg, bin, mcaps, payload_json, pty_pair, python_check, read_messages};
+use common::{
+    Msg, bin, mcaps, payload_json, pty_pair, python_check, read_messages, run_daemon_on_pty,
+};
 use rand::{Rng, SeedableRng};
 use roadlog::core::decode::vbox3i::encode_frame;
 use roadlog::core::event::GnssFix;
@@ -24,22 +26,7 @@ impl Daemon {
     fn start(dir: &Path) -> Self {
         let (master, slave) = pty_pair();
         let slave_path = serialport::SerialPort::name(&slave).expect("pty name");
-        let cfg = dir.join("roadlog.toml");
-        std::fs::write(
-            &cfg,
-            format!(
-                "[gnss]\ndevice = \"{slave_path}\"\nprotocol = \"auto\"\n\
-                 [recorder]\ndir = \"rec\"\nflush_interval_s = 0.5\n"
-            ),
-        )
-        .unwrap();
-        let child = bin()
-            .args(["run", "--quiet", "--config"])
-            .arg(&cfg)
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        std::thread::sleep(Duration::from_millis(700)); // let it open the port
+        let child = run_daemon_on_pty(dir, &slave_path, "auto");
         Daemon {
             child,
             master,
@@ -53,11 +40,7 @@ impl Daemon {
     }
 
     fn rss_kib(&self) -> u64 {
-        let s = std::fs::read_to_string(format!("/proc/{}/status", self.child.id())).unwrap();
-        s.lines()
-            .find_map(|l| l.strip_prefix("VmRSS:"))
-            .and_then(|v| v.trim().trim_end_matches("kB").trim().parse().ok())
-            .unwrap()
+        roadlog::commands::soak::proc_rss_kib(self.child.id()).expect("the daemon is running")
     }
 
     /// SIGTERM; the recording's messages and the daemon's stderr.
@@ -672,5 +655,59 @@ fn disk_full_on_a_real_filesystem_keeps_live_and_analyses_and_resumes() {
     eprintln!(
         "{} files; fix sequence holes {holes:?}; {dropped} messages dropped",
         files.len()
+    );
+}
+
+/// SIGHUP starts a new file without losing or repeating a fix; SIGINT then closes every file
+/// cleanly (footer written, `.active` renamed) within 2 s, like SIGTERM.
+#[test]
+fn sighup_starts_a_new_file_and_sigint_closes_all_within_2_s() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut d = Daemon::start(dir.path());
+    let t0 = now_ns();
+    for k in 0..200 {
+        d.send(&frame(t0, k, true));
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    std::thread::sleep(Duration::from_millis(500));
+    unsafe { libc::kill(d.child.id() as i32, libc::SIGHUP) };
+    std::thread::sleep(Duration::from_millis(500));
+    for k in 200..400 {
+        d.send(&frame(t0, k, true));
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    d.master.flush().unwrap();
+    std::thread::sleep(Duration::from_millis(800));
+    let t = std::time::Instant::now();
+    unsafe { libc::kill(d.child.id() as i32, libc::SIGINT) };
+    let status = d.child.wait().unwrap();
+    let took = t.elapsed();
+    let mut err = String::new();
+    std::io::Read::read_to_string(d.child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert!(status.success(), "{err}");
+    assert!(took < Duration::from_secs(2), "closed in {took:?}");
+    let names: Vec<String> = std::fs::read_dir(&d.rec)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(names.iter().all(|n| n.ends_with(".mcap")), "{names:?}");
+    let files = mcaps(&d.rec);
+    assert_eq!(files.len(), 2, "SIGHUP gave a second file: {names:?}");
+    let mut seqs = vec![];
+    for (i, f) in files.iter().enumerate() {
+        python_check(f, &[]);
+        let m = read_messages(f);
+        let mine: Vec<u32> = m
+            .iter()
+            .filter(|m| m.topic == "/gnss/fields")
+            .map(|m| m.sequence)
+            .collect();
+        assert!(!mine.is_empty(), "file {i} has fixes");
+        seqs.extend(mine);
+    }
+    assert_eq!(
+        seqs,
+        (1..=400).collect::<Vec<u32>>(),
+        "no fix lost or repeated"
     );
 }

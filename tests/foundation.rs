@@ -509,21 +509,7 @@ fn daemon_records_a_serial_vbox_and_closes_cleanly_on_sigterm() {
     let dir = tempfile::tempdir().unwrap();
     let (mut master, slave) = pty_pair();
     let slave_path = serialport::SerialPort::name(&slave).expect("pty name");
-    let cfg = dir.path().join("roadlog.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "[gnss]\ndevice = \"{slave_path}\"\nprotocol = \"vbox3i\"\n[recorder]\ndir = \"rec\"\nflush_interval_s = 0.5\n"
-        ),
-    )
-    .unwrap();
-    let mut child = bin()
-        .args(["run", "--quiet", "--config"])
-        .arg(&cfg)
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    std::thread::sleep(Duration::from_millis(700)); // let it open the port
+    let mut child = common::run_daemon_on_pty(dir.path(), &slave_path, "vbox3i");
     let now = SystemTime::now()
         .duration_since(UNIX_EPOCH)
         .unwrap()

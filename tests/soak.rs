@@ -15,6 +15,8 @@ fn two_hours_after_warm_up_lose_nothing_and_memory_stays_flat() {
             "2",
             "--warmup-hours",
             "2",
+            "--realtime-s",
+            "0",
             "--segment-min",
             "60",
             "--json",

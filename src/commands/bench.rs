@@ -34,6 +34,9 @@ pub struct BenchArgs {
     /// soak: keep the recording folder under this many GB (the quota deletes the oldest).
     #[arg(long, default_value_t = 2.0)]
     pub max_total_gb: f64,
+    /// soak: then run at real time for this many seconds to measure the real-time CPU (0: skip).
+    #[arg(long, default_value_t = 60.0)]
+    pub realtime_s: f64,
     /// soak: print the report as JSON.
     #[arg(long)]
     pub json: bool,
@@ -549,6 +552,7 @@ pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
             a.warmup_hours,
             a.segment_min * 60.0,
             a.max_total_gb,
+            a.realtime_s.max(0.0),
         )?;
         return super::soak::print(&r, a.json);
     }

@@ -69,12 +69,19 @@ pub struct SoakReport {
     /// max RSS of the last segment / of the very first, cold one (for the record).
     pub rss_last_over_cold_start: f64,
     pub cpu_s_per_data_hour: f64,
-    /// Share of one core at real-time rates, daemon + simulator, and daemon alone.
+    /// Share of one core at real-time rates estimated from the full-speed CPU per data hour,
+    /// daemon + simulator, and daemon alone. At full speed threads spin on each other and
+    /// wake-ups are few, so this is only an estimate; see `measured_real_time_core_share`.
     pub core_share_real_time: f64,
     pub core_share_real_time_without_sim: f64,
+    /// Measured: the same daemon (+ simulator) run at real time for `real_time_s`, its CPU
+    /// over that time. `None` when not run (`--realtime-s 0`).
+    pub real_time_s: f64,
+    pub measured_real_time_core_share: Option<f64>,
 }
 
-fn proc_rss_kib(pid: u32) -> Option<u64> {
+/// Resident set of a running process (KiB), from `/proc/PID/status`.
+pub fn proc_rss_kib(pid: u32) -> Option<u64> {
     let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     s.lines()
         .find_map(|l| l.strip_prefix("VmRSS:"))?
@@ -157,11 +164,51 @@ fn number_after(line: &str, key: &str) -> Option<u64> {
 }
 
 /// Run the soak: `hours` of data, memory and CPU per `segment_s` of data time.
+/// CPU (user + system, s) of the waited-for children so far.
+fn children_cpu_s() -> f64 {
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: a valid out-pointer.
+    unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut ru) };
+    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    tv(ru.ru_utime) + tv(ru.ru_stime)
+}
+
+/// The daemon with the simulated vehicle at real time for `seconds`: its share of one core.
+fn real_time_core_share(seconds: f64) -> anyhow::Result<f64> {
+    let dir = std::env::temp_dir().join(format!("roadlog-soak-rt-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let cpu0 = children_cpu_s();
+    let status = Command::new(std::env::current_exe()?)
+        .args([
+            "demo",
+            "--quiet",
+            "--realtime",
+            "--repeat",
+            "--live",
+            "127.0.0.1:0",
+        ])
+        .arg("--can-hz")
+        .arg(CAN_HZ.to_string())
+        .arg("--duration")
+        .arg(format!("{seconds}s"))
+        .arg("--out")
+        .arg(&dir)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .status()?;
+    let _ = std::fs::remove_dir_all(&dir);
+    if !status.success() {
+        anyhow::bail!("the real-time run failed ({status})");
+    }
+    Ok((children_cpu_s() - cpu0) / seconds)
+}
+
 pub fn soak(
     hours: f64,
     warmup_hours: f64,
     segment_s: f64,
     max_total_gb: f64,
+    real_time_s: f64,
 ) -> anyhow::Result<SoakReport> {
     let dir = std::env::temp_dir().join(format!("roadlog-soak-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
@@ -249,6 +296,7 @@ pub fn soak(
         std::io::Read::read_to_string(&mut o, &mut out)?;
     }
     if !status.success() {
+        let _ = std::fs::remove_dir_all(&dir);
         anyhow::bail!("the daemon failed ({status}): {}", log.join("\n"));
     }
     // The last partial segment (the run ends at the whole duration).
@@ -282,11 +330,12 @@ pub fn soak(
     let messages_in_kept_files = messages_in(&dir)?;
     let _ = std::fs::remove_dir_all(&dir);
     // The whole child's CPU, from the kernel's accounting of waited-for children.
-    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
-    // SAFETY: a valid out-pointer.
-    unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut ru) };
-    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
-    let cpu_s = tv(ru.ru_utime) + tv(ru.ru_stime);
+    let cpu_s = children_cpu_s();
+    let measured_real_time_core_share = if real_time_s > 0.0 {
+        Some(real_time_core_share(real_time_s)?)
+    } else {
+        None
+    };
     let sim_cpu_s_per_hour =
         sim_alone_cpu_s(3600.0_f64.min(duration_s))? * 3600.0 / 3600.0_f64.min(duration_s);
     let cpu_s_per_data_hour = cpu_s / (hours + warmup_hours);
@@ -322,6 +371,8 @@ pub fn soak(
         cpu_s_per_data_hour,
         core_share_real_time: cpu_s_per_data_hour / 3600.0,
         core_share_real_time_without_sim: (cpu_s_per_data_hour - sim_cpu_s_per_hour) / 3600.0,
+        real_time_s,
+        measured_real_time_core_share,
         segments,
     })
 }
@@ -335,7 +386,10 @@ pub fn print(r: &SoakReport, json: bool) -> anyhow::Result<u8> {
         || r.recorder_dropped != 0;
     let flat = (r.rss_last_over_first - 1.0).abs() <= 0.05;
     let small = r.max_rss_kib < 30 * 1024;
-    let cheap = r.core_share_real_time < 0.02;
+    let cheap = r
+        .measured_real_time_core_share
+        .unwrap_or(r.core_share_real_time)
+        < 0.02;
     if json {
         println!("{}", serde_json::to_string_pretty(r)?);
     } else {
@@ -372,13 +426,20 @@ pub fn print(r: &SoakReport, json: bool) -> anyhow::Result<u8> {
             r.live_dropped
         );
         println!(
-            "  CPU per data hour: {:.1} s = {:.2} % of one core at real time \
+            "  CPU per data hour at full speed: {:.1} s, i.e. {:.2} % of one core if it scaled to real time \
              (the simulator alone: {:.1} s per hour; without it {:.2} %)",
             r.cpu_s_per_data_hour,
             r.core_share_real_time * 100.0,
             r.sim_cpu_s_per_hour,
             r.core_share_real_time_without_sim * 100.0
         );
+        if let Some(m) = r.measured_real_time_core_share {
+            println!(
+                "  measured at real time for {:.0} s (daemon + simulator + live server, no client): {:.2} % of one core",
+                r.real_time_s,
+                m * 100.0
+            );
+        }
         let mark = |ok: bool| if ok { "ok" } else { "MISSED" };
         println!(
             "  targets: nothing lost {}; RSS flat: last hour / first hour after warm-up {:.3} {} \

@@ -291,6 +291,14 @@ fn run(
 mod tests {
     use super::*;
 
+    /// An integer socket option of `fd` (0 when it cannot be read).
+    fn int_option(fd: i32, level: i32, name: i32) -> i32 {
+        let (mut v, mut l) = (0i32, 4 as libc::socklen_t);
+        // SAFETY: getsockopt into a correctly sized int on a descriptor of this process.
+        unsafe { libc::getsockopt(fd, level, name, &mut v as *mut _ as *mut _, &mut l) };
+        v
+    }
+
     /// Descriptors of this process whose TCP socket is bound to `port` and not listening:
     /// the server's side of accepted connections. Returns their TCP_NODELAY values.
     fn accepted_nodelay(port: u16) -> Vec<i32> {
@@ -309,26 +317,10 @@ mod tests {
                 {
                     continue;
                 }
-                let (mut v, mut l) = (0i32, 4 as libc::socklen_t);
-                libc::getsockopt(
-                    fd,
-                    libc::SOL_SOCKET,
-                    libc::SO_ACCEPTCONN,
-                    &mut v as *mut _ as *mut _,
-                    &mut l,
-                );
-                if v != 0 {
+                if int_option(fd, libc::SOL_SOCKET, libc::SO_ACCEPTCONN) != 0 {
                     continue;
                 }
-                let (mut nd, mut l) = (0i32, 4 as libc::socklen_t);
-                libc::getsockopt(
-                    fd,
-                    libc::IPPROTO_TCP,
-                    libc::TCP_NODELAY,
-                    &mut nd as *mut _ as *mut _,
-                    &mut l,
-                );
-                out.push(nd);
+                out.push(int_option(fd, libc::IPPROTO_TCP, libc::TCP_NODELAY));
             }
         }
         out

@@ -91,6 +91,28 @@ pub fn pty_pair() -> (serialport::TTYPort, serialport::TTYPort) {
     (m, s)
 }
 
+/// `roadlog run` reading a GNSS receiver of `protocol` on the pty `slave_path`, recording to
+/// `DIR/rec` with a 0.5 s flush; stderr piped. Waits 0.7 s for it to open the port.
+pub fn run_daemon_on_pty(dir: &Path, slave_path: &str, protocol: &str) -> std::process::Child {
+    let cfg = dir.join("roadlog.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[gnss]\ndevice = \"{slave_path}\"\nprotocol = \"{protocol}\"\n\
+             [recorder]\ndir = \"rec\"\nflush_interval_s = 0.5\n"
+        ),
+    )
+    .unwrap();
+    let child = bin()
+        .args(["run", "--quiet", "--config"])
+        .arg(&cfg)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(700)); // let it open the port
+    child
+}
+
 /// A recorded message as JSON, whatever its encoding (decoded by our codec; the payload's
 /// serde form, e.g. a GnssFix's field names). `Null` for channels the codec does not decode.
 pub fn payload_json(topic: &str, data: &[u8]) -> serde_json::Value {

@@ -159,16 +159,17 @@ impl DynoCurves {
 
     pub fn summary(&self) -> Option<DynoSummary> {
         let top = self.top.peak?;
+        let inferred;
         let (source, groups) = if self.any_gear {
-            ("signal", self.by_gear.clone())
+            ("signal", &self.by_gear)
         } else {
-            let g = self.infer_gears();
-            let source = if g.keys().any(|k| *k > 0) {
+            inferred = self.infer_gears();
+            let source = if inferred.keys().any(|k| *k > 0) {
                 "inferred from rpm/roller ratio"
             } else {
                 "unknown (no gear signal, no roller speed)"
             };
-            (source, g)
+            (source, &inferred)
         };
         Some(DynoSummary {
             samples: self.samples,

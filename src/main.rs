@@ -28,6 +28,8 @@ enum Command {
     Import(commands::import::ImportArgs),
     /// Export recordings to other tools' formats (.vbo).
     Export(commands::export::ExportArgs),
+    /// The study's figures and tables from recordings: DIR/index.html, SVG/PNG figures, CSV.
+    Report(commands::report::ReportArgs),
     /// Print benchmark figures (decode throughput beside the peer tools).
     Bench(commands::bench::BenchArgs),
     /// Check a config file: types, ranges, and the files, devices and folders it names.
@@ -74,6 +76,7 @@ fn main() -> ExitCode {
         Command::Recover(a) => commands::recover::run(a),
         Command::Import(a) => commands::import::run(a),
         Command::Export(a) => commands::export::run(a),
+        Command::Report(a) => commands::report::run(a),
         Command::Bench(a) => commands::bench::run(a),
         Command::Analyze(a) => commands::analyze::run(a),
         Command::Watch(a) => commands::watch::run(a),

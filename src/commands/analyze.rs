@@ -9,6 +9,8 @@
 //! stream, so they must be equal.
 
 use crate::config::{Config, load_vehicle};
+use crate::core::analysis::coastdown::RunTrace;
+use crate::core::analysis::power::{PerSecond, PowerSecond};
 use crate::core::analysis::{Analyses, AnalysisSetup, Output, Report};
 use crate::core::codec;
 use crate::core::event::Envelope;
@@ -23,15 +25,22 @@ pub struct AnalyzeArgs {
     /// Recorded MCAP files (one session, any order).
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
+    #[command(flatten)]
+    pub setup: SetupArgs,
+    /// Print one JSON object (keys documented in the README).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// How the analyses are configured when not as recorded.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct SetupArgs {
     /// Vehicle parameters (a TOML file with a [vehicle] table) instead of the recorded ones.
     #[arg(long)]
     pub vehicle: Option<PathBuf>,
     /// A roadlog config file: its [vehicle], [can.signals], [coastdown] and [motor] are used.
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Print one JSON object (keys documented in the README).
-    #[arg(long)]
-    pub json: bool,
 }
 
 /// Comparison of the recomputed analysis messages with those recorded live.
@@ -50,6 +59,53 @@ pub struct Analysis {
     pub check: Option<ReplayCheck>,
     pub trace_1hz: Vec<(i64, f64)>,
     pub unfinished: Vec<(PathBuf, String)>,
+    /// What each file held (in recording order).
+    pub files: Vec<FileSpan>,
+    /// The first fix's time (s): the results' `*_s` times count from it.
+    pub origin_s: Option<f64>,
+    /// With [`Collect::traces`]: each coast-down run's samples and the power per second.
+    pub coast_traces: Vec<RunTrace>,
+    pub power_1hz: Vec<PowerSecond>,
+}
+
+/// What one file contributed: where each number of a report came from.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct FileSpan {
+    pub path: PathBuf,
+    pub bytes: u64,
+    pub messages: u64,
+    /// Log times (ns since the Unix epoch) of the first and last message.
+    pub first_log_ns: Option<u64>,
+    pub last_log_ns: Option<u64>,
+    /// GNSS fixes the analyses read, and their times on the results' time base (seconds).
+    pub fixes: u64,
+    pub first_fix_s: Option<f64>,
+    pub last_fix_s: Option<f64>,
+    /// Decoded CAN signal messages.
+    pub can_signal_messages: u64,
+}
+
+/// What to keep beyond the report, and whom to tell how far the reading is.
+#[derive(Default)]
+pub struct Collect<'a> {
+    /// Keep coast-down run samples and the power per second (for `roadlog report`).
+    pub traces: bool,
+    /// Called now and then with the bytes read so far (of all files).
+    pub progress: Option<&'a dyn Fn(u64)>,
+}
+
+/// A reader that counts the bytes read through it.
+struct Counting<R> {
+    inner: R,
+    count: std::rc::Rc<std::cell::Cell<u64>>,
+}
+
+impl<R: std::io::Read> std::io::Read for Counting<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        self.count.set(self.count.get() + n as u64);
+        Ok(n)
+    }
 }
 
 /// The setup recorded in the first file that has one.
@@ -90,6 +146,15 @@ fn in_recording_order(files: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
 
 /// Run the analyses over `files` with `setup` (`None`: the recorded setup, else defaults).
 pub fn analyze_files(files: &[PathBuf], setup: Option<AnalysisSetup>) -> anyhow::Result<Analysis> {
+    analyze_files_with(files, setup, &Collect::default())
+}
+
+/// [`analyze_files`], keeping what `collect` asks for.
+pub fn analyze_files_with(
+    files: &[PathBuf],
+    setup: Option<AnalysisSetup>,
+    collect: &Collect,
+) -> anyhow::Result<Analysis> {
     let recorded = recorded_setup(files);
     let compare = (setup.is_none() || setup == recorded) && !recorded_without_analyses(files);
     let setup = setup.or(recorded).unwrap_or_else(|| AnalysisSetup {
@@ -97,6 +162,12 @@ pub fn analyze_files(files: &[PathBuf], setup: Option<AnalysisSetup>) -> anyhow:
         ..Default::default()
     });
     let mut a = Analyses::new(setup.clone());
+    if collect.traces {
+        a = a.with_traces();
+    }
+    let mut per_second = PerSecond::default();
+    let mut spans = vec![];
+    let read_before = std::rc::Rc::new(std::cell::Cell::new(0u64));
     let mut recorded_out: BTreeMap<&'static str, Vec<Output>> = BTreeMap::new();
     let mut ours: BTreeMap<&'static str, Vec<Output>> = BTreeMap::new();
     let mut out = vec![];
@@ -104,8 +175,20 @@ pub fn analyze_files(files: &[PathBuf], setup: Option<AnalysisSetup>) -> anyhow:
     for file in in_recording_order(files)? {
         let f = std::fs::File::open(&file)
             .with_context(|| format!("{}: cannot open", file.display()))?;
+        let mut span = FileSpan {
+            path: file.clone(),
+            bytes: f.metadata().map_or(0, |m| m.len()),
+            ..Default::default()
+        };
+        let count = std::rc::Rc::new(std::cell::Cell::new(0u64));
         let reader = mcap::io::MessageReader::new_with_options(
-            std::io::BufReader::with_capacity(1 << 20, f),
+            std::io::BufReader::with_capacity(
+                1 << 20,
+                Counting {
+                    inner: f,
+                    count: count.clone(),
+                },
+            ),
             mcap::sans_io::LinearReaderOptions::default().with_skip_end_magic(true),
         );
         for m in reader {
@@ -116,6 +199,14 @@ pub fn analyze_files(files: &[PathBuf], setup: Option<AnalysisSetup>) -> anyhow:
                     break;
                 }
             };
+            span.messages += 1;
+            span.first_log_ns.get_or_insert(m.log_time);
+            span.last_log_ns = Some(m.log_time);
+            if let Some(p) = collect.progress
+                && span.messages % 4096 == 0
+            {
+                p(read_before.get() + count.get());
+            }
             let topic = m.channel.topic.as_str();
             // Only what the analyses read, and what they published live.
             let wanted = topic == codec::TOPIC_GNSS_FIELDS
@@ -136,9 +227,26 @@ pub fn analyze_files(files: &[PathBuf], setup: Option<AnalysisSetup>) -> anyhow:
                 source_time_ns: None,
                 payload,
             };
+            match &env.payload {
+                Payload::Gnss(fix) if fix.speed_mps.is_some() && fix.has_solution() => {
+                    let t = crate::core::analysis::fix_time_s(&env, fix);
+                    span.fixes += 1;
+                    span.first_fix_s.get_or_insert(t);
+                    span.last_fix_s = Some(t);
+                }
+                Payload::CanSignals(_) => span.can_signal_messages += 1,
+                _ => {}
+            }
             match env.payload {
                 Payload::Analysis(o) => recorded_out.entry(o.topic()).or_default().push(o),
                 _ => a.on_envelope(&env, &mut out),
+            }
+            if collect.traces {
+                for o in &out {
+                    if let Output::Power(p) = o {
+                        per_second.push(p);
+                    }
+                }
             }
             if compare {
                 for o in out.drain(..) {
@@ -148,8 +256,21 @@ pub fn analyze_files(files: &[PathBuf], setup: Option<AnalysisSetup>) -> anyhow:
                 out.clear();
             }
         }
+        read_before.set(read_before.get() + span.bytes);
+        if let Some(p) = collect.progress {
+            p(read_before.get());
+        }
+        spans.push(span);
     }
     a.finish(&mut out);
+    if collect.traces {
+        for o in &out {
+            if let Output::Power(p) = o {
+                per_second.push(p);
+            }
+        }
+        per_second.finish();
+    }
     for o in out.drain(..) {
         ours.entry(o.topic()).or_default().push(o);
     }
@@ -181,27 +302,54 @@ pub fn analyze_files(files: &[PathBuf], setup: Option<AnalysisSetup>) -> anyhow:
         check,
         trace_1hz: a.trace_1hz().to_vec(),
         unfinished,
+        files: spans,
+        origin_s: a.origin_s(),
+        coast_traces: a.coast_traces().to_vec(),
+        power_1hz: per_second.seconds,
     })
 }
 
-fn setup_from_args(a: &AnalyzeArgs) -> anyhow::Result<Option<AnalysisSetup>> {
+/// The setup `a` asks for (`None`: as recorded) and where it came from, in words.
+pub fn setup_from_args(
+    a: &SetupArgs,
+    files: &[PathBuf],
+) -> anyhow::Result<(Option<AnalysisSetup>, String)> {
     let mut setup = None;
+    let mut source = vec![];
     if let Some(c) = &a.config {
         let cfg = Config::load(c)?;
         setup = Some(super::run::analysis_setup(&cfg));
+        source.push(format!("config file {}", c.display()));
     }
     if let Some(v) = &a.vehicle {
         let vehicle = load_vehicle(v)?;
-        let mut s = setup
-            .or_else(|| recorded_setup(&a.files))
-            .unwrap_or_else(|| AnalysisSetup {
-                signals: super::demo::demo_signal_map(),
-                ..Default::default()
+        let base = setup.or_else(|| recorded_setup(files));
+        if source.is_empty() {
+            source.push(if base.is_some() {
+                "signals, coast-down rules and motor as recorded".to_string()
+            } else {
+                "built-in signals, coast-down rules and motor".to_string()
             });
+        }
+        let mut s = base.unwrap_or_else(|| AnalysisSetup {
+            signals: super::demo::demo_signal_map(),
+            ..Default::default()
+        });
         s.vehicle = vehicle;
         setup = Some(s);
+        source.push(format!("vehicle from {}", v.display()));
     }
-    Ok(setup)
+    if setup.is_none() {
+        source.push(
+            match files.iter().find(|f| {
+                read_metadata(f).is_some_and(|m| m.contains_key("analysis_setup"))
+            }) {
+                Some(f) => format!("as recorded (analysis_setup in {})", f.display()),
+                None => "built-in defaults (no setup recorded in the files)".to_string(),
+            },
+        );
+    }
+    Ok((setup, source.join("; ")))
 }
 
 fn opt(x: Option<f64>, digits: usize, unit: &str) -> String {
@@ -351,7 +499,7 @@ pub fn run(a: AnalyzeArgs) -> anyhow::Result<u8> {
             anyhow::bail!("{}: no such file", f.display());
         }
     }
-    let setup = setup_from_args(&a)?;
+    let (setup, _) = setup_from_args(&a.setup, &a.files)?;
     let r = analyze_files(&a.files, setup)?;
     if a.json {
         let mut v = serde_json::to_value(&r.report)?;

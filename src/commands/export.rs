@@ -29,27 +29,48 @@ pub struct ExportArgs {
     pub out: PathBuf,
 }
 
-/// `time_s,speed_kmh` lines of the drive cycle's micro-trips, re-timed from 0.
-pub fn cycle_csv(files: &[PathBuf]) -> anyhow::Result<(String, usize)> {
-    let r = super::analyze::analyze_files(files, None)?;
-    let Some(dc) = &r.report.drive_cycle else {
-        bail!("no drive-cycle micro-trip in the input (a GNSS speed is needed)");
-    };
-    let mut out = String::from("time_s,speed_kmh\n");
-    let mut n = 0usize;
+/// One second of the drive cycle: re-timed second, second since the first fix, smoothed
+/// speed (m/s), micro-trip index.
+pub struct CycleSecond {
+    pub time_s: usize,
+    pub source_s: i64,
+    pub speed_mps: f64,
+    pub microtrip: usize,
+}
+
+/// The drive cycle's micro-trips (coast-down runs left out) second by second, re-timed from 0.
+pub fn cycle_seconds(r: &super::analyze::Analysis) -> Option<Vec<CycleSecond>> {
+    let dc = r.report.drive_cycle.as_ref()?;
+    let mut out = vec![];
     for m in dc.microtrips.iter().filter(|m| !m.coastdown) {
         let (a, b) = (m.start_s, m.start_s + m.duration_s);
-        for (s, v) in r
+        for &(s, v) in r
             .trace_1hz
             .iter()
             .filter(|(s, _)| (*s as f64) >= a && (*s as f64) < b)
         {
-            let _ = s;
-            out.push_str(&format!("{n},{:.2}\n", v * 3.6));
-            n += 1;
+            out.push(CycleSecond {
+                time_s: out.len(),
+                source_s: s,
+                speed_mps: v,
+                microtrip: m.index,
+            });
         }
     }
-    Ok((out, n))
+    Some(out)
+}
+
+/// `time_s,speed_kmh` lines of the drive cycle's micro-trips, re-timed from 0.
+pub fn cycle_csv(files: &[PathBuf]) -> anyhow::Result<(String, usize)> {
+    let r = super::analyze::analyze_files(files, None)?;
+    let Some(secs) = cycle_seconds(&r) else {
+        bail!("no drive-cycle micro-trip in the input (a GNSS speed is needed)");
+    };
+    let mut out = String::from("time_s,speed_kmh\n");
+    for c in &secs {
+        out.push_str(&format!("{},{:.2}\n", c.time_s, c.speed_mps * 3.6));
+    }
+    Ok((out, secs.len()))
 }
 
 pub fn run(a: ExportArgs) -> anyhow::Result<u8> {

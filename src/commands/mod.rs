@@ -9,6 +9,7 @@ pub mod export;
 pub mod import;
 pub mod inspect;
 pub mod recover;
+pub mod report;
 pub mod run;
 pub mod soak;
 pub mod watch;

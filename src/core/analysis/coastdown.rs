@@ -86,6 +86,39 @@ pub struct CoastSet {
     pub rule: String,
 }
 
+/// A reported run's samples, for plotting (kept only when asked: `keep_traces`, the offline
+/// report). Times are seconds since the first fix, like the run's.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct RunTrace {
+    pub index: usize,
+    /// Raw GNSS speed, one sample per 0.1 s.
+    pub t_s: Vec<f64>,
+    pub v_kmh: Vec<f64>,
+    /// The fitted model's speed over the fit window (at the fit's 25 Hz samples).
+    pub fit_t_s: Vec<f64>,
+    pub fit_v_kmh: Vec<f64>,
+    /// Road-load force from the smoothed speed, two points per second:
+    /// (km/h, N) with F = −m_eff·a − m·g·sin θ.
+    pub force: Vec<[f64; 2]>,
+}
+
+const TRACE_PERIOD_S: f64 = 0.1;
+const FORCE_PERIOD_S: f64 = 0.5;
+
+/// One sample per `period` (the first, then each at least `period` after the last kept).
+fn every<'a>(s: impl IntoIterator<Item = &'a Kin>, period: f64) -> Vec<&'a Kin> {
+    let mut out: Vec<&'a Kin> = vec![];
+    for k in s {
+        if out
+            .last()
+            .is_none_or(|p| k.raw.t_s - p.raw.t_s >= period - 1e-6)
+        {
+            out.push(k);
+        }
+    }
+    out
+}
+
 #[derive(Debug, Clone)]
 struct Candidate {
     samples: Vec<Kin>,
@@ -101,6 +134,9 @@ pub struct CoastDown {
     runs: Vec<CoastRun>,
     torque: Option<(f64, f64)>,
     pub short_candidates: u64,
+    /// Keep each reported run's samples in `traces` (offline only: it grows with every run).
+    pub keep_traces: bool,
+    traces: Vec<RunTrace>,
 }
 
 fn heading_diff(a: f64, b: f64) -> f64 {
@@ -117,6 +153,8 @@ impl CoastDown {
             runs: vec![],
             torque: None,
             short_candidates: 0,
+            keep_traces: false,
+            traces: vec![],
         }
     }
 
@@ -131,6 +169,11 @@ impl CoastDown {
 
     pub fn runs(&self) -> &[CoastRun] {
         &self.runs
+    }
+
+    /// The samples of each reported run (empty unless `keep_traces`).
+    pub fn traces(&self) -> &[RunTrace] {
+        &self.traces
     }
 
     /// The latest drive torque (N·m) at time `t_s`.
@@ -204,12 +247,47 @@ impl CoastDown {
             self.short_candidates += 1;
             return None;
         }
-        let run = self.evaluate(&c, ended_by);
+        let mut fit_curve = vec![];
+        let run = self.evaluate(&c, ended_by, &mut fit_curve);
+        if self.keep_traces {
+            let trace = self.trace(&c.samples, run.index, fit_curve);
+            self.traces.push(trace);
+        }
         self.runs.push(run.clone());
         Some(run)
     }
 
-    fn evaluate(&self, c: &Candidate, ended_by: &str) -> CoastRun {
+    fn trace(&self, s: &[Kin], index: usize, fit_curve: Vec<[f64; 2]>) -> RunTrace {
+        let origin = self.origin_s.unwrap_or(0.0);
+        let (m_eff, m_g) = (self.v.effective_mass_kg(), self.v.total_mass_kg() * self.v.g_mps2);
+        let raw = every(s, TRACE_PERIOD_S);
+        let half = super::smooth::WINDOW_S / 2.0;
+        RunTrace {
+            index,
+            t_s: raw.iter().map(|k| k.raw.t_s - origin).collect(),
+            v_kmh: raw.iter().map(|k| k.raw.v_mps * 3.6).collect(),
+            fit_t_s: fit_curve.iter().map(|p| p[0] - origin).collect(),
+            fit_v_kmh: fit_curve.iter().map(|p| p[1] * 3.6).collect(),
+            // The first and last half window of smoothing mix in the time before and after
+            // the coast (the fit leaves them out too).
+            force: every(
+                s.iter().filter(|k| {
+                    k.raw.t_s >= s[0].raw.t_s + half && k.raw.t_s <= s[s.len() - 1].raw.t_s - half
+                }),
+                FORCE_PERIOD_S,
+            )
+            .iter()
+                .map(|k| {
+                    let f = -m_eff * k.a_mps2 - m_g * k.raw.grade.atan().sin();
+                    [k.v_mps * 3.6, f]
+                })
+                .collect(),
+        }
+    }
+
+    /// The run's verdict and fit; `fit_curve` receives the fitted model's speed at the fit's
+    /// sample times (absolute seconds, m/s) when a fit was made.
+    fn evaluate(&self, c: &Candidate, ended_by: &str, fit_curve: &mut Vec<[f64; 2]>) -> CoastRun {
         let s = &c.samples;
         let origin = self.origin_s.unwrap_or(0.0);
         let (first, last) = (s[0], s[s.len() - 1]);
@@ -287,18 +365,11 @@ impl CoastDown {
         // Successive GNSS speeds are correlated (the receiver smooths them), so the fit uses
         // one sample per 40 ms (25 Hz), the top of the 10–25 Hz the literature advises.
         let half = super::smooth::WINDOW_S / 2.0;
-        let mut core: Vec<&Kin> = vec![];
-        for k in s
-            .iter()
-            .filter(|k| k.raw.t_s >= first.raw.t_s + half && k.raw.t_s <= last.raw.t_s - half)
-        {
-            if core
-                .last()
-                .is_none_or(|p| k.raw.t_s - p.raw.t_s >= FIT_PERIOD_S - 1e-6)
-            {
-                core.push(k);
-            }
-        }
+        let core = every(
+            s.iter()
+                .filter(|k| k.raw.t_s >= first.raw.t_s + half && k.raw.t_s <= last.raw.t_s - half),
+            FIT_PERIOD_S,
+        );
         let t0 = core.first().map_or(first.raw.t_s, |k| k.raw.t_s);
         let t: Vec<f64> = core.iter().map(|k| k.raw.t_s - t0).collect();
         let vr: Vec<f64> = core.iter().map(|k| k.raw.v_mps).collect();
@@ -324,6 +395,10 @@ impl CoastDown {
         }
         let r = fit::levenberg_marquardt(residuals, &start, &h, 200);
         let rl = to_rl(&r.params);
+        if self.keep_traces {
+            let model = fit::coast_speeds(rl, r.params[0], &t, &sin, m_eff, m * g);
+            *fit_curve = t.iter().zip(model).map(|(t, v)| [t + t0, v]).collect();
+        }
         run.fit = Some(Coefficients {
             f0_n: rl.f0,
             f1_n_per_mps: rl.f1,

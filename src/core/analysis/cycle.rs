@@ -84,6 +84,11 @@ pub struct DriveCycle {
 }
 
 impl DriveCycle {
+    /// The time of the first sample (seconds): micro-trip times count from it.
+    pub fn origin(&self) -> Option<f64> {
+        self.origin
+    }
+
     pub fn trips(&self) -> &[MicroTrip] {
         &self.trips
     }

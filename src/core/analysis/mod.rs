@@ -205,6 +205,24 @@ impl Analyses {
         self
     }
 
+    /// For the offline report: keep each coast-down run's samples ([`Self::coast_traces`]).
+    /// Every result is unchanged.
+    pub fn with_traces(mut self) -> Self {
+        self.coast.keep_traces = true;
+        self
+    }
+
+    /// The samples of each reported coast-down run (empty unless [`Self::with_traces`]).
+    pub fn coast_traces(&self) -> &[coastdown::RunTrace] {
+        self.coast.traces()
+    }
+
+    /// The time of the first fix the analyses used (seconds, GNSS UTC when known): every
+    /// `*_s` time in the results counts from it.
+    pub fn origin_s(&self) -> Option<f64> {
+        self.cycle.origin()
+    }
+
     pub fn setup(&self) -> &AnalysisSetup {
         &self.setup
     }

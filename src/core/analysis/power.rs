@@ -51,6 +51,81 @@ impl PowerSample {
     }
 }
 
+/// The power samples of one whole second (seconds since the first sample): plain means of
+/// the samples whose time falls in it. For the report's figure and CSV; nothing sizes on it.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct PowerSecond {
+    pub second: i64,
+    pub samples: u32,
+    pub speed_kmh: f64,
+    pub accel_mps2: f64,
+    pub grade: f64,
+    pub f_roll_n: f64,
+    pub f_aero_n: f64,
+    pub f_grade_n: f64,
+    pub f_inertia_n: f64,
+    pub f_total_n: f64,
+    pub wheel_torque_nm: f64,
+    pub power_kw: f64,
+}
+
+/// Collects [`PowerSecond`]s from samples fed in time order.
+#[derive(Debug, Clone, Default)]
+pub struct PerSecond {
+    origin: Option<f64>,
+    cur: Option<(i64, u32, [f64; 10])>,
+    pub seconds: Vec<PowerSecond>,
+}
+
+impl PerSecond {
+    pub fn push(&mut self, p: &PowerSample) {
+        let origin = *self.origin.get_or_insert(p.t_s);
+        let sec = (p.t_s - origin).floor() as i64;
+        if self.cur.is_some_and(|c| c.0 != sec) {
+            self.finish();
+        }
+        let c = self.cur.get_or_insert((sec, 0, [0.0; 10]));
+        let x = [
+            p.speed_mps * 3.6,
+            p.accel_mps2,
+            p.grade,
+            p.f_roll_n,
+            p.f_aero_n,
+            p.f_grade_n,
+            p.f_inertia_n,
+            p.f_total_n,
+            p.wheel_torque_nm,
+            p.power_kw,
+        ];
+        c.1 += 1;
+        for (s, v) in c.2.iter_mut().zip(x) {
+            *s += v;
+        }
+    }
+
+    /// Close the second in progress.
+    pub fn finish(&mut self) {
+        let Some((second, n, s)) = self.cur.take() else {
+            return;
+        };
+        let m = |i: usize| s[i] / n as f64;
+        self.seconds.push(PowerSecond {
+            second,
+            samples: n,
+            speed_kmh: m(0),
+            accel_mps2: m(1),
+            grade: m(2),
+            f_roll_n: m(3),
+            f_aero_n: m(4),
+            f_grade_n: m(5),
+            f_inertia_n: m(6),
+            f_total_n: m(7),
+            wheel_torque_nm: m(8),
+            power_kw: m(9),
+        });
+    }
+}
+
 /// Edges of the time-at-power histogram, kW: below the first and above the last are the
 /// first and last bins.
 pub const HIST_EDGES_KW: [f64; 13] = [
@@ -241,6 +316,24 @@ mod tests {
         assert!((s.f_inertia_n - (1.04 * 350.0 + 350.0) * 0.5).abs() < 1e-9);
         assert!((s.wheel_torque_nm - s.f_total_n * 0.2365).abs() < 1e-9);
         assert!((s.power_kw - s.f_total_n * 10.0 / 1000.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn per_second_means_by_whole_second() {
+        let mut b = PerSecond::default();
+        let v = Vehicle::default();
+        for i in 0..250 {
+            let mut k = kin(if i < 100 { 5.0 } else { 10.0 }, 0.0, 0.0, 0.01);
+            k.raw.t_s = 1000.0 + i as f64 * 0.01;
+            let mut p = PowerEstimator::forces(&v, &k);
+            p.t_s = k.raw.t_s;
+            b.push(&p);
+        }
+        b.finish();
+        let secs: Vec<(i64, u32)> = b.seconds.iter().map(|s| (s.second, s.samples)).collect();
+        assert_eq!(secs, [(0, 100), (1, 100), (2, 50)]);
+        assert!((b.seconds[0].speed_kmh - 18.0).abs() < 1e-9);
+        assert!((b.seconds[1].speed_kmh - 36.0).abs() < 1e-9);
     }
 
     #[test]

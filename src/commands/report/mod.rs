@@ -1,0 +1,452 @@
+//! `roadlog report FILE.mcap... --out DIR`: the study's figures and tables from recordings.
+//!
+//! Runs the same analyses as `roadlog analyze` (same setup rules, same code) keeping what
+//! the figures need, then writes `DIR/index.html` (one page, figures inlined as SVG, nothing
+//! fetched), each figure as SVG and PNG, the tables and series as CSV, and `report.json`
+//! (what `analyze --json` prints). Every number on the page comes from that JSON.
+
+pub mod figures;
+pub mod page;
+pub mod tables;
+
+use super::analyze::{Analysis, Collect, FileSpan, SetupArgs, analyze_files_with, setup_from_args};
+use anyhow::Context;
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+use tables::Table;
+
+#[derive(Debug, clap::Args)]
+pub struct ReportArgs {
+    /// Recorded MCAP files (one or more sessions, any order).
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+    #[command(flatten)]
+    pub setup: SetupArgs,
+    /// Folder for index.html, the figures and the CSV files (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// The report's content before it is written.
+pub struct Content {
+    pub json: Value,
+    pub tables: Vec<Table>,
+    /// (CSV file name, text) of the series that are not tables.
+    pub series: Vec<(&'static str, String)>,
+}
+
+/// The file a time (seconds since the first fix) falls in.
+fn file_at<'a>(spans: &'a [FileSpan], origin: Option<f64>, t: f64) -> Option<&'a FileSpan> {
+    let abs = origin? + t;
+    spans
+        .iter()
+        .filter(|s| s.first_fix_s.is_some_and(|f| f <= abs + 1e-6))
+        .max_by(|a, b| a.first_fix_s.unwrap_or(0.0).total_cmp(&b.first_fix_s.unwrap_or(0.0)))
+}
+
+fn stem(p: &Path) -> String {
+    p.file_stem()
+        .map_or_else(|| p.display().to_string(), |s| s.to_string_lossy().into_owned())
+}
+
+fn file_name(p: &Path) -> String {
+    p.file_name()
+        .map_or_else(|| p.display().to_string(), |s| s.to_string_lossy().into_owned())
+}
+
+/// `YYYY-MM-DD hh:mm:ss.sss UTC` of seconds since the Unix epoch.
+pub fn utc(t_s: f64) -> String {
+    use chrono::{Datelike, Timelike};
+    let secs = t_s.floor();
+    let nanos = ((t_s - secs) * 1e9).round().min(999_999_999.0) as u32;
+    match chrono::DateTime::from_timestamp(secs as i64, nanos) {
+        Some(d) => format!(
+            "{:04}-{:02}-{:02} {:02}:{:02}:{:06.3} UTC",
+            d.year(),
+            d.month(),
+            d.day(),
+            d.hour(),
+            d.minute(),
+            f64::from(d.second()) + f64::from(d.nanosecond()) / 1e9
+        ),
+        None => format!("{t_s:.3} s"),
+    }
+}
+
+/// Where a span of the results (seconds since the first fix) came from, in words.
+pub fn provenance(a: &Analysis, from_s: f64, to_s: f64) -> String {
+    let mut files: Vec<String> = a
+        .files
+        .iter()
+        .filter(|s| match (a.origin_s, s.first_fix_s, s.last_fix_s) {
+            (Some(o), Some(f), Some(l)) => f <= o + to_s + 1e-6 && l >= o + from_s - 1e-6,
+            _ => false,
+        })
+        .map(|s| file_name(&s.path))
+        .collect();
+    if files.is_empty() {
+        files.push("(no file with GNSS fixes)".into());
+    }
+    let when = a.origin_s.map_or(String::new(), |o| {
+        format!(" ({} to {})", utc(o + from_s), utc(o + to_s))
+    });
+    format!(
+        "{}, t = {from_s:.1}–{to_s:.1} s since the first fix{when}",
+        files.join(", ")
+    )
+}
+
+fn with(mut v: Value, key: &str, x: Value) -> Value {
+    if let Value::Object(m) = &mut v {
+        m.insert(key.into(), x);
+    }
+    v
+}
+
+/// Build the tables, the series and the JSON from an analysis.
+pub fn content(a: &Analysis) -> anyhow::Result<Content> {
+    let rep = &a.report;
+    let mut json = serde_json::to_value(rep)?;
+    if let Value::Object(m) = &mut json {
+        m.insert("replay_check".into(), serde_json::to_value(&a.check)?);
+        m.insert("vehicle".into(), serde_json::to_value(&a.setup.vehicle)?);
+    }
+    let route = |t: f64| {
+        file_at(&a.files, a.origin_s, t).map_or(Value::Null, |s| Value::String(stem(&s.path)))
+    };
+    let mut tables = vec![];
+    let mut series = vec![];
+
+    // Table 1 and the drive cycle.
+    let trips: Vec<Value> = match &rep.drive_cycle {
+        Some(dc) => dc
+            .microtrips
+            .iter()
+            .map(|m| Ok(with(serde_json::to_value(m)?, "route", route(m.start_s))))
+            .collect::<anyhow::Result<_>>()?,
+        None => vec![],
+    };
+    tables.push(Table::from_records(
+        "microtrips",
+        "Table 1  Micro-trips (times in s since the first fix; coast-down trips are test manoeuvres, left out of the cycle)",
+        &trips,
+        &[
+            "index",
+            "route",
+            "start_s",
+            "duration_s",
+            "distance_m",
+            "max_speed_kmh",
+            "mean_speed_kmh",
+            "running_speed_kmh",
+            "idle_share",
+            "accel_share",
+            "cruise_share",
+            "creep_share",
+            "decel_share",
+            "rpa_mps2",
+            "pke_mps2",
+            "coastdown",
+        ],
+        &[],
+    ));
+    if let Some(dc) = &rep.drive_cycle {
+        tables.push(Table::key_value(
+            "drive-cycle",
+            "Drive cycle (the micro-trips that are not coast-downs)",
+            &serde_json::to_value(dc)?,
+            &[],
+        ));
+    }
+    if let Some(secs) = super::export::cycle_seconds(a) {
+        let mut s = String::from("time_s,speed_kmh,source_time_s,microtrip\n");
+        for c in &secs {
+            s.push_str(&format!(
+                "{},{:.2},{},{}\n",
+                c.time_s,
+                c.speed_mps * 3.6,
+                c.source_s,
+                c.microtrip
+            ));
+        }
+        series.push(("drive-cycle-1hz.csv", s));
+    }
+
+    // Coast-down.
+    let runs: Vec<Value> = rep
+        .coastdown
+        .runs
+        .iter()
+        .map(|r| Ok(with(serde_json::to_value(r)?, "file", route(r.start_s))))
+        .collect::<anyhow::Result<_>>()?;
+    tables.push(Table::from_records(
+        "coastdown-runs",
+        "Coast-down candidate runs and their verdicts (fit: Levenberg–Marquardt of v(t); time_in_band: the regulatory cross-check)",
+        &runs,
+        &[
+            "index", "file", "start_s", "end_s", "v_start_kmh", "v_end_kmh", "heading_deg",
+            "mean_grade", "valid", "reason", "ended_by",
+        ],
+        &[],
+    ));
+    tables.push(Table::key_value(
+        "coastdown-fit",
+        "Coast-down set: road load F = f0 + f1·v + f2·v², Crr = f0/(m·g), Cd = 2·f2/(ρ·A)",
+        &serde_json::to_value(&rep.coastdown.set)?,
+        &[],
+    ));
+    let mut s = String::from("run,kind,time_s,speed_kmh\n");
+    let mut f = String::from("run,speed_kmh,force_n\n");
+    for t in &a.coast_traces {
+        for (x, v) in t.t_s.iter().zip(&t.v_kmh) {
+            s.push_str(&format!("{},gnss,{x},{v}\n", t.index));
+        }
+        for (x, v) in t.fit_t_s.iter().zip(&t.fit_v_kmh) {
+            s.push_str(&format!("{},fit,{x},{v}\n", t.index));
+        }
+        for p in &t.force {
+            f.push_str(&format!("{},{},{}\n", t.index, p[0], p[1]));
+        }
+    }
+    series.push(("coastdown-samples.csv", s));
+    series.push(("coastdown-force-points.csv", f));
+
+    // Power.
+    let mut power = serde_json::to_value(&rep.power)?;
+    power = with(power, "scope", Value::String(rep.power_scope.clone()));
+    tables.push(Table::key_value(
+        "power",
+        format!("Tractive power at the wheels, P = F·v ({})", rep.power_scope),
+        &power,
+        &[],
+    ));
+    if let Some(p) = &rep.power {
+        let rows: Vec<Value> = p
+            .hist_seconds
+            .iter()
+            .enumerate()
+            .map(|(i, sec)| {
+                json!({
+                    "bin": figures::bin_label(&p.hist_edges_kw, i),
+                    "from_kw": (i > 0).then(|| p.hist_edges_kw[i - 1]),
+                    "to_kw": p.hist_edges_kw.get(i),
+                    "time_s": sec,
+                })
+            })
+            .collect();
+        tables.push(Table::from_records(
+            "power-histogram",
+            "Time at power (the drive cycle; bins include their lower edge)",
+            &rows,
+            &["bin", "from_kw", "to_kw", "time_s"],
+            &[],
+        ));
+    }
+    let mut p = String::from(
+        "time_s,samples,speed_kmh,accel_mps2,grade,f_roll_n,f_aero_n,f_grade_n,f_inertia_n,f_total_n,wheel_torque_nm,power_kw\n",
+    );
+    for x in &a.power_1hz {
+        p.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            x.second,
+            x.samples,
+            x.speed_kmh,
+            x.accel_mps2,
+            x.grade,
+            x.f_roll_n,
+            x.f_aero_n,
+            x.f_grade_n,
+            x.f_inertia_n,
+            x.f_total_n,
+            x.wheel_torque_nm,
+            x.power_kw
+        ));
+    }
+    series.push(("power-1hz.csv", p));
+
+    // Dyno.
+    if let Some(d) = &rep.dyno {
+        tables.push(Table::key_value(
+            "dyno",
+            "Dyno: peak torque over all gears",
+            &serde_json::to_value(d)?,
+            &[],
+        ));
+        let gears: Vec<Value> = d
+            .gears
+            .iter()
+            .map(serde_json::to_value)
+            .collect::<Result<_, _>>()?;
+        tables.push(Table::from_records(
+            "dyno-gears",
+            "Dyno: peak torque per gear",
+            &gears,
+            &["gear", "peak_torque_nm", "peak_torque_rpm", "ratio"],
+            &[],
+        ));
+        let mut c = String::from("gear,rpm,torque_nm\n");
+        for g in &d.gears {
+            for q in &g.curve {
+                c.push_str(&format!("{},{},{}\n", g.gear, q[0], q[1]));
+            }
+        }
+        series.push(("dyno-curves.csv", c));
+    }
+
+    // Table 2, the motor, the files.
+    tables.push(Table::key_value(
+        "vehicle",
+        "Table 2  Vehicle parameters used",
+        &serde_json::to_value(&a.setup.vehicle)?,
+        &[],
+    ));
+    tables.push(Table::key_value(
+        "motor",
+        "Motor check (power against the drive cycle's RMS, torque against the dyno peak)",
+        &serde_json::to_value(&rep.motor)?,
+        &[],
+    ));
+    let files: Vec<Value> = a
+        .files
+        .iter()
+        .map(|s| {
+            let unfinished = a
+                .unfinished
+                .iter()
+                .find(|(p, _)| p == &s.path)
+                .map(|(_, why)| why.clone());
+            json!({
+                "file": file_name(&s.path),
+                "bytes": s.bytes,
+                "messages": s.messages,
+                "first_message": s.first_log_ns.map(|t| utc(t as f64 / 1e9)),
+                "last_message": s.last_log_ns.map(|t| utc(t as f64 / 1e9)),
+                "gnss_fixes": s.fixes,
+                "fixes_from_s": a.origin_s.zip(s.first_fix_s).map(|(o, f)| f - o),
+                "fixes_to_s": a.origin_s.zip(s.last_fix_s).map(|(o, l)| l - o),
+                "can_signal_messages": s.can_signal_messages,
+                "ends_early": unfinished,
+            })
+        })
+        .collect();
+    tables.push(Table::from_records(
+        "files",
+        "Recordings read (fix times in s since the first fix)",
+        &files,
+        &[
+            "file",
+            "bytes",
+            "messages",
+            "first_message",
+            "last_message",
+            "gnss_fixes",
+            "fixes_from_s",
+            "fixes_to_s",
+            "can_signal_messages",
+            "ends_early",
+        ],
+        &[],
+    ));
+    Ok(Content {
+        json,
+        tables,
+        series,
+    })
+}
+
+/// The CSV file each table is written to.
+pub fn table_file(id: &str) -> String {
+    format!("{id}.csv")
+}
+
+fn write(path: &Path, data: impl AsRef<[u8]>) -> anyhow::Result<()> {
+    std::fs::write(path, data).with_context(|| format!("{}: cannot write", path.display()))
+}
+
+/// A progress bar over `total` bytes on stderr, hidden when stderr is not a terminal.
+fn progress_bar(total: u64) -> indicatif::ProgressBar {
+    let pb = indicatif::ProgressBar::with_draw_target(
+        Some(total),
+        indicatif::ProgressDrawTarget::stderr(),
+    );
+    if let Ok(style) = indicatif::ProgressStyle::with_template(
+        "reading {bar:40} {bytes}/{total_bytes} ({eta} left)",
+    ) {
+        pb.set_style(style);
+    }
+    pb
+}
+
+pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
+    for f in &a.files {
+        anyhow::ensure!(f.is_file(), "{}: no such file", f.display());
+    }
+    figures::register_font()?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("{}: cannot create the report folder", a.out.display()))?;
+    let (setup, setup_source) = setup_from_args(&a.setup, &a.files)?;
+    let total: u64 = a
+        .files
+        .iter()
+        .filter_map(|f| f.metadata().ok())
+        .map(|m| m.len())
+        .sum();
+    let pb = progress_bar(total);
+    let on_progress = |b: u64| pb.set_position(b);
+    let analysis = analyze_files_with(
+        &a.files,
+        setup,
+        &Collect {
+            traces: true,
+            progress: Some(&on_progress),
+        },
+    )?;
+    pb.finish_and_clear();
+    let c = content(&analysis)?;
+    let figs = page::Figures::render(&analysis, &a.out)?;
+    for t in &c.tables {
+        write(&a.out.join(table_file(t.id)), t.csv())?;
+    }
+    for (name, text) in &c.series {
+        write(&a.out.join(name), text)?;
+    }
+    write(
+        &a.out.join("report.json"),
+        serde_json::to_string_pretty(&c.json)?,
+    )?;
+    let html = page::html(&analysis, &c, &figs, &setup_source);
+    let index = a.out.join("index.html");
+    write(&index, html)?;
+    println!(
+        "report: {} ({} figures as SVG and PNG, {} tables and {} series as CSV, report.json)",
+        index.display(),
+        figs.count(),
+        c.tables.len(),
+        c.series.len()
+    );
+    for (f, why) in &analysis.unfinished {
+        eprintln!(
+            "roadlog: warning: {} ends early ({why}); the report covers what could be read",
+            f.display()
+        );
+    }
+    if let Some(k) = analysis.check.as_ref().filter(|k| k.differing > 0) {
+        eprintln!(
+            "roadlog: warning: {} recomputed analysis messages differ from the recorded ones ({})",
+            k.differing,
+            k.first_difference.as_deref().unwrap_or("")
+        );
+    }
+    Ok(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn utc_formats_epoch_seconds() {
+        assert_eq!(utc(0.0), "1970-01-01 00:00:00.000 UTC");
+        assert_eq!(utc(1_700_000_000.25), "2023-11-14 22:13:20.250 UTC");
+    }
+}

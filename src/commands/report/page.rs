@@ -1,0 +1,368 @@
+//! The report page: one self-contained HTML file (styles and figures inline, no script, no
+//! network), laid out as the study reads: drive cycle, coast-down, power, dyno, motor,
+//! vehicle, then where every number came from.
+
+use super::figures::{self, Figure};
+use super::tables::escape;
+use super::{Content, provenance, table_file};
+use crate::commands::analyze::Analysis;
+use std::path::Path;
+
+/// The rendered figures (SVG text), by name.
+pub struct Figures {
+    pub svg: Vec<(&'static str, String)>,
+}
+
+impl Figures {
+    pub fn render(a: &Analysis, dir: &Path) -> anyhow::Result<Self> {
+        let rep = &a.report;
+        let trips = rep
+            .drive_cycle
+            .as_ref()
+            .map_or(&[][..], |d| &d.microtrips[..]);
+        let mut svg = vec![];
+        let mut add = |fig: &dyn Fn(&Path) -> anyhow::Result<(&'static str, String)>| {
+            fig(dir).map(|x| svg.push(x))
+        };
+        fn one(f: &impl Figure, dir: &Path) -> anyhow::Result<(&'static str, String)> {
+            Ok((f.name(), figures::render(f, dir)?))
+        }
+        add(&|d| {
+            one(
+                &figures::DriveCycleFig {
+                    trace_1hz: &a.trace_1hz,
+                    trips,
+                },
+                d,
+            )
+        })?;
+        add(&|d| {
+            one(
+                &figures::CoastRunsFig {
+                    runs: &rep.coastdown.runs,
+                    traces: &a.coast_traces,
+                },
+                d,
+            )
+        })?;
+        add(&|d| {
+            one(
+                &figures::RoadLoadFig {
+                    runs: &rep.coastdown.runs,
+                    traces: &a.coast_traces,
+                    set: &rep.coastdown.set,
+                },
+                d,
+            )
+        })?;
+        add(&|d| {
+            one(
+                &figures::PowerFig {
+                    seconds: &a.power_1hz,
+                    stats: rep.power.as_ref(),
+                    trips,
+                },
+                d,
+            )
+        })?;
+        add(&|d| {
+            one(
+                &figures::HistogramFig {
+                    stats: rep.power.as_ref(),
+                },
+                d,
+            )
+        })?;
+        add(&|d| {
+            one(
+                &figures::DynoFig {
+                    dyno: rep.dyno.as_ref(),
+                },
+                d,
+            )
+        })?;
+        Ok(Self { svg })
+    }
+
+    pub fn count(&self) -> usize {
+        self.svg.len()
+    }
+
+    fn figure(&self, name: &str, caption: &str) -> String {
+        let svg = self
+            .svg
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map_or("", |(_, s)| s.as_str());
+        format!(
+            "<figure id=\"{name}\">{svg}<figcaption>{} <a href=\"{name}.svg\">SVG</a> · <a href=\"{name}.png\">PNG</a></figcaption></figure>\n",
+            escape(caption)
+        )
+    }
+}
+
+const STYLE: &str = "body{font-family:'DejaVu Sans',Arial,sans-serif;margin:24px auto;max-width:1160px;color:#222;line-height:1.4}\
+h1{font-size:26px;margin-bottom:4px}h2{border-bottom:2px solid #ddd;padding-bottom:4px;margin-top:36px}\
+figure{margin:16px 0}figure svg{max-width:100%;height:auto;border:1px solid #eee}\
+figcaption{font-size:13px;color:#555}\
+table{border-collapse:collapse;margin:12px 0;font-size:13px}caption{text-align:left;font-weight:bold;padding:4px 0}\
+th,td{border:1px solid #ccc;padding:3px 7px;text-align:left}td{white-space:nowrap}th{background:#f4f4f4}td.n{text-align:right;font-variant-numeric:tabular-nums}\
+.cards{display:flex;flex-wrap:wrap;gap:12px;margin:16px 0}.card{border:1px solid #ccc;border-radius:6px;padding:10px 14px;min-width:200px;flex:1}\
+.card b{display:block;font-size:13px;color:#555}.card span{font-size:20px}\
+.ok{background:#e8f6e8;border-color:#6b6}.bad{background:#fbeaea;border-color:#c66}\
+.src{font-size:12px;color:#666}details{margin:8px 0}";
+
+fn table_html(c: &Content, id: &str) -> String {
+    match c.tables.iter().find(|t| t.id == id) {
+        Some(t) => {
+            let link = format!(
+                "<p class=\"src\">CSV: <a href=\"{0}\">{0}</a></p>\n",
+                table_file(t.id)
+            );
+            if t.rows.len() > 25 {
+                format!(
+                    "<details><summary>{} ({} rows)</summary>{}</details>{link}",
+                    escape(&t.caption),
+                    t.rows.len(),
+                    t.html()
+                )
+            } else {
+                format!("{}{link}", t.html())
+            }
+        }
+        None => String::new(),
+    }
+}
+
+fn card(title: &str, value: &str, class: &str) -> String {
+    format!(
+        "<div class=\"card {class}\"><b>{}</b><span>{}</span></div>",
+        escape(title),
+        escape(value)
+    )
+}
+
+fn src(text: &str) -> String {
+    format!("<p class=\"src\">Source: {}</p>\n", escape(text))
+}
+
+fn opt(x: Option<f64>, d: usize, unit: &str) -> String {
+    x.map_or("n/a".into(), |v| format!("{v:.d$} {unit}"))
+}
+
+/// The whole page.
+pub fn html(a: &Analysis, c: &Content, figs: &Figures, setup_source: &str) -> String {
+    let rep = &a.report;
+    let mut b = String::new();
+    let names: Vec<String> = a.files.iter().map(|f| escape(&f.path.display().to_string())).collect();
+    b.push_str(&format!(
+        "<h1>roadlog report: {}</h1>\n<p class=\"src\">From {} · analyses configured {} · roadlog {}</p>\n",
+        escape(&a.setup.vehicle.name),
+        names.join(", "),
+        escape(setup_source),
+        crate::VERSION
+    ));
+
+    // At a glance.
+    b.push_str("<div class=\"cards\" id=\"glance\">");
+    b.push_str(&match &rep.drive_cycle {
+        Some(d) => card(
+            "Drive cycle",
+            &format!(
+                "{} micro-trips · {:.1} min · {:.2} km · mean {:.1} km/h",
+                d.microtrips.iter().filter(|m| !m.coastdown).count(),
+                d.duration_s / 60.0,
+                d.distance_km,
+                d.mean_speed_kmh
+            ),
+            "",
+        ),
+        None => card("Drive cycle", "no micro-trip", ""),
+    });
+    b.push_str(&match &rep.power {
+        Some(p) => card(
+            "RMS tractive power",
+            &format!(
+                "{} (P ≥ 0: {}) · peak {}",
+                opt(p.rms_kw, 2, "kW"),
+                opt(p.rms_positive_kw, 2, "kW"),
+                opt(p.peak_kw, 2, "kW")
+            ),
+            "",
+        ),
+        None => card("RMS tractive power", "n/a", ""),
+    });
+    let set = &rep.coastdown.set;
+    b.push_str(&card(
+        "Road load (coast-down)",
+        &format!(
+            "Crr {} · Cd {} · precision {}{}",
+            opt(set.crr, 5, ""),
+            opt(set.cd, 4, ""),
+            opt(set.precision_pct, 2, "%"),
+            if set.accepted { "" } else { " · not accepted" }
+        ),
+        if set.accepted { "ok" } else { "bad" },
+    ));
+    b.push_str(&match &rep.dyno {
+        Some(d) => card(
+            "Dyno peak torque",
+            &format!("{:.1} N·m at {:.0} rpm", d.peak_torque_nm, d.peak_torque_rpm),
+            "",
+        ),
+        None => card("Dyno peak torque", "no torque signal", ""),
+    });
+    let m = &rep.motor;
+    let class = match (m.power_ok, m.torque_ok) {
+        (Some(true), Some(true)) => "ok",
+        (Some(false), _) | (_, Some(false)) => "bad",
+        _ => "",
+    };
+    b.push_str(&card(&format!("Motor: {}", m.name), &m.verdict, class));
+    b.push_str("</div>\n");
+
+    // Drive cycle.
+    b.push_str("<h2 id=\"drive-cycle-section\">Drive cycle</h2>\n");
+    b.push_str(&figs.figure(
+        "fig1-drive-cycle",
+        "Smoothed speed at 1 Hz; shaded bands are the micro-trips (numbered as in Table 1; grey C: coast-down manoeuvres, left out of the cycle).",
+    ));
+    if let Some(d) = &rep.drive_cycle
+        && let (Some(f), Some(l)) = (d.microtrips.first(), d.microtrips.last())
+    {
+        b.push_str(&src(&provenance(a, f.start_s, l.start_s + l.duration_s)));
+    }
+    b.push_str(&table_html(c, "microtrips"));
+    b.push_str(&table_html(c, "drive-cycle"));
+    b.push_str("<p class=\"src\">1 Hz drive cycle (micro-trips only, re-timed from 0): <a href=\"drive-cycle-1hz.csv\">drive-cycle-1hz.csv</a></p>\n");
+
+    // Coast-down.
+    b.push_str("<h2 id=\"coastdown-section\">Coast-down</h2>\n");
+    b.push_str(&figs.figure(
+        "fig3a-coastdown-runs",
+        "Each run's GNSS speed (dots, 10 Hz) and the integrated road-load model fitted to it (line).",
+    ));
+    b.push_str(&figs.figure(
+        "fig3b-road-load",
+        &format!(
+            "Road-load force from the smoothed deceleration (dots, F = −m_eff·a − m·g·sin θ), each run's fit (thin) and the set (thick): Crr {}, Cd {}, precision {} ({} pairs, {}).",
+            opt(set.crr, 5, ""),
+            opt(set.cd, 4, ""),
+            opt(set.precision_pct, 2, "%"),
+            set.pairs,
+            if set.accepted { "accepted" } else { "not accepted" }
+        ),
+    ));
+    let runs = &rep.coastdown.runs;
+    if let (Some(f), Some(l)) = (runs.first(), runs.last()) {
+        b.push_str(&src(&provenance(a, f.start_s, l.end_s)));
+    }
+    b.push_str(&table_html(c, "coastdown-fit"));
+    b.push_str(&table_html(c, "coastdown-runs"));
+    b.push_str("<p class=\"src\">Run samples: <a href=\"coastdown-samples.csv\">coastdown-samples.csv</a> · force points: <a href=\"coastdown-force-points.csv\">coastdown-force-points.csv</a></p>\n");
+
+    // Power.
+    b.push_str("<h2 id=\"power-section\">Tractive power</h2>\n");
+    b.push_str(&figs.figure(
+        "fig4a-power",
+        &format!(
+            "Power at the wheels P = F·v, 1 s means over the whole recording (grey: coast-down trips). RMS lines over {}.",
+            rep.power_scope
+        ),
+    ));
+    b.push_str(&figs.figure(
+        "fig4b-power-histogram",
+        "Share of the drive cycle's time spent in each power band (blue: braking, P < 0; orange: traction).",
+    ));
+    if let (Some(f), Some(l)) = (a.power_1hz.first(), a.power_1hz.last()) {
+        b.push_str(&src(&provenance(a, f.second as f64, l.second as f64 + 1.0)));
+    }
+    b.push_str(&table_html(c, "power"));
+    b.push_str(&table_html(c, "power-histogram"));
+    b.push_str("<p class=\"src\">Power per second: <a href=\"power-1hz.csv\">power-1hz.csv</a></p>\n");
+
+    // Dyno.
+    b.push_str("<h2 id=\"dyno-section\">Dyno torque</h2>\n");
+    b.push_str(&figs.figure(
+        "fig5-dyno-torque",
+        "Torque against engine speed per gear (the highest torque per 250 rpm bin), peak marked.",
+    ));
+    let can_files: Vec<String> = a
+        .files
+        .iter()
+        .filter(|f| f.can_signal_messages > 0)
+        .map(|f| {
+            format!(
+                "{} ({} CAN signal messages, {} to {})",
+                super::file_name(&f.path),
+                f.can_signal_messages,
+                f.first_log_ns.map_or("?".into(), |t| super::utc(t as f64 / 1e9)),
+                f.last_log_ns.map_or("?".into(), |t| super::utc(t as f64 / 1e9)),
+            )
+        })
+        .collect();
+    if !can_files.is_empty() {
+        b.push_str(&src(&format!(
+            "{}; torque signal {}",
+            can_files.join(", "),
+            a.setup.signals.torque.as_deref().unwrap_or("(none mapped)")
+        )));
+    }
+    b.push_str(&table_html(c, "dyno"));
+    b.push_str(&table_html(c, "dyno-gears"));
+    if rep.dyno.is_some() {
+        b.push_str("<p class=\"src\">Curves: <a href=\"dyno-curves.csv\">dyno-curves.csv</a></p>\n");
+    }
+
+    // Motor, vehicle, provenance.
+    b.push_str("<h2 id=\"motor-section\">Motor check</h2>\n");
+    b.push_str(&format!(
+        "<p class=\"card {class}\" id=\"verdict\">{}</p>\n",
+        escape(&m.verdict)
+    ));
+    b.push_str(&table_html(c, "motor"));
+    b.push_str("<h2 id=\"vehicle-section\">Vehicle</h2>\n");
+    b.push_str(&src(setup_source));
+    b.push_str(&table_html(c, "vehicle"));
+    b.push_str("<h2 id=\"provenance-section\">Where the numbers come from</h2>\n");
+    b.push_str(&table_html(c, "files"));
+    if let Some(o) = a.origin_s {
+        b.push_str(&format!(
+            "<p>Times are seconds since the first fix the analyses used, {} (GNSS time when the receiver gives it, else the recorder's log time).</p>\n",
+            super::utc(o)
+        ));
+    }
+    if let Some(k) = &a.check {
+        b.push_str(&format!(
+            "<p id=\"replay-check\">Replay check: {} analysis messages recorded live, {} recomputed here, {} differ{}.</p>\n",
+            k.recorded,
+            k.recomputed,
+            k.differing,
+            k.first_difference
+                .as_ref()
+                .map_or(String::new(), |d| format!(" (first: {})", escape(d)))
+        ));
+    }
+    b.push_str("<p>All results as one JSON object (the output of <code>roadlog analyze --json</code>): <a href=\"report.json\">report.json</a>. Series: ");
+    let links: Vec<String> = c
+        .series
+        .iter()
+        .map(|(n, _)| format!("<a href=\"{n}\">{n}</a>"))
+        .collect();
+    b.push_str(&links.join(" · "));
+    b.push_str("</p>\n");
+    b.push_str("<h2>Physics</h2>\n<p>The study's equations are used corrected: grade force m·g·sin θ (the paper wrote cos), aerodynamic drag ½·ρ·Cd·A·v² (the paper dropped v²), wheel torque from every force including grade (the paper left grade out), and power P = F·v as a rate whose integral is energy (the paper wrote power as an integral). RMS is given both over all samples (P) and over traction only (max(P, 0)).</p>\n");
+    format!(
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>roadlog report: {}</title><style>{STYLE}</style></head>\n<body>\n{b}</body></html>\n",
+        escape(&a.setup.vehicle.name)
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn style_has_no_external_reference() {
+        assert!(!super::STYLE.contains("url("));
+        assert!(!super::STYLE.contains("@import"));
+    }
+}

@@ -94,6 +94,83 @@ pub struct Collect<'a> {
     pub progress: Option<&'a dyn Fn(u64)>,
 }
 
+/// Compares the recomputed analysis messages with the recorded ones topic by topic, in
+/// order, as they arrive: only the messages one side has and the other not yet are held (a
+/// recorded message follows the input that made it by a few messages), so memory stays
+/// small however long the recording.
+#[derive(Default)]
+struct Comparer {
+    topics: BTreeMap<&'static str, TopicCompare>,
+}
+
+#[derive(Default)]
+struct TopicCompare {
+    recorded: std::collections::VecDeque<Output>,
+    recomputed: std::collections::VecDeque<Output>,
+    n_recorded: u64,
+    n_recomputed: u64,
+    differing: u64,
+    first_differing: Option<u64>,
+    compared: u64,
+}
+
+impl TopicCompare {
+    fn settle(&mut self) {
+        while !self.recorded.is_empty() && !self.recomputed.is_empty() {
+            let (a, b) = (self.recorded.pop_front(), self.recomputed.pop_front());
+            if a != b {
+                self.differing += 1;
+                self.first_differing.get_or_insert(self.compared);
+            }
+            self.compared += 1;
+        }
+    }
+}
+
+impl Comparer {
+    fn recorded(&mut self, o: Output) {
+        let t = self.topics.entry(o.topic()).or_default();
+        t.n_recorded += 1;
+        t.recorded.push_back(o);
+        t.settle();
+    }
+
+    fn recomputed(&mut self, o: Output) {
+        let t = self.topics.entry(o.topic()).or_default();
+        t.n_recomputed += 1;
+        t.recomputed.push_back(o);
+        t.settle();
+    }
+
+    fn any_recorded(&self) -> bool {
+        self.topics.values().any(|t| t.n_recorded > 0)
+    }
+
+    /// Totals over the topics; the first difference in `TOPICS` order.
+    fn finish(self) -> ReplayCheck {
+        let mut c = ReplayCheck::default();
+        for topic in crate::core::analysis::TOPICS {
+            let Some(t) = self.topics.get(topic) else {
+                continue;
+            };
+            c.recorded += t.n_recorded;
+            c.recomputed += t.n_recomputed;
+            let n_diff = t.differing + t.n_recorded.abs_diff(t.n_recomputed);
+            if n_diff > 0 && c.first_difference.is_none() {
+                c.first_difference = Some(match t.first_differing {
+                    Some(i) => format!("{topic} message {i} differs"),
+                    None => format!(
+                        "{topic}: {} recorded, {} recomputed",
+                        t.n_recorded, t.n_recomputed
+                    ),
+                });
+            }
+            c.differing += n_diff;
+        }
+        c
+    }
+}
+
 /// A reader that counts the bytes read through it.
 struct Counting<R> {
     inner: R,
@@ -168,8 +245,7 @@ pub fn analyze_files_with(
     let mut per_second = PerSecond::default();
     let mut spans = vec![];
     let read_before = std::rc::Rc::new(std::cell::Cell::new(0u64));
-    let mut recorded_out: BTreeMap<&'static str, Vec<Output>> = BTreeMap::new();
-    let mut ours: BTreeMap<&'static str, Vec<Output>> = BTreeMap::new();
+    let mut cmp = Comparer::default();
     let mut out = vec![];
     let mut unfinished = vec![];
     for file in in_recording_order(files)? {
@@ -203,7 +279,7 @@ pub fn analyze_files_with(
             span.first_log_ns.get_or_insert(m.log_time);
             span.last_log_ns = Some(m.log_time);
             if let Some(p) = collect.progress
-                && span.messages % 4096 == 0
+                && span.messages.is_multiple_of(4096)
             {
                 p(read_before.get() + count.get());
             }
@@ -238,7 +314,7 @@ pub fn analyze_files_with(
                 _ => {}
             }
             match env.payload {
-                Payload::Analysis(o) => recorded_out.entry(o.topic()).or_default().push(o),
+                Payload::Analysis(o) => cmp.recorded(o),
                 _ => a.on_envelope(&env, &mut out),
             }
             if collect.traces {
@@ -250,7 +326,7 @@ pub fn analyze_files_with(
             }
             if compare {
                 for o in out.drain(..) {
-                    ours.entry(o.topic()).or_default().push(o);
+                    cmp.recomputed(o);
                 }
             } else {
                 out.clear();
@@ -272,30 +348,9 @@ pub fn analyze_files_with(
         per_second.finish();
     }
     for o in out.drain(..) {
-        ours.entry(o.topic()).or_default().push(o);
+        cmp.recomputed(o);
     }
-    let check = (compare && !recorded_out.is_empty()).then(|| {
-        let mut c = ReplayCheck::default();
-        for topic in crate::core::analysis::TOPICS {
-            let (x, y) = (
-                recorded_out.get(topic).map_or(&[][..], |v| &v[..]),
-                ours.get(topic).map_or(&[][..], |v| &v[..]),
-            );
-            c.recorded += x.len() as u64;
-            c.recomputed += y.len() as u64;
-            let n_diff =
-                x.iter().zip(y).filter(|(a, b)| a != b).count() + x.len().abs_diff(y.len());
-            if n_diff > 0 && c.first_difference.is_none() {
-                let i = x.iter().zip(y).position(|(a, b)| a != b);
-                c.first_difference = Some(match i {
-                    Some(i) => format!("{topic} message {i} differs"),
-                    None => format!("{topic}: {} recorded, {} recomputed", x.len(), y.len()),
-                });
-            }
-            c.differing += n_diff as u64;
-        }
-        c
-    });
+    let check = (compare && cmp.any_recorded()).then(|| cmp.finish());
     Ok(Analysis {
         report: a.report(),
         setup,
@@ -341,9 +396,10 @@ pub fn setup_from_args(
     }
     if setup.is_none() {
         source.push(
-            match files.iter().find(|f| {
-                read_metadata(f).is_some_and(|m| m.contains_key("analysis_setup"))
-            }) {
+            match files
+                .iter()
+                .find(|f| read_metadata(f).is_some_and(|m| m.contains_key("analysis_setup")))
+            {
                 Some(f) => format!("as recorded (analysis_setup in {})", f.display()),
                 None => "built-in defaults (no setup recorded in the files)".to_string(),
             },
@@ -515,4 +571,50 @@ pub fn run(a: AnalyzeArgs) -> anyhow::Result<u8> {
         Some(c) if c.differing > 0 => 4,
         _ => 0,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::analysis::CoastState;
+
+    fn state(s: &str) -> Output {
+        Output::CoastState(CoastState {
+            state: s.into(),
+            since_s: None,
+            v_start_kmh: None,
+        })
+    }
+
+    #[test]
+    fn comparer_finds_the_first_difference_in_order() {
+        let mut c = Comparer::default();
+        // Recorded and recomputed arrive interleaved, one side ahead of the other.
+        c.recomputed(state("idle"));
+        c.recomputed(state("in run"));
+        c.recorded(state("idle"));
+        c.recorded(state("idle"));
+        c.recomputed(state("idle"));
+        c.recorded(state("idle"));
+        let k = c.finish();
+        assert_eq!((k.recorded, k.recomputed, k.differing), (3, 3, 1));
+        assert_eq!(
+            k.first_difference.as_deref(),
+            Some("/analysis/coastdown/state message 1 differs")
+        );
+        let mut c = Comparer::default();
+        c.recorded(state("idle"));
+        c.recorded(state("idle"));
+        c.recomputed(state("idle"));
+        let k = c.finish();
+        assert_eq!(k.differing, 1);
+        assert_eq!(
+            k.first_difference.as_deref(),
+            Some("/analysis/coastdown/state: 2 recorded, 1 recomputed")
+        );
+        let mut c = Comparer::default();
+        c.recorded(state("idle"));
+        c.recomputed(state("idle"));
+        assert_eq!(c.finish().differing, 0);
+    }
 }

@@ -158,7 +158,9 @@ where
     root.draw(&Text::new(
         why.to_string(),
         (w as i32 / 2 - 200, h as i32 / 2),
-        ("sans-serif", 18).into_font().color(&RGBColor(120, 120, 120)),
+        ("sans-serif", 18)
+            .into_font()
+            .color(&RGBColor(120, 120, 120)),
     ))?;
     Ok(())
 }
@@ -245,7 +247,10 @@ pub struct CoastRunsFig<'a> {
 }
 
 /// The runs a report plots: the valid ones; without any, those that got a fit.
-pub fn plotted_runs<'a>(runs: &'a [CoastRun], traces: &'a [RunTrace]) -> Vec<(&'a CoastRun, &'a RunTrace)> {
+pub fn plotted_runs<'a>(
+    runs: &'a [CoastRun],
+    traces: &'a [RunTrace],
+) -> Vec<(&'a CoastRun, &'a RunTrace)> {
     let with_trace = |keep: &dyn Fn(&CoastRun) -> bool| -> Vec<(&'a CoastRun, &'a RunTrace)> {
         runs.iter()
             .filter(|r| keep(r))
@@ -315,11 +320,16 @@ impl Figure for CoastRunsFig<'_> {
             );
             chart
                 .draw_series(LineSeries::new(
-                    t.fit_t_s.iter().zip(&t.fit_v_kmh).map(|(&x, &v)| (x - t0, v)),
+                    t.fit_t_s
+                        .iter()
+                        .zip(&t.fit_v_kmh)
+                        .map(|(&x, &v)| (x - t0, v)),
                     c.stroke_width(2),
                 ))?
                 .label(label)
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                });
         }
         chart
             .configure_series_labels()
@@ -393,9 +403,8 @@ impl Figure for RoadLoadFig<'_> {
             if let Some(f) = r.fit {
                 chart
                     .draw_series(LineSeries::new(
-                        grid.iter().map(|&v| {
-                            (v, road_load(f.f0_n, f.f1_n_per_mps, f.f2_n_per_mps2, v))
-                        }),
+                        grid.iter()
+                            .map(|&v| (v, road_load(f.f0_n, f.f1_n_per_mps, f.f2_n_per_mps2, v))),
                         c.stroke_width(1),
                     ))?
                     .label(format!("run {} fit", r.index))
@@ -413,7 +422,9 @@ impl Figure for RoadLoadFig<'_> {
                     "set: {f0:.1} + {f1:.2}·v + {f2:.4}·v² N{}",
                     if self.set.paired { "" } else { " (unpaired)" }
                 ))
-                .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(3)));
+                .legend(|(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(3))
+                });
         }
         chart
             .configure_series_labels()
@@ -478,10 +489,7 @@ impl Figure for PowerFig<'_> {
             )))?;
         }
         let line = colour(0);
-        for (i, seg) in segments(&pts, 1.5 / k, MAX_POINTS)
-            .into_iter()
-            .enumerate()
-        {
+        for (i, seg) in segments(&pts, 1.5 / k, MAX_POINTS).into_iter().enumerate() {
             let s = chart.draw_series(LineSeries::new(seg, line.stroke_width(1)))?;
             if i == 0 {
                 s.label("P = F·v (1 s mean)")
@@ -613,12 +621,21 @@ impl Figure for DynoFig<'_> {
         DB::ErrorType: 'static,
     {
         let title = "Fig. 5  Dyno torque against engine speed, per gear";
-        let Some(d) = self.dyno.filter(|d| d.gears.iter().any(|g| !g.curve.is_empty())) else {
+        let Some(d) = self
+            .dyno
+            .filter(|d| d.gears.iter().any(|g| !g.curve.is_empty()))
+        else {
             return empty(root, title, "no dyno torque in the input");
         };
         root.fill(&WHITE)?;
-        let (x0, x1) = range(d.gears.iter().flat_map(|g| g.curve.iter().map(|p| p[0])), 0.03);
-        let (_, y1) = range(d.gears.iter().flat_map(|g| g.curve.iter().map(|p| p[1])), 0.12);
+        let (x0, x1) = range(
+            d.gears.iter().flat_map(|g| g.curve.iter().map(|p| p[0])),
+            0.03,
+        );
+        let (_, y1) = range(
+            d.gears.iter().flat_map(|g| g.curve.iter().map(|p| p[1])),
+            0.12,
+        );
         let mut chart = ChartBuilder::on(root)
             .caption(title, ("sans-serif", 22))
             .margin(12)
@@ -643,7 +660,9 @@ impl Figure for DynoFig<'_> {
                     "gear {}: peak {:.1} N·m at {:.0} rpm",
                     g.gear, g.peak_torque_nm, g.peak_torque_rpm
                 ))
-                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2)));
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
+                });
             chart.draw_series(std::iter::once(Circle::new(
                 (g.peak_torque_rpm, g.peak_torque_nm),
                 5,

@@ -36,22 +36,30 @@ pub struct Content {
 }
 
 /// The file a time (seconds since the first fix) falls in.
-fn file_at<'a>(spans: &'a [FileSpan], origin: Option<f64>, t: f64) -> Option<&'a FileSpan> {
+fn file_at(spans: &[FileSpan], origin: Option<f64>, t: f64) -> Option<&FileSpan> {
     let abs = origin? + t;
     spans
         .iter()
         .filter(|s| s.first_fix_s.is_some_and(|f| f <= abs + 1e-6))
-        .max_by(|a, b| a.first_fix_s.unwrap_or(0.0).total_cmp(&b.first_fix_s.unwrap_or(0.0)))
+        .max_by(|a, b| {
+            a.first_fix_s
+                .unwrap_or(0.0)
+                .total_cmp(&b.first_fix_s.unwrap_or(0.0))
+        })
 }
 
 fn stem(p: &Path) -> String {
-    p.file_stem()
-        .map_or_else(|| p.display().to_string(), |s| s.to_string_lossy().into_owned())
+    p.file_stem().map_or_else(
+        || p.display().to_string(),
+        |s| s.to_string_lossy().into_owned(),
+    )
 }
 
 fn file_name(p: &Path) -> String {
-    p.file_name()
-        .map_or_else(|| p.display().to_string(), |s| s.to_string_lossy().into_owned())
+    p.file_name().map_or_else(
+        || p.display().to_string(),
+        |s| s.to_string_lossy().into_owned(),
+    )
 }
 
 /// `YYYY-MM-DD hh:mm:ss.sss UTC` of seconds since the Unix epoch.
@@ -216,7 +224,10 @@ pub fn content(a: &Analysis) -> anyhow::Result<Content> {
     power = with(power, "scope", Value::String(rep.power_scope.clone()));
     tables.push(Table::key_value(
         "power",
-        format!("Tractive power at the wheels, P = F·v ({})", rep.power_scope),
+        format!(
+            "Tractive power at the wheels, P = F·v ({})",
+            rep.power_scope
+        ),
         &power,
         &[],
     ));

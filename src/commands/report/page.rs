@@ -154,7 +154,11 @@ fn opt(x: Option<f64>, d: usize, unit: &str) -> String {
 pub fn html(a: &Analysis, c: &Content, figs: &Figures, setup_source: &str) -> String {
     let rep = &a.report;
     let mut b = String::new();
-    let names: Vec<String> = a.files.iter().map(|f| escape(&f.path.display().to_string())).collect();
+    let names: Vec<String> = a
+        .files
+        .iter()
+        .map(|f| escape(&f.path.display().to_string()))
+        .collect();
     b.push_str(&format!(
         "<h1>roadlog report: {}</h1>\n<p class=\"src\">From {} · analyses configured {} · roadlog {}</p>\n",
         escape(&a.setup.vehicle.name),
@@ -207,7 +211,10 @@ pub fn html(a: &Analysis, c: &Content, figs: &Figures, setup_source: &str) -> St
     b.push_str(&match &rep.dyno {
         Some(d) => card(
             "Dyno peak torque",
-            &format!("{:.1} N·m at {:.0} rpm", d.peak_torque_nm, d.peak_torque_rpm),
+            &format!(
+                "{:.1} N·m at {:.0} rpm",
+                d.peak_torque_nm, d.peak_torque_rpm
+            ),
             "",
         ),
         None => card("Dyno peak torque", "no torque signal", ""),
@@ -279,7 +286,9 @@ pub fn html(a: &Analysis, c: &Content, figs: &Figures, setup_source: &str) -> St
     }
     b.push_str(&table_html(c, "power"));
     b.push_str(&table_html(c, "power-histogram"));
-    b.push_str("<p class=\"src\">Power per second: <a href=\"power-1hz.csv\">power-1hz.csv</a></p>\n");
+    b.push_str(
+        "<p class=\"src\">Power per second: <a href=\"power-1hz.csv\">power-1hz.csv</a></p>\n",
+    );
 
     // Dyno.
     b.push_str("<h2 id=\"dyno-section\">Dyno torque</h2>\n");
@@ -296,8 +305,10 @@ pub fn html(a: &Analysis, c: &Content, figs: &Figures, setup_source: &str) -> St
                 "{} ({} CAN signal messages, {} to {})",
                 super::file_name(&f.path),
                 f.can_signal_messages,
-                f.first_log_ns.map_or("?".into(), |t| super::utc(t as f64 / 1e9)),
-                f.last_log_ns.map_or("?".into(), |t| super::utc(t as f64 / 1e9)),
+                f.first_log_ns
+                    .map_or("?".into(), |t| super::utc(t as f64 / 1e9)),
+                f.last_log_ns
+                    .map_or("?".into(), |t| super::utc(t as f64 / 1e9)),
             )
         })
         .collect();
@@ -311,7 +322,9 @@ pub fn html(a: &Analysis, c: &Content, figs: &Figures, setup_source: &str) -> St
     b.push_str(&table_html(c, "dyno"));
     b.push_str(&table_html(c, "dyno-gears"));
     if rep.dyno.is_some() {
-        b.push_str("<p class=\"src\">Curves: <a href=\"dyno-curves.csv\">dyno-curves.csv</a></p>\n");
+        b.push_str(
+            "<p class=\"src\">Curves: <a href=\"dyno-curves.csv\">dyno-curves.csv</a></p>\n",
+        );
     }
 
     // Motor, vehicle, provenance.

@@ -32,8 +32,9 @@ fn flatten(prefix: &str, v: &Value, out: &mut Vec<(String, Value)>) {
 }
 
 impl Table {
-    /// One row per record, one column per (flattened) key of the first record: the keys in
-    /// `first` in that order, then the others alphabetically; `skip` left out.
+    /// One row per record, one column per (flattened) key any record has: the keys in
+    /// `first` in that order, then the others alphabetically; `skip` left out. A key that is
+    /// null in one record and an object in another gives the object's columns.
     pub fn from_records(
         id: &'static str,
         caption: impl Into<String>,
@@ -41,25 +42,35 @@ impl Table {
         first: &[&str],
         skip: &[&str],
     ) -> Self {
-        let mut columns: Vec<String> = vec![];
-        let mut rows = vec![];
-        for r in records {
-            let mut kv = vec![];
-            flatten("", r, &mut kv);
-            kv.retain(|(k, _)| !skip.contains(&k.as_str()));
-            if columns.is_empty() {
-                columns = first
-                    .iter()
-                    .filter(|f| kv.iter().any(|(k, _)| k == *f))
-                    .map(|f| f.to_string())
-                    .collect();
-                for (k, _) in &kv {
-                    if !columns.contains(k) {
-                        columns.push(k.clone());
-                    }
-                }
-            }
-            rows.push(
+        let flat: Vec<Vec<(String, Value)>> = records
+            .iter()
+            .map(|r| {
+                let mut kv = vec![];
+                flatten("", r, &mut kv);
+                kv.retain(|(k, _)| !skip.contains(&k.as_str()));
+                kv
+            })
+            .collect();
+        let mut keys: std::collections::BTreeSet<String> =
+            flat.iter().flatten().map(|(k, _)| k.clone()).collect();
+        let parents: Vec<String> = keys
+            .iter()
+            .filter(|k| keys.iter().any(|o| o.starts_with(&format!("{k}."))))
+            .cloned()
+            .collect();
+        for p in parents {
+            keys.remove(&p);
+        }
+        let mut columns: Vec<String> = first
+            .iter()
+            .filter(|f| records.is_empty() || keys.contains(**f))
+            .map(|f| f.to_string())
+            .collect();
+        let rest: Vec<String> = keys.into_iter().filter(|k| !columns.contains(k)).collect();
+        columns.extend(rest);
+        let rows = flat
+            .iter()
+            .map(|kv| {
                 columns
                     .iter()
                     .map(|c| {
@@ -67,12 +78,9 @@ impl Table {
                             .find(|(k, _)| k == c)
                             .map_or(Value::Null, |(_, v)| v.clone())
                     })
-                    .collect(),
-            );
-        }
-        if columns.is_empty() {
-            columns = first.iter().map(|f| f.to_string()).collect();
-        }
+                    .collect()
+            })
+            .collect();
         Self {
             id,
             caption: caption.into(),
@@ -82,7 +90,12 @@ impl Table {
     }
 
     /// A two-column table (quantity, value) of an object's (flattened) fields.
-    pub fn key_value(id: &'static str, caption: impl Into<String>, obj: &Value, skip: &[&str]) -> Self {
+    pub fn key_value(
+        id: &'static str,
+        caption: impl Into<String>,
+        obj: &Value,
+        skip: &[&str],
+    ) -> Self {
         let mut kv = vec![];
         flatten("", obj, &mut kv);
         Self {
@@ -111,7 +124,12 @@ impl Table {
     }
 
     pub fn csv(&self) -> String {
-        let mut out = self.columns.iter().map(|c| csv_field(c)).collect::<Vec<_>>().join(",");
+        let mut out = self
+            .columns
+            .iter()
+            .map(|c| csv_field(c))
+            .collect::<Vec<_>>()
+            .join(",");
         out.push('\n');
         for r in &self.rows {
             let cells: Vec<String> = r.iter().map(|v| csv_field(&csv_value(v))).collect();
@@ -240,7 +258,10 @@ pub fn label(key: &str) -> String {
         Some((h, l)) => (format!("{} ", h.replace('_', " ")), l),
         None => (String::new(), key),
     };
-    match UNITS.iter().find(|(s, _)| last.ends_with(s) && last.len() > s.len()) {
+    match UNITS
+        .iter()
+        .find(|(s, _)| last.ends_with(s) && last.len() > s.len())
+    {
         Some((s, unit)) => format!(
             "{head}{} ({unit})",
             last[..last.len() - s.len()].replace('_', " ")
@@ -311,6 +332,22 @@ mod tests {
     }
 
     #[test]
+    fn columns_are_the_union_of_the_records() {
+        let t = Table::from_records(
+            "t",
+            "c",
+            &[
+                json!({"i": 0, "fit": null}),
+                json!({"i": 1, "fit": {"f0_n": 2.0}}),
+            ],
+            &["i"],
+            &[],
+        );
+        assert_eq!(t.columns, ["i", "fit.f0_n"]);
+        assert_eq!(t.csv(), "i,fit.f0_n\n0,\n1,2.0\n");
+    }
+
+    #[test]
     fn display_rounds_by_unit() {
         assert_eq!(display("mean_speed_kmh", &json!(23.456)), "23.5");
         assert_eq!(display("crr", &json!(0.0109123)), "0.01091");
@@ -324,7 +361,11 @@ mod tests {
     #[test]
     fn key_value_tables_read_units_from_the_row() {
         let t = Table::key_value("kv", "c", &json!({"rms_kw": 4.1234, "name": "x"}), &[]);
-        assert!(t.html().contains("<td class=\"n\">4.12</td>"), "{}", t.html());
+        assert!(
+            t.html().contains("<td class=\"n\">4.12</td>"),
+            "{}",
+            t.html()
+        );
         assert_eq!(t.csv(), "quantity,value\nname,x\nrms_kw,4.1234\n");
     }
 }

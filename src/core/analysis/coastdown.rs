@@ -259,7 +259,10 @@ impl CoastDown {
 
     fn trace(&self, s: &[Kin], index: usize, fit_curve: Vec<[f64; 2]>) -> RunTrace {
         let origin = self.origin_s.unwrap_or(0.0);
-        let (m_eff, m_g) = (self.v.effective_mass_kg(), self.v.total_mass_kg() * self.v.g_mps2);
+        let (m_eff, m_g) = (
+            self.v.effective_mass_kg(),
+            self.v.total_mass_kg() * self.v.g_mps2,
+        );
         let raw = every(s, TRACE_PERIOD_S);
         let half = super::smooth::WINDOW_S / 2.0;
         RunTrace {
@@ -277,11 +280,11 @@ impl CoastDown {
                 FORCE_PERIOD_S,
             )
             .iter()
-                .map(|k| {
-                    let f = -m_eff * k.a_mps2 - m_g * k.raw.grade.atan().sin();
-                    [k.v_mps * 3.6, f]
-                })
-                .collect(),
+            .map(|k| {
+                let f = -m_eff * k.a_mps2 - m_g * k.raw.grade.atan().sin();
+                [k.v_mps * 3.6, f]
+            })
+            .collect(),
         }
     }
 

@@ -1,0 +1,588 @@
+//! `roadlog report`: on a demo session recorded in several files, the page holds every figure
+//! and table, its numbers are those of `analyze --json`, the CSVs carry the JSON's values
+//! exactly, the page uses nothing from the network and renders in headless Chromium, and the
+//! progress bar shows on a terminal only.
+
+mod common;
+
+use common::{bin, mcaps, roadlog_ok};
+use serde_json::Value;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+
+const FIGURES: [&str; 6] = [
+    "fig1-drive-cycle",
+    "fig3a-coastdown-runs",
+    "fig3b-road-load",
+    "fig4a-power",
+    "fig4b-power-histogram",
+    "fig5-dyno-torque",
+];
+
+/// One demo session (drive, coast-downs, dyno) in 30-minute files, its report and
+/// `analyze --json`, made once for all tests of this binary.
+struct Session {
+    files: Vec<PathBuf>,
+    report: PathBuf,
+    analyze: Value,
+}
+
+fn session() -> &'static Session {
+    static S: OnceLock<Session> = OnceLock::new();
+    S.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap().keep();
+        let rec = dir.join("rec");
+        roadlog_ok(
+            [
+                "demo",
+                "--speedup",
+                "max",
+                "--no-live",
+                "--quiet",
+                "--max-file-minutes",
+                "30",
+                "--start-unix-s",
+                "1765800000",
+                "--out",
+            ]
+            .map(String::from)
+            .into_iter()
+            .chain([rec.display().to_string()]),
+        );
+        let files = mcaps(&rec);
+        assert!(files.len() >= 3, "expected several files: {files:?}");
+        let report = dir.join("report");
+        let out = bin()
+            .arg("report")
+            .args(&files)
+            .arg("--out")
+            .arg(&report)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            !stderr.contains("reading") && !stderr.contains('\u{1b}'),
+            "a progress bar was drawn on a pipe: {stderr:?}"
+        );
+        let a = roadlog_ok(
+            ["analyze".to_string(), "--json".to_string()]
+                .into_iter()
+                .chain(files.iter().map(|f| f.display().to_string())),
+        );
+        let analyze = serde_json::from_slice(&a.stdout).unwrap();
+        Session {
+            files,
+            report,
+            analyze,
+        }
+    })
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+/// A CSV file as (header, rows); fields may be quoted (RFC 4180).
+fn csv(p: &Path) -> (Vec<String>, Vec<Vec<String>>) {
+    let text = read(p);
+    let mut rows = vec![];
+    for line in text.lines() {
+        let mut fields = vec![];
+        let mut cur = String::new();
+        let mut quoted = false;
+        let mut chars = line.chars().peekable();
+        while let Some(c) = chars.next() {
+            match (c, quoted) {
+                ('"', true) if chars.peek() == Some(&'"') => {
+                    cur.push('"');
+                    chars.next();
+                }
+                ('"', _) => quoted = !quoted,
+                (',', false) => fields.push(std::mem::take(&mut cur)),
+                (c, _) => cur.push(c),
+            }
+        }
+        fields.push(cur);
+        rows.push(fields);
+    }
+    let header = rows.remove(0);
+    (header, rows)
+}
+
+/// A JSON value at a dotted path (`fit.f0_n`).
+fn at<'a>(v: &'a Value, path: &str) -> &'a Value {
+    path.split('.').fold(v, |v, k| &v[k])
+}
+
+/// A CSV cell equals a JSON value exactly (numbers parsed, null empty, bools as text).
+fn same(cell: &str, v: &Value) -> bool {
+    match v {
+        Value::Null => cell.is_empty(),
+        Value::Number(n) => cell.parse::<f64>().ok() == n.as_f64(),
+        Value::String(s) => cell == s,
+        Value::Bool(b) => cell == b.to_string(),
+        _ => false,
+    }
+}
+
+/// A key/value CSV (quantity,value) holds each of its quantities as the JSON object does.
+fn check_key_value(file: &Path, obj: &Value) -> usize {
+    let (h, rows) = csv(file);
+    assert_eq!(h, ["quantity", "value"], "{}", file.display());
+    assert!(!rows.is_empty(), "{} is empty", file.display());
+    for r in &rows {
+        let v = at(obj, &r[0]);
+        assert!(
+            same(&r[1], v),
+            "{}: {} = {:?}, JSON has {v}",
+            file.display(),
+            r[0],
+            r[1]
+        );
+    }
+    rows.len()
+}
+
+#[test]
+fn report_json_is_analyze_json() {
+    let s = session();
+    let ours: Value = serde_json::from_str(&read(&s.report.join("report.json"))).unwrap();
+    assert_eq!(ours, s.analyze);
+}
+
+#[test]
+fn every_figure_is_inline_and_written_as_svg_and_png() {
+    let s = session();
+    let html = read(&s.report.join("index.html"));
+    for f in FIGURES {
+        let svg = read(&s.report.join(format!("{f}.svg")));
+        assert!(
+            svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"),
+            "{f}.svg"
+        );
+        assert!(
+            html.contains(&format!("<figure id=\"{f}\"><svg")),
+            "{f} not inlined"
+        );
+        // Each figure has data, not the "no ... in the input" placeholder.
+        assert!(!svg.contains("in the input"), "{f} is empty");
+        let png = std::fs::File::open(s.report.join(format!("{f}.png"))).unwrap();
+        let dec = png::Decoder::new(std::io::BufReader::new(png));
+        let mut r = dec.read_info().unwrap();
+        let mut buf = vec![0; r.output_buffer_size()];
+        let info = r.next_frame(&mut buf).unwrap();
+        assert_eq!((info.width, info.height), (1100, 460), "{f}.png");
+        let px = &buf[..info.buffer_size()];
+        let distinct: std::collections::HashSet<&[u8]> = px.chunks(3).collect();
+        assert!(distinct.len() > 20, "{f}.png looks blank");
+    }
+    let fig4 = read(&s.report.join("fig4a-power.svg"));
+    let p = &s.analyze["power"];
+    for (k, name) in [
+        ("rms_kw", "RMS of P"),
+        ("rms_positive_kw", "RMS of max(P, 0)"),
+    ] {
+        let want = format!("{name}: {:.2} kW", p[k].as_f64().unwrap());
+        assert!(fig4.contains(&want), "fig4a lacks {want}");
+    }
+    let fig5 = read(&s.report.join("fig5-dyno-torque.svg"));
+    for g in s.analyze["dyno"]["gears"].as_array().unwrap() {
+        let want = format!(
+            "gear {}: peak {:.1} N·m at {:.0} rpm",
+            g["gear"],
+            g["peak_torque_nm"].as_f64().unwrap(),
+            g["peak_torque_rpm"].as_f64().unwrap()
+        );
+        assert!(fig5.contains(&want), "fig5 lacks {want}");
+    }
+    let set = &s.analyze["coastdown"];
+    let fig3 = read(&s.report.join("fig3b-road-load.svg"));
+    let want = format!("set: {:.1} + ", set["f0_n"].as_f64().unwrap());
+    assert!(fig3.contains(&want), "fig3b lacks {want}");
+    // Every reported run has samples in the CSV, a fit curve when it was fitted.
+    let (_, rows) = csv(&s.report.join("coastdown-samples.csv"));
+    for run in set["runs"].as_array().unwrap() {
+        let i = run["index"].to_string();
+        assert!(rows.iter().any(|r| r[0] == i && r[1] == "gnss"), "run {i}");
+        if run["fit"].is_object() {
+            assert!(
+                rows.iter().any(|r| r[0] == i && r[1] == "fit"),
+                "run {i} fit"
+            );
+        }
+    }
+}
+
+#[test]
+fn tables_carry_the_json_values() {
+    let s = session();
+    let j = &s.analyze;
+    let dir = &s.report;
+    // Table 1: every micro-trip, every field, exactly; the route is the file it began in.
+    let (h, rows) = csv(&dir.join("microtrips.csv"));
+    let trips = j["drive_cycle"]["microtrips"].as_array().unwrap();
+    assert_eq!(rows.len(), trips.len());
+    assert!(trips.len() >= 5);
+    let stems: Vec<String> = s
+        .files
+        .iter()
+        .map(|f| f.file_stem().unwrap().to_string_lossy().into_owned())
+        .collect();
+    for (r, t) in rows.iter().zip(trips) {
+        for (k, cell) in h.iter().zip(r) {
+            if k == "route" {
+                assert!(stems.contains(cell), "route {cell}");
+            } else {
+                assert!(
+                    same(cell, &t[k]),
+                    "micro-trip {}: {k} {cell} vs {}",
+                    t["index"],
+                    t[k]
+                );
+            }
+        }
+    }
+    let routes: std::collections::BTreeSet<&String> = rows.iter().map(|r| &r[1]).collect();
+    assert!(
+        routes.len() >= 2,
+        "micro-trips come from several files: {routes:?}"
+    );
+    check_key_value(&dir.join("drive-cycle.csv"), &j["drive_cycle"]);
+    check_key_value(&dir.join("coastdown-fit.csv"), &j["coastdown"]);
+    check_key_value(&dir.join("power.csv"), &{
+        let mut p = j["power"].clone();
+        p["scope"] = j["power_scope"].clone();
+        p
+    });
+    check_key_value(&dir.join("motor.csv"), &j["motor"]);
+    check_key_value(&dir.join("vehicle.csv"), &j["vehicle"]);
+    check_key_value(&dir.join("dyno.csv"), &j["dyno"]);
+    let (h, rows) = csv(&dir.join("coastdown-runs.csv"));
+    let runs = j["coastdown"]["runs"].as_array().unwrap();
+    assert_eq!(rows.len(), runs.len());
+    for (r, run) in rows.iter().zip(runs) {
+        for (k, cell) in h.iter().zip(r) {
+            if k != "file" {
+                assert!(same(cell, at(run, k)), "run {}: {k}", run["index"]);
+            }
+        }
+    }
+    let (h, rows) = csv(&dir.join("dyno-gears.csv"));
+    for (r, g) in rows.iter().zip(j["dyno"]["gears"].as_array().unwrap()) {
+        for (k, cell) in h.iter().zip(r) {
+            assert!(same(cell, &g[k]), "gear {}: {k}", g["gear"]);
+        }
+    }
+    let (_, rows) = csv(&dir.join("dyno-curves.csv"));
+    let points: usize = j["dyno"]["gears"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|g| g["curve"].as_array().unwrap().len())
+        .sum();
+    assert_eq!(rows.len(), points);
+    let (_, rows) = csv(&dir.join("power-histogram.csv"));
+    let hist = j["power"]["hist_seconds"].as_array().unwrap();
+    assert_eq!(rows.len(), hist.len());
+    for (r, x) in rows.iter().zip(hist) {
+        assert!(same(&r[3], x));
+    }
+    // Power per second: in order, and no 1 s mean above the peak sample.
+    let (h, rows) = csv(&dir.join("power-1hz.csv"));
+    let col = |n: &str| h.iter().position(|c| c == n).unwrap();
+    let (t, p) = (col("time_s"), col("power_kw"));
+    let times: Vec<i64> = rows.iter().map(|r| r[t].parse().unwrap()).collect();
+    assert!(times.windows(2).all(|w| w[0] < w[1]));
+    let peak = j["power"]["peak_kw"].as_f64().unwrap();
+    assert!(
+        rows.iter()
+            .all(|r| r[p].parse::<f64>().unwrap() <= peak + 1e-3)
+    );
+    assert!(times.len() as f64 > 0.9 * j["drive_cycle"]["duration_s"].as_f64().unwrap());
+}
+
+#[test]
+fn drive_cycle_csv_is_the_export() {
+    let s = session();
+    let out = s.report.with_file_name("cycle-export.csv");
+    roadlog_ok(
+        ["export".to_string()]
+            .into_iter()
+            .chain(s.files.iter().map(|f| f.display().to_string()))
+            .chain(["--format", "cycle-csv", "--out"].map(String::from))
+            .chain([out.display().to_string()]),
+    );
+    let export = read(&out);
+    let ours: String = read(&s.report.join("drive-cycle-1hz.csv"))
+        .lines()
+        .map(|l| {
+            let mut f = l.split(',');
+            format!("{},{}\n", f.next().unwrap(), f.next().unwrap())
+        })
+        .collect();
+    assert_eq!(ours, export);
+}
+
+/// The text of `<td>` cells of the table with `id`, row by row.
+fn html_table(html: &str, id: &str) -> Vec<Vec<String>> {
+    let start = html
+        .find(&format!("<table id=\"{id}\">"))
+        .unwrap_or_else(|| panic!("no table {id}"));
+    let body = &html[start..start + html[start..].find("</table>").unwrap()];
+    body.split("<tr>")
+        .skip(1)
+        .map(|row| {
+            row.split("<td")
+                .skip(1)
+                .map(|c| {
+                    let c = &c[c.find('>').unwrap() + 1..];
+                    c[..c.find("</td>").unwrap()].to_string()
+                })
+                .collect::<Vec<_>>()
+        })
+        .filter(|r| !r.is_empty())
+        .collect()
+}
+
+#[test]
+fn page_shows_the_json_numbers() {
+    let s = session();
+    let html = read(&s.report.join("index.html"));
+    let j = &s.analyze;
+    let f = |v: &Value, d: usize| format!("{:.d$}", v.as_f64().unwrap());
+    let trips = html_table(&html, "microtrips");
+    let json_trips = j["drive_cycle"]["microtrips"].as_array().unwrap();
+    assert_eq!(trips.len(), json_trips.len());
+    for (r, t) in trips.iter().zip(json_trips) {
+        // index, route, start, duration, distance, max, mean as the page rounds them.
+        assert_eq!(r[0], t["index"].to_string());
+        assert_eq!(r[3], f(&t["duration_s"], 1));
+        assert_eq!(r[4], f(&t["distance_m"], 1));
+        assert_eq!(r[5], f(&t["max_speed_kmh"], 1));
+        assert_eq!(r[6], f(&t["mean_speed_kmh"], 1));
+    }
+    let c = &j["coastdown"];
+    for want in [
+        format!("Crr {}", f(&c["crr"], 5)),
+        format!("Cd {}", f(&c["cd"], 4)),
+        format!("precision {} %", f(&c["precision_pct"], 2)),
+        format!(
+            "{} kW (P ≥ 0: {} kW)",
+            f(&j["power"]["rms_kw"], 2),
+            f(&j["power"]["rms_positive_kw"], 2)
+        ),
+        format!(
+            "{} N·m at {} rpm",
+            f(&j["dyno"]["peak_torque_nm"], 1),
+            f(&j["dyno"]["peak_torque_rpm"], 0)
+        ),
+        format!("{} km", f(&j["drive_cycle"]["distance_km"], 2)),
+    ] {
+        assert!(html.contains(&want), "the page lacks {want:?}");
+    }
+    assert!(html.contains(j["motor"]["verdict"].as_str().unwrap()));
+    let kv: BTreeMap<String, String> = html_table(&html, "vehicle")
+        .into_iter()
+        .map(|r| (r[0].clone(), r[1].clone()))
+        .collect();
+    assert_eq!(
+        kv["mass vehicle (kg)"],
+        f(&j["vehicle"]["mass_vehicle_kg"], 1)
+    );
+    assert_eq!(kv["crr"], f(&j["vehicle"]["crr"], 5));
+    // Provenance: every file is listed with its message count.
+    let files = html_table(&html, "files");
+    assert_eq!(files.len(), s.files.len());
+    for (r, p) in files.iter().zip(&s.files) {
+        assert_eq!(r[0], p.file_name().unwrap().to_string_lossy());
+    }
+    for id in [
+        "microtrips",
+        "drive-cycle",
+        "coastdown-fit",
+        "coastdown-runs",
+        "power",
+        "power-histogram",
+        "dyno",
+        "dyno-gears",
+        "vehicle",
+        "motor",
+        "files",
+    ] {
+        assert!(html.contains(&format!("<table id=\"{id}\">")), "table {id}");
+        assert!(s.report.join(format!("{id}.csv")).is_file(), "{id}.csv");
+    }
+    // Self-contained: nothing to fetch.
+    for bad in ["<script", "<link", "src=", "url(", "@import", "https://"] {
+        assert!(!html.contains(bad), "the page contains {bad}");
+    }
+    let http: Vec<&str> = html.matches("http://").collect();
+    let ns = html.matches("http://www.w3.org/2000/svg").count();
+    assert_eq!(http.len(), ns, "only the SVG namespace may name a URL");
+}
+
+#[test]
+fn page_renders_in_headless_chromium() {
+    let s = session();
+    let Some(chromium) = ["chromium", "chromium-browser"].into_iter().find(|c| {
+        std::process::Command::new(c)
+            .arg("--version")
+            .output()
+            .is_ok_and(|o| o.status.success())
+    }) else {
+        assert!(
+            std::env::var_os("ROADLOG_REQUIRE_CHROMIUM").is_none(),
+            "chromium is not installed (apt-get install chromium)"
+        );
+        eprintln!("skipped: no chromium (CI installs it)");
+        return;
+    };
+    let shot = s.report.with_file_name("screenshot.png");
+    let profile = s.report.with_file_name("chromium-profile");
+    let url = format!("file://{}", s.report.join("index.html").display());
+    let flags = [
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--enable-logging=stderr",
+        "--v=0",
+        "--window-size=1280,9000",
+    ];
+    let out = std::process::Command::new(chromium)
+        .args(flags)
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg(format!("--screenshot={}", shot.display()))
+        .arg(&url)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "chromium failed: {err}");
+    for bad in ["CONSOLE", "Uncaught", "net::ERR", "Failed to load"] {
+        let lines: Vec<&str> = err.lines().filter(|l| l.contains(bad)).collect();
+        assert!(lines.is_empty(), "the page logged errors: {lines:?}");
+    }
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&shot).unwrap()));
+    let mut r = dec.read_info().unwrap();
+    let mut buf = vec![0; r.output_buffer_size()];
+    let info = r.next_frame(&mut buf).unwrap();
+    assert_eq!(info.width, 1280);
+    // Something was drawn all the way down: each 1000-pixel band is not blank.
+    let row = info.line_size;
+    let used_rows = (0..info.height as usize)
+        .filter(|y| {
+            let line = &buf[y * row..(y + 1) * row];
+            line.chunks(info.color_type.samples()).any(|p| p[0] < 200)
+        })
+        .count();
+    assert!(used_rows > 3000, "only {used_rows} rows hold anything");
+    // The DOM chromium built holds every figure as SVG and every table.
+    let dom = std::process::Command::new(chromium)
+        .args(flags)
+        .arg(format!("--user-data-dir={}", profile.display()))
+        .arg("--dump-dom")
+        .arg(&url)
+        .output()
+        .unwrap();
+    let dom = String::from_utf8_lossy(&dom.stdout);
+    for f in FIGURES {
+        assert!(
+            dom.contains(&format!("<figure id=\"{f}\"><svg")),
+            "DOM lacks {f}"
+        );
+    }
+    assert_eq!(dom.matches("<table id=").count(), 11);
+}
+
+#[test]
+fn progress_bar_is_drawn_on_a_terminal() {
+    use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+    let s = session();
+    let (mut master, slave) = common::pty_pair();
+    // SAFETY: a duplicate of the slave's descriptor, owned by the child's stderr from here.
+    let fd = unsafe { OwnedFd::from_raw_fd(libc::dup(slave.as_raw_fd())) };
+    let out = s.report.with_file_name("report-tty");
+    let status = bin()
+        .arg("report")
+        .args(&s.files)
+        .arg("--out")
+        .arg(&out)
+        .env("TERM", "xterm")
+        .stderr(std::process::Stdio::from(fd))
+        .stdout(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let mut seen = vec![];
+    let mut buf = [0u8; 4096];
+    use std::io::Read;
+    serialport::SerialPort::set_timeout(&mut master, std::time::Duration::from_millis(300))
+        .unwrap();
+    while let Ok(n) = master.read(&mut buf) {
+        if n == 0 {
+            break;
+        }
+        seen.extend_from_slice(&buf[..n]);
+    }
+    drop(slave);
+    let text = String::from_utf8_lossy(&seen);
+    assert!(
+        text.contains("reading"),
+        "no progress bar on the terminal: {text:?}"
+    );
+}
+
+#[test]
+fn bad_input_gets_one_clear_line() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = bin()
+        .args(["report", "/nonexistent.mcap", "--out"])
+        .arg(dir.path().join("r"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("/nonexistent.mcap: no such file"), "{err}");
+    // --out names a file, not a folder.
+    let f = dir.path().join("file");
+    std::fs::write(&f, "x").unwrap();
+    let s = session();
+    let out = bin()
+        .arg("report")
+        .arg(&s.files[0])
+        .arg("--out")
+        .arg(&f)
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("cannot create the report folder"), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    // A truncated file: a report of what could be read, and a warning naming it.
+    let cut = dir.path().join("cut.mcap");
+    let data = std::fs::read(&s.files[0]).unwrap();
+    std::fs::write(&cut, &data[..data.len() / 2]).unwrap();
+    let out = bin()
+        .arg("report")
+        .arg(&cut)
+        .arg("--out")
+        .arg(dir.path().join("r2"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("cut.mcap ends early"), "{err}");
+    let html = read(&dir.path().join("r2/index.html"));
+    assert!(html.contains("<table id=\"files\">"));
+}

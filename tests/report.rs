@@ -203,8 +203,13 @@ fn every_figure_is_inline_and_written_as_svg_and_png() {
     }
     let set = &s.analyze["coastdown"];
     let fig3 = read(&s.report.join("fig3b-road-load.svg"));
-    let want = format!("set: {:.1} + ", set["f0_n"].as_f64().unwrap());
+    let f2 = set["f2_n_per_mps2"].as_f64().unwrap();
+    let want = format!("set: {:.1} ", set["f0_n"].as_f64().unwrap());
     assert!(fig3.contains(&want), "fig3b lacks {want}");
+    assert!(
+        fig3.contains(&format!(" + {f2:.4}·v² N")),
+        "fig3b lacks f2 {f2}"
+    );
     // Every reported run has samples in the CSV, a fit curve when it was fitted.
     let (_, rows) = csv(&s.report.join("coastdown-samples.csv"));
     for run in set["runs"].as_array().unwrap() {

@@ -24,6 +24,24 @@ const FONT: &[u8] = include_bytes!("DejaVuSans-subset.ttf");
 pub const SIZE: (u32, u32) = (1100, 460);
 /// Points per series at most: twice the plot's width in pixels (a min and a max each).
 const MAX_POINTS: usize = 2 * 1100;
+/// Dots of all runs together in a coast-down figure at most (a day holds dozens of runs).
+const MAX_DOTS: usize = 4000;
+/// Runs named in a legend; past that, one entry says how many more.
+const LEGEND_RUNS: usize = 8;
+
+/// Every `k`-th item so that `total` items give at most `budget`.
+fn stride(total: usize, budget: usize) -> usize {
+    total.div_ceil(budget.max(1)).max(1)
+}
+
+/// The legend text of the `i`-th of `n` runs, `None` past the legend's length.
+fn legend_entry(i: usize, n: usize, name: String) -> Option<String> {
+    match i {
+        i if n <= LEGEND_RUNS || i + 1 < LEGEND_RUNS => Some(name),
+        i if i + 1 == LEGEND_RUNS => Some(format!("… and {} more runs", n - i)),
+        _ => None,
+    }
+}
 
 /// Make the embedded font the one plotters lays text out with (once per process).
 pub fn register_font() -> anyhow::Result<()> {
@@ -302,6 +320,8 @@ impl Figure for CoastRunsFig<'_> {
             .label_style(("sans-serif", 14))
             .axis_desc_style(("sans-serif", 16))
             .draw()?;
+        let every = stride(runs.iter().map(|(_, t)| t.t_s.len()).sum(), MAX_DOTS);
+        let every_fit = stride(runs.iter().map(|(_, t)| t.fit_t_s.len()).sum(), MAX_DOTS);
         for (i, (r, t)) in runs.iter().enumerate() {
             let c = colour(i);
             let t0 = r.start_s;
@@ -309,27 +329,30 @@ impl Figure for CoastRunsFig<'_> {
                 t.t_s
                     .iter()
                     .zip(&t.v_kmh)
+                    .step_by(every)
                     .map(|(&x, &v)| Circle::new((x - t0, v), 1, c.mix(0.6).filled())),
             )?;
-            let label = format!(
+            let name = format!(
                 "run {}{}{}",
                 r.index,
                 r.heading_deg
                     .map_or(String::new(), |h| format!(", heading {h:.0}°")),
                 if r.valid { "" } else { " (invalid)" }
             );
-            chart
-                .draw_series(LineSeries::new(
-                    t.fit_t_s
-                        .iter()
-                        .zip(&t.fit_v_kmh)
-                        .map(|(&x, &v)| (x - t0, v)),
-                    c.stroke_width(2),
-                ))?
-                .label(label)
-                .legend(move |(x, y)| {
+            let anno = chart.draw_series(LineSeries::new(
+                t.fit_t_s
+                    .iter()
+                    .zip(&t.fit_v_kmh)
+                    .enumerate()
+                    .filter(|(j, _)| j % every_fit == 0 || j + 1 == t.fit_t_s.len())
+                    .map(|(_, (&x, &v))| (x - t0, v)),
+                c.stroke_width(2),
+            ))?;
+            if let Some(label) = legend_entry(i, runs.len(), name) {
+                anno.label(label).legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
                 });
+            }
         }
         chart
             .configure_series_labels()
@@ -339,6 +362,15 @@ impl Figure for CoastRunsFig<'_> {
             .position(SeriesLabelPosition::UpperRight)
             .draw()?;
         Ok(())
+    }
+}
+
+/// ` + 1.23·v` or ` − 1.23·v`.
+fn signed_term(x: f64, digits: usize, what: &str) -> String {
+    if x < 0.0 {
+        format!(" − {:.digits$}{what}", -x)
+    } else {
+        format!(" + {x:.digits$}{what}")
     }
 }
 
@@ -393,22 +425,25 @@ impl Figure for RoadLoadFig<'_> {
             .axis_desc_style(("sans-serif", 16))
             .draw()?;
         let grid: Vec<f64> = (0..=100).map(|i| vmax * f64::from(i) / 100.0).collect();
+        let every = stride(runs.iter().map(|(_, t)| t.force.len()).sum(), MAX_DOTS);
         for (i, (r, t)) in runs.iter().enumerate() {
             let c = colour(i);
             chart.draw_series(
                 t.force
                     .iter()
+                    .step_by(every)
                     .map(|p| Circle::new((p[0], p[1]), 2, c.mix(0.5).filled())),
             )?;
             if let Some(f) = r.fit {
-                chart
-                    .draw_series(LineSeries::new(
-                        grid.iter()
-                            .map(|&v| (v, road_load(f.f0_n, f.f1_n_per_mps, f.f2_n_per_mps2, v))),
-                        c.stroke_width(1),
-                    ))?
-                    .label(format!("run {} fit", r.index))
-                    .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+                let anno = chart.draw_series(LineSeries::new(
+                    grid.iter()
+                        .map(|&v| (v, road_load(f.f0_n, f.f1_n_per_mps, f.f2_n_per_mps2, v))),
+                    c.stroke_width(1),
+                ))?;
+                if let Some(label) = legend_entry(i, runs.len(), format!("run {} fit", r.index)) {
+                    anno.label(label)
+                        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
+                }
             }
         }
         if let (Some(f0), Some(f2)) = (self.set.f0_n, self.set.f2_n_per_mps2) {
@@ -419,7 +454,9 @@ impl Figure for RoadLoadFig<'_> {
                     BLACK.stroke_width(3),
                 ))?
                 .label(format!(
-                    "set: {f0:.1} + {f1:.2}·v + {f2:.4}·v² N{}",
+                    "set: {f0:.1}{}{} N{}",
+                    signed_term(f1, 2, "·v"),
+                    signed_term(f2, 4, "·v²"),
                     if self.set.paired { "" } else { " (unpaired)" }
                 ))
                 .legend(|(x, y)| {
@@ -705,6 +742,24 @@ mod tests {
         let s = segments(&long, 1.5, 200);
         assert_eq!(s.len(), 1);
         assert!(s[0].len() <= 200 && s[0].len() > 100);
+    }
+
+    #[test]
+    fn legends_stop_at_eight_runs() {
+        let names: Vec<Option<String>> = (0..20)
+            .map(|i| legend_entry(i, 20, format!("r{i}")))
+            .collect();
+        assert_eq!(names.iter().flatten().count(), LEGEND_RUNS);
+        assert_eq!(names[7].as_deref(), Some("… and 13 more runs"));
+        assert!((0..8).all(|i| legend_entry(i, 8, "x".into()).as_deref() == Some("x")));
+        assert_eq!(stride(10_000, 4000), 3);
+        assert_eq!(stride(10, 4000), 1);
+    }
+
+    #[test]
+    fn terms_carry_their_sign() {
+        assert_eq!(signed_term(-0.02, 2, "·v"), " − 0.02·v");
+        assert_eq!(signed_term(0.6017, 4, "·v²"), " + 0.6017·v²");
     }
 
     #[test]

@@ -20,67 +20,48 @@ impl Figures {
             .drive_cycle
             .as_ref()
             .map_or(&[][..], |d| &d.microtrips[..]);
-        let mut svg = vec![];
-        let mut add = |fig: &dyn Fn(&Path) -> anyhow::Result<(&'static str, String)>| {
-            fig(dir).map(|x| svg.push(x))
-        };
         fn one(f: &impl Figure, dir: &Path) -> anyhow::Result<(&'static str, String)> {
             Ok((f.name(), figures::render(f, dir)?))
         }
-        add(&|d| {
+        let (runs, traces) = (&rep.coastdown.runs, &a.coast_traces);
+        let svg = vec![
             one(
                 &figures::DriveCycleFig {
                     trace_1hz: &a.trace_1hz,
                     trips,
                 },
-                d,
-            )
-        })?;
-        add(&|d| {
-            one(
-                &figures::CoastRunsFig {
-                    runs: &rep.coastdown.runs,
-                    traces: &a.coast_traces,
-                },
-                d,
-            )
-        })?;
-        add(&|d| {
+                dir,
+            )?,
+            one(&figures::CoastRunsFig { runs, traces }, dir)?,
             one(
                 &figures::RoadLoadFig {
-                    runs: &rep.coastdown.runs,
-                    traces: &a.coast_traces,
+                    runs,
+                    traces,
                     set: &rep.coastdown.set,
                 },
-                d,
-            )
-        })?;
-        add(&|d| {
+                dir,
+            )?,
             one(
                 &figures::PowerFig {
                     seconds: &a.power_1hz,
                     stats: rep.power.as_ref(),
                     trips,
                 },
-                d,
-            )
-        })?;
-        add(&|d| {
+                dir,
+            )?,
             one(
                 &figures::HistogramFig {
                     stats: rep.power.as_ref(),
                 },
-                d,
-            )
-        })?;
-        add(&|d| {
+                dir,
+            )?,
             one(
                 &figures::DynoFig {
                     dyno: rep.dyno.as_ref(),
                 },
-                d,
-            )
-        })?;
+                dir,
+            )?,
+        ];
         Ok(Self { svg })
     }
 

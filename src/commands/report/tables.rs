@@ -282,6 +282,11 @@ pub fn display(key: &str, v: &Value) -> String {
             }
             let x = n.as_f64().unwrap_or(f64::NAN);
             match decimals(key) {
+                // Coarse units keep 3 significant digits below 1 (a 0.2365 m wheel radius).
+                Some(d) if d <= 1 && x != 0.0 && x.abs() < 1.0 => {
+                    let d = (-x.abs().log10()).ceil() as usize + 2;
+                    format!("{x:.d$}")
+                }
                 Some(d) => format!("{x:.d$}"),
                 None if x == x.trunc() && x.abs() < 1e15 => format!("{x:.0}"),
                 None => format!("{}", significant(x, 4)),
@@ -354,6 +359,8 @@ mod tests {
         assert_eq!(display("f2_n_per_mps2", &json!(0.30119)), "0.3012");
         assert_eq!(display("fit.f1_n_per_mps", &json!(1.23456)), "1.235");
         assert_eq!(display("samples", &json!(42)), "42");
+        assert_eq!(display("wheel_radius_m", &json!(0.2361)), "0.236");
+        assert_eq!(display("distance_m", &json!(731.84)), "731.8");
         assert_eq!(display("x", &json!(null)), "–");
         assert_eq!(escape("<a&b>"), "&lt;a&amp;b&gt;");
     }

@@ -264,18 +264,19 @@ impl CoastDown {
             self.v.total_mass_kg() * self.v.g_mps2,
         );
         let raw = every(s, TRACE_PERIOD_S);
-        let half = super::smooth::WINDOW_S / 2.0;
+        let edge = super::smooth::WINDOW_S;
         RunTrace {
             index,
             t_s: raw.iter().map(|k| k.raw.t_s - origin).collect(),
             v_kmh: raw.iter().map(|k| k.raw.v_mps * 3.6).collect(),
             fit_t_s: fit_curve.iter().map(|p| p[0] - origin).collect(),
             fit_v_kmh: fit_curve.iter().map(|p| p[1] * 3.6).collect(),
-            // The first and last half window of smoothing mix in the time before and after
-            // the coast (the fit leaves them out too).
+            // Near its ends the smoothing window mixes in the time before and after the
+            // coast (the detector starts the run once the window is partly in it): a whole
+            // window is left out at each end.
             force: every(
                 s.iter().filter(|k| {
-                    k.raw.t_s >= s[0].raw.t_s + half && k.raw.t_s <= s[s.len() - 1].raw.t_s - half
+                    k.raw.t_s >= s[0].raw.t_s + edge && k.raw.t_s <= s[s.len() - 1].raw.t_s - edge
                 }),
                 FORCE_PERIOD_S,
             )

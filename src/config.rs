@@ -27,6 +27,9 @@ pub struct Config {
     /// The candidate motor for the motor check (default: the study's VOL-BL400C48).
     #[serde(default)]
     pub motor: crate::core::analysis::motor::Motor,
+    /// `roadlog cycle build`: traffic classes, criterion weights, search size.
+    #[serde(default)]
+    pub cycle: crate::core::analysis::cycle_build::CycleConfig,
 }
 
 /// Coast-down detection and acceptance (see `core::analysis::coastdown`).
@@ -466,6 +469,9 @@ impl Config {
             if !(x.is_finite() && x > 0.0) {
                 bad("motor", k, format!("{x} must be a positive number"));
             }
+        }
+        for (key, msg) in self.cycle.problems() {
+            bad("cycle", key, msg);
         }
         let c = &self.coastdown;
         if !(c.min_v2_ratio > 1.0 && c.min_duration_s > 0.0 && c.max_precision_pct > 0.0) {

@@ -1,13 +1,14 @@
 //! `roadlog import FILE... --out X.mcap`: recordings from other tools into one MCAP file,
-//! format detected from the content: Racelogic `.vbo` text, or a raw VBOX 3i serial capture
+//! format detected from the content: Racelogic `.vbo` text, a drive cycle as
+//! `time_s,speed_kmh` CSV (driven as 10 Hz fixes), or a raw VBOX 3i serial capture
 //! (`$VBOX3i` binary), an NMEA 0183 log, or a candump log (`--dbc` decodes its signals). Derived values (grade, cumulative distance) are
 //! added as the daemon adds them live.
 
-use crate::core::decode::candump;
 use crate::core::decode::dbc::DbcDecoder;
 use crate::core::decode::nmea::NmeaDecoder;
 use crate::core::decode::vbo;
 use crate::core::decode::vbox3i::{VboxFrame, VboxFramer, VboxOptions};
+use crate::core::decode::{candump, cycle_csv};
 use crate::core::derive::Derive;
 use crate::core::event::{Envelope, GnssFix, Notice, Payload};
 use crate::core::time::resolve_time_of_day;
@@ -35,6 +36,7 @@ pub struct ImportArgs {
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Format {
     Candump,
+    CycleCsv,
     Vbo,
     VboxBinary,
     Nmea,
@@ -47,6 +49,8 @@ pub fn detect(bytes: &[u8]) -> Option<Format> {
         head.first() == Some(&b'(') && head.iter().take_while(|&&b| b != b'\n').any(|&b| b == b'#');
     if candump_line {
         Some(Format::Candump)
+    } else if head.starts_with(b"time_s,speed_kmh") {
+        Some(Format::CycleCsv)
     } else if head.starts_with(b"File created") || (has(b"[header]") && has(b"[column names]")) {
         Some(Format::Vbo)
     } else if has(b"$VBOX3i,") {
@@ -62,6 +66,16 @@ pub fn detect(bytes: &[u8]) -> Option<Format> {
 pub fn read_fixes(path: &Path, date_noon_ns: Option<u64>) -> anyhow::Result<(Vec<GnssFix>, u64)> {
     let bytes = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
     match detect(&bytes) {
+        Some(Format::CycleCsv) => {
+            let text = String::from_utf8_lossy(&bytes);
+            let (rows, bad) = cycle_csv::parse(&text).unwrap_or_default();
+            if rows.is_empty() {
+                bail!("{}: a time_s,speed_kmh header but no rows", path.display());
+            }
+            // A cycle has no date: --date (noon UTC), else 2000-01-01 00:00 UTC.
+            let start = date_noon_ns.unwrap_or(946_684_800_000_000_000);
+            Ok((cycle_csv::fixes(&cycle_csv::speeds_1hz(&rows), start), bad))
+        }
         Some(Format::Vbo) => {
             let v = vbo::parse(&bytes);
             if v.columns.is_empty() {
@@ -179,6 +193,35 @@ fn envelopes_of(
     Ok((out, summary))
 }
 
+/// Write `envs` into the one MCAP file `out` (the recorder's format and channels), with
+/// `mode` and `sources` in its metadata.
+pub fn write_mcap(
+    out: &Path,
+    envs: &[Envelope],
+    mode: &str,
+    sources: &str,
+) -> anyhow::Result<PathBuf> {
+    let mut rc = RecorderConfig::new(out.parent().unwrap_or(Path::new(".")));
+    rc.single_file = Some(out.to_path_buf());
+    let meta = BTreeMap::from([
+        (
+            "software".to_string(),
+            format!("roadlog {}", crate::VERSION),
+        ),
+        ("mode".to_string(), mode.to_string()),
+        ("sources".to_string(), sources.to_string()),
+    ]);
+    let (mut rec, _) = Recorder::start(rc, meta)?;
+    for e in envs {
+        rec.write(e);
+    }
+    let files = rec.close();
+    let Some(out_file) = files.first() else {
+        bail!("{}: the output could not be written", out.display());
+    };
+    Ok(out_file.clone())
+}
+
 pub fn run(a: ImportArgs) -> anyhow::Result<u8> {
     let noon = match a.date.as_deref() {
         Some(d) => Some(
@@ -217,31 +260,13 @@ pub fn run(a: ImportArgs) -> anyhow::Result<u8> {
     }
     // Several inputs become one stream in time order (stable: a file's own order is kept).
     all.sort_by_key(|e| e.log_time_ns);
-    let mut rc = RecorderConfig::new(a.out.parent().unwrap_or(Path::new(".")));
-    rc.single_file = Some(a.out.clone());
-    let meta = BTreeMap::from([
-        (
-            "software".to_string(),
-            format!("roadlog {}", crate::VERSION),
-        ),
-        ("mode".to_string(), "import".to_string()),
-        (
-            "sources".to_string(),
-            a.files
-                .iter()
-                .map(|f| f.display().to_string())
-                .collect::<Vec<_>>()
-                .join("\n"),
-        ),
-    ]);
-    let (mut rec, _) = Recorder::start(rc, meta)?;
-    for e in &all {
-        rec.write(e);
-    }
-    let files = rec.close();
-    let Some(out) = files.first() else {
-        bail!("{}: the output could not be written", a.out.display());
-    };
+    let sources = a
+        .files
+        .iter()
+        .map(|f| f.display().to_string())
+        .collect::<Vec<_>>()
+        .join("\n");
+    let out = write_mcap(&a.out, &all, "import", &sources)?;
     println!("wrote {} events to {}", all.len(), out.display());
     Ok(0)
 }

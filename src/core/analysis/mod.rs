@@ -11,6 +11,7 @@
 
 pub mod coastdown;
 pub mod cycle;
+pub mod cycle_build;
 pub mod dyno;
 pub mod fit;
 pub mod motor;

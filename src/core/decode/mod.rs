@@ -1,6 +1,7 @@
 //! Wire-format decoders: bytes or frames in, typed payloads out.
 
 pub mod candump;
+pub mod cycle_csv;
 pub mod dbc;
 pub mod gnss;
 pub mod nmea;

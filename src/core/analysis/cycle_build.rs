@@ -284,7 +284,7 @@ impl CycleConfig {
         let mut last = f64::NEG_INFINITY;
         for (i, c) in self.classes.iter().enumerate() {
             match c.below_kmh {
-                Some(b) if !(b > last) => p.push((
+                Some(b) if b.is_nan() || b <= last => p.push((
                     "classes",
                     format!(
                         "`{}` below_kmh {b} must be above the previous class's",

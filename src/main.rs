@@ -30,6 +30,9 @@ enum Command {
     Export(commands::export::ExportArgs),
     /// The study's figures and tables from recordings: DIR/index.html, SVG/PNG figures, CSV.
     Report(commands::report::ReportArgs),
+    /// Drive cycles: `cycle build` (a representative cycle from recordings' micro-trips),
+    /// `cycle stats` (the statistics of a cycle CSV or a recording).
+    Cycle(commands::cycle::CycleArgs),
     /// Print benchmark figures (decode throughput beside the peer tools).
     Bench(commands::bench::BenchArgs),
     /// Check a config file: types, ranges, and the files, devices and folders it names.
@@ -77,6 +80,7 @@ fn main() -> ExitCode {
         Command::Import(a) => commands::import::run(a),
         Command::Export(a) => commands::export::run(a),
         Command::Report(a) => commands::report::run(a),
+        Command::Cycle(a) => commands::cycle::run(a),
         Command::Bench(a) => commands::bench::run(a),
         Command::Analyze(a) => commands::analyze::run(a),
         Command::Watch(a) => commands::watch::run(a),

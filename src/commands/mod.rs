@@ -4,6 +4,7 @@
 pub mod analyze;
 pub mod bench;
 pub mod check_config;
+pub mod cycle;
 pub mod demo;
 pub mod export;
 pub mod import;

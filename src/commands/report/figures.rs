@@ -123,12 +123,12 @@ fn range(xs: impl Iterator<Item = f64>, pad: f64) -> (f64, f64) {
     (lo - pad * span, hi + pad * span)
 }
 
-/// Time axis in minutes for long recordings, else seconds.
+/// Time axis in minutes for long recordings, else seconds: (seconds per unit, unit).
 fn time_unit(duration_s: f64) -> (f64, &'static str) {
     if duration_s > 1800.0 {
-        (60.0, "time since the first fix (min)")
+        (60.0, "min")
     } else {
-        (1.0, "time since the first fix (s)")
+        (1.0, "s")
     }
 }
 
@@ -187,24 +187,29 @@ where
 pub struct DriveCycleFig<'a> {
     pub trace_1hz: &'a [(i64, f64)],
     pub trips: &'a [MicroTrip],
+    pub name: &'static str,
+    pub title: &'static str,
+    /// The time axis's name, without its unit.
+    pub x_desc: &'static str,
 }
 
 impl Figure for DriveCycleFig<'_> {
     fn name(&self) -> &'static str {
-        "fig1-drive-cycle"
+        self.name
     }
 
     fn draw<DB: DrawingBackend>(&self, root: &DrawingArea<DB, Shift>) -> Drawn
     where
         DB::ErrorType: 'static,
     {
-        let title = "Fig. 1  Drive cycle: speed and micro-trips";
+        let title = self.title;
         if self.trace_1hz.is_empty() {
             return empty(root, title, "no GNSS speed in the input");
         }
         root.fill(&WHITE)?;
         let end = self.trace_1hz.last().map_or(1.0, |p| p.0 as f64).max(1.0);
-        let (k, xdesc) = time_unit(end);
+        let (k, unit) = time_unit(end);
+        let xdesc = format!("{} ({unit})", self.x_desc);
         let pts: Vec<(f64, f64)> = self
             .trace_1hz
             .iter()
@@ -496,7 +501,8 @@ impl Figure for PowerFig<'_> {
         }
         root.fill(&WHITE)?;
         let end = self.seconds.last().map_or(1.0, |s| s.second as f64 + 1.0);
-        let (k, xdesc) = time_unit(end);
+        let (k, unit) = time_unit(end);
+        let xdesc = format!("time since the first fix ({unit})");
         let pts: Vec<(f64, f64)> = self
             .seconds
             .iter()

@@ -25,6 +25,39 @@ pub struct ReportArgs {
     /// Folder for index.html, the figures and the CSV files (created if missing).
     #[arg(long)]
     pub out: PathBuf,
+    /// A built cycle to show beside the recordings' drive cycle: `cycle build`'s cycle.csv
+    /// (its cycle.json beside it names the micro-trips) or any `time_s,speed_kmh` CSV.
+    #[arg(long)]
+    pub cycle: Option<PathBuf>,
+}
+
+/// A cycle given with `--cycle`.
+pub struct BuiltCycle {
+    pub path: PathBuf,
+    /// 1 Hz speed, m/s.
+    pub speeds: Vec<f64>,
+    /// The chosen micro-trips from cycle.json beside the CSV (empty without it).
+    pub microtrips: Vec<Value>,
+    pub stats: crate::core::analysis::cycle_build::CycleStats,
+}
+
+impl BuiltCycle {
+    pub fn load(path: &Path) -> anyhow::Result<Self> {
+        let speeds = super::cycle::cycle_speeds(path)?;
+        let json = path.with_file_name("cycle.json");
+        let microtrips = std::fs::read_to_string(&json)
+            .ok()
+            .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+            .and_then(|v| v.get("microtrips").and_then(|m| m.as_array()).cloned())
+            .unwrap_or_default();
+        let stats = crate::core::analysis::cycle_build::Sums::of(&speeds).stats();
+        Ok(Self {
+            path: path.to_path_buf(),
+            speeds,
+            microtrips,
+            stats,
+        })
+    }
 }
 
 /// The report's content before it is written.
@@ -36,7 +69,7 @@ pub struct Content {
 }
 
 /// The file a time (seconds since the first fix) falls in.
-fn file_at(spans: &[FileSpan], origin: Option<f64>, t: f64) -> Option<&FileSpan> {
+pub fn file_at(spans: &[FileSpan], origin: Option<f64>, t: f64) -> Option<&FileSpan> {
     let abs = origin? + t;
     spans
         .iter()
@@ -111,8 +144,8 @@ fn with(mut v: Value, key: &str, x: Value) -> Value {
     v
 }
 
-/// Build the tables, the series and the JSON from an analysis.
-pub fn content(a: &Analysis) -> anyhow::Result<Content> {
+/// Build the tables, the series and the JSON from an analysis (and a built cycle).
+pub fn content(a: &Analysis, built: Option<&BuiltCycle>) -> anyhow::Result<Content> {
     let rep = &a.report;
     let mut json = serde_json::to_value(rep)?;
     if let Value::Object(m) = &mut json {
@@ -358,6 +391,44 @@ pub fn content(a: &Analysis) -> anyhow::Result<Content> {
         ],
         &[],
     ));
+    if let Some(b) = built {
+        let recorded: Vec<f64> = super::export::cycle_seconds(a)
+            .unwrap_or_default()
+            .iter()
+            .map(|c| c.speed_mps)
+            .collect();
+        let data = crate::core::analysis::cycle_build::Sums::of(&recorded).stats();
+        tables.push(Table::from_records(
+            "built-cycle-stats",
+            format!(
+                "Built cycle ({}) against these recordings' drive cycle (1 Hz statistics; data_set = the recordings)",
+                b.path.display()
+            ),
+            &super::cycle::comparison(&b.stats, &data),
+            &["quantity", "cycle", "data_set", "relative_difference"],
+            &[],
+        ));
+        if !b.microtrips.is_empty() {
+            tables.push(Table::from_records(
+                "built-cycle-microtrips",
+                "The built cycle's micro-trips (from cycle.json beside the CSV)",
+                &b.microtrips,
+                &[
+                    "order",
+                    "cycle_start_s",
+                    "class",
+                    "source",
+                    "start_utc",
+                    "source_start_s",
+                    "duration_s",
+                    "distance_m",
+                    "mean_speed_kmh",
+                    "max_speed_kmh",
+                ],
+                &[],
+            ));
+        }
+    }
     Ok(Content {
         json,
         tables,
@@ -413,8 +484,9 @@ pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
         },
     )?;
     pb.finish_and_clear();
-    let c = content(&analysis)?;
-    let figs = page::Figures::render(&analysis, &a.out)?;
+    let built = a.cycle.as_deref().map(BuiltCycle::load).transpose()?;
+    let c = content(&analysis, built.as_ref())?;
+    let figs = page::Figures::render(&analysis, built.as_ref(), &a.out)?;
     for t in &c.tables {
         write(&a.out.join(table_file(t.id)), t.csv())?;
     }
@@ -425,7 +497,7 @@ pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
         &a.out.join("report.json"),
         serde_json::to_string_pretty(&c.json)?,
     )?;
-    let html = page::html(&analysis, &c, &figs, &setup_source);
+    let html = page::html(&analysis, &c, &figs, &setup_source, built.as_ref());
     let index = a.out.join("index.html");
     write(&index, html)?;
     println!(

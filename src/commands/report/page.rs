@@ -4,8 +4,9 @@
 
 use super::figures::{self, Figure};
 use super::tables::escape;
-use super::{Content, provenance, table_file};
+use super::{BuiltCycle, Content, provenance, table_file};
 use crate::commands::analyze::Analysis;
+use crate::core::analysis::cycle::MicroTrip;
 use std::path::Path;
 
 /// The rendered figures (SVG text), by name.
@@ -14,7 +15,7 @@ pub struct Figures {
 }
 
 impl Figures {
-    pub fn render(a: &Analysis, dir: &Path) -> anyhow::Result<Self> {
+    pub fn render(a: &Analysis, built: Option<&BuiltCycle>, dir: &Path) -> anyhow::Result<Self> {
         let rep = &a.report;
         let trips = rep
             .drive_cycle
@@ -24,11 +25,14 @@ impl Figures {
             Ok((f.name(), figures::render(f, dir)?))
         }
         let (runs, traces) = (&rep.coastdown.runs, &a.coast_traces);
-        let svg = vec![
+        let mut svg = vec![
             one(
                 &figures::DriveCycleFig {
                     trace_1hz: &a.trace_1hz,
                     trips,
+                    name: "fig1-drive-cycle",
+                    title: "Fig. 1  Drive cycle: speed and micro-trips",
+                    x_desc: "time since the first fix",
                 },
                 dir,
             )?,
@@ -62,6 +66,46 @@ impl Figures {
                 dir,
             )?,
         ];
+        if let Some(b) = built {
+            let trace: Vec<(i64, f64)> = b
+                .speeds
+                .iter()
+                .enumerate()
+                .map(|(i, &v)| (i as i64, v))
+                .collect();
+            let trips: Vec<MicroTrip> = b
+                .microtrips
+                .iter()
+                .enumerate()
+                .map(|(i, m)| MicroTrip {
+                    index: i,
+                    start_s: m["cycle_start_s"].as_f64().unwrap_or(0.0),
+                    duration_s: m["duration_s"].as_f64().unwrap_or(0.0),
+                    distance_m: m["distance_m"].as_f64().unwrap_or(0.0),
+                    max_speed_kmh: m["max_speed_kmh"].as_f64().unwrap_or(0.0),
+                    mean_speed_kmh: m["mean_speed_kmh"].as_f64().unwrap_or(0.0),
+                    running_speed_kmh: None,
+                    idle_share: 0.0,
+                    accel_share: 0.0,
+                    decel_share: 0.0,
+                    cruise_share: 0.0,
+                    creep_share: 0.0,
+                    rpa_mps2: None,
+                    pke_mps2: None,
+                    coastdown: false,
+                })
+                .collect();
+            svg.push(one(
+                &figures::DriveCycleFig {
+                    trace_1hz: &trace,
+                    trips: &trips,
+                    name: "fig1b-built-cycle",
+                    title: "Fig. 1b  The built drive cycle and its micro-trips",
+                    x_desc: "time in the cycle",
+                },
+                dir,
+            )?);
+        }
         Ok(Self { svg })
     }
 
@@ -132,7 +176,13 @@ fn opt(x: Option<f64>, d: usize, unit: &str) -> String {
 }
 
 /// The whole page.
-pub fn html(a: &Analysis, c: &Content, figs: &Figures, setup_source: &str) -> String {
+pub fn html(
+    a: &Analysis,
+    c: &Content,
+    figs: &Figures,
+    setup_source: &str,
+    built: Option<&BuiltCycle>,
+) -> String {
     let rep = &a.report;
     let mut b = String::new();
     let names: Vec<String> = a
@@ -223,6 +273,23 @@ pub fn html(a: &Analysis, c: &Content, figs: &Figures, setup_source: &str) -> St
     b.push_str(&table_html(c, "microtrips"));
     b.push_str(&table_html(c, "drive-cycle"));
     b.push_str("<p class=\"src\">1 Hz drive cycle (micro-trips only, re-timed from 0): <a href=\"drive-cycle-1hz.csv\">drive-cycle-1hz.csv</a></p>\n");
+
+    if let Some(bc) = built {
+        b.push_str("<h2 id=\"built-cycle-section\">Built drive cycle</h2>\n");
+        b.push_str(&figs.figure(
+            "fig1b-built-cycle",
+            &format!(
+                "{}: {:.1} min, {:.2} km, mean {:.1} km/h, max {:.1} km/h (shaded: its micro-trips, numbered in cycle order).",
+                bc.path.display(),
+                bc.stats.duration_s / 60.0,
+                bc.stats.distance_km,
+                bc.stats.mean_speed_kmh,
+                bc.stats.max_speed_kmh
+            ),
+        ));
+        b.push_str(&table_html(c, "built-cycle-stats"));
+        b.push_str(&table_html(c, "built-cycle-microtrips"));
+    }
 
     // Coast-down.
     b.push_str("<h2 id=\"coastdown-section\">Coast-down</h2>\n");

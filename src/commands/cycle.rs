@@ -1,0 +1,458 @@
+//! `roadlog cycle build FILES.mcap... --out DIR` and `roadlog cycle stats FILE`: a
+//! representative drive cycle from many recordings (see `core::analysis::cycle_build`), and
+//! the statistics of any cycle.
+//!
+//! Recordings are grouped into sessions (the recorder's `session` metadata in one folder;
+//! a file without it is a session of its own), each session is analysed as `analyze` does
+//! (so micro-trips that cross a file boundary stay whole), and the drive-cycle micro-trips
+//! (coast-down manoeuvres left out) are offered to the search with their 1 Hz speed.
+
+use super::analyze::{Analysis, SetupArgs, analyze_files, setup_from_args};
+use super::report::tables::{Table, csv_field};
+use crate::config::Config;
+use crate::core::analysis::cycle_build::{self, Built, CycleConfig, CycleStats, Sums, Trip};
+use crate::core::decode::cycle_csv;
+use crate::core::event::{Envelope, Payload};
+use crate::sources::replay::read_metadata;
+use anyhow::{Context, bail};
+use serde_json::{Value, json};
+use std::path::{Path, PathBuf};
+
+#[derive(Debug, clap::Args)]
+pub struct CycleArgs {
+    #[command(subcommand)]
+    pub cmd: CycleCmd,
+}
+
+#[derive(Debug, clap::Subcommand)]
+pub enum CycleCmd {
+    /// Build a representative cycle from recordings' micro-trips: DIR/cycle.csv (1 Hz),
+    /// DIR/cycle.mcap, DIR/microtrips.csv (the chosen ones), DIR/stats.csv, DIR/cycle.json.
+    Build(BuildArgs),
+    /// The statistics of a cycle: a `time_s,speed_kmh` CSV or a recording (its drive cycle).
+    Stats(StatsArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct BuildArgs {
+    /// Recorded MCAP files (any number of sessions and vehicles).
+    #[arg(required = true)]
+    pub files: Vec<PathBuf>,
+    /// Folder for the cycle and its tables (created if missing).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Target length of the cycle (the study's is 79 minutes).
+    #[arg(long, default_value = "79m", value_parser = super::parse_duration_s)]
+    pub duration: f64,
+    /// Seed of the search: the same files and seed give the same cycle.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Random candidate cycles to draw (default: [cycle] candidates, 20 000).
+    #[arg(long)]
+    pub candidates: Option<usize>,
+    #[command(flatten)]
+    pub setup: SetupArgs,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct StatsArgs {
+    /// A cycle CSV (`time_s,speed_kmh`) or an MCAP recording.
+    pub file: PathBuf,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The files grouped into recording sessions, each in the order given.
+pub fn sessions(files: &[PathBuf]) -> Vec<Vec<PathBuf>> {
+    let mut keys: Vec<String> = vec![];
+    let mut groups: Vec<Vec<PathBuf>> = vec![];
+    for f in files {
+        let key = match read_metadata(f) {
+            Some(m) if m.contains_key("session") => format!(
+                "{}\u{0}{}\u{0}{}",
+                f.parent()
+                    .map(|p| p.display().to_string())
+                    .unwrap_or_default(),
+                m.get("host").map_or("", |s| s.as_str()),
+                m["session"]
+            ),
+            _ => format!("file\u{0}{}", f.display()),
+        };
+        match keys.iter().position(|k| *k == key) {
+            Some(i) => groups[i].push(f.clone()),
+            None => {
+                keys.push(key);
+                groups.push(vec![f.clone()]);
+            }
+        }
+    }
+    groups
+}
+
+/// The drive-cycle micro-trips of one analysed session, with their 1 Hz speed.
+pub fn trips_of(a: &Analysis) -> Vec<Trip> {
+    let Some(dc) = &a.report.drive_cycle else {
+        return vec![];
+    };
+    dc.microtrips
+        .iter()
+        .filter(|m| !m.coastdown)
+        .map(|m| {
+            let (from, to) = (m.start_s, m.start_s + m.duration_s);
+            let source = super::report::file_at(&a.files, a.origin_s, m.start_s)
+                .and_then(|s| s.path.file_name())
+                .map_or_else(|| "?".into(), |n| n.to_string_lossy().into_owned());
+            let mut speeds: Vec<f64> = a
+                .trace_1hz
+                .iter()
+                .filter(|(s, _)| (*s as f64) >= from && (*s as f64) < to)
+                .map(|&(_, v)| v)
+                .collect();
+            // A micro-trip ends in the stop that the next one starts from; its last whole
+            // second may fall just before it: end it at rest, so that a cycle of
+            // micro-trips stops between them and at its end.
+            if speeds
+                .last()
+                .is_some_and(|&v| v * 3.6 >= crate::core::analysis::cycle::IDLE_KMH)
+            {
+                speeds.push(0.0);
+            }
+            Trip {
+                source,
+                start_s: m.start_s,
+                start_utc_s: a.origin_s.map(|o| o + m.start_s),
+                speeds,
+            }
+        })
+        .filter(|t| !t.speeds.is_empty())
+        .collect()
+}
+
+fn stat_rows(c: &CycleStats) -> Vec<(&'static str, Option<f64>)> {
+    vec![
+        ("duration_s", Some(c.duration_s)),
+        ("distance_km", Some(c.distance_km)),
+        ("mean_speed_kmh", Some(c.mean_speed_kmh)),
+        ("running_speed_kmh", c.running_speed_kmh),
+        ("max_speed_kmh", Some(c.max_speed_kmh)),
+        ("idle_share", Some(c.idle_share)),
+        ("accel_share", Some(c.accel_share)),
+        ("decel_share", Some(c.decel_share)),
+        ("cruise_share", Some(c.cruise_share)),
+        ("creep_share", Some(c.creep_share)),
+        ("rpa_mps2", c.rpa_mps2),
+        ("pke_mps2", c.pke_mps2),
+        ("stops_per_km", c.stops_per_km),
+    ]
+}
+
+/// Cycle against data set, one row per statistic, with the relative difference.
+pub fn comparison(cycle: &CycleStats, data: &CycleStats) -> Vec<Value> {
+    let mut rows: Vec<Value> = stat_rows(cycle)
+        .into_iter()
+        .zip(stat_rows(data))
+        .map(|((k, x), (_, y))| {
+            let rel = match (x, y) {
+                (Some(x), Some(y)) if y.abs() > 1e-12 => Some((x - y) / y),
+                _ => None,
+            };
+            json!({"quantity": k, "cycle": x, "data_set": y, "relative_difference": rel})
+        })
+        .collect();
+    rows.push(json!({
+        "quantity": "safd_distance",
+        "cycle": cycle_build::safd_distance(&cycle.safd, &data.safd),
+        "data_set": 0.0,
+        "relative_difference": null,
+    }));
+    rows
+}
+
+fn write(path: &Path, data: impl AsRef<[u8]>) -> anyhow::Result<()> {
+    std::fs::write(path, data).with_context(|| format!("{}: cannot write", path.display()))
+}
+
+fn print_side_by_side(b: &Built, cfg: &CycleConfig) {
+    println!(
+        "{:<20} {:>12} {:>12} {:>9}",
+        "", "cycle", "data set", "diff"
+    );
+    for ((k, x), (_, y)) in stat_rows(&b.cycle).into_iter().zip(stat_rows(&b.data)) {
+        let f = |v: Option<f64>| v.map_or("-".into(), |v| format!("{v:.4}"));
+        // Duration and distance are the cycle's size, not a statistic to match.
+        let size = matches!(k, "duration_s" | "distance_km");
+        let d = match (x, y) {
+            (Some(x), Some(y)) if y.abs() > 1e-12 && !size => {
+                format!("{:+.1} %", 100.0 * (x - y) / y)
+            }
+            _ => "-".into(),
+        };
+        println!("{k:<20} {:>12} {:>12} {d:>9}", f(x), f(y));
+    }
+    println!(
+        "{:<20} {:>12.1} {:>12.1} {:>+8.1} %",
+        "duration vs target",
+        b.cycle.duration_s,
+        b.target_s,
+        100.0 * (b.cycle.duration_s - b.target_s) / b.target_s
+    );
+    println!(
+        "{:<20} {:>12.4} {:>12} {:>9}",
+        "SAFD distance",
+        cycle_build::safd_distance(&b.cycle.safd, &b.data.safd),
+        "0",
+        ""
+    );
+    for (i, c) in cfg.classes.iter().enumerate() {
+        println!(
+            "class {:<14} {:>11.1}% {:>11.1}%",
+            c.name,
+            100.0 * b.class_share_cycle[i],
+            100.0 * b.class_share_data[i]
+        );
+    }
+}
+
+fn build(a: BuildArgs) -> anyhow::Result<u8> {
+    for f in &a.files {
+        anyhow::ensure!(f.is_file(), "{}: no such file", f.display());
+    }
+    let mut cfg = match &a.setup.config {
+        Some(c) => Config::load(c)?.cycle,
+        None => CycleConfig::default(),
+    };
+    if let Some(n) = a.candidates {
+        anyhow::ensure!(n > 0, "--candidates: use at least 1");
+        cfg.candidates = n;
+    }
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("{}: cannot create the output folder", a.out.display()))?;
+    let groups = sessions(&a.files);
+    let mut trips = vec![];
+    for g in &groups {
+        let (setup, _) = setup_from_args(&a.setup, g)?;
+        let an = analyze_files(g, setup)?;
+        for (f, why) in &an.unfinished {
+            eprintln!(
+                "roadlog: warning: {} ends early ({why}); its micro-trips up to there are used",
+                f.display()
+            );
+        }
+        trips.extend(trips_of(&an));
+    }
+    let Some(b) = cycle_build::build(&trips, &cfg, a.duration, a.seed) else {
+        bail!("no drive-cycle micro-trip in the input (a GNSS speed with stops is needed)");
+    };
+    let speeds = cycle_build::assemble(&trips, &b.chosen);
+    let mut csv = String::from("time_s,speed_kmh\n");
+    for (i, v) in speeds.iter().enumerate() {
+        csv.push_str(&format!("{i},{:.2}\n", v * 3.6));
+    }
+    write(&a.out.join("cycle.csv"), &csv)?;
+    // The MCAP drives the CSV's (rounded) speeds, as `import cycle.csv` would.
+    let rows = cycle_csv::parse(&csv).map(|r| r.0).unwrap_or_default();
+    let start_ns = trips[b.chosen[0]]
+        .start_utc_s
+        .map_or(946_684_800_000_000_000, |s| (s.max(0.0) * 1e9) as u64);
+    let envs: Vec<Envelope> = cycle_csv::fixes(&cycle_csv::speeds_1hz(&rows), start_ns)
+        .into_iter()
+        .map(|f| {
+            let t = f.utc_ns.unwrap_or(start_ns);
+            Envelope {
+                t_mono_ns: t,
+                log_time_ns: t,
+                source_time_ns: Some(t),
+                payload: Payload::Gnss(f),
+            }
+        })
+        .collect();
+    let mcap_path = a.out.join("cycle.mcap");
+    if mcap_path.exists() {
+        std::fs::remove_file(&mcap_path)
+            .with_context(|| format!("{}: cannot replace", mcap_path.display()))?;
+    }
+    let sources = a
+        .files
+        .iter()
+        .map(|f| f.display().to_string())
+        .collect::<Vec<_>>()
+        .join("\n");
+    super::import::write_mcap(&mcap_path, &envs, "cycle build", &sources)?;
+    let mut t = 0.0;
+    let chosen: Vec<Value> = b
+        .chosen
+        .iter()
+        .enumerate()
+        .map(|(n, &i)| {
+            let tr = &trips[i];
+            let st = Sums::of(&tr.speeds).stats();
+            let row = json!({
+                "order": n,
+                "cycle_start_s": t,
+                "class": cfg.classes[b.classes[i]].name,
+                "source": tr.source,
+                "start_utc": tr.start_utc_s.map(super::report::utc),
+                "source_start_s": tr.start_s,
+                "duration_s": st.duration_s,
+                "distance_m": st.distance_km * 1000.0,
+                "mean_speed_kmh": st.mean_speed_kmh,
+                "max_speed_kmh": st.max_speed_kmh,
+            });
+            t += st.duration_s;
+            row
+        })
+        .collect();
+    let table = Table::from_records(
+        "cycle-microtrips",
+        "The chosen micro-trips (Table 1)",
+        &chosen,
+        &[
+            "order",
+            "cycle_start_s",
+            "class",
+            "source",
+            "start_utc",
+            "source_start_s",
+            "duration_s",
+            "distance_m",
+            "mean_speed_kmh",
+            "max_speed_kmh",
+        ],
+        &[],
+    );
+    write(&a.out.join("microtrips.csv"), table.csv())?;
+    let cmp = comparison(&b.cycle, &b.data);
+    let stats = Table::from_records(
+        "cycle-stats",
+        "Cycle against the data set",
+        &cmp,
+        &["quantity", "cycle", "data_set", "relative_difference"],
+        &[],
+    );
+    write(&a.out.join("stats.csv"), stats.csv())?;
+    let mut classes = String::from("class,below_kmh,share_cycle,share_data_set\n");
+    for (i, c) in cfg.classes.iter().enumerate() {
+        classes.push_str(&format!(
+            "{},{},{},{}\n",
+            csv_field(&c.name),
+            c.below_kmh.map_or(String::new(), |b| b.to_string()),
+            b.class_share_cycle[i],
+            b.class_share_data[i]
+        ));
+    }
+    write(&a.out.join("classes.csv"), classes)?;
+    let doc = json!({
+        "seed": b.seed,
+        "target_s": b.target_s,
+        "sessions": groups.len(),
+        "offered_microtrips": trips.len(),
+        "candidates": b.candidates,
+        "improvements_kept": b.improvements_kept,
+        "score": b.score,
+        "first_candidate_score": b.first_score,
+        "classes": cfg.classes,
+        "weights": cfg.weights,
+        "class_share_cycle": b.class_share_cycle,
+        "class_share_data_set": b.class_share_data,
+        "cycle": b.cycle,
+        "data_set": b.data,
+        "microtrips": chosen,
+    });
+    write(
+        &a.out.join("cycle.json"),
+        serde_json::to_string_pretty(&doc)?,
+    )?;
+    println!(
+        "cycle: {} of {} micro-trips from {} session(s), {:.1} min, {:.2} km (target {:.1} min; seed {}, {} candidates, criterion {:.4} from {:.4})",
+        b.chosen.len(),
+        trips.len(),
+        groups.len(),
+        b.cycle.duration_s / 60.0,
+        b.cycle.distance_km,
+        a.duration / 60.0,
+        b.seed,
+        b.candidates,
+        b.score,
+        b.first_score
+    );
+    print_side_by_side(&b, &cfg);
+    println!(
+        "wrote {}: cycle.csv, cycle.mcap, microtrips.csv, stats.csv, classes.csv, cycle.json",
+        a.out.display()
+    );
+    Ok(0)
+}
+
+/// The 1 Hz speed (m/s) of a cycle file: a `time_s,speed_kmh` CSV, or a recording's drive
+/// cycle (its micro-trips without coast-downs, as `export --format cycle-csv`).
+pub fn cycle_speeds(path: &Path) -> anyhow::Result<Vec<f64>> {
+    let bytes = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+    if bytes.starts_with(b"\x89MCAP") {
+        let a = analyze_files(&[path.to_path_buf()], None)?;
+        let Some(secs) = super::export::cycle_seconds(&a) else {
+            bail!(
+                "{}: no drive-cycle micro-trip in the recording",
+                path.display()
+            );
+        };
+        return Ok(secs.iter().map(|s| s.speed_mps).collect());
+    }
+    let text = String::from_utf8_lossy(&bytes);
+    let Some((rows, bad)) = cycle_csv::parse(&text) else {
+        bail!(
+            "{}: not a cycle: expected an MCAP file or a CSV with a `time_s,speed_kmh` header",
+            path.display()
+        );
+    };
+    if bad > 0 {
+        eprintln!(
+            "roadlog: warning: {}: {bad} malformed rows skipped",
+            path.display()
+        );
+    }
+    anyhow::ensure!(!rows.is_empty(), "{}: no rows", path.display());
+    Ok(cycle_csv::speeds_1hz(&rows))
+}
+
+fn stats(a: StatsArgs) -> anyhow::Result<u8> {
+    let speeds = cycle_speeds(&a.file)?;
+    let st = Sums::of(&speeds).stats();
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&st)?);
+        return Ok(0);
+    }
+    println!("cycle {}", a.file.display());
+    for (k, v) in stat_rows(&st) {
+        println!("  {k:<18} {}", v.map_or("-".into(), |v| format!("{v:.4}")));
+    }
+    println!("  SAFD (% of time), speed bins × acceleration bins (m/s²):");
+    let a_edges = cycle_build::SAFD_ACCEL_EDGES_MPS2;
+    let mut head = format!("  {:>10}", "km/h");
+    for i in 0..=a_edges.len() {
+        head.push_str(&format!(
+            " {:>12}",
+            super::report::figures::bin_label(&a_edges, i)
+        ));
+    }
+    println!("{head}");
+    let v_edges = cycle_build::SAFD_SPEED_EDGES_KMH;
+    for s in 0..=v_edges.len() {
+        let mut line = format!("  {:>10}", super::report::figures::bin_label(&v_edges, s));
+        for c in 0..=a_edges.len() {
+            line.push_str(&format!(
+                " {:>12.2}",
+                100.0 * st.safd[s * (a_edges.len() + 1) + c]
+            ));
+        }
+        println!("{line}");
+    }
+    Ok(0)
+}
+
+pub fn run(a: CycleArgs) -> anyhow::Result<u8> {
+    match a.cmd {
+        CycleCmd::Build(b) => build(b),
+        CycleCmd::Stats(s) => stats(s),
+    }
+}

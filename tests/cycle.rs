@@ -1,23 +1,29 @@
-//! `roadlog cycle build|stats` on three simulated shifts of mixed driving (the study's eight
-//! micro-trips, from congested to free-flow, three times with different speed traces, in
-//! hour-long files): the cycle's statistics match the data set's within 5 %, the data set's
-//! traffic classes have the proportions the simulator was built with, the cycle's follow
-//! them as closely as whole micro-trips allow, one seed gives one cycle, and the cycle
-//! replays through `analyze` with the same distance and speeds.
+//! `roadlog cycle build|stats` on three simulated shifts of mixed driving (40 % of the time
+//! congested, 30 % urban, 20 % arterial, 10 % free-flow, micro-trips of 150–700 s at random
+//! mean speeds within each condition's band, in hour-long files): the cycle's statistics
+//! match the data set's within 5 %, the data set's traffic classes have the proportions the
+//! simulator was built with, the cycle's follow them as closely as whole micro-trips allow,
+//! one seed gives one cycle, and the cycle replays through `analyze` with the same distance
+//! and speeds.
 
 mod common;
 
 use common::{bin, mcaps, python_check, roadlog_ok};
 use roadlog::sources::sim::cycle::TABLE_1;
+
+const MIX: [f64; 4] = [0.4, 0.3, 0.2, 0.1];
+/// The longest simulated micro-trip: 700 s, or up to 150 s more when it ends its class.
+const LONGEST_S: f64 = 850.0;
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
-/// Three whole simulated sessions of driving (3 × 4 852 s of micro-trips), hour-long files.
+/// Three simulated shifts of mixed driving (3 × 4 852 s of micro-trips), hour-long files.
 fn recordings() -> &'static Vec<PathBuf> {
     static R: OnceLock<Vec<PathBuf>> = OnceLock::new();
     R.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap().keep().join("rec");
+        // A shift lasts as long as the study's eight micro-trips.
         let session: f64 = TABLE_1.iter().map(|m| m.duration_s).sum();
         let duration = format!("{}s", (3.0 * session + 4.0).ceil());
         roadlog_ok([
@@ -27,6 +33,8 @@ fn recordings() -> &'static Vec<PathBuf> {
             "--repeat",
             "--parts",
             "drive",
+            "--traffic-mix",
+            "0.4,0.3,0.2,0.1",
             "--duration",
             &duration,
             "--no-live",
@@ -111,23 +119,9 @@ fn cycle_statistics_are_within_5_percent_of_the_data_set() {
     assert_eq!(keys.len(), trips.len(), "a micro-trip chosen twice");
 }
 
-/// The class shares the simulator was built with: Table 1's micro-trips by their mean speed
-/// (distance over duration), with the default bands.
-fn known_shares() -> Vec<f64> {
-    let bands = [10.0, 20.0, 30.0];
-    let mut t = [0.0; 4];
-    for m in TABLE_1 {
-        let kmh = m.distance_m / m.duration_s * 3.6;
-        t[bands.iter().take_while(|&&b| kmh >= b).count()] += m.duration_s;
-    }
-    let sum: f64 = t.iter().sum();
-    t.iter().map(|x| x / sum).collect()
-}
-
 #[test]
 fn class_shares_follow_the_known_proportions() {
     let (_, j, _) = first();
-    let known = known_shares();
     let data: Vec<f64> = j["class_share_data_set"]
         .as_array()
         .unwrap()
@@ -140,35 +134,30 @@ fn class_shares_follow_the_known_proportions() {
         .iter()
         .map(f)
         .collect();
-    let longest: Vec<f64> = (0..4)
-        .map(|c| {
-            TABLE_1
-                .iter()
-                .filter(|m| {
-                    let kmh = m.distance_m / m.duration_s * 3.6;
-                    [10.0, 20.0, 30.0].iter().take_while(|&&b| kmh >= b).count() == c
-                })
-                .map(|m| m.duration_s)
-                .fold(0.0, f64::max)
-        })
-        .collect();
     let dur = f(&j["cycle"]["duration_s"]);
     for c in 0..4 {
-        // The recordings hold the simulator's proportions (to the second of idle that
-        // segmentation moves between neighbours).
+        // The recordings hold the simulator's proportions (to the seconds of idle that
+        // segmentation moves between neighbouring micro-trips).
         assert!(
-            (data[c] - known[c]).abs() < 0.01,
-            "class {c}: data set {:.4}, built with {:.4}",
+            (data[c] - MIX[c]).abs() < 0.01,
+            "class {c}: data set {:.4}, simulated {:.4}",
             data[c],
-            known[c]
+            MIX[c]
         );
-        // Whole micro-trips: a class can miss its share by at most half its longest one.
-        let tol = 0.5 * longest[c] / dur + 0.01;
+        // Whole micro-trips: a class can miss its share by up to half its longest one
+        // (0.5 × 850 s / 79 min ≈ 9 points) if the criterion ignored class shares; with its
+        // class-share term the search lands within 3 points here.
+        assert!(0.5 * LONGEST_S / dur > 0.03);
+        let tol = 0.03;
+        eprintln!(
+            "class {c}: cycle {:.4} data {:.4} (tolerance {tol:.3})",
+            cycle[c], data[c]
+        );
         assert!(
-            (cycle[c] - known[c]).abs() <= tol,
+            (cycle[c] - data[c]).abs() <= tol,
             "class {c}: cycle {:.4}, data {:.4}, tolerance {tol:.4}",
             cycle[c],
-            known[c]
+            data[c]
         );
     }
 }

@@ -294,6 +294,7 @@ fn bench_analyze() -> anyhow::Result<u8> {
         // The case: the drive cycle (Table 1, 80.9 min at 100 Hz) plus dyno data.
         parts: "drive,dyno".into(),
         coast_runs: 6,
+        traffic_mix: None,
         no_analysis: true,
         live: String::new(),
         no_live: true,

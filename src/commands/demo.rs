@@ -50,6 +50,11 @@ pub struct DemoArgs {
     /// Number of coast-down runs (alternating directions).
     #[arg(long, default_value_t = 6)]
     pub coast_runs: usize,
+    /// Drive a traffic mix instead of the study's eight micro-trips: shares of time for
+    /// congested, urban, arterial and free-flow traffic (e.g. 0.4,0.3,0.2,0.1), micro-trips
+    /// of 150–700 s at mean speeds of 6–8.5, 12–17, 22–27 and 31–35 km/h.
+    #[arg(long, value_parser = parse_mix)]
+    pub traffic_mix: Option<[f64; 4]>,
     /// Do not run the analyses live (the recording then holds only the sources' channels).
     #[arg(long)]
     pub no_analysis: bool,
@@ -75,6 +80,22 @@ pub struct DemoArgs {
     /// Keep the folder under this many GB (oldest finished files deleted first).
     #[arg(long)]
     pub max_total_gb: Option<f64>,
+}
+
+fn parse_mix(s: &str) -> Result<[f64; 4], String> {
+    let xs: Vec<f64> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| format!("`{s}`: give four numbers, e.g. 0.4,0.3,0.2,0.1"))?;
+    match xs[..] {
+        [a, b, c, d] if xs.iter().all(|x| x.is_finite() && *x >= 0.0) && a + b + c + d > 0.0 => {
+            Ok([a, b, c, d])
+        }
+        _ => Err(format!(
+            "`{s}`: give four shares >= 0 (congested, urban, arterial, free-flow), e.g. 0.4,0.3,0.2,0.1"
+        )),
+    }
 }
 
 pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
@@ -149,6 +170,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
     params.seed = a.seed;
     params.coast_runs = a.coast_runs;
     params.drive_cycle = parts.contains(&"drive");
+    params.traffic_mix = a.traffic_mix;
     params.coastdown = parts.contains(&"coastdown");
     params.dyno = parts.contains(&"dyno");
     let sim = SimSource {

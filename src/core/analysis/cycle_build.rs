@@ -16,8 +16,9 @@
 //!
 //! **Criterion.** `J = Σₖ wₖ·|xₖ − Xₖ|/Xₖ + w_safd·½Σ|pᵢⱼ − Pᵢⱼ| + w_dur·|D − D*|/D*` over
 //! mean speed, running speed, idle, acceleration, deceleration, cruise and creep shares, RPA
-//! and PKE (x the candidate cycle's, X the data set's), the SAFD's total-variation distance
-//! and the duration against the target D*.
+//! and PKE (x the candidate cycle's, X the data set's), the SAFD's total-variation distance,
+//! the duration against the target D*, and `w_class·½Σ|s_c − S_c|` over the classes' time
+//! shares.
 //!
 //! **Search.** Each class gets the target time `D*·share` (its share of the recorded
 //! time). A candidate draws each class's micro-trips at random without replacement until
@@ -216,6 +217,8 @@ pub struct Weights {
     pub pke: f64,
     pub safd: f64,
     pub duration: f64,
+    /// On ½Σ|class share − the data set's| (the classes' time shares).
+    pub class_shares: f64,
 }
 
 impl Default for Weights {
@@ -232,6 +235,7 @@ impl Default for Weights {
             pke: 1.0,
             safd: 2.0,
             duration: 1.0,
+            class_shares: 1.0,
         }
     }
 }
@@ -395,10 +399,17 @@ pub fn build(trips: &[Trip], cfg: &CycleConfig, target_s: f64, seed: u64) -> Opt
         .collect();
     let eval = |set: &[usize]| {
         let mut s = Sums::default();
+        let mut t = vec![0.0; k];
         for &i in set {
             s.add(&sums[i]);
+            t[classes[i]] += sums[i].duration_s;
         }
+        let shares = t
+            .iter()
+            .zip(&class_share_data)
+            .map(|(x, d)| (x / s.duration_s.max(1e-9) - d).abs());
         score(&cfg.weights, &s.stats(), &data, target_s)
+            + cfg.weights.class_shares * 0.5 * shares.sum::<f64>()
     };
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut best: Option<(f64, Vec<usize>)> = None;

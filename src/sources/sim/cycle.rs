@@ -103,13 +103,76 @@ fn distance(v: &[f64]) -> f64 {
 
 /// Build the eight micro-trips (deterministic for a seed).
 pub fn build(seed: u64) -> Vec<MicroTripProfile> {
+    let specs: Vec<(&'static str, f64, f64)> = TABLE_1
+        .iter()
+        .map(|m| (m.route, m.duration_s, m.distance_m))
+        .collect();
+    build_specs(seed, &specs, Some(2))
+}
+
+/// The traffic conditions of [`build_mix`], with the mean-speed band (km/h) their
+/// micro-trips are drawn from: inside `cycle build`'s default classes (< 10, < 20, < 30,
+/// above), so each simulated micro-trip falls in the class it was made for.
+pub const MIX_CLASSES: [(&str, f64, f64); 4] = [
+    ("congested", 6.0, 8.5),
+    ("urban", 12.0, 17.0),
+    ("arterial", 22.0, 27.0),
+    ("free-flow", 31.0, 35.0),
+];
+const MIX_MIN_S: f64 = 150.0;
+const MIX_MAX_S: f64 = 700.0;
+
+/// The micro-trips of a shift of about `total_s` with `shares` of the time in each of
+/// [`MIX_CLASSES`] (normalised): each class's time is filled with micro-trips of 150–700 s
+/// (the last one cut to fit) at a random mean speed within its band, in random order.
+/// Returns (class, duration, distance) per micro-trip.
+pub fn mix_specs(seed: u64, shares: &[f64; 4], total_s: f64) -> Vec<(usize, f64, f64)> {
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6d69_78);
+    let sum: f64 = shares.iter().sum();
+    let mut out = vec![];
+    for (c, &(_, lo, hi)) in MIX_CLASSES.iter().enumerate() {
+        let mut left = (total_s * shares[c] / sum.max(1e-9)).round();
+        while left >= MIX_MIN_S {
+            let mut d: f64 = rng.random_range(MIX_MIN_S..MIX_MAX_S).round();
+            if left - d < MIX_MIN_S {
+                d = left;
+            }
+            let kmh = rng.random_range(lo..hi);
+            out.push((c, d, kmh / 3.6 * d));
+            left -= d;
+        }
+    }
+    // Fisher–Yates with the same stream.
+    for i in (1..out.len()).rev() {
+        let j = rng.random_range(0..=i);
+        out.swap(i, j);
+    }
+    out
+}
+
+/// A shift of micro-trips with a traffic mix (see [`mix_specs`]).
+pub fn build_mix(seed: u64, shares: &[f64; 4], total_s: f64) -> Vec<MicroTripProfile> {
+    let specs: Vec<(&'static str, f64, f64)> = mix_specs(seed, shares, total_s)
+        .into_iter()
+        .map(|(c, d, x)| (MIX_CLASSES[c].0, d, x))
+        .collect();
+    build_specs(seed, &specs, None)
+}
+
+/// Profiles for (route, duration, distance) specs; `open_stretch`: the micro-trip whose
+/// middle reaches the maximum speed.
+fn build_specs(
+    seed: u64,
+    specs: &[(&'static str, f64, f64)],
+    open_stretch: Option<usize>,
+) -> Vec<MicroTripProfile> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    TABLE_1
+    specs
         .iter()
         .enumerate()
-        .map(|(index, spec)| {
-            let idle_s = (0.08 * spec.duration_s).clamp(8.0, 45.0).round();
-            let drive_s = spec.duration_s - idle_s;
+        .map(|(index, &(route, duration_s, distance_m))| {
+            let idle_s = (0.08 * duration_s).clamp(8.0, 45.0).round();
+            let drive_s = duration_s - idle_s;
             let mut targets = vec![];
             let mut t = 0.0;
             while t < drive_s {
@@ -118,7 +181,7 @@ pub fn build(seed: u64) -> Vec<MicroTripProfile> {
                 targets.push((d, level));
                 t += d;
             }
-            if index == 2 {
+            if open_stretch == Some(index) {
                 // The open stretch of Table 1's fastest micro-trip reaches the study's maximum.
                 let mid = targets.len() / 2;
                 targets[mid] = (30.0, 10.0);
@@ -127,15 +190,15 @@ pub fn build(seed: u64) -> Vec<MicroTripProfile> {
             let mut hi = 60.0;
             for _ in 0..60 {
                 let mid = 0.5 * (lo + hi);
-                if distance(&profile(idle_s, spec.duration_s, &targets, mid)) < spec.distance_m {
+                if distance(&profile(idle_s, duration_s, &targets, mid)) < distance_m {
                     lo = mid;
                 } else {
                     hi = mid;
                 }
             }
             MicroTripProfile {
-                route: spec.route,
-                speeds: profile(idle_s, spec.duration_s, &targets, 0.5 * (lo + hi)),
+                route,
+                speeds: profile(idle_s, duration_s, &targets, 0.5 * (lo + hi)),
             }
         })
         .collect()
@@ -144,6 +207,34 @@ pub fn build(seed: u64) -> Vec<MicroTripProfile> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_traffic_mix_has_its_shares_and_speeds() {
+        let shares = [0.4, 0.3, 0.2, 0.1];
+        let specs = mix_specs(3, &shares, 4800.0);
+        let mut t = [0.0; 4];
+        for &(c, d, _) in &specs {
+            t[c] += d;
+            assert!((MIX_MIN_S..MIX_MAX_S + MIX_MIN_S).contains(&d), "{d}");
+        }
+        for c in 0..4 {
+            assert!(
+                (t[c] - 4800.0 * shares[c]).abs() < 1.0,
+                "class {c}: {}",
+                t[c]
+            );
+        }
+        for (tr, &(c, d, x)) in build_mix(3, &shares, 4800.0).iter().zip(&specs) {
+            assert_eq!(tr.route, MIX_CLASSES[c].0);
+            let got = distance(&tr.speeds);
+            assert!(
+                (got - x).abs() / x < 0.002,
+                "{} s of {}: {got} of {x} m",
+                d,
+                tr.route
+            );
+        }
+    }
 
     #[test]
     fn micro_trips_match_table_1() {

@@ -38,6 +38,9 @@ pub struct SimParams {
     /// 1-sigma GNSS speed noise, m/s.
     pub speed_noise_mps: f64,
     pub drive_cycle: bool,
+    /// Drive micro-trips with this share of time per traffic condition
+    /// (`cycle::MIX_CLASSES`) instead of Table 1's eight.
+    pub traffic_mix: Option<[f64; 4]>,
     pub coastdown: bool,
     pub dyno: bool,
 }
@@ -58,6 +61,7 @@ impl SimParams {
             coast_end_kmh: 12.0,
             speed_noise_mps: 0.03,
             drive_cycle: true,
+            traffic_mix: None,
             coastdown: true,
             dyno: true,
         }
@@ -159,10 +163,11 @@ fn road_height(s: f64) -> f64 {
 
 impl Scenario {
     pub fn new(p: SimParams) -> Self {
-        let trips = if p.drive_cycle {
-            cycle::build(p.seed)
-        } else {
-            vec![]
+        let table_1: f64 = cycle::TABLE_1.iter().map(|m| m.duration_s).sum();
+        let trips = match (p.drive_cycle, p.traffic_mix) {
+            (false, _) => vec![],
+            (true, Some(mix)) => cycle::build_mix(p.seed, &mix, table_1),
+            (true, None) => cycle::build(p.seed),
         };
         let mut trip_starts = vec![];
         let mut t = 0.0;

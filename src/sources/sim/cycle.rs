@@ -127,7 +127,7 @@ const MIX_MAX_S: f64 = 700.0;
 /// (the last one cut to fit) at a random mean speed within its band, in random order.
 /// Returns (class, duration, distance) per micro-trip.
 pub fn mix_specs(seed: u64, shares: &[f64; 4], total_s: f64) -> Vec<(usize, f64, f64)> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x6d69_78);
+    let mut rng = ChaCha8Rng::seed_from_u64(seed ^ 0x006d_6978);
     let sum: f64 = shares.iter().sum();
     let mut out = vec![];
     for (c, &(_, lo, hi)) in MIX_CLASSES.iter().enumerate() {

@@ -559,6 +559,11 @@ mod tests {
         let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("config/roadlog.toml");
         let c = Config::load(&p).unwrap();
         assert_eq!(c.vehicle, Vehicle::default());
+        // The documented [cycle] section is the built-in default.
+        assert_eq!(
+            c.cycle,
+            crate::core::analysis::cycle_build::CycleConfig::default()
+        );
         assert!(c.can.unwrap().dbc.unwrap().ends_with("config/dyno.dbc"));
     }
 

@@ -53,18 +53,7 @@ fn session() -> &'static Session {
         let files = mcaps(&rec);
         assert!(files.len() >= 3, "expected several files: {files:?}");
         let report = dir.join("report");
-        let out = bin()
-            .arg("report")
-            .args(&files)
-            .arg("--out")
-            .arg(&report)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        let out = report_ok(&files, &report);
         let stderr = String::from_utf8_lossy(&out.stderr);
         assert!(
             !stderr.contains("reading") && !stderr.contains('\u{1b}'),
@@ -82,6 +71,19 @@ fn session() -> &'static Session {
             analyze,
         }
     })
+}
+
+/// `roadlog report FILES --out OUT`, which must succeed.
+fn report_ok(files: &[PathBuf], out: &Path) -> std::process::Output {
+    let o = bin()
+        .arg("report")
+        .args(files)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    o
 }
 
 fn read(p: &Path) -> String {
@@ -574,18 +576,7 @@ fn bad_input_gets_one_clear_line() {
     let cut = dir.path().join("cut.mcap");
     let data = std::fs::read(&s.files[0]).unwrap();
     std::fs::write(&cut, &data[..data.len() / 2]).unwrap();
-    let out = bin()
-        .arg("report")
-        .arg(&cut)
-        .arg("--out")
-        .arg(dir.path().join("r2"))
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = report_ok(&[cut], &dir.path().join("r2"));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("cut.mcap ends early"), "{err}");
     let html = read(&dir.path().join("r2/index.html"));
@@ -617,12 +608,7 @@ fn report_of_each_fixture_recording() {
         let file = root.join(name);
         let dir = tempfile::tempdir().unwrap();
         let out = dir.path().join("r");
-        roadlog_ok([
-            "report".as_ref(),
-            file.as_os_str(),
-            "--out".as_ref(),
-            out.as_os_str(),
-        ]);
+        report_ok(std::slice::from_ref(&file), &out);
         let a = roadlog_ok(["analyze".as_ref(), "--json".as_ref(), file.as_os_str()]);
         let want: Value = serde_json::from_slice(&a.stdout).unwrap();
         let got: Value = serde_json::from_str(&read(&out.join("report.json"))).unwrap();

@@ -63,6 +63,20 @@ pub struct StatsArgs {
     pub json: bool,
 }
 
+/// The columns of the chosen micro-trips' table (microtrips.csv, the report's).
+pub const MICROTRIP_COLUMNS: [&str; 10] = [
+    "order",
+    "cycle_start_s",
+    "class",
+    "source",
+    "start_utc",
+    "source_start_s",
+    "duration_s",
+    "distance_m",
+    "mean_speed_kmh",
+    "max_speed_kmh",
+];
+
 /// The files grouped into recording sessions, each in the order given.
 pub fn sessions(files: &[PathBuf]) -> Vec<Vec<PathBuf>> {
     let mut keys: Vec<String> = vec![];
@@ -272,13 +286,7 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
         std::fs::remove_file(&mcap_path)
             .with_context(|| format!("{}: cannot replace", mcap_path.display()))?;
     }
-    let sources = a
-        .files
-        .iter()
-        .map(|f| f.display().to_string())
-        .collect::<Vec<_>>()
-        .join("\n");
-    super::import::write_mcap(&mcap_path, &envs, "cycle build", &sources)?;
+    super::import::write_mcap(&mcap_path, &envs, "cycle build", &a.files)?;
     let mut t = 0.0;
     let chosen: Vec<Value> = b
         .chosen
@@ -307,18 +315,7 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
         "cycle-microtrips",
         "The chosen micro-trips (Table 1)",
         &chosen,
-        &[
-            "order",
-            "cycle_start_s",
-            "class",
-            "source",
-            "start_utc",
-            "source_start_s",
-            "duration_s",
-            "distance_m",
-            "mean_speed_kmh",
-            "max_speed_kmh",
-        ],
+        &MICROTRIP_COLUMNS,
         &[],
     );
     write(&a.out.join("microtrips.csv"), table.csv())?;

@@ -199,8 +199,13 @@ pub fn write_mcap(
     out: &Path,
     envs: &[Envelope],
     mode: &str,
-    sources: &str,
+    sources: &[PathBuf],
 ) -> anyhow::Result<PathBuf> {
+    let sources = sources
+        .iter()
+        .map(|f| f.display().to_string())
+        .collect::<Vec<_>>()
+        .join("\n");
     let mut rc = RecorderConfig::new(out.parent().unwrap_or(Path::new(".")));
     rc.single_file = Some(out.to_path_buf());
     let meta = BTreeMap::from([
@@ -209,7 +214,7 @@ pub fn write_mcap(
             format!("roadlog {}", crate::VERSION),
         ),
         ("mode".to_string(), mode.to_string()),
-        ("sources".to_string(), sources.to_string()),
+        ("sources".to_string(), sources),
     ]);
     let (mut rec, _) = Recorder::start(rc, meta)?;
     for e in envs {
@@ -260,13 +265,7 @@ pub fn run(a: ImportArgs) -> anyhow::Result<u8> {
     }
     // Several inputs become one stream in time order (stable: a file's own order is kept).
     all.sort_by_key(|e| e.log_time_ns);
-    let sources = a
-        .files
-        .iter()
-        .map(|f| f.display().to_string())
-        .collect::<Vec<_>>()
-        .join("\n");
-    let out = write_mcap(&a.out, &all, "import", &sources)?;
+    let out = write_mcap(&a.out, &all, "import", &a.files)?;
     println!("wrote {} events to {}", all.len(), out.display());
     Ok(0)
 }

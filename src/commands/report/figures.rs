@@ -15,6 +15,7 @@ use crate::core::analysis::cycle::MicroTrip;
 use crate::core::analysis::dyno::DynoSummary;
 use crate::core::analysis::power::{PowerSecond, PowerStats};
 use plotters::coord::Shift;
+use plotters::coord::types::RangedCoordf64;
 use plotters::prelude::*;
 use std::path::Path;
 
@@ -132,6 +133,57 @@ fn time_unit(duration_s: f64) -> (f64, &'static str) {
     }
 }
 
+/// What a chart's frame shows.
+struct Axes<'t> {
+    title: &'t str,
+    x: std::ops::Range<f64>,
+    y: std::ops::Range<f64>,
+    x_desc: &'t str,
+    y_desc: &'t str,
+    y_label_px: u32,
+}
+
+type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The common frame: caption, margins, axes with their names, grid.
+fn axes<'a, DB: DrawingBackend>(
+    root: &'a DrawingArea<DB, Shift>,
+    a: Axes,
+) -> Result<Chart<'a, DB>, Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let mut chart = ChartBuilder::on(root)
+        .caption(a.title, ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(42)
+        .y_label_area_size(a.y_label_px)
+        .build_cartesian_2d(a.x, a.y)?;
+    chart
+        .configure_mesh()
+        .x_desc(a.x_desc)
+        .y_desc(a.y_desc)
+        .label_style(("sans-serif", 14))
+        .axis_desc_style(("sans-serif", 16))
+        .draw()?;
+    Ok(chart)
+}
+
+/// The series' legend, boxed, at `pos`.
+fn legend<'a, DB: DrawingBackend + 'a>(chart: &mut Chart<'a, DB>, pos: SeriesLabelPosition) -> Drawn
+where
+    DB::ErrorType: 'static,
+{
+    chart
+        .configure_series_labels()
+        .label_font(("sans-serif", 14))
+        .background_style(WHITE.mix(0.85))
+        .border_style(BLACK)
+        .position(pos)
+        .draw()?;
+    Ok(())
+}
+
 pub trait Figure {
     /// File name without extension.
     fn name(&self) -> &'static str;
@@ -216,19 +268,17 @@ impl Figure for DriveCycleFig<'_> {
             .map(|&(s, v)| (s as f64 / k, v * 3.6))
             .collect();
         let vmax = pts.iter().map(|p| p.1).fold(10.0, f64::max) * 1.15;
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(42)
-            .y_label_area_size(56)
-            .build_cartesian_2d(0.0..end / k, 0.0..vmax)?;
-        chart
-            .configure_mesh()
-            .x_desc(xdesc)
-            .y_desc("speed (km/h)")
-            .label_style(("sans-serif", 14))
-            .axis_desc_style(("sans-serif", 16))
-            .draw()?;
+        let mut chart = axes(
+            root,
+            Axes {
+                title,
+                x: 0.0..end / k,
+                y: 0.0..vmax,
+                x_desc: &xdesc,
+                y_desc: "speed (km/h)",
+                y_label_px: 56,
+            },
+        )?;
         let px_per_unit = f64::from(SIZE.0 - 80) / (end / k);
         for (i, m) in self.trips.iter().enumerate() {
             let (a, b) = (m.start_s / k, (m.start_s + m.duration_s) / k);
@@ -312,19 +362,17 @@ impl Figure for CoastRunsFig<'_> {
             .flat_map(|(_, t)| t.v_kmh.iter().copied())
             .fold(10.0, f64::max)
             * 1.1;
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(42)
-            .y_label_area_size(56)
-            .build_cartesian_2d(0.0..tmax * 1.02, 0.0..vmax)?;
-        chart
-            .configure_mesh()
-            .x_desc("time since the start of the run (s)")
-            .y_desc("speed (km/h)")
-            .label_style(("sans-serif", 14))
-            .axis_desc_style(("sans-serif", 16))
-            .draw()?;
+        let mut chart = axes(
+            root,
+            Axes {
+                title,
+                x: 0.0..tmax * 1.02,
+                y: 0.0..vmax,
+                x_desc: "time since the start of the run (s)",
+                y_desc: "speed (km/h)",
+                y_label_px: 56,
+            },
+        )?;
         let every = stride(runs.iter().map(|(_, t)| t.t_s.len()).sum(), MAX_DOTS);
         let every_fit = stride(runs.iter().map(|(_, t)| t.fit_t_s.len()).sum(), MAX_DOTS);
         for (i, (r, t)) in runs.iter().enumerate() {
@@ -359,13 +407,7 @@ impl Figure for CoastRunsFig<'_> {
                 });
             }
         }
-        chart
-            .configure_series_labels()
-            .label_font(("sans-serif", 14))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         Ok(())
     }
 }
@@ -416,19 +458,17 @@ impl Figure for RoadLoadFig<'_> {
             0.1,
         );
         let fmax = fmax.max(10.0);
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(42)
-            .y_label_area_size(64)
-            .build_cartesian_2d(0.0..vmax, 0.0..fmax)?;
-        chart
-            .configure_mesh()
-            .x_desc("speed (km/h)")
-            .y_desc("road-load force (N)")
-            .label_style(("sans-serif", 14))
-            .axis_desc_style(("sans-serif", 16))
-            .draw()?;
+        let mut chart = axes(
+            root,
+            Axes {
+                title,
+                x: 0.0..vmax,
+                y: 0.0..fmax,
+                x_desc: "speed (km/h)",
+                y_desc: "road-load force (N)",
+                y_label_px: 64,
+            },
+        )?;
         let grid: Vec<f64> = (0..=100).map(|i| vmax * f64::from(i) / 100.0).collect();
         let every = stride(runs.iter().map(|(_, t)| t.force.len()).sum(), MAX_DOTS);
         for (i, (r, t)) in runs.iter().enumerate() {
@@ -468,13 +508,7 @@ impl Figure for RoadLoadFig<'_> {
                     PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(3))
                 });
         }
-        chart
-            .configure_series_labels()
-            .label_font(("sans-serif", 14))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperLeft)
-            .draw()?;
+        legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         Ok(())
     }
 }
@@ -509,19 +543,17 @@ impl Figure for PowerFig<'_> {
             .map(|s| (s.second as f64 / k, s.power_kw))
             .collect();
         let (lo, hi) = range(pts.iter().map(|p| p.1), 0.08);
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(42)
-            .y_label_area_size(56)
-            .build_cartesian_2d(0.0..end / k, lo.min(-0.5)..hi.max(1.0))?;
-        chart
-            .configure_mesh()
-            .x_desc(xdesc)
-            .y_desc("power at the wheels (kW)")
-            .label_style(("sans-serif", 14))
-            .axis_desc_style(("sans-serif", 16))
-            .draw()?;
+        let mut chart = axes(
+            root,
+            Axes {
+                title,
+                x: 0.0..end / k,
+                y: lo.min(-0.5)..hi.max(1.0),
+                x_desc: &xdesc,
+                y_desc: "power at the wheels (kW)",
+                y_label_px: 56,
+            },
+        )?;
         for m in self.trips.iter().filter(|m| m.coastdown) {
             chart.draw_series(std::iter::once(Rectangle::new(
                 [
@@ -559,13 +591,7 @@ impl Figure for PowerFig<'_> {
                 }
             }
         }
-        chart
-            .configure_series_labels()
-            .label_font(("sans-serif", 14))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::UpperRight)
-            .draw()?;
+        legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         Ok(())
     }
 }
@@ -679,19 +705,17 @@ impl Figure for DynoFig<'_> {
             d.gears.iter().flat_map(|g| g.curve.iter().map(|p| p[1])),
             0.12,
         );
-        let mut chart = ChartBuilder::on(root)
-            .caption(title, ("sans-serif", 22))
-            .margin(12)
-            .x_label_area_size(42)
-            .y_label_area_size(56)
-            .build_cartesian_2d(x0.max(0.0)..x1, 0.0..y1.max(1.0))?;
-        chart
-            .configure_mesh()
-            .x_desc("engine speed (rpm)")
-            .y_desc("torque (N·m)")
-            .label_style(("sans-serif", 14))
-            .axis_desc_style(("sans-serif", 16))
-            .draw()?;
+        let mut chart = axes(
+            root,
+            Axes {
+                title,
+                x: x0.max(0.0)..x1,
+                y: 0.0..y1.max(1.0),
+                x_desc: "engine speed (rpm)",
+                y_desc: "torque (N·m)",
+                y_label_px: 56,
+            },
+        )?;
         for (i, g) in d.gears.iter().enumerate() {
             let c = colour(i);
             chart
@@ -712,13 +736,7 @@ impl Figure for DynoFig<'_> {
                 c.filled(),
             )))?;
         }
-        chart
-            .configure_series_labels()
-            .label_font(("sans-serif", 14))
-            .background_style(WHITE.mix(0.85))
-            .border_style(BLACK)
-            .position(SeriesLabelPosition::LowerRight)
-            .draw()?;
+        legend(&mut chart, SeriesLabelPosition::LowerRight)?;
         Ok(())
     }
 }

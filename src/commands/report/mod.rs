@@ -45,11 +45,19 @@ impl BuiltCycle {
     pub fn load(path: &Path) -> anyhow::Result<Self> {
         let speeds = super::cycle::cycle_speeds(path)?;
         let json = path.with_file_name("cycle.json");
-        let microtrips = std::fs::read_to_string(&json)
+        let mut microtrips = std::fs::read_to_string(&json)
             .ok()
             .and_then(|t| serde_json::from_str::<Value>(&t).ok())
             .and_then(|v| v.get("microtrips").and_then(|m| m.as_array()).cloned())
             .unwrap_or_default();
+        // Only the cycle.json of this cycle: its micro-trips last as long as the CSV.
+        let listed: f64 = microtrips
+            .iter()
+            .map(|m| m["duration_s"].as_f64().unwrap_or(0.0))
+            .sum();
+        if (listed - speeds.len() as f64).abs() > 0.5 {
+            microtrips.clear();
+        }
         let stats = crate::core::analysis::cycle_build::Sums::of(&speeds).stats();
         Ok(Self {
             path: path.to_path_buf(),
@@ -413,18 +421,7 @@ pub fn content(a: &Analysis, built: Option<&BuiltCycle>) -> anyhow::Result<Conte
                 "built-cycle-microtrips",
                 "The built cycle's micro-trips (from cycle.json beside the CSV)",
                 &b.microtrips,
-                &[
-                    "order",
-                    "cycle_start_s",
-                    "class",
-                    "source",
-                    "start_utc",
-                    "source_start_s",
-                    "duration_s",
-                    "distance_m",
-                    "mean_speed_kmh",
-                    "max_speed_kmh",
-                ],
+                &super::cycle::MICROTRIP_COLUMNS,
                 &[],
             ));
         }

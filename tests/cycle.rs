@@ -117,6 +117,21 @@ fn cycle_statistics_are_within_5_percent_of_the_data_set() {
     keys.sort();
     keys.dedup();
     assert_eq!(keys.len(), trips.len(), "a micro-trip chosen twice");
+    // Every offered micro-trip is listed with its statistics (SAFD included); the chosen
+    // ones carry their place in the cycle, and the durations of all add up to the data set.
+    let offered = j["offered"].as_array().unwrap();
+    let total: f64 = offered.iter().map(|m| f(&m["duration_s"])).sum();
+    assert!((total - f(&d["duration_s"])).abs() < 1e-9);
+    let placed = offered
+        .iter()
+        .filter(|m| m["cycle_order"].is_number())
+        .count();
+    assert_eq!(placed, trips.len());
+    assert!(
+        offered
+            .iter()
+            .all(|m| m["safd"].as_array().unwrap().len() == 42)
+    );
 }
 
 #[test]

@@ -27,7 +27,8 @@ pub struct CycleArgs {
 #[derive(Debug, clap::Subcommand)]
 pub enum CycleCmd {
     /// Build a representative cycle from recordings' micro-trips: DIR/cycle.csv (1 Hz),
-    /// DIR/cycle.mcap, DIR/microtrips.csv (the chosen ones), DIR/stats.csv, DIR/cycle.json.
+    /// DIR/cycle.mcap, DIR/microtrips.csv (the chosen ones), DIR/all-microtrips.csv (every
+    /// one, with statistics and class), DIR/stats.csv, DIR/classes.csv, DIR/cycle.json.
     Build(BuildArgs),
     /// The statistics of a cycle: a `time_s,speed_kmh` CSV or a recording (its drive cycle).
     Stats(StatsArgs),
@@ -319,6 +320,39 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
         &[],
     );
     write(&a.out.join("microtrips.csv"), table.csv())?;
+    // Every offered micro-trip with its statistics, class and place in the cycle.
+    let offered: Vec<Value> = trips
+        .iter()
+        .enumerate()
+        .map(|(i, tr)| {
+            let mut v = serde_json::to_value(Sums::of(&tr.speeds).stats())?;
+            v["class"] = json!(cfg.classes[b.classes[i]].name);
+            v["source"] = json!(tr.source);
+            v["start_utc"] = json!(tr.start_utc_s.map(super::report::utc));
+            v["source_start_s"] = json!(tr.start_s);
+            v["cycle_order"] = json!(b.chosen.iter().position(|&c| c == i));
+            Ok(v)
+        })
+        .collect::<anyhow::Result<_>>()?;
+    let all = Table::from_records(
+        "offered-microtrips",
+        "Every micro-trip of the recordings",
+        &offered,
+        &[
+            "source",
+            "start_utc",
+            "source_start_s",
+            "class",
+            "cycle_order",
+            "duration_s",
+            "distance_km",
+            "mean_speed_kmh",
+            "running_speed_kmh",
+            "max_speed_kmh",
+        ],
+        &[],
+    );
+    write(&a.out.join("all-microtrips.csv"), all.csv())?;
     let cmp = comparison(&b.cycle, &b.data);
     let stats = Table::from_records(
         "cycle-stats",
@@ -355,6 +389,7 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
         "cycle": b.cycle,
         "data_set": b.data,
         "microtrips": chosen,
+        "offered": offered,
     });
     write(
         &a.out.join("cycle.json"),
@@ -375,7 +410,7 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
     );
     print_side_by_side(&b, &cfg);
     println!(
-        "wrote {}: cycle.csv, cycle.mcap, microtrips.csv, stats.csv, classes.csv, cycle.json",
+        "wrote {}: cycle.csv, cycle.mcap, microtrips.csv, all-microtrips.csv, stats.csv, classes.csv, cycle.json",
         a.out.display()
     );
     Ok(0)

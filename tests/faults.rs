@@ -14,6 +14,14 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Stdio};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
+/// One fault scenario at a time: each runs a daemon against wall-clock deadlines (flush
+/// intervals, real-time simulation), and five of them at once on two cores measured the
+/// scheduler (the 1.5 s SIGKILL loss bound failed once so in a local run).
+fn one_at_a_time() -> std::sync::MutexGuard<'static, ()> {
+    static LOCK: std::sync::Mutex<()> = std::sync::Mutex::new(());
+    LOCK.lock().unwrap_or_else(|e| e.into_inner())
+}
+
 /// `roadlog run` reading a VBOX on a pseudo-terminal, recording to `DIR/rec`.
 struct Daemon {
     child: Child,
@@ -123,6 +131,7 @@ fn fixes(msgs: &[Msg]) -> Vec<serde_json::Value> {
 /// one recorded event; the outage adds no false distance and no fix is dropped.
 #[test]
 fn gnss_fix_lost_and_regained_are_recorded_events() {
+    let _serial = one_at_a_time();
     let dir = tempfile::tempdir().unwrap();
     let mut d = Daemon::start(dir.path());
     let t0 = now_ns();
@@ -237,6 +246,7 @@ fn garbage(rng: &mut impl Rng, n: usize) -> (Vec<u8>, u64) {
 /// with bounded memory, one `fix_lost` names the garbage, and capture resumes at once.
 #[test]
 fn a_source_sending_garbage_for_minutes_is_counted_and_survived() {
+    let _serial = one_at_a_time();
     let dir = tempfile::tempdir().unwrap();
     let mut d = Daemon::start(dir.path());
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
@@ -323,6 +333,7 @@ fn kill_seed() -> u64 {
 /// independent reader, with at most the flush interval (1 s) + 0.5 s lost at each kill.
 #[test]
 fn sigkill_at_50_random_moments_loses_at_most_flush_plus_half_a_second() {
+    let _serial = one_at_a_time();
     let dir = tempfile::tempdir().unwrap();
     let seed = kill_seed();
     eprintln!("ROADLOG_KILL_SEED={seed}");
@@ -452,6 +463,7 @@ impl Drop for SmallFs {
 /// miss what the recorder counted as dropped).
 #[test]
 fn disk_full_on_a_real_filesystem_keeps_live_and_analyses_and_resumes() {
+    let _serial = one_at_a_time();
     use roadlog::core::codec;
     use roadlog::core::event::Payload;
     use roadlog::runtime::ws_client::{self, Flow};
@@ -662,6 +674,7 @@ fn disk_full_on_a_real_filesystem_keeps_live_and_analyses_and_resumes() {
 /// cleanly (footer written, `.active` renamed) within 2 s, like SIGTERM.
 #[test]
 fn sighup_starts_a_new_file_and_sigint_closes_all_within_2_s() {
+    let _serial = one_at_a_time();
     let dir = tempfile::tempdir().unwrap();
     let mut d = Daemon::start(dir.path());
     let t0 = now_ns();

@@ -2,7 +2,10 @@
 //! `foxglove` SDK, subprotocol `foxglove.sdk.v1`).
 //!
 //! Recording must never wait for it. The pipeline hands each envelope to a bounded queue with
-//! `try_send` (a full queue drops the envelope and counts it); a `live` thread encodes it with
+//! `try_send`; a full queue drops its *oldest* envelope and counts it (dropping the newest
+//! starved whole channels: the pipeline offers a fix and then its analysis outputs, so each
+//! slot the live thread freed went to the next fix and the analysis channels got nothing —
+//! seen in CI under load). A `live` thread encodes each envelope with
 //! the recorder's codec (same topics, schemas and bytes as the file) and logs it on the SDK's
 //! raw channels. The SDK gives every client its own bounded backlog (`backlog` messages) and,
 //! when a client falls behind, drops that client's oldest messages: a stalled or vanished
@@ -52,9 +55,32 @@ fn is_high_rate(p: &crate::core::event::Payload) -> bool {
     )
 }
 
+/// Queue `env`; when the queue is full, drop the oldest queued envelope to make room.
+fn offer(tx: &Sender<Envelope>, evict: &Receiver<Envelope>, env: Envelope, c: &Counters) {
+    match tx.try_send(env) {
+        Ok(()) => {
+            c.queued.fetch_add(1, Ordering::Relaxed);
+        }
+        Err(TrySendError::Full(env)) => {
+            if evict.try_recv().is_ok() {
+                c.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+            match tx.try_send(env) {
+                Ok(()) => c.queued.fetch_add(1, Ordering::Relaxed),
+                Err(_) => c.dropped.fetch_add(1, Ordering::Relaxed),
+            };
+        }
+        Err(TrySendError::Disconnected(_)) => {
+            c.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+}
+
 /// The running live server.
 pub struct LiveSink {
     tx: Option<Sender<Envelope>>,
+    /// The queue's receiving end, held to evict the oldest envelope when the queue is full.
+    evict: Receiver<Envelope>,
     counters: Arc<Counters>,
     thread: Option<std::thread::JoinHandle<()>>,
     pub addr: std::net::SocketAddr,
@@ -77,6 +103,7 @@ impl LiveSink {
         let addr = std::net::SocketAddr::new(addr.ip(), server.port());
         let nodelay = set_listener_nodelay(server.port());
         let (tx, rx) = crossbeam_channel::bounded(QUEUE);
+        let rx_evict = rx.clone();
         let counters = Arc::new(Counters::default());
         let c = counters.clone();
         let thread = std::thread::Builder::new()
@@ -89,6 +116,7 @@ impl LiveSink {
         }
         Ok(Self {
             tx: Some(tx),
+            evict: rx_evict,
             counters,
             thread: Some(thread),
             addr,
@@ -102,14 +130,7 @@ impl LiveSink {
             self.counters.idle_skipped.fetch_add(1, Ordering::Relaxed);
             return;
         }
-        match tx.try_send(env.clone()) {
-            Ok(()) => {
-                self.counters.queued.fetch_add(1, Ordering::Relaxed);
-            }
-            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
-                self.counters.dropped.fetch_add(1, Ordering::Relaxed);
-            }
-        }
+        offer(tx, &self.evict, env.clone(), &self.counters);
     }
 
     /// Counters for `/roadlog/status`.
@@ -324,6 +345,40 @@ mod tests {
             }
         }
         out
+    }
+
+    #[test]
+    fn a_full_queue_drops_the_oldest_so_no_channel_starves() {
+        use crate::core::event::{GnssFix, Notice, Payload};
+        let (tx, rx) = crossbeam_channel::bounded(8);
+        let c = Counters::default();
+        let env = |t: u64, p: Payload| Envelope {
+            t_mono_ns: t,
+            log_time_ns: t,
+            source_time_ns: None,
+            payload: p,
+        };
+        // The pipeline's pattern: a fix, then what the analyses made of it; nobody reads.
+        for t in 0..100 {
+            offer(&tx, &rx, env(t, Payload::Gnss(GnssFix::default())), &c);
+            let n = Notice {
+                component: "analysis".into(),
+                kind: "x".into(),
+                detail: String::new(),
+            };
+            offer(&tx, &rx, env(t, Payload::Event(n)), &c);
+        }
+        let kept: Vec<Envelope> = rx.try_iter().collect();
+        assert_eq!(kept.len(), 8);
+        // The newest eight, both kinds.
+        assert!(kept.iter().all(|e| e.log_time_ns >= 96));
+        assert_eq!(
+            kept.iter()
+                .filter(|e| matches!(e.payload, Payload::Event(_)))
+                .count(),
+            4
+        );
+        assert_eq!(c.dropped.load(Ordering::Relaxed), 192);
     }
 
     #[test]

@@ -64,6 +64,9 @@ fn build(seed: u64, extra: &[&str]) -> (PathBuf, Value, String) {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // The progress bar is for terminals: nothing of it on a pipe.
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!err.contains("reading") && !err.contains('\u{1b}'), "{err}");
     let j: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("cycle.json")).unwrap()).unwrap();
     (out, j, String::from_utf8_lossy(&o.stdout).into_owned())

@@ -7,7 +7,9 @@
 //! (so micro-trips that cross a file boundary stay whole), and the drive-cycle micro-trips
 //! (coast-down manoeuvres left out) are offered to the search with their 1 Hz speed.
 
-use super::analyze::{Analysis, SetupArgs, analyze_files, setup_from_args};
+use super::analyze::{
+    Analysis, Collect, SetupArgs, analyze_files, analyze_files_with, setup_from_args,
+};
 use super::report::tables::{Table, csv_field};
 use crate::config::Config;
 use crate::core::analysis::cycle_build::{self, Built, CycleConfig, CycleStats, Sums, Trip};
@@ -244,10 +246,27 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("{}: cannot create the output folder", a.out.display()))?;
     let groups = sessions(&a.files);
+    let total: u64 = a
+        .files
+        .iter()
+        .filter_map(|f| f.metadata().ok())
+        .map(|m| m.len())
+        .sum();
+    let pb = super::report::progress_bar(total);
+    let mut done = 0u64;
     let mut trips = vec![];
     for g in &groups {
         let (setup, _) = setup_from_args(&a.setup, g)?;
-        let an = analyze_files(g, setup)?;
+        let on_progress = |b: u64| pb.set_position(done + b);
+        let an = analyze_files_with(
+            g,
+            setup,
+            &Collect {
+                traces: false,
+                progress: Some(&on_progress),
+            },
+        )?;
+        done += an.files.iter().map(|f| f.bytes).sum::<u64>();
         for (f, why) in &an.unfinished {
             eprintln!(
                 "roadlog: warning: {} ends early ({why}); its micro-trips up to there are used",
@@ -256,6 +275,7 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
         }
         trips.extend(trips_of(&an));
     }
+    pb.finish_and_clear();
     let Some(b) = cycle_build::build(&trips, &cfg, a.duration, a.seed) else {
         bail!("no drive-cycle micro-trip in the input (a GNSS speed with stops is needed)");
     };

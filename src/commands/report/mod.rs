@@ -443,7 +443,7 @@ fn write(path: &Path, data: impl AsRef<[u8]>) -> anyhow::Result<()> {
 }
 
 /// A progress bar over `total` bytes on stderr, hidden when stderr is not a terminal.
-fn progress_bar(total: u64) -> indicatif::ProgressBar {
+pub fn progress_bar(total: u64) -> indicatif::ProgressBar {
     let pb = indicatif::ProgressBar::with_draw_target(
         Some(total),
         indicatif::ProgressDrawTarget::stderr(),

@@ -319,23 +319,16 @@ pub struct CoastRunsFig<'a> {
     pub traces: &'a [RunTrace],
 }
 
-/// The runs a report plots: the valid ones; without any, those that got a fit.
+/// The runs a report plots: the valid ones. (Invalid candidates are traffic decelerations,
+/// braking or drive; their fits are no road load and are only listed in the runs table.)
 pub fn plotted_runs<'a>(
     runs: &'a [CoastRun],
     traces: &'a [RunTrace],
 ) -> Vec<(&'a CoastRun, &'a RunTrace)> {
-    let with_trace = |keep: &dyn Fn(&CoastRun) -> bool| -> Vec<(&'a CoastRun, &'a RunTrace)> {
-        runs.iter()
-            .filter(|r| keep(r))
-            .filter_map(|r| Some((r, traces.iter().find(|t| t.index == r.index)?)))
-            .collect()
-    };
-    let valid = with_trace(&|r| r.valid);
-    if valid.is_empty() {
-        with_trace(&|r| r.fit.is_some())
-    } else {
-        valid
-    }
+    runs.iter()
+        .filter(|r| r.valid)
+        .filter_map(|r| Some((r, traces.iter().find(|t| t.index == r.index)?)))
+        .collect()
 }
 
 impl Figure for CoastRunsFig<'_> {
@@ -350,7 +343,7 @@ impl Figure for CoastRunsFig<'_> {
         let title = "Fig. 3a  Coast-down runs: GNSS speed (dots) and fitted v(t) (lines)";
         let runs = plotted_runs(self.runs, self.traces);
         if runs.is_empty() {
-            return empty(root, title, "no coast-down run with a fit in the input");
+            return empty(root, title, "no valid coast-down run in the input");
         }
         root.fill(&WHITE)?;
         let tmax = runs
@@ -386,11 +379,10 @@ impl Figure for CoastRunsFig<'_> {
                     .map(|(&x, &v)| Circle::new((x - t0, v), 1, c.mix(0.6).filled())),
             )?;
             let name = format!(
-                "run {}{}{}",
+                "run {}{}",
                 r.index,
                 r.heading_deg
-                    .map_or(String::new(), |h| format!(", heading {h:.0}°")),
-                if r.valid { "" } else { " (invalid)" }
+                    .map_or(String::new(), |h| format!(", heading {h:.0}°"))
             );
             let anno = chart.draw_series(LineSeries::new(
                 t.fit_t_s
@@ -445,7 +437,7 @@ impl Figure for RoadLoadFig<'_> {
         let title = "Fig. 3b  Road load F = f0 + f1·v + f2·v²";
         let runs = plotted_runs(self.runs, self.traces);
         if runs.is_empty() {
-            return empty(root, title, "no coast-down run with a fit in the input");
+            return empty(root, title, "no valid coast-down run in the input");
         }
         root.fill(&WHITE)?;
         let vmax = runs

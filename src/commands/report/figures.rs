@@ -761,6 +761,41 @@ mod tests {
     }
 
     #[test]
+    fn only_valid_runs_are_plotted() {
+        use crate::core::analysis::coastdown::Coefficients;
+        let run = |index: usize, valid: bool| CoastRun {
+            index,
+            start_s: 0.0,
+            end_s: 10.0,
+            v_start_kmh: 40.0,
+            v_end_kmh: 20.0,
+            heading_deg: None,
+            mean_grade: 0.0,
+            valid,
+            reason: String::new(),
+            ended_by: String::new(),
+            fit: Some(Coefficients {
+                f0_n: 500.0,
+                f1_n_per_mps: 0.0,
+                f2_n_per_mps2: 0.1,
+            }),
+            fit_rmse_mps: None,
+            time_in_band: None,
+        };
+        let trace = |index: usize| RunTrace {
+            index,
+            ..RunTrace::default()
+        };
+        // A braking candidate with a fit is no road load: nothing to plot.
+        let runs = [run(0, false)];
+        assert!(plotted_runs(&runs, &[trace(0)]).is_empty());
+        let runs = [run(0, false), run(1, true)];
+        let traces = [trace(0), trace(1)];
+        let p = plotted_runs(&runs, &traces);
+        assert_eq!(p.iter().map(|(r, _)| r.index).collect::<Vec<_>>(), [1]);
+    }
+
+    #[test]
     fn legends_stop_at_eight_runs() {
         let names: Vec<Option<String>> = (0..20)
             .map(|i| legend_entry(i, 20, format!("r{i}")))

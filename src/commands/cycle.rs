@@ -246,13 +246,7 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("{}: cannot create the output folder", a.out.display()))?;
     let groups = sessions(&a.files);
-    let total: u64 = a
-        .files
-        .iter()
-        .filter_map(|f| f.metadata().ok())
-        .map(|m| m.len())
-        .sum();
-    let pb = super::report::progress_bar(total);
+    let pb = super::report::progress_bar(&a.files);
     let mut done = 0u64;
     let mut trips = vec![];
     for g in &groups {

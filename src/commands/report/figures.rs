@@ -235,10 +235,29 @@ where
     Ok(())
 }
 
+/// A shaded stretch of a speed trace: a micro-trip (grey when it is a coast-down).
+pub struct Band {
+    pub start_s: f64,
+    pub duration_s: f64,
+    pub index: usize,
+    pub coastdown: bool,
+}
+
+impl Band {
+    pub fn of(m: &MicroTrip) -> Self {
+        Self {
+            start_s: m.start_s,
+            duration_s: m.duration_s,
+            index: m.index,
+            coastdown: m.coastdown,
+        }
+    }
+}
+
 /// Fig. 1: speed against time, micro-trips shaded and numbered (coast-down trips grey).
 pub struct DriveCycleFig<'a> {
     pub trace_1hz: &'a [(i64, f64)],
-    pub trips: &'a [MicroTrip],
+    pub trips: &'a [Band],
     pub name: &'static str,
     pub title: &'static str,
     /// The time axis's name, without its unit.

@@ -442,8 +442,13 @@ fn write(path: &Path, data: impl AsRef<[u8]>) -> anyhow::Result<()> {
     std::fs::write(path, data).with_context(|| format!("{}: cannot write", path.display()))
 }
 
-/// A progress bar over `total` bytes on stderr, hidden when stderr is not a terminal.
-pub fn progress_bar(total: u64) -> indicatif::ProgressBar {
+/// A progress bar over the bytes of `files` on stderr, hidden when stderr is not a terminal.
+pub fn progress_bar(files: &[PathBuf]) -> indicatif::ProgressBar {
+    let total: u64 = files
+        .iter()
+        .filter_map(|f| f.metadata().ok())
+        .map(|m| m.len())
+        .sum();
     let pb = indicatif::ProgressBar::with_draw_target(
         Some(total),
         indicatif::ProgressDrawTarget::stderr(),
@@ -464,13 +469,7 @@ pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("{}: cannot create the report folder", a.out.display()))?;
     let (setup, setup_source) = setup_from_args(&a.setup, &a.files)?;
-    let total: u64 = a
-        .files
-        .iter()
-        .filter_map(|f| f.metadata().ok())
-        .map(|m| m.len())
-        .sum();
-    let pb = progress_bar(total);
+    let pb = progress_bar(&a.files);
     let on_progress = |b: u64| pb.set_position(b);
     let analysis = analyze_files_with(
         &a.files,

@@ -6,7 +6,6 @@ use super::figures::{self, Figure};
 use super::tables::escape;
 use super::{BuiltCycle, Content, provenance, table_file};
 use crate::commands::analyze::Analysis;
-use crate::core::analysis::cycle::MicroTrip;
 use std::path::Path;
 
 /// The rendered figures (SVG text), by name.
@@ -25,11 +24,12 @@ impl Figures {
             Ok((f.name(), figures::render(f, dir)?))
         }
         let (runs, traces) = (&rep.coastdown.runs, &a.coast_traces);
+        let bands: Vec<figures::Band> = trips.iter().map(figures::Band::of).collect();
         let mut svg = vec![
             one(
                 &figures::DriveCycleFig {
                     trace_1hz: &a.trace_1hz,
-                    trips,
+                    trips: &bands,
                     name: "fig1-drive-cycle",
                     title: "Fig. 1  Drive cycle: speed and micro-trips",
                     x_desc: "time since the first fix",
@@ -73,32 +73,21 @@ impl Figures {
                 .enumerate()
                 .map(|(i, &v)| (i as i64, v))
                 .collect();
-            let trips: Vec<MicroTrip> = b
+            let bands: Vec<figures::Band> = b
                 .microtrips
                 .iter()
                 .enumerate()
-                .map(|(i, m)| MicroTrip {
-                    index: i,
+                .map(|(i, m)| figures::Band {
                     start_s: m["cycle_start_s"].as_f64().unwrap_or(0.0),
                     duration_s: m["duration_s"].as_f64().unwrap_or(0.0),
-                    distance_m: m["distance_m"].as_f64().unwrap_or(0.0),
-                    max_speed_kmh: m["max_speed_kmh"].as_f64().unwrap_or(0.0),
-                    mean_speed_kmh: m["mean_speed_kmh"].as_f64().unwrap_or(0.0),
-                    running_speed_kmh: None,
-                    idle_share: 0.0,
-                    accel_share: 0.0,
-                    decel_share: 0.0,
-                    cruise_share: 0.0,
-                    creep_share: 0.0,
-                    rpa_mps2: None,
-                    pke_mps2: None,
+                    index: i,
                     coastdown: false,
                 })
                 .collect();
             svg.push(one(
                 &figures::DriveCycleFig {
                     trace_1hz: &trace,
-                    trips: &trips,
+                    trips: &bands,
                     name: "fig1b-built-cycle",
                     title: "Fig. 1b  The built drive cycle and its micro-trips",
                     x_desc: "time in the cycle",

@@ -406,6 +406,18 @@ impl Config {
                     format!("{g} must be a positive number of GB"),
                 );
             }
+            if let (Some(g), Some(m)) = (r.max_total_gb, r.max_file_mb)
+                && g.is_finite()
+                && g * 1000.0 < m
+            {
+                bad(
+                    "recorder",
+                    "max_total_gb",
+                    format!(
+                        "{g} GB is smaller than one file (max_file_mb = {m}): the folder could hold only the newest file; raise max_total_gb above max_file_mb / 1000"
+                    ),
+                );
+            }
             if let Some(m) = r.max_file_minutes
                 && m <= 0.0
             {

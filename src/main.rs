@@ -69,6 +69,16 @@ static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
+    if !matches!(
+        &cli.command,
+        Command::Run(_) | Command::Demo(_) | Command::Watch(_)
+    ) {
+        // Offline commands end quietly when their reader goes away (`| head`), like other
+        // Unix tools: Rust ignores SIGPIPE, and `println!` then panics on EPIPE. The daemon,
+        // the demo and the live view keep ignoring it (a closed pipe must not stop recording).
+        // SAFETY: restoring a signal's default disposition before any thread starts.
+        unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
+    }
     let quiet = matches!(&cli.command, Command::Demo(a) if a.quiet)
         || matches!(&cli.command, Command::Run(a) if a.quiet);
     init_logging(quiet);

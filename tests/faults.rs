@@ -378,9 +378,11 @@ fn sigkill_at_50_random_moments_loses_at_most_flush_plus_half_a_second() {
     let leftovers: Vec<_> = std::fs::read_dir(dir.path())
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
-        .filter(|n| !n.ends_with(".mcap"))
+        .filter(|n| !n.ends_with(".mcap") && n != "damaged")
         .collect();
     assert!(leftovers.is_empty(), "not recovered: {leftovers:?}");
+    // Originals whose recovery lost their unfinished tail are kept, never deleted.
+    assert_damaged_are_originals(dir.path());
 
     let files = mcaps(dir.path());
     let mut worst = (0.0f64, 0u32);
@@ -401,7 +403,10 @@ fn sigkill_at_50_random_moments_loses_at_most_flush_plus_half_a_second() {
             last_kept = last_kept.max(m.map(|m| m.log_time).max());
         }
         // Nothing kept (killed while starting): everything since the spawn counts as lost.
-        let lost_s = (killed - last_kept.unwrap_or(spawned).max(spawned)) as f64 / 1e9;
+        // Signed: the last fix's log_time is on the recording's time base, which may be a
+        // little ahead of this test's clock (a fix stamped after the kill instant is no loss).
+        let from = last_kept.unwrap_or(spawned).max(spawned);
+        let lost_s = ((killed as i128 - from as i128).max(0)) as f64 / 1e9;
         let life_s = (killed - spawned) as f64 / 1e9;
         eprintln!(
             "kill {session:2}: after {life_s:.2} s, {} file(s), lost {lost_s:.3} s",
@@ -413,6 +418,16 @@ fn sigkill_at_50_random_moments_loses_at_most_flush_plus_half_a_second() {
     }
     eprintln!("worst loss {:.3} s (kill {})", worst.0, worst.1);
     assert!(worst.0 <= 1.5, "lost {:.3} s at kill {}", worst.0, worst.1);
+}
+
+/// Whatever is in `DIR/damaged/` is an original `.active` file kept by a lossy recovery.
+fn assert_damaged_are_originals(dir: &Path) {
+    if let Ok(rd) = std::fs::read_dir(dir.join("damaged")) {
+        for e in rd {
+            let n = e.unwrap().file_name().to_string_lossy().into_owned();
+            assert!(n.contains(".mcap.active"), "{n}");
+        }
+    }
 }
 
 /// A small real filesystem (tmpfs, mounted for the test; needs root, as CI has) unmounted
@@ -622,11 +637,14 @@ fn disk_full_on_a_real_filesystem_keeps_live_and_analyses_and_resumes() {
     );
     assert!(during(&s.power) > 0, "analyses stalled");
 
-    // Everything on disk is a valid file; nothing is left as `.active`.
+    // Everything on disk is a valid file; nothing is left as `.active` (originals of lossy
+    // recoveries are kept in damaged/).
     let names: Vec<String> = std::fs::read_dir(&rec)
         .unwrap()
         .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .filter(|n| n != "damaged")
         .collect();
+    assert_damaged_are_originals(&rec);
     assert!(names.iter().all(|n| n.ends_with(".mcap")), "{names:?}");
     let files = mcaps(&rec);
     assert!(files.len() >= 2, "{names:?}");

@@ -15,8 +15,7 @@ use crate::core::analysis::{Analyses, AnalysisSetup, Output, Report};
 use crate::core::codec;
 use crate::core::event::Envelope;
 use crate::core::event::Payload;
-use crate::sources::replay::read_metadata;
-use anyhow::Context;
+use crate::sources::mcap_read::{McapFile, read_metadata};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -171,20 +170,6 @@ impl Comparer {
     }
 }
 
-/// A reader that counts the bytes read through it.
-struct Counting<R> {
-    inner: R,
-    count: std::rc::Rc<std::cell::Cell<u64>>,
-}
-
-impl<R: std::io::Read> std::io::Read for Counting<R> {
-    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
-        let n = self.inner.read(buf)?;
-        self.count.set(self.count.get() + n as u64);
-        Ok(n)
-    }
-}
-
 /// The setup recorded in the first file that has one.
 pub fn recorded_setup(files: &[PathBuf]) -> Option<AnalysisSetup> {
     files
@@ -207,14 +192,9 @@ fn recorded_without_analyses(files: &[PathBuf]) -> bool {
 fn in_recording_order(files: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
     let mut keyed = vec![];
     for f in files {
-        let file =
-            std::fs::File::open(f).with_context(|| format!("{}: cannot open", f.display()))?;
-        let first = mcap::io::MessageReader::new_with_options(
-            std::io::BufReader::new(file),
-            mcap::sans_io::LinearReaderOptions::default().with_skip_end_magic(true),
-        )
-        .find_map(|m| m.ok().map(|m| m.log_time))
-        .unwrap_or(u64::MAX);
+        let first = McapFile::open(f)?
+            .next_message()
+            .map_or(u64::MAX, |m| m.log_time);
         keyed.push((first, f.clone()));
     }
     keyed.sort();
@@ -249,39 +229,20 @@ pub fn analyze_files_with(
     let mut out = vec![];
     let mut unfinished = vec![];
     for file in in_recording_order(files)? {
-        let f = std::fs::File::open(&file)
-            .with_context(|| format!("{}: cannot open", file.display()))?;
+        let mut reader = McapFile::open(&file)?;
         let mut span = FileSpan {
             path: file.clone(),
-            bytes: f.metadata().map_or(0, |m| m.len()),
+            bytes: reader.len(),
             ..Default::default()
         };
-        let count = std::rc::Rc::new(std::cell::Cell::new(0u64));
-        let reader = mcap::io::MessageReader::new_with_options(
-            std::io::BufReader::with_capacity(
-                1 << 20,
-                Counting {
-                    inner: f,
-                    count: count.clone(),
-                },
-            ),
-            mcap::sans_io::LinearReaderOptions::default().with_skip_end_magic(true),
-        );
-        for m in reader {
-            let m = match m {
-                Ok(m) => m,
-                Err(e) => {
-                    unfinished.push((file.clone(), e.to_string()));
-                    break;
-                }
-            };
+        while let Some(m) = reader.next_message() {
             span.messages += 1;
             span.first_log_ns.get_or_insert(m.log_time);
             span.last_log_ns = Some(m.log_time);
             if let Some(p) = collect.progress
                 && span.messages.is_multiple_of(4096)
             {
-                p(read_before.get() + count.get());
+                p(read_before.get() + reader.position());
             }
             let topic = m.channel.topic.as_str();
             // Only what the analyses read, and what they published live.
@@ -331,6 +292,9 @@ pub fn analyze_files_with(
             } else {
                 out.clear();
             }
+        }
+        for p in reader.report.problems() {
+            unfinished.push((file.clone(), p));
         }
         read_before.set(read_before.get() + span.bytes);
         if let Some(p) = collect.progress {
@@ -544,8 +508,12 @@ fn print_text(r: &Analysis, files: &[PathBuf]) {
                 .map_or(String::new(), |d| format!(" (first: {d})"))
         );
     }
-    for (f, why) in &r.unfinished {
-        println!("warning: {} ends early: {why}", f.display());
+}
+
+/// One warning line on stderr per damaged region that was skipped.
+pub fn warn_skipped(unfinished: &[(PathBuf, String)], consequence: &str) {
+    for (f, why) in unfinished {
+        eprintln!("roadlog: warning: {}: {why}; {consequence}", f.display());
     }
 }
 
@@ -567,7 +535,9 @@ pub fn run(a: AnalyzeArgs) -> anyhow::Result<u8> {
     } else {
         print_text(&r, &a.files);
     }
+    warn_skipped(&r.unfinished, "analysed what could be read");
     Ok(match &r.check {
+        _ if !r.unfinished.is_empty() => super::EXIT_LOSSY,
         Some(c) if c.differing > 0 => 4,
         _ => 0,
     })

@@ -15,7 +15,7 @@ use crate::config::Config;
 use crate::core::analysis::cycle_build::{self, Built, CycleConfig, CycleStats, Sums, Trip};
 use crate::core::decode::cycle_csv;
 use crate::core::event::{Envelope, Payload};
-use crate::sources::replay::read_metadata;
+use crate::sources::mcap_read::read_metadata;
 use anyhow::{Context, bail};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -248,6 +248,7 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
     let groups = sessions(&a.files);
     let pb = super::report::progress_bar(&a.files);
     let mut done = 0u64;
+    let mut lossy = false;
     let mut trips = vec![];
     for g in &groups {
         let (setup, _) = setup_from_args(&a.setup, g)?;
@@ -261,12 +262,11 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
             },
         )?;
         done += an.files.iter().map(|f| f.bytes).sum::<u64>();
-        for (f, why) in &an.unfinished {
-            eprintln!(
-                "roadlog: warning: {} ends early ({why}); its micro-trips up to there are used",
-                f.display()
-            );
-        }
+        crate::commands::analyze::warn_skipped(
+            &an.unfinished,
+            "the micro-trips of what could be read are used",
+        );
+        lossy |= !an.unfinished.is_empty();
         trips.extend(trips_of(&an));
     }
     pb.finish_and_clear();
@@ -427,22 +427,34 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
         "wrote {}: cycle.csv, cycle.mcap, microtrips.csv, all-microtrips.csv, stats.csv, classes.csv, cycle.json",
         a.out.display()
     );
-    Ok(0)
+    Ok(if lossy { super::EXIT_LOSSY } else { 0 })
 }
 
 /// The 1 Hz speed (m/s) of a cycle file: a `time_s,speed_kmh` CSV, or a recording's drive
 /// cycle (its micro-trips without coast-downs, as `export --format cycle-csv`).
-pub fn cycle_speeds(path: &Path) -> anyhow::Result<Vec<f64>> {
-    let bytes = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
+/// Also whether something was skipped (a damaged recording).
+pub fn cycle_speeds(path: &Path) -> anyhow::Result<(Vec<f64>, bool)> {
+    let bytes = read_prefix(path, MAX_CYCLE_CSV_BYTES + 1)?;
     if bytes.starts_with(b"\x89MCAP") {
         let a = analyze_files(&[path.to_path_buf()], None)?;
+        crate::commands::analyze::warn_skipped(&a.unfinished, "its micro-trips are used");
         let Some(secs) = super::export::cycle_seconds(&a) else {
             bail!(
                 "{}: no drive-cycle micro-trip in the recording",
                 path.display()
             );
         };
-        return Ok(secs.iter().map(|s| s.speed_mps).collect());
+        return Ok((
+            secs.iter().map(|s| s.speed_mps).collect(),
+            !a.unfinished.is_empty(),
+        ));
+    }
+    if bytes.len() as u64 > MAX_CYCLE_CSV_BYTES {
+        bail!(
+            "{}: larger than {} MiB: not a cycle CSV (a week at 1 Hz is about 10 MiB)",
+            path.display(),
+            MAX_CYCLE_CSV_BYTES >> 20
+        );
     }
     let text = String::from_utf8_lossy(&bytes);
     let Some((rows, bad)) = cycle_csv::parse(&text) else {
@@ -458,15 +470,31 @@ pub fn cycle_speeds(path: &Path) -> anyhow::Result<Vec<f64>> {
         );
     }
     anyhow::ensure!(!rows.is_empty(), "{}: no rows", path.display());
-    Ok(cycle_csv::speeds_1hz(&rows))
+    Ok((cycle_csv::speeds_1hz(&rows), false))
+}
+
+/// The largest cycle CSV read.
+pub const MAX_CYCLE_CSV_BYTES: u64 = 64 << 20;
+
+/// At most `limit` bytes from the start of `path` (read once: pipes and FIFOs work).
+pub fn read_prefix(path: &Path, limit: u64) -> anyhow::Result<Vec<u8>> {
+    use std::io::Read;
+    let f =
+        std::fs::File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
+    let mut bytes = vec![];
+    f.take(limit)
+        .read_to_end(&mut bytes)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    Ok(bytes)
 }
 
 fn stats(a: StatsArgs) -> anyhow::Result<u8> {
-    let speeds = cycle_speeds(&a.file)?;
+    let (speeds, lossy) = cycle_speeds(&a.file)?;
+    let code = if lossy { super::EXIT_LOSSY } else { 0 };
     let st = Sums::of(&speeds).stats();
     if a.json {
         println!("{}", serde_json::to_string_pretty(&st)?);
-        return Ok(0);
+        return Ok(code);
     }
     println!("cycle {}", a.file.display());
     for (k, v) in stat_rows(&st) {
@@ -493,7 +521,7 @@ fn stats(a: StatsArgs) -> anyhow::Result<u8> {
         }
         println!("{line}");
     }
-    Ok(0)
+    Ok(code)
 }
 
 pub fn run(a: CycleArgs) -> anyhow::Result<u8> {

@@ -231,6 +231,13 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
     for f in &summary.files {
         println!("  {}", f.display());
     }
+    if summary.recorder_files_lost > 0 || summary.recorder_dropped > 0 {
+        eprintln!(
+            "roadlog: {} message(s) could not be recorded, {} file(s) were deleted while recording (see /roadlog/events)",
+            summary.recorder_dropped, summary.recorder_files_lost
+        );
+        return Ok(super::EXIT_LOSSY);
+    }
     Ok(0)
 }
 

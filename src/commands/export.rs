@@ -61,8 +61,10 @@ pub fn cycle_seconds(r: &super::analyze::Analysis) -> Option<Vec<CycleSecond>> {
 }
 
 /// `time_s,speed_kmh` lines of the drive cycle's micro-trips, re-timed from 0.
-pub fn cycle_csv(files: &[PathBuf]) -> anyhow::Result<(String, usize)> {
+/// Also whether something was skipped (damaged input).
+pub fn cycle_csv(files: &[PathBuf]) -> anyhow::Result<(String, usize, bool)> {
     let r = super::analyze::analyze_files(files, None)?;
+    super::analyze::warn_skipped(&r.unfinished, "exported what could be read");
     let Some(secs) = cycle_seconds(&r) else {
         bail!("no drive-cycle micro-trip in the input (a GNSS speed is needed)");
     };
@@ -70,16 +72,16 @@ pub fn cycle_csv(files: &[PathBuf]) -> anyhow::Result<(String, usize)> {
     for c in &secs {
         out.push_str(&format!("{},{:.2}\n", c.time_s, c.speed_mps * 3.6));
     }
-    Ok((out, secs.len()))
+    Ok((out, secs.len(), !r.unfinished.is_empty()))
 }
 
 pub fn run(a: ExportArgs) -> anyhow::Result<u8> {
     if let ExportFormat::CycleCsv = a.format {
-        let (text, n) = cycle_csv(&a.files)?;
+        let (text, n, lossy) = cycle_csv(&a.files)?;
         std::fs::write(&a.out, text)
             .with_context(|| format!("{}: cannot write", a.out.display()))?;
         println!("wrote a {n} s drive cycle (1 Hz) to {}", a.out.display());
-        return Ok(0);
+        return Ok(if lossy { super::EXIT_LOSSY } else { 0 });
     }
     let mut replay = Replay::open(&a.files)?;
     let mut fixes = vec![];
@@ -108,12 +110,12 @@ pub fn run(a: ExportArgs) -> anyhow::Result<u8> {
             _ => {}
         }
     }
-    for (f, why) in &replay.report.unfinished {
-        eprintln!(
-            "roadlog: warning: {}: {why}; exported what could be read",
-            f.display()
-        );
-    }
+    super::analyze::warn_skipped(&replay.report.unfinished, "exported what could be read");
+    let code = if replay.report.lossy() {
+        super::EXIT_LOSSY
+    } else {
+        0
+    };
     match a.format {
         ExportFormat::Candump => {
             if frames == 0 {
@@ -127,7 +129,7 @@ pub fn run(a: ExportArgs) -> anyhow::Result<u8> {
                     "roadlog: warning: {unexpressible} frames could not be written as candump"
                 );
             }
-            return Ok(0);
+            return Ok(code);
         }
         ExportFormat::CycleCsv => unreachable!("handled above"),
         ExportFormat::Vbo => {
@@ -140,5 +142,5 @@ pub fn run(a: ExportArgs) -> anyhow::Result<u8> {
         }
     }
     println!("wrote {} fixes to {}", fixes.len(), a.out.display());
-    Ok(0)
+    Ok(code)
 }

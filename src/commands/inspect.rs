@@ -1,9 +1,8 @@
 //! `roadlog inspect FILE`: channels, schemas, message counts, time range, gaps longer than
 //! twice a channel's nominal period, and whether the file is unfinished.
 
-use mcap::sans_io::LinearReaderOptions;
+use crate::sources::mcap_read::McapFile;
 use std::collections::BTreeMap;
-use std::io::{Read, Seek, SeekFrom};
 use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
@@ -35,45 +34,22 @@ pub struct FileInfo {
     pub file: String,
     pub finished: bool,
     pub problem: Option<String>,
+    /// Regions that could not be read and were skipped, one line each.
+    pub damaged: Vec<String>,
     pub messages: u64,
     pub start_ns: Option<u64>,
     pub end_ns: Option<u64>,
     pub channels: Vec<ChannelInfo>,
 }
 
-fn has_end_magic(path: &std::path::Path) -> std::io::Result<bool> {
-    let mut f = std::fs::File::open(path)?;
-    let len = f.metadata()?.len();
-    if len < 8 {
-        return Ok(false);
-    }
-    f.seek(SeekFrom::End(-8))?;
-    let mut b = [0u8; 8];
-    f.read_exact(&mut b)?;
-    Ok(b == *mcap::MAGIC)
-}
-
 pub fn inspect(path: &std::path::Path) -> anyhow::Result<FileInfo> {
-    use anyhow::Context;
-    let f =
-        std::fs::File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
+    let mut reader = McapFile::open(path)?;
     let mut info = FileInfo {
         file: path.display().to_string(),
         ..Default::default()
     };
     let mut chans: BTreeMap<String, ChannelInfo> = BTreeMap::new();
-    let reader = mcap::io::MessageReader::new_with_options(
-        std::io::BufReader::new(f),
-        LinearReaderOptions::default().with_skip_end_magic(true),
-    );
-    for m in reader {
-        let m = match m {
-            Ok(m) => m,
-            Err(e) => {
-                info.problem = Some(format!("stops early: {e}"));
-                break;
-            }
-        };
+    for m in reader.by_ref() {
         let c = chans
             .entry(m.channel.topic.clone())
             .or_insert_with(|| ChannelInfo {
@@ -101,8 +77,11 @@ pub fn inspect(path: &std::path::Path) -> anyhow::Result<FileInfo> {
         info.start_ns = Some(info.start_ns.map_or(m.log_time, |s| s.min(m.log_time)));
         info.end_ns = Some(info.end_ns.map_or(m.log_time, |s| s.max(m.log_time)));
     }
-    info.finished = has_end_magic(path)? && info.problem.is_none();
-    if info.problem.is_none() && !info.finished {
+    info.damaged = reader.report.problems();
+    info.finished = reader.report.has_footer && info.damaged.is_empty();
+    if !info.damaged.is_empty() {
+        info.problem = Some(format!("{} damaged region(s) skipped", info.damaged.len()));
+    } else if !reader.report.has_footer {
         info.problem = Some("no footer: the writer did not finish this file".into());
     }
     for (_, mut c) in chans {
@@ -142,9 +121,14 @@ fn fmt_time(ns: u64) -> String {
 
 pub fn run(a: InspectArgs) -> anyhow::Result<u8> {
     let info = inspect(&a.file)?;
+    let code = if info.damaged.is_empty() {
+        0
+    } else {
+        super::EXIT_LOSSY
+    };
     if a.json {
         println!("{}", serde_json::to_string_pretty(&info)?);
-        return Ok(0);
+        return Ok(code);
     }
     println!("file:     {}", info.file);
     println!(
@@ -153,7 +137,12 @@ pub fn run(a: InspectArgs) -> anyhow::Result<u8> {
             "finished (footer present)".to_string()
         } else {
             format!(
-                "UNFINISHED: {}; run `roadlog recover {}`",
+                "{}: {}; `roadlog recover {}` writes a valid file of what is intact",
+                if info.damaged.is_empty() {
+                    "UNFINISHED"
+                } else {
+                    "DAMAGED"
+                },
                 info.problem.as_deref().unwrap_or(""),
                 info.file
             )
@@ -183,7 +172,10 @@ pub fn run(a: InspectArgs) -> anyhow::Result<u8> {
             c.longest_gap_s
         );
     }
-    Ok(0)
+    for d in &info.damaged {
+        println!("damaged:  {d}");
+    }
+    Ok(code)
 }
 
 #[cfg(test)]

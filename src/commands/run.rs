@@ -167,6 +167,13 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         summary.envelopes,
         summary.files.len()
     );
+    if summary.recorder_files_lost > 0 || summary.recorder_dropped > 0 {
+        eprintln!(
+            "roadlog: {} message(s) could not be recorded, {} file(s) were deleted while recording (see /roadlog/events)",
+            summary.recorder_dropped, summary.recorder_files_lost
+        );
+        return Ok(super::EXIT_LOSSY);
+    }
     Ok(0)
 }
 

@@ -70,6 +70,8 @@ pub struct RunSummary {
     pub recorder_written: u64,
     pub recorder_dropped: u64,
     pub recorder_deleted: u64,
+    /// Files deleted by someone else while being recorded.
+    pub recorder_files_lost: u64,
     /// The live server's queue at the end: envelopes queued, dropped because it was full.
     pub live_queued: u64,
     pub live_dropped: u64,
@@ -580,6 +582,7 @@ impl Pipeline {
             self.summary.recorder_written = get("messages");
             self.summary.recorder_dropped = get("dropped");
             self.summary.recorder_deleted = get("deleted_for_quota");
+            self.summary.recorder_files_lost = get("files_lost");
             self.summary.files = r.close();
         }
         if let Some(mut l) = self.live_sink.take() {

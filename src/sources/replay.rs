@@ -5,14 +5,14 @@
 //! channels are written in arrival order, which may differ slightly from `log_time` order).
 //! Replayed envelopes carry `t_mono_ns = log_time` (the recorded stream's time base).
 
+use super::mcap_read::McapFile;
 use crate::core::codec;
 use crate::core::event::Envelope;
-use mcap::sans_io::LinearReaderOptions;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
-use std::fs::File;
-use std::io::BufReader;
 use std::path::{Path, PathBuf};
+
+pub use super::mcap_read::read_metadata;
 
 pub const REORDER_WINDOW_NS: u64 = 5_000_000_000;
 
@@ -41,8 +41,7 @@ impl Recorded {
 }
 
 struct FileStream {
-    path: PathBuf,
-    reader: mcap::io::MessageReader<BufReader<File>>,
+    reader: McapFile,
     done: bool,
     last_t: u64,
 }
@@ -50,9 +49,16 @@ struct FileStream {
 /// Problems met while replaying (the replay goes on).
 #[derive(Debug, Clone, Default)]
 pub struct ReplayReport {
-    /// Files that ended without a footer or with a damaged record: (file, reason).
+    /// What was skipped, per file: (file, one line per damaged region).
     pub unfinished: Vec<(PathBuf, String)>,
     pub messages: u64,
+}
+
+impl ReplayReport {
+    /// Whether something was skipped (the commands then exit 3).
+    pub fn lossy(&self) -> bool {
+        !self.unfinished.is_empty()
+    }
 }
 
 #[derive(PartialEq, Eq, PartialOrd, Ord)]
@@ -71,18 +77,12 @@ pub struct Replay {
 }
 
 impl Replay {
+    /// Open every file; an error names the first that cannot be opened or is not MCAP.
     pub fn open(paths: &[impl AsRef<Path>]) -> anyhow::Result<Self> {
-        use anyhow::Context;
         let mut files = vec![];
         for p in paths {
-            let p = p.as_ref();
-            let f = File::open(p).with_context(|| format!("{}: cannot open", p.display()))?;
             files.push(FileStream {
-                path: p.to_path_buf(),
-                reader: mcap::io::MessageReader::new_with_options(
-                    BufReader::new(f),
-                    LinearReaderOptions::default().with_skip_end_magic(true),
-                ),
+                reader: McapFile::open(p.as_ref())?,
                 done: false,
                 last_t: 0,
             });
@@ -109,18 +109,18 @@ impl Replay {
         if f.done {
             return false;
         }
-        match f.reader.next() {
-            Some(Ok(m)) if self.filter.is_some_and(|keep| !keep(&m.channel.topic)) => {
+        match f.reader.next_message() {
+            Some(m) if self.filter.is_some_and(|keep| !keep(&m.channel.topic)) => {
                 f.last_t = f.last_t.max(m.log_time);
                 true
             }
-            Some(Ok(m)) => {
+            Some(m) => {
                 let r = Recorded {
                     topic: m.channel.topic.clone(),
                     log_time_ns: m.log_time,
                     publish_time_ns: m.publish_time,
                     sequence: m.sequence,
-                    data: m.data.into_owned(),
+                    data: m.data,
                 };
                 f.last_t = f.last_t.max(r.log_time_ns);
                 self.counter += 1;
@@ -138,12 +138,12 @@ impl Replay {
                 self.heap.push(Reverse((key, slot)));
                 true
             }
-            Some(Err(e)) => {
-                self.report.unfinished.push((f.path.clone(), e.to_string()));
-                f.done = true;
-                false
-            }
             None => {
+                for p in f.reader.report.problems() {
+                    self.report
+                        .unfinished
+                        .push((f.reader.path().to_path_buf(), p));
+                }
                 f.done = true;
                 false
             }
@@ -181,30 +181,4 @@ impl Iterator for Replay {
             self.pull(i);
         }
     }
-}
-
-/// The `roadlog` metadata record of a file (written right after the header), if any.
-pub fn read_metadata(path: &Path) -> Option<std::collections::BTreeMap<String, String>> {
-    use std::io::Read;
-    let mut buf = vec![];
-    File::open(path)
-        .ok()?
-        .take(4 << 20)
-        .read_to_end(&mut buf)
-        .ok()?;
-    let reader = mcap::read::LinearReader::new_with_options(
-        &buf,
-        mcap::read::Options::IgnoreEndMagic.into(),
-    )
-    .ok()?;
-    for rec in reader {
-        match rec {
-            Ok(mcap::records::Record::Metadata(m)) if m.name == "roadlog" => {
-                return Some(m.metadata);
-            }
-            Ok(mcap::records::Record::Chunk { .. }) | Err(_) => return None,
-            Ok(_) => {}
-        }
-    }
-    None
 }

@@ -93,7 +93,7 @@ def main():
             rate = (len(fix_times) - 1) / ((fix_times[-1] - fix_times[0]) / 1e9)
         if a.gnss_rate is not None and (rate is None or abs(rate - a.gnss_rate) > 0.02 * a.gnss_rate):
             fail(f"/gnss/fix rate {rate} Hz, expected {a.gnss_rate}")
-        print(json.dumps({"counts": counts, "gnss_rate_hz": rate, "lat_lon": lat_lon[:10],
+        print(json.dumps({"counts": counts, "messages": sum(counts.values()), "gnss_rate_hz": rate, "lat_lon": lat_lon[:10],
                           "chunks": len(summary.chunk_indexes), "can_raw_first": can_raw_first}))
 
 

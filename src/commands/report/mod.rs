@@ -43,7 +43,7 @@ pub struct BuiltCycle {
 
 impl BuiltCycle {
     pub fn load(path: &Path) -> anyhow::Result<Self> {
-        let speeds = super::cycle::cycle_speeds(path)?;
+        let (speeds, _) = super::cycle::cycle_speeds(path)?;
         let json = path.with_file_name("cycle.json");
         let mut microtrips = std::fs::read_to_string(&json)
             .ok()
@@ -503,12 +503,10 @@ pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
         c.tables.len(),
         c.series.len()
     );
-    for (f, why) in &analysis.unfinished {
-        eprintln!(
-            "roadlog: warning: {} ends early ({why}); the report covers what could be read",
-            f.display()
-        );
-    }
+    crate::commands::analyze::warn_skipped(
+        &analysis.unfinished,
+        "the report covers what could be read",
+    );
     if let Some(k) = analysis.check.as_ref().filter(|k| k.differing > 0) {
         eprintln!(
             "roadlog: warning: {} recomputed analysis messages differ from the recorded ones ({})",
@@ -516,7 +514,11 @@ pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
             k.first_difference.as_deref().unwrap_or("")
         );
     }
-    Ok(0)
+    Ok(if analysis.unfinished.is_empty() {
+        0
+    } else {
+        crate::commands::EXIT_LOSSY
+    })
 }
 
 #[cfg(test)]

@@ -69,6 +69,8 @@ struct OpenFile {
     writer: mcap::Writer<SyncFile>,
     path_active: PathBuf,
     stats: Arc<FileStats>,
+    /// A second handle on the file, to see its link count drop to 0 (deleted).
+    probe: Option<std::fs::File>,
     channels: HashMap<String, u16>,
     last_log_time: HashMap<u16, u64>,
     first_mono: Option<u64>,
@@ -86,6 +88,9 @@ struct Counters {
     write_errors: u64,
     flushes: u64,
     clamped: u64,
+    /// Files deleted by someone else while being written, and the messages they held.
+    files_lost: u64,
+    messages_lost: u64,
 }
 
 pub struct Recorder {
@@ -102,6 +107,71 @@ pub struct Recorder {
     notices: Vec<Notice>,
     counters: Counters,
     last_error: Option<String>,
+    quota_warned: bool,
+    /// The folder lock (held while the recorder lives).
+    _lock: Option<FolderLock>,
+}
+
+/// An exclusive `flock` on the recording folder itself: one recorder per folder. A second
+/// instance would otherwise "recover" the first one's live `.active` file from under it.
+/// No lock file is left behind; the holder is found in `/proc/locks` by the folder's inode.
+pub struct FolderLock {
+    _dir: std::fs::File,
+}
+
+impl FolderLock {
+    /// Take the lock, or fail naming the process that holds it.
+    pub fn acquire(dir: &Path) -> anyhow::Result<Self> {
+        use anyhow::Context;
+        use std::os::fd::AsRawFd;
+        use std::os::unix::fs::MetadataExt;
+        let f = std::fs::File::open(dir)
+            .with_context(|| format!("recording folder {}: cannot open", dir.display()))?;
+        // SAFETY: flock on a descriptor we own.
+        if unsafe { libc::flock(f.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) } == 0 {
+            return Ok(Self { _dir: f });
+        }
+        let err = std::io::Error::last_os_error();
+        if err.raw_os_error() != Some(libc::EWOULDBLOCK) {
+            return Err(err)
+                .with_context(|| format!("recording folder {}: cannot lock", dir.display()));
+        }
+        let holder = f.metadata().ok().and_then(|m| lock_holder(m.ino()));
+        let who = match holder {
+            Some(pid) => {
+                let cmd = std::fs::read(format!("/proc/{pid}/cmdline"))
+                    .map(|b| {
+                        String::from_utf8_lossy(&b)
+                            .replace('\0', " ")
+                            .trim()
+                            .to_string()
+                    })
+                    .unwrap_or_default();
+                if cmd.is_empty() {
+                    format!("pid {pid}")
+                } else {
+                    format!("pid {pid}: {cmd}")
+                }
+            }
+            None => "pid unknown".into(),
+        };
+        anyhow::bail!(
+            "recording folder {} is in use by another roadlog ({who}); stop it or choose another folder",
+            dir.display()
+        )
+    }
+}
+
+/// The process holding a `flock` on inode `ino`, from `/proc/locks`
+/// (`1: FLOCK  ADVISORY  WRITE 1234 08:01:5678 0 EOF`).
+fn lock_holder(ino: u64) -> Option<u32> {
+    let text = std::fs::read_to_string("/proc/locks").ok()?;
+    text.lines().find_map(|l| {
+        let f: Vec<&str> = l.split_whitespace().collect();
+        let (kind, pid, id) = (*f.get(1)?, f.get(4)?, f.get(5)?);
+        let inode: u64 = id.rsplit(':').next()?.parse().ok()?;
+        (kind == "FLOCK" && inode == ino).then(|| pid.parse().ok())?
+    })
 }
 
 /// An error shown with every cause under it, `outer: inner: root`.
@@ -143,25 +213,113 @@ fn max_session(dir: &Path, prefix: &str) -> u32 {
         .unwrap_or(0)
 }
 
+/// The folder beside the recordings where originals that could not be fully recovered are
+/// kept.
+pub const DAMAGED_DIR: &str = "damaged";
+
+/// Where a leftover `.active` file is recovered to: `X.mcap`, or `X.recovered.mcap`,
+/// `X.recovered-2.mcap`, … when that exists: a recovery never replaces a file.
+pub fn unused_output_path(input: &Path) -> PathBuf {
+    let first = output_path_for(input);
+    if !first.exists() {
+        return first;
+    }
+    let stem = first.with_extension("");
+    (1..)
+        .map(|i| {
+            let suffix = if i == 1 {
+                "recovered.mcap".to_string()
+            } else {
+                format!("recovered-{i}.mcap")
+            };
+            PathBuf::from(format!("{}.{suffix}", stem.display()))
+        })
+        .find(|p| !p.exists())
+        .unwrap_or(first)
+}
+
+/// Move `p` into `dir/damaged/` (never over an existing file there); the new path.
+fn keep_damaged(p: &Path, dir: &Path) -> anyhow::Result<PathBuf> {
+    use anyhow::Context;
+    let dd = dir.join(DAMAGED_DIR);
+    std::fs::create_dir_all(&dd).with_context(|| format!("{}: cannot create", dd.display()))?;
+    let name = p.file_name().map(|n| n.to_os_string()).unwrap_or_default();
+    let mut to = dd.join(&name);
+    let mut i = 2;
+    while to.exists() {
+        to = dd.join(format!("{}.{i}", name.to_string_lossy()));
+        i += 1;
+    }
+    std::fs::rename(p, &to)
+        .with_context(|| format!("{}: cannot move to {}", p.display(), to.display()))?;
+    let _ = sync_dir(&dd);
+    let _ = sync_dir(dir);
+    Ok(to)
+}
+
+/// Recover one leftover `.active` file of `dir`. A complete recovery removes the original;
+/// otherwise the original is moved to `dir/damaged/` and kept (the report or the error says
+/// where).
+pub fn recover_leftover(p: &Path, dir: &Path) -> anyhow::Result<(RecoverReport, Option<PathBuf>)> {
+    if std::fs::metadata(p).is_ok_and(|m| m.len() == 0) {
+        // Created, never written (a crash at the open): there is nothing to keep.
+        std::fs::remove_file(p)?;
+        anyhow::bail!("{}: empty leftover removed", p.display());
+    }
+    let out = unused_output_path(p);
+    match recover_file(p, &out) {
+        Ok(r) if !r.lossy => {
+            std::fs::remove_file(p)?;
+            sync_dir(dir)?;
+            Ok((r, None))
+        }
+        Ok(r) => {
+            let kept = keep_damaged(p, dir)?;
+            Ok((r, Some(kept)))
+        }
+        Err(e) => {
+            let _ = std::fs::remove_file(out.with_extension("mcap.recovering"));
+            match keep_damaged(p, dir) {
+                Ok(kept) => Err(e.context(format!("original kept as {}", kept.display()))),
+                Err(e2) => Err(e.context(format!("original left in place ({e2:#})"))),
+            }
+        }
+    }
+}
+
+/// Whether `p` starts with the MCAP magic and a header record.
+fn starts_like_mcap(p: &Path) -> bool {
+    use std::io::Read;
+    let mut b = [0u8; 9];
+    std::fs::File::open(p)
+        .and_then(|mut f| f.read_exact(&mut b))
+        .is_ok()
+        && b[..8] == *mcap::MAGIC
+        && b[8] == 0x01
+}
+
+/// A notice text for a recovery: what was kept, lost, and where the original is.
+pub fn describe_leftover(r: &RecoverReport, kept: &Option<PathBuf>) -> String {
+    match kept {
+        Some(k) => format!("{}; original kept as {}", describe(r), k.display()),
+        None => describe(r),
+    }
+}
+
 /// Recover every `*.mcap.active` file in `dir`.
-pub fn recover_leftovers(dir: &Path) -> Vec<anyhow::Result<RecoverReport>> {
+pub fn recover_leftovers(dir: &Path) -> Vec<anyhow::Result<(RecoverReport, Option<PathBuf>)>> {
     let Ok(rd) = std::fs::read_dir(dir) else {
         return vec![];
     };
     let mut paths: Vec<PathBuf> = rd
         .filter_map(|e| e.ok())
         .map(|e| e.path())
-        .filter(|p| p.to_string_lossy().ends_with(".mcap.active"))
+        .filter(|p| p.is_file() && p.to_string_lossy().ends_with(".mcap.active"))
         .collect();
     paths.sort();
     paths
         .into_iter()
-        .map(|p| {
-            let out = output_path_for(&p);
-            let r = recover_file(&p, &out)?;
-            std::fs::remove_file(&p)?;
-            Ok(r)
-        })
+        .map(|p| recover_leftover(&p, dir))
         .collect()
 }
 
@@ -180,6 +338,11 @@ impl Recorder {
         })?;
         let mut reports = vec![];
         let mut notices = vec![];
+        let lock = if cfg.single_file.is_some() {
+            None
+        } else {
+            Some(FolderLock::acquire(&cfg.dir)?)
+        };
         let leftovers = if cfg.single_file.is_some() {
             vec![]
         } else {
@@ -187,9 +350,10 @@ impl Recorder {
         };
         for r in leftovers {
             match r {
-                Ok(r) => {
-                    tracing::warn!("recovered leftover {}", describe(&r));
-                    notices.push(notice("recovered", describe(&r)));
+                Ok((r, kept)) => {
+                    let d = describe_leftover(&r, &kept);
+                    tracing::warn!("recovered leftover {d}");
+                    notices.push(notice("recovered", d));
                     reports.push(r);
                 }
                 Err(e) => {
@@ -213,6 +377,8 @@ impl Recorder {
             notices,
             counters: Counters::default(),
             last_error: None,
+            quota_warned: false,
+            _lock: lock,
         };
         rec.open_next().with_context(|| {
             format!(
@@ -237,6 +403,11 @@ impl Recorder {
     }
 
     fn open_next(&mut self) -> anyhow::Result<()> {
+        if self.cfg.single_file.is_none() && !self.cfg.dir.exists() {
+            // The folder was deleted under us: make it again, and lock it again.
+            std::fs::create_dir_all(&self.cfg.dir)?;
+            self._lock = Some(FolderLock::acquire(&self.cfg.dir)?);
+        }
         self.split += 1;
         let path = match &self.cfg.single_file {
             Some(p) => {
@@ -261,6 +432,7 @@ impl Recorder {
     /// Header, metadata record and first fsync of a newly created file.
     fn init_file(&mut self, file: std::fs::File, path: PathBuf) -> anyhow::Result<()> {
         let stats = Arc::new(FileStats::default());
+        let probe = file.try_clone().ok();
         let sync = SyncFile::new(file, stats.clone(), self.cfg.fail_after_bytes);
         let opts = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
@@ -283,6 +455,7 @@ impl Recorder {
             writer,
             path_active: path,
             stats,
+            probe,
             channels: HashMap::new(),
             last_log_time: HashMap::new(),
             first_mono: None,
@@ -303,7 +476,9 @@ impl Recorder {
         if let Some(f) = self.file.take() {
             // The writer is in its failed state; its file stays as `.active` for recovery.
             drop(f.writer.into_inner());
-            self.abandoned.push(f.path_active);
+            if f.path_active.exists() {
+                self.abandoned.push(f.path_active);
+            }
         }
     }
 
@@ -366,9 +541,24 @@ impl Recorder {
             .as_ref()
             .map_or(0, |f| f.stats.bytes.load(Ordering::Relaxed));
         let mut total: u64 = finished.iter().map(|f| f.1).sum::<u64>() + open;
+        // The session's newest finished file is never deleted (a quota smaller than one file
+        // would otherwise delete each file as it closes).
+        let newest = self.closed.last().cloned();
         for (path, len) in finished {
             if total <= max {
                 break;
+            }
+            if Some(&path) == newest.as_ref() {
+                if !self.quota_warned {
+                    self.quota_warned = true;
+                    let msg = format!(
+                        "{} kept although the folder is over max_total_gb: the newest recording is never deleted; raise max_total_gb above max_file_mb",
+                        path.display()
+                    );
+                    tracing::warn!("{msg}");
+                    self.notices.push(notice("quota_too_small", msg));
+                }
+                continue;
             }
             match std::fs::remove_file(&path) {
                 Ok(()) => {
@@ -525,6 +715,7 @@ impl Recorder {
                         Err(e) => self.fail("flush", chain(&e)),
                     }
                 }
+                self.check_deleted();
             }
         } else {
             let due = self
@@ -537,22 +728,74 @@ impl Recorder {
         }
     }
 
+    /// Whether the open file is still linked into the folder (someone may have deleted it or
+    /// the whole folder): if not, say so, count what it held as lost, and start a new file.
+    fn check_deleted(&mut self) {
+        use std::os::unix::fs::MetadataExt;
+        let Some(f) = self.file.as_ref() else { return };
+        let gone = f
+            .probe
+            .as_ref()
+            .and_then(|p| p.metadata().ok())
+            .is_some_and(|m| m.nlink() == 0);
+        if !gone {
+            return;
+        }
+        let Some(f) = self.file.take() else { return };
+        let msg = format!(
+            "{} was deleted while recording: its {} messages are gone; starting a new file",
+            f.path_active.display(),
+            f.messages
+        );
+        tracing::error!("recorder: {msg}");
+        self.counters.files_lost += 1;
+        self.counters.messages_lost += f.messages;
+        self.last_error = Some(msg.clone());
+        self.notices.push(notice("file_deleted", msg));
+        drop(f.writer.into_inner());
+        if let Err(e) = self.open_next() {
+            self.fail("open", format!("{e:#}"));
+        }
+    }
+
     /// Turn abandoned `.active` files into valid `.mcap` files; keep those that still fail.
     fn recover_abandoned(&mut self) {
         let mut still = vec![];
         for p in std::mem::take(&mut self.abandoned) {
-            let out = output_path_for(&p);
-            match recover_file(&p, &out).and_then(|r| {
-                std::fs::remove_file(&p)?;
-                Ok(r)
-            }) {
+            let out = unused_output_path(&p);
+            match recover_file(&p, &out) {
                 Ok(r) => {
-                    self.notices.push(notice("recovered", describe(&r)));
+                    let kept = if r.lossy {
+                        keep_damaged(&p, &self.cfg.dir).ok()
+                    } else {
+                        let _ = std::fs::remove_file(&p);
+                        None
+                    };
+                    self.notices
+                        .push(notice("recovered", describe_leftover(&r, &kept)));
                     self.closed.push(out);
                 }
-                Err(_) => {
+                Err(e) => {
                     let _ = std::fs::remove_file(out.with_extension("mcap.recovering"));
-                    still.push(p)
+                    match std::fs::metadata(&p) {
+                        // Created while the disk was full, never written: nothing to keep.
+                        Ok(m) if m.len() == 0 => {
+                            let _ = std::fs::remove_file(&p);
+                        }
+                        // Its header never reached the disk: not MCAP, and it never will be.
+                        Ok(_) if !starts_like_mcap(&p) => {
+                            let kept = keep_damaged(&p, &self.cfg.dir).ok();
+                            self.notices.push(notice(
+                                "recover_failed",
+                                format!(
+                                    "{e:#}; original kept as {}",
+                                    kept.map_or("it was".into(), |k| k.display().to_string())
+                                ),
+                            ));
+                        }
+                        Ok(_) => still.push(p),
+                        Err(_) => {} // gone
+                    }
                 }
             }
         }
@@ -582,6 +825,8 @@ impl Recorder {
             ("dropped".to_string(), c.dropped as f64),
             ("files_closed".to_string(), c.files_closed as f64),
             ("deleted_for_quota".to_string(), c.deleted_for_quota as f64),
+            ("files_lost".to_string(), c.files_lost as f64),
+            ("messages_lost".to_string(), c.messages_lost as f64),
             ("write_errors".to_string(), c.write_errors as f64),
             ("flushes".to_string(), c.flushes as f64),
             ("clamped_log_times".to_string(), c.clamped as f64),
@@ -689,11 +934,19 @@ mod tests {
         assert!(st.counters["write_errors"] >= 1.0);
         assert!(st.counters["dropped"] >= 1.0);
         let closed = r.close();
-        // Every file left behind is valid and readable; abandoned ones were recovered.
+        // Every file left behind is valid and readable; abandoned ones were recovered, and
+        // the originals of lossy recoveries kept in damaged/.
         let all: Vec<PathBuf> = std::fs::read_dir(dir.path())
             .unwrap()
             .map(|e| e.unwrap().path())
+            .filter(|p| p.is_file())
             .collect();
+        if let Ok(rd) = std::fs::read_dir(dir.path().join(DAMAGED_DIR)) {
+            for e in rd {
+                let p = e.unwrap().path();
+                assert!(p.to_string_lossy().ends_with(".mcap.active"), "{p:?}");
+            }
+        }
         assert!(
             all.iter()
                 .all(|p| p.extension().is_some_and(|e| e == "mcap")),
@@ -721,6 +974,31 @@ mod tests {
             let seqs: Vec<u32> = msgs.iter().filter(|m| m.0 == topic).map(|m| m.1).collect();
             assert_eq!(seqs, (1..=5000).collect::<Vec<u32>>(), "{topic}");
         }
+    }
+
+    #[test]
+    fn a_quota_smaller_than_one_file_never_deletes_the_newest() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut cfg = RecorderConfig::new(dir.path());
+        cfg.max_file_bytes = Some(30_000);
+        cfg.chunk_size = 8 * 1024;
+        cfg.max_total_bytes = Some(1_000);
+        let (mut r, _) = Recorder::start(cfg, BTreeMap::new()).unwrap();
+        for i in 0..3000 {
+            r.write(&fix_env(i));
+            if let Some(newest) = r.closed.last() {
+                assert!(newest.exists(), "the file just closed is kept");
+            }
+        }
+        let notices = r.take_notices();
+        assert!(
+            notices.iter().any(|n| n.kind == "quota_too_small"),
+            "{notices:?}"
+        );
+        assert!(notices.iter().any(|n| n.kind == "deleted_for_quota"));
+        let kept = r.close();
+        assert!(!kept.is_empty());
+        assert!(kept.iter().all(|p| p.exists()));
     }
 
     #[test]

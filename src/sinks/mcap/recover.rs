@@ -5,11 +5,11 @@
 //! finishes a chunk and fsyncs at least every second.
 
 use super::file::sync_dir;
-use mcap::records::{MessageHeader, Record};
-use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use crate::sources::mcap_read::{Item, McapFile};
+use mcap::records::{MessageHeader, Metadata};
 use std::collections::HashMap;
 use std::fs::File;
-use std::io::{BufWriter, Read};
+use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -20,10 +20,12 @@ pub struct RecoverReport {
     pub metadata: u64,
     /// The input was a complete file (footer found).
     pub was_complete: bool,
-    /// Something could not be kept (a truncated or damaged record at the end).
+    /// Intact chunks kept.
+    pub chunks: u64,
+    /// Something could not be kept (damaged or unfinished regions, listed in `lost`).
     pub lossy: bool,
-    /// Why reading stopped early, when it did.
-    pub stop_reason: Option<String>,
+    /// What could not be kept, one line per region.
+    pub lost: Vec<String>,
 }
 
 /// Where `recover` writes: `X.mcap.active` → `X.mcap`, anything else → `X.recovered.mcap`.
@@ -36,123 +38,31 @@ pub fn output_path_for(input: &Path) -> PathBuf {
 }
 
 /// Recover `input` into `output` (written as `output.recovering`, fsync'd, then renamed).
+/// Every intact chunk is kept, damaged ones are skipped and named in the report; memory is
+/// bounded by one chunk (see [`crate::sources::mcap_read`]). `output` must not exist: a
+/// recovery never replaces a file.
 pub fn recover_file(input: &Path, output: &Path) -> anyhow::Result<RecoverReport> {
     use anyhow::Context;
-    let mut src = File::open(input).with_context(|| format!("{}: cannot open", input.display()))?;
+    if output.exists() {
+        anyhow::bail!(
+            "{}: already exists; a recovery never replaces a file (choose another output)",
+            output.display()
+        );
+    }
+    let mut src = McapFile::open(input)?;
     let tmp = output.with_extension("mcap.recovering");
     let out = File::create(&tmp).with_context(|| format!("{}: cannot create", tmp.display()))?;
-    let opts = mcap::WriteOptions::new()
-        .compression(Some(mcap::Compression::Zstd))
-        .compression_threads(0)
-        .chunk_size(Some(1024 * 1024))
-        .library(concat!("roadlog-recover/", env!("CARGO_PKG_VERSION")));
-    let mut w = mcap::Writer::with_options(BufWriter::new(out), opts)?;
-
-    let mut reader = LinearReader::new_with_options(
-        LinearReaderOptions::default()
-            .with_skip_end_magic(true)
-            .with_validate_chunk_crcs(true)
-            .with_record_length_limit(1 << 30),
-    );
-    let mut schemas: HashMap<u16, u16> = HashMap::new();
-    let mut channels: HashMap<u16, u16> = HashMap::new();
     let mut report = RecoverReport {
         input: input.to_path_buf(),
         output: output.to_path_buf(),
         messages: 0,
         metadata: 0,
         was_complete: false,
+        chunks: 0,
         lossy: false,
-        stop_reason: None,
+        lost: vec![],
     };
-    let mut eof = false;
-    loop {
-        let Some(ev) = reader.next_event() else { break };
-        match ev {
-            Ok(LinearReadEvent::ReadRequest(n)) => {
-                if eof {
-                    break;
-                }
-                let buf = reader.insert(n.max(64 * 1024));
-                let got = loop {
-                    match src.read(buf) {
-                        Ok(g) => break g,
-                        Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-                        Err(e) => {
-                            report.lossy = true;
-                            report.stop_reason = Some(format!("read error: {e}"));
-                            break 0;
-                        }
-                    }
-                };
-                if got == 0 {
-                    eof = true;
-                }
-                reader.notify_read(got);
-            }
-            Ok(LinearReadEvent::Record { data, opcode }) => {
-                let rec = match mcap::parse_record(opcode, data) {
-                    Ok(r) => r,
-                    Err(e) => {
-                        report.lossy = true;
-                        report.stop_reason = Some(format!("bad record: {e}"));
-                        break;
-                    }
-                };
-                match rec {
-                    Record::Schema { header, data } => {
-                        let id = w.add_schema(&header.name, &header.encoding, &data)?;
-                        schemas.insert(header.id, id);
-                    }
-                    Record::Channel(c) => {
-                        let sid = if c.schema_id == 0 {
-                            0
-                        } else {
-                            match schemas.get(&c.schema_id) {
-                                Some(&s) => s,
-                                None => {
-                                    report.lossy = true;
-                                    report.stop_reason =
-                                        Some(format!("channel {} names an unknown schema", c.id));
-                                    break;
-                                }
-                            }
-                        };
-                        let id = w.add_channel(sid, &c.topic, &c.message_encoding, &c.metadata)?;
-                        channels.insert(c.id, id);
-                    }
-                    Record::Message { header, data } => {
-                        let Some(&cid) = channels.get(&header.channel_id) else {
-                            report.lossy = true;
-                            report.stop_reason = Some("message before its channel".into());
-                            break;
-                        };
-                        w.write_to_known_channel(
-                            &MessageHeader {
-                                channel_id: cid,
-                                ..header
-                            },
-                            &data,
-                        )?;
-                        report.messages += 1;
-                    }
-                    Record::Metadata(m) => {
-                        w.write_metadata(&m)?;
-                        report.metadata += 1;
-                    }
-                    Record::Footer(_) => report.was_complete = true,
-                    _ => {}
-                }
-            }
-            Err(e) => {
-                report.lossy = true;
-                report.stop_reason = Some(e.to_string());
-                break;
-            }
-        }
-    }
-    w.finish()?;
-    let out = w.into_inner();
+    let out = recover_into(&mut src, BufWriter::new(out), &mut report)?;
     let file = out.into_inner().map_err(|e| e.into_error())?;
     file.sync_all()?;
     drop(file);
@@ -168,6 +78,80 @@ pub fn recover_file(input: &Path, output: &Path) -> anyhow::Result<RecoverReport
     Ok(report)
 }
 
+/// Copy what is intact of `src` into a new MCAP written to `out`; counts into `report`.
+pub fn recover_into<R: std::io::Read + std::io::Seek, W: std::io::Write + std::io::Seek>(
+    src: &mut McapFile<R>,
+    out: W,
+    report: &mut RecoverReport,
+) -> anyhow::Result<W> {
+    let opts = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .compression_threads(0)
+        .chunk_size(Some(1024 * 1024))
+        .library(concat!("roadlog-recover/", env!("CARGO_PKG_VERSION")));
+    let mut w = mcap::Writer::with_options(out, opts)?;
+    let mut schemas: HashMap<u16, u16> = HashMap::new();
+    let mut channels: HashMap<u16, u16> = HashMap::new();
+    let schema_id = |w: &mut mcap::Writer<_>,
+                     schemas: &mut HashMap<u16, u16>,
+                     s: &crate::sources::mcap_read::Schema|
+     -> anyhow::Result<u16> {
+        if let Some(&id) = schemas.get(&s.id) {
+            return Ok(id);
+        }
+        let id = w.add_schema(&s.name, &s.encoding, &s.data)?;
+        schemas.insert(s.id, id);
+        Ok(id)
+    };
+    while let Some(item) = src.next_item() {
+        match item {
+            Item::Schema(s) => {
+                schema_id(&mut w, &mut schemas, &s)?;
+            }
+            Item::Channel(_) => {} // added with its first message
+            Item::Message(m) => {
+                let cid = match channels.get(&m.channel.id) {
+                    Some(&c) => c,
+                    None => {
+                        let sid = match &m.channel.schema {
+                            Some(s) => schema_id(&mut w, &mut schemas, s)?,
+                            None => 0,
+                        };
+                        let c = w.add_channel(
+                            sid,
+                            &m.channel.topic,
+                            &m.channel.message_encoding,
+                            &m.channel.metadata,
+                        )?;
+                        channels.insert(m.channel.id, c);
+                        c
+                    }
+                };
+                w.write_to_known_channel(
+                    &MessageHeader {
+                        channel_id: cid,
+                        sequence: m.sequence,
+                        log_time: m.log_time,
+                        publish_time: m.publish_time,
+                    },
+                    &m.data,
+                )?;
+                report.messages += 1;
+            }
+            Item::Metadata { name, metadata } => {
+                w.write_metadata(&Metadata { name, metadata })?;
+                report.metadata += 1;
+            }
+        }
+    }
+    report.was_complete = src.report.has_footer;
+    report.chunks = src.report.chunks_read;
+    report.lost = src.report.problems();
+    report.lossy = src.report.lossy();
+    w.finish()?;
+    Ok(w.into_inner())
+}
+
 /// A summary for logs: "kept N messages (lossy: reason)".
 pub fn describe(r: &RecoverReport) -> String {
     let mut s = format!(
@@ -178,10 +162,7 @@ pub fn describe(r: &RecoverReport) -> String {
         r.metadata
     );
     if r.lossy {
-        s.push_str(&format!(
-            "; lost the unfinished tail ({})",
-            r.stop_reason.as_deref().unwrap_or("truncated")
-        ));
+        s.push_str(&format!("; lost: {}", r.lost.join("; ")));
     }
     s
 }

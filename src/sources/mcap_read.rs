@@ -1,0 +1,855 @@
+//! Reading MCAP files that may be damaged: every command that reads recordings (replay,
+//! inspect, analyze, report, export, cycle, recover, start-up recovery) goes through here.
+//!
+//! A vehicle's SD card flips bits, a power cut leaves a chunk half written, a copy is cut
+//! short. This reader keeps everything that is intact and says what it skipped:
+//! * Every length is checked against the bytes that exist before anything is allocated: a
+//!   record can never claim more than the rest of the file, a chunk never more than
+//!   [`chunk_limit`] of decompressed data (derived from the file's size), and decompression
+//!   stops at the size the chunk declares. Memory is bounded by the largest intact chunk.
+//! * A chunk whose data do not decompress, or whose CRC does not match, is skipped whole
+//!   ("damaged from byte N (chunk K): …") and reading goes on with the next record.
+//! * A record header that makes no sense (unknown opcode, a length past the end) is a damaged
+//!   region: the reader jumps to the next chunk the summary's chunk index names, or, when the
+//!   summary is gone, scans forward for the next byte sequence that parses as a chunk header.
+//! * Channels and schemas defined in a lost chunk are taken from the summary when it is
+//!   intact, so later chunks' messages are kept; otherwise such messages are counted.
+//!
+//! Why by hand: the `mcap` crate's readers (0.26) stop at the first error and trust length
+//! fields (a chunk length of 2^62 aborted the process with a failed allocation of 3.6 EB;
+//! `parse_record` reserves a string's claimed length, up to 4 GiB, before checking it), and no
+//! crate resynchronises after damage. The framing (opcode, u64 length) and the five record
+//! bodies read here are small and fully bounds-checked; decompression is the `zstd` and `lz4`
+//! crates the `mcap` crate itself uses.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::{BufReader, Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+const OP_HEADER: u8 = 0x01;
+const OP_FOOTER: u8 = 0x02;
+const OP_SCHEMA: u8 = 0x03;
+const OP_CHANNEL: u8 = 0x04;
+const OP_MESSAGE: u8 = 0x05;
+const OP_CHUNK: u8 = 0x06;
+const OP_CHUNK_INDEX: u8 = 0x08;
+const OP_METADATA: u8 = 0x0C;
+const OP_DATA_END: u8 = 0x0F;
+/// Opcodes 0x01–0x0F are the specification's; 0x80 and above are user records (skipped).
+fn known_opcode(op: u8) -> bool {
+    (0x01..=0x0F).contains(&op) || op >= 0x80
+}
+
+/// Footer record: opcode, length 20, summary start, summary offset start, CRC.
+const FOOTER_LEN: u64 = 1 + 8 + 20;
+/// Window read at a time while scanning for the next chunk.
+const SCAN_WINDOW: usize = 1 << 20;
+
+/// The largest decompressed chunk accepted in a file of `file_len` bytes: 64 times the file
+/// (zstd on recorded vehicle data compresses 4–10×), at least 16 MiB, at most 1 GiB.
+pub fn chunk_limit(file_len: u64) -> u64 {
+    file_len.saturating_mul(64).clamp(16 << 20, 1 << 30)
+}
+
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Schema {
+    pub id: u16,
+    pub name: String,
+    pub encoding: String,
+    pub data: Vec<u8>,
+}
+
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Channel {
+    pub id: u16,
+    pub topic: String,
+    pub message_encoding: String,
+    pub metadata: BTreeMap<String, String>,
+    pub schema: Option<Arc<Schema>>,
+}
+
+#[derive(Debug, Clone)]
+pub struct Message {
+    pub channel: Arc<Channel>,
+    pub sequence: u32,
+    pub log_time: u64,
+    pub publish_time: u64,
+    pub data: Vec<u8>,
+}
+
+/// What the reader yields, in file order.
+#[derive(Debug, Clone)]
+pub enum Item {
+    Schema(Arc<Schema>),
+    Channel(Arc<Channel>),
+    Message(Message),
+    Metadata {
+        name: String,
+        metadata: BTreeMap<String, String>,
+    },
+}
+
+/// A region of the file that could not be read and was skipped.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Damage {
+    /// First byte of the region.
+    pub offset: u64,
+    /// One past its last byte.
+    pub end: u64,
+    /// The chunks (1-based, in file order) lost in the region, when known (the region is
+    /// one chunk, or the summary's chunk index names those it covers).
+    pub chunks: Option<(u64, u64)>,
+    /// Chunks before the region.
+    pub after_chunk: u64,
+    pub reason: String,
+}
+
+impl std::fmt::Display for Damage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let at = match self.chunks {
+            Some((a, b)) if a == b => format!("chunk {a}"),
+            Some((a, b)) => format!("chunks {a}-{b}"),
+            None => format!("after chunk {}", self.after_chunk),
+        };
+        write!(
+            f,
+            "damaged from byte {} ({at}): {}; skipped {} bytes",
+            self.offset,
+            self.reason,
+            self.end - self.offset
+        )
+    }
+}
+
+/// What a read met: damage, completeness and counts.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct ReadReport {
+    pub damage: Vec<Damage>,
+    /// Footer and closing magic present (the writer finished the file).
+    pub has_footer: bool,
+    /// The data section ended with its Data End record.
+    pub data_end: bool,
+    pub chunks_read: u64,
+    pub messages: u64,
+    /// Messages whose channel was defined only in a lost chunk (and not in the summary).
+    pub orphan_messages: u64,
+    /// Channels taken from the summary because the chunk defining them was lost.
+    pub channels_from_summary: u64,
+}
+
+impl ReadReport {
+    /// Whether anything that was in the file could not be read.
+    pub fn lossy(&self) -> bool {
+        !self.damage.is_empty() || self.orphan_messages > 0
+    }
+
+    /// One line per problem, for warnings.
+    pub fn problems(&self) -> Vec<String> {
+        let mut v: Vec<String> = self.damage.iter().map(|d| d.to_string()).collect();
+        if self.orphan_messages > 0 {
+            v.push(format!(
+                "{} messages skipped: their channel was defined in a lost chunk",
+                self.orphan_messages
+            ));
+        }
+        v
+    }
+}
+
+/// A bounded, damage-tolerant reader over one MCAP file (or any seekable bytes).
+pub struct McapFile<R = File> {
+    path: PathBuf,
+    file: BufReader<R>,
+    /// Where `file` is positioned.
+    file_pos: u64,
+    len: u64,
+    /// The next top-level record.
+    pos: u64,
+    /// End of the data section as far as it is known (the summary's start, else the file).
+    data_limit: u64,
+    schemas: HashMap<u16, Arc<Schema>>,
+    channels: HashMap<u16, Arc<Channel>>,
+    summary_schemas: HashMap<u16, Arc<Schema>>,
+    summary_channels: HashMap<u16, Channel>,
+    summary_schema_ids: HashMap<u16, u16>,
+    /// Chunk start offsets from the summary's chunk index (sorted), when it is intact.
+    chunk_starts: Option<Vec<u64>>,
+    chunk: Vec<u8>,
+    chunk_pos: usize,
+    /// Where the current chunk's record starts in the file.
+    chunk_at: u64,
+    chunks_seen: u64,
+    max_chunk: u64,
+    done: bool,
+    pub report: ReadReport,
+}
+
+fn not_mcap(path: &Path, why: &str) -> anyhow::Error {
+    anyhow::anyhow!(
+        "{}: not an MCAP file ({why}); give a recording made by roadlog or another MCAP writer",
+        path.display()
+    )
+}
+
+impl McapFile {
+    /// Open `path`; an error when it is not an MCAP file at all (no magic, no header).
+    pub fn open(path: &Path) -> anyhow::Result<Self> {
+        use anyhow::Context;
+        let f = File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
+        let meta = f
+            .metadata()
+            .with_context(|| format!("{}: cannot read its size", path.display()))?;
+        if !meta.is_file() {
+            anyhow::bail!("{}: not a regular file", path.display());
+        }
+        Self::from_reader(f, meta.len(), path)
+    }
+}
+
+impl<R: Read + Seek> McapFile<R> {
+    /// Read `len` bytes of `inner` as an MCAP file called `path` in messages.
+    pub fn from_reader(inner: R, len: u64, path: &Path) -> anyhow::Result<Self> {
+        use anyhow::Context;
+        let f = inner;
+        let mut r = Self {
+            path: path.to_path_buf(),
+            file: BufReader::with_capacity(1 << 16, f),
+            file_pos: 0,
+            len,
+            pos: 8,
+            data_limit: len,
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            summary_schemas: HashMap::new(),
+            summary_channels: HashMap::new(),
+            summary_schema_ids: HashMap::new(),
+            chunk_starts: None,
+            chunk: vec![],
+            chunk_pos: 0,
+            chunk_at: 0,
+            chunks_seen: 0,
+            max_chunk: chunk_limit(len),
+            done: false,
+            report: ReadReport::default(),
+        };
+        let head = r
+            .read_at(0, 17.min(len) as usize)
+            .with_context(|| format!("{}: cannot read", path.display()))?;
+        if head.len() < 8 || head[..8] != *mcap::MAGIC {
+            return Err(not_mcap(path, "it does not start with the MCAP magic"));
+        }
+        if head.len() < 17 || head[8] != OP_HEADER {
+            return Err(not_mcap(path, "no header record after the magic"));
+        }
+        r.read_summary();
+        Ok(r)
+    }
+
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// How far into the file reading has come (bytes).
+    pub fn position(&self) -> u64 {
+        self.pos
+    }
+
+    pub fn len(&self) -> u64 {
+        self.len
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Read `n` bytes at `at` (fewer at the end of the file).
+    fn read_at(&mut self, at: u64, n: usize) -> std::io::Result<Vec<u8>> {
+        if at != self.file_pos {
+            let delta = at as i128 - self.file_pos as i128;
+            if delta > 0 && delta < 1 << 16 {
+                self.file.seek_relative(delta as i64)?;
+            } else {
+                self.file.seek(SeekFrom::Start(at))?;
+            }
+            self.file_pos = at;
+        }
+        let n = n.min(self.len.saturating_sub(at) as usize);
+        let mut buf = vec![0u8; n];
+        let mut got = 0;
+        while got < n {
+            match self.file.read(&mut buf[got..]) {
+                Ok(0) => break,
+                Ok(k) => got += k,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => return Err(e),
+            }
+        }
+        buf.truncate(got);
+        self.file_pos = at + got as u64;
+        Ok(buf)
+    }
+
+    /// The footer, when the file ends with one and the closing magic.
+    fn footer(&mut self) -> Option<(u64, u64)> {
+        if self.len < 8 + 17 + FOOTER_LEN + 8 {
+            return None;
+        }
+        let at = self.len - 8 - FOOTER_LEN;
+        let b = self.read_at(at, (FOOTER_LEN + 8) as usize).ok()?;
+        if b.len() != (FOOTER_LEN + 8) as usize
+            || b[0] != OP_FOOTER
+            || le64(&b[1..9]) != 20
+            || b[FOOTER_LEN as usize..] != *mcap::MAGIC
+        {
+            return None;
+        }
+        Some((le64(&b[9..17]), at))
+    }
+
+    /// Schemas, channels and chunk offsets from the summary section, when it is intact.
+    fn read_summary(&mut self) {
+        let Some((start, footer_at)) = self.footer() else {
+            return;
+        };
+        self.report.has_footer = true;
+        if start < 8 + 9 || start > footer_at {
+            return;
+        }
+        self.data_limit = start;
+        if start == footer_at {
+            return; // no summary
+        }
+        let Ok(buf) = self.read_at(start, (footer_at - start) as usize) else {
+            return;
+        };
+        let mut starts = vec![];
+        let mut p = 0usize;
+        while let Some((op, body, next)) = frame(&buf, p) {
+            p = next;
+            match op {
+                OP_SCHEMA => {
+                    if let Some(s) = parse_schema(body) {
+                        self.summary_schemas.insert(s.id, Arc::new(s));
+                    }
+                }
+                OP_CHANNEL => {
+                    if let Some((c, sid)) = parse_channel(body) {
+                        self.summary_schema_ids.insert(c.id, sid);
+                        self.summary_channels.insert(c.id, c);
+                    }
+                }
+                OP_CHUNK_INDEX if body.len() >= 24 => {
+                    let off = le64(&body[16..24]);
+                    if off >= 8 && off < start {
+                        starts.push(off);
+                    }
+                }
+                _ => {}
+            }
+        }
+        if !starts.is_empty() {
+            starts.sort_unstable();
+            starts.dedup();
+            self.chunk_starts = Some(starts);
+        }
+    }
+
+    /// The next item, or `None` at the end of the data (damage is in `report`).
+    pub fn next_item(&mut self) -> Option<Item> {
+        loop {
+            if self.done {
+                return None;
+            }
+            if self.chunk_pos < self.chunk.len() {
+                if let Some(item) = self.next_in_chunk() {
+                    return Some(item);
+                }
+                continue;
+            }
+            if let Some(item) = self.next_top() {
+                return Some(item);
+            }
+        }
+    }
+
+    /// Only the messages.
+    pub fn next_message(&mut self) -> Option<Message> {
+        loop {
+            if let Item::Message(m) = self.next_item()? {
+                return Some(m);
+            }
+        }
+    }
+
+    /// Record a damaged region; one adjacent to the previous one extends it.
+    fn damage(&mut self, offset: u64, end: u64, whole_chunk: bool, reason: String) {
+        tracing::debug!("{}: damaged at {offset}: {reason}", self.path.display());
+        let known = if whole_chunk {
+            Some((self.chunks_seen, self.chunks_seen))
+        } else {
+            self.chunk_starts.as_ref().and_then(|starts| {
+                let first = starts.iter().position(|&s| s >= offset && s < end)?;
+                let last = starts.iter().rposition(|&s| s >= offset && s < end)?;
+                Some((first as u64 + 1, last as u64 + 1))
+            })
+        };
+        if let Some(prev) = self.report.damage.last_mut()
+            && prev.end == offset
+            && !whole_chunk
+        {
+            prev.end = end;
+            prev.chunks = match (prev.chunks, known) {
+                (Some((a, _)), Some((_, b))) => Some((a, b)),
+                (a, b) => a.or(b),
+            };
+            return;
+        }
+        let after_chunk = known.map_or(self.chunks_seen, |(a, _)| a - 1);
+        self.report.damage.push(Damage {
+            offset,
+            end,
+            chunks: known,
+            after_chunk,
+            reason,
+        });
+    }
+
+    /// The record framed at `pos` in the current chunk, or `None` after skipping damage.
+    fn next_in_chunk(&mut self) -> Option<Item> {
+        let chunk = std::mem::take(&mut self.chunk);
+        let Some((op, body, next)) = frame(&chunk, self.chunk_pos) else {
+            let (at, n) = (self.chunk_pos, chunk.len() - self.chunk_pos);
+            self.chunk_pos = 0;
+            let reason = format!(
+                "a record inside chunk {} at offset {at} runs past the chunk's end ({n} bytes left)",
+                self.chunks_seen
+            );
+            self.report.damage.push(Damage {
+                offset: self.chunk_at,
+                end: self.pos,
+                chunks: Some((self.chunks_seen, self.chunks_seen)),
+                after_chunk: self.chunks_seen - 1,
+                reason,
+            });
+            return None;
+        };
+        self.chunk_pos = next;
+        let item = self.record(op, body);
+        self.chunk = chunk;
+        if self.chunk_pos >= self.chunk.len() {
+            self.chunk.clear();
+            self.chunk_pos = 0;
+        }
+        item
+    }
+
+    /// Schema, channel, message or metadata from one record body; anything else is skipped.
+    fn record(&mut self, op: u8, body: &[u8]) -> Option<Item> {
+        match op {
+            OP_SCHEMA => {
+                let s = Arc::new(parse_schema(body)?);
+                self.schemas.insert(s.id, s.clone());
+                Some(Item::Schema(s))
+            }
+            OP_CHANNEL => {
+                let (mut c, sid) = parse_channel(body)?;
+                c.schema = if sid == 0 {
+                    None
+                } else {
+                    self.schemas
+                        .get(&sid)
+                        .or_else(|| self.summary_schemas.get(&sid))
+                        .cloned()
+                };
+                let c = Arc::new(c);
+                self.channels.insert(c.id, c.clone());
+                Some(Item::Channel(c))
+            }
+            OP_MESSAGE => {
+                if body.len() < 22 {
+                    return None;
+                }
+                let cid = u16::from_le_bytes([body[0], body[1]]);
+                let channel = match self.channels.get(&cid) {
+                    Some(c) => c.clone(),
+                    None => match self.summary_channels.get(&cid).cloned() {
+                        Some(mut c) => {
+                            let sid = self.summary_schema_ids.get(&cid).copied().unwrap_or(0);
+                            c.schema = self
+                                .schemas
+                                .get(&sid)
+                                .or_else(|| self.summary_schemas.get(&sid))
+                                .cloned();
+                            let c = Arc::new(c);
+                            self.channels.insert(cid, c.clone());
+                            self.report.channels_from_summary += 1;
+                            c
+                        }
+                        None => {
+                            self.report.orphan_messages += 1;
+                            return None;
+                        }
+                    },
+                };
+                self.report.messages += 1;
+                Some(Item::Message(Message {
+                    channel,
+                    sequence: le32(&body[2..6]),
+                    log_time: le64(&body[6..14]),
+                    publish_time: le64(&body[14..22]),
+                    data: body[22..].to_vec(),
+                }))
+            }
+            OP_METADATA => {
+                let mut c = Cur(body);
+                let name = c.string()?;
+                let metadata = c.map()?;
+                Some(Item::Metadata { name, metadata })
+            }
+            _ => None,
+        }
+    }
+
+    /// The next top-level record; `None` after skipping one (or at the end: `done`).
+    fn next_top(&mut self) -> Option<Item> {
+        let at = self.pos;
+        if self.report.has_footer && at >= self.data_limit {
+            // The summary starts here: the data section is over (its Data End was damaged).
+            self.done = true;
+            return None;
+        }
+        let left = self.len.saturating_sub(at);
+        if left < 9 {
+            if left > 0 && !(left == 8 && self.read_at(at, 8).ok()? == *mcap::MAGIC) {
+                self.damage(
+                    at,
+                    self.len,
+                    false,
+                    format!("the file ends inside a record ({left} bytes)"),
+                );
+            }
+            self.done = true;
+            return None;
+        }
+        let head = match self.read_at(at, 9) {
+            Ok(h) if h.len() == 9 => h,
+            Ok(_) | Err(_) => {
+                self.damage(at, self.len, false, "read error".into());
+                self.done = true;
+                return None;
+            }
+        };
+        let (op, rlen) = (head[0], le64(&head[1..9]));
+        if !known_opcode(op) {
+            self.resync(at, format!("no record starts here (opcode 0x{op:02x})"));
+            return None;
+        }
+        if rlen > left - 9 {
+            self.resync(
+                at,
+                format!(
+                    "a record (opcode 0x{op:02x}) claims {rlen} bytes, the file has {} left",
+                    left - 9
+                ),
+            );
+            return None;
+        }
+        let next = at + 9 + rlen;
+        match op {
+            OP_CHUNK => {
+                self.chunks_seen += 1;
+                self.pos = next;
+                let body = match self.read_at(at + 9, rlen as usize) {
+                    Ok(b) if b.len() as u64 == rlen => b,
+                    _ => {
+                        self.damage(at, next, true, "read error".into());
+                        return None;
+                    }
+                };
+                match self.open_chunk(&body) {
+                    Ok(data) => {
+                        self.report.chunks_read += 1;
+                        self.chunk = data;
+                        self.chunk_pos = 0;
+                        self.chunk_at = at;
+                    }
+                    Err(why) => self.damage(at, next, true, why),
+                }
+                None
+            }
+            OP_FOOTER => {
+                self.done = true;
+                None
+            }
+            OP_DATA_END => {
+                self.report.data_end = true;
+                self.done = true;
+                None
+            }
+            OP_SCHEMA | OP_CHANNEL | OP_MESSAGE | OP_METADATA => {
+                self.pos = next;
+                let body = self.read_at(at + 9, rlen as usize).ok()?;
+                self.record(op, &body)
+            }
+            _ => {
+                // Headers, indexes, statistics, attachments, user records.
+                self.pos = next;
+                None
+            }
+        }
+    }
+
+    /// Decompress and check one chunk record's body.
+    fn open_chunk(&self, body: &[u8]) -> Result<Vec<u8>, String> {
+        let mut c = Cur(body);
+        let (_start, _end) = (c.u64().ok_or("short chunk header")?, c.u64());
+        let size = c.u64().ok_or("short chunk header")?;
+        let crc = c.u32().ok_or("short chunk header")?;
+        let compression = c
+            .string()
+            .ok_or("bad compression name in the chunk header")?;
+        let n = c.u64().ok_or("short chunk header")?;
+        if n > c.0.len() as u64 {
+            return Err(format!(
+                "chunk data claims {n} bytes, the record holds {}",
+                c.0.len()
+            ));
+        }
+        let data = &c.0[..n as usize];
+        if size > self.max_chunk {
+            return Err(format!(
+                "chunk claims {size} bytes decompressed, more than the {} accepted for a file of this size",
+                self.max_chunk
+            ));
+        }
+        let out = match compression.as_str() {
+            "" => data.to_vec(),
+            "zstd" => {
+                let d = zstd::stream::read::Decoder::with_buffer(data)
+                    .map_err(|e| format!("zstd: {e}"))?;
+                read_bounded(d, size, data.len())?
+            }
+            "lz4" => {
+                let d = lz4::Decoder::new(data).map_err(|e| format!("lz4: {e}"))?;
+                read_bounded(d, size, data.len())?
+            }
+            other => return Err(format!("unknown chunk compression `{other}`")),
+        };
+        if out.len() as u64 != size {
+            return Err(format!(
+                "chunk decompresses to {} bytes, its header says {size}",
+                out.len()
+            ));
+        }
+        if crc != 0 {
+            let got = crc32fast::hash(&out);
+            if got != crc {
+                return Err(format!(
+                    "chunk CRC mismatch (stored {crc:08x}, computed {got:08x})"
+                ));
+            }
+        }
+        Ok(out)
+    }
+
+    /// Skip a damaged region starting at `from` to the next chunk: from the summary's chunk
+    /// index when there is one, else by scanning for a plausible chunk header.
+    fn resync(&mut self, from: u64, reason: String) {
+        let next = match &self.chunk_starts {
+            Some(starts) => starts.iter().copied().find(|&s| s > from),
+            None => self.scan(from + 1),
+        };
+        match next {
+            Some(n) => {
+                self.damage(from, n, false, reason);
+                self.pos = n;
+                if let Some(i) = self
+                    .chunk_starts
+                    .as_ref()
+                    .and_then(|s| s.binary_search(&n).ok())
+                {
+                    self.chunks_seen = i as u64;
+                }
+            }
+            None => {
+                self.damage(from, self.data_limit.max(from), false, reason);
+                self.done = true;
+            }
+        }
+    }
+
+    /// The first offset at or after `from` where a chunk (or the Data End record) plausibly
+    /// starts.
+    fn scan(&mut self, mut from: u64) -> Option<u64> {
+        const HEAD: usize = 9 + 8 + 8 + 8 + 4 + 4 + 8 + 8;
+        while from < self.data_limit {
+            let buf = self.read_at(from, SCAN_WINDOW + HEAD).ok()?;
+            if buf.is_empty() {
+                return None;
+            }
+            let last = buf.len().min(SCAN_WINDOW);
+            for i in 0..last {
+                let op = buf[i];
+                if op != OP_CHUNK && op != OP_DATA_END {
+                    continue;
+                }
+                let at = from + i as u64;
+                let cand = if i + HEAD <= buf.len() {
+                    buf[i..i + HEAD].to_vec()
+                } else {
+                    match self.read_at(at, HEAD) {
+                        Ok(b) => b,
+                        Err(_) => continue,
+                    }
+                };
+                if self.plausible(at, &cand) {
+                    return Some(at);
+                }
+            }
+            from += last as u64;
+        }
+        None
+    }
+
+    fn plausible(&self, at: u64, h: &[u8]) -> bool {
+        if h.len() < 9 {
+            return false;
+        }
+        let rlen = le64(&h[1..9]);
+        if rlen > self.len.saturating_sub(at + 9) {
+            return false;
+        }
+        if h[0] == OP_DATA_END {
+            return rlen == 4;
+        }
+        if h.len() < 9 + 8 + 8 + 8 + 4 + 4 {
+            return false;
+        }
+        let (start, end, size) = (le64(&h[9..17]), le64(&h[17..25]), le64(&h[25..33]));
+        let clen = le32(&h[37..41]) as usize;
+        if start > end || size > self.max_chunk || clen > 8 || h.len() < 41 + clen + 8 {
+            return false;
+        }
+        let name = &h[41..41 + clen];
+        if !matches!(name, b"" | b"zstd" | b"lz4") {
+            return false;
+        }
+        let n = le64(&h[41 + clen..49 + clen]);
+        (8 + 8 + 8 + 4 + 4 + clen as u64).checked_add(8 + n) == Some(rlen)
+    }
+}
+
+impl<R: Read + Seek> Iterator for McapFile<R> {
+    type Item = Message;
+    fn next(&mut self) -> Option<Message> {
+        self.next_message()
+    }
+}
+
+/// Read at most `size` bytes (one more tells that the data are larger than declared).
+fn read_bounded(r: impl Read, size: u64, compressed: usize) -> Result<Vec<u8>, String> {
+    let mut out = Vec::with_capacity((size as usize).min(compressed.saturating_mul(16)));
+    r.take(size + 1)
+        .read_to_end(&mut out)
+        .map_err(|e| format!("chunk data do not decompress: {e}"))?;
+    Ok(out)
+}
+
+fn le64(b: &[u8]) -> u64 {
+    let mut a = [0u8; 8];
+    a.copy_from_slice(&b[..8]);
+    u64::from_le_bytes(a)
+}
+
+fn le32(b: &[u8]) -> u32 {
+    u32::from_le_bytes([b[0], b[1], b[2], b[3]])
+}
+
+/// The record framed at `p` in `buf`: (opcode, body, next offset).
+fn frame(buf: &[u8], p: usize) -> Option<(u8, &[u8], usize)> {
+    let head = buf.get(p..p.checked_add(9)?)?;
+    let n = usize::try_from(le64(&head[1..9])).ok()?;
+    let end = (p + 9).checked_add(n)?;
+    Some((head[0], buf.get(p + 9..end)?, end))
+}
+
+/// A bounds-checked cursor over a record body.
+struct Cur<'a>(&'a [u8]);
+
+impl<'a> Cur<'a> {
+    fn take(&mut self, n: usize) -> Option<&'a [u8]> {
+        if n > self.0.len() {
+            return None;
+        }
+        let (a, b) = self.0.split_at(n);
+        self.0 = b;
+        Some(a)
+    }
+    fn u16(&mut self) -> Option<u16> {
+        self.take(2).map(|b| u16::from_le_bytes([b[0], b[1]]))
+    }
+    fn u32(&mut self) -> Option<u32> {
+        self.take(4).map(le32)
+    }
+    fn u64(&mut self) -> Option<u64> {
+        self.take(8).map(le64)
+    }
+    fn bytes32(&mut self) -> Option<&'a [u8]> {
+        let n = self.u32()? as usize;
+        self.take(n)
+    }
+    fn string(&mut self) -> Option<String> {
+        String::from_utf8(self.bytes32()?.to_vec()).ok()
+    }
+    fn map(&mut self) -> Option<BTreeMap<String, String>> {
+        let mut inner = Cur(self.bytes32()?);
+        let mut m = BTreeMap::new();
+        while !inner.0.is_empty() {
+            let k = inner.string()?;
+            let v = inner.string()?;
+            m.insert(k, v);
+        }
+        Some(m)
+    }
+}
+
+fn parse_schema(body: &[u8]) -> Option<Schema> {
+    let mut c = Cur(body);
+    Some(Schema {
+        id: c.u16()?,
+        name: c.string()?,
+        encoding: c.string()?,
+        data: c.bytes32()?.to_vec(),
+    })
+}
+
+/// A channel and its schema id.
+fn parse_channel(body: &[u8]) -> Option<(Channel, u16)> {
+    let mut c = Cur(body);
+    let id = c.u16()?;
+    let sid = c.u16()?;
+    Some((
+        Channel {
+            id,
+            topic: c.string()?,
+            message_encoding: c.string()?,
+            metadata: c.map()?,
+            schema: None,
+        },
+        sid,
+    ))
+}
+
+/// The `roadlog` metadata record of a file (written right after the header), if any.
+pub fn read_metadata(path: &Path) -> Option<BTreeMap<String, String>> {
+    let mut r = McapFile::open(path).ok()?;
+    loop {
+        match r.next_item()? {
+            Item::Metadata { name, metadata } if name == "roadlog" => return Some(metadata),
+            Item::Message(_) => return None,
+            _ => {}
+        }
+    }
+}

@@ -1,0 +1,403 @@
+//! Damaged and hostile files through every command that reads recordings: bit flips inside a
+//! chunk, an impossible chunk length, a zeroed region, a zeroed summary, a truncated `.active`
+//! whose last record claims 1 GiB, and files that are not MCAP at all. Each command must read
+//! what is intact, name what it skipped and exit 3 — never panic, abort or allocate wildly.
+
+mod common;
+
+use common::{bin, python_check};
+use std::path::{Path, PathBuf};
+use std::process::Stdio;
+use std::sync::OnceLock;
+
+/// A 4-minute demo recording (16 chunks), made once for the whole test binary.
+fn demo_file() -> &'static Path {
+    static FILE: OnceLock<PathBuf> = OnceLock::new();
+    FILE.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap().keep();
+        let out = bin()
+            .args([
+                "demo",
+                "--duration",
+                "4m",
+                "--speedup",
+                "max",
+                "--no-live",
+                "--quiet",
+            ])
+            .args(["--start-unix-s", "1700000000", "--out"])
+            .arg(&dir)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        common::mcaps(&dir).remove(0)
+    })
+}
+
+struct Layout {
+    bytes: Vec<u8>,
+    /// (chunk start offset, record length, compressed data offset, compressed size, messages)
+    chunks: Vec<(u64, u64, u64, u64, u64)>,
+    messages: u64,
+    summary_start: u64,
+}
+
+/// Where the chunks are and how many messages each holds (read with the `mcap` crate).
+fn layout() -> Layout {
+    let bytes = std::fs::read(demo_file()).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    let mut chunks = vec![];
+    for ci in &summary.chunk_indexes {
+        let n = summary.stream_chunk(&bytes, ci).unwrap().count() as u64;
+        // record: opcode, length, 3 × u64, u32 crc, compression string, u64 data length
+        let data_at = ci.chunk_start_offset + 9 + 8 * 3 + 4 + 4 + ci.compression.len() as u64 + 8;
+        chunks.push((
+            ci.chunk_start_offset,
+            ci.chunk_length,
+            data_at,
+            ci.compressed_size,
+            n,
+        ));
+    }
+    let messages = summary.stats.as_ref().unwrap().message_count;
+    let footer = mcap::read::footer(&bytes).unwrap();
+    Layout {
+        bytes,
+        chunks,
+        messages,
+        summary_start: footer.summary_start,
+    }
+}
+
+fn write_tmp(name: &str, bytes: &[u8]) -> PathBuf {
+    let dir = tempfile::tempdir().unwrap().keep();
+    let p = dir.join(name);
+    std::fs::write(&p, bytes).unwrap();
+    p
+}
+
+/// Chunk 4 of 16 with 10 bytes flipped in the middle of its compressed data.
+fn flipped_chunk4(l: &Layout) -> Vec<u8> {
+    let mut b = l.bytes.clone();
+    let (_, _, data_at, size, _) = l.chunks[3];
+    let mid = (data_at + size / 2) as usize;
+    for x in &mut b[mid..mid + 10] {
+        *x ^= 0xA5;
+    }
+    b
+}
+
+/// Chunk 4's record length set to 2^62.
+fn huge_length_chunk4(l: &Layout) -> Vec<u8> {
+    let mut b = l.bytes.clone();
+    let at = l.chunks[3].0 as usize + 1;
+    b[at..at + 8].copy_from_slice(&(1u64 << 62).to_le_bytes());
+    b
+}
+
+/// 64 KiB zeroed in the middle of the file.
+fn zeroed_middle(l: &Layout) -> Vec<u8> {
+    let mut b = l.bytes.clone();
+    let mid = b.len() / 2;
+    b[mid..mid + 65536].fill(0);
+    b
+}
+
+/// The summary section and footer zeroed.
+fn zeroed_summary(l: &Layout) -> Vec<u8> {
+    let mut b = l.bytes.clone();
+    let n = b.len();
+    b[l.summary_start as usize..n - 8].fill(0);
+    b
+}
+
+struct Run {
+    code: i32,
+    stdout: String,
+    stderr: String,
+}
+
+fn run(args: &[&str], file: &Path) -> Run {
+    let out = bin().args(args).arg(file).output().unwrap();
+    let r = Run {
+        code: out.status.code().unwrap_or(-1),
+        stdout: String::from_utf8_lossy(&out.stdout).into_owned(),
+        stderr: String::from_utf8_lossy(&out.stderr).into_owned(),
+    };
+    assert!(
+        !r.stderr.contains("panicked") && !r.stderr.contains("memory allocation"),
+        "roadlog {args:?} {}: {}",
+        file.display(),
+        r.stderr
+    );
+    r
+}
+
+/// Messages `inspect --json` reads from a file.
+fn inspected(file: &Path) -> (i32, serde_json::Value) {
+    let r = run(&["inspect", "--json"], file);
+    (r.code, serde_json::from_str(&r.stdout).unwrap())
+}
+
+/// Every reading command on `file`: exit 3 with a "damaged from byte" warning.
+fn every_command_reads_past_damage(file: &Path) {
+    let dir = file.parent().unwrap();
+    let out = |name: &str| dir.join(name).display().to_string();
+    let (o_report, o_vbo, o_can, o_csv, o_cycle) = (
+        out("report"),
+        out("x.vbo"),
+        out("x.log"),
+        out("x.csv"),
+        out("cycle"),
+    );
+    let cases: Vec<Vec<&str>> = vec![
+        vec!["inspect"],
+        vec!["inspect", "--json"],
+        vec!["analyze"],
+        vec!["analyze", "--json"],
+        vec!["report", "--out", &o_report],
+        vec!["export", "--format", "vbo", "--out", &o_vbo],
+        vec!["export", "--format", "candump", "--out", &o_can],
+        vec!["export", "--format", "cycle-csv", "--out", &o_csv],
+        vec!["cycle", "build", "--out", &o_cycle],
+        vec!["cycle", "stats"],
+    ];
+    for args in cases {
+        let r = run(&args, file);
+        let said = format!("{}{}", r.stdout, r.stderr);
+        // export candump: the demo's drive part has no CAN frames ("no CAN frames", exit 1);
+        // cycle commands need a micro-trip. What matters: read past the damage, no crash.
+        if r.code == 1 {
+            assert!(
+                said.contains("no CAN frames") || said.contains("no drive-cycle micro-trip"),
+                "{args:?}: {said}"
+            );
+            continue;
+        }
+        assert_eq!(r.code, 3, "{args:?}: exit {}: {said}", r.code);
+        assert!(said.contains("damaged from byte"), "{args:?}: {said}");
+    }
+}
+
+#[test]
+fn flipped_bytes_in_one_chunk_lose_that_chunk_only_in_every_command() {
+    let l = layout();
+    let f = write_tmp("flipped.mcap", &flipped_chunk4(&l));
+    let (code, info) = inspected(&f);
+    assert_eq!(code, 3);
+    assert_eq!(
+        info["messages"].as_u64().unwrap(),
+        l.messages - l.chunks[3].4,
+        "{info}"
+    );
+    let damaged = info["damaged"].as_array().unwrap();
+    assert_eq!(damaged.len(), 1, "{info}");
+    let d = damaged[0].as_str().unwrap();
+    assert!(
+        d.starts_with(&format!("damaged from byte {} (chunk 4)", l.chunks[3].0)),
+        "{d}"
+    );
+    every_command_reads_past_damage(&f);
+}
+
+#[test]
+fn an_impossible_chunk_length_skips_to_the_next_chunk() {
+    let l = layout();
+    let f = write_tmp("huge.mcap", &huge_length_chunk4(&l));
+    let (code, info) = inspected(&f);
+    assert_eq!(code, 3);
+    assert_eq!(
+        info["messages"].as_u64().unwrap(),
+        l.messages - l.chunks[3].4
+    );
+    every_command_reads_past_damage(&f);
+}
+
+#[test]
+fn a_zeroed_region_loses_only_the_chunks_it_touches() {
+    let l = layout();
+    let f = write_tmp("zeroed.mcap", &zeroed_middle(&l));
+    let mid = l.bytes.len() as u64 / 2;
+    let touched: u64 = l
+        .chunks
+        .iter()
+        .filter(|c| c.0 < mid + 65536 && c.0 + 9 + c.1 > mid)
+        .map(|c| c.4)
+        .sum();
+    let (code, info) = inspected(&f);
+    assert_eq!(code, 3);
+    assert_eq!(info["messages"].as_u64().unwrap(), l.messages - touched);
+    every_command_reads_past_damage(&f);
+}
+
+#[test]
+fn recover_keeps_every_intact_chunk_and_names_the_lost_one() {
+    let l = layout();
+    let f = write_tmp("x.mcap", &flipped_chunk4(&l));
+    let out = f.with_file_name("kept.mcap");
+    let r = run(&["recover", "--output", out.to_str().unwrap()], &f);
+    assert_eq!(r.code, 3, "{}{}", r.stdout, r.stderr);
+    assert!(r.stdout.contains("(chunk 4)"), "{}", r.stdout);
+    let py = python_check(&out, &[]);
+    assert_eq!(
+        py["messages"].as_u64().unwrap(),
+        l.messages - l.chunks[3].4,
+        "{py}"
+    );
+}
+
+#[test]
+fn recover_without_a_summary_scans_for_the_next_chunk() {
+    let l = layout();
+    let mut b = flipped_chunk4(&l);
+    let n = b.len();
+    b[l.summary_start as usize..n].fill(0);
+    // And the length of chunk 6 destroyed: only a scan finds chunk 7.
+    let at = l.chunks[5].0 as usize;
+    b[at..at + 9].fill(0xFF);
+    let f = write_tmp("x.mcap.active", &b);
+    let out = f.with_file_name("kept.mcap");
+    let r = run(&["recover", "--output", out.to_str().unwrap()], &f);
+    assert_eq!(r.code, 3, "{}{}", r.stdout, r.stderr);
+    let py = python_check(&out, &[]);
+    let kept = py["messages"].as_u64().unwrap();
+    let intact = l.messages - l.chunks[3].4 - l.chunks[5].4;
+    // Messages of a channel first defined in a lost chunk cannot be kept without the
+    // summary; they are counted in the output.
+    let orphans: u64 = r
+        .stdout
+        .split("; ")
+        .find_map(|p| {
+            p.strip_suffix(" messages skipped: their channel was defined in a lost chunk")
+        })
+        .map_or(0, |n| n.rsplit(' ').next().unwrap().parse().unwrap());
+    assert_eq!(kept + orphans, intact, "{}", r.stdout);
+    assert!(kept > intact * 9 / 10, "{}", r.stdout);
+}
+
+#[test]
+fn recover_of_a_zeroed_summary_keeps_everything_and_exits_0() {
+    let l = layout();
+    let f = write_tmp("x.mcap", &zeroed_summary(&l));
+    let out = f.with_file_name("kept.mcap");
+    let r = run(&["recover", "--output", out.to_str().unwrap()], &f);
+    assert_eq!(r.code, 0, "{}{}", r.stdout, r.stderr);
+    let py = python_check(&out, &[]);
+    assert_eq!(py["messages"].as_u64().unwrap(), l.messages);
+}
+
+/// Peak resident memory (KiB) of one child, from wait4(2) (which reaps it).
+#[allow(clippy::zombie_processes)]
+fn run_rss_kib(args: &[&str], file: &Path) -> (i32, u64) {
+    let child = bin()
+        .args(args)
+        .arg(file)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut status = 0;
+    // SAFETY: rusage is plain data; the pid is our child, waited for once.
+    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
+    let pid = unsafe { libc::wait4(child.id() as i32, &mut status, 0, &mut ru) };
+    assert_eq!(pid, child.id() as i32);
+    (libc::WEXITSTATUS(status), ru.ru_maxrss as u64)
+}
+
+#[test]
+fn a_last_record_claiming_1_gib_needs_no_more_memory_than_the_file() {
+    let l = layout();
+    // The first 3 chunks, then a chunk record header claiming 1 GiB.
+    let end = (l.chunks[2].0 + 9 + l.chunks[2].1) as usize;
+    let mut b = l.bytes[..end].to_vec();
+    b.push(0x06);
+    b.extend_from_slice(&(1u64 << 30).to_le_bytes());
+    b.extend_from_slice(&[7u8; 3000]);
+    let f = write_tmp("y.mcap.active", &b);
+    let out = f.with_file_name("y.mcap");
+    let (code, rss) = run_rss_kib(&["recover", "--output", out.to_str().unwrap()], &f);
+    assert_eq!(code, 3);
+    let kept = python_check(&out, &[])["messages"].as_u64().unwrap();
+    assert_eq!(kept, l.chunks[..3].iter().map(|c| c.4).sum::<u64>());
+    println!(
+        "recover of a {} KB .active claiming 1 GiB: max RSS {} MB",
+        b.len() / 1000,
+        rss / 1024
+    );
+    assert!(rss < 60 * 1024, "max RSS {rss} KiB");
+    let (code, rss) = run_rss_kib(&["inspect"], &f);
+    assert_eq!(code, 3);
+    assert!(rss < 60 * 1024, "max RSS {rss} KiB");
+}
+
+#[test]
+fn files_that_are_not_mcap_are_an_error_naming_the_file() {
+    let magic_only = write_tmp("magic.mcap", b"\x89MCAP0\r\n");
+    let cases = [
+        write_tmp("passwd.mcap", b"root:x:0:0:root:/root:/bin/bash\n"),
+        write_tmp("empty.mcap", b""),
+        magic_only,
+    ];
+    for f in &cases {
+        let dir = f.parent().unwrap().join("r");
+        let dir = dir.to_str().unwrap();
+        for args in [
+            vec!["inspect"],
+            vec!["inspect", "--json"],
+            vec!["analyze"],
+            vec!["report", "--out", dir],
+            vec!["recover"],
+            vec!["cycle", "stats"],
+        ] {
+            let r = run(&args, f);
+            assert_eq!(
+                r.code,
+                1,
+                "{args:?} {}: {}{}",
+                f.display(),
+                r.stdout,
+                r.stderr
+            );
+            // `cycle stats` takes CSVs too: text that is neither says so.
+            assert!(
+                r.stderr.contains("not an MCAP file") || r.stderr.contains("not a cycle"),
+                "{args:?}: {}",
+                r.stderr
+            );
+            assert!(r.stderr.contains(&f.display().to_string()), "{}", r.stderr);
+        }
+    }
+}
+
+#[test]
+fn a_closed_stdout_ends_quietly() {
+    let f = demo_file();
+    for args in [
+        vec!["inspect", "--json"],
+        vec!["analyze"],
+        vec!["analyze", "--json"],
+        vec!["cycle", "stats", "--json"],
+    ] {
+        let mut child = bin()
+            .args(&args)
+            .arg(f)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        {
+            use std::io::Read;
+            let mut so = child.stdout.take().unwrap();
+            let mut b = [0u8; 20];
+            so.read_exact(&mut b).unwrap();
+        } // like `| head -c 20`: the pipe's reader goes away
+        let out = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!err.contains("panicked"), "{args:?}: {err}");
+        assert_ne!(out.status.code(), Some(101), "{args:?}: {err}");
+    }
+}

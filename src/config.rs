@@ -429,6 +429,16 @@ impl Config {
             }
         }
         if let Some(g) = &self.gnss
+            && let Some(d) = &g.date
+            && parse_date_noon(d).is_none()
+        {
+            bad(
+                "gnss",
+                "date",
+                format!("`{d}` is not a date; use YYYY-MM-DD (e.g. 2025-02-28)"),
+            );
+        }
+        if let Some(g) = &self.gnss
             && ![
                 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600,
             ]

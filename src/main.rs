@@ -96,6 +96,19 @@ fn main() -> ExitCode {
         Command::Watch(a) => commands::watch::run(a),
         Command::CheckConfig(a) => commands::check_config::run(a),
     };
+    if std::env::var_os("ROADLOG_PRINT_PEAK_RSS").is_some() {
+        // For tests and benchmarks: this process's own peak, which a parent's wait4(2)
+        // cannot give (it counts the pages shared before exec).
+        let hwm = std::fs::read_to_string("/proc/self/status")
+            .ok()
+            .and_then(|s| {
+                s.lines()
+                    .find_map(|l| l.strip_prefix("VmHWM:"))
+                    .map(|v| v.trim().trim_end_matches("kB").trim().to_string())
+            })
+            .unwrap_or_default();
+        eprintln!("peak_rss_kib {hwm}");
+    }
     match r {
         Ok(code) => ExitCode::from(code),
         Err(e) => {

@@ -290,24 +290,6 @@ fn recover_of_a_zeroed_summary_keeps_everything_and_exits_0() {
     assert_eq!(py["messages"].as_u64().unwrap(), l.messages);
 }
 
-/// Peak resident memory (KiB) of one child, from wait4(2) (which reaps it).
-#[allow(clippy::zombie_processes)]
-fn run_rss_kib(args: &[&str], file: &Path) -> (i32, u64) {
-    let child = bin()
-        .args(args)
-        .arg(file)
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let mut status = 0;
-    // SAFETY: rusage is plain data; the pid is our child, waited for once.
-    let mut ru: libc::rusage = unsafe { std::mem::zeroed() };
-    let pid = unsafe { libc::wait4(child.id() as i32, &mut status, 0, &mut ru) };
-    assert_eq!(pid, child.id() as i32);
-    (libc::WEXITSTATUS(status), ru.ru_maxrss as u64)
-}
-
 #[test]
 fn a_last_record_claiming_1_gib_needs_no_more_memory_than_the_file() {
     let l = layout();
@@ -319,7 +301,12 @@ fn a_last_record_claiming_1_gib_needs_no_more_memory_than_the_file() {
     b.extend_from_slice(&[7u8; 3000]);
     let f = write_tmp("y.mcap.active", &b);
     let out = f.with_file_name("y.mcap");
-    let (code, rss) = run_rss_kib(&["recover", "--output", out.to_str().unwrap()], &f);
+    let (code, rss, _) = common::run_peak_rss(&[
+        "recover",
+        "--output",
+        out.to_str().unwrap(),
+        f.to_str().unwrap(),
+    ]);
     assert_eq!(code, 3);
     let kept = python_check(&out, &[])["messages"].as_u64().unwrap();
     assert_eq!(kept, l.chunks[..3].iter().map(|c| c.4).sum::<u64>());
@@ -329,7 +316,7 @@ fn a_last_record_claiming_1_gib_needs_no_more_memory_than_the_file() {
         rss / 1024
     );
     assert!(rss < 60 * 1024, "max RSS {rss} KiB");
-    let (code, rss) = run_rss_kib(&["inspect"], &f);
+    let (code, rss, _) = common::run_peak_rss(&["inspect", f.to_str().unwrap()]);
     assert_eq!(code, 3);
     assert!(rss < 60 * 1024, "max RSS {rss} KiB");
 }

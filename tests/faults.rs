@@ -601,7 +601,8 @@ fn disk_full_on_a_real_filesystem_keeps_live_and_analyses_and_resumes() {
     wait_for("recording to resume", &|s| s.resumed_at.is_some(), 30);
     client.join().unwrap();
     unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-    assert!(child.wait().unwrap().success());
+    // Exit 3: finished, but messages were dropped while the disk was full.
+    assert_eq!(child.wait().unwrap().code(), Some(3));
     std::thread::sleep(Duration::from_millis(200)); // the stderr reader drains
     let log = log.lock().unwrap().join("\n");
 

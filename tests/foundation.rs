@@ -331,7 +331,14 @@ fn inspect_reports_channels_gaps_and_unfinished_files() {
     let out = bin().args(["inspect", "--json"]).arg(&t).output().unwrap();
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["finished"], false);
-    assert!(v["problem"].as_str().unwrap().contains("stops early"));
+    assert_eq!(out.status.code(), Some(3), "a cut file lost its tail");
+    assert!(v["problem"].as_str().unwrap().contains("damaged region"));
+    assert!(
+        v["damaged"][0]
+            .as_str()
+            .unwrap()
+            .starts_with("damaged from byte")
+    );
 }
 
 #[test]

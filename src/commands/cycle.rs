@@ -434,8 +434,8 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
 /// cycle (its micro-trips without coast-downs, as `export --format cycle-csv`).
 /// Also whether something was skipped (a damaged recording).
 pub fn cycle_speeds(path: &Path) -> anyhow::Result<(Vec<f64>, bool)> {
-    let bytes = read_prefix(path, MAX_CYCLE_CSV_BYTES + 1)?;
-    if bytes.starts_with(b"\x89MCAP") {
+    let head = read_prefix(path, 64 * 1024)?;
+    if head.starts_with(b"\x89MCAP") {
         let a = analyze_files(&[path.to_path_buf()], None)?;
         crate::commands::analyze::warn_skipped(&a.unfinished, "its micro-trips are used");
         let Some(secs) = super::export::cycle_seconds(&a) else {
@@ -449,6 +449,15 @@ pub fn cycle_speeds(path: &Path) -> anyhow::Result<(Vec<f64>, bool)> {
             !a.unfinished.is_empty(),
         ));
     }
+    let first =
+        String::from_utf8_lossy(head.split(|&b| b == b'\n').next().unwrap_or(&[])).into_owned();
+    if cycle_csv::parse(&first).is_none() {
+        bail!(
+            "{}: not a cycle: expected an MCAP file or a CSV with a `time_s,speed_kmh` header",
+            path.display()
+        );
+    }
+    let bytes = read_prefix(path, MAX_CYCLE_CSV_BYTES + 1)?;
     if bytes.len() as u64 > MAX_CYCLE_CSV_BYTES {
         bail!(
             "{}: larger than {} MiB: not a cycle CSV (a week at 1 Hz is about 10 MiB)",

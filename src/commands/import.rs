@@ -11,7 +11,7 @@ use crate::core::decode::vbox3i::{VboxFrame, VboxFramer, VboxOptions};
 use crate::core::decode::{candump, cycle_csv};
 use crate::core::derive::Derive;
 use crate::core::event::{Envelope, GnssFix, Notice, Payload};
-use crate::core::time::resolve_time_of_day;
+use crate::core::time::{resolve_following, resolve_time_of_day};
 use crate::sinks::mcap::{Recorder, RecorderConfig};
 use anyhow::{Context, bail};
 use std::collections::BTreeMap;
@@ -43,7 +43,7 @@ pub enum Format {
 }
 
 pub fn detect(bytes: &[u8]) -> Option<Format> {
-    let head = &bytes[..bytes.len().min(64 * 1024)];
+    let head = &bytes[..bytes.len().min(SNIFF_BYTES)];
     let has = |n: &[u8]| head.windows(n.len()).any(|w| w == n);
     let candump_line =
         head.first() == Some(&b'(') && head.iter().take_while(|&&b| b != b'\n').any(|&b| b == b'#');
@@ -62,135 +62,398 @@ pub fn detect(bytes: &[u8]) -> Option<Format> {
     }
 }
 
-/// The fixes of one input file, with counts of what could not be used.
-pub fn read_fixes(path: &Path, date_noon_ns: Option<u64>) -> anyhow::Result<(Vec<GnssFix>, u64)> {
-    let bytes = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    match detect(&bytes) {
-        Some(Format::CycleCsv) => {
-            let text = String::from_utf8_lossy(&bytes);
-            let (rows, bad) = cycle_csv::parse(&text).unwrap_or_default();
-            if rows.is_empty() {
-                bail!("{}: a time_s,speed_kmh header but no rows", path.display());
-            }
-            // A cycle has no date: --date (noon UTC), else 2000-01-01 00:00 UTC.
-            let start = date_noon_ns.unwrap_or(946_684_800_000_000_000);
-            Ok((cycle_csv::fixes(&cycle_csv::speeds_1hz(&rows), start), bad))
+/// How much of an input is read to tell its format.
+pub const SNIFF_BYTES: usize = 64 * 1024;
+/// Bytes read at a time after that.
+const BLOCK_BYTES: usize = 256 * 1024;
+/// A text line longer than this is malformed (dropped up to its end).
+const MAX_LINE_BYTES: usize = 64 * 1024;
+
+/// One input, read exactly once (pipes, FIFOs and `<(...)` work): a prefix to tell the
+/// format, then blocks. Memory is a block, whatever the input's size.
+struct Input {
+    path: PathBuf,
+    reader: std::fs::File,
+    /// Bytes read but not yet handed out.
+    pending: Vec<u8>,
+    eof: bool,
+    /// Text formats: inside an over-long line being dropped.
+    dropping: bool,
+    long_lines: u64,
+}
+
+impl Input {
+    fn open(path: &Path) -> anyhow::Result<(Self, Option<Format>)> {
+        let reader = std::fs::File::open(path)
+            .with_context(|| format!("{}: cannot open", path.display()))?;
+        if reader.metadata().is_ok_and(|m| m.is_dir()) {
+            bail!("{}: a folder, not a recording", path.display());
         }
-        Some(Format::Vbo) => {
-            let v = vbo::parse(&bytes);
-            if v.columns.is_empty() {
-                bail!("{}: .vbo without a [column names] section", path.display());
-            }
-            Ok((v.fixes, v.malformed_rows))
+        let mut i = Self {
+            path: path.to_path_buf(),
+            reader,
+            pending: vec![],
+            eof: false,
+            dropping: false,
+            long_lines: 0,
+        };
+        while i.pending.len() < SNIFF_BYTES && !i.eof {
+            i.fill(SNIFF_BYTES - i.pending.len())?;
         }
-        Some(Format::VboxBinary) => {
-            let Some(noon) = date_noon_ns else {
-                bail!(
-                    "{}: a raw VBOX capture has no date; pass --date YYYY-MM-DD",
-                    path.display()
-                );
-            };
-            let mut fr = VboxFramer::new(VboxOptions::default());
-            fr.push(&bytes);
-            let mut fixes = vec![];
-            let mut reference = noon;
-            while let Some(f) = fr.next_frame() {
-                if let VboxFrame::Fix(mut f) = f {
-                    if let Some(tod) = f.time_of_day_s {
-                        f.utc_ns = resolve_time_of_day(tod, reference);
-                        reference = f.utc_ns.unwrap_or(reference);
-                    }
-                    fixes.push(*f);
+        let format = detect(&i.pending);
+        Ok((i, format))
+    }
+
+    fn fill(&mut self, n: usize) -> anyhow::Result<()> {
+        use std::io::Read;
+        let at = self.pending.len();
+        self.pending.resize(at + n, 0);
+        let got = loop {
+            match self.reader.read(&mut self.pending[at..]) {
+                Ok(g) => break g,
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) => {
+                    self.pending.truncate(at);
+                    return Err(e).with_context(|| format!("{}: cannot read", self.path.display()));
                 }
             }
-            let c = &fr.counters;
-            Ok((fixes, c.crc_failures + c.reserved_rejected))
+        };
+        self.pending.truncate(at + got);
+        self.eof |= got == 0;
+        Ok(())
+    }
+
+    /// The next bytes (binary formats); `None` at the end.
+    fn block(&mut self) -> anyhow::Result<Option<Vec<u8>>> {
+        if self.pending.is_empty() && !self.eof {
+            self.fill(BLOCK_BYTES)?;
         }
-        Some(Format::Candump) => bail!("{}: a candump log has no GNSS fixes", path.display()),
-        Some(Format::Nmea) => {
-            let mut d = NmeaDecoder::default();
-            d.push(&bytes);
-            d.flush();
-            let mut fixes = vec![];
-            let mut reference = date_noon_ns;
-            while let Some(mut f) = d.next_fix() {
-                if f.utc_ns.is_none()
-                    && let (Some(tod), Some(r)) = (f.time_of_day_s, reference)
-                {
-                    f.utc_ns = resolve_time_of_day(tod, r);
+        if self.pending.is_empty() {
+            return Ok(None);
+        }
+        Ok(Some(std::mem::take(&mut self.pending)))
+    }
+
+    /// The next block of whole lines (text formats); over-long lines are dropped and counted.
+    fn lines(&mut self) -> anyhow::Result<Option<Vec<u8>>> {
+        loop {
+            if let Some(nl) = self.pending.iter().rposition(|&b| b == b'\n') {
+                let rest = self.pending.split_off(nl + 1);
+                let mut block = std::mem::replace(&mut self.pending, rest);
+                if self.dropping {
+                    let first = block.iter().position(|&b| b == b'\n').unwrap_or(0);
+                    block.drain(..=first);
+                    self.dropping = false;
                 }
-                reference = f.utc_ns.or(reference);
-                fixes.push(f);
+                return Ok(Some(block));
             }
-            if fixes.iter().all(|f| f.utc_ns.is_none()) {
-                bail!(
-                    "{}: the NMEA log has no RMC/ZDA date; pass --date YYYY-MM-DD",
-                    path.display()
-                );
+            if self.pending.len() > MAX_LINE_BYTES {
+                if !self.dropping {
+                    self.long_lines += 1;
+                }
+                self.dropping = true;
+                self.pending.clear();
             }
-            let c = &d.counters;
-            Ok((fixes, c.checksum_errors + c.parse_errors + c.truncated))
+            if self.eof {
+                let last = std::mem::take(&mut self.pending);
+                return Ok((!last.is_empty() && !self.dropping).then_some(last));
+            }
+            self.fill(BLOCK_BYTES)?;
         }
-        None => bail!(
-            "{}: unknown format (expected a .vbo file or a raw VBOX 3i capture)",
-            path.display()
-        ),
     }
 }
 
-/// Everything one input file contributes, as envelopes (log_time = the file's UTC).
-fn envelopes_of(
-    path: &Path,
-    date_noon_ns: Option<u64>,
-    dbc: Option<&DbcDecoder>,
-) -> anyhow::Result<(Vec<Envelope>, String)> {
-    let bytes = std::fs::read(path).with_context(|| format!("{}: cannot read", path.display()))?;
-    let mut out = vec![];
-    let env = |t: u64, p: Payload| Envelope {
+/// The decoder of one input's format, with its state.
+enum Decoder {
+    Vbo(Box<vbo::VboParser>),
+    Vbox {
+        framer: Box<VboxFramer>,
+        /// The pinned day's noon until the first fix, then the previous fix.
+        reference: u64,
+        started: bool,
+    },
+    Nmea {
+        decoder: Box<NmeaDecoder>,
+        reference: Option<u64>,
+    },
+    Candump,
+    Cycle(cycle_csv::CycleFixes),
+}
+
+/// One input's envelopes in its own order, decoded as the bytes are read.
+struct FileStream<'a> {
+    input: Input,
+    decoder: Decoder,
+    dbc: Option<&'a DbcDecoder>,
+    derive: Derive,
+    pending: std::collections::VecDeque<Envelope>,
+    fixes: u64,
+    frames: u64,
+    decoded: u64,
+    malformed: u64,
+    last_t: u64,
+    done: bool,
+}
+
+fn envelope(t: u64, p: Payload) -> Envelope {
+    Envelope {
         t_mono_ns: t,
         log_time_ns: t,
         source_time_ns: Some(t),
         payload: p,
-    };
-    if detect(&bytes) == Some(Format::Candump) {
-        let (frames, bad) = candump::parse(&bytes);
-        let mut decoded = 0;
-        for l in &frames {
-            out.push(env(l.t_ns, Payload::CanFrame(l.frame.clone())));
-            if let Some(d) = dbc
-                && !l.frame.error
-                && !l.frame.rtr
-                && let Some(s) = d.decode(l.frame.id, l.frame.extended, &l.frame.data)
-            {
-                out.push(env(l.t_ns, Payload::CanSignals(s)));
-                decoded += 1;
-            }
-        }
-        let summary = format!(
-            "{}: {} CAN frames ({decoded} decoded by the DBC), {bad} malformed lines skipped",
-            path.display(),
-            frames.len()
-        );
-        return Ok((out, summary));
     }
-    let (mut fixes, bad) = read_fixes(path, date_noon_ns)?;
-    let mut derive = Derive::default();
-    let mut last = 0;
-    for (i, mut f) in fixes.drain(..).enumerate() {
-        derive.apply(&mut f, i as u64);
-        let t = f.utc_ns.unwrap_or(last);
-        last = t;
-        out.push(Envelope {
+}
+
+impl<'a> FileStream<'a> {
+    fn open(
+        path: &Path,
+        date_noon_ns: Option<u64>,
+        dbc: Option<&'a DbcDecoder>,
+    ) -> anyhow::Result<Self> {
+        let (mut input, format) = Input::open(path)?;
+        let mut malformed = 0;
+        let decoder = match format {
+            Some(Format::Candump) => Decoder::Candump,
+            Some(Format::Vbo) => Decoder::Vbo(Box::default()),
+            Some(Format::CycleCsv) => {
+                // Small by nature (a week at 1 Hz is 10 MiB): read whole, bounded.
+                let mut text = std::mem::take(&mut input.pending);
+                while !input.eof && (text.len() as u64) <= super::cycle::MAX_CYCLE_CSV_BYTES {
+                    input.fill(BLOCK_BYTES)?;
+                    text.append(&mut input.pending);
+                }
+                if text.len() as u64 > super::cycle::MAX_CYCLE_CSV_BYTES {
+                    bail!(
+                        "{}: a cycle CSV larger than {} MiB",
+                        path.display(),
+                        super::cycle::MAX_CYCLE_CSV_BYTES >> 20
+                    );
+                }
+                let (rows, bad) =
+                    cycle_csv::parse(&String::from_utf8_lossy(&text)).unwrap_or_default();
+                if rows.is_empty() {
+                    bail!(
+                        "{}: a time_s,speed_kmh header but no usable rows ({bad} malformed)",
+                        path.display()
+                    );
+                }
+                malformed = bad;
+                // A cycle has no date: --date (noon UTC), else 2000-01-01 00:00 UTC.
+                let start = date_noon_ns.unwrap_or(946_684_800_000_000_000);
+                Decoder::Cycle(cycle_csv::CycleFixes::new(
+                    cycle_csv::speeds_1hz(&rows),
+                    start,
+                ))
+            }
+            Some(Format::VboxBinary) => {
+                let Some(noon) = date_noon_ns else {
+                    bail!(
+                        "{}: a raw VBOX capture has no date; pass --date YYYY-MM-DD",
+                        path.display()
+                    );
+                };
+                Decoder::Vbox {
+                    framer: Box::new(VboxFramer::new(VboxOptions::default())),
+                    reference: noon,
+                    started: false,
+                }
+            }
+            Some(Format::Nmea) => Decoder::Nmea {
+                decoder: Box::default(),
+                reference: date_noon_ns,
+            },
+            None => bail!(
+                "{}: unknown format (expected a .vbo file, a raw VBOX 3i capture, an NMEA log, a candump log or a time_s,speed_kmh CSV)",
+                path.display()
+            ),
+        };
+        Ok(Self {
+            input,
+            decoder,
+            dbc,
+            derive: Derive::default(),
+            pending: Default::default(),
+            fixes: 0,
+            frames: 0,
+            decoded: 0,
+            malformed,
+            last_t: 0,
+            done: false,
+        })
+    }
+
+    fn push_fix(&mut self, mut f: GnssFix) {
+        if f.implausible().is_some() {
+            self.malformed += 1;
+            return;
+        }
+        self.derive.apply(&mut f, self.fixes);
+        self.fixes += 1;
+        let t = f.utc_ns.unwrap_or(self.last_t);
+        self.last_t = t;
+        self.pending.push_back(Envelope {
             source_time_ns: f.utc_ns,
-            ..env(t, Payload::Gnss(f))
+            ..envelope(t, Payload::Gnss(f))
         });
     }
-    let summary = format!(
-        "{}: {} fixes, {bad} malformed rows skipped",
-        path.display(),
-        out.len()
-    );
-    Ok((out, summary))
+
+    /// Decode the next block into `pending`; false at the end of the input.
+    fn refill(&mut self) -> anyhow::Result<bool> {
+        match &mut self.decoder {
+            Decoder::Cycle(it) => match it.next() {
+                Some(f) => self.push_fix(f),
+                None => return Ok(false),
+            },
+            Decoder::Vbo(_) => {
+                let Some(block) = self.input.lines()? else {
+                    return Ok(false);
+                };
+                for line in block.split(|&b| b == b'\n') {
+                    let Decoder::Vbo(p) = &mut self.decoder else {
+                        unreachable!()
+                    };
+                    if let Some(f) = p.line_bytes(line) {
+                        self.push_fix(f);
+                    }
+                }
+            }
+            Decoder::Candump => {
+                let Some(block) = self.input.lines()? else {
+                    return Ok(false);
+                };
+                let (frames, bad) = candump::parse(&block);
+                self.malformed += bad;
+                for l in frames {
+                    self.frames += 1;
+                    let signals = self.dbc.and_then(|d| {
+                        (!l.frame.error && !l.frame.rtr)
+                            .then(|| d.decode(l.frame.id, l.frame.extended, &l.frame.data))?
+                    });
+                    self.pending
+                        .push_back(envelope(l.t_ns, Payload::CanFrame(l.frame)));
+                    if let Some(s) = signals {
+                        self.decoded += 1;
+                        self.pending
+                            .push_back(envelope(l.t_ns, Payload::CanSignals(s)));
+                    }
+                    self.last_t = l.t_ns;
+                }
+            }
+            Decoder::Vbox { .. } => {
+                let block = self.input.block()?;
+                let mut got = vec![];
+                if let Decoder::Vbox {
+                    framer,
+                    reference,
+                    started,
+                } = &mut self.decoder
+                {
+                    match &block {
+                        Some(b) => framer.push(b),
+                        None => return Ok(false),
+                    }
+                    while let Some(f) = framer.next_frame() {
+                        if let VboxFrame::Fix(mut f) = f {
+                            if let Some(tod) = f.time_of_day_s {
+                                // --date pins the first fix's day; later fixes move to the
+                                // next day only across a real midnight.
+                                f.utc_ns = if *started {
+                                    resolve_following(tod, *reference)
+                                } else {
+                                    resolve_time_of_day(tod, *reference)
+                                };
+                                if let Some(u) = f.utc_ns {
+                                    *reference = u;
+                                    *started = true;
+                                }
+                            }
+                            got.push(*f);
+                        }
+                    }
+                }
+                for f in got {
+                    self.push_fix(f);
+                }
+            }
+            Decoder::Nmea { .. } => {
+                let block = self.input.block()?;
+                let mut got = vec![];
+                if let Decoder::Nmea { decoder, reference } = &mut self.decoder {
+                    match &block {
+                        Some(b) => decoder.push(b),
+                        None => decoder.flush(),
+                    }
+                    while let Some(mut f) = decoder.next_fix() {
+                        if f.utc_ns.is_none()
+                            && let (Some(tod), Some(r)) = (f.time_of_day_s, *reference)
+                        {
+                            f.utc_ns = resolve_following(tod, r);
+                        }
+                        *reference = f.utc_ns.or(*reference);
+                        if f.utc_ns.is_none() {
+                            // No date yet, and none given: it cannot be placed in time.
+                            self.malformed += 1;
+                            continue;
+                        }
+                        got.push(f);
+                    }
+                }
+                for f in got {
+                    self.push_fix(f);
+                }
+                if block.is_none() {
+                    return Ok(!self.pending.is_empty());
+                }
+            }
+        }
+        Ok(true)
+    }
+
+    fn next(&mut self) -> anyhow::Result<Option<Envelope>> {
+        while self.pending.is_empty() && !self.done {
+            if !self.refill()? {
+                self.done = true;
+            }
+        }
+        Ok(self.pending.pop_front())
+    }
+
+    /// Rows, sentences, lines or frames that could not be used.
+    fn malformed(&self) -> u64 {
+        let decoder = match &self.decoder {
+            Decoder::Vbo(p) => p.file.malformed_rows,
+            Decoder::Vbox { framer, .. } => {
+                framer.counters.crc_failures + framer.counters.reserved_rejected
+            }
+            Decoder::Nmea { decoder, .. } => {
+                let c = &decoder.counters;
+                c.checksum_errors + c.parse_errors + c.truncated
+            }
+            Decoder::Candump | Decoder::Cycle(_) => 0,
+        };
+        self.malformed + decoder + self.input.long_lines
+    }
+
+    fn summary(&self) -> String {
+        let p = self.input.path.display();
+        match &self.decoder {
+            Decoder::Candump => format!(
+                "{p}: {} CAN frames ({} decoded by the DBC), {} malformed lines skipped",
+                self.frames,
+                self.decoded,
+                self.malformed()
+            ),
+            _ => format!(
+                "{p}: {} fixes, {} malformed rows skipped",
+                self.fixes,
+                self.malformed()
+            ),
+        }
+    }
+
+    fn is_empty(&self) -> bool {
+        self.fixes == 0 && self.frames == 0
+    }
 }
 
 /// Write `envs` into the one MCAP file `out` (the recorder's format and channels), with
@@ -201,21 +464,13 @@ pub fn write_mcap(
     mode: &str,
     sources: &[PathBuf],
 ) -> anyhow::Result<PathBuf> {
-    let sources = sources
-        .iter()
-        .map(|f| f.display().to_string())
-        .collect::<Vec<_>>()
-        .join("\n");
-    let mut rc = RecorderConfig::new(out.parent().unwrap_or(Path::new(".")));
+    let dir = match out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let mut rc = RecorderConfig::new(dir);
     rc.single_file = Some(out.to_path_buf());
-    let meta = BTreeMap::from([
-        (
-            "software".to_string(),
-            format!("roadlog {}", crate::VERSION),
-        ),
-        ("mode".to_string(), mode.to_string()),
-        ("sources".to_string(), sources),
-    ]);
+    let meta = import_metadata(mode, sources);
     let (mut rec, _) = Recorder::start(rc, meta)?;
     for e in envs {
         rec.write(e);
@@ -229,10 +484,9 @@ pub fn write_mcap(
 
 pub fn run(a: ImportArgs) -> anyhow::Result<u8> {
     let noon = match a.date.as_deref() {
-        Some(d) => Some(
-            crate::config::parse_date_noon(d)
-                .ok_or_else(|| anyhow::anyhow!("--date `{d}`: use YYYY-MM-DD"))?,
-        ),
+        Some(d) => Some(crate::config::parse_date_noon(d).ok_or_else(|| {
+            anyhow::anyhow!("--date `{d}`: not a date; use YYYY-MM-DD (e.g. 2025-02-28)")
+        })?),
         None => None,
     };
     if a.out.exists() {
@@ -246,26 +500,97 @@ pub fn run(a: ImportArgs) -> anyhow::Result<u8> {
         }
         None => None,
     };
-    let mut all = vec![];
+    let mut streams = vec![];
     for f in &a.files {
-        let (envs, summary) = envelopes_of(f, noon, dbc.as_ref())?;
-        println!("{summary}");
-        let last = envs.last().map_or(0, |e| e.log_time_ns);
-        all.extend(envs);
-        all.push(Envelope {
-            t_mono_ns: last,
-            log_time_ns: last,
-            source_time_ns: None,
-            payload: Payload::Event(Notice {
-                component: "import".into(),
-                kind: "imported".into(),
-                detail: summary,
-            }),
-        });
+        streams.push(FileStream::open(f, noon, dbc.as_ref())?);
     }
-    // Several inputs become one stream in time order (stable: a file's own order is kept).
-    all.sort_by_key(|e| e.log_time_ns);
-    let out = write_mcap(&a.out, &all, "import", &a.files)?;
-    println!("wrote {} events to {}", all.len(), out.display());
-    Ok(0)
+    // Several inputs become one stream in time order: a merge of each input's own order
+    // (ties keep the inputs' order), so nothing is held but one envelope per input.
+    let out_dir = match a.out.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let mut rc = RecorderConfig::new(out_dir);
+    rc.single_file = Some(a.out.clone());
+    let meta = import_metadata("import", &a.files);
+    let (mut rec, _) = Recorder::start(rc, meta)?;
+    let mut heads: Vec<Option<Envelope>> = vec![];
+    for s in &mut streams {
+        heads.push(s.next()?);
+    }
+    let mut written = 0u64;
+    let mut ended = vec![false; streams.len()];
+    loop {
+        let next = heads
+            .iter()
+            .enumerate()
+            .filter_map(|(i, h)| h.as_ref().map(|e| (e.log_time_ns, i)))
+            .min();
+        // An input that has ended adds its summary notice at its last time.
+        for (i, s) in streams.iter().enumerate() {
+            if heads[i].is_none() && !ended[i] {
+                ended[i] = true;
+                let summary = s.summary();
+                println!("{summary}");
+                rec.write(&Envelope {
+                    source_time_ns: None,
+                    ..envelope(
+                        s.last_t,
+                        Payload::Event(Notice {
+                            component: "import".into(),
+                            kind: "imported".into(),
+                            detail: summary,
+                        }),
+                    )
+                });
+                written += 1;
+            }
+        }
+        let Some((_, i)) = next else { break };
+        if let Some(e) = heads[i].take() {
+            rec.write(&e);
+            written += 1;
+        }
+        heads[i] = streams[i].next()?;
+    }
+    let files = rec.close();
+    let Some(out) = files.first() else {
+        bail!("{}: the output could not be written", a.out.display());
+    };
+    if streams.iter().all(|s| s.is_empty()) {
+        let _ = std::fs::remove_file(out);
+        let s = &streams[0];
+        bail!(
+            "{}: nothing usable ({} malformed rows, sentences or lines); nothing written",
+            s.input.path.display(),
+            s.malformed()
+        );
+    }
+    println!("wrote {written} events to {}", out.display());
+    let mut code = 0;
+    for s in streams.iter().filter(|s| s.is_empty()) {
+        eprintln!(
+            "roadlog: warning: {}: nothing usable ({} malformed); the others were imported",
+            s.input.path.display(),
+            s.malformed()
+        );
+        code = super::EXIT_LOSSY;
+    }
+    Ok(code)
+}
+
+fn import_metadata(mode: &str, sources: &[PathBuf]) -> BTreeMap<String, String> {
+    let sources = sources
+        .iter()
+        .map(|f| f.display().to_string())
+        .collect::<Vec<_>>()
+        .join("\n");
+    BTreeMap::from([
+        (
+            "software".to_string(),
+            format!("roadlog {}", crate::VERSION),
+        ),
+        ("mode".to_string(), mode.to_string()),
+        ("sources".to_string(), sources),
+    ])
 }

@@ -35,6 +35,7 @@ pub struct FileInfo {
     pub finished: bool,
     pub problem: Option<String>,
     /// Regions that could not be read and were skipped, one line each.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
     pub damaged: Vec<String>,
     pub messages: u64,
     pub start_ns: Option<u64>,

@@ -95,7 +95,66 @@ pub struct GnssFix {
     pub extra: BTreeMap<String, f64>,
 }
 
+/// Limits of a fix that can be true on the ground (a VBOX 3i measures up to 1 000 mph; no
+/// receiver tracks more than 64 satellites at once, the VBOX byte carries flags above that).
+pub const MAX_SPEED_MPS: f64 = 500.0;
+pub const MAX_SATELLITES: u32 = 64;
+
 impl GnssFix {
+    /// Why this fix cannot be true, if it cannot: a value that is not finite or out of its
+    /// physical range, or a frame with neither a time nor a position. Such fixes are counted
+    /// as malformed by every source and never recorded or fed to the analyses.
+    pub fn implausible(&self) -> Option<String> {
+        let range = |name: &str, v: Option<f64>, lo: f64, hi: f64| match v {
+            Some(x) if !(x.is_finite() && (lo..=hi).contains(&x)) => {
+                Some(format!("{name} {x} outside {lo}..{hi}"))
+            }
+            _ => None,
+        };
+        range("latitude", self.latitude_deg, -90.0, 90.0)
+            .or_else(|| range("longitude", self.longitude_deg, -180.0, 180.0))
+            .or_else(|| range("speed", self.speed_mps, 0.0, MAX_SPEED_MPS))
+            .or_else(|| range("heading", self.heading_deg, 0.0, 360.0))
+            .or_else(|| range("height", self.height_m, -2_000.0, 100_000.0))
+            .or_else(|| {
+                range(
+                    "vertical velocity",
+                    self.vertical_velocity_mps,
+                    -500.0,
+                    500.0,
+                )
+            })
+            .or_else(|| {
+                range(
+                    "longitudinal acceleration",
+                    self.longitudinal_accel_g,
+                    -50.0,
+                    50.0,
+                )
+            })
+            .or_else(|| range("lateral acceleration", self.lateral_accel_g, -50.0, 50.0))
+            .or_else(|| range("time of day", self.time_of_day_s, 0.0, 86_401.0))
+            .or_else(|| range("distance", self.distance_m, 0.0, 1e12))
+            .or_else(|| {
+                self.satellites
+                    .filter(|&n| n > MAX_SATELLITES)
+                    .map(|n| format!("{n} satellites (more than {MAX_SATELLITES})"))
+            })
+            .or_else(|| {
+                self.extra
+                    .iter()
+                    .find(|(_, v)| !v.is_finite())
+                    .map(|(k, v)| format!("{k} {v}"))
+            })
+            .or_else(|| {
+                (self.time_of_day_s.is_none()
+                    && self.utc_ns.is_none()
+                    && self.latitude_deg.is_none()
+                    && self.speed_mps.is_none())
+                .then(|| "neither a time nor a position nor a speed".to_string())
+            })
+    }
+
     /// A fix is usable for position/time when it has coordinates and at least 4 satellites
     /// (when the satellite count is known).
     pub fn has_position(&self) -> bool {

@@ -154,9 +154,51 @@ pub fn resolve_time_of_day(time_of_day_s: f64, reference_utc_ns: u64) -> Option<
     u64::try_from(best).ok()
 }
 
+/// How close to midnight (s) both times of day must be for a file's date to roll over.
+pub const MIDNIGHT_WINDOW_S: f64 = 600.0;
+
+/// The UTC of a time of day that follows a fix at `prev_utc_ns` in a recording: the same day
+/// as that fix, the next day only when the previous time was in the last
+/// [`MIDNIGHT_WINDOW_S`] of a day and this one in the first (a real midnight), the day before
+/// in the reverse case. A glitch frame with a wild time of day cannot move the date.
+pub fn resolve_following(time_of_day_s: f64, prev_utc_ns: u64) -> Option<u64> {
+    if !(0.0..86_401.0).contains(&time_of_day_s) {
+        return None;
+    }
+    let prev = prev_utc_ns as i64;
+    let day0 = prev.div_euclid(NS_PER_DAY) * NS_PER_DAY;
+    let prev_tod = (prev - day0) as f64 / 1e9;
+    let w = MIDNIGHT_WINDOW_S;
+    let day = if prev_tod > 86_400.0 - w && time_of_day_s < w {
+        day0 + NS_PER_DAY
+    } else if prev_tod < w && time_of_day_s > 86_400.0 - w {
+        day0 - NS_PER_DAY
+    } else {
+        day0
+    };
+    u64::try_from(day + (time_of_day_s * 1e9).round() as i64).ok()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn following_fixes_change_day_only_across_a_real_midnight() {
+        let day = 1_765_000_000 / 86_400 * 86_400 * S; // a midnight
+        let at = |tod: u64| day + tod * S;
+        assert_eq!(
+            resolve_following(0.2, at(86_399)),
+            Some(day + 86_400 * S + 200_000_000)
+        );
+        assert_eq!(
+            resolve_following(86_399.0, at(1)),
+            Some(at(86_399) - 86_400 * S)
+        );
+        // A glitch at 23:50 in the middle of a 10:00 capture stays on the day.
+        assert_eq!(resolve_following(85_800.0, at(36_000)), Some(at(85_800)));
+        assert_eq!(resolve_following(36_001.0, at(85_800)), Some(at(36_001)));
+    }
 
     const T0: u64 = 1_765_000_000_000_000_000; // Dec 2025
     const S: u64 = 1_000_000_000;

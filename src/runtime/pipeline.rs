@@ -130,6 +130,8 @@ pub struct Pipeline {
     tb: TimeBase,
     gnss: Vec<GnssStream>,
     derive: Vec<Derive>,
+    /// Per GNSS source (and the VBOX on CAN, last): fixes dropped as implausible.
+    malformed_fixes: Vec<u64>,
     /// Fix acquired/lost/regained per GNSS source (same index as `derive`).
     fix_watch: Vec<FixWatch>,
     gnss_date_noon_ns: Option<u64>,
@@ -159,6 +161,7 @@ impl Pipeline {
                 .collect(),
             // one more for a VBOX on CAN
             derive: vec![Derive::default(); opts.gnss_sources.max(1) + 1],
+            malformed_fixes: vec![0; opts.gnss_sources.max(1) + 1],
             fix_watch: vec![FixWatch::default(); opts.gnss_sources.max(1) + 1],
             gnss_date_noon_ns: opts.gnss_date_noon_ns,
             dbc: opts.dbc,
@@ -323,6 +326,25 @@ impl Pipeline {
 
     fn on_gnss_frame(&mut self, source: SourceId, t: u64, frame: VboxFrame) {
         match frame {
+            VboxFrame::Fix(fix) if fix.implausible().is_some() => {
+                // Counted on the source's status, never recorded or analysed.
+                if let Some(n) = self.malformed_fixes.get_mut(source) {
+                    *n += 1;
+                }
+                if self.malformed_fixes.get(source) == Some(&1) {
+                    let why = fix.implausible().unwrap_or_default();
+                    self.emit_notice(
+                        t,
+                        Notice {
+                            component: format!("gnss{source}"),
+                            kind: "malformed_fix".into(),
+                            detail: format!(
+                                "a fix with {why} was dropped (counted as malformed_fixes)"
+                            ),
+                        },
+                    );
+                }
+            }
             VboxFrame::Fix(mut fix) => {
                 let mut source_time = None;
                 let reference = self.gnss_date_noon_ns.unwrap_or_else(|| self.tb.to_utc(t));
@@ -425,6 +447,10 @@ impl Pipeline {
             .enumerate()
             .map(|(i, g)| {
                 let mut counters = g.counters();
+                counters.insert(
+                    "malformed_fixes".into(),
+                    self.malformed_fixes.get(i).copied().unwrap_or(0) as f64,
+                );
                 let w = &self.fix_watch[i];
                 counters.insert("fix_losses".into(), w.losses as f64);
                 counters.insert("no_fix_s".into(), w.no_fix_ns as f64 / 1e9);

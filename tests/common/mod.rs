@@ -128,3 +128,21 @@ pub fn payload_json(topic: &str, data: &[u8]) -> serde_json::Value {
         None => serde_json::from_slice(data).unwrap_or_default(),
     }
 }
+
+/// Exit code, peak resident memory (KiB, the binary's own VmHWM) and stderr of
+/// `roadlog ARGS`.
+pub fn run_peak_rss<S: AsRef<OsStr>>(args: &[S]) -> (i32, u64, String) {
+    let out = bin()
+        .args(args)
+        .env("ROADLOG_PRINT_PEAK_RSS", "1")
+        .stdout(std::process::Stdio::null())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    let rss = err
+        .lines()
+        .find_map(|l| l.strip_prefix("peak_rss_kib "))
+        .and_then(|v| v.trim().parse().ok())
+        .unwrap_or_else(|| panic!("no peak_rss_kib line: {err}"));
+    (out.status.code().unwrap_or(-1), rss, err)
+}

@@ -23,26 +23,37 @@ pub fn parse(text: &str) -> Option<(Vec<(f64, f64)>, u64)> {
     if cols.len() < 2 || cols[0] != "time_s" || cols[1] != "speed_kmh" {
         return None;
     }
-    let mut rows = vec![];
+    let mut rows: Vec<(f64, f64)> = vec![];
     let mut bad = 0;
     for l in lines.filter(|l| !l.trim().is_empty()) {
         let mut f = l.split(',').map(str::trim);
         let t = f.next().and_then(|x| x.parse::<f64>().ok());
         let v = f.next().and_then(|x| x.parse::<f64>().ok());
+        let ok = |t: f64, v: f64| {
+            t.is_finite()
+                && (0.0..MAX_SPEED_KMH).contains(&v)
+                && match (rows.first(), rows.last()) {
+                    (Some(&(t0, _)), Some(&(p, _))) => {
+                        t > p && t - p <= MAX_STEP_S && t - t0 <= MAX_SPAN_S
+                    }
+                    _ => true,
+                }
+        };
         match (t, v) {
-            (Some(t), Some(v))
-                if t.is_finite()
-                    && v.is_finite()
-                    && v >= 0.0
-                    && rows.last().is_none_or(|&(p, _)| t > p) =>
-            {
-                rows.push((t, v))
-            }
+            (Some(t), Some(v)) if ok(t, v) => rows.push((t, v)),
             _ => bad += 1,
         }
     }
     Some((rows, bad))
 }
+
+/// Rows further apart than this (s) are malformed: a cycle is a continuous trace, and a
+/// time like `1e10` would otherwise ask for billions of interpolated seconds.
+pub const MAX_STEP_S: f64 = 3600.0;
+/// A cycle spans at most a week (s); later rows are malformed.
+pub const MAX_SPAN_S: f64 = 7.0 * 86_400.0;
+/// Speeds at or above this (km/h) are malformed.
+pub const MAX_SPEED_KMH: f64 = 500.0;
 
 /// The speed (m/s) at each whole second from the first row's time to the last's, by linear
 /// interpolation (a 1 Hz cycle comes back unchanged).
@@ -71,16 +82,42 @@ pub fn speeds_1hz(rows: &[(f64, f64)]) -> Vec<f64> {
 
 /// Fixes that drive a 1 Hz speed trace (m/s), from `start_ns` (UTC), at 10 Hz.
 pub fn fixes(speeds_1hz: &[f64], start_ns: u64) -> Vec<GnssFix> {
-    let mut out = vec![];
-    let mut x = 0.0;
-    let n = speeds_1hz.len();
-    if n == 0 {
-        return out;
+    CycleFixes::new(speeds_1hz.to_vec(), start_ns).collect()
+}
+
+/// [`fixes`] one at a time (an import streams them).
+pub struct CycleFixes {
+    speeds: Vec<f64>,
+    start_ns: u64,
+    k: usize,
+    x: f64,
+    prev_v: f64,
+}
+
+impl CycleFixes {
+    pub fn new(speeds_1hz: Vec<f64>, start_ns: u64) -> Self {
+        let prev_v = speeds_1hz.first().copied().unwrap_or(0.0);
+        Self {
+            speeds: speeds_1hz,
+            start_ns,
+            k: 0,
+            x: 0.0,
+            prev_v,
+        }
     }
-    let steps = (n - 1) * RATE_HZ as usize;
-    let dt = 1.0 / f64::from(RATE_HZ);
-    let mut prev_v = speeds_1hz[0];
-    for k in 0..=steps {
+}
+
+impl Iterator for CycleFixes {
+    type Item = GnssFix;
+    fn next(&mut self) -> Option<GnssFix> {
+        let speeds_1hz = &self.speeds;
+        let n = speeds_1hz.len();
+        if n == 0 || self.k > (n - 1) * RATE_HZ as usize {
+            return None;
+        }
+        let (k, start_ns) = (self.k, self.start_ns);
+        self.k += 1;
+        let dt = 1.0 / f64::from(RATE_HZ);
         let i = k / RATE_HZ as usize;
         let f = (k % RATE_HZ as usize) as f64 * dt;
         let v = match speeds_1hz.get(i + 1) {
@@ -88,12 +125,12 @@ pub fn fixes(speeds_1hz: &[f64], start_ns: u64) -> Vec<GnssFix> {
             None => speeds_1hz[i],
         };
         if k > 0 {
-            x += 0.5 * (prev_v + v) * dt;
+            self.x += 0.5 * (self.prev_v + v) * dt;
         }
-        prev_v = v;
+        self.prev_v = v;
         let lon = ORIGIN_LON_DEG
-            + (x / (EARTH_RADIUS_M * ORIGIN_LAT_DEG.to_radians().cos())).to_degrees();
-        out.push(GnssFix {
+            + (self.x / (EARTH_RADIUS_M * ORIGIN_LAT_DEG.to_radians().cos())).to_degrees();
+        Some(GnssFix {
             protocol: "cycle-csv".into(),
             utc_ns: Some(start_ns + (k as u64) * 1_000_000_000 / u64::from(RATE_HZ)),
             satellites: Some(12),
@@ -105,9 +142,8 @@ pub fn fixes(speeds_1hz: &[f64], start_ns: u64) -> Vec<GnssFix> {
             heading_deg: Some(90.0),
             vertical_velocity_mps: Some(0.0),
             ..Default::default()
-        });
+        })
     }
-    out
 }
 
 #[cfg(test)]
@@ -121,6 +157,9 @@ mod tests {
         assert_eq!(bad, 3);
         assert!(parse("a,b\n1,2\n").is_none());
         assert_eq!(speeds_1hz(&rows), [0.0, 1.0, 1.5, 2.0]);
+        // A time far beyond the previous row is malformed, not billions of seconds.
+        let (rows, bad) = parse("time_s,speed_kmh\n0,0\n1,3\n1e10,5\n2,4\n").unwrap();
+        assert_eq!((rows.len(), bad), (3, 1));
     }
 
     #[test]

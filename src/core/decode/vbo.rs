@@ -10,7 +10,7 @@
 //! numeric column is kept in `GnssFix::extra` under its column name.
 
 use crate::core::event::GnssFix;
-use crate::core::time::resolve_time_of_day;
+use crate::core::time::{resolve_following, resolve_time_of_day};
 
 /// A parsed file.
 #[derive(Debug, Default, Clone)]
@@ -55,6 +55,9 @@ pub fn parse_created(line: &str) -> Option<u64> {
         return None;
     }
     let days = days_from_civil(year, month, day);
+    if civil_from_days(days) != (year, month, day) {
+        return None; // 30 February and the like
+    }
     let secs = days * 86_400 + h * 3600 + mi * 60 + s;
     u64::try_from(secs).ok().map(|s| s * 1_000_000_000)
 }
@@ -78,39 +81,80 @@ pub fn parse_time(s: &str) -> Option<f64> {
 /// Parse a whole file.
 pub fn parse(bytes: &[u8]) -> VboFile {
     let text = decode_text(bytes);
-    let mut out = VboFile::default();
-    let mut section = String::new();
-    let mut header: Vec<String> = vec![];
-    let mut vel_factor = 1.0 / 3.6; // km/h unless the header says otherwise
-    for (i, raw) in text.lines().enumerate() {
-        let line = raw.trim_end_matches(['\r', ' ', '\t']);
-        if i == 0 && line.trim_start().starts_with("File created") {
-            out.created_ns = parse_created(line);
-            continue;
+    let mut p = VboParser::default();
+    for line in text.lines() {
+        if let Some(f) = p.line(line) {
+            p.file.fixes.push(f);
+        }
+    }
+    p.file
+}
+
+/// A `.vbo` parser fed one line at a time (an import streams files of any size through it;
+/// [`parse`] feeds it a whole file). `file` holds the header facts and counts; fixes are
+/// returned by [`VboParser::line`].
+#[derive(Debug, Clone)]
+pub struct VboParser {
+    pub file: VboFile,
+    section: String,
+    vel_factor: f64,
+    lines: u64,
+    prev_utc: Option<u64>,
+}
+
+impl Default for VboParser {
+    fn default() -> Self {
+        Self {
+            file: VboFile::default(),
+            section: String::new(),
+            vel_factor: 1.0 / 3.6, // km/h unless the header says otherwise
+            lines: 0,
+            prev_utc: None,
+        }
+    }
+}
+
+impl VboParser {
+    /// Bytes of one line (UTF-8 when valid, else Latin-1).
+    pub fn line_bytes(&mut self, raw: &[u8]) -> Option<GnssFix> {
+        match std::str::from_utf8(raw) {
+            Ok(s) => self.line(s),
+            Err(_) => self.line(&decode_text(raw)),
+        }
+    }
+
+    /// One line; the fix when it is a usable data row.
+    pub fn line(&mut self, raw: &str) -> Option<GnssFix> {
+        let first = self.lines == 0;
+        self.lines += 1;
+        let line = raw.trim_end_matches(['\r', '\n', ' ', '\t']);
+        if first && line.trim_start().starts_with("File created") {
+            self.file.created_ns = parse_created(line);
+            return None;
         }
         let t = line.trim();
         if t.starts_with('[') && t.ends_with(']') {
-            section = t[1..t.len() - 1].to_ascii_lowercase();
-            continue;
+            self.section = t[1..t.len() - 1].to_ascii_lowercase();
+            return None;
         }
         if t.is_empty() {
-            continue;
+            return None;
         }
-        match section.as_str() {
+        match self.section.as_str() {
             "header" => {
                 let h = t.to_ascii_lowercase();
                 if h.starts_with("velocity") {
                     if h.contains("mph") {
-                        vel_factor = 0.447_04;
+                        self.vel_factor = 0.447_04;
                     } else if h.contains("knot") {
-                        vel_factor = 1852.0 / 3600.0;
+                        self.vel_factor = 1852.0 / 3600.0;
                     }
                 }
-                header.push(h);
+                None
             }
             "column names" => {
                 let mut seen = std::collections::HashMap::<String, u32>::new();
-                out.columns = t
+                self.file.columns = t
                     .split_whitespace()
                     .map(|c| {
                         let n = seen.entry(c.to_string()).or_insert(0);
@@ -122,31 +166,33 @@ pub fn parse(bytes: &[u8]) -> VboFile {
                         }
                     })
                     .collect();
+                None
             }
             "data" => {
-                out.rows += 1;
-                match parse_row(&out.columns, t, vel_factor) {
+                self.file.rows += 1;
+                match parse_row(&self.file.columns, t, self.vel_factor) {
                     Some(mut f) => {
-                        if let (Some(tod), Some(c)) = (f.time_of_day_s, out.created_ns) {
-                            f.utc_ns = resolve_time_of_day(tod, c);
+                        // The date: the creation line's for the first row, then each row's
+                        // follows the previous one (rows cross UTC midnight).
+                        if let Some(tod) = f.time_of_day_s {
+                            f.utc_ns = match (self.prev_utc, self.file.created_ns) {
+                                (Some(p), _) => resolve_following(tod, p),
+                                (None, Some(c)) => resolve_time_of_day(tod, c),
+                                (None, None) => None,
+                            };
                         }
-                        out.fixes.push(f);
+                        self.prev_utc = f.utc_ns.or(self.prev_utc);
+                        Some(f)
                     }
-                    None => out.malformed_rows += 1,
+                    None => {
+                        self.file.malformed_rows += 1;
+                        None
+                    }
                 }
             }
-            _ => {}
+            _ => None,
         }
     }
-    // Rows cross UTC midnight: keep each fix's date following the previous one.
-    let mut prev: Option<u64> = None;
-    for f in out.fixes.iter_mut() {
-        if let (Some(tod), Some(p)) = (f.time_of_day_s, prev) {
-            f.utc_ns = resolve_time_of_day(tod, p);
-        }
-        prev = f.utc_ns.or(prev);
-    }
-    out
 }
 
 fn parse_row(columns: &[String], line: &str, vel_factor: f64) -> Option<GnssFix> {
@@ -163,6 +209,10 @@ fn parse_row(columns: &[String], line: &str, vel_factor: f64) -> Option<GnssFix>
             "time" => f.time_of_day_s = Some(parse_time(v)?),
             "sats" => {
                 let s: f64 = v.parse().ok()?;
+                // One byte: the count in the low 6 bits, flags above (anything else is noise).
+                if !(0.0..=255.0).contains(&s) || s.fract() != 0.0 {
+                    return None;
+                }
                 f.satellites = Some(s as u32 & 0x3f);
             }
             "lat" => f.latitude_deg = Some(v.parse::<f64>().ok()? / 60.0),
@@ -178,7 +228,7 @@ fn parse_row(columns: &[String], line: &str, vel_factor: f64) -> Option<GnssFix>
             }
         }
     }
-    if f.latitude_deg.is_none() || f.longitude_deg.is_none() {
+    if f.latitude_deg.is_none() || f.longitude_deg.is_none() || f.implausible().is_some() {
         return None;
     }
     Some(f)
@@ -249,6 +299,8 @@ mod tests {
         // 2025-08-01 14:52:19 UTC
         assert_eq!(a / 1_000_000_000, 1_754_059_939);
         assert!(parse_created("File created on 41/08/2025 @ 14:52").is_none());
+        assert!(parse_created("File created on 30/02/2025 @ 14:52").is_none());
+        assert!(parse_created("File created on 29/02/2024 @ 14:52").is_some());
     }
 
     #[test]

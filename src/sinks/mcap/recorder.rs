@@ -1088,6 +1088,7 @@ mod tests {
             r.write(&fix_env(i));
         }
         let active = r.current_file().unwrap().to_path_buf();
+        r._lock = None; // a killed process's lock goes with it
         std::mem::forget(r); // like SIGKILL: nothing more is written
         let (r2, reports) =
             Recorder::start(RecorderConfig::new(dir.path()), BTreeMap::new()).unwrap();

@@ -196,9 +196,10 @@ fn default_bind() -> String {
     "127.0.0.1:8765".into()
 }
 
-/// Vehicle parameters (the study's Table 2 by default).
+/// Vehicle parameters (the study's Table 2 by default; a partial `[vehicle]` table takes the
+/// keys it does not give from Table 2).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Vehicle {
     pub name: String,
     pub mass_vehicle_kg: f64,
@@ -222,15 +223,23 @@ fn default_eff() -> f64 {
 }
 
 impl Default for Vehicle {
+    /// The study's Table 2 (= config/vehicle-bajaj-re.toml, tested).
     fn default() -> Self {
-        #[derive(Deserialize)]
-        struct W {
-            vehicle: Vehicle,
+        Self {
+            name: "Bajaj RE 4S CNG".into(),
+            mass_vehicle_kg: 350.0,
+            mass_payload_kg: 350.0,
+            wheel_radius_m: 0.2365,
+            g_mps2: 9.81,
+            crr: 0.0109,
+            air_density_kgpm3: 1.2,
+            cd: 0.4792,
+            frontal_area_m2: 2.09,
+            wind_mps: 2.0,
+            rotational_inertia_factor: 1.04,
+            gear_ratios: vec![24.0, 14.5, 9.8, 7.0],
+            driveline_efficiency: 0.9,
         }
-        // The built-in file is part of the binary and covered by a test.
-        toml::from_str::<W>(BUILTIN_VEHICLE)
-            .map(|w| w.vehicle)
-            .unwrap_or_else(|e| panic!("built-in vehicle file is invalid: {e}"))
     }
 }
 
@@ -331,7 +340,10 @@ impl Config {
                 }],
             }
         })?;
-        let base = file.parent().unwrap_or(Path::new("."));
+        let base = match file.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
         if let Some(can) = cfg.can.as_mut()
             && let Some(d) = can.dbc.as_mut()
             && d.is_relative()
@@ -495,13 +507,70 @@ impl Config {
         for (key, msg) in self.cycle.problems() {
             bad("cycle", key, msg);
         }
+        if !(v.driveline_efficiency.is_finite()
+            && v.driveline_efficiency > 0.0
+            && v.driveline_efficiency <= 1.0)
+        {
+            bad(
+                "vehicle",
+                "driveline_efficiency",
+                format!(
+                    "{} is out of range; use 0 < value <= 1 (a fraction, e.g. 0.9)",
+                    v.driveline_efficiency
+                ),
+            );
+        }
         let c = &self.coastdown;
-        if !(c.min_v2_ratio > 1.0 && c.min_duration_s > 0.0 && c.max_precision_pct > 0.0) {
+        if !(c.min_v2_ratio.is_finite() && c.min_v2_ratio > 1.0) {
             bad(
                 "coastdown",
                 "min_v2_ratio",
-                "min_v2_ratio must exceed 1, min_duration_s and max_precision_pct be positive"
-                    .into(),
+                format!("{} must exceed 1", c.min_v2_ratio),
+            );
+        }
+        for (k, x) in [
+            ("min_duration_s", c.min_duration_s),
+            ("max_precision_pct", c.max_precision_pct),
+        ] {
+            if !(x.is_finite() && x > 0.0) {
+                bad("coastdown", k, format!("{x} must be a positive number"));
+            }
+        }
+        if !(c.torque_max_nm.is_finite() && c.torque_max_nm >= 0.0) {
+            bad(
+                "coastdown",
+                "torque_max_nm",
+                format!("{} must be a number >= 0 (N·m)", c.torque_max_nm),
+            );
+        }
+        if !(c.heading_tol_deg.is_finite() && c.heading_tol_deg > 0.0 && c.heading_tol_deg <= 180.0)
+        {
+            bad(
+                "coastdown",
+                "heading_tol_deg",
+                format!(
+                    "{} is out of range; use 0 < value <= 180",
+                    c.heading_tol_deg
+                ),
+            );
+        }
+        if c.min_pairs == 0 {
+            bad(
+                "coastdown",
+                "min_pairs",
+                "0 pairs cannot be judged; use at least 1 (the standards ask 3)".into(),
+            );
+        }
+        if let Some(r) = &self.recorder
+            && !valid_prefix(&r.prefix)
+        {
+            bad(
+                "recorder",
+                "prefix",
+                format!(
+                    "`{}` is not a plain file-name prefix; use letters, digits, `-`, `_` or `.` (no `/`, not starting with `.`)",
+                    r.prefix
+                ),
             );
         }
         if !(v.mass_payload_kg.is_finite() && v.mass_payload_kg >= 0.0) {
@@ -513,6 +582,15 @@ impl Config {
         }
         out
     }
+}
+
+/// A recording prefix is a plain name: it cannot climb out of the folder or into another.
+pub fn valid_prefix(p: &str) -> bool {
+    !p.is_empty()
+        && p.len() <= 64
+        && !p.starts_with('.')
+        && p.chars()
+            .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
 }
 
 /// Read a vehicle file (a TOML file with a `[vehicle]` table).
@@ -614,6 +692,52 @@ mod tests {
         let c = Config::from_str_at("", Path::new("c.toml")).unwrap();
         assert!(c.gnss.is_none() && c.can.is_none() && c.recorder.is_none());
         assert_eq!(c.vehicle, Vehicle::default());
+    }
+
+    #[test]
+    fn the_default_vehicle_is_the_shipped_table_2_file() {
+        assert_eq!(
+            load_vehicle(
+                &Path::new(env!("CARGO_MANIFEST_DIR")).join("config/vehicle-bajaj-re.toml")
+            )
+            .unwrap(),
+            Vehicle::default()
+        );
+    }
+
+    #[test]
+    fn partial_vehicle_and_motor_tables_take_the_rest_from_the_defaults() {
+        let c = Config::from_str_at(
+            "[vehicle]\nmass_vehicle_kg = 400.0\n[motor]\nrated_power_kw = 5.0\n",
+            Path::new("p.toml"),
+        )
+        .unwrap();
+        assert_eq!(c.vehicle.mass_vehicle_kg, 400.0);
+        assert_eq!(c.vehicle.cd, Vehicle::default().cd);
+        assert_eq!(c.motor.rated_power_kw, 5.0);
+        assert_eq!(c.motor.max_torque_nm, 14.8);
+    }
+
+    #[test]
+    fn values_that_break_a_run_are_rejected_at_their_keys() {
+        let text = "[vehicle]\ndriveline_efficiency = 7.0\n[coastdown]\nheading_tol_deg = -10\ntorque_max_nm = nan\nmin_pairs = 0\nmax_precision_pct = -1\n[recorder]\ndir = \"x\"\nprefix = \"../../escape\"\n";
+        let e = Config::from_str_at(text, Path::new("v.toml")).unwrap_err();
+        let s = e.to_string();
+        for (pos, key) in [
+            ("v.toml:2:", "vehicle.driveline_efficiency"),
+            ("v.toml:4:", "coastdown.heading_tol_deg"),
+            ("v.toml:5:", "coastdown.torque_max_nm"),
+            ("v.toml:6:", "coastdown.min_pairs"),
+            ("v.toml:7:", "coastdown.max_precision_pct"),
+            ("v.toml:10:", "recorder.prefix"),
+        ] {
+            assert!(
+                s.lines().any(|l| l.starts_with(pos) && l.contains(key)),
+                "{key} at {pos}: {s}"
+            );
+        }
+        assert!(!valid_prefix("a/b"));
+        assert!(valid_prefix("demo-1.x"));
     }
 
     #[test]

@@ -27,13 +27,32 @@ const DBC: &str = include_str!("../config/dyno.dbc");
 
 #[test]
 fn a_good_config_is_ok() {
-    // /dev/null stands for the serial device and `lo` for the CAN interface: both exist.
+    // /dev/null stands for the serial device (this machine has no CAN interface).
     let (code, out, err, _) = check(
-        "[gnss]\ndevice = \"/dev/null\"\n\n[can]\ninterface = \"lo\"\ndbc = \"dyno.dbc\"\n\n[can.signals]\ntorque = \"DynoTorque.EngineTorque\"\n\n[recorder]\ndir = \"rec\"\n",
-        &[("dyno.dbc", DBC)],
+        "[gnss]\ndevice = \"/dev/null\"\n\n[recorder]\ndir = \"rec\"\n",
+        &[],
     );
     assert_eq!(code, 0, "{out}{err}");
     assert!(out.ends_with(": ok\n"), "{out}");
+    // `lo` exists but is not CAN: refused by check-config and by run.
+    let (code, _, err, cfg) = check(
+        "[gnss]\ndevice = \"/dev/null\"\n\n[can]\ninterface = \"lo\"\ndbc = \"dyno.dbc\"\n\n[can.signals]\ntorque = \"DynoTorque.EngineTorque\"\n",
+        &[("dyno.dbc", DBC)],
+    );
+    assert_eq!(code, 1);
+    assert!(err.contains(":5:13: `lo` is not a CAN interface"), "{err}");
+    let run = Command::new(env!("CARGO_BIN_EXE_roadlog"))
+        .args(["run", "--config"])
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let e = String::from_utf8_lossy(&run.stderr);
+    assert_eq!(run.status.code(), Some(1), "{e}");
+    assert!(e.contains("not a CAN interface"), "{e}");
+    // A folder as the GNSS device.
+    let (code, _, err, _) = check("[gnss]\ndevice = \"/tmp\"\n", &[]);
+    assert_eq!(code, 1);
+    assert!(err.contains(":2:10: /tmp is a folder"), "{err}");
 }
 
 #[test]
@@ -63,12 +82,14 @@ fn every_named_thing_that_is_missing_is_reported_at_its_line() {
 #[test]
 fn a_broken_dbc_and_bad_values_are_reported() {
     let (code, _, err, cfg) = check(
-        "[can]\ninterface = \"lo\"\ndbc = \"broken.dbc\"\n",
+        "[can]\ninterface = \"nosuchcan9\"\ndbc = \"broken.dbc\"\n",
         &[("broken.dbc", "BO_ this is not a DBC")],
     );
     assert_eq!(code, 1);
     assert!(
-        err.starts_with(&format!("{}:3:7: ", cfg.display())),
+        err.lines()
+            .any(|l| l.starts_with(&format!("{}:3:7: ", cfg.display()))
+                && l.contains("line 1, column 5: expected message_id in `BO_ this is not a DBC`")),
         "{err}"
     );
     let (code, _, err, cfg) = check("[recorder]\ndir = \"x\"\nflush_interval_s = -1\n", &[]);
@@ -83,4 +104,63 @@ fn a_broken_dbc_and_bad_values_are_reported() {
     let (code, _, err, _) = check("[live]\nbind = 8765\n", &[]);
     assert_eq!(code, 1);
     assert!(err.contains(":2:8: "), "type error at the value: {err}");
+}
+
+#[test]
+fn a_latin1_dbc_is_read_and_parse_errors_name_the_line() {
+    let mut latin1 = DBC.as_bytes().to_vec();
+    // A unit with a Latin-1 degree sign, as real DBC files have.
+    let at = latin1
+        .windows(4)
+        .position(|w| w == b"\"Nm\"")
+        .expect("a unit in the DBC");
+    latin1.splice(at + 1..at + 3, [0xB0, b'C']);
+    let text =
+        "[gnss]\ndevice = \"/dev/null\"\n[can]\ninterface = \"nosuchcan9\"\ndbc = \"x.dbc\"\n";
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("x.dbc"), &latin1).unwrap();
+    let cfg = dir.path().join("roadlog.toml");
+    std::fs::write(&cfg, text).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_roadlog"))
+        .arg("check-config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("does not parse"), "{err}");
+    // A broken DBC: one line naming where and what was expected, no parser structs.
+    std::fs::write(dir.path().join("x.dbc"), "VERSION \"\"\n\nBO_ 100 Msg: 8 Vector__XXX\n SG_ x : 0|8@1+ (1,0) [0|255] \"\" Vector__XXX\nBO_ oops\n").unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_roadlog"))
+        .arg("check-config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    let line = err
+        .lines()
+        .find(|l| l.contains("does not parse"))
+        .unwrap_or_else(|| panic!("{err}"));
+    assert!(line.contains("line 5"), "{line}");
+    assert!(!line.contains("Pest") && !line.contains("{"), "{line}");
+}
+
+#[test]
+fn a_relative_dir_from_the_config_folder_is_checked_there() {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(
+        dir.path().join("roadlog.toml"),
+        "[recorder]\ndir = \"rec\"\n",
+    )
+    .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_roadlog"))
+        .current_dir(dir.path())
+        .args(["check-config", "roadlog.toml"])
+        .output()
+        .unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
 }

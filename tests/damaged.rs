@@ -388,3 +388,85 @@ fn a_closed_stdout_ends_quietly() {
         assert_ne!(out.status.code(), Some(101), "{args:?}: {err}");
     }
 }
+
+/// `analyze`'s replay check on what is not a whole, intact session: compare what it can,
+/// say what it skipped, never exit 4 for it.
+#[test]
+fn the_replay_check_compares_only_what_the_files_allow() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = bin()
+        .args([
+            "demo",
+            "--duration",
+            "4m",
+            "--speedup",
+            "max",
+            "--no-live",
+            "--quiet",
+        ])
+        .args([
+            "--start-unix-s",
+            "1700000000",
+            "--max-file-mb",
+            "1",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(out.status.success());
+    let files = common::mcaps(dir.path());
+    assert!(files.len() >= 3, "{files:?}");
+    let analyze = |args: &[&Path]| {
+        let o = bin().arg("analyze").args(args).output().unwrap();
+        (
+            o.status.code().unwrap(),
+            String::from_utf8_lossy(&o.stdout).into_owned(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    let all: Vec<&Path> = files.iter().map(|p| p.as_path()).collect();
+    let (code, so, _) = analyze(&all);
+    assert_eq!(code, 0, "{so}");
+    assert!(so.contains(" 0 differ"), "{so}");
+    // One file of the rotated session: not comparable, said so, exit 0.
+    let (code, so, se) = analyze(&[files[1].as_path()]);
+    assert_eq!(code, 0, "{so}{se}");
+    assert!(
+        so.contains("not compared: the files are splits [2]"),
+        "{so}"
+    );
+    // The same file twice: read once.
+    let (code, so, se) = analyze(&[
+        all[0],
+        all[1],
+        all[1],
+        all[2..].iter().copied().next().unwrap(),
+    ]);
+    let _ = &so;
+    assert!(se.contains("given twice"), "{se}");
+    assert_ne!(code, 4, "{so}{se}");
+    // A session whose last file was cut (a crash) and then recovered: the prefix compares.
+    let last = files.last().unwrap();
+    let bytes = std::fs::read(last).unwrap();
+    let cut = dir.path().join("cut.mcap.active");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let rec = dir.path().join("cut.recovered.mcap");
+    let r = run(&["recover", "--output", rec.to_str().unwrap()], &cut);
+    assert_eq!(r.code, 3, "{}", r.stdout);
+    let mut session: Vec<&Path> = all[..all.len() - 1].to_vec();
+    session.push(&rec);
+    let (code, so, se) = analyze(&session);
+    assert_eq!(code, 0, "{so}{se}");
+    assert!(so.contains(" 0 differ"), "{so}");
+    assert!(
+        so.contains("not compared: ") && so.contains("recovered"),
+        "{so}"
+    );
+    // The cut file itself: exit 3 (its tail is lost), the prefix compares.
+    let mut session: Vec<&Path> = all[..all.len() - 1].to_vec();
+    session.push(&cut);
+    let (code, so, se) = analyze(&session);
+    assert_eq!(code, 3, "{so}{se}");
+    assert!(so.contains(" 0 differ"), "{so}");
+}

@@ -576,9 +576,16 @@ fn bad_input_gets_one_clear_line() {
     let cut = dir.path().join("cut.mcap");
     let data = std::fs::read(&s.files[0]).unwrap();
     std::fs::write(&cut, &data[..data.len() / 2]).unwrap();
-    let out = report_ok(&[cut], &dir.path().join("r2"));
+    let out = bin()
+        .arg("report")
+        .arg(&cut)
+        .arg("--out")
+        .arg(dir.path().join("r2"))
+        .output()
+        .unwrap();
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(err.contains("cut.mcap ends early"), "{err}");
+    assert_eq!(out.status.code(), Some(3), "exit 3: data were lost; {err}");
+    assert!(err.contains("cut.mcap: damaged from byte"), "{err}");
     let html = read(&dir.path().join("r2/index.html"));
     assert!(html.contains("<table id=\"files\">"));
 }

@@ -15,7 +15,8 @@ use crate::core::analysis::{Analyses, AnalysisSetup, Output, Report};
 use crate::core::codec;
 use crate::core::event::Envelope;
 use crate::core::event::Payload;
-use crate::sources::mcap_read::{McapFile, read_metadata};
+use crate::sinks::mcap::recover::RECOVERY_METADATA;
+use crate::sources::mcap_read::{Item, McapFile, read_metadata};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -49,6 +50,81 @@ pub struct ReplayCheck {
     pub recomputed: u64,
     pub differing: u64,
     pub first_difference: Option<String>,
+    /// What was not compared, and why (the files are not a whole session, or it lost its
+    /// tail): `None` when everything was compared.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub skipped: Option<String>,
+}
+
+/// How much of the replay check the files allow.
+#[derive(Debug, Clone, PartialEq)]
+enum CheckScope {
+    /// A whole session, every file intact: every message compared.
+    Whole,
+    /// A whole session up to a lost tail: the recorded messages are compared, the messages
+    /// recomputed past them are not (their live counterparts were lost).
+    Prefix(String),
+    /// Not comparable (why).
+    None(String),
+}
+
+/// The scope the files' metadata allows (before reading them): one session, splits 1..N.
+fn session_scope(files: &[PathBuf]) -> CheckScope {
+    let mut sessions = std::collections::BTreeSet::new();
+    let mut splits = vec![];
+    for f in files {
+        let m = read_metadata(f).unwrap_or_default();
+        let (Some(session), Some(split)) = (m.get("session"), m.get("split")) else {
+            continue; // an import or an older file: nothing to say
+        };
+        sessions.insert((m.get("host").cloned().unwrap_or_default(), session.clone()));
+        splits.push(split.parse::<u32>().unwrap_or(0));
+    }
+    if sessions.len() > 1 {
+        return CheckScope::None(format!(
+            "the files are {} sessions; the live analyses started afresh in each",
+            sessions.len()
+        ));
+    }
+    splits.sort_unstable();
+    if !splits.is_empty() && splits != (1..=splits.len() as u32).collect::<Vec<_>>() {
+        return CheckScope::None(format!(
+            "the files are splits {splits:?} of the session, not 1..{}: the live analyses' state at the first file's start is not in them",
+            splits.len()
+        ));
+    }
+    CheckScope::Whole
+}
+
+/// `files` without repeats (the same file, or the same session and split twice), and a note
+/// for each repeat.
+fn without_repeats(files: &[PathBuf]) -> (Vec<PathBuf>, Vec<String>) {
+    let mut seen = std::collections::BTreeSet::new();
+    let mut out = vec![];
+    let mut notes = vec![];
+    for f in files {
+        let m = read_metadata(f).unwrap_or_default();
+        let key = match (m.get("session"), m.get("split")) {
+            (Some(s), Some(p)) => format!(
+                "{}\0{s}\0{p}\0{}",
+                m.get("host").map_or("", |h| h.as_str()),
+                m.get("software").map_or("", |h| h.as_str())
+            ),
+            _ => std::fs::canonicalize(f)
+                .unwrap_or_else(|_| f.clone())
+                .display()
+                .to_string(),
+        };
+        if seen.insert(key) {
+            out.push(f.clone());
+        } else {
+            notes.push(format!(
+                "{}: the same recording given twice; read once",
+                f.display()
+            ));
+        }
+    }
+    (out, notes)
 }
 
 /// The result of an analysis run over files.
@@ -58,6 +134,8 @@ pub struct Analysis {
     pub check: Option<ReplayCheck>,
     pub trace_1hz: Vec<(i64, f64)>,
     pub unfinished: Vec<(PathBuf, String)>,
+    /// Warnings that are not data loss (a file given twice).
+    pub notes: Vec<String>,
     /// What each file held (in recording order).
     pub files: Vec<FileSpan>,
     /// The first fix's time (s): the results' `*_s` times count from it.
@@ -141,20 +219,39 @@ impl Comparer {
         t.settle();
     }
 
+    /// Whether the live session's final report is among the recorded messages.
+    fn recorded_the_end(&self) -> bool {
+        self.topics
+            .get("/analysis/report")
+            .is_some_and(|t| t.n_recorded > 0)
+    }
+
     fn any_recorded(&self) -> bool {
         self.topics.values().any(|t| t.n_recorded > 0)
     }
 
-    /// Totals over the topics; the first difference in `TOPICS` order.
-    fn finish(self) -> ReplayCheck {
+    /// Totals over the topics; the first difference in `TOPICS` order. With a prefix scope,
+    /// messages recomputed past the recorded ones are not differences.
+    fn finish(self, scope: &CheckScope) -> ReplayCheck {
         let mut c = ReplayCheck::default();
+        let mut not_compared = 0;
         for topic in crate::core::analysis::TOPICS {
             let Some(t) = self.topics.get(topic) else {
                 continue;
             };
             c.recorded += t.n_recorded;
             c.recomputed += t.n_recomputed;
-            let n_diff = t.differing + t.n_recorded.abs_diff(t.n_recomputed);
+            let extra = t.n_recomputed.saturating_sub(t.n_recorded);
+            let missing = t.n_recorded.saturating_sub(t.n_recomputed);
+            let n_diff = t.differing
+                + missing
+                + match scope {
+                    CheckScope::Prefix(_) => {
+                        not_compared += extra;
+                        0
+                    }
+                    _ => extra,
+                };
             if n_diff > 0 && c.first_difference.is_none() {
                 c.first_difference = Some(match t.first_differing {
                     Some(i) => format!("{topic} message {i} differs"),
@@ -166,8 +263,27 @@ impl Comparer {
             }
             c.differing += n_diff;
         }
+        if let CheckScope::Prefix(why) = scope {
+            c.skipped = Some(format!(
+                "{not_compared} recomputed messages past the recorded ones not compared: {why}"
+            ));
+        }
         c
     }
+}
+
+/// Narrow the replay check for a file that lost data: a lost tail of the last file leaves a
+/// comparable prefix, anything else leaves nothing comparable.
+fn narrow(scope: &mut CheckScope, file: &Path, tail_of_last: bool, what: &str) {
+    let why = format!("{} is {what}", file.display());
+    *scope = match std::mem::replace(scope, CheckScope::Whole) {
+        CheckScope::None(w) => CheckScope::None(w),
+        _ if !tail_of_last => {
+            CheckScope::None(format!("{why}, and what it lost is not only its tail"))
+        }
+        CheckScope::Prefix(w) => CheckScope::Prefix(w),
+        CheckScope::Whole => CheckScope::Prefix(format!("{why} (its tail was lost)")),
+    };
 }
 
 /// The setup recorded in the first file that has one.
@@ -212,8 +328,13 @@ pub fn analyze_files_with(
     setup: Option<AnalysisSetup>,
     collect: &Collect,
 ) -> anyhow::Result<Analysis> {
+    let (files, notes) = without_repeats(files);
+    let files = &files[..];
     let recorded = recorded_setup(files);
     let compare = (setup.is_none() || setup == recorded) && !recorded_without_analyses(files);
+    let mut scope = session_scope(files);
+    let ordered = in_recording_order(files)?;
+    let last_file = ordered.last().cloned();
     let setup = setup.or(recorded).unwrap_or_else(|| AnalysisSetup {
         signals: super::demo::demo_signal_map(),
         ..Default::default()
@@ -228,14 +349,25 @@ pub fn analyze_files_with(
     let mut cmp = Comparer::default();
     let mut out = vec![];
     let mut unfinished = vec![];
-    for file in in_recording_order(files)? {
+    for file in ordered {
         let mut reader = McapFile::open(&file)?;
         let mut span = FileSpan {
             path: file.clone(),
             bytes: reader.len(),
             ..Default::default()
         };
-        while let Some(m) = reader.next_message() {
+        let is_last = Some(&file) == last_file.as_ref();
+        loop {
+            let m = match reader.next_item() {
+                None => break,
+                Some(Item::Message(m)) => m,
+                Some(Item::Metadata { name, metadata }) if name == RECOVERY_METADATA => {
+                    let tail = metadata.get("only_the_tail").is_some_and(|v| v == "true");
+                    narrow(&mut scope, &file, tail && is_last, "a recovered file");
+                    continue;
+                }
+                Some(_) => continue,
+            };
             span.messages += 1;
             span.first_log_ns.get_or_insert(m.log_time);
             span.last_log_ns = Some(m.log_time);
@@ -293,6 +425,10 @@ pub fn analyze_files_with(
                 out.clear();
             }
         }
+        if reader.report.lossy() {
+            let tail = reader.report.damage_only_at_tail(reader.data_limit());
+            narrow(&mut scope, &file, tail && is_last, "damaged");
+        }
         for p in reader.report.problems() {
             unfinished.push((file.clone(), p));
         }
@@ -314,13 +450,23 @@ pub fn analyze_files_with(
     for o in out.drain(..) {
         cmp.recomputed(o);
     }
-    let check = (compare && cmp.any_recorded()).then(|| cmp.finish());
+    let check = (compare && cmp.any_recorded()).then(|| match &scope {
+        CheckScope::None(why) => ReplayCheck {
+            skipped: Some(format!("not compared: {why}")),
+            ..Default::default()
+        },
+        CheckScope::Whole if !cmp.recorded_the_end() => cmp.finish(&CheckScope::Prefix(
+            "the session's end (its /analysis/report) is not in these files".into(),
+        )),
+        s => cmp.finish(s),
+    });
     Ok(Analysis {
         report: a.report(),
         setup,
         check,
         trace_1hz: a.trace_1hz().to_vec(),
         unfinished,
+        notes,
         files: spans,
         origin_s: a.origin_s(),
         coast_traces: a.coast_traces().to_vec(),
@@ -507,6 +653,9 @@ fn print_text(r: &Analysis, files: &[PathBuf]) {
                 .as_ref()
                 .map_or(String::new(), |d| format!(" (first: {d})"))
         );
+        if let Some(s) = &k.skipped {
+            println!("replay check: {s}");
+        }
     }
 }
 
@@ -536,6 +685,9 @@ pub fn run(a: AnalyzeArgs) -> anyhow::Result<u8> {
         print_text(&r, &a.files);
     }
     warn_skipped(&r.unfinished, "analysed what could be read");
+    for n in &r.notes {
+        eprintln!("roadlog: warning: {n}");
+    }
     Ok(match &r.check {
         _ if !r.unfinished.is_empty() => super::EXIT_LOSSY,
         Some(c) if c.differing > 0 => 4,
@@ -566,7 +718,7 @@ mod tests {
         c.recorded(state("idle"));
         c.recomputed(state("idle"));
         c.recorded(state("idle"));
-        let k = c.finish();
+        let k = c.finish(&CheckScope::Whole);
         assert_eq!((k.recorded, k.recomputed, k.differing), (3, 3, 1));
         assert_eq!(
             k.first_difference.as_deref(),
@@ -576,7 +728,7 @@ mod tests {
         c.recorded(state("idle"));
         c.recorded(state("idle"));
         c.recomputed(state("idle"));
-        let k = c.finish();
+        let k = c.finish(&CheckScope::Whole);
         assert_eq!(k.differing, 1);
         assert_eq!(
             k.first_difference.as_deref(),
@@ -585,6 +737,6 @@ mod tests {
         let mut c = Comparer::default();
         c.recorded(state("idle"));
         c.recomputed(state("idle"));
-        assert_eq!(c.finish().differing, 0);
+        assert_eq!(c.finish(&CheckScope::Whole).differing, 0);
     }
 }

@@ -14,6 +14,37 @@ pub struct CheckConfigArgs {
     pub file: PathBuf,
 }
 
+/// `ARPHRD_CAN`: the link type of CAN interfaces in /sys/class/net/IF/type.
+pub const CAN_LINK_TYPE: &str = "280";
+
+/// Why a config cannot run at all (not merely "not plugged in yet"): a CAN interface that is
+/// not CAN (`lo`), a GNSS device that is a folder. `run` refuses these at once instead of
+/// retrying forever.
+pub fn fatal_problem(cfg: &Config) -> Option<String> {
+    if let Some(g) = &cfg.gnss
+        && g.device.is_dir()
+    {
+        return Some(format!(
+            "[gnss] device {} is a folder, not a serial device",
+            g.device.display()
+        ));
+    }
+    if let Some(c) = &cfg.can {
+        let t =
+            std::fs::read_to_string(Path::new("/sys/class/net").join(&c.interface).join("type"));
+        if let Ok(t) = t
+            && t.trim() != CAN_LINK_TYPE
+        {
+            return Some(format!(
+                "[can] interface `{}` is not a CAN interface (link type {}); name a CAN interface such as can0",
+                c.interface,
+                t.trim()
+            ));
+        }
+    }
+    None
+}
+
 /// Every problem of a config file (empty: it is fine).
 pub fn check(file: &Path) -> Vec<String> {
     let cfg = match Config::load(file) {
@@ -32,13 +63,13 @@ pub fn check(file: &Path) -> Vec<String> {
     };
     if let Some(can) = &cfg.can {
         match &can.dbc {
-            Some(p) => match std::fs::read_to_string(p) {
+            Some(p) => match std::fs::read(p) {
                 Err(e) => bad(
                     "can",
                     "dbc",
                     format!("{}: cannot read the DBC: {e}", p.display()),
                 ),
-                Ok(t) => match DbcDecoder::from_text(&t) {
+                Ok(t) => match DbcDecoder::from_bytes(&t) {
                     Err(e) => bad("can", "dbc", format!("{}: {e}", p.display())),
                     Ok(d) => {
                         for (key, q) in can.signals.named() {
@@ -65,7 +96,20 @@ pub fn check(file: &Path) -> Vec<String> {
                 }
             }
         }
-        if !Path::new("/sys/class/net").join(&can.interface).exists() {
+        let sys = Path::new("/sys/class/net").join(&can.interface);
+        let kind = std::fs::read_to_string(sys.join("type")).ok();
+        if sys.exists() && kind.as_deref().map(str::trim) != Some(CAN_LINK_TYPE) {
+            bad(
+                "can",
+                "interface",
+                format!(
+                    "`{}` is not a CAN interface (link type {}, CAN is {CAN_LINK_TYPE}); name a can0/vcan0-like interface (ip -details link show)",
+                    can.interface,
+                    kind.as_deref().map_or("unknown", str::trim)
+                ),
+            );
+        }
+        if !sys.exists() {
             bad(
                 "can",
                 "interface",
@@ -75,6 +119,18 @@ pub fn check(file: &Path) -> Vec<String> {
                 ),
             );
         }
+    }
+    if let Some(g) = &cfg.gnss
+        && g.device.is_dir()
+    {
+        bad(
+            "gnss",
+            "device",
+            format!(
+                "{} is a folder, not a serial device (e.g. /dev/ttyUSB0 or a /dev/serial/by-id/ name)",
+                g.device.display()
+            ),
+        );
     }
     if let Some(g) = &cfg.gnss
         && !g.device.exists()

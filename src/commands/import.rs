@@ -494,9 +494,9 @@ pub fn run(a: ImportArgs) -> anyhow::Result<u8> {
     }
     let dbc = match &a.dbc {
         Some(p) => {
-            let text = std::fs::read_to_string(p)
+            let bytes = std::fs::read(p)
                 .with_context(|| format!("{}: cannot read the DBC", p.display()))?;
-            Some(DbcDecoder::from_text(&text).with_context(|| format!("{}", p.display()))?)
+            Some(DbcDecoder::from_bytes(&bytes).with_context(|| format!("{}", p.display()))?)
         }
         None => None,
     };

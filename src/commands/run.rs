@@ -29,13 +29,16 @@ pub struct RunArgs {
 
 pub fn run(a: RunArgs) -> anyhow::Result<u8> {
     let cfg = Config::load(&a.config)?;
+    if let Some(why) = super::check_config::fatal_problem(&cfg) {
+        anyhow::bail!("{}: {why}", a.config.display());
+    }
     let dbc = match cfg.can.as_ref().and_then(|c| c.dbc.as_ref()) {
         Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| {
+            let bytes = std::fs::read(p).with_context(|| {
                 format!("{}: cannot read the DBC named by [can] dbc", p.display())
             })?;
             Some(
-                DbcDecoder::from_text(&text)
+                DbcDecoder::from_bytes(&bytes)
                     .with_context(|| format!("{}: [can] dbc", p.display()))?,
             )
         }

@@ -251,6 +251,11 @@ impl<R: Read + Seek> McapFile<R> {
         &self.path
     }
 
+    /// Where the data section ends (the summary's start, else the file's end).
+    pub fn data_limit(&self) -> u64 {
+        self.data_limit
+    }
+
     /// How far into the file reading has come (bytes).
     pub fn position(&self) -> u64 {
         self.pos
@@ -840,6 +845,35 @@ fn parse_channel(body: &[u8]) -> Option<(Channel, u16)> {
         },
         sid,
     ))
+}
+
+/// Every metadata record before the first message (name and entries).
+pub fn read_all_metadata(path: &Path) -> Vec<(String, BTreeMap<String, String>)> {
+    let mut out = vec![];
+    let Ok(mut r) = McapFile::open(path) else {
+        return out;
+    };
+    while let Some(item) = r.next_item() {
+        match item {
+            Item::Metadata { name, metadata } => out.push((name, metadata)),
+            Item::Message(_) => break,
+            _ => {}
+        }
+    }
+    out
+}
+
+impl ReadReport {
+    /// Whether every damaged region runs to the end of the data (a cut tail, as a crash
+    /// leaves): what was kept is then a complete prefix of the recording.
+    pub fn damage_only_at_tail(&self, data_end: u64) -> bool {
+        self.orphan_messages == 0
+            && match self.damage.as_slice() {
+                [] => true,
+                [d] => d.end >= data_end,
+                _ => false,
+            }
+    }
 }
 
 /// The `roadlog` metadata record of a file (written right after the header), if any.

@@ -11,8 +11,9 @@
 
 use serde::{Deserialize, Serialize};
 
+/// A partial `[motor]` table takes the keys it does not give from the study's motor.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(deny_unknown_fields, default)]
 pub struct Motor {
     pub name: String,
     pub voltage_v: f64,

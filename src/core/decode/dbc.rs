@@ -51,14 +51,54 @@ pub struct DbcDecoder {
 
 #[derive(Debug, thiserror::Error)]
 pub enum DbcLoadError {
-    #[error("DBC does not parse: {0}")]
+    #[error("the DBC does not parse: {0}")]
     Parse(String),
 }
 
+/// A parse error in one line: where, what was expected, and the line itself (the parser's
+/// own message spans several lines with a caret drawing).
+fn describe_parse_error(e: &can_dbc::DbcError) -> String {
+    let full = e.to_string();
+    let mut at = None;
+    let mut expected = None;
+    let mut text = None;
+    for l in full.lines() {
+        let t = l.trim();
+        if let Some(pos) = t.strip_prefix("--> ") {
+            at = Some(pos.to_string());
+        } else if let Some(x) = t.strip_prefix("= ") {
+            expected = Some(x.to_string());
+        } else if let Some((num, rest)) = t.split_once(" | ")
+            && num.trim().parse::<u32>().is_ok()
+        {
+            text = Some(rest.trim().to_string());
+        }
+    }
+    match (at, expected) {
+        (Some(at), Some(x)) => {
+            let (line, col) = at.split_once(':').unwrap_or((&at, "?"));
+            format!(
+                "line {line}, column {col}: {x}{}",
+                text.map_or(String::new(), |t| format!(" in `{t}`"))
+            )
+        }
+        _ => full.lines().next().unwrap_or_default().to_string(),
+    }
+}
+
 impl DbcDecoder {
+    /// Compile a DBC file's bytes: UTF-8, or Latin-1 when not (real DBC files often carry a
+    /// `°` or `µ` in Latin-1).
+    pub fn from_bytes(bytes: &[u8]) -> Result<Self, DbcLoadError> {
+        match std::str::from_utf8(bytes) {
+            Ok(t) => Self::from_text(t),
+            Err(_) => Self::from_text(&crate::core::decode::vbo::decode_text(bytes)),
+        }
+    }
+
     /// Compile DBC text.
     pub fn from_text(text: &str) -> Result<Self, DbcLoadError> {
-        let dbc = Dbc::try_from(text).map_err(|e| DbcLoadError::Parse(format!("{e:?}")))?;
+        let dbc = Dbc::try_from(text).map_err(|e| DbcLoadError::Parse(describe_parse_error(&e)))?;
         let mut messages = HashMap::new();
         for m in &dbc.messages {
             let (id, extended) = match m.id {

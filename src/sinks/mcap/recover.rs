@@ -28,6 +28,9 @@ pub struct RecoverReport {
     pub lost: Vec<String>,
 }
 
+/// The metadata record a lossy recovery adds: `lost` (what) and `only_the_tail`.
+pub const RECOVERY_METADATA: &str = "roadlog-recovery";
+
 /// Where `recover` writes: `X.mcap.active` → `X.mcap`, anything else → `X.recovered.mcap`.
 pub fn output_path_for(input: &Path) -> PathBuf {
     let s = input.to_string_lossy();
@@ -143,6 +146,17 @@ pub fn recover_into<R: std::io::Read + std::io::Seek, W: std::io::Write + std::i
                 report.metadata += 1;
             }
         }
+    }
+    // Say in the output what it lost (a replay check can then compare only what it can).
+    if src.report.lossy() {
+        let tail = src.report.damage_only_at_tail(src.data_limit());
+        w.write_metadata(&Metadata {
+            name: RECOVERY_METADATA.into(),
+            metadata: std::collections::BTreeMap::from([
+                ("lost".to_string(), src.report.problems().join("; ")),
+                ("only_the_tail".to_string(), tail.to_string()),
+            ]),
+        })?;
     }
     report.was_complete = src.report.has_footer;
     report.chunks = src.report.chunks_read;

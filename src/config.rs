@@ -186,6 +186,13 @@ pub struct LiveConfig {
     /// Messages queued per client before its oldest are dropped.
     #[serde(default = "default_backlog")]
     pub backlog: usize,
+    /// Connections admitted at once (handshaking or connected); more are closed at once.
+    #[serde(default = "default_max_clients")]
+    pub max_clients: usize,
+}
+
+fn default_max_clients() -> usize {
+    crate::sinks::live_gate::DEFAULT_MAX_CLIENTS
 }
 
 fn default_backlog() -> usize {
@@ -469,6 +476,15 @@ impl Config {
                 "live",
                 "bind",
                 format!("`{}` is not HOST:PORT (e.g. 127.0.0.1:8765)", l.bind),
+            );
+        }
+        if let Some(l) = &self.live
+            && l.max_clients == 0
+        {
+            bad(
+                "live",
+                "max_clients",
+                "0 would admit nobody; use at least 1 (default 16)".into(),
             );
         }
         let v = &self.vehicle;

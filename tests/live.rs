@@ -298,3 +298,58 @@ fn watch_exits_cleanly_on_ctrl_c() {
         std::thread::sleep(Duration::from_millis(50));
     }
 }
+
+/// 200 sockets that send only `GET / HTTP/1.1\r\n` (no handshake) neither hold the server
+/// open nor lock a real client out: they are closed after the handshake timeout, the cap
+/// refuses the rest at once, and a real client then gets its data.
+#[test]
+fn sockets_without_a_handshake_cannot_lock_a_client_out() {
+    use std::io::{Read, Write};
+    let dir = tempfile::tempdir().unwrap();
+    let (mut child, url) = demo_with_live(dir.path(), &["--realtime", "--duration", "60s"]);
+    let addr = url.trim_start_matches("ws://").to_string();
+    let mut idle = vec![];
+    for _ in 0..200 {
+        let mut s = std::net::TcpStream::connect(&addr).unwrap();
+        let _ = s.write_all(b"GET / HTTP/1.1\r\n");
+        idle.push(s);
+    }
+    // Every idle socket is closed by the server within the timeout (+ margin).
+    std::thread::sleep(roadlog::sinks::live_gate::HANDSHAKE_TIMEOUT + Duration::from_secs(2));
+    let mut closed = 0;
+    for s in &mut idle {
+        s.set_read_timeout(Some(Duration::from_millis(200)))
+            .unwrap();
+        let mut b = [0u8; 16];
+        match s.read(&mut b) {
+            Ok(0) => closed += 1,
+            Err(e) if e.kind() == std::io::ErrorKind::ConnectionReset => closed += 1,
+            _ => {}
+        }
+    }
+    assert_eq!(closed, 200, "idle sockets still open");
+    let mut got = 0;
+    let ok = rt()
+        .block_on(ws_client::run(
+            &url,
+            |t| t == "/roadlog/status",
+            |m| {
+                let v: serde_json::Value = serde_json::from_slice(&m.data).unwrap_or_default();
+                if v["component"] == "live" {
+                    got += 1;
+                    let c = &v["counters"];
+                    let timeouts = c["handshake_timeouts"].as_f64().unwrap();
+                    let refused = c["refused_full"].as_f64().unwrap();
+                    // 16 admitted and timed out, the other 184 refused at once.
+                    assert_eq!(timeouts + refused, 200.0, "{v}");
+                    assert!(timeouts >= 16.0, "{v}");
+                    return Flow::Stop;
+                }
+                Flow::Continue
+            },
+        ))
+        .unwrap();
+    assert!(ok && got == 1, "the real client got the live status");
+    let _ = child.kill();
+    let _ = child.wait();
+}

@@ -161,7 +161,11 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
             record_unknown_can: true,
             live_print: !a.quiet,
             analyses: (!a.no_analysis).then_some(setup),
-            live: super::start_live((!a.no_live).then(|| a.live.clone()), 1024),
+            live: super::start_live(
+                (!a.no_live).then(|| a.live.clone()),
+                1024,
+                crate::sinks::live_gate::DEFAULT_MAX_CLIENTS,
+            ),
             systemd_notify: false,
         },
         Some(recorder),

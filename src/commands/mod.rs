@@ -39,9 +39,13 @@ pub fn parse_duration_s(s: &str) -> Result<f64, String> {
 
 /// Start the live server when a bind address is given. A failure (port in use, bad address)
 /// is reported and the run goes on without it: recording matters more than the live view.
-pub fn start_live(bind: Option<String>, backlog: usize) -> Option<crate::sinks::live::LiveSink> {
+pub fn start_live(
+    bind: Option<String>,
+    backlog: usize,
+    max_clients: usize,
+) -> Option<crate::sinks::live::LiveSink> {
     let bind = bind?;
-    match crate::sinks::live::LiveSink::start(&bind, backlog) {
+    match crate::sinks::live::LiveSink::start_with(&bind, backlog, max_clients) {
         Ok(l) => {
             // Machine-readable for tests and scripts (port 0 picks a port).
             eprintln!(

@@ -109,6 +109,11 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
                     .clone()
                     .or_else(|| cfg.live.as_ref().map(|l| l.bind.clone())),
                 cfg.live.as_ref().map_or(1024, |l| l.backlog),
+                cfg.live
+                    .as_ref()
+                    .map_or(crate::sinks::live_gate::DEFAULT_MAX_CLIENTS, |l| {
+                        l.max_clients
+                    }),
             ),
             systemd_notify: true,
         },

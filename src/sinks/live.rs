@@ -83,25 +83,46 @@ pub struct LiveSink {
     evict: Receiver<Envelope>,
     counters: Arc<Counters>,
     thread: Option<std::thread::JoinHandle<()>>,
+    gate: super::live_gate::Gate,
     pub addr: std::net::SocketAddr,
 }
 
 impl LiveSink {
-    /// Start the server on `bind` (`HOST:PORT`; port 0 picks one) with a per-client backlog.
+    /// Start the server on `bind` (`HOST:PORT`; port 0 picks one) with a per-client backlog
+    /// and the default connection cap.
     pub fn start(bind: &str, backlog: usize) -> anyhow::Result<Self> {
-        let addr: std::net::SocketAddr = bind.parse().map_err(|_| {
+        Self::start_with(bind, backlog, super::live_gate::DEFAULT_MAX_CLIENTS)
+    }
+
+    /// [`LiveSink::start`] admitting at most `max_clients` connections at once.
+    pub fn start_with(bind: &str, backlog: usize, max_clients: usize) -> anyhow::Result<Self> {
+        let public: std::net::SocketAddr = bind.parse().map_err(|_| {
             anyhow::anyhow!("live bind `{bind}` is not HOST:PORT (e.g. 127.0.0.1:8765)")
         })?;
         let ctx = foxglove::Context::new();
+        // The SDK listens on loopback only; the gate (live_gate.rs) is the public door.
         let server = foxglove::WebSocketServer::new()
             .name(format!("roadlog {}", crate::VERSION))
-            .bind(addr.ip().to_string(), addr.port())
+            .bind("127.0.0.1", 0)
             .context(&ctx)
             .message_backlog_size(backlog.max(1))
             .start_blocking()
             .map_err(|e| anyhow::anyhow!("live server on {bind}: {e}; is the port in use?"))?;
-        let addr = std::net::SocketAddr::new(addr.ip(), server.port());
+        let inner = std::net::SocketAddr::from(([127, 0, 0, 1], server.port()));
         let nodelay = set_listener_nodelay(server.port());
+        let gate = match super::live_gate::Gate::start(
+            public,
+            inner,
+            max_clients,
+            super::live_gate::HANDSHAKE_TIMEOUT,
+        ) {
+            Ok(g) => g,
+            Err(e) => {
+                let _ = server.stop();
+                return Err(e);
+            }
+        };
+        let addr = gate.addr;
         let (tx, rx) = crossbeam_channel::bounded(QUEUE);
         let rx_evict = rx.clone();
         let counters = Arc::new(Counters::default());
@@ -119,6 +140,7 @@ impl LiveSink {
             evict: rx_evict,
             counters,
             thread: Some(thread),
+            gate,
             addr,
         })
     }
@@ -162,6 +184,21 @@ impl LiveSink {
                     "channels".to_string(),
                     c.channels.load(Ordering::Relaxed) as f64,
                 ),
+                (
+                    "connections".to_string(),
+                    self.gate.counters.open.load(Ordering::Relaxed) as f64,
+                ),
+                (
+                    "refused_full".to_string(),
+                    self.gate.counters.refused_full.load(Ordering::Relaxed) as f64,
+                ),
+                (
+                    "handshake_timeouts".to_string(),
+                    self.gate
+                        .counters
+                        .handshake_timeouts
+                        .load(Ordering::Relaxed) as f64,
+                ),
             ]),
             detail: format!("ws://{}", self.addr),
         }
@@ -173,6 +210,7 @@ impl LiveSink {
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
+        self.gate.stop();
     }
 }
 

@@ -1,4 +1,5 @@
 //! Sinks: where the event stream goes — the MCAP recorder and the live WebSocket server.
 
 pub mod live;
+pub mod live_gate;
 pub mod mcap;

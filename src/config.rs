@@ -333,19 +333,94 @@ pub fn locate(text: &str, section: &str, key: &str) -> (usize, usize) {
     section_pos
 }
 
+fn toml_problem(text: &str, e: &toml::de::Error) -> Problem {
+    let (line, column) = e.span().map_or((1, 1), |s| line_col(text, s.start));
+    Problem {
+        line,
+        column,
+        message: e.message().trim().to_string(),
+    }
+}
+
+/// Every type and unknown-key error of a config that does not deserialize (serde stops at
+/// the first): each top-level section is deserialized alone (the other lines blanked, so
+/// line numbers stay), and within it the line of each error is blanked and the section tried
+/// again. A "missing field" caused by blanking a key that was wrong is not reported twice,
+/// and a blanked line that breaks the TOML itself (a multi-line value) ends that section.
+fn parse_problems(text: &str) -> Vec<Problem> {
+    if let Err(e) = toml::from_str::<toml::Table>(text) {
+        return vec![toml_problem(text, &e)]; // TOML syntax: one error, where it is
+    }
+    let lines: Vec<&str> = text.lines().collect();
+    // The top-level section each line belongs to ("" before the first header).
+    let mut owner = Vec::with_capacity(lines.len());
+    let mut current = String::new();
+    for l in &lines {
+        let t = l.trim_start();
+        if t.starts_with('[') {
+            let name = t.trim_start_matches('[');
+            current = name
+                .split(|c| c == '.' || c == ']')
+                .next()
+                .unwrap_or("")
+                .trim()
+                .to_string();
+        }
+        owner.push(current.clone());
+    }
+    let mut sections: Vec<&String> = owner.iter().collect();
+    sections.dedup();
+    let mut out: Vec<Problem> = vec![];
+    let mut seen = std::collections::BTreeSet::new();
+    for name in sections {
+        if !seen.insert(name.clone()) {
+            continue;
+        }
+        let mut masked: Vec<&str> = lines
+            .iter()
+            .zip(&owner)
+            .map(|(l, o)| if o == name { *l } else { "" })
+            .collect();
+        let mut blanked_keys: Vec<String> = vec![];
+        for _ in 0..lines.len() + 1 {
+            let t = masked.join("\n");
+            if toml::from_str::<toml::Table>(&t).is_err() {
+                break;
+            }
+            let Err(e) = toml::from_str::<Config>(&t) else {
+                break;
+            };
+            let p = toml_problem(&t, &e);
+            if blanked_keys
+                .iter()
+                .any(|k| p.message.contains(&format!("missing field `{k}`")))
+            {
+                break;
+            }
+            let i = p.line - 1;
+            let Some(line) = masked.get(i).copied() else {
+                break;
+            };
+            let is_header = line.trim_start().starts_with('[');
+            out.push(p);
+            if line.trim().is_empty() || is_header {
+                break;
+            }
+            blanked_keys.push(line.split('=').next().unwrap_or("").trim().to_string());
+            masked[i] = "";
+        }
+    }
+    out.sort_by_key(|p| (p.line, p.column));
+    out.dedup();
+    out
+}
+
 impl Config {
     /// Parse and validate config text; relative paths are resolved against `base_dir`.
     pub fn from_str_at(text: &str, file: &Path) -> Result<Self, ConfigError> {
-        let mut cfg: Config = toml::from_str(text).map_err(|e| {
-            let (line, column) = e.span().map_or((1, 1), |s| line_col(text, s.start));
-            ConfigError {
-                file: file.to_path_buf(),
-                problems: vec![Problem {
-                    line,
-                    column,
-                    message: e.message().trim().to_string(),
-                }],
-            }
+        let mut cfg: Config = toml::from_str(text).map_err(|_| ConfigError {
+            file: file.to_path_buf(),
+            problems: parse_problems(text),
         })?;
         let base = match file.parent() {
             Some(p) if !p.as_os_str().is_empty() => p,
@@ -624,16 +699,12 @@ pub fn load_vehicle(file: &Path) -> Result<Vehicle, ConfigError> {
             message: format!("cannot read the file: {e}"),
         }],
     })?;
-    let w: W = toml::from_str(&text).map_err(|e| {
-        let (line, column) = e.span().map_or((1, 1), |s| line_col(&text, s.start));
-        ConfigError {
-            file: file.to_path_buf(),
-            problems: vec![Problem {
-                line,
-                column,
-                message: e.message().trim().to_string(),
-            }],
-        }
+    let w: W = toml::from_str(&text).map_err(|e| ConfigError {
+        file: file.to_path_buf(),
+        problems: match parse_problems(&text) {
+            p if p.is_empty() => vec![toml_problem(&text, &e)],
+            p => p,
+        },
     })?;
     let cfg = Config {
         vehicle: w.vehicle,
@@ -754,6 +825,22 @@ mod tests {
         }
         assert!(!valid_prefix("a/b"));
         assert!(valid_prefix("demo-1.x"));
+    }
+
+    #[test]
+    fn every_type_and_unknown_key_error_is_reported_in_one_run() {
+        let text = "[gnss]\ndevice = 3\nbaudd = 9600\n[recorder]\ndir = \"x\"\nflush_interval_s = \"soon\"\nmax_file_mb = 5\n[live]\nbind = 7\n[nope]\na = 1\n";
+        let e = Config::from_str_at(text, Path::new("t.toml")).unwrap_err();
+        let at: Vec<usize> = e.problems.iter().map(|p| p.line).collect();
+        assert_eq!(at, [2, 3, 6, 9, 10], "{e}");
+        assert!(
+            e.problems[1].message.contains("unknown field `baudd`"),
+            "{e}"
+        );
+        assert!(
+            !e.to_string().contains("missing field"),
+            "no echo of a blanked key: {e}"
+        );
     }
 
     #[test]

@@ -164,3 +164,26 @@ fn a_relative_dir_from_the_config_folder_is_checked_there() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+#[test]
+fn every_type_and_unknown_key_error_in_one_run() {
+    let (code, _, err, cfg) = check(
+        "[gnss]\ndevice = 3\nbaudd = 9600\n\n[recorder]\ndir = \"rec\"\nflush_interval_s = \"soon\"\n\n[coastdown]\nmin_pairz = 3\n",
+        &[],
+    );
+    assert_eq!(code, 1);
+    let f = cfg.display().to_string();
+    let lines: Vec<&str> = err.lines().collect();
+    assert_eq!(lines.len(), 4, "{err}");
+    for (l, (pos, what)) in lines.iter().zip([
+        (":2:", "invalid type"),
+        (":3:1:", "unknown field `baudd`"),
+        (":7:", "invalid type"),
+        (":10:1:", "unknown field `min_pairz`"),
+    ]) {
+        assert!(
+            l.starts_with(&format!("{f}{pos}")) && l.contains(what),
+            "{l}\n{err}"
+        );
+    }
+}

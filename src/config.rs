@@ -360,7 +360,7 @@ fn parse_problems(text: &str) -> Vec<Problem> {
         if t.starts_with('[') {
             let name = t.trim_start_matches('[');
             current = name
-                .split(|c| c == '.' || c == ']')
+                .split(['.', ']'])
                 .next()
                 .unwrap_or("")
                 .trim()

@@ -612,6 +612,62 @@ fn configured_date_dates_vbox_fixes() {
     assert_eq!(utc, vec![1_539_850_800_000_000_000]);
 }
 
+/// `[gnss] date` pins the first fix's day; a real midnight moves later fixes to the next
+/// day, and a glitch frame's wild time of day moves nothing.
+#[test]
+fn configured_date_follows_a_real_midnight_and_ignores_glitches() {
+    use roadlog::core::decode::vbox3i::encode_frame;
+    use roadlog::core::event::{GnssFix, Payload};
+    use roadlog::core::time::ClockSample;
+    use roadlog::runtime::pipeline::{Input, Pipeline, PipelineOptions};
+    use roadlog::sinks::mcap::{Recorder, RecorderConfig};
+    let dir = tempfile::tempdir().unwrap();
+    let (rec, _) = Recorder::start(RecorderConfig::new(dir.path()), Default::default()).unwrap();
+    let noon = roadlog::config::parse_date_noon("2018-10-18").unwrap();
+    let mut p = Pipeline::new(
+        ClockSample {
+            mono_ns: 0,
+            wall_ns: 1_765_000_000_000_000_000,
+        },
+        PipelineOptions {
+            gnss_protocol: roadlog::core::decode::gnss::Protocol::Vbox3i,
+            gnss_date_noon_ns: Some(noon),
+            dbc: None,
+            ..Default::default()
+        },
+        Some(rec),
+    );
+    // 23:59:59.8, 23:59:59.9, 00:00:00.0, a glitch at 12:00, then 00:00:00.1.
+    for (k, tod) in [86_399.8, 86_399.9, 0.0, 43_200.0, 0.1]
+        .into_iter()
+        .enumerate()
+    {
+        let fix = GnssFix {
+            satellites: Some(9),
+            time_of_day_s: Some(tod),
+            latitude_deg: Some(12.97),
+            longitude_deg: Some(77.59),
+            ..Default::default()
+        };
+        p.handle(Input::Bytes {
+            source: 0,
+            t_mono_ns: 1_000 + k as u64 * 100_000_000,
+            data: encode_frame(0xff, &fix),
+        });
+    }
+    let files = p.finish().files;
+    let days: Vec<u64> = roadlog::sources::replay::Replay::open(&files)
+        .unwrap()
+        .filter_map(|r| match r.envelope()?.payload {
+            Payload::Gnss(f) => f.utc_ns,
+            _ => None,
+        })
+        .map(|u| u / 86_400_000_000_000)
+        .collect();
+    let d = 1_539_850_800 / 86_400; // 2018-10-18
+    assert_eq!(days, vec![d, d, d + 1, d + 1, d + 1]);
+}
+
 /// A `[can.signals]` entry that the DBC does not have is one clear error line.
 #[test]
 fn signal_mapping_must_name_dbc_signals() {

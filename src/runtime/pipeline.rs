@@ -14,7 +14,7 @@ use crate::core::decode::vbox3i::{VboxFrame, VboxOptions};
 use crate::core::derive::Derive;
 use crate::core::event::*;
 use crate::core::fix_watch::{FixChange, FixWatch};
-use crate::core::time::{ClockSample, TimeBase, resolve_time_of_day};
+use crate::core::time::{ClockSample, TimeBase, resolve_following, resolve_time_of_day};
 use crate::runtime::clock;
 use crate::runtime::live_print::LivePrinter;
 use crate::runtime::shutdown::Signals;
@@ -132,6 +132,8 @@ pub struct Pipeline {
     derive: Vec<Derive>,
     /// Per GNSS source (and the VBOX on CAN, last): fixes dropped as implausible.
     malformed_fixes: Vec<u64>,
+    /// Per GNSS source: the last fix's UTC (a pinned date follows it across midnight).
+    last_utc: Vec<Option<u64>>,
     /// Fix acquired/lost/regained per GNSS source (same index as `derive`).
     fix_watch: Vec<FixWatch>,
     gnss_date_noon_ns: Option<u64>,
@@ -162,6 +164,7 @@ impl Pipeline {
             // one more for a VBOX on CAN
             derive: vec![Derive::default(); opts.gnss_sources.max(1) + 1],
             malformed_fixes: vec![0; opts.gnss_sources.max(1) + 1],
+            last_utc: vec![None; opts.gnss_sources.max(1) + 1],
             fix_watch: vec![FixWatch::default(); opts.gnss_sources.max(1) + 1],
             gnss_date_noon_ns: opts.gnss_date_noon_ns,
             dbc: opts.dbc,
@@ -326,13 +329,12 @@ impl Pipeline {
 
     fn on_gnss_frame(&mut self, source: SourceId, t: u64, frame: VboxFrame) {
         match frame {
-            VboxFrame::Fix(fix) if fix.implausible().is_some() => {
+            VboxFrame::Fix(fix) if let Some(why) = fix.implausible() => {
                 // Counted on the source's status, never recorded or analysed.
                 if let Some(n) = self.malformed_fixes.get_mut(source) {
                     *n += 1;
                 }
                 if self.malformed_fixes.get(source) == Some(&1) {
-                    let why = fix.implausible().unwrap_or_default();
                     self.emit_notice(
                         t,
                         Notice {
@@ -347,13 +349,21 @@ impl Pipeline {
             }
             VboxFrame::Fix(mut fix) => {
                 let mut source_time = None;
-                let reference = self.gnss_date_noon_ns.unwrap_or_else(|| self.tb.to_utc(t));
                 // NMEA with a date already carries its UTC; a time of day alone gets the date
-                // from config or the time base.
+                // from the time base, or from `[gnss] date` for the first fix and then from
+                // the previous fix, moving only across a real midnight.
+                let previous = self.last_utc.get(source).copied().flatten();
                 let utc = fix.utc_ns.or_else(|| {
-                    fix.time_of_day_s
-                        .and_then(|tod| resolve_time_of_day(tod, reference))
+                    let tod = fix.time_of_day_s?;
+                    match (self.gnss_date_noon_ns, previous) {
+                        (Some(_), Some(prev)) => resolve_following(tod, prev),
+                        (Some(noon), None) => resolve_time_of_day(tod, noon),
+                        (None, _) => resolve_time_of_day(tod, self.tb.to_utc(t)),
+                    }
                 });
+                if let (Some(u), Some(slot)) = (utc, self.last_utc.get_mut(source)) {
+                    *slot = Some(u);
+                }
                 if let Some(utc) = utc {
                     fix.utc_ns = Some(utc);
                     source_time = Some(utc);

@@ -15,27 +15,34 @@ fn demo_file() -> &'static Path {
     static FILE: OnceLock<PathBuf> = OnceLock::new();
     FILE.get_or_init(|| {
         let dir = tempfile::tempdir().unwrap().keep();
-        let out = bin()
-            .args([
-                "demo",
-                "--duration",
-                "4m",
-                "--speedup",
-                "max",
-                "--no-live",
-                "--quiet",
-            ])
-            .args(["--start-unix-s", "1700000000", "--out"])
-            .arg(&dir)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        common::mcaps(&dir).remove(0)
+        demo_4min(&dir, &[]).remove(0)
     })
+}
+
+/// A 4-minute demo recorded into `dir` (fixed start time); its files.
+fn demo_4min(dir: &Path, extra: &[&str]) -> Vec<PathBuf> {
+    let out = bin()
+        .args([
+            "demo",
+            "--duration",
+            "4m",
+            "--speedup",
+            "max",
+            "--no-live",
+            "--quiet",
+        ])
+        .args(["--start-unix-s", "1700000000"])
+        .args(extra)
+        .arg("--out")
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    common::mcaps(dir)
 }
 
 struct Layout {
@@ -394,28 +401,7 @@ fn a_closed_stdout_ends_quietly() {
 #[test]
 fn the_replay_check_compares_only_what_the_files_allow() {
     let dir = tempfile::tempdir().unwrap();
-    let out = bin()
-        .args([
-            "demo",
-            "--duration",
-            "4m",
-            "--speedup",
-            "max",
-            "--no-live",
-            "--quiet",
-        ])
-        .args([
-            "--start-unix-s",
-            "1700000000",
-            "--max-file-mb",
-            "1",
-            "--out",
-        ])
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    assert!(out.status.success());
-    let files = common::mcaps(dir.path());
+    let files = demo_4min(dir.path(), &["--max-file-mb", "1"]);
     assert!(files.len() >= 3, "{files:?}");
     let analyze = |args: &[&Path]| {
         let o = bin().arg("analyze").args(args).output().unwrap();

@@ -6,7 +6,7 @@ use libfuzzer_sys::fuzz_target;
 use roadlog::sinks::mcap::recover::{RecoverReport, recover_into};
 use roadlog::sources::mcap_read::McapFile;
 use std::io::Cursor;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 fuzz_target!(|data: &[u8]| {
     let name = Path::new("fuzz.mcap");
@@ -21,16 +21,7 @@ fuzz_target!(|data: &[u8]| {
     let Ok(mut src) = McapFile::from_reader(Cursor::new(data), data.len() as u64, name) else {
         unreachable!("opened once already");
     };
-    let mut report = RecoverReport {
-        input: PathBuf::from(name),
-        output: PathBuf::from("out.mcap"),
-        messages: 0,
-        metadata: 0,
-        was_complete: false,
-        chunks: 0,
-        lossy: false,
-        lost: vec![],
-    };
+    let mut report = RecoverReport::new(name, Path::new("out.mcap"));
     let out = recover_into(&mut src, Cursor::new(Vec::new()), &mut report)
         .expect("writing to memory does not fail")
         .into_inner();

@@ -184,6 +184,12 @@ enum Decoder {
 struct FileStream<'a> {
     input: Input,
     decoder: Decoder,
+    out: Out<'a>,
+    done: bool,
+}
+
+/// Where one input's decoded fixes and frames go, with their counts.
+struct Out<'a> {
     dbc: Option<&'a DbcDecoder>,
     derive: Derive,
     pending: std::collections::VecDeque<Envelope>,
@@ -192,7 +198,41 @@ struct FileStream<'a> {
     decoded: u64,
     malformed: u64,
     last_t: u64,
-    done: bool,
+}
+
+impl Out<'_> {
+    /// A fix, unless it is impossible (then counted as malformed).
+    fn fix(&mut self, mut f: GnssFix) {
+        if f.implausible().is_some() {
+            self.malformed += 1;
+            return;
+        }
+        self.derive.apply(&mut f, self.fixes);
+        self.fixes += 1;
+        let t = f.utc_ns.unwrap_or(self.last_t);
+        self.last_t = t;
+        self.pending.push_back(Envelope {
+            source_time_ns: f.utc_ns,
+            ..envelope(t, Payload::Gnss(f))
+        });
+    }
+
+    /// A candump line's frame, and its signals when the DBC knows it.
+    fn frame(&mut self, l: candump::Logged) {
+        self.frames += 1;
+        let signals = self.dbc.and_then(|d| {
+            (!l.frame.error && !l.frame.rtr)
+                .then(|| d.decode(l.frame.id, l.frame.extended, &l.frame.data))?
+        });
+        self.pending
+            .push_back(envelope(l.t_ns, Payload::CanFrame(l.frame)));
+        if let Some(s) = signals {
+            self.decoded += 1;
+            self.pending
+                .push_back(envelope(l.t_ns, Payload::CanSignals(s)));
+        }
+        self.last_t = l.t_ns;
+    }
 }
 
 fn envelope(t: u64, p: Payload) -> Envelope {
@@ -270,139 +310,97 @@ impl<'a> FileStream<'a> {
         Ok(Self {
             input,
             decoder,
-            dbc,
-            derive: Derive::default(),
-            pending: Default::default(),
-            fixes: 0,
-            frames: 0,
-            decoded: 0,
-            malformed,
-            last_t: 0,
+            out: Out {
+                dbc,
+                derive: Derive::default(),
+                pending: Default::default(),
+                fixes: 0,
+                frames: 0,
+                decoded: 0,
+                malformed,
+                last_t: 0,
+            },
             done: false,
         })
     }
 
-    fn push_fix(&mut self, mut f: GnssFix) {
-        if f.implausible().is_some() {
-            self.malformed += 1;
-            return;
-        }
-        self.derive.apply(&mut f, self.fixes);
-        self.fixes += 1;
-        let t = f.utc_ns.unwrap_or(self.last_t);
-        self.last_t = t;
-        self.pending.push_back(Envelope {
-            source_time_ns: f.utc_ns,
-            ..envelope(t, Payload::Gnss(f))
-        });
-    }
-
-    /// Decode the next block into `pending`; false at the end of the input.
+    /// Decode the next block into `out`; false at the end of the input.
     fn refill(&mut self) -> anyhow::Result<bool> {
+        let (input, out) = (&mut self.input, &mut self.out);
         match &mut self.decoder {
             Decoder::Cycle(it) => match it.next() {
-                Some(f) => self.push_fix(f),
+                Some(f) => out.fix(f),
                 None => return Ok(false),
             },
-            Decoder::Vbo(_) => {
-                let Some(block) = self.input.lines()? else {
+            Decoder::Vbo(p) => {
+                let Some(block) = input.lines()? else {
                     return Ok(false);
                 };
                 for line in block.split(|&b| b == b'\n') {
-                    let Decoder::Vbo(p) = &mut self.decoder else {
-                        unreachable!()
-                    };
                     if let Some(f) = p.line_bytes(line) {
-                        self.push_fix(f);
+                        out.fix(f);
                     }
                 }
             }
             Decoder::Candump => {
-                let Some(block) = self.input.lines()? else {
+                let Some(block) = input.lines()? else {
                     return Ok(false);
                 };
                 let (frames, bad) = candump::parse(&block);
-                self.malformed += bad;
+                out.malformed += bad;
                 for l in frames {
-                    self.frames += 1;
-                    let signals = self.dbc.and_then(|d| {
-                        (!l.frame.error && !l.frame.rtr)
-                            .then(|| d.decode(l.frame.id, l.frame.extended, &l.frame.data))?
-                    });
-                    self.pending
-                        .push_back(envelope(l.t_ns, Payload::CanFrame(l.frame)));
-                    if let Some(s) = signals {
-                        self.decoded += 1;
-                        self.pending
-                            .push_back(envelope(l.t_ns, Payload::CanSignals(s)));
-                    }
-                    self.last_t = l.t_ns;
+                    out.frame(l);
                 }
             }
-            Decoder::Vbox { .. } => {
-                let block = self.input.block()?;
-                let mut got = vec![];
-                if let Decoder::Vbox {
-                    framer,
-                    reference,
-                    started,
-                } = &mut self.decoder
-                {
-                    match &block {
-                        Some(b) => framer.push(b),
-                        None => return Ok(false),
-                    }
-                    while let Some(f) = framer.next_frame() {
-                        if let VboxFrame::Fix(mut f) = f {
-                            if let Some(tod) = f.time_of_day_s {
-                                // --date pins the first fix's day; later fixes move to the
-                                // next day only across a real midnight.
-                                f.utc_ns = if *started {
-                                    resolve_following(tod, *reference)
-                                } else {
-                                    resolve_time_of_day(tod, *reference)
-                                };
-                                if let Some(u) = f.utc_ns {
-                                    *reference = u;
-                                    *started = true;
-                                }
-                            }
-                            got.push(*f);
+            Decoder::Vbox {
+                framer,
+                reference,
+                started,
+            } => {
+                let Some(block) = input.block()? else {
+                    return Ok(false);
+                };
+                framer.push(&block);
+                while let Some(f) = framer.next_frame() {
+                    let VboxFrame::Fix(mut f) = f else { continue };
+                    if let Some(tod) = f.time_of_day_s {
+                        // --date pins the first fix's day; later fixes move to the next day
+                        // only across a real midnight.
+                        f.utc_ns = if *started {
+                            resolve_following(tod, *reference)
+                        } else {
+                            resolve_time_of_day(tod, *reference)
+                        };
+                        if let Some(u) = f.utc_ns {
+                            *reference = u;
+                            *started = true;
                         }
                     }
-                }
-                for f in got {
-                    self.push_fix(f);
+                    out.fix(*f);
                 }
             }
-            Decoder::Nmea { .. } => {
-                let block = self.input.block()?;
-                let mut got = vec![];
-                if let Decoder::Nmea { decoder, reference } = &mut self.decoder {
-                    match &block {
-                        Some(b) => decoder.push(b),
-                        None => decoder.flush(),
-                    }
-                    while let Some(mut f) = decoder.next_fix() {
-                        if f.utc_ns.is_none()
-                            && let (Some(tod), Some(r)) = (f.time_of_day_s, *reference)
-                        {
-                            f.utc_ns = resolve_following(tod, r);
-                        }
-                        *reference = f.utc_ns.or(*reference);
-                        if f.utc_ns.is_none() {
-                            // No date yet, and none given: it cannot be placed in time.
-                            self.malformed += 1;
-                            continue;
-                        }
-                        got.push(f);
-                    }
+            Decoder::Nmea { decoder, reference } => {
+                let block = input.block()?;
+                match &block {
+                    Some(b) => decoder.push(b),
+                    None => decoder.flush(),
                 }
-                for f in got {
-                    self.push_fix(f);
+                while let Some(mut f) = decoder.next_fix() {
+                    if f.utc_ns.is_none()
+                        && let (Some(tod), Some(r)) = (f.time_of_day_s, *reference)
+                    {
+                        f.utc_ns = resolve_following(tod, r);
+                    }
+                    *reference = f.utc_ns.or(*reference);
+                    if f.utc_ns.is_none() {
+                        // No date yet, and none given: it cannot be placed in time.
+                        out.malformed += 1;
+                        continue;
+                    }
+                    out.fix(f);
                 }
                 if block.is_none() {
-                    return Ok(!self.pending.is_empty());
+                    return Ok(!out.pending.is_empty());
                 }
             }
         }
@@ -410,12 +408,12 @@ impl<'a> FileStream<'a> {
     }
 
     fn next(&mut self) -> anyhow::Result<Option<Envelope>> {
-        while self.pending.is_empty() && !self.done {
+        while self.out.pending.is_empty() && !self.done {
             if !self.refill()? {
                 self.done = true;
             }
         }
-        Ok(self.pending.pop_front())
+        Ok(self.out.pending.pop_front())
     }
 
     /// Rows, sentences, lines or frames that could not be used.
@@ -431,7 +429,7 @@ impl<'a> FileStream<'a> {
             }
             Decoder::Candump | Decoder::Cycle(_) => 0,
         };
-        self.malformed + decoder + self.input.long_lines
+        self.out.malformed + decoder + self.input.long_lines
     }
 
     fn summary(&self) -> String {
@@ -439,20 +437,20 @@ impl<'a> FileStream<'a> {
         match &self.decoder {
             Decoder::Candump => format!(
                 "{p}: {} CAN frames ({} decoded by the DBC), {} malformed lines skipped",
-                self.frames,
-                self.decoded,
+                self.out.frames,
+                self.out.decoded,
                 self.malformed()
             ),
             _ => format!(
                 "{p}: {} fixes, {} malformed rows skipped",
-                self.fixes,
+                self.out.fixes,
                 self.malformed()
             ),
         }
     }
 
     fn is_empty(&self) -> bool {
-        self.fixes == 0 && self.frames == 0
+        self.out.fixes == 0 && self.out.frames == 0
     }
 }
 
@@ -535,7 +533,7 @@ pub fn run(a: ImportArgs) -> anyhow::Result<u8> {
                 rec.write(&Envelope {
                     source_time_ns: None,
                     ..envelope(
-                        s.last_t,
+                        s.out.last_t,
                         Payload::Event(Notice {
                             component: "import".into(),
                             kind: "imported".into(),

@@ -257,40 +257,61 @@ fn keep_damaged(p: &Path, dir: &Path) -> anyhow::Result<PathBuf> {
     Ok(to)
 }
 
-/// Recover one leftover `.active` file of `dir`. A complete recovery removes the original;
-/// otherwise the original is moved to `dir/damaged/` and kept (the report or the error says
-/// where).
-pub fn recover_leftover(p: &Path, dir: &Path) -> anyhow::Result<(RecoverReport, Option<PathBuf>)> {
+/// What became of a leftover `.active` file.
+pub enum Leftover {
+    /// Recovered to `output`; `kept` is where the original went when the recovery was lossy
+    /// (complete recoveries remove it).
+    Recovered {
+        report: RecoverReport,
+        kept: Option<PathBuf>,
+    },
+    /// Empty (created, never written): removed, nothing was in it.
+    Empty,
+    /// Not MCAP at all (its header never reached the disk, or it is something else): moved to
+    /// `damaged/` (`kept`, when the move worked).
+    NotMcap { why: String, kept: Option<PathBuf> },
+    /// Could not be recovered now (an I/O error, a full disk): left in place for a retry.
+    Failed(String),
+}
+
+/// Recover one leftover `.active` file of `dir`, never replacing a file and never deleting
+/// an original that was not fully recovered.
+pub fn recover_leftover(p: &Path, dir: &Path) -> Leftover {
     if std::fs::metadata(p).is_ok_and(|m| m.len() == 0) {
-        // Created, never written (a crash at the open): there is nothing to keep.
-        std::fs::remove_file(p)?;
-        anyhow::bail!("{}: empty leftover removed", p.display());
+        let _ = std::fs::remove_file(p);
+        return Leftover::Empty;
     }
     let out = unused_output_path(p);
     match recover_file(p, &out) {
-        Ok(r) if !r.lossy => {
-            std::fs::remove_file(p)?;
-            sync_dir(dir)?;
-            Ok((r, None))
-        }
-        Ok(r) => {
-            let kept = keep_damaged(p, dir)?;
-            Ok((r, Some(kept)))
+        Ok(report) => {
+            let kept = if report.lossy {
+                keep_damaged(p, dir).ok()
+            } else {
+                let _ = std::fs::remove_file(p).and_then(|_| sync_dir(dir));
+                None
+            };
+            Leftover::Recovered { report, kept }
         }
         Err(e) => {
             let _ = std::fs::remove_file(out.with_extension("mcap.recovering"));
-            match keep_damaged(p, dir) {
-                Ok(kept) => Err(e.context(format!("original kept as {}", kept.display()))),
-                Err(e2) => Err(e.context(format!("original left in place ({e2:#})"))),
+            if starts_like_mcap(p) || !p.exists() {
+                Leftover::Failed(format!("{e:#}"))
+            } else {
+                Leftover::NotMcap {
+                    why: format!("{e:#}"),
+                    kept: keep_damaged(p, dir).ok(),
+                }
             }
         }
     }
 }
 
-/// Whether `p` starts with the MCAP magic and a header record.
+/// Whether `p` starts with the MCAP magic and a header record's opcode and length (what
+/// [`crate::sources::mcap_read::McapFile::open`] requires): a recovery of such a file that
+/// failed is worth retrying.
 fn starts_like_mcap(p: &Path) -> bool {
     use std::io::Read;
-    let mut b = [0u8; 9];
+    let mut b = [0u8; 17];
     std::fs::File::open(p)
         .and_then(|mut f| f.read_exact(&mut b))
         .is_ok()
@@ -298,16 +319,37 @@ fn starts_like_mcap(p: &Path) -> bool {
         && b[8] == 0x01
 }
 
-/// A notice text for a recovery: what was kept, lost, and where the original is.
-pub fn describe_leftover(r: &RecoverReport, kept: &Option<PathBuf>) -> String {
-    match kept {
-        Some(k) => format!("{}; original kept as {}", describe(r), k.display()),
-        None => describe(r),
+/// A notice for a leftover's fate: (kind, text).
+pub fn leftover_notice(p: &Path, l: &Leftover) -> (&'static str, String) {
+    match l {
+        Leftover::Recovered { report, kept } => (
+            "recovered",
+            match kept {
+                Some(k) => format!("{}; original kept as {}", describe(report), k.display()),
+                None => describe(report),
+            },
+        ),
+        Leftover::Empty => (
+            "recovered",
+            format!("{}: empty leftover removed", p.display()),
+        ),
+        Leftover::NotMcap { why, kept } => (
+            "recover_failed",
+            format!(
+                "{why}; original kept as {}",
+                kept.as_ref()
+                    .map_or_else(|| p.display().to_string(), |k| k.display().to_string())
+            ),
+        ),
+        Leftover::Failed(why) => (
+            "recover_failed",
+            format!("{}: {why}; left in place", p.display()),
+        ),
     }
 }
 
 /// Recover every `*.mcap.active` file in `dir`.
-pub fn recover_leftovers(dir: &Path) -> Vec<anyhow::Result<(RecoverReport, Option<PathBuf>)>> {
+pub fn recover_leftovers(dir: &Path) -> Vec<(PathBuf, Leftover)> {
     let Ok(rd) = std::fs::read_dir(dir) else {
         return vec![];
     };
@@ -319,7 +361,10 @@ pub fn recover_leftovers(dir: &Path) -> Vec<anyhow::Result<(RecoverReport, Optio
     paths.sort();
     paths
         .into_iter()
-        .map(|p| recover_leftover(&p, dir))
+        .map(|p| {
+            let l = recover_leftover(&p, dir);
+            (p, l)
+        })
         .collect()
 }
 
@@ -348,18 +393,16 @@ impl Recorder {
         } else {
             recover_leftovers(&cfg.dir)
         };
-        for r in leftovers {
-            match r {
-                Ok((r, kept)) => {
-                    let d = describe_leftover(&r, &kept);
-                    tracing::warn!("recovered leftover {d}");
-                    notices.push(notice("recovered", d));
-                    reports.push(r);
-                }
-                Err(e) => {
-                    tracing::error!("could not recover a leftover file: {e:#}");
-                    notices.push(notice("recover_failed", format!("{e:#}")));
-                }
+        for (p, l) in leftovers {
+            let (kind, text) = leftover_notice(&p, &l);
+            if kind == "recovered" {
+                tracing::warn!("recovered leftover {text}");
+            } else {
+                tracing::error!("could not recover a leftover file: {text}");
+            }
+            notices.push(notice(kind, text));
+            if let Leftover::Recovered { report, .. } = l {
+                reports.push(report);
             }
         }
         let session = max_session(&cfg.dir, &cfg.prefix) + 1;
@@ -762,40 +805,18 @@ impl Recorder {
     fn recover_abandoned(&mut self) {
         let mut still = vec![];
         for p in std::mem::take(&mut self.abandoned) {
-            let out = unused_output_path(&p);
-            match recover_file(&p, &out) {
-                Ok(r) => {
-                    let kept = if r.lossy {
-                        keep_damaged(&p, &self.cfg.dir).ok()
-                    } else {
-                        let _ = std::fs::remove_file(&p);
-                        None
-                    };
-                    self.notices
-                        .push(notice("recovered", describe_leftover(&r, &kept)));
-                    self.closed.push(out);
+            let l = recover_leftover(&p, &self.cfg.dir);
+            match &l {
+                Leftover::Failed(_) => still.push(p),
+                Leftover::Empty => {}
+                Leftover::Recovered { report, .. } => {
+                    self.closed.push(report.output.clone());
+                    let (kind, text) = leftover_notice(&p, &l);
+                    self.notices.push(notice(kind, text));
                 }
-                Err(e) => {
-                    let _ = std::fs::remove_file(out.with_extension("mcap.recovering"));
-                    match std::fs::metadata(&p) {
-                        // Created while the disk was full, never written: nothing to keep.
-                        Ok(m) if m.len() == 0 => {
-                            let _ = std::fs::remove_file(&p);
-                        }
-                        // Its header never reached the disk: not MCAP, and it never will be.
-                        Ok(_) if !starts_like_mcap(&p) => {
-                            let kept = keep_damaged(&p, &self.cfg.dir).ok();
-                            self.notices.push(notice(
-                                "recover_failed",
-                                format!(
-                                    "{e:#}; original kept as {}",
-                                    kept.map_or("it was".into(), |k| k.display().to_string())
-                                ),
-                            ));
-                        }
-                        Ok(_) => still.push(p),
-                        Err(_) => {} // gone
-                    }
+                Leftover::NotMcap { .. } => {
+                    let (kind, text) = leftover_notice(&p, &l);
+                    self.notices.push(notice(kind, text));
                 }
             }
         }

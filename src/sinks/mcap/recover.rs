@@ -28,6 +28,22 @@ pub struct RecoverReport {
     pub lost: Vec<String>,
 }
 
+impl RecoverReport {
+    /// Nothing read yet.
+    pub fn new(input: &Path, output: &Path) -> Self {
+        Self {
+            input: input.to_path_buf(),
+            output: output.to_path_buf(),
+            messages: 0,
+            metadata: 0,
+            was_complete: false,
+            chunks: 0,
+            lossy: false,
+            lost: vec![],
+        }
+    }
+}
+
 /// The metadata record a lossy recovery adds: `lost` (what) and `only_the_tail`.
 pub const RECOVERY_METADATA: &str = "roadlog-recovery";
 
@@ -55,16 +71,7 @@ pub fn recover_file(input: &Path, output: &Path) -> anyhow::Result<RecoverReport
     let mut src = McapFile::open(input)?;
     let tmp = output.with_extension("mcap.recovering");
     let out = File::create(&tmp).with_context(|| format!("{}: cannot create", tmp.display()))?;
-    let mut report = RecoverReport {
-        input: input.to_path_buf(),
-        output: output.to_path_buf(),
-        messages: 0,
-        metadata: 0,
-        was_complete: false,
-        chunks: 0,
-        lossy: false,
-        lost: vec![],
-    };
+    let mut report = RecoverReport::new(input, output);
     let out = recover_into(&mut src, BufWriter::new(out), &mut report)?;
     let file = out.into_inner().map_err(|e| e.into_error())?;
     file.sync_all()?;

@@ -824,6 +824,16 @@ mod tests {
             );
         }
         assert!(!valid_prefix("a/b"));
+        let e = Config::from_str_at(
+            "[recorder]\ndir = \"x\"\nmax_file_mb = 500\nmax_total_gb = 0.2\n",
+            Path::new("q.toml"),
+        )
+        .unwrap_err();
+        assert!(
+            e.to_string()
+                .starts_with("q.toml:4:16: recorder.max_total_gb: 0.2 GB is smaller than one file"),
+            "{e}"
+        );
         assert!(valid_prefix("demo-1.x"));
     }
 

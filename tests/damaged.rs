@@ -456,3 +456,42 @@ fn the_replay_check_compares_only_what_the_files_allow() {
     assert_eq!(code, 3, "{so}{se}");
     assert!(so.contains(" 0 differ"), "{so}");
 }
+
+/// Start-up recovery of the same `.active` (last record claiming 1 GiB) stays as small.
+#[test]
+fn startup_recovery_of_a_huge_claim_needs_no_more_memory_than_the_file() {
+    let l = layout();
+    let end = (l.chunks[2].0 + 9 + l.chunks[2].1) as usize;
+    let mut b = l.bytes[..end].to_vec();
+    b.push(0x06);
+    b.extend_from_slice(&(1u64 << 30).to_le_bytes());
+    b.extend_from_slice(&[7u8; 3000]);
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("demo-s0001-001.mcap.active"), &b).unwrap();
+    let d = dir.path().to_str().unwrap();
+    let (code, rss, err) = common::run_peak_rss(&[
+        "demo",
+        "--quiet",
+        "--no-live",
+        "--speedup",
+        "max",
+        "--duration",
+        "1s",
+        "--out",
+        d,
+    ]);
+    assert_eq!(code, 0, "{err}");
+    let recovered = dir.path().join("demo-s0001-001.mcap");
+    let kept = python_check(&recovered, &[])["messages"].as_u64().unwrap();
+    assert_eq!(kept, l.chunks[..3].iter().map(|c| c.4).sum::<u64>());
+    assert!(
+        dir.path()
+            .join("damaged/demo-s0001-001.mcap.active")
+            .exists()
+    );
+    println!(
+        "demo with start-up recovery of a 1 GiB claim: max RSS {} MB",
+        rss / 1024
+    );
+    assert!(rss < 80 * 1024, "max RSS {rss} KiB");
+}

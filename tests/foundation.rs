@@ -668,6 +668,71 @@ fn configured_date_follows_a_real_midnight_and_ignores_glitches() {
     assert_eq!(days, vec![d, d, d + 1, d + 1, d + 1]);
 }
 
+/// A live VBOX frame with an impossible value (heading 655.35°, the 0xFFFF of the field) is
+/// counted on the source's status and never recorded.
+#[test]
+fn an_impossible_live_fix_is_counted_not_recorded() {
+    use roadlog::core::decode::vbox3i::encode_frame;
+    use roadlog::core::event::{GnssFix, Payload};
+    use roadlog::core::time::ClockSample;
+    use roadlog::runtime::pipeline::{Input, Pipeline, PipelineOptions};
+    use roadlog::sinks::mcap::{Recorder, RecorderConfig};
+    let dir = tempfile::tempdir().unwrap();
+    let (rec, _) = Recorder::start(RecorderConfig::new(dir.path()), Default::default()).unwrap();
+    let mut p = Pipeline::new(
+        ClockSample {
+            mono_ns: 0,
+            wall_ns: 1_765_000_000_000_000_000,
+        },
+        PipelineOptions {
+            gnss_protocol: roadlog::core::decode::gnss::Protocol::Vbox3i,
+            dbc: None,
+            ..Default::default()
+        },
+        Some(rec),
+    );
+    let fix = GnssFix {
+        satellites: Some(9),
+        time_of_day_s: Some(30_000.0),
+        latitude_deg: Some(12.97),
+        longitude_deg: Some(77.59),
+        ..Default::default()
+    };
+    let good = encode_frame(0xff, &fix);
+    let mut bad = good.clone();
+    bad[31..33].copy_from_slice(&[0xFF, 0xFF]); // heading, after sats, time, lat, lon, speed
+    let n = bad.len();
+    let crc = crc::Crc::<u16>::new(&crc::CRC_16_XMODEM).checksum(&bad[..n - 2]);
+    bad[n - 2..].copy_from_slice(&crc.to_be_bytes());
+    for (k, data) in [good, bad].into_iter().enumerate() {
+        p.handle(Input::Bytes {
+            source: 0,
+            t_mono_ns: 1_000 + k as u64 * 10_000_000,
+            data,
+        });
+    }
+    let files = p.finish().files;
+    let mut fixes = 0;
+    let mut malformed = None;
+    let mut events = vec![];
+    for r in roadlog::sources::replay::Replay::open(&files).unwrap() {
+        match r.envelope().map(|e| e.payload) {
+            Some(Payload::Gnss(f)) => {
+                assert!(f.heading_deg.unwrap() < 360.0);
+                fixes += 1;
+            }
+            Some(Payload::Status(s)) if s.component == "gnss0" => {
+                malformed = s.counters.get("malformed_fixes").copied()
+            }
+            Some(Payload::Event(n)) => events.push(n.kind),
+            _ => {}
+        }
+    }
+    assert_eq!(fixes, 1);
+    assert_eq!(malformed, Some(1.0));
+    assert!(events.iter().any(|k| k == "malformed_fix"), "{events:?}");
+}
+
 /// A `[can.signals]` entry that the DBC does not have is one clear error line.
 #[test]
 fn signal_mapping_must_name_dbc_signals() {

@@ -495,3 +495,65 @@ fn startup_recovery_of_a_huge_claim_needs_no_more_memory_than_the_file() {
     );
     assert!(rss < 80 * 1024, "max RSS {rss} KiB");
 }
+
+/// What a killed writer leaves: finished chunks, then the chunk it was writing with the
+/// `mcap` writer's placeholder length (u64::MAX). Start-up recovery keeps every finished
+/// chunk and removes the original (the unfinished compressed stream is of no use to anyone),
+/// so a full disk is not filled further by copies.
+#[test]
+fn a_crash_leftover_losing_only_its_unfinished_chunk_is_not_kept_twice() {
+    let l = layout();
+    let end = l.chunks[3].0 as usize; // chunk 3 and its message indexes, as written
+    let mut b = l.bytes[..end].to_vec();
+    b.push(0x06);
+    b.extend_from_slice(&u64::MAX.to_le_bytes());
+    for _ in 0..3 {
+        b.extend_from_slice(&0u64.to_le_bytes()); // start, end
+    }
+    b.truncate(b.len() - 8);
+    b.extend_from_slice(&u64::MAX.to_le_bytes()); // uncompressed size
+    b.extend_from_slice(&u32::MAX.to_le_bytes()); // crc
+    b.extend_from_slice(&4u32.to_le_bytes());
+    b.extend_from_slice(b"zstd");
+    b.extend_from_slice(&u64::MAX.to_le_bytes()); // compressed size
+    b.extend_from_slice(&[0x28, 0xb5, 0x2f, 0xfd, 1, 2, 3, 4, 5, 6, 7, 8]); // a cut zstd frame
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("demo-s0001-001.mcap.active"), &b).unwrap();
+    let out = bin()
+        .args([
+            "demo",
+            "--quiet",
+            "--no-live",
+            "--speedup",
+            "max",
+            "--duration",
+            "1s",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let kept = python_check(&dir.path().join("demo-s0001-001.mcap"), &[])["messages"]
+        .as_u64()
+        .unwrap();
+    assert_eq!(kept, l.chunks[..3].iter().map(|c| c.4).sum::<u64>());
+    assert!(!dir.path().join("demo-s0001-001.mcap.active").exists());
+    assert!(!dir.path().join("damaged").exists(), "nothing more to keep");
+    let r = run(&["inspect"], &{
+        let p = dir.path().join("again.mcap.active");
+        std::fs::write(&p, &b).unwrap();
+        p
+    });
+    assert_eq!(r.code, 3);
+    assert!(
+        r.stdout
+            .contains("the chunk being written when the file was cut"),
+        "{}",
+        r.stdout
+    );
+}

@@ -137,6 +137,9 @@ pub struct ReadReport {
     pub orphan_messages: u64,
     /// Channels taken from the summary because the chunk defining them was lost.
     pub channels_from_summary: u64,
+    /// Where a chunk still carrying the `mcap` writer's placeholder length (`u64::MAX`)
+    /// starts: the chunk that was being written when the file was cut (a crash, a full disk).
+    pub unfinished_chunk_at: Option<u64>,
 }
 
 impl ReadReport {
@@ -552,6 +555,14 @@ impl<R: Read + Seek> McapFile<R> {
             return None;
         }
         if rlen > left - 9 {
+            if op == OP_CHUNK && rlen == u64::MAX {
+                self.report.unfinished_chunk_at = Some(at);
+                self.resync(
+                    at,
+                    "the chunk being written when the file was cut (its length is still the writer's placeholder)".into(),
+                );
+                return None;
+            }
             self.resync(
                 at,
                 format!(
@@ -864,6 +875,13 @@ pub fn read_all_metadata(path: &Path) -> Vec<(String, BTreeMap<String, String>)>
 }
 
 impl ReadReport {
+    /// Whether all that was lost is the chunk the writer had in progress when the file was
+    /// cut: its compressed stream was never finished, so no reader can use those bytes.
+    pub fn only_the_unfinished_chunk(&self) -> bool {
+        self.orphan_messages == 0
+            && matches!(self.damage.as_slice(), [d] if Some(d.offset) == self.unfinished_chunk_at)
+    }
+
     /// Whether every damaged region runs to the end of the data (a cut tail, as a crash
     /// leaves): what was kept is then a complete prefix of the recording.
     pub fn damage_only_at_tail(&self, data_end: u64) -> bool {

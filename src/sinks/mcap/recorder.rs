@@ -284,7 +284,10 @@ pub fn recover_leftover(p: &Path, dir: &Path) -> Leftover {
     let out = unused_output_path(p);
     match recover_file(p, &out) {
         Ok(report) => {
-            let kept = if report.lossy {
+            // The original is kept unless it holds nothing more than the recovery: complete,
+            // or short only of the chunk being written when it was cut (a compressed stream
+            // never finished, which no reader can use).
+            let kept = if report.lossy && !report.only_unfinished_chunk {
                 keep_damaged(p, dir).ok()
             } else {
                 let _ = std::fs::remove_file(p).and_then(|_| sync_dir(dir));

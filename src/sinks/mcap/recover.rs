@@ -26,6 +26,9 @@ pub struct RecoverReport {
     pub lossy: bool,
     /// What could not be kept, one line per region.
     pub lost: Vec<String>,
+    /// All that was lost is the chunk being written when the input was cut (see
+    /// [`crate::sources::mcap_read::ReadReport::only_the_unfinished_chunk`]).
+    pub only_unfinished_chunk: bool,
 }
 
 impl RecoverReport {
@@ -40,6 +43,7 @@ impl RecoverReport {
             chunks: 0,
             lossy: false,
             lost: vec![],
+            only_unfinished_chunk: false,
         }
     }
 }
@@ -169,6 +173,7 @@ pub fn recover_into<R: std::io::Read + std::io::Seek, W: std::io::Write + std::i
     report.chunks = src.report.chunks_read;
     report.lost = src.report.problems();
     report.lossy = src.report.lossy();
+    report.only_unfinished_chunk = src.report.only_the_unfinished_chunk();
     w.finish()?;
     Ok(w.into_inner())
 }

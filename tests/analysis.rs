@@ -466,7 +466,15 @@ fn foxglove_layout_names_only_recorded_channels_and_fields() {
     for m in mcap::io::MessageReader::new(std::io::BufReader::new(f)) {
         let m = m.unwrap();
         let topic = m.channel.topic.clone();
-        let v = match roadlog::core::codec::decode(&topic, &m.data) {
+        let layout = m.channel.schema.as_ref().and_then(|s| {
+            roadlog::core::codec::channel_layout(
+                &topic,
+                &m.channel.message_encoding,
+                &s.name,
+                &s.data,
+            )
+        });
+        let v = match roadlog::core::codec::decode_in(&topic, layout.as_ref(), &m.data) {
             Some(roadlog::core::event::Payload::Gnss(f)) => serde_json::to_value(f).unwrap(),
             Some(roadlog::core::event::Payload::CanSignals(s)) => {
                 serde_json::to_value(&s.signals).unwrap()

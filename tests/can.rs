@@ -57,11 +57,12 @@ fn decoded_signals_equal_cantools() {
     let decoded: Vec<(String, serde_json::Value)> = msgs
         .iter()
         .filter(|m| m.topic.starts_with("/can/") && m.topic != "/can/raw")
-        .map(|m| {
-            (
+        .map(|m| match m.payload() {
+            Some(roadlog::core::event::Payload::CanSignals(s)) => (
                 m.topic[5..].to_string(),
-                serde_json::from_slice(&m.data).unwrap(),
-            )
+                serde_json::to_value(&s.signals).unwrap(),
+            ),
+            other => panic!("{}: {other:?}", m.topic),
         })
         .collect();
     let known: Vec<&serde_json::Value> = frames

@@ -86,12 +86,11 @@ fn every_payload() -> Vec<Payload> {
         speed_mps: Some(3.0),
         ..Default::default()
     };
-    let signals = CanSignals {
-        message: "DynoTorque".into(),
-        id: 0x120,
-        signals: [("EngineTorque".into(), 1.0)].into(),
-        labels: Default::default(),
-    };
+    let signals: CanSignals =
+        roadlog::core::decode::dbc::DbcDecoder::from_text(include_str!("../config/dyno.dbc"))
+            .unwrap()
+            .decode(0x120, false, &[100, 0, 0, 0, 0, 0, 0, 0])
+            .unwrap();
     let notice = Notice {
         component: "gnss0".into(),
         kind: "gap".into(),

@@ -62,8 +62,9 @@ fn demo_recording_passes_the_python_mcap_reader() {
     assert!(fixes > 500_000, "{fixes}");
     assert!(v["counts"]["/can/DynoTorque"].as_u64().unwrap() > 5_000);
     // The compact /can/raw protobuf reads the same in Python as in our codec.
-    let ours: Vec<serde_json::Value> = read_messages(&files[0])
-        .into_iter()
+    let messages = read_messages(&files[0]);
+    let ours: Vec<serde_json::Value> = messages
+        .iter()
         .filter(|m| m.topic == "/can/raw")
         .take(5)
         .map(|m| match roadlog::core::codec::decode(&m.topic, &m.data) {
@@ -75,6 +76,29 @@ fn demo_recording_passes_the_python_mcap_reader() {
         .collect();
     assert_eq!(ours.len(), 5);
     assert_eq!(v["can_raw_first"], serde_json::Value::Array(ours));
+    // The decoded signals are protobuf by a schema built from the DBC at run time: Python's
+    // protobuf runtime reads them by that schema alone, to the values our codec reads.
+    let python = v["can_signals_first"]["/can/DynoTorque"]
+        .as_array()
+        .unwrap();
+    let ours = messages.iter().filter(|m| m.topic == "/can/DynoTorque");
+    let mut compared = 0;
+    for (p, m) in python.iter().zip(ours) {
+        let Some(roadlog::core::event::Payload::CanSignals(s)) = m.payload() else {
+            panic!("/can/DynoTorque does not decode");
+        };
+        assert_eq!(p["_id"], 288);
+        assert_eq!(s.signals.len(), 4, "{:?}", s.signals);
+        for (k, x) in &s.signals {
+            assert_eq!(p[&**k].as_f64(), Some(*x), "{k}: {p}");
+        }
+        for (k, l) in &s.labels {
+            assert_eq!(p[format!("{k}_label")], format!("{k}_{l}"), "{p}");
+        }
+        assert_eq!(s.labels.len(), 2, "Gear and Mode have value tables");
+        compared += 1;
+    }
+    assert_eq!(compared, 3);
 
     // Determinism: what the daemon's analyses published live equals what `analyze` computes
     // from the recorded inputs, message for message.

@@ -201,7 +201,8 @@ print(json.dumps({"microtrips": len(trips), "moving": len(moving), "distance_m":
 /// `/analysis/coastdown/state` failed: its schema, inferred from the first message, typed
 /// `since_s` and `v_start_kmh` as numbers, and idle states carry null. (The coast-down and
 /// dyno parts hold every kind of channel; the 80-minute drive would only add 100 Hz power
-/// messages, and 60 s of validation.)
+/// messages, and 60 s of validation.) The decoded CAN channels are protobuf since issue 18;
+/// Python's protobuf runtime reads them by their own schema in `tests/foundation.rs`.
 #[test]
 fn every_json_message_validates_against_its_channel_schema() {
     let dir = tempfile::tempdir().unwrap();
@@ -225,7 +226,6 @@ fn every_json_message_validates_against_its_channel_schema() {
         "/analysis/report",
         "/roadlog/status",
         "/roadlog/events",
-        "/can/DynoTorque",
     ] {
         assert!(
             checked.get(topic).and_then(Value::as_u64).unwrap_or(0) > 0,

@@ -98,7 +98,7 @@ fn num(x: Option<f64>, d: usize) -> String {
 impl View {
     fn update(&mut self, m: ws_client::Received) {
         self.messages += 1;
-        match codec::decode(&m.topic, &m.data) {
+        match codec::decode_in(&m.topic, m.layout.as_ref(), &m.data) {
             Some(Payload::Gnss(f)) => {
                 let grade = f.grade.or(self.gnss.as_ref().and_then(|g| g.value.grade));
                 self.gnss = Some(Seen::new(GnssShown {
@@ -449,22 +449,29 @@ async fn watch(url: String, a: WatchArgs) -> anyhow::Result<u8> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::core::event::CanSignals;
 
+    /// A dyno frame decoded by the DBC, as the live view sends it (protobuf with its layout).
     fn can_message(gear: f64, label: Option<&str>) -> ws_client::Received {
-        let s = CanSignals {
-            message: "DynoTorque".into(),
-            id: 288,
-            signals: [("Gear".into(), gear), ("EngineTorque".into(), 12.5)].into(),
-            labels: label
-                .map(|l| [("Gear".into(), l.into())].into())
-                .unwrap_or_default(),
-        };
+        let dbc =
+            crate::core::decode::dbc::DbcDecoder::from_text(include_str!("../../config/dyno.dbc"))
+                .unwrap();
+        // EngineTorque 12.50 N·m (1250 in 0.01 steps), Gear in bits 32..36.
+        let s = dbc
+            .decode(288, false, &[0xe2, 0x04, 0, 0, gear as u8, 0, 0, 0])
+            .unwrap();
+        assert_eq!(s.labels.get("Gear").map(|l| &**l), label);
         let env = crate::core::event::Envelope::at(0, Payload::CanSignals(s));
         let e = codec::encode(&env).remove(0);
+        let spec = e.spec();
         ws_client::Received {
-            topic: e.topic.into_owned(),
+            topic: e.topic.to_string(),
             log_time_ns: 0,
+            layout: codec::channel_layout(
+                &e.topic,
+                &spec.message_encoding,
+                &spec.schema_name,
+                &spec.schema_data,
+            ),
             data: e.data,
         }
     }

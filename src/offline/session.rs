@@ -223,7 +223,7 @@ impl Run<'_> {
             {
                 p(read_before + reader.position());
             }
-            self.on_message(&m.channel.topic, m.log_time, &m.data, &mut span);
+            self.on_message(&m.channel, m.log_time, &m.data, &mut span);
         }
         if reader.report.lossy() {
             let tail = reader.report.damage_only_at_tail(reader.data_limit());
@@ -237,7 +237,14 @@ impl Run<'_> {
 
     /// One message: what the analyses read goes to them, what they published live to the
     /// comparison.
-    fn on_message(&mut self, topic: &str, log_time: u64, data: &[u8], span: &mut FileSpan) {
+    fn on_message(
+        &mut self,
+        channel: &crate::storage::read::Channel,
+        log_time: u64,
+        data: &[u8],
+        span: &mut FileSpan,
+    ) {
+        let topic = channel.topic.as_str();
         let wanted = topic == codec::TOPIC_GNSS_FIELDS
             || (topic.starts_with(codec::CAN_SIGNALS_PREFIX) && topic != codec::TOPIC_CAN_RAW)
             || topic.starts_with("/analysis/");
@@ -247,7 +254,7 @@ impl Run<'_> {
         let payload = if topic == codec::TOPIC_GNSS_FIELDS && data.first() == Some(&b'{') {
             crate::core::analysis::decode_fix_for_analysis(data).map(Payload::Gnss)
         } else {
-            codec::decode(topic, data)
+            codec::decode_in(topic, channel.layout.as_ref(), data)
         };
         let Some(payload) = payload else { return };
         let env = Envelope::at(log_time, payload);

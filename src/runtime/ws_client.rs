@@ -6,8 +6,11 @@
 //! `#[doc(hidden)]`. The protocol part needed is small: read `advertise`, send `subscribe`,
 //! read binary message frames (opcode 1, subscription id u32 LE, log time u64 LE, payload).
 
+use crate::core::can_schema::CanLayout;
+use crate::core::codec;
 use futures_util::{SinkExt, StreamExt};
 use std::collections::{BTreeMap, HashMap};
+use std::sync::Arc;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
 use tokio_tungstenite::tungstenite::http::HeaderValue;
 use tokio_tungstenite::tungstenite::{self, Message};
@@ -29,6 +32,23 @@ pub struct Received {
     pub topic: String,
     pub log_time_ns: u64,
     pub data: Vec<u8>,
+    /// The protobuf layout of a decoded-CAN channel, from its advertised schema
+    /// (`codec::decode_in` reads the message with it).
+    pub layout: Option<Arc<CanLayout>>,
+}
+
+/// The decoded-CAN layout an advertised channel's schema gives (base64 protobuf schema).
+fn advertised_layout(c: &serde_json::Value, topic: &str) -> Option<Arc<CanLayout>> {
+    use base64::Engine as _;
+    let schema = base64::engine::general_purpose::STANDARD
+        .decode(c["schema"].as_str()?)
+        .ok()?;
+    codec::channel_layout(
+        topic,
+        c["encoding"].as_str()?,
+        c["schemaName"].as_str()?,
+        &schema,
+    )
 }
 
 /// What the server said about itself (`serverInfo`): its name, session id and metadata
@@ -146,7 +166,7 @@ pub async fn session(
         .await
         .map_err(|e| connect_error(url, e))?;
     let (mut tx, mut rx) = ws.split();
-    let mut by_sub: HashMap<u32, String> = HashMap::new();
+    let mut by_sub: HashMap<u32, (String, Option<Arc<CanLayout>>)> = HashMap::new();
     let mut next_sub: u32 = 1;
     let cut = |e: tungstenite::Error| ConnectError {
         retry: true,
@@ -173,7 +193,8 @@ pub async fn session(
                     };
                     if want(topic) {
                         subs.push(serde_json::json!({"id": next_sub, "channelId": id}));
-                        by_sub.insert(next_sub, topic.to_string());
+                        let layout = advertised_layout(c, topic);
+                        by_sub.insert(next_sub, (topic.to_string(), layout));
                         next_sub += 1;
                     }
                 }
@@ -191,13 +212,14 @@ pub async fn session(
                 let sub = u32::from_le_bytes([b[1], b[2], b[3], b[4]]);
                 let mut t = [0u8; 8];
                 t.copy_from_slice(&b[5..13]);
-                let Some(topic) = by_sub.get(&sub) else {
+                let Some((topic, layout)) = by_sub.get(&sub) else {
                     continue;
                 };
                 let r = Received {
                     topic: topic.clone(),
                     log_time_ns: u64::from_le_bytes(t),
                     data: b[13..].to_vec(),
+                    layout: layout.clone(),
                 };
                 if let Flow::Stop = on_event(Event::Message(r)) {
                     close(&mut tx, &mut rx).await;

@@ -414,7 +414,7 @@ fn run(
                         schema_encoding,
                         schema_data,
                         message_encoding,
-                    } = (e.spec)(&e);
+                    } = e.spec();
                     let built = foxglove::ChannelBuilder::new(e.topic.as_ref())
                         .context(&ctx)
                         .message_encoding(message_encoding)

@@ -5,12 +5,14 @@
 //! channels are written in arrival order, which may differ slightly from `log_time` order).
 //! Replayed envelopes carry `t_mono_ns = log_time` (the recorded stream's time base).
 
+use crate::core::can_schema::CanLayout;
 use crate::core::codec;
 use crate::core::event::Envelope;
 use crate::storage::read::McapFile;
 use std::cmp::Reverse;
 use std::collections::BinaryHeap;
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 pub use crate::storage::read::read_metadata;
 
@@ -24,12 +26,14 @@ pub struct Recorded {
     pub publish_time_ns: u64,
     pub sequence: u32,
     pub data: Vec<u8>,
+    /// The channel's decoded-CAN layout, when its schema gives one.
+    pub layout: Option<Arc<CanLayout>>,
 }
 
 impl Recorded {
     /// The envelope for this message; `None` for derived or unknown channels.
     pub fn envelope(&self) -> Option<Envelope> {
-        let payload = codec::decode(&self.topic, &self.data)?;
+        let payload = codec::decode_in(&self.topic, self.layout.as_ref(), &self.data)?;
         let own_time = (self.publish_time_ns != self.log_time_ns).then_some(self.publish_time_ns);
         Some(Envelope::at(self.log_time_ns, payload).with_source_time(own_time))
     }
@@ -115,6 +119,7 @@ impl Replay {
                     log_time_ns: m.log_time,
                     publish_time_ns: m.publish_time,
                     sequence: m.sequence,
+                    layout: m.channel.layout.clone(),
                     data: m.data,
                 };
                 f.last_t = f.last_t.max(r.log_time_ns);

@@ -40,19 +40,44 @@ pub struct Msg {
     pub sequence: u32,
     pub log_time: u64,
     pub data: Vec<u8>,
+    /// The decoded-CAN layout of the channel's schema, when it has one.
+    pub layout: Option<std::sync::Arc<roadlog::core::can_schema::CanLayout>>,
+}
+
+impl Msg {
+    /// The payload, decoded by our codec with the channel's layout.
+    pub fn payload(&self) -> Option<roadlog::core::event::Payload> {
+        roadlog::core::codec::decode_in(&self.topic, self.layout.as_ref(), &self.data)
+    }
 }
 
 /// Every message of a file, in file order (Rust `mcap` reader).
 pub fn read_messages(path: &Path) -> Vec<Msg> {
     let f = std::fs::File::open(path).unwrap();
+    let mut layouts = std::collections::HashMap::new();
     mcap::io::MessageReader::new(std::io::BufReader::new(f))
         .map(|m| {
             let m = m.unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            let c = &m.channel;
+            let layout = layouts
+                .entry(c.id)
+                .or_insert_with(|| {
+                    c.schema.as_ref().and_then(|s| {
+                        roadlog::core::codec::channel_layout(
+                            &c.topic,
+                            &c.message_encoding,
+                            &s.name,
+                            &s.data,
+                        )
+                    })
+                })
+                .clone();
             Msg {
                 topic: m.channel.topic.clone(),
                 sequence: m.sequence,
                 log_time: m.log_time,
                 data: m.data.into_owned(),
+                layout,
             }
         })
         .collect()

@@ -23,6 +23,20 @@ class JsonDecoderFactory(_Base):
         return None
 
 
+def signals_of(decoded):
+    """A decoded-signals message as {field: value}: JSON as it is, protobuf by its own
+    descriptor (enum fields by their value's name)."""
+    if isinstance(decoded, dict):
+        return decoded
+    out = {}
+    for f in decoded.DESCRIPTOR.fields:
+        if not decoded.HasField(f.name):
+            continue
+        v = getattr(decoded, f.name)
+        out[f.name] = f.enum_type.values_by_number[v].name if f.enum_type else v
+    return out
+
+
 def fail(msg):
     print(f"check_mcap: FAIL: {msg}", file=sys.stderr)
     sys.exit(1)
@@ -65,6 +79,7 @@ def main():
             if (sch.name, sch.encoding, raw.message_encoding) != ("roadlog.CanFrame", "protobuf", "protobuf"):
                 fail(f"/can/raw is {sch.name} {sch.encoding}/{raw.message_encoding}")
         can_raw_first = []
+        can_signals_first = {}
         counts = {}
         last = {}
         fix_times = []
@@ -78,6 +93,10 @@ def main():
             if channel.topic == "/can/raw" and len(can_raw_first) < 5:
                 can_raw_first.append({"id": decoded.id, "extended": decoded.extended,
                                       "data": decoded.data.hex()})
+            if channel.topic.startswith("/can/") and channel.topic != "/can/raw":
+                first = can_signals_first.setdefault(channel.topic, [])
+                if len(first) < 3:
+                    first.append(signals_of(decoded))
             if channel.topic == "/gnss/fix":
                 fix_times.append(message.log_time)
                 if len(lat_lon) < 5 or len(fix_times) % 1000 == 0:
@@ -94,7 +113,8 @@ def main():
         if a.gnss_rate is not None and (rate is None or abs(rate - a.gnss_rate) > 0.02 * a.gnss_rate):
             fail(f"/gnss/fix rate {rate} Hz, expected {a.gnss_rate}")
         print(json.dumps({"counts": counts, "messages": sum(counts.values()), "gnss_rate_hz": rate, "lat_lon": lat_lon[:10],
-                          "chunks": len(summary.chunk_indexes), "can_raw_first": can_raw_first}))
+                          "chunks": len(summary.chunk_indexes), "can_raw_first": can_raw_first,
+                          "can_signals_first": can_signals_first}))
 
 
 main()

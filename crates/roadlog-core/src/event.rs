@@ -267,6 +267,10 @@ pub struct CanSignals {
     /// Value-table text of signals that have one.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub labels: BTreeMap<Arc<str>, Arc<str>>,
+    /// The message's protobuf layout (from the DBC, or from a recorded channel's schema);
+    /// `None` writes the JSON form.
+    #[serde(skip)]
+    pub layout: Option<Arc<crate::can_schema::CanLayout>>,
 }
 
 /// Which clock the UTC anchor currently comes from.

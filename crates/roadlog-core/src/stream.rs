@@ -317,6 +317,7 @@ impl Stream {
                     id: 0,
                     signals,
                     labels: BTreeMap::new(),
+                    layout: None,
                 };
                 self.stamp(t, None, Payload::CanSignals(s));
             }

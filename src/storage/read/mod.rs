@@ -22,6 +22,8 @@
 //! bodies read here are small and fully bounds-checked; decompression is the `zstd` and `lz4`
 //! crates the `mcap` crate itself uses.
 
+use crate::core::can_schema::CanLayout;
+use crate::core::codec;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
@@ -57,6 +59,20 @@ pub struct Channel {
     pub message_encoding: String,
     pub metadata: BTreeMap<String, String>,
     pub schema: Option<Arc<Schema>>,
+    /// The protobuf layout of a decoded-CAN channel (from its schema), for
+    /// `codec::decode_in`.
+    pub layout: Option<Arc<CanLayout>>,
+}
+
+impl Channel {
+    /// The channel with its schema, and the CAN layout that schema gives.
+    fn with_schema(mut self, schema: Option<Arc<Schema>>) -> Self {
+        self.layout = schema.as_ref().and_then(|s| {
+            codec::channel_layout(&self.topic, &self.message_encoding, &s.name, &s.data)
+        });
+        self.schema = schema;
+        self
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -348,8 +364,8 @@ impl<R: Read + Seek> McapFile<R> {
                 Some(Item::Schema(s))
             }
             OP_CHANNEL => {
-                let (mut c, sid) = parse_channel(body)?;
-                c.schema = if sid == 0 {
+                let (c, sid) = parse_channel(body)?;
+                let schema = if sid == 0 {
                     None
                 } else {
                     self.schemas
@@ -357,7 +373,7 @@ impl<R: Read + Seek> McapFile<R> {
                         .or_else(|| self.summary_schemas.get(&sid))
                         .cloned()
                 };
-                let c = Arc::new(c);
+                let c = Arc::new(c.with_schema(schema));
                 self.channels.insert(c.id, c.clone());
                 Some(Item::Channel(c))
             }
@@ -369,14 +385,14 @@ impl<R: Read + Seek> McapFile<R> {
                 let channel = match self.channels.get(&cid) {
                     Some(c) => c.clone(),
                     None => match self.summary_channels.get(&cid).cloned() {
-                        Some(mut c) => {
+                        Some(c) => {
                             let sid = self.summary_schema_ids.get(&cid).copied().unwrap_or(0);
-                            c.schema = self
+                            let schema = self
                                 .schemas
                                 .get(&sid)
                                 .or_else(|| self.summary_schemas.get(&sid))
                                 .cloned();
-                            let c = Arc::new(c);
+                            let c = Arc::new(c.with_schema(schema));
                             self.channels.insert(cid, c.clone());
                             self.report.channels_from_summary += 1;
                             c

@@ -113,6 +113,7 @@ pub(super) fn parse_channel(body: &[u8]) -> Option<(Channel, u16)> {
             message_encoding: c.string()?,
             metadata: c.map()?,
             schema: None,
+            layout: None,
         },
         sid,
     ))

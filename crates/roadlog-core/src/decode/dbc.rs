@@ -5,6 +5,7 @@
 //! signed and unsigned integers, IEEE float/double signals (`SIG_VALTYPE_`), factor and
 //! offset, value tables as text, standard and extended IDs, and simple multiplexing.
 
+use crate::can_schema::{CanLayout, SignalSpec};
 use crate::event::CanSignals;
 use can_dbc::{ByteOrder, Dbc, MessageId, MultiplexIndicator, SignalExtendedValueType, ValueType};
 use std::collections::{BTreeMap, HashMap};
@@ -41,6 +42,33 @@ pub struct MessageDef {
     pub extended: bool,
     pub size: usize,
     pub signals: Vec<SignalDef>,
+    /// The protobuf form of its decoded signals (`None`: JSON; see `crate::can_schema`).
+    pub layout: Option<Arc<CanLayout>>,
+}
+
+impl MessageDef {
+    fn with_layout(mut self) -> Self {
+        let specs: Vec<SignalSpec> = self
+            .signals
+            .iter()
+            .map(|s| {
+                let mut labels: Vec<(i64, &Arc<str>)> =
+                    s.labels.iter().map(|(r, t)| (*r, t)).collect();
+                labels.sort_unstable_by_key(|(r, _)| *r);
+                SignalSpec {
+                    name: &s.name,
+                    integer: matches!(s.kind, Kind::Int { .. })
+                        && s.factor == 1.0
+                        && s.offset == 0.0
+                        && s.size < 64,
+                    labels,
+                }
+            })
+            .collect();
+        let layout = CanLayout::new(&self.name, self.id, &specs).map(Arc::new);
+        self.layout = layout;
+        self
+    }
 }
 
 /// A compiled DBC, ready to decode frames.
@@ -153,7 +181,9 @@ impl DbcDecoder {
                     extended,
                     size: m.size as usize,
                     signals,
-                },
+                    layout: None,
+                }
+                .with_layout(),
             );
         }
         Ok(Self { messages })
@@ -193,6 +223,7 @@ impl DbcDecoder {
             id,
             signals: BTreeMap::new(),
             labels: BTreeMap::new(),
+            layout: m.layout.clone(),
         };
         for s in &m.signals {
             if let Some(v) = s.mux_value

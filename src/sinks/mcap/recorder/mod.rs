@@ -429,7 +429,7 @@ impl Recorder {
                     schema_encoding,
                     schema_data,
                     message_encoding,
-                } = (e.spec)(e);
+                } = e.spec();
                 let r = f
                     .writer
                     .add_schema(&schema_name, &schema_encoding, &schema_data)

@@ -12,10 +12,16 @@
 //! * `/roadlog/events` — notable occurrences (`roadlog.Notice`);
 //! * `/analysis/...` — analysis results (JSON, tagged by `kind`; see `core::analysis::Output`).
 
+mod can_signals;
+mod descriptors;
+
+pub use descriptors::{can_frame_descriptor, gnss_fix_descriptor};
+
+use crate::can_schema::CanLayout;
 use crate::event::*;
 use foxglove::Encode;
 use std::borrow::Cow;
-use std::collections::BTreeMap;
+use std::sync::Arc;
 
 pub const TOPIC_FIX: &str = "/gnss/fix";
 pub const TOPIC_GNSS_FIELDS: &str = "/gnss/fields";
@@ -37,10 +43,76 @@ pub struct ChannelSpec {
 /// One MCAP message produced from an envelope.
 #[derive(Debug, Clone)]
 pub struct Encoded {
-    pub topic: Cow<'static, str>,
+    pub topic: Topic,
     pub data: Vec<u8>,
-    /// Builds the channel's schema the first time the topic is seen in a file.
-    pub spec: fn(&Encoded) -> ChannelSpec,
+    /// Gives the channel's schema the first time the topic is seen in a file.
+    pub spec: Spec,
+}
+
+/// A channel's topic: a constant, or shared with a decoded message's layout (no allocation
+/// per message either way).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Topic {
+    Static(&'static str),
+    Shared(Arc<str>),
+}
+
+impl std::ops::Deref for Topic {
+    type Target = str;
+    fn deref(&self) -> &str {
+        match self {
+            Topic::Static(s) => s,
+            Topic::Shared(s) => s,
+        }
+    }
+}
+
+impl AsRef<str> for Topic {
+    fn as_ref(&self) -> &str {
+        self
+    }
+}
+
+impl std::fmt::Display for Topic {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self)
+    }
+}
+
+impl PartialEq<&str> for Topic {
+    fn eq(&self, other: &&str) -> bool {
+        &**self == *other
+    }
+}
+
+impl PartialEq<String> for Topic {
+    fn eq(&self, other: &String) -> bool {
+        **self == **other
+    }
+}
+
+/// Where a channel's schema comes from.
+#[derive(Debug, Clone)]
+pub enum Spec {
+    /// Built from the first message (or constant).
+    Of(fn(&Encoded) -> ChannelSpec),
+    /// A DBC message's protobuf layout.
+    Can(Arc<CanLayout>),
+}
+
+impl Encoded {
+    /// The channel's schema and encodings.
+    pub fn spec(&self) -> ChannelSpec {
+        match &self.spec {
+            Spec::Of(f) => f(self),
+            Spec::Can(l) => ChannelSpec {
+                schema_name: l.schema_name.clone(),
+                schema_encoding: "protobuf".into(),
+                schema_data: Cow::Owned(l.descriptor.to_vec()),
+                message_encoding: "protobuf".into(),
+            },
+        }
+    }
 }
 
 fn json_spec(name: &str, schema: &'static str) -> ChannelSpec {
@@ -107,101 +179,6 @@ fn gnss_spec(_: &Encoded) -> ChannelSpec {
     }
 }
 
-use prost_types::field_descriptor_proto::{Label, Type};
-use prost_types::{DescriptorProto, FieldDescriptorProto, FileDescriptorProto, FileDescriptorSet};
-
-fn pb_field(name: &str, number: i32, ty: Type) -> FieldDescriptorProto {
-    FieldDescriptorProto {
-        name: Some(name.into()),
-        number: Some(number),
-        label: Some(Label::Optional as i32),
-        r#type: Some(ty as i32),
-        json_name: Some(name.into()),
-        ..Default::default()
-    }
-}
-
-/// A one-message `FileDescriptorSet` in package `roadlog`. Declared proto2 so optional
-/// fields keep their presence; a field prost leaves out (a proto3 default) reads as that
-/// default.
-fn pb_file(message: DescriptorProto) -> Vec<u8> {
-    use prost::Message;
-    let name = message.name.clone().unwrap_or_default();
-    let file = FileDescriptorProto {
-        name: Some(format!("roadlog/{name}.proto")),
-        package: Some("roadlog".into()),
-        syntax: Some("proto2".into()),
-        message_type: vec![message],
-        ..Default::default()
-    };
-    FileDescriptorSet { file: vec![file] }.encode_to_vec()
-}
-
-/// The schema of `roadlog.CanFrame`, matching the prost tags on [`CanFrame`].
-pub fn can_frame_descriptor() -> Vec<u8> {
-    pb_file(DescriptorProto {
-        name: Some("CanFrame".into()),
-        field: vec![
-            pb_field("interface", 1, Type::String),
-            pb_field("id", 2, Type::Uint32),
-            pb_field("extended", 3, Type::Bool),
-            pb_field("rtr", 4, Type::Bool),
-            pb_field("error", 5, Type::Bool),
-            pb_field("fd", 6, Type::Bool),
-            pb_field("data", 7, Type::Bytes),
-            pb_field("dlc", 8, Type::Uint32),
-            pb_field("fd_flags", 9, Type::Uint32),
-        ],
-        ..Default::default()
-    })
-}
-
-/// The schema of `roadlog.GnssFix`, matching the prost tags on [`GnssFix`].
-pub fn gnss_fix_descriptor() -> Vec<u8> {
-    let d = Type::Double;
-    let b = Type::Bool;
-    let mut field = vec![
-        pb_field("protocol", 1, Type::String),
-        pb_field("time_of_day_s", 2, d),
-        pb_field("utc_ns", 3, Type::Uint64),
-        pb_field("satellites", 4, Type::Uint32),
-        pb_field("dgps", 5, b),
-        pb_field("brake_trigger", 6, b),
-        pb_field("dual_antenna", 7, b),
-        pb_field("latitude_deg", 8, d),
-        pb_field("longitude_deg", 9, d),
-        pb_field("height_m", 10, d),
-        pb_field("speed_mps", 11, d),
-        pb_field("heading_deg", 12, d),
-        pb_field("vertical_velocity_mps", 13, d),
-        pb_field("longitudinal_accel_g", 14, d),
-        pb_field("lateral_accel_g", 15, d),
-        pb_field("distance_m", 16, d),
-        pb_field("fix_valid", 17, b),
-        pb_field("grade", 18, d),
-        pb_field("cumulative_distance_m", 19, d),
-    ];
-    let mut extra = pb_field("extra", 20, Type::Message);
-    extra.label = Some(Label::Repeated as i32);
-    extra.type_name = Some(".roadlog.GnssFix.ExtraEntry".into());
-    field.push(extra);
-    let entry = DescriptorProto {
-        name: Some("ExtraEntry".into()),
-        field: vec![pb_field("key", 1, Type::String), pb_field("value", 2, d)],
-        options: Some(prost_types::MessageOptions {
-            map_entry: Some(true),
-            ..Default::default()
-        }),
-        ..Default::default()
-    };
-    pb_file(DescriptorProto {
-        name: Some("GnssFix".into()),
-        field,
-        nested_type: vec![entry],
-        ..Default::default()
-    })
-}
-
 fn clock_spec(_: &Encoded) -> ChannelSpec {
     json_spec("roadlog.ClockAnchor", CLOCK_SCHEMA)
 }
@@ -244,75 +221,9 @@ fn analysis_spec(e: &Encoded) -> ChannelSpec {
     }
 }
 
-/// The schema of a DBC message channel, built from the signal names in its first message.
-fn can_signals_spec(e: &Encoded) -> ChannelSpec {
-    let name = e.topic.trim_start_matches(CAN_SIGNALS_PREFIX);
-    let keys: Vec<String> = serde_json::from_slice::<BTreeMap<String, serde_json::Value>>(&e.data)
-        .map(|m| m.into_keys().filter(|k| !k.starts_with('_')).collect())
-        .unwrap_or_default();
-    let mut props = serde_json::Map::new();
-    for k in keys {
-        props.insert(k, serde_json::json!({"type": "number"}));
-    }
-    props.insert("_id".into(), serde_json::json!({"type": "integer"}));
-    props.insert(
-        "_labels".into(),
-        serde_json::json!({"type":"object","additionalProperties":{"type":"string"}}),
-    );
-    let schema = serde_json::json!({
-        "title": format!("roadlog.can.{name}"),
-        "type": "object",
-        "properties": props,
-        "additionalProperties": {"type": "number"},
-    });
-    ChannelSpec {
-        schema_name: format!("roadlog.can.{name}"),
-        schema_encoding: "jsonschema".into(),
-        schema_data: Cow::Owned(schema.to_string().into_bytes()),
-        message_encoding: "json".into(),
-    }
-}
-
 fn json<T: serde::Serialize>(v: &T) -> Vec<u8> {
     // Serialising our own plain structs to JSON cannot fail (no maps with non-string keys).
     serde_json::to_vec(v).unwrap_or_default()
-}
-
-/// `{"Signal":value,...,"_id":id,"_labels":{...}}` with keys in sorted order — the bytes a
-/// sorted `serde_json::Map` gives, written without building one (this is the CAN hot path).
-fn can_signals_json(s: &CanSignals) -> Vec<u8> {
-    enum Item {
-        Signal(f64),
-        Id,
-        Labels,
-    }
-    let mut items: Vec<(&str, Item)> = s
-        .signals
-        .iter()
-        .map(|(k, v)| (&**k, Item::Signal(*v)))
-        .collect();
-    items.push(("_id", Item::Id));
-    if !s.labels.is_empty() {
-        items.push(("_labels", Item::Labels));
-    }
-    items.sort_by(|a, b| a.0.cmp(b.0));
-    let mut out = Vec::with_capacity(24 * items.len());
-    out.push(b'{');
-    for (i, (k, item)) in items.iter().enumerate() {
-        if i > 0 {
-            out.push(b',');
-        }
-        // Writing into a Vec cannot fail.
-        let _ = serde_json::to_writer(&mut out, k);
-        out.push(b':');
-        let _ = match item {
-            Item::Signal(v) => serde_json::to_writer(&mut out, v),
-            Item::Id => serde_json::to_writer(&mut out, &s.id),
-            Item::Labels => serde_json::to_writer(&mut out, &s.labels),
-        };
-    }
-    out.push(b'}');
-    out
 }
 
 fn location_fix(env: &Envelope, f: &GnssFix) -> Option<Vec<u8>> {
@@ -343,9 +254,9 @@ fn location_fix(env: &Envelope, f: &GnssFix) -> Option<Vec<u8>> {
 pub fn encode(env: &Envelope) -> Vec<Encoded> {
     let one = |topic: &'static str, data: Vec<u8>, spec: fn(&Encoded) -> ChannelSpec| {
         vec![Encoded {
-            topic: Cow::Borrowed(topic),
+            topic: Topic::Static(topic),
             data,
-            spec,
+            spec: Spec::Of(spec),
         }]
     };
     match &env.payload {
@@ -355,15 +266,15 @@ pub fn encode(env: &Envelope) -> Vec<Encoded> {
                 && let Some(d) = location_fix(env, f)
             {
                 v.push(Encoded {
-                    topic: Cow::Borrowed(TOPIC_FIX),
+                    topic: Topic::Static(TOPIC_FIX),
                     data: d,
-                    spec: fix_spec,
+                    spec: Spec::Of(fix_spec),
                 });
             }
             v.push(Encoded {
-                topic: Cow::Borrowed(TOPIC_GNSS_FIELDS),
+                topic: Topic::Static(TOPIC_GNSS_FIELDS),
                 data: prost::Message::encode_to_vec(f),
-                spec: gnss_spec,
+                spec: Spec::Of(gnss_spec),
             });
             v
         }
@@ -372,24 +283,53 @@ pub fn encode(env: &Envelope) -> Vec<Encoded> {
             prost::Message::encode_to_vec(f),
             can_frame_spec,
         ),
-        Payload::CanSignals(s) => vec![Encoded {
-            topic: Cow::Owned(format!("{CAN_SIGNALS_PREFIX}{}", s.message)),
-            data: can_signals_json(s),
-            spec: can_signals_spec,
+        Payload::CanSignals(s) => vec![match &s.layout {
+            Some(l) => Encoded {
+                topic: Topic::Shared(l.topic.clone()),
+                data: can_signals::encode_proto(l, s),
+                spec: Spec::Can(l.clone()),
+            },
+            None => Encoded {
+                topic: Topic::Shared(format!("{CAN_SIGNALS_PREFIX}{}", s.message).into()),
+                data: can_signals::encode_json(s),
+                spec: Spec::Of(|e| can_signals::json_spec(&e.topic, &e.data)),
+            },
         }],
         Payload::Clock(a) => one(TOPIC_CLOCK, json(a), clock_spec),
         Payload::Status(s) => one(TOPIC_STATUS, json(s), status_spec),
         Payload::Event(n) => one(TOPIC_EVENTS, json(n), notice_spec),
         Payload::Analysis(o) => vec![Encoded {
-            topic: Cow::Borrowed(o.topic()),
+            topic: Topic::Static(o.topic()),
             data: json(o),
-            spec: analysis_spec,
+            spec: Spec::Of(analysis_spec),
         }],
     }
 }
 
-/// Rebuild the payload of a recorded message; `None` for derived or unknown channels.
+/// Rebuild the payload of a recorded message of a channel without a protobuf CAN layout;
+/// `None` for derived or unknown channels.
 pub fn decode(topic: &str, data: &[u8]) -> Option<Payload> {
+    decode_in(topic, None, data)
+}
+
+/// The protobuf layout a recorded channel's schema gives its decoded CAN signals, if any
+/// (compute it once per channel and pass it to [`decode_in`]).
+pub fn channel_layout(
+    topic: &str,
+    message_encoding: &str,
+    schema_name: &str,
+    schema_data: &[u8],
+) -> Option<Arc<CanLayout>> {
+    (topic.starts_with(CAN_SIGNALS_PREFIX)
+        && topic != TOPIC_CAN_RAW
+        && message_encoding == "protobuf")
+        .then(|| CanLayout::from_descriptor(schema_name, schema_data))
+        .flatten()
+        .map(Arc::new)
+}
+
+/// Rebuild the payload of a recorded message, with its channel's CAN layout when it has one.
+pub fn decode_in(topic: &str, layout: Option<&Arc<CanLayout>>, data: &[u8]) -> Option<Payload> {
     match topic {
         TOPIC_FIX => None,
         // Files from before the protobuf channel hold JSON (a GnssFix never starts with `{`,
@@ -414,25 +354,11 @@ pub fn decode(topic: &str, data: &[u8]) -> Option<Payload> {
         t if t.starts_with("/analysis/") => {
             serde_json::from_slice(data).ok().map(Payload::Analysis)
         }
-        t if t.starts_with(CAN_SIGNALS_PREFIX) => {
-            let m: BTreeMap<String, serde_json::Value> = serde_json::from_slice(data).ok()?;
-            let mut s = CanSignals {
-                message: t[CAN_SIGNALS_PREFIX.len()..].into(),
-                id: 0,
-                signals: BTreeMap::new(),
-                labels: BTreeMap::new(),
-            };
-            for (k, v) in m {
-                match k.as_str() {
-                    "_id" => s.id = v.as_u64()? as u32,
-                    "_labels" => s.labels = serde_json::from_value(v).ok()?,
-                    _ => {
-                        s.signals.insert(k.into(), v.as_f64()?);
-                    }
-                }
-            }
-            Some(Payload::CanSignals(s))
-        }
+        t if t.starts_with(CAN_SIGNALS_PREFIX) => match layout {
+            Some(l) => can_signals::decode_proto(l, data).map(Payload::CanSignals),
+            None => can_signals::decode_json(&t[CAN_SIGNALS_PREFIX.len()..], data)
+                .map(Payload::CanSignals),
+        },
         _ => None,
     }
 }
@@ -467,7 +393,16 @@ mod tests {
                 id: 0x120,
                 signals: [("Torque".into(), 12.5)].into(),
                 labels: [("Gear".into(), "first".into())].into(),
+                layout: None,
             }),
+            Payload::CanSignals(
+                crate::decode::dbc::DbcDecoder::from_text(include_str!(
+                    "../../../../config/dyno.dbc"
+                ))
+                .unwrap()
+                .decode(288, false, &[0x10, 0xff, 0xb8, 0x0b, 0x12, 0, 0, 0])
+                .unwrap(),
+            ),
             Payload::Status(Status {
                 component: "x".into(),
                 state: "ok".into(),
@@ -483,7 +418,7 @@ mod tests {
         for p in payloads {
             let enc = encode(&env(p.clone()));
             let last = enc.last().unwrap();
-            let spec = (last.spec)(last);
+            let spec = last.spec();
             assert!(!spec.schema_data.is_empty());
             if spec.schema_encoding == "jsonschema" {
                 serde_json::from_slice::<serde_json::Value>(&spec.schema_data).unwrap();
@@ -492,8 +427,47 @@ mod tests {
                 <prost_types::FileDescriptorSet as prost::Message>::decode(&spec.schema_data[..])
                     .unwrap();
             }
-            assert_eq!(decode(&last.topic, &last.data), Some(p));
+            let layout = channel_layout(
+                &last.topic,
+                &spec.message_encoding,
+                &spec.schema_name,
+                &spec.schema_data,
+            );
+            assert_eq!(decode_in(&last.topic, layout.as_ref(), &last.data), Some(p));
         }
+    }
+
+    #[test]
+    fn decoded_signals_are_protobuf_and_older_json_still_reads() {
+        let dbc =
+            crate::decode::dbc::DbcDecoder::from_text(include_str!("../../../../config/dyno.dbc"))
+                .unwrap();
+        let s = dbc
+            .decode(288, false, &[0x10, 0xff, 0xb8, 0x0b, 0x12, 0, 0, 0])
+            .unwrap();
+        assert_eq!(s.labels.get("Gear").map(|l| &**l), Some("second"));
+        let enc = encode(&env(Payload::CanSignals(s.clone())));
+        assert_eq!(enc[0].topic, "/can/DynoTorque");
+        assert_eq!(enc[0].spec().schema_name, "roadlog.can.DynoTorque");
+        let json = can_signals::encode_json(&s);
+        assert!(
+            enc[0].data.len() * 3 < json.len(),
+            "{} protobuf bytes against {} of JSON",
+            enc[0].data.len(),
+            json.len()
+        );
+        let mut old = s.clone();
+        old.layout = None;
+        assert_eq!(
+            decode("/can/DynoTorque", &json),
+            Some(Payload::CanSignals(old)),
+            "a file recorded with JSON"
+        );
+        assert_eq!(
+            decode("/can/DynoTorque", &enc[0].data),
+            None,
+            "protobuf needs its schema"
+        );
     }
 
     #[test]
@@ -503,6 +477,7 @@ mod tests {
             id: 291,
             signals: [("b".into(), 1.5), ("A".into(), -2.0), ("z_".into(), 1e-7)].into(),
             labels: [("A".into(), "x\"y".into())].into(),
+            layout: None,
         };
         // A sorted map (serde_json's own Map keeps insertion order with `preserve_order`).
         let mut m = std::collections::BTreeMap::new();
@@ -511,7 +486,10 @@ mod tests {
         }
         m.insert("_id".into(), serde_json::json!(s.id));
         m.insert("_labels".into(), serde_json::json!(s.labels));
-        assert_eq!(can_signals_json(&s), serde_json::to_vec(&m).unwrap());
+        assert_eq!(
+            can_signals::encode_json(&s),
+            serde_json::to_vec(&m).unwrap()
+        );
     }
 
     #[test]
@@ -556,7 +534,7 @@ mod tests {
         );
         let legacy = serde_json::to_vec(&f).unwrap();
         assert_eq!(decode(TOPIC_GNSS_FIELDS, &legacy), Some(Payload::Gnss(f)));
-        let spec = (fields.spec)(fields);
+        let spec = fields.spec();
         assert_eq!(spec.schema_name, "roadlog.GnssFix");
         <prost_types::FileDescriptorSet as prost::Message>::decode(&spec.schema_data[..]).unwrap();
     }
@@ -569,6 +547,6 @@ mod tests {
             ..Default::default()
         })));
         assert_eq!(enc[0].topic, TOPIC_FIX);
-        assert_eq!((enc[0].spec)(&enc[0]).schema_name, "foxglove.LocationFix");
+        assert_eq!(enc[0].spec().schema_name, "foxglove.LocationFix");
     }
 }

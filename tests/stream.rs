@@ -40,6 +40,7 @@ fn capture() -> Vec<Input> {
         dbc: DbcDecoder::from_text(BUILTIN_DYNO_DBC).unwrap(),
         repeat: false,
         can_hz: None,
+        can_buses: 1,
         progress_every_s: None,
     }
     .run(tx);
@@ -112,8 +113,11 @@ fn recorded_rows(files: &[std::path::PathBuf]) -> Vec<Row> {
 fn the_core_stream_alone_gives_exactly_the_envelopes_the_daemon_records() {
     let inputs = capture();
     assert!(
-        inputs.iter().any(|i| matches!(i, Input::Can { .. })),
-        "the capture has dyno CAN frames"
+        inputs.iter().any(|i| match i {
+            Input::Batch(b) => b.iter().any(|i| matches!(i, Input::Can { .. })),
+            _ => false,
+        }),
+        "the capture has dyno CAN frames, in batches as a CAN reader hands them over"
     );
 
     // The core alone: push, pull.

@@ -99,28 +99,28 @@ fn check_can(can: &CanConfig, p: &mut Found) {
             }
         }
     }
-    let sys = Path::new("/sys/class/net").join(&can.interface);
-    let kind = std::fs::read_to_string(sys.join("type")).ok();
-    if sys.exists() && kind.as_deref().map(str::trim) != Some(CAN_LINK_TYPE) {
-        bad(
-            "can",
-            "interface",
-            format!(
-                "`{}` is not a CAN interface (link type {}, CAN is {CAN_LINK_TYPE}); name a can0/vcan0-like interface (ip -details link show)",
-                can.interface,
-                kind.as_deref().map_or("unknown", str::trim)
-            ),
-        );
-    }
-    if !sys.exists() {
-        bad(
-            "can",
-            "interface",
-            format!(
-                "no network interface `{}` on this machine now (ip link show; for a test bus: ip link add {} type vcan)",
-                can.interface, can.interface
-            ),
-        );
+    for name in can.interface.names() {
+        let sys = Path::new("/sys/class/net").join(name);
+        let kind = std::fs::read_to_string(sys.join("type")).ok();
+        if sys.exists() && kind.as_deref().map(str::trim) != Some(CAN_LINK_TYPE) {
+            bad(
+                "can",
+                "interface",
+                format!(
+                    "`{name}` is not a CAN interface (link type {}, CAN is {CAN_LINK_TYPE}); name a can0/vcan0-like interface (ip -details link show)",
+                    kind.as_deref().map_or("unknown", str::trim)
+                ),
+            );
+        }
+        if !sys.exists() {
+            bad(
+                "can",
+                "interface",
+                format!(
+                    "no network interface `{name}` on this machine now (ip link show; for a test bus: ip link add {name} type vcan)"
+                ),
+            );
+        }
     }
 }
 

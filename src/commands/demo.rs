@@ -70,6 +70,10 @@ pub struct DemoArgs {
     /// for load tests; default: the session's own (200 frames/s during the dyno sweep).
     #[arg(long)]
     pub can_hz: Option<u32>,
+    /// Send the --can-hz frames on this many simulated buses each (sim0, sim1, …; 1 to 4),
+    /// as a box reading up to four CAN interfaces.
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=4))]
+    pub can_buses: u32,
     /// Print `sim progress …` on stderr every this many simulated seconds.
     #[arg(long)]
     pub progress_every_s: Option<f64>,
@@ -143,6 +147,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
         start_unix_s: a.start_unix_s,
         repeat: a.repeat,
         can_hz: a.can_hz,
+        can_buses: a.can_buses,
         progress_every_s: a.progress_every_s,
     };
     let done = demo::run(&session)?;

@@ -174,15 +174,17 @@ fn start_sources(
         threads.push(spawn("serial", Box::new(move || src.run(tx, stop)))?);
     }
     if let Some(c) = cfg.can.clone() {
-        let src = CanSource {
-            interface: c.interface,
-            filters: match (dbc_ids, c.record_all) {
-                (Some(ids), false) => Some(ids),
-                _ => None,
-            },
-        };
-        let (tx, stop) = (tx.clone(), signals.stop.clone());
-        threads.push(spawn("can", Box::new(move || src.run(tx, stop)))?);
+        for name in c.interface.names() {
+            let src = CanSource {
+                interface: name.to_string(),
+                filters: match (&dbc_ids, c.record_all) {
+                    (Some(ids), false) => Some(ids.clone()),
+                    _ => None,
+                },
+            };
+            let (tx, stop) = (tx.clone(), signals.stop.clone());
+            threads.push(spawn("can", Box::new(move || src.run(tx, stop)))?);
+        }
     }
     let (tx, stop) = (tx.clone(), signals.stop.clone());
     let clock_thread = move || {

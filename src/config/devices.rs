@@ -22,15 +22,13 @@ pub fn fatal_problem(cfg: &Config) -> Option<String> {
             g.device.display()
         ));
     }
-    if let Some(c) = &cfg.can {
-        let t =
-            std::fs::read_to_string(Path::new("/sys/class/net").join(&c.interface).join("type"));
+    for name in cfg.can.iter().flat_map(|c| c.interface.names()) {
+        let t = std::fs::read_to_string(Path::new("/sys/class/net").join(name).join("type"));
         if let Ok(t) = t
             && t.trim() != CAN_LINK_TYPE
         {
             return Some(format!(
-                "[can] interface `{}` is not a CAN interface (link type {}); name a CAN interface such as can0",
-                c.interface,
+                "[can] interface `{name}` is not a CAN interface (link type {}); name a CAN interface such as can0",
                 t.trim()
             ));
         }

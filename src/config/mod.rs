@@ -75,7 +75,9 @@ fn default_baud() -> u32 {
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CanConfig {
-    pub interface: String,
+    /// One interface (`"can0"`) or up to [`MAX_CAN_INTERFACES`] (`["can0", "can1"]`): a
+    /// reader thread each, one DBC for all (the raw frames name their interface).
+    pub interface: Interfaces,
     pub dbc: Option<PathBuf>,
     #[serde(default = "yes")]
     pub record_all: bool,
@@ -88,6 +90,55 @@ pub struct CanConfig {
 
 fn yes() -> bool {
     true
+}
+
+/// The most CAN buses one box reads (issue 18 measures four at a full 1 Mbit/s load).
+pub const MAX_CAN_INTERFACES: usize = 4;
+
+/// `[can] interface`: one name or a list of names.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(untagged)]
+pub enum Interfaces {
+    One(String),
+    Many(Vec<String>),
+}
+
+impl Interfaces {
+    pub fn names(&self) -> Vec<&str> {
+        match self {
+            Interfaces::One(n) => vec![n.as_str()],
+            Interfaces::Many(v) => v.iter().map(String::as_str).collect(),
+        }
+    }
+}
+
+/// A name or a list of names, with an error that says which two forms are meant.
+impl<'de> Deserialize<'de> for Interfaces {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        struct Form;
+        impl<'de> serde::de::Visitor<'de> for Form {
+            type Value = Interfaces;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str(
+                    "an interface name (\"can0\") or a list of names ([\"can0\", \"can1\"])",
+                )
+            }
+            fn visit_str<E: serde::de::Error>(self, x: &str) -> Result<Interfaces, E> {
+                Ok(Interfaces::One(x.to_string()))
+            }
+            fn visit_seq<A: serde::de::SeqAccess<'de>>(
+                self,
+                mut seq: A,
+            ) -> Result<Interfaces, A::Error> {
+                let mut v = vec![];
+                while let Some(n) = seq.next_element::<String>()? {
+                    v.push(n);
+                }
+                Ok(Interfaces::Many(v))
+            }
+        }
+        d.deserialize_any(Form)
+    }
 }
 
 #[derive(Debug, Clone, Serialize, Deserialize)]

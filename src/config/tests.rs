@@ -186,3 +186,32 @@ fn the_battery_table_takes_a_constant_or_a_table_and_rejects_bad_values() {
         );
     }
 }
+
+#[test]
+fn can_reads_one_interface_or_up_to_four() {
+    let one = Config::from_str_at("[can]\ninterface = \"can0\"\n", Path::new("a.toml")).unwrap();
+    assert_eq!(one.can.unwrap().interface.names(), ["can0"]);
+    let four = "[can]\ninterface = [\"can0\", \"can1\", \"vcan2\", \"vcan3\"]\n";
+    let four = Config::from_str_at(four, Path::new("a.toml")).unwrap();
+    assert_eq!(four.can.unwrap().interface.names().len(), 4);
+    for (text, says) in [
+        ("[can]\ninterface = []\n", "0 interfaces"),
+        (
+            "[can]\ninterface = [\"a\", \"b\", \"c\", \"d\", \"e\"]\n",
+            "5 interfaces",
+        ),
+        ("[can]\ninterface = [\"can0\", \"can0\"]\n", "named twice"),
+        ("[can]\ninterface = [\"\"]\n", "not an interface name"),
+        (
+            "[can]\ninterface = 5\n",
+            "an interface name (\"can0\") or a list",
+        ),
+    ] {
+        let e = Config::from_str_at(text, Path::new("a.toml")).unwrap_err();
+        let s = e.to_string();
+        assert!(
+            s.starts_with("a.toml:2:") && s.contains(says),
+            "{text}: {s}"
+        );
+    }
+}

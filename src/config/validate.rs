@@ -3,7 +3,7 @@
 //! in file order.
 
 use super::problems::{Problem, locate};
-use super::{Config, GnssConfig, LiveConfig, RecorderSection};
+use super::{CanConfig, Config, GnssConfig, LiveConfig, MAX_CAN_INTERFACES, RecorderSection};
 use crate::core::analysis::battery::{Battery, Efficiency};
 use crate::core::analysis::motor::Motor;
 use crate::core::analysis::setup::{CoastdownConfig, Vehicle};
@@ -43,6 +43,9 @@ pub(super) fn validate(cfg: &Config, text: &str) -> Vec<Problem> {
     }
     if let Some(l) = &cfg.live {
         live(l, &mut p);
+    }
+    if let Some(c) = &cfg.can {
+        can(c, &mut p);
     }
     vehicle(&cfg.vehicle, &mut p);
     motor(&cfg.motor, &mut p);
@@ -115,6 +118,29 @@ fn recorder(r: &RecorderSection, p: &mut Problems) {
 const STANDARD_BAUDS: [u32; 9] = [
     4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600,
 ];
+
+fn can(c: &CanConfig, p: &mut Problems) {
+    let names = c.interface.names();
+    let mut seen = std::collections::BTreeSet::new();
+    let msg = if names.is_empty() || names.len() > MAX_CAN_INTERFACES {
+        Some(format!(
+            "{} interfaces; name 1 to {MAX_CAN_INTERFACES}",
+            names.len()
+        ))
+    } else if let Some(n) = names.iter().find(|n| n.is_empty() || n.len() > 15) {
+        Some(format!(
+            "`{n}` is not an interface name (1 to 15 characters, as `ip link` has them)"
+        ))
+    } else {
+        names
+            .iter()
+            .find(|n| !seen.insert(**n))
+            .map(|n| format!("`{n}` is named twice"))
+    };
+    if let Some(m) = msg {
+        p.bad("can", "interface", m);
+    }
+}
 
 fn gnss(g: &GnssConfig, p: &mut Problems) {
     if let Some(d) = &g.date

@@ -49,6 +49,8 @@ pub struct DemoSession {
     pub start_unix_s: Option<u64>,
     pub repeat: bool,
     pub can_hz: Option<u32>,
+    /// Buses the `can_hz` frames go out on, each.
+    pub can_buses: u32,
     pub progress_every_s: Option<f64>,
 }
 
@@ -125,6 +127,7 @@ pub fn run(s: &DemoSession) -> anyhow::Result<DemoOutcome> {
         dbc,
         repeat: s.repeat,
         can_hz: s.can_hz,
+        can_buses: s.can_buses,
         progress_every_s: s.progress_every_s,
     };
     let (tx, rx) = crossbeam_channel::bounded(8192);

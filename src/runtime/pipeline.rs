@@ -134,6 +134,12 @@ impl Pipeline {
 
     /// Handle one input.
     pub fn handle(&mut self, input: Input) {
+        if let Input::Batch(inputs) = input {
+            for i in inputs {
+                self.handle(i);
+            }
+            return;
+        }
         let clock = match &input {
             Input::Clock(s) => Some(s.mono_ns),
             _ => None,

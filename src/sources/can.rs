@@ -6,9 +6,11 @@
 //!   error-passive/warning (controller problems), restarted.
 //! * A 4 MiB receive buffer (`SO_RCVBUFFORCE`, else `SO_RCVBUF` as far as `rmem_max` allows):
 //!   the default buffer loses a burst (measured: 278 of 1000 frames kept).
-//! * Frames are read with our own `recvmsg`, because `socketcan` 4 keeps only the timestamp
-//!   control messages and drops `SO_RXQ_OVFL`, the kernel's count of frames it discarded for
-//!   this socket; that count is published and every increase is a notice.
+//! * Frames are read with our own `recvmmsg` (up to 64 a call), because `socketcan` 4 reads
+//!   one frame per system call and keeps only the timestamp control messages, dropping
+//!   `SO_RXQ_OVFL`, the kernel's count of frames it discarded for this socket; that count is
+//!   published and every increase is a notice. Each call's frames go to the pipeline as one
+//!   batch, and a busy bus is read every 2 ms (see `read`).
 //! * The kernel stamps frames on the realtime clock (`SO_TIMESTAMPNS`); they are moved onto the
 //!   monotonic base as `mono = kernel_rt − (rt_now − mono_now)`, sampled right after the read.
 //! * The interface going down, bus-off or the interface disappearing never stops the daemon: a
@@ -74,50 +76,96 @@ fn setsockopt_int(fd: i32, opt: i32, v: i32) -> std::io::Result<()> {
     }
 }
 
-fn recv(fd: i32) -> std::io::Result<Received> {
-    // SAFETY: recvmsg into buffers we own and sized; control messages are walked with the libc
-    // CMSG macros within `msg_controllen`.
-    unsafe {
-        let mut frame: libc::can_frame = std::mem::zeroed();
-        let mut iov = libc::iovec {
-            iov_base: &mut frame as *mut _ as *mut libc::c_void,
-            iov_len: std::mem::size_of::<libc::can_frame>(),
-        };
-        let mut cbuf = [0u64; 32];
-        let mut msg: libc::msghdr = std::mem::zeroed();
-        msg.msg_iov = &mut iov;
-        msg.msg_iovlen = 1;
-        msg.msg_control = cbuf.as_mut_ptr() as *mut libc::c_void;
-        msg.msg_controllen = std::mem::size_of_val(&cbuf) as _;
-        let n = libc::recvmsg(fd, &mut msg, 0);
-        if n < 0 {
-            return Err(std::io::Error::last_os_error());
+/// Frames one `recvmmsg` may return (a 2 ms linger at a full 1 Mbit/s bus is ~16).
+const BATCH: usize = 64;
+
+/// Control-message space per frame: a timestamp and the drop counter, with headroom.
+const CMSG_WORDS: usize = 16;
+
+/// Receive buffers for one `recvmmsg` call, reused for every call.
+struct Batch {
+    frames: Vec<libc::can_frame>,
+    iovs: Vec<libc::iovec>,
+    cmsgs: Vec<[u64; CMSG_WORDS]>,
+    hdrs: Vec<libc::mmsghdr>,
+}
+
+impl Batch {
+    fn new() -> Box<Self> {
+        // SAFETY: can_frame, iovec and mmsghdr are plain C structs for which all-zero is a
+        // valid value; the pointers are set in `recv` before the kernel sees them.
+        unsafe {
+            Box::new(Self {
+                frames: vec![std::mem::zeroed(); BATCH],
+                iovs: vec![std::mem::zeroed(); BATCH],
+                cmsgs: vec![[0u64; CMSG_WORDS]; BATCH],
+                hdrs: vec![std::mem::zeroed(); BATCH],
+            })
         }
-        if (n as usize) < std::mem::size_of::<libc::can_frame>() {
-            return Err(std::io::Error::new(
-                std::io::ErrorKind::InvalidData,
-                "short CAN frame",
-            ));
-        }
-        let mut out = Received {
-            frame,
-            kernel_ns: None,
-            dropped_total: None,
-        };
-        let mut c = libc::CMSG_FIRSTHDR(&msg);
-        while !c.is_null() {
-            let data = libc::CMSG_DATA(c);
-            if (*c).cmsg_level == libc::SOL_SOCKET {
-                if (*c).cmsg_type == libc::SCM_TIMESTAMPNS {
-                    let ts = std::ptr::read_unaligned(data as *const libc::timespec);
-                    out.kernel_ns = Some(ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64);
-                } else if (*c).cmsg_type == libc::SO_RXQ_OVFL {
-                    out.dropped_total = Some(std::ptr::read_unaligned(data as *const u32));
-                }
+    }
+
+    /// Up to [`BATCH`] frames in one system call: blocks (up to the socket's read timeout)
+    /// for the first, then takes what is already queued (`MSG_WAITFORONE`).
+    fn recv(&mut self, fd: i32) -> std::io::Result<Vec<Received>> {
+        // SAFETY: every pointer handed to the kernel points into this struct's vectors,
+        // which are not resized while the call runs; control messages are walked with the
+        // libc CMSG macros within each header's `msg_controllen`.
+        unsafe {
+            for i in 0..BATCH {
+                self.iovs[i] = libc::iovec {
+                    iov_base: &mut self.frames[i] as *mut _ as *mut libc::c_void,
+                    iov_len: std::mem::size_of::<libc::can_frame>(),
+                };
+                let h = &mut self.hdrs[i].msg_hdr;
+                h.msg_iov = &mut self.iovs[i];
+                h.msg_iovlen = 1;
+                h.msg_control = self.cmsgs[i].as_mut_ptr() as *mut libc::c_void;
+                h.msg_controllen = std::mem::size_of::<[u64; CMSG_WORDS]>() as _;
+                h.msg_flags = 0;
+                self.hdrs[i].msg_len = 0;
             }
-            c = libc::CMSG_NXTHDR(&msg, c);
+            let n = libc::recvmmsg(
+                fd,
+                self.hdrs.as_mut_ptr(),
+                BATCH as _,
+                libc::MSG_WAITFORONE,
+                std::ptr::null_mut(),
+            );
+            if n < 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            let mut out = Vec::with_capacity(n as usize);
+            for i in 0..n as usize {
+                if (self.hdrs[i].msg_len as usize) < std::mem::size_of::<libc::can_frame>() {
+                    return Err(std::io::Error::new(
+                        std::io::ErrorKind::InvalidData,
+                        "short CAN frame",
+                    ));
+                }
+                let msg = &self.hdrs[i].msg_hdr;
+                let mut r = Received {
+                    frame: self.frames[i],
+                    kernel_ns: None,
+                    dropped_total: None,
+                };
+                let mut c = libc::CMSG_FIRSTHDR(msg);
+                while !c.is_null() {
+                    let data = libc::CMSG_DATA(c);
+                    if (*c).cmsg_level == libc::SOL_SOCKET {
+                        if (*c).cmsg_type == libc::SCM_TIMESTAMPNS {
+                            let ts = std::ptr::read_unaligned(data as *const libc::timespec);
+                            r.kernel_ns =
+                                Some(ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64);
+                        } else if (*c).cmsg_type == libc::SO_RXQ_OVFL {
+                            r.dropped_total = Some(std::ptr::read_unaligned(data as *const u32));
+                        }
+                    }
+                    c = libc::CMSG_NXTHDR(msg, c);
+                }
+                out.push(r);
+            }
+            Ok(out)
         }
-        Ok(out)
     }
 }
 
@@ -249,6 +297,15 @@ impl CanSource {
 
     /// Read frames until the socket fails (`Some(why)`) or `stop` is set or the pipeline hangs
     /// up (`None`); a status goes out every second.
+    ///
+    /// Frames go to the pipeline as one batch per `recvmmsg`. On a busy bus (more than
+    /// [`LINGER_ABOVE_FPS`] in the last second) the thread waits [`LINGER`] between reads, so
+    /// that it and the pipeline wake a few hundred times a second instead of once per frame:
+    /// measured with the simulator at 8 000 frames/s, a wake-up costs this machine's daemon
+    /// thread ~22 µs (batches every 1 ms: 5.1 % of a core, every 2 ms: 4.0 %, every 10 ms:
+    /// 2.5 %). The kernel keeps the frames meanwhile (4 MiB buffer, ~60 000 frames) with
+    /// their own receive timestamps, so timing is unchanged; the live view sees a frame up
+    /// to 2 ms later.
     fn read(
         &self,
         sock: &CanSocket,
@@ -258,9 +315,11 @@ impl CanSource {
         last_status: &mut u64,
     ) -> Option<String> {
         let fd = sock.as_raw_fd();
+        let mut batch = Batch::new();
         let mut dropped_seen: Option<u32> = None;
         let mut offset_at = 0u64;
         let mut rt_minus_mono: i128 = 0;
+        let (mut frames_at_status, mut busy) = (c.frames, false);
         loop {
             if stop.load(Ordering::Relaxed) {
                 return None;
@@ -268,10 +327,12 @@ impl CanSource {
             let now = clock::mono_ns();
             if now.saturating_sub(*last_status) > 1_000_000_000 {
                 offset_at = 0; // and re-read the clocks at least once a second
+                busy = c.frames - frames_at_status > LINGER_ABOVE_FPS;
+                frames_at_status = c.frames;
                 *last_status = now;
                 tx.send(self.status(c, "open")).ok()?;
             }
-            let r = match recv(fd) {
+            let received = match batch.recv(fd) {
                 Ok(r) => r,
                 Err(e)
                     if matches!(
@@ -293,43 +354,55 @@ impl CanSource {
                 rt_minus_mono = clock::wall_ns() as i128 - mono as i128;
             }
             let wall = (mono as i128 + rt_minus_mono).max(0) as u64;
-            if let Some(total) = r.dropped_total {
-                let prev = dropped_seen.unwrap_or(0);
-                if total > prev {
-                    c.kernel_drops += (total - prev) as u64;
-                    let detail = format!(
-                        "{} frames dropped by the kernel (socket buffer full)",
-                        total - prev
-                    );
-                    let _ = tx.send(self.notice("kernel_drops", detail));
+            let full = received.len() == BATCH;
+            let mut inputs = Vec::with_capacity(received.len());
+            for r in received {
+                if let Some(total) = r.dropped_total {
+                    let prev = dropped_seen.unwrap_or(0);
+                    if total > prev {
+                        c.kernel_drops += (total - prev) as u64;
+                        let detail = format!(
+                            "{} frames dropped by the kernel (socket buffer full)",
+                            total - prev
+                        );
+                        inputs.push(self.notice("kernel_drops", detail));
+                    }
+                    dropped_seen = Some(total);
                 }
-                dropped_seen = Some(total);
-            }
-            let k = r.kernel_ns.unwrap_or(wall);
-            let t_mono = (mono as i128 - (wall as i128 - k as i128)).max(0) as u64;
-            let frame = frame_of(&self.interface, &r.frame);
-            if frame.error {
-                c.error_frames += 1;
-                for (kind, detail) in error_notices(&r.frame) {
-                    tracing::warn!("{}: {kind}: {detail}", self.interface);
-                    let _ = tx.send(self.notice(kind, format!("{}: {detail}", self.interface)));
+                let k = r.kernel_ns.unwrap_or(wall);
+                let t_mono = (mono as i128 - (wall as i128 - k as i128)).max(0) as u64;
+                let frame = frame_of(&self.interface, &r.frame);
+                if frame.error {
+                    c.error_frames += 1;
+                    for (kind, detail) in error_notices(&r.frame) {
+                        tracing::warn!("{}: {kind}: {detail}", self.interface);
+                        inputs.push(self.notice(kind, format!("{}: {detail}", self.interface)));
+                    }
+                } else {
+                    c.frames += 1;
                 }
-            } else {
-                c.frames += 1;
+                inputs.push(Input::Can {
+                    t_mono_ns: t_mono,
+                    kernel_ns: Some(k),
+                    frame,
+                });
             }
-            let input = Input::Can {
-                t_mono_ns: t_mono,
-                kernel_ns: Some(k),
-                frame,
-            };
-            match tx.try_send(input) {
+            let n = inputs.len() as u64;
+            match tx.try_send(Input::Batch(inputs)) {
                 Ok(()) => {}
-                Err(TrySendError::Full(_)) => c.queue_drops += 1,
+                Err(TrySendError::Full(_)) => c.queue_drops += n,
                 Err(TrySendError::Disconnected(_)) => return None,
+            }
+            if busy && !full {
+                std::thread::sleep(LINGER);
             }
         }
     }
 }
+
+/// Above this many frames in the last second the reader waits [`LINGER`] between reads.
+const LINGER_ABOVE_FPS: u64 = 1_000;
+const LINGER: Duration = Duration::from_millis(2);
 
 /// The frame the kernel gave, as the event model's CAN frame (ID, flags, data).
 fn frame_of(interface: &str, f: &libc::can_frame) -> CanFrame {

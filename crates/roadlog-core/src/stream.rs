@@ -49,6 +49,9 @@ pub enum Input {
     },
     /// A source's own counters, published on the status channel.
     Status { t_mono_ns: u64, status: Status },
+    /// Inputs of one source read together (a CAN socket's `recvmmsg`, the simulator's
+    /// millisecond of frames), in order: one channel message and one wake-up for all.
+    Batch(Vec<Input>),
 }
 
 /// How the stream decodes and what it runs.
@@ -258,6 +261,11 @@ impl Stream {
                 self.device_statuses
                     .insert(status.component.clone(), (t_mono_ns, status.clone()));
                 self.stamp(t_mono_ns, None, Payload::Status(status))
+            }
+            Input::Batch(inputs) => {
+                for i in inputs {
+                    self.push(i);
+                }
             }
         }
     }

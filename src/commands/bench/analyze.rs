@@ -34,6 +34,7 @@ pub fn run() -> anyhow::Result<u8> {
         start_unix_s: None,
         repeat: false,
         can_hz: None,
+        can_buses: 1,
         progress_every_s: None,
     })?;
     let files: Vec<PathBuf> = std::fs::read_dir(&dir)?

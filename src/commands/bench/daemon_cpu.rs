@@ -18,6 +18,7 @@ const SIM_THREAD: &str = "sim";
 /// One measured run.
 pub struct DaemonCpu {
     pub can_hz: u32,
+    pub buses: u32,
     pub seconds: f64,
     /// Thread name → share of one core (%) over the window (threads of one name added).
     pub per_thread_pct: BTreeMap<String, f64>,
@@ -34,13 +35,15 @@ fn rss_mb(pid: u32) -> Option<f64> {
 
 /// Run the daemon at real time with `can_hz` CAN frames/s and measure `seconds` after
 /// `warmup_s`.
-pub fn measure(can_hz: u32, warmup_s: f64, seconds: f64) -> anyhow::Result<DaemonCpu> {
+pub fn measure(can_hz: u32, buses: u32, warmup_s: f64, seconds: f64) -> anyhow::Result<DaemonCpu> {
     let dir = std::env::temp_dir().join(format!("roadlog-daemon-cpu-{}", std::process::id()));
     let _ = std::fs::remove_dir_all(&dir);
     let mut child = Command::new(std::env::current_exe()?)
         .args(["demo", "--quiet", "--no-live", "--realtime", "--repeat"])
         .arg("--can-hz")
         .arg(can_hz.to_string())
+        .arg("--can-buses")
+        .arg(buses.to_string())
         .arg("--duration")
         .arg(format!("{}s", warmup_s + seconds + 5.0))
         .arg("--out")
@@ -77,6 +80,7 @@ pub fn measure(can_hz: u32, warmup_s: f64, seconds: f64) -> anyhow::Result<Daemo
         .sum();
     Ok(DaemonCpu {
         can_hz,
+        buses,
         seconds: window,
         per_thread_pct,
         daemon_pct,
@@ -84,19 +88,24 @@ pub fn measure(can_hz: u32, warmup_s: f64, seconds: f64) -> anyhow::Result<Daemo
     })
 }
 
-pub fn run(can_hz: &[u32], seconds: f64) -> anyhow::Result<u8> {
+pub fn run(can_hz: &[u32], buses: &[u32], seconds: f64) -> anyhow::Result<u8> {
     println!(
-        "daemon CPU at real time: 100 Hz VBOX + one CAN bus, {seconds:.0} s after a 5 s warm-up, the simulator's thread left out"
+        "daemon CPU at real time: 100 Hz VBOX + CAN buses (each read in 2 ms batches), {seconds:.0} s after a 5 s warm-up, the simulator's thread left out"
     );
-    for &hz in can_hz {
-        let r = measure(hz, 5.0, seconds)?;
+    let runs = can_hz
+        .iter()
+        .flat_map(|&hz| buses.iter().map(move |&b| (hz, b)))
+        .filter(|&(hz, b)| hz > 0 || b == 1);
+    for (hz, b) in runs {
+        let r = measure(hz, b, 5.0, seconds)?;
         let threads: Vec<String> = r
             .per_thread_pct
             .iter()
             .map(|(n, p)| format!("{n} {p:.2}"))
             .collect();
         println!(
-            "  {:>5} CAN frames/s: daemon {:.2} % of one core over {:.1} s, RSS {} MB (threads, %: {})",
+            "  {} × {:>5} CAN frames/s: daemon {:.2} % of one core over {:.1} s, RSS {} MB (threads, %: {})",
+            r.buses,
             r.can_hz,
             r.daemon_pct,
             r.seconds,

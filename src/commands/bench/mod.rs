@@ -44,6 +44,9 @@ pub struct BenchArgs {
     /// daemon-cpu: CAN frames per second of the simulated bus, one run each.
     #[arg(long, value_delimiter = ',', default_value = "1000,8000")]
     pub can_hz: Vec<u32>,
+    /// daemon-cpu: simulated CAN buses (each at --can-hz), one run each.
+    #[arg(long, value_delimiter = ',', default_value = "1")]
+    pub can_buses: Vec<u32>,
     /// daemon-cpu: seconds measured (after a 5 s warm-up).
     #[arg(long, default_value_t = 30.0)]
     pub seconds: f64,
@@ -101,10 +104,15 @@ pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
         return analyze::run();
     }
     if let BenchWhat::DaemonCpu = a.what {
-        if !(a.seconds.is_finite() && a.seconds > 0.0) || a.can_hz.is_empty() {
-            anyhow::bail!("bench daemon-cpu: --seconds must be positive and --can-hz name a rate");
+        if !(a.seconds.is_finite() && a.seconds > 0.0)
+            || a.can_hz.is_empty()
+            || a.can_buses.iter().any(|b| !(1..=4).contains(b))
+        {
+            anyhow::bail!(
+                "bench daemon-cpu: --seconds must be positive, --can-hz name a rate and --can-buses be 1 to 4"
+            );
         }
-        return daemon_cpu::run(&a.can_hz, a.seconds);
+        return daemon_cpu::run(&a.can_hz, &a.can_buses, a.seconds);
     }
     if let BenchWhat::Soak = a.what {
         if !(a.hours > 0.0 && a.segment_min > 0.0 && a.max_total_gb > 0.0 && a.warmup_hours >= 0.0)

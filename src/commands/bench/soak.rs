@@ -96,6 +96,7 @@ fn sim_alone_cpu_s(seconds: f64) -> anyhow::Result<f64> {
         dbc: DbcDecoder::from_text(crate::config::BUILTIN_DYNO_DBC)?,
         repeat: true,
         can_hz: Some(CAN_HZ),
+        can_buses: 1,
         progress_every_s: None,
     };
     let cpu = std::thread::spawn(move || {

@@ -48,6 +48,8 @@ pub struct SimSource {
     pub repeat: bool,
     /// Dyno CAN frames per second throughout (a multiple of 100); `None`: the session's own.
     pub can_hz: Option<u32>,
+    /// The `can_hz` frames go out on this many buses each (`sim0`, `sim1`, …).
+    pub can_buses: u32,
     /// Print `sim progress t_s=…` on stderr every this many simulated seconds.
     pub progress_every_s: Option<f64>,
 }
@@ -173,12 +175,23 @@ impl SimSource {
                 (None, None) => None,
             };
             if let (Some(d), Some(tm), Some(rm)) = (dyno, &torque_msg, &roller_msg) {
-                for input in self.dyno_inputs(&d, [tm, rm], mono, t_ns) {
-                    if tx.send(input).is_err() {
+                let inputs = self.dyno_inputs(&d, [tm, rm], mono, t_ns);
+                let n = inputs.len() as u64;
+                for (due_ns, batch) in batches_per_ms(inputs, mono) {
+                    if let Some(speedup) = self.speedup {
+                        // Each millisecond's frames when they are due, as a CAN source that
+                        // reads its socket once a millisecond hands them over.
+                        let due = real_start + ((t_ns + due_ns) as f64 / speedup) as u64;
+                        let now = clock::mono_ns();
+                        if due > now + 200_000 {
+                            clock::sleep_ns(due - now);
+                        }
+                    }
+                    if tx.send(Input::Batch(batch)).is_err() {
                         return totals;
                     }
-                    totals.can_frames += 1;
                 }
+                totals.can_frames += n;
             }
             totals.samples += 1;
             totals.simulated_s = s.t_s;
@@ -210,8 +223,13 @@ impl SimSource {
         .into();
         let frames = [(tm, encode(tm, &a)), (rm, encode(rm, &b))];
         let per_sample = self.can_hz.map_or(2, |hz| (hz / 100).max(1)) as u64;
-        (0..per_sample)
-            .map(|k| {
+        let buses = self.can_buses.max(1) as u64;
+        let names: Vec<String> = (0..buses).map(|b| format!("sim{b}")).collect();
+        // The buses' frames interleaved in time order (bus b's k-th frame at the same instant
+        // as the others': a kernel would stamp them a few µs apart).
+        (0..per_sample * buses)
+            .map(|j| {
+                let (k, bus) = (j / buses, (j % buses) as usize);
                 let (m, data) = &frames[(k % 2) as usize];
                 let dt = match self.can_hz {
                     Some(_) => 10_000_000 * (k + 1) / (per_sample + 1),
@@ -221,9 +239,30 @@ impl SimSource {
                 Input::Can {
                     t_mono_ns: t,
                     kernel_ns: Some(self.start.wall_ns + t_ns + dt),
-                    frame: CanFrame::new("sim0", m.id, m.extended, data),
+                    frame: CanFrame::new(&names[bus], m.id, m.extended, data),
                 }
             })
             .collect()
     }
 }
+
+/// CAN inputs of one sample grouped as each bus's reader hands them over: per bus and per
+/// [`SIM_CAN_BATCH_NS`] (after the sample's monotonic time `mono`), each group with the end
+/// of its period (ns after `mono`), in time order.
+fn batches_per_ms(inputs: Vec<Input>, mono: u64) -> Vec<(u64, Vec<Input>)> {
+    let mut groups: BTreeMap<(u64, String), Vec<Input>> = BTreeMap::new();
+    for i in inputs {
+        let (t, bus) = match &i {
+            Input::Can {
+                t_mono_ns, frame, ..
+            } => (t_mono_ns.saturating_sub(mono), frame.interface.clone()),
+            _ => (0, String::new()),
+        };
+        let end = (t / SIM_CAN_BATCH_NS + 1) * SIM_CAN_BATCH_NS;
+        groups.entry((end, bus)).or_default().push(i);
+    }
+    groups.into_iter().map(|((end, _), b)| (end, b)).collect()
+}
+
+/// How often the simulated CAN source hands its frames over (as `sources::can` does when busy).
+const SIM_CAN_BATCH_NS: u64 = 2_000_000;

@@ -27,7 +27,7 @@ fn run_sim(p: SimParams, setup: AnalysisSetup) -> (Report, Vec<Output>) {
             t_mono_ns: t,
             log_time_ns: t,
             source_time_ns: Some(t),
-            payload: Payload::Gnss(f),
+            payload: Payload::Gnss(Box::new(f)),
         };
         a.on_envelope(&env, &mut out);
         all.append(&mut out);
@@ -270,7 +270,7 @@ fn power_agrees_with_fastsim_within_1_percent() {
             t_mono_ns: t,
             log_time_ns: t,
             source_time_ns: Some(t),
-            payload: Payload::Gnss(fix),
+            payload: Payload::Gnss(Box::new(fix)),
         };
         a.on_envelope(&env, &mut out);
         ours.append(&mut out);
@@ -528,7 +528,7 @@ fn gusty_sets(seed: u64, gust: f64, pairs: usize) -> Vec<roadlog::core::results:
     let (_, out) = run_sim(p, setup);
     out.into_iter()
         .filter_map(|o| match o {
-            Output::CoastSet(s) => Some(s),
+            Output::CoastSet(s) => Some(*s),
             _ => None,
         })
         .collect()

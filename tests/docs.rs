@@ -103,7 +103,7 @@ fn every_payload() -> Vec<Payload> {
         detail: String::new(),
     };
     let v = vec![
-        Payload::Gnss(fix),
+        Payload::Gnss(Box::new(fix)),
         Payload::CanFrame(CanFrame::new("can0", 0x120, false, &[1, 2])),
         Payload::CanSignals(signals),
         Payload::Clock(anchor),

@@ -63,7 +63,7 @@ fn imported_fixes(mcap: &Path) -> Vec<roadlog::core::event::GnssFix> {
     roadlog::sources::replay::Replay::open(&[mcap])
         .unwrap()
         .filter_map(|r| match r.envelope()?.payload {
-            Payload::Gnss(f) => Some(f),
+            Payload::Gnss(f) => Some(*f),
             _ => None,
         })
         .collect()

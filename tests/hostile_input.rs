@@ -19,7 +19,7 @@ fn fixes_in(mcap: &Path) -> Vec<GnssFix> {
         .into_iter()
         .filter(|m| m.topic == "/gnss/fields")
         .map(|m| match roadlog::core::codec::decode(&m.topic, &m.data) {
-            Some(roadlog::core::event::Payload::Gnss(f)) => f,
+            Some(roadlog::core::event::Payload::Gnss(f)) => *f,
             other => panic!("{other:?}"),
         })
         .collect()

@@ -36,7 +36,7 @@ fn roadlog_on_the_trace(v: Vehicle) -> (Vec<roadlog::core::results::PowerSample>
             t_mono_ns: t,
             log_time_ns: t,
             source_time_ns: Some(t),
-            payload: Payload::Gnss(f),
+            payload: Payload::Gnss(Box::new(f)),
         };
         a.on_envelope(&env, &mut out);
         all.append(&mut out);

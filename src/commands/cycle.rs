@@ -221,7 +221,7 @@ fn write_cycle(a: &BuildArgs, trips: &[Trip], b: &Built) -> anyhow::Result<()> {
         .into_iter()
         .map(|f| {
             let t = f.utc_ns.unwrap_or(start_ns);
-            Envelope::at(t, Payload::Gnss(f)).with_source_time(Some(t))
+            Envelope::at(t, Payload::Gnss(Box::new(f))).with_source_time(Some(t))
         })
         .collect();
     let mcap_path = a.out.join("cycle.mcap");

@@ -60,7 +60,7 @@ pub fn run(a: ExportArgs) -> anyhow::Result<u8> {
         {
             Some((t, _, Payload::Gnss(f))) => {
                 first.get_or_insert(t);
-                fixes.push(f);
+                fixes.push(*f);
             }
             Some((t, src, Payload::CanFrame(f))) => {
                 match candump::format_line(src.unwrap_or(t), &f) {

@@ -216,7 +216,7 @@ impl Out<'_> {
         self.last_t = t;
         let utc = f.utc_ns;
         self.pending
-            .push_back(Envelope::at(t, Payload::Gnss(f)).with_source_time(utc));
+            .push_back(Envelope::at(t, Payload::Gnss(Box::new(f))).with_source_time(utc));
     }
 
     /// A candump line's frame, and its signals when the DBC knows it.

@@ -109,10 +109,10 @@ impl View {
             }
             Some(Payload::Analysis(o)) => match o {
                 Output::Power(p) => self.power = Some(Seen::new(p)),
-                Output::PowerStats(s) => self.stats = Some(Seen::new(s)),
+                Output::PowerStats(s) => self.stats = Some(Seen::new(*s)),
                 Output::CoastState(s) => self.coast_state = Some(s),
-                Output::CoastSet(s) => self.coast_set = Some(s),
-                Output::CoastRun(r) => self.last_run = Some(r),
+                Output::CoastSet(s) => self.coast_set = Some(*s),
+                Output::CoastRun(r) => self.last_run = Some(*r),
                 _ => {}
             },
             Some(Payload::CanSignals(s)) => {

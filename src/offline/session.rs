@@ -252,7 +252,7 @@ impl Run<'_> {
             return;
         }
         let payload = if topic == codec::TOPIC_GNSS_FIELDS && data.first() == Some(&b'{') {
-            crate::core::analysis::decode_fix_for_analysis(data).map(Payload::Gnss)
+            crate::core::analysis::decode_fix_for_analysis(data).map(|f| Payload::Gnss(Box::new(f)))
         } else {
             codec::decode_in(topic, channel.layout.as_ref(), data)
         };

@@ -497,12 +497,7 @@ mod tests {
         let c = Counters::default();
         // The pipeline's pattern: a fix, then what the analyses made of it; nobody reads.
         for t in 0..100 {
-            offer(
-                &tx,
-                &rx,
-                Envelope::at(t, Payload::Gnss(GnssFix::default())),
-                &c,
-            );
+            offer(&tx, &rx, Envelope::at(t, Payload::Gnss(Box::default())), &c);
             let n = Notice {
                 component: "analysis".into(),
                 kind: "x".into(),

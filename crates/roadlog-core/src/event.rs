@@ -44,7 +44,8 @@ impl Envelope {
 /// What an event says.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Payload {
-    Gnss(GnssFix),
+    /// Boxed, as the large results are (see `results::Output`): envelopes stay small to move.
+    Gnss(Box<GnssFix>),
     CanFrame(CanFrame),
     CanSignals(CanSignals),
     Clock(ClockAnchor),

@@ -222,11 +222,14 @@ pub struct MotorCheck {
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Output {
     Power(PowerSample),
-    PowerStats(PowerStats),
-    CoastRun(CoastRun),
-    CoastSet(CoastSet),
-    MicroTrip(MicroTrip),
-    Dyno(DynoSummary),
+    // The large results are boxed: an envelope is moved several times on its way to the
+    // sinks, and at 32 000 CAN frames/s the copies of a 384-byte envelope were ~4 % of the
+    // daemon thread (perf, issue 18).
+    PowerStats(Box<PowerStats>),
+    CoastRun(Box<CoastRun>),
+    CoastSet(Box<CoastSet>),
+    MicroTrip(Box<MicroTrip>),
+    Dyno(Box<DynoSummary>),
     CoastState(CoastState),
     Report(Box<Report>),
 }

@@ -355,7 +355,7 @@ impl Stream {
         if let Some(d) = fix.distance_m {
             self.counts.last_distance_m = d;
         }
-        self.stamp(t, utc, Payload::Gnss(fix));
+        self.stamp(t, utc, Payload::Gnss(Box::new(fix)));
         if let Some(c) = change {
             self.fix_change(source, t, c);
         }

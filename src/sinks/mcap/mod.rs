@@ -2,6 +2,7 @@
 //! when closed, rotation by size and duration, leftovers recovered at start
 //! (through `crate::storage`).
 
+pub mod chunked;
 pub mod recorder;
 
 pub use recorder::{Recorder, RecorderConfig};

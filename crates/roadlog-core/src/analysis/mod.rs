@@ -210,7 +210,7 @@ impl Analyses {
         if self.dyno_dirty && self.last_dyno_s.is_none_or(|l| t_s - l >= 1.0) {
             self.last_dyno_s = Some(t_s);
             self.dyno_dirty = false;
-            out.extend(self.dyno.summary().map(Output::Dyno));
+            out.extend(self.dyno.summary().map(|d| Output::Dyno(Box::new(d))));
         }
     }
 
@@ -232,18 +232,18 @@ impl Analyses {
                 if run.valid {
                     self.cycle.mark_coastdown();
                 }
-                out.push(Output::CoastRun(run));
-                out.push(Output::CoastSet(self.coast.set()));
+                out.push(Output::CoastRun(Box::new(run)));
+                out.push(Output::CoastSet(Box::new(self.coast.set())));
             }
             if let Some(m) = self.cycle.push(k) {
                 self.close_trip_power(&m);
-                out.push(Output::MicroTrip(m));
+                out.push(Output::MicroTrip(Box::new(m)));
             }
             self.trip_power.push(k);
             self.trip_variants.push(k);
             if self.last_stats_s.is_none_or(|l| k.raw.t_s - l >= 1.0) {
                 self.last_stats_s = Some(k.raw.t_s);
-                out.push(Output::PowerStats(self.power.stats()));
+                out.push(Output::PowerStats(Box::new(self.power.stats())));
             }
         }
         if end {
@@ -251,12 +251,12 @@ impl Analyses {
                 if run.valid {
                     self.cycle.mark_coastdown();
                 }
-                out.push(Output::CoastRun(run));
-                out.push(Output::CoastSet(self.coast.set()));
+                out.push(Output::CoastRun(Box::new(run)));
+                out.push(Output::CoastSet(Box::new(self.coast.set())));
             }
             if let Some(m) = self.cycle.finish() {
                 self.close_trip_power(&m);
-                out.push(Output::MicroTrip(m));
+                out.push(Output::MicroTrip(Box::new(m)));
             }
         }
     }
@@ -275,8 +275,8 @@ impl Analyses {
     pub fn finish(&mut self, out: &mut Vec<Output>) {
         self.smoother.flush(&mut self.kin);
         self.drain(out, true);
-        out.push(Output::PowerStats(self.power.stats()));
-        out.extend(self.dyno.summary().map(Output::Dyno));
+        out.push(Output::PowerStats(Box::new(self.power.stats())));
+        out.extend(self.dyno.summary().map(|d| Output::Dyno(Box::new(d))));
         out.push(Output::Report(Box::new(self.report())));
     }
 

@@ -339,7 +339,7 @@ pub fn decode_in(topic: &str, layout: Option<&Arc<CanLayout>>, data: &[u8]) -> O
         }
         TOPIC_GNSS_FIELDS => <GnssFix as prost::Message>::decode(data)
             .ok()
-            .map(Payload::Gnss),
+            .map(|f| Payload::Gnss(Box::new(f))),
         // Files from roadlog 0.1 before the protobuf channel hold JSON; a protobuf CanFrame
         // never starts with `{` (that would be field 15, which it does not have).
         TOPIC_CAN_RAW if data.first() == Some(&b'{') => {

@@ -19,13 +19,13 @@
 use crate::core::codec::{self, ChannelSpec, Encoded};
 use crate::core::event::{Envelope, Notice, Payload, Status};
 use crate::sinks::log_order::{LogOrder, is_large_step_back};
+use crate::sinks::mcap::chunked::{ChunkedWriter, MessageHeader};
 use crate::storage::file::{FileStats, SyncFile, sync_dir};
 use crate::storage::folder::{
     FolderLock, Leftover, leftover_notice, recover_leftover, recover_leftovers,
 };
 use crate::storage::metadata;
 use crate::storage::recover::RecoverReport;
-use mcap::records::MessageHeader;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::OpenOptions;
 use std::path::{Path, PathBuf};
@@ -68,12 +68,13 @@ impl RecorderConfig {
 }
 
 struct OpenFile {
-    writer: mcap::Writer<SyncFile>,
+    writer: ChunkedWriter<SyncFile>,
     path_active: PathBuf,
     stats: Arc<FileStats>,
     /// A second handle on the file, to see its link count drop to 0 (deleted).
     probe: Option<std::fs::File>,
-    channels: HashMap<String, u16>,
+    /// This file's channel id of each topic, by the recorder's topic index.
+    channels: Vec<Option<u16>>,
     /// Keeps `log_time` non-decreasing per channel id within this file.
     order: LogOrder<u16>,
     first_mono: Option<u64>,
@@ -107,7 +108,12 @@ pub struct Recorder {
     session: u32,
     split: u32,
     file: Option<OpenFile>,
-    sequences: HashMap<String, u32>,
+    /// Every topic seen, its index into `sequences` and each file's `channels` (one hash
+    /// lookup per message, with a fast hasher: the sip hash and two string-keyed maps were
+    /// ~5 % of the daemon thread at 4 × 8 000 CAN frames/s).
+    topics: HashMap<String, usize, foldhash::fast::RandomState>,
+    /// Sequence number of the last message per topic, continuous across files.
+    sequences: Vec<u32>,
     last_flush_ns: Option<u64>,
     last_retry_ns: Option<u64>,
     abandoned: Vec<PathBuf>,
@@ -203,7 +209,8 @@ impl Recorder {
             session,
             split: 0,
             file: None,
-            sequences: HashMap::new(),
+            topics: HashMap::default(),
+            sequences: vec![],
             last_flush_ns: None,
             last_retry_ns: None,
             abandoned: vec![],
@@ -268,20 +275,12 @@ impl Recorder {
         let stats = Arc::new(FileStats::default());
         let probe = file.try_clone().ok();
         let sync = SyncFile::new(file, stats.clone(), self.cfg.fail_after_bytes);
-        let opts = mcap::WriteOptions::new()
-            .compression(Some(mcap::Compression::Zstd))
-            .compression_threads(0)
-            .chunk_size(Some(self.cfg.chunk_size))
-            .profile("")
-            .library(concat!("roadlog/", env!("CARGO_PKG_VERSION")));
-        let mut writer = mcap::Writer::with_options(sync, opts)?;
+        let library = concat!("roadlog/", env!("CARGO_PKG_VERSION"));
+        let mut writer = ChunkedWriter::new(sync, self.cfg.chunk_size as usize, library)?;
         let mut meta = self.metadata.clone();
         meta.insert(metadata::SESSION.into(), self.session.to_string());
         meta.insert(metadata::SPLIT.into(), self.split.to_string());
-        writer.write_metadata(&mcap::records::Metadata {
-            name: metadata::SESSION_RECORD.into(),
-            metadata: meta,
-        })?;
+        writer.write_metadata(metadata::SESSION_RECORD, &meta)?;
         writer.flush()?;
         sync_dir(&self.cfg.dir)?;
         tracing::info!("recording to {}", path.display());
@@ -290,7 +289,7 @@ impl Recorder {
             path_active: path,
             stats,
             probe,
-            channels: HashMap::new(),
+            channels: vec![],
             order: LogOrder::default(),
             first_mono: None,
             messages: 0,
@@ -407,22 +406,26 @@ impl Recorder {
     }
 
     fn write_encoded(&mut self, env: &Envelope, e: &Encoded) {
-        let seq = match self.sequences.get_mut(e.topic.as_ref()) {
-            Some(s) => {
-                *s = s.wrapping_add(1);
-                *s
-            }
+        let topic = match self.topics.get(e.topic.as_ref()) {
+            Some(&i) => i,
             None => {
-                self.sequences.insert(e.topic.to_string(), 1);
-                1
+                self.topics
+                    .insert(e.topic.to_string(), self.sequences.len());
+                self.sequences.push(0);
+                self.sequences.len() - 1
             }
         };
+        self.sequences[topic] = self.sequences[topic].wrapping_add(1);
+        let seq = self.sequences[topic];
         let Some(f) = self.file.as_mut() else {
             self.counters.dropped += 1;
             return;
         };
-        let cid = match f.channels.get(e.topic.as_ref()) {
-            Some(&c) => c,
+        if f.channels.len() <= topic {
+            f.channels.resize(topic + 1, None);
+        }
+        let cid = match f.channels[topic] {
+            Some(c) => c,
             None => {
                 let ChannelSpec {
                     schema_name,
@@ -439,7 +442,7 @@ impl Recorder {
                     });
                 match r {
                     Ok(c) => {
-                        f.channels.insert(e.topic.to_string(), c);
+                        f.channels[topic] = Some(c);
                         c
                     }
                     Err(err) => {

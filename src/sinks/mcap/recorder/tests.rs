@@ -9,13 +9,13 @@ fn fix_env(i: u64) -> Envelope {
         t_mono_ns: i * 10_000_000,
         log_time_ns: 1_765_000_000_000_000_000 + i * 10_000_000,
         source_time_ns: None,
-        payload: Payload::Gnss(GnssFix {
+        payload: Payload::Gnss(Box::new(GnssFix {
             protocol: "test".into(),
             latitude_deg: Some(12.9),
             longitude_deg: Some(77.6),
             speed_mps: Some(i as f64),
             ..Default::default()
-        }),
+        })),
     }
 }
 

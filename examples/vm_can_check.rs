@@ -133,6 +133,103 @@ fn inject_bus_off(sock: &CanSocket) -> bool {
     }
 }
 
+/// Frames per second on each of the four buses of the four-interface run, and its length.
+const FOUR_RATE: u32 = 2_000;
+const FOUR_SECS: u32 = 5;
+
+/// Four vcan interfaces, a CAN source each (as `[can] interface = [four names]` runs them),
+/// one pipeline and recorder: every bus paced at [`FOUR_RATE`] frames/s at once. Returns
+/// the part of the result about it: per interface frames sent and recorded, in order, and
+/// the sources' drops and CPU.
+fn four_interfaces() -> serde_json::Value {
+    let names = ["vcan0", "vcan1", "vcan2", "vcan3"];
+    for n in &names[1..] {
+        match CanInterface::create_vcan(n, None) {
+            Ok(i) => i.bring_up().expect("vcan up"),
+            Err(e) => return serde_json::json!({"error": format!("create_vcan {n}: {e:?}")}),
+        }
+    }
+    let dir = std::path::PathBuf::from("/tmp/rec4");
+    let (rec, _) =
+        Recorder::start(RecorderConfig::new(&dir), Default::default()).expect("recorder");
+    let pipeline = Pipeline::new(clock::sample(), PipelineOptions::default(), Some(rec));
+    let signals = Signals::default();
+    let (tx, rx) = crossbeam_channel::bounded(16_384);
+    let sources: Vec<_> = names
+        .iter()
+        .map(|n| {
+            let (tx, stop, n) = (tx.clone(), signals.stop.clone(), n.to_string());
+            std::thread::spawn(move || {
+                CanSource {
+                    interface: n,
+                    filters: None,
+                }
+                .run(tx, stop)
+            })
+        })
+        .collect();
+    let sig = signals.clone();
+    let pipe = std::thread::spawn(move || pipeline.run(rx, &sig));
+    std::thread::sleep(Duration::from_millis(800)); // the sources open their sockets
+    let senders: Vec<_> = names
+        .iter()
+        .map(|n| {
+            let n = n.to_string();
+            std::thread::spawn(move || {
+                let sock = CanSocket::open(&n).expect("sender socket");
+                pace(&sock, 0, FOUR_RATE, FOUR_SECS)
+            })
+        })
+        .collect();
+    let sent: Vec<u32> = senders
+        .into_iter()
+        .map(|h| h.join().expect("sender"))
+        .collect();
+    std::thread::sleep(Duration::from_millis(1500));
+    signals
+        .stop
+        .store(true, std::sync::atomic::Ordering::Relaxed);
+    drop(tx);
+    let summary = pipe.join().expect("pipeline");
+    for s in sources {
+        let _ = s.join();
+    }
+    let mut seq: std::collections::BTreeMap<String, Vec<u32>> = Default::default();
+    let mut status: std::collections::BTreeMap<String, serde_json::Value> = Default::default();
+    for r in Replay::open(&summary.files).expect("replay") {
+        match r.envelope().map(|e| e.payload) {
+            Some(Payload::CanFrame(f)) if !f.error && f.data.len() == 8 => {
+                let b = &f.data;
+                seq.entry(f.interface)
+                    .or_default()
+                    .push(u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+            }
+            Some(Payload::Status(s)) if s.component == "can_socket" => {
+                status.insert(
+                    s.detail.clone(),
+                    serde_json::to_value(&s.counters).unwrap_or_default(),
+                );
+            }
+            _ => {}
+        }
+    }
+    let per: Vec<serde_json::Value> = names
+        .iter()
+        .zip(&sent)
+        .map(|(n, sent)| {
+            let s = seq.get(*n).cloned().unwrap_or_default();
+            serde_json::json!({
+                "interface": n,
+                "sent": sent,
+                "recorded": s.len(),
+                "in_order": s.windows(2).all(|w| w[1] == w[0] + 1) && s.first() == Some(&0),
+                "socket_status": status.get(*n),
+            })
+        })
+        .collect();
+    serde_json::json!({"rate_fps_each": FOUR_RATE, "seconds": FOUR_SECS, "interfaces": per})
+}
+
 fn main() {
     let iface = match CanInterface::create_vcan("vcan0", None) {
         Ok(i) => i,
@@ -279,6 +376,7 @@ fn main() {
         _ => None,
     };
     let ts_monotonic = kernel_ts.windows(2).all(|w| w[1] >= w[0]);
+    let four = four_interfaces();
     let uname = std::fs::read_to_string("/proc/sys/kernel/osrelease").unwrap_or_default();
     let out = serde_json::json!({
         "kernel": uname.trim(),
@@ -296,6 +394,7 @@ fn main() {
         "events": kinds,
         "socket_status": last_socket_status,
         "files": summary.files.len(),
+        "four_interfaces": four,
         "clock_and_recorder_events": other_events,
         "serial": {
             "sent": gnss_sent,

@@ -53,6 +53,28 @@ fn vcan_in_a_real_kernel_records_every_frame_and_survives_faults() {
         serial["can_frames_meanwhile"].as_u64().unwrap() >= 5000,
         "{serial}"
     );
+    // Four interfaces at once (as `[can] interface = [four names]` runs them): every frame of
+    // every bus recorded, in order, nothing dropped by the kernel or the queue.
+    let four = &v["four_interfaces"];
+    assert!(four.get("error").is_none(), "{four}");
+    let buses = four["interfaces"].as_array().unwrap();
+    assert_eq!(buses.len(), 4, "{four}");
+    for b in buses {
+        let sent = b["sent"].as_u64().unwrap();
+        assert_eq!(sent, 10_000, "{b}");
+        assert_eq!(b["recorded"].as_u64().unwrap(), sent, "none lost: {b}");
+        assert_eq!(b["in_order"], true, "{b}");
+        assert_eq!(b["socket_status"]["kernel_drops"], 0.0, "{b}");
+        assert_eq!(b["socket_status"]["queue_drops"], 0.0, "{b}");
+    }
+    eprintln!(
+        "four interfaces at {} frames/s each: CAN sources' CPU {:?} s",
+        four["rate_fps_each"],
+        buses
+            .iter()
+            .map(|b| b["socket_status"]["cpu_s"].as_f64())
+            .collect::<Vec<_>>()
+    );
     // Measured, not asserted (a figure, and TCG emulation inflates it):
     eprintln!(
         "CAN source CPU at {} frames/s: {:?} of one core (emulated)",

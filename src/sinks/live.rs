@@ -492,7 +492,7 @@ mod tests {
 
     #[test]
     fn a_full_queue_drops_the_oldest_so_no_channel_starves() {
-        use crate::core::event::{GnssFix, Notice, Payload};
+        use crate::core::event::{Notice, Payload};
         let (tx, rx) = crossbeam_channel::bounded(8);
         let c = Counters::default();
         // The pipeline's pattern: a fix, then what the analyses made of it; nobody reads.

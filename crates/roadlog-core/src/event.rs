@@ -264,14 +264,117 @@ pub struct CanSignals {
     pub message: Arc<str>,
     pub id: u32,
     /// Names are shared with the DBC definition (no allocation per frame).
-    pub signals: BTreeMap<Arc<str>, f64>,
+    pub signals: Named<f64>,
     /// Value-table text of signals that have one.
-    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
-    pub labels: BTreeMap<Arc<str>, Arc<str>>,
+    #[serde(default, skip_serializing_if = "Named::is_empty")]
+    pub labels: Named<Arc<str>>,
     /// The message's protobuf layout (from the DBC, or from a recorded channel's schema);
     /// `None` writes the JSON form.
     #[serde(skip)]
     pub layout: Option<Arc<crate::can_schema::CanLayout>>,
+}
+
+/// Values by name, kept sorted by name: a map for a handful of entries (a DBC message's
+/// signals) in one vector. It replaced a `BTreeMap`, whose node allocations and string
+/// comparisons were ~10 % of the daemon thread at 32 000 CAN frames/s (perf, issue 18).
+/// Serialises as a JSON object, as the map did.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Named<V>(Vec<(Arc<str>, V)>);
+
+impl<V> Default for Named<V> {
+    fn default() -> Self {
+        Self(Vec::new())
+    }
+}
+
+impl<V> Named<V> {
+    pub fn with_capacity(n: usize) -> Self {
+        Self(Vec::with_capacity(n))
+    }
+
+    fn find(&self, name: &str) -> Result<usize, usize> {
+        self.0.binary_search_by(|(k, _)| (**k).cmp(name))
+    }
+
+    pub fn get(&self, name: &str) -> Option<&V> {
+        self.find(name).ok().map(|i| &self.0[i].1)
+    }
+
+    /// Set `name` to `v` (replacing an earlier value).
+    pub fn insert(&mut self, name: Arc<str>, v: V) {
+        match self.find(&name) {
+            Ok(i) => self.0[i].1 = v,
+            Err(i) => self.0.insert(i, (name, v)),
+        }
+    }
+
+    pub fn contains_key(&self, name: &str) -> bool {
+        self.find(name).is_ok()
+    }
+
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// Entries in name order.
+    pub fn iter(&self) -> impl Iterator<Item = (&Arc<str>, &V)> {
+        self.0.iter().map(|(k, v)| (k, v))
+    }
+}
+
+/// `named["x"]`: the value of `x`; panics when there is none (as a map's index does).
+impl<V> std::ops::Index<&str> for Named<V> {
+    type Output = V;
+    fn index(&self, name: &str) -> &V {
+        match self.get(name) {
+            Some(v) => v,
+            None => panic!("no value named {name}"),
+        }
+    }
+}
+
+impl<'a, V> IntoIterator for &'a Named<V> {
+    type Item = (&'a Arc<str>, &'a V);
+    type IntoIter = std::iter::Map<
+        std::slice::Iter<'a, (Arc<str>, V)>,
+        fn(&'a (Arc<str>, V)) -> (&'a Arc<str>, &'a V),
+    >;
+    fn into_iter(self) -> Self::IntoIter {
+        self.0.iter().map(|(k, v)| (k, v))
+    }
+}
+
+impl<V> FromIterator<(Arc<str>, V)> for Named<V> {
+    fn from_iter<I: IntoIterator<Item = (Arc<str>, V)>>(it: I) -> Self {
+        let mut n = Self::default();
+        for (k, v) in it {
+            n.insert(k, v);
+        }
+        n
+    }
+}
+
+impl<V, const N: usize> From<[(Arc<str>, V); N]> for Named<V> {
+    fn from(a: [(Arc<str>, V); N]) -> Self {
+        a.into_iter().collect()
+    }
+}
+
+impl<V: Serialize> Serialize for Named<V> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_map(self.0.iter().map(|(k, v)| (&**k, v)))
+    }
+}
+
+impl<'de, V: Deserialize<'de>> Deserialize<'de> for Named<V> {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        let m = BTreeMap::<String, V>::deserialize(d)?;
+        Ok(m.into_iter().map(|(k, v)| (Arc::from(k), v)).collect())
+    }
 }
 
 /// Which clock the UTC anchor currently comes from.

@@ -316,7 +316,7 @@ impl Stream {
             }
             GnssFrame::Fix(fix) => self.on_fix(source, t, *fix),
             GnssFrame::NewCan { values, .. } => {
-                let signals: BTreeMap<std::sync::Arc<str>, f64> = values
+                let signals: crate::event::Named<f64> = values
                     .into_iter()
                     .map(|(b, v)| (format!("ch{b:02}").into(), v as f64))
                     .collect();
@@ -324,7 +324,7 @@ impl Stream {
                     message: "VBOX_NEWCAN".into(),
                     id: 0,
                     signals,
-                    labels: BTreeMap::new(),
+                    labels: Default::default(),
                     layout: None,
                 };
                 self.stamp(t, None, Payload::CanSignals(s));

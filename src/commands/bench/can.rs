@@ -1,5 +1,6 @@
-//! `roadlog bench can`: candump decode + record to MCAP beside `cantools decode`, and the
-//! `mcap` writer alone as the ceiling, on the same frames in the same run.
+//! `roadlog bench can`: candump decode + record to MCAP beside `cantools decode`, the
+//! recorder's writer alone (the ceiling) and the `mcap` crate's writer, on the same frames
+//! in the same run.
 
 use std::time::Instant;
 
@@ -91,13 +92,21 @@ pub fn run(frames: usize) -> anyhow::Result<u8> {
         frames as f64 / decode_only,
         decode_only
     );
-    let ceiling = mcap_writer_alone(&dir.join("ceiling.mcap"), &ceiling_input, RECORDER)?;
+    let ceiling = chunked_writer_alone(&dir.join("chunked.mcap"), &ceiling_input)?;
     println!(
-        "{:<34} {:>10.0} frames/s  ({} messages, {:.3} s: the mcap crate's own cost)",
-        "mcap::Writer alone, same messages",
+        "{:<34} {:>10.0} frames/s  ({} messages, {:.3} s: the recorder's writer, zstd 3, 1 MiB)",
+        "roadlog ChunkedWriter alone",
         frames as f64 / ceiling,
         ceiling_input.len(),
         ceiling
+    );
+    let crate_writer = mcap_writer_alone(&dir.join("ceiling.mcap"), &ceiling_input, RECORDER)?;
+    println!(
+        "{:<34} {:>10.0} frames/s  ({} messages, {:.3} s: the mcap crate, same options)",
+        "mcap::Writer alone, same messages",
+        frames as f64 / crate_writer,
+        ceiling_input.len(),
+        crate_writer
     );
     println!(
         "recorded file: {:.1} bytes per frame (both channels, compressed)",
@@ -131,7 +140,7 @@ pub fn run(frames: usize) -> anyhow::Result<u8> {
                 theirs
             );
             println!(
-                "roadlog is {:.1}x faster (decode only: {:.1}x); the mcap writer alone would be {:.1}x",
+                "roadlog is {:.1}x faster (decode only: {:.1}x); the writer alone would be {:.1}x",
                 theirs / ours,
                 theirs / decode_only,
                 theirs / ceiling
@@ -166,6 +175,33 @@ const WRITER_OPTIONS: &[(&str, WriterOptions)] = &[
     ),
     ("none, 1 MiB", WriterOptions(None, 0, 1024 * 1024)),
 ];
+
+/// Seconds for the recorder's own writer to write the same messages.
+fn chunked_writer_alone(
+    path: &std::path::Path,
+    msgs: &[(u64, bool, Vec<u8>)],
+) -> anyhow::Result<f64> {
+    use crate::sinks::mcap::chunked::{ChunkedWriter, MessageHeader};
+    let t = Instant::now();
+    let file = std::io::BufWriter::new(std::fs::File::create(path)?);
+    let mut w = ChunkedWriter::new(file, 1024 * 1024, "roadlog/bench")?;
+    let none = Default::default();
+    let raw_schema = w.add_schema("roadlog.CanFrame", "protobuf", b"-")?;
+    let raw = w.add_channel(raw_schema, "/can/raw", "protobuf", &none)?;
+    let sig_schema = w.add_schema("roadlog.can", "jsonschema", b"{}")?;
+    let sig = w.add_channel(sig_schema, "/can/signals", "json", &none)?;
+    for (i, (t_ns, is_sig, data)) in msgs.iter().enumerate() {
+        let header = MessageHeader {
+            channel_id: if *is_sig { sig } else { raw },
+            sequence: i as u32,
+            log_time: *t_ns,
+            publish_time: *t_ns,
+        };
+        w.write_to_known_channel(&header, data)?;
+    }
+    w.finish()?;
+    Ok(t.elapsed().as_secs_f64())
+}
 
 /// Seconds to write pre-encoded messages (`(log_time, is_signals, bytes)`) to a new MCAP file.
 fn mcap_writer_alone(

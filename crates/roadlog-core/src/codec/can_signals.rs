@@ -49,8 +49,8 @@ pub(crate) fn decode_proto(layout: &Arc<CanLayout>, mut data: &[u8]) -> Option<C
     let mut out = CanSignals {
         message: layout.message.clone(),
         id: layout.id,
-        signals: BTreeMap::new(),
-        labels: BTreeMap::new(),
+        signals: Default::default(),
+        labels: Default::default(),
         layout: Some(layout.clone()),
     };
     while !data.is_empty() {
@@ -160,8 +160,8 @@ pub(crate) fn decode_json(message: &str, data: &[u8]) -> Option<CanSignals> {
     let mut s = CanSignals {
         message: message.into(),
         id: 0,
-        signals: BTreeMap::new(),
-        labels: BTreeMap::new(),
+        signals: Default::default(),
+        labels: Default::default(),
         layout: None,
     };
     for (k, v) in m {

@@ -379,14 +379,14 @@ mod tests {
     #[test]
     fn every_payload_round_trips_through_its_channel() {
         let payloads = vec![
-            Payload::Gnss(GnssFix {
+            Payload::Gnss(Box::new(GnssFix {
                 protocol: "sim".into(),
                 latitude_deg: Some(12.9),
                 longitude_deg: Some(77.6),
                 satellites: Some(9),
                 extra: [("kalman_status".to_string(), 317.0)].into(),
                 ..Default::default()
-            }),
+            })),
             Payload::CanFrame(CanFrame::new("can0", 0x123, false, &[1, 2, 3])),
             Payload::CanSignals(CanSignals {
                 message: "DynoTorque".into(),
@@ -523,17 +523,20 @@ mod tests {
             extra: [("kalman".to_string(), 3.0)].into(),
             ..Default::default()
         };
-        let enc = encode(&env(Payload::Gnss(f.clone())));
+        let enc = encode(&env(Payload::Gnss(Box::new(f.clone()))));
         let fields = enc.iter().find(|e| e.topic == TOPIC_GNSS_FIELDS).unwrap();
         assert_ne!(fields.data.first(), Some(&b'{'));
         let back = decode(TOPIC_GNSS_FIELDS, &fields.data);
         assert_eq!(
             back,
-            Some(Payload::Gnss(f.clone())),
+            Some(Payload::Gnss(Box::new(f.clone()))),
             "zeros keep their presence"
         );
         let legacy = serde_json::to_vec(&f).unwrap();
-        assert_eq!(decode(TOPIC_GNSS_FIELDS, &legacy), Some(Payload::Gnss(f)));
+        assert_eq!(
+            decode(TOPIC_GNSS_FIELDS, &legacy),
+            Some(Payload::Gnss(Box::new(f)))
+        );
         let spec = fields.spec();
         assert_eq!(spec.schema_name, "roadlog.GnssFix");
         <prost_types::FileDescriptorSet as prost::Message>::decode(&spec.schema_data[..]).unwrap();
@@ -541,11 +544,11 @@ mod tests {
 
     #[test]
     fn fix_has_location_fix_channel() {
-        let enc = encode(&env(Payload::Gnss(GnssFix {
+        let enc = encode(&env(Payload::Gnss(Box::new(GnssFix {
             latitude_deg: Some(12.9),
             longitude_deg: Some(77.6),
             ..Default::default()
-        })));
+        }))));
         assert_eq!(enc[0].topic, TOPIC_FIX);
         assert_eq!(enc[0].spec().schema_name, "foxglove.LocationFix");
     }

@@ -32,7 +32,8 @@ pub struct SignalDef {
     /// `Some(v)`: only present when the message's multiplexor equals `v`.
     pub mux_value: Option<u64>,
     pub is_multiplexor: bool,
-    pub labels: HashMap<i64, Arc<str>>,
+    /// Value table, sorted by raw value (binary search per frame, no hashing).
+    pub labels: Vec<(i64, Arc<str>)>,
 }
 
 #[derive(Debug, Clone)]
@@ -52,9 +53,7 @@ impl MessageDef {
             .signals
             .iter()
             .map(|s| {
-                let mut labels: Vec<(i64, &Arc<str>)> =
-                    s.labels.iter().map(|(r, t)| (*r, t)).collect();
-                labels.sort_unstable_by_key(|(r, _)| *r);
+                let labels: Vec<(i64, &Arc<str>)> = s.labels.iter().map(|(r, t)| (*r, t)).collect();
                 SignalSpec {
                     name: &s.name,
                     integer: matches!(s.kind, Kind::Int { .. })
@@ -144,7 +143,7 @@ impl DbcDecoder {
                             signed: s.value_type == ValueType::Signed,
                         },
                     };
-                    let labels = dbc
+                    let mut labels: Vec<(i64, Arc<str>)> = dbc
                         .value_descriptions_for_signal(m.id, &s.name)
                         .map(|v| {
                             v.iter()
@@ -152,6 +151,8 @@ impl DbcDecoder {
                                 .collect()
                         })
                         .unwrap_or_default();
+                    labels.sort_by_key(|(r, _)| *r);
+                    labels.dedup_by_key(|(r, _)| *r);
                     let (mux_value, is_multiplexor) = match s.multiplexer_indicator {
                         MultiplexIndicator::Multiplexor => (None, true),
                         MultiplexIndicator::MultiplexedSignal(v) => (Some(v), false),
@@ -221,8 +222,8 @@ impl DbcDecoder {
         let mut out = CanSignals {
             message: m.name.clone(),
             id,
-            signals: BTreeMap::new(),
-            labels: BTreeMap::new(),
+            signals: crate::event::Named::with_capacity(m.signals.len()),
+            labels: Default::default(),
             layout: m.layout.clone(),
         };
         for s in &m.signals {
@@ -244,8 +245,8 @@ impl DbcDecoder {
                     } else {
                         raw as f64
                     };
-                    if let Some(l) = s.labels.get(&(r as i64)) {
-                        out.labels.insert(s.name.clone(), l.clone());
+                    if let Ok(i) = s.labels.binary_search_by_key(&(r as i64), |(k, _)| *k) {
+                        out.labels.insert(s.name.clone(), s.labels[i].1.clone());
                     }
                     r * s.factor + s.offset
                 }

@@ -237,6 +237,15 @@ impl<W: Write> ChunkedWriter<W> {
 
     /// One message on a channel from [`add_channel`](Self::add_channel).
     pub fn write_to_known_channel(&mut self, h: &MessageHeader, data: &[u8]) -> io::Result<()> {
+        self.write_with(h, |b| b.extend_from_slice(data))
+    }
+
+    /// One message whose bytes `data` appends to the chunk (no copy of them made first).
+    pub fn write_with(
+        &mut self,
+        h: &MessageHeader,
+        data: impl FnOnce(&mut Vec<u8>),
+    ) -> io::Result<()> {
         let cid = h.channel_id as usize;
         let Some(channel) = self.channels.get(cid) else {
             return Err(io::Error::other(format!("unknown channel {cid}")));
@@ -254,13 +263,13 @@ impl<W: Write> ChunkedWriter<W> {
         }
         let c = &mut self.chunk;
         let offset = c.records.len() as u64;
-        c.records.u8(OP_MESSAGE);
-        c.records.u64((2 + 4 + 8 + 8 + data.len()) as u64);
-        c.records.u16(h.channel_id);
-        c.records.u32(h.sequence);
-        c.records.u64(h.log_time);
-        c.records.u64(h.publish_time);
-        c.records.extend_from_slice(data);
+        c.records.record(OP_MESSAGE, |b| {
+            b.u16(h.channel_id);
+            b.u32(h.sequence);
+            b.u64(h.log_time);
+            b.u64(h.publish_time);
+            data(b);
+        });
         c.index
             .entry(h.channel_id)
             .or_default()

@@ -11,20 +11,26 @@ use std::sync::Arc;
 /// The protobuf bytes of decoded signals of this message.
 pub(crate) fn encode_proto(layout: &CanLayout, s: &CanSignals) -> Vec<u8> {
     let mut out = Vec::with_capacity(4 + 10 * layout.signals.len());
-    encode_varint(u64::from(1u32 << 3), &mut out);
-    encode_varint(u64::from(s.id), &mut out);
+    encode_proto_into(layout, s, &mut out);
+    out
+}
+
+/// [`encode_proto`] appending to `out`.
+pub(crate) fn encode_proto_into(layout: &CanLayout, s: &CanSignals, out: &mut Vec<u8>) {
+    encode_varint(u64::from(1u32 << 3), out);
+    encode_varint(u64::from(s.id), out);
     for f in &layout.signals {
         match s.signals.get(&f.name) {
             // Only a value that is exactly a whole number goes as one (anything else a
             // caller put there falls back to the double's wire type, which decode reads).
             Some(&v) if f.integer && v.fract() == 0.0 && v.abs() < 9.0e15 => {
-                encode_varint(u64::from(f.number << 3), &mut out);
+                encode_varint(u64::from(f.number << 3), out);
                 let i = v as i64;
-                encode_varint(((i << 1) ^ (i >> 63)) as u64, &mut out);
+                encode_varint(((i << 1) ^ (i >> 63)) as u64, out);
             }
             Some(v) => {
                 let key = f.number << 3 | WireType::SixtyFourBit as u32;
-                encode_varint(u64::from(key), &mut out);
+                encode_varint(u64::from(key), out);
                 out.extend_from_slice(&v.to_le_bytes());
             }
             None => {}
@@ -35,12 +41,11 @@ pub(crate) fn encode_proto(layout: &CanLayout, s: &CanSignals) -> Vec<u8> {
                 .iter()
                 .find(|(_, t)| Arc::ptr_eq(t, text) || t == text)
         {
-            encode_varint(u64::from(n << 3), &mut out);
+            encode_varint(u64::from(n << 3), out);
             // Enums are int32 on the wire: negative values as 10-byte varints.
-            encode_varint(i64::from(*raw) as u64, &mut out);
+            encode_varint(i64::from(*raw) as u64, out);
         }
     }
-    out
 }
 
 /// Decoded signals back from their protobuf bytes; `None` when the bytes are not a

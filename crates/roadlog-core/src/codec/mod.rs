@@ -162,6 +162,10 @@ fn fix_spec(_: &Encoded) -> ChannelSpec {
     }
 }
 fn can_frame_spec(_: &Encoded) -> ChannelSpec {
+    can_frame_spec_of()
+}
+
+fn can_frame_spec_of() -> ChannelSpec {
     ChannelSpec {
         schema_name: "roadlog.CanFrame".into(),
         schema_encoding: "protobuf".into(),
@@ -306,6 +310,63 @@ pub fn encode(env: &Envelope) -> Vec<Encoded> {
     }
 }
 
+/// A message of the CAN hot path, written straight into a writer's buffer: no topic string,
+/// no data vector, no layout reference counted per message (the allocations and frees of
+/// [`encode`]'s results were ~8 % of the daemon thread at 32 000 frames/s, issue 18).
+pub struct Direct<'a> {
+    pub topic: &'a str,
+    payload: &'a Payload,
+}
+
+/// The direct form of a raw CAN frame or of protobuf decoded signals; `None` for the others
+/// (use [`encode`]).
+pub fn direct(env: &Envelope) -> Option<Direct<'_>> {
+    let topic = match &env.payload {
+        Payload::CanFrame(_) => TOPIC_CAN_RAW,
+        Payload::CanSignals(CanSignals {
+            layout: Some(l), ..
+        }) => &l.topic,
+        _ => return None,
+    };
+    Some(Direct {
+        topic,
+        payload: &env.payload,
+    })
+}
+
+impl Direct<'_> {
+    /// Append the message's bytes to `out` (the same bytes [`encode`] gives).
+    pub fn encode_into(&self, out: &mut Vec<u8>) {
+        match self.payload {
+            Payload::CanFrame(f) => {
+                // Encoding into a growable vector cannot run out of space.
+                let _ = prost::Message::encode(f, out);
+            }
+            Payload::CanSignals(s) => {
+                if let Some(l) = &s.layout {
+                    can_signals::encode_proto_into(l, s, out);
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// The channel's schema (the first time the topic is seen in a file).
+    pub fn spec(&self) -> ChannelSpec {
+        match self.payload {
+            Payload::CanSignals(CanSignals {
+                layout: Some(l), ..
+            }) => Encoded {
+                topic: Topic::Static(""),
+                data: vec![],
+                spec: Spec::Can(l.clone()),
+            }
+            .spec(),
+            _ => can_frame_spec_of(),
+        }
+    }
+}
+
 /// Rebuild the payload of a recorded message of a channel without a protobuf CAN layout;
 /// `None` for derived or unknown channels.
 pub fn decode(topic: &str, data: &[u8]) -> Option<Payload> {
@@ -364,192 +425,4 @@ pub fn decode_in(topic: &str, layout: Option<&Arc<CanLayout>>, data: &[u8]) -> O
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn env(p: Payload) -> Envelope {
-        Envelope {
-            t_mono_ns: 1,
-            log_time_ns: 2,
-            source_time_ns: None,
-            payload: p,
-        }
-    }
-
-    #[test]
-    fn every_payload_round_trips_through_its_channel() {
-        let payloads = vec![
-            Payload::Gnss(Box::new(GnssFix {
-                protocol: "sim".into(),
-                latitude_deg: Some(12.9),
-                longitude_deg: Some(77.6),
-                satellites: Some(9),
-                extra: [("kalman_status".to_string(), 317.0)].into(),
-                ..Default::default()
-            })),
-            Payload::CanFrame(CanFrame::new("can0", 0x123, false, &[1, 2, 3])),
-            Payload::CanSignals(CanSignals {
-                message: "DynoTorque".into(),
-                id: 0x120,
-                signals: [("Torque".into(), 12.5)].into(),
-                labels: [("Gear".into(), "first".into())].into(),
-                layout: None,
-            }),
-            Payload::CanSignals(
-                crate::decode::dbc::DbcDecoder::from_text(include_str!(
-                    "../../../../config/dyno.dbc"
-                ))
-                .unwrap()
-                .decode(288, false, &[0x10, 0xff, 0xb8, 0x0b, 0x12, 0, 0, 0])
-                .unwrap(),
-            ),
-            Payload::Status(Status {
-                component: "x".into(),
-                state: "ok".into(),
-                counters: [("a".to_string(), 1.0)].into(),
-                detail: String::new(),
-            }),
-            Payload::Event(Notice {
-                component: "x".into(),
-                kind: "gap".into(),
-                detail: "d".into(),
-            }),
-        ];
-        for p in payloads {
-            let enc = encode(&env(p.clone()));
-            let last = enc.last().unwrap();
-            let spec = last.spec();
-            assert!(!spec.schema_data.is_empty());
-            if spec.schema_encoding == "jsonschema" {
-                serde_json::from_slice::<serde_json::Value>(&spec.schema_data).unwrap();
-            } else {
-                assert_eq!(spec.schema_encoding, "protobuf");
-                <prost_types::FileDescriptorSet as prost::Message>::decode(&spec.schema_data[..])
-                    .unwrap();
-            }
-            let layout = channel_layout(
-                &last.topic,
-                &spec.message_encoding,
-                &spec.schema_name,
-                &spec.schema_data,
-            );
-            assert_eq!(decode_in(&last.topic, layout.as_ref(), &last.data), Some(p));
-        }
-    }
-
-    #[test]
-    fn decoded_signals_are_protobuf_and_older_json_still_reads() {
-        let dbc =
-            crate::decode::dbc::DbcDecoder::from_text(include_str!("../../../../config/dyno.dbc"))
-                .unwrap();
-        let s = dbc
-            .decode(288, false, &[0x10, 0xff, 0xb8, 0x0b, 0x12, 0, 0, 0])
-            .unwrap();
-        assert_eq!(s.labels.get("Gear").map(|l| &**l), Some("second"));
-        let enc = encode(&env(Payload::CanSignals(s.clone())));
-        assert_eq!(enc[0].topic, "/can/DynoTorque");
-        assert_eq!(enc[0].spec().schema_name, "roadlog.can.DynoTorque");
-        let json = can_signals::encode_json(&s);
-        assert!(
-            enc[0].data.len() * 3 < json.len(),
-            "{} protobuf bytes against {} of JSON",
-            enc[0].data.len(),
-            json.len()
-        );
-        let mut old = s.clone();
-        old.layout = None;
-        assert_eq!(
-            decode("/can/DynoTorque", &json),
-            Some(Payload::CanSignals(old)),
-            "a file recorded with JSON"
-        );
-        assert_eq!(
-            decode("/can/DynoTorque", &enc[0].data),
-            None,
-            "protobuf needs its schema"
-        );
-    }
-
-    #[test]
-    fn hand_written_can_json_equals_a_sorted_map() {
-        let s = CanSignals {
-            message: "M".into(),
-            id: 291,
-            signals: [("b".into(), 1.5), ("A".into(), -2.0), ("z_".into(), 1e-7)].into(),
-            labels: [("A".into(), "x\"y".into())].into(),
-            layout: None,
-        };
-        // A sorted map (serde_json's own Map keeps insertion order with `preserve_order`).
-        let mut m = std::collections::BTreeMap::new();
-        for (k, v) in &s.signals {
-            m.insert(k.to_string(), serde_json::json!(v));
-        }
-        m.insert("_id".into(), serde_json::json!(s.id));
-        m.insert("_labels".into(), serde_json::json!(s.labels));
-        assert_eq!(
-            can_signals::encode_json(&s),
-            serde_json::to_vec(&m).unwrap()
-        );
-    }
-
-    #[test]
-    fn raw_frames_are_compact_protobuf_and_older_json_still_reads() {
-        let mut f = CanFrame::new("can0", 0x1abcdef, true, &[0xde, 0xad, 0xbe, 0xef]);
-        f.fd = true;
-        f.fd_flags = Some(5);
-        let enc = encode(&env(Payload::CanFrame(f.clone())));
-        assert!(enc[0].data.len() < 24, "{} bytes", enc[0].data.len());
-        assert_eq!(
-            decode(TOPIC_CAN_RAW, &enc[0].data),
-            Some(Payload::CanFrame(f.clone()))
-        );
-        let legacy = serde_json::to_vec(&f).unwrap();
-        assert_eq!(decode(TOPIC_CAN_RAW, &legacy), Some(Payload::CanFrame(f)));
-        assert_eq!(
-            decode(TOPIC_CAN_RAW, b"\xff\xff"),
-            None,
-            "garbage is not a frame"
-        );
-    }
-
-    #[test]
-    fn fields_are_protobuf_and_older_json_still_reads() {
-        let f = GnssFix {
-            protocol: "vbox3i".into(),
-            utc_ns: Some(1_765_000_000_123_000_000),
-            satellites: Some(0),
-            speed_mps: Some(0.0),
-            latitude_deg: Some(12.97),
-            extra: [("kalman".to_string(), 3.0)].into(),
-            ..Default::default()
-        };
-        let enc = encode(&env(Payload::Gnss(Box::new(f.clone()))));
-        let fields = enc.iter().find(|e| e.topic == TOPIC_GNSS_FIELDS).unwrap();
-        assert_ne!(fields.data.first(), Some(&b'{'));
-        let back = decode(TOPIC_GNSS_FIELDS, &fields.data);
-        assert_eq!(
-            back,
-            Some(Payload::Gnss(Box::new(f.clone()))),
-            "zeros keep their presence"
-        );
-        let legacy = serde_json::to_vec(&f).unwrap();
-        assert_eq!(
-            decode(TOPIC_GNSS_FIELDS, &legacy),
-            Some(Payload::Gnss(Box::new(f)))
-        );
-        let spec = fields.spec();
-        assert_eq!(spec.schema_name, "roadlog.GnssFix");
-        <prost_types::FileDescriptorSet as prost::Message>::decode(&spec.schema_data[..]).unwrap();
-    }
-
-    #[test]
-    fn fix_has_location_fix_channel() {
-        let enc = encode(&env(Payload::Gnss(Box::new(GnssFix {
-            latitude_deg: Some(12.9),
-            longitude_deg: Some(77.6),
-            ..Default::default()
-        }))));
-        assert_eq!(enc[0].topic, TOPIC_FIX);
-        assert_eq!(enc[0].spec().schema_name, "foxglove.LocationFix");
-    }
-}
+mod tests;

@@ -16,7 +16,7 @@
 //!   tried every `retry_interval`. Abandoned files are recovered when writing works again.
 //! * At start every leftover `.active` file in DIR is recovered to a valid `.mcap`.
 
-use crate::core::codec::{self, ChannelSpec, Encoded};
+use crate::core::codec::{self, ChannelSpec};
 use crate::core::event::{Envelope, Notice, Payload, Status};
 use crate::sinks::log_order::{LogOrder, is_large_step_back};
 use crate::sinks::mcap::chunked::{ChunkedWriter, MessageHeader};
@@ -392,7 +392,6 @@ impl Recorder {
         {
             self.on_time_base_change(a.offset_change_ns);
         }
-        let encoded = codec::encode(env);
         if let Some(reason) = self
             .file
             .as_ref()
@@ -400,17 +399,35 @@ impl Recorder {
         {
             self.rotate(reason);
         }
-        for e in &encoded {
-            self.write_encoded(env, e);
+        match codec::direct(env) {
+            Some(d) => self.write_message(env, d.topic, || d.spec(), |b| d.encode_into(b)),
+            None => {
+                for e in &codec::encode(env) {
+                    self.write_message(
+                        env,
+                        &e.topic,
+                        || e.spec(),
+                        |b| b.extend_from_slice(&e.data),
+                    );
+                }
+            }
         }
     }
 
-    fn write_encoded(&mut self, env: &Envelope, e: &Encoded) {
-        let topic = match self.topics.get(e.topic.as_ref()) {
+    /// One message of `topic_name`: `spec` gives its channel's schema when the file has no
+    /// such channel yet, `data` appends its bytes.
+    fn write_message(
+        &mut self,
+        env: &Envelope,
+        topic_name: &str,
+        spec: impl FnOnce() -> ChannelSpec,
+        data: impl FnOnce(&mut Vec<u8>),
+    ) {
+        let topic = match self.topics.get(topic_name) {
             Some(&i) => i,
             None => {
                 self.topics
-                    .insert(e.topic.to_string(), self.sequences.len());
+                    .insert(topic_name.to_string(), self.sequences.len());
                 self.sequences.push(0);
                 self.sequences.len() - 1
             }
@@ -432,13 +449,13 @@ impl Recorder {
                     schema_encoding,
                     schema_data,
                     message_encoding,
-                } = e.spec();
+                } = spec();
                 let r = f
                     .writer
                     .add_schema(&schema_name, &schema_encoding, &schema_data)
                     .and_then(|sid| {
                         f.writer
-                            .add_channel(sid, &e.topic, &message_encoding, &BTreeMap::new())
+                            .add_channel(sid, topic_name, &message_encoding, &BTreeMap::new())
                     });
                 match r {
                     Ok(c) => {
@@ -463,7 +480,7 @@ impl Recorder {
             log_time,
             publish_time: env.source_time_ns.unwrap_or(log_time),
         };
-        match f.writer.write_to_known_channel(&header, &e.data) {
+        match f.writer.write_with(&header, data) {
             Ok(()) => {
                 f.messages += 1;
                 f.dirty = true;

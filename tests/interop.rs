@@ -377,3 +377,43 @@ fn import_to_a_bare_file_name_in_the_current_folder() {
         .collect();
     assert_eq!(left, ["name.mcap"], "nothing else is left behind");
 }
+
+/// Foxglove's TypeScript reader (`@mcap/core` from npm, tests/js, installed by `.ci/run`)
+/// reads a recording of the recorder's own chunked writer both ways: indexed (summary,
+/// chunk indexes, message indexes) and streamed with every CRC checked, to the same messages
+/// per topic as the Rust `mcap` crate reads.
+#[test]
+fn the_typescript_mcap_reader_reads_every_message_indexed_and_streamed() {
+    let js = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/js");
+    assert!(
+        js.join("node_modules/@mcap/core").is_dir(),
+        "install the test readers: npm ci --prefix tests/js (nodejs and npm from Debian)"
+    );
+    let dir = tempfile::tempdir().unwrap();
+    let files = common::seeded_demo(&dir.path().join("demo"), "coastdown,dyno");
+    let out = std::process::Command::new("node")
+        .arg(js.join("check_mcap.mjs"))
+        .arg(&files[0])
+        .output()
+        .expect("node runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let mut ours = std::collections::BTreeMap::<String, u64>::new();
+    for m in common::read_messages(&files[0]) {
+        *ours.entry(m.topic).or_default() += 1;
+    }
+    let total: u64 = ours.values().sum();
+    assert!(total > 10_000, "{total}");
+    assert_eq!(v["indexed"], total, "{v}");
+    assert_eq!(v["streamed"], total, "{v}");
+    assert_eq!(v["statistics_messages"], total, "{v}");
+    assert_eq!(v["footer"], true);
+    assert!(v["chunks"].as_u64().unwrap() >= 2, "{v}");
+    for (topic, n) in &ours {
+        assert_eq!(v["topics"][topic], *n, "{topic}: {v}");
+    }
+}

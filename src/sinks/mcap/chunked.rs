@@ -139,6 +139,8 @@ pub struct ChunkedWriter<W: Write> {
     channel_counts: BTreeMap<u16, u64>,
     bounds: Option<(u64, u64)>,
     compressed: Vec<u8>,
+    /// The message indexes of the chunk being written.
+    tail: Vec<u8>,
 }
 
 /// zstd's default level, as the `mcap` crate uses.
@@ -162,7 +164,11 @@ impl<W: Write> ChunkedWriter<W> {
             crc,
             chunk_size,
             zstd: zstd::bulk::Compressor::new(ZSTD_LEVEL)?,
-            chunk: OpenChunk::default(),
+            chunk: OpenChunk {
+                // Room for the chunk and the message that ends it, so it never doubles.
+                records: Vec::with_capacity(chunk_size + 64 * 1024),
+                ..Default::default()
+            },
             schema_in_chunk: vec![],
             channel_in_chunk: vec![],
             schemas: vec![],
@@ -173,6 +179,7 @@ impl<W: Write> ChunkedWriter<W> {
             channel_counts: BTreeMap::new(),
             bounds: None,
             compressed: vec![],
+            tail: vec![],
         })
     }
 
@@ -293,55 +300,66 @@ impl<W: Write> ChunkedWriter<W> {
         if self.chunk.records.is_empty() {
             return Ok(());
         }
-        let chunk = std::mem::take(&mut self.chunk);
         self.schema_in_chunk.fill(false);
         self.channel_in_chunk.fill(false);
-        let (start_time, end_time) = chunk.bounds.unwrap_or((0, 0));
-        let uncompressed_crc = crc32fast::hash(&chunk.records);
+        let (start_time, end_time) = self.chunk.bounds.take().unwrap_or((0, 0));
+        let records = &self.chunk.records;
+        let uncompressed_crc = crc32fast::hash(records);
         self.compressed.clear();
-        let bound = zstd::zstd_safe::compress_bound(chunk.records.len());
-        self.compressed.reserve(bound);
+        self.compressed
+            .reserve(zstd::zstd_safe::compress_bound(records.len()));
         self.zstd
-            .compress_to_buffer(&chunk.records, &mut self.compressed)?;
-        let mut out = Vec::with_capacity(self.compressed.len() + 128);
-        out.record(OP_CHUNK, |b| {
-            b.u64(start_time);
-            b.u64(end_time);
-            b.u64(chunk.records.len() as u64);
-            b.u32(uncompressed_crc);
-            b.str("zstd");
-            b.u64(self.compressed.len() as u64);
-            b.extend_from_slice(&self.compressed);
-        });
+            .compress_to_buffer(records, &mut self.compressed)?;
+        // The chunk record's head, then the compressed bytes straight from their buffer, then
+        // the message indexes: no third copy of the chunk (the buffers are reused, so the
+        // writer's memory stays at about twice the chunk size).
+        let mut head = Vec::with_capacity(64);
+        head.u8(OP_CHUNK);
+        let body_len = 8 + 8 + 8 + 4 + (4 + 4) + 8 + self.compressed.len();
+        head.u64(body_len as u64);
+        head.u64(start_time);
+        head.u64(end_time);
+        head.u64(records.len() as u64);
+        head.u32(uncompressed_crc);
+        head.str("zstd");
+        head.u64(self.compressed.len() as u64);
         let offset = self.pos;
-        let length = out.len() as u64;
+        let length = (head.len() + self.compressed.len()) as u64;
+        let uncompressed_size = records.len() as u64;
+        let mut tail = std::mem::take(&mut self.tail);
+        tail.clear();
         let mut message_index_offsets = vec![];
-        for (cid, entries) in &chunk.index {
-            message_index_offsets.push((*cid, offset + out.len() as u64));
-            out.record(OP_MESSAGE_INDEX, |b| {
+        for (cid, entries) in self.chunk.index.iter_mut().filter(|(_, e)| !e.is_empty()) {
+            message_index_offsets.push((*cid, offset + length + tail.len() as u64));
+            tail.record(OP_MESSAGE_INDEX, |b| {
                 b.u16(*cid);
                 b.u32((entries.len() * 16) as u32);
-                for (t, o) in entries {
+                for (t, o) in entries.iter() {
                     b.u64(*t);
                     b.u64(*o);
                 }
             });
+            entries.clear();
         }
-        self.emit(&out)?;
+        let compressed = std::mem::take(&mut self.compressed);
+        let written = self
+            .emit(&head)
+            .and_then(|_| self.emit(&compressed))
+            .and_then(|_| self.emit(&tail));
+        self.compressed = compressed;
         self.chunk_indexes.push(ChunkIndex {
             start_time,
             end_time,
             offset,
             length,
             message_index_offsets,
-            message_index_length: out.len() as u64 - length,
+            message_index_length: tail.len() as u64,
             compressed_size: self.compressed.len() as u64,
-            uncompressed_size: chunk.records.len() as u64,
+            uncompressed_size,
         });
-        // Keep the buffer's capacity for the next chunk.
-        self.chunk.records = chunk.records;
+        self.tail = tail;
         self.chunk.records.clear();
-        Ok(())
+        written
     }
 
     /// A metadata record (between chunks: the open one is written first).

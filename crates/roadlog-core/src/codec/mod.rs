@@ -91,6 +91,16 @@ impl PartialEq<String> for Topic {
     }
 }
 
+/// The schema of a decoded-signals channel with a protobuf layout.
+fn layout_spec(l: &CanLayout) -> ChannelSpec {
+    ChannelSpec {
+        schema_name: l.schema_name.clone(),
+        schema_encoding: "protobuf".into(),
+        schema_data: Cow::Owned(l.descriptor.to_vec()),
+        message_encoding: "protobuf".into(),
+    }
+}
+
 /// Where a channel's schema comes from.
 #[derive(Debug, Clone)]
 pub enum Spec {
@@ -105,12 +115,7 @@ impl Encoded {
     pub fn spec(&self) -> ChannelSpec {
         match &self.spec {
             Spec::Of(f) => f(self),
-            Spec::Can(l) => ChannelSpec {
-                schema_name: l.schema_name.clone(),
-                schema_encoding: "protobuf".into(),
-                schema_data: Cow::Owned(l.descriptor.to_vec()),
-                message_encoding: "protobuf".into(),
-            },
+            Spec::Can(l) => layout_spec(l),
         }
     }
 }
@@ -356,12 +361,7 @@ impl Direct<'_> {
         match self.payload {
             Payload::CanSignals(CanSignals {
                 layout: Some(l), ..
-            }) => Encoded {
-                topic: Topic::Static(""),
-                data: vec![],
-                spec: Spec::Can(l.clone()),
-            }
-            .spec(),
+            }) => layout_spec(l),
             _ => can_frame_spec_of(),
         }
     }

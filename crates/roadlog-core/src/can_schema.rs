@@ -54,6 +54,8 @@ pub struct CanLayout {
     pub schema_name: String,
     /// The `FileDescriptorSet` (the MCAP schema data and the live channel's schema).
     pub descriptor: Arc<[u8]>,
+    /// In name order (their field numbers follow the DBC's order), so the encoder walks them
+    /// beside a frame's decoded signals, which are in name order too.
     pub(crate) signals: Vec<SignalField>,
 }
 
@@ -215,6 +217,7 @@ impl CanLayout {
             ..Default::default()
         };
         let descriptor = FileDescriptorSet { file: vec![file] }.encode_to_vec();
+        out.sort_by(|a, b| a.name.cmp(&b.name));
         Some(Self {
             message: message.clone(),
             id,
@@ -288,7 +291,10 @@ impl CanLayout {
             topic: format!("/can/{message}").into(),
             schema_name: schema_name.to_string(),
             descriptor: data.into(),
-            signals,
+            signals: {
+                signals.sort_by(|a, b| a.name.cmp(&b.name));
+                signals
+            },
         })
     }
 }

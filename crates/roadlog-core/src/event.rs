@@ -300,8 +300,20 @@ impl<V> Named<V> {
         self.find(name).ok().map(|i| &self.0[i].1)
     }
 
+    /// Append `name`, which the caller knows to come after every name already here (the DBC
+    /// decoder walks its signals in name order): no comparison at all.
+    pub(crate) fn push_in_order(&mut self, name: Arc<str>, v: V) {
+        debug_assert!(self.0.last().is_none_or(|(k, _)| **k < *name));
+        self.0.push((name, v));
+    }
+
     /// Set `name` to `v` (replacing an earlier value).
     pub fn insert(&mut self, name: Arc<str>, v: V) {
+        // Names given in order (the DBC decoder's) are appended after one comparison.
+        if self.0.last().is_none_or(|(k, _)| **k < *name) {
+            self.0.push((name, v));
+            return;
+        }
         match self.find(&name) {
             Ok(i) => self.0[i].1 = v,
             Err(i) => self.0.insert(i, (name, v)),

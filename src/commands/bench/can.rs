@@ -42,6 +42,8 @@ pub fn run(frames: usize) -> anyhow::Result<u8> {
     let t = Instant::now();
     let bytes = std::fs::read(&log_path)?;
     let (recs, _) = candump::parse(&bytes);
+    let parse_s = t.elapsed().as_secs_f64();
+    let mut decode_s = 0.0;
     let mut rc = RecorderConfig::new(&dir);
     rc.single_file = Some(dir.join("bench.mcap"));
     let (mut rec, _) = Recorder::start(rc, Default::default())?;
@@ -49,20 +51,31 @@ pub fn run(frames: usize) -> anyhow::Result<u8> {
     let mut ceiling_input: Vec<(u64, bool, Vec<u8>)> = Vec::with_capacity(2 * recs.len());
     for r in recs {
         let env = |p| Envelope::at(r.t_ns, p).with_source_time(Some(r.t_ns));
+        let td = Instant::now();
         let signals = dbc.decode(r.frame.id, r.frame.extended, &r.frame.data);
+        decode_s += td.elapsed().as_secs_f64();
         rec.write(&env(Payload::CanFrame(r.frame)));
         if let Some(s) = signals {
             rec.write(&env(Payload::CanSignals(s)));
             decoded += 1;
         }
     }
+    let tc = Instant::now();
     rec.close();
+    let close_s = tc.elapsed().as_secs_f64();
     let ours = t.elapsed().as_secs_f64();
     println!(
         "{:<34} {:>10.0} frames/s  ({decoded} decoded, {:.3} s)",
         "roadlog (parse+decode+MCAP write)",
         frames as f64 / ours,
         ours
+    );
+    println!(
+        "  of which: read + candump parse {:.3} s, DBC decode {:.3} s (timed per frame), record {:.3} s, close with fsync {:.3} s",
+        parse_s,
+        decode_s,
+        ours - parse_s - decode_s - close_s,
+        close_s
     );
     // The ceiling the `mcap` crate sets: the same messages, already encoded, written straight
     // through `mcap::Writer` with the recorder's options (zstd, 1 MiB chunks).
@@ -94,11 +107,12 @@ pub fn run(frames: usize) -> anyhow::Result<u8> {
     );
     let ceiling = chunked_writer_alone(&dir.join("chunked.mcap"), &ceiling_input)?;
     println!(
-        "{:<34} {:>10.0} frames/s  ({} messages, {:.3} s: the recorder's writer, zstd 3, 1 MiB)",
+        "{:<34} {:>10.0} frames/s  ({} messages, {:.3} s: the recorder's writer, zstd {}, 1 MiB)",
         "roadlog ChunkedWriter alone",
         frames as f64 / ceiling,
         ceiling_input.len(),
-        ceiling
+        ceiling,
+        crate::sinks::mcap::chunked::ZSTD_LEVEL,
     );
     let crate_writer = mcap_writer_alone(&dir.join("ceiling.mcap"), &ceiling_input, RECORDER)?;
     println!(
@@ -156,15 +170,20 @@ pub fn run(frames: usize) -> anyhow::Result<u8> {
 #[derive(Debug, Clone, Copy)]
 struct WriterOptions(Option<mcap::Compression>, u32, u64);
 
-/// The recorder's options (`sinks::mcap::recorder`: zstd at its default level, 1 MiB chunks).
-const RECORDER: WriterOptions = WriterOptions(Some(mcap::Compression::Zstd), 0, 1024 * 1024);
+/// The recorder's options (`sinks::mcap::recorder`: zstd at the chunked writer's level, 1 MiB
+/// chunks).
+const RECORDER: WriterOptions = WriterOptions(
+    Some(mcap::Compression::Zstd),
+    crate::sinks::mcap::chunked::ZSTD_LEVEL as u32,
+    1024 * 1024,
+);
 
 const WRITER_OPTIONS: &[(&str, WriterOptions)] = &[
-    ("zstd default (3), 1 MiB", RECORDER),
     (
-        "zstd 1, 1 MiB",
-        WriterOptions(Some(mcap::Compression::Zstd), 1, 1024 * 1024),
+        "zstd default (3), 1 MiB",
+        WriterOptions(Some(mcap::Compression::Zstd), 0, 1024 * 1024),
     ),
+    ("zstd 1, 1 MiB (recorder)", RECORDER),
     (
         "zstd 1, 4 MiB",
         WriterOptions(Some(mcap::Compression::Zstd), 1, 4 * 1024 * 1024),

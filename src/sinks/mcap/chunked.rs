@@ -143,8 +143,11 @@ pub struct ChunkedWriter<W: Write> {
     tail: Vec<u8>,
 }
 
-/// zstd's default level, as the `mcap` crate uses.
-const ZSTD_LEVEL: i32 = 3;
+/// zstd level 1, not the `mcap` crate's 3: on 20 MB of a demo's chunks at 8 000 CAN
+/// frames/s (`zstd -b1 -e3` on this 2-core machine) level 1 compresses at 914 MB/s to 6.74:1,
+/// level 3 at 447 MB/s to 7.06:1 — half the CPU for files 4.7 % larger (LZ4: 1 298 MB/s but
+/// 3.64:1, files twice as large).
+pub const ZSTD_LEVEL: i32 = 1;
 
 impl<W: Write> ChunkedWriter<W> {
     /// Start a file: magic and header. `chunk_size` is the uncompressed size at which a chunk

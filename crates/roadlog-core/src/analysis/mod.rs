@@ -31,6 +31,8 @@ use serde::Deserialize;
 #[derive(Debug, Clone)]
 pub struct Analyses {
     setup: AnalysisSetup,
+    /// The mapped signals as (message, signal), split once: speed, gear, roller speed, torque.
+    mapped: [Option<(String, String)>; 4],
     smoother: smooth::Smoother,
     power: power::PowerEstimator,
     /// The micro-trip in progress, and the drive cycle's closed trips (coast-downs left out).
@@ -51,13 +53,14 @@ pub struct Analyses {
     roller: Option<f64>,
 }
 
-fn split(q: &Option<String>) -> Option<(&str, &str)> {
-    q.as_deref()?.split_once('.')
+fn split(q: &Option<String>) -> Option<(String, String)> {
+    let (m, s) = q.as_deref()?.split_once('.')?;
+    Some((m.to_string(), s.to_string()))
 }
 
-fn signal(s: &CanSignals, q: &Option<String>) -> Option<f64> {
-    let (m, sig) = split(q)?;
-    (&*s.message == m).then(|| s.signals.get(sig).copied())?
+fn signal(s: &CanSignals, q: &Option<(String, String)>) -> Option<f64> {
+    let (m, sig) = q.as_ref()?;
+    (*s.message == **m).then(|| s.signals.get(sig).copied())?
 }
 
 /// The fields of a JSON `/gnss/fields` record (files from before the protobuf channel) the
@@ -116,7 +119,9 @@ pub fn fix_time_s(env: &Envelope, f: &GnssFix) -> f64 {
 
 impl Analyses {
     pub fn new(setup: AnalysisSetup) -> Self {
+        let m = &setup.signals;
         Self {
+            mapped: [&m.speed, &m.gear, &m.roller_speed, &m.torque].map(split),
             smoother: smooth::Smoother::default(),
             power: estimator(&setup),
             trip_power: estimator(&setup),
@@ -190,17 +195,17 @@ impl Analyses {
     }
 
     fn on_signals(&mut self, t_s: f64, s: &CanSignals, out: &mut Vec<Output>) {
-        let m = &self.setup.signals;
-        if let Some(x) = signal(s, &m.speed) {
+        let [speed, gear, roller, torque] = &self.mapped;
+        if let Some(x) = signal(s, speed) {
             self.speed = Some(x);
         }
-        if let Some(x) = signal(s, &m.gear) {
+        if let Some(x) = signal(s, gear) {
             self.gear = Some(x);
         }
-        if let Some(x) = signal(s, &m.roller_speed) {
+        if let Some(x) = signal(s, roller) {
             self.roller = Some(x);
         }
-        if let Some(q) = signal(s, &m.torque) {
+        if let Some(q) = signal(s, torque) {
             self.coast.on_torque(t_s, q);
             if let Some(rpm) = self.speed {
                 self.dyno.push(q, rpm, self.gear, self.roller);

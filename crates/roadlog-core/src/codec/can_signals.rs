@@ -19,11 +19,13 @@ pub(crate) fn encode_proto(layout: &CanLayout, s: &CanSignals) -> Vec<u8> {
 pub(crate) fn encode_proto_into(layout: &CanLayout, s: &CanSignals, out: &mut Vec<u8>) {
     encode_varint(u64::from(1u32 << 3), out);
     encode_varint(u64::from(s.id), out);
+    // Both in name order: one pass, and the names are the DBC's own (same pointer).
+    let mut values = s.signals.iter().peekable();
     for f in &layout.signals {
-        match s.signals.get(&f.name) {
+        match value_of(&mut values, &f.name) {
             // Only a value that is exactly a whole number goes as one (anything else a
             // caller put there falls back to the double's wire type, which decode reads).
-            Some(&v) if f.integer && v.fract() == 0.0 && v.abs() < 9.0e15 => {
+            Some(v) if f.integer && v.fract() == 0.0 && v.abs() < 9.0e15 => {
                 encode_varint(u64::from(f.number << 3), out);
                 let i = v as i64;
                 encode_varint(((i << 1) ^ (i >> 63)) as u64, out);
@@ -46,6 +48,24 @@ pub(crate) fn encode_proto_into(layout: &CanLayout, s: &CanSignals, out: &mut Ve
             encode_varint(i64::from(*raw) as u64, out);
         }
     }
+}
+
+/// The value named `name` among `values` (in name order, advanced past it), if any.
+fn value_of<'a>(
+    values: &mut std::iter::Peekable<impl Iterator<Item = (&'a Arc<str>, &'a f64)>>,
+    name: &Arc<str>,
+) -> Option<f64> {
+    while let Some(&(k, &v)) = values.peek() {
+        if Arc::ptr_eq(k, name) || **k == **name {
+            values.next();
+            return Some(v);
+        }
+        if **k > **name {
+            return None;
+        }
+        values.next();
+    }
+    None
 }
 
 /// Decoded signals back from their protobuf bytes; `None` when the bytes are not a

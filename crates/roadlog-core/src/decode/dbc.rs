@@ -45,10 +45,16 @@ pub struct MessageDef {
     pub signals: Vec<SignalDef>,
     /// The protobuf form of its decoded signals (`None`: JSON; see `crate::can_schema`).
     pub layout: Option<Arc<CanLayout>>,
+    /// Indexes of `signals` in name order: decoded in this order, a frame's signals are
+    /// appended to their sorted map without searching.
+    by_name: Vec<usize>,
 }
 
 impl MessageDef {
     fn with_layout(mut self) -> Self {
+        self.by_name = (0..self.signals.len()).collect();
+        self.by_name
+            .sort_by(|&a, &b| self.signals[a].name.cmp(&self.signals[b].name));
         let specs: Vec<SignalSpec> = self
             .signals
             .iter()
@@ -73,7 +79,8 @@ impl MessageDef {
 /// A compiled DBC, ready to decode frames.
 #[derive(Debug, Clone, Default)]
 pub struct DbcDecoder {
-    messages: HashMap<(u32, bool), MessageDef>,
+    /// Looked up once per frame: a fixed-seed fast hash (SipHash took about 20 ns a frame).
+    messages: HashMap<(u32, bool), MessageDef, foldhash::fast::FixedState>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -126,7 +133,7 @@ impl DbcDecoder {
     /// Compile DBC text.
     pub fn from_text(text: &str) -> Result<Self, DbcLoadError> {
         let dbc = Dbc::try_from(text).map_err(|e| DbcLoadError::Parse(describe_parse_error(&e)))?;
-        let mut messages = HashMap::new();
+        let mut messages = HashMap::default();
         for m in &dbc.messages {
             let (id, extended) = match m.id {
                 MessageId::Standard(i) => (i as u32, false),
@@ -183,6 +190,7 @@ impl DbcDecoder {
                     size: m.size as usize,
                     signals,
                     layout: None,
+                    by_name: vec![],
                 }
                 .with_layout(),
             );
@@ -226,7 +234,7 @@ impl DbcDecoder {
             labels: Default::default(),
             layout: m.layout.clone(),
         };
-        for s in &m.signals {
+        for s in m.by_name.iter().map(|&k| &m.signals[k]) {
             if let Some(v) = s.mux_value
                 && mux != Some(v)
             {
@@ -253,7 +261,7 @@ impl DbcDecoder {
                 Kind::F32 => f32::from_bits(raw as u32) as f64 * s.factor + s.offset,
                 Kind::F64 => f64::from_bits(raw) * s.factor + s.offset,
             };
-            out.signals.insert(s.name.clone(), value);
+            out.signals.push_in_order(s.name.clone(), value);
         }
         Some(out)
     }

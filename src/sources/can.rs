@@ -302,10 +302,11 @@ impl CanSource {
     /// [`LINGER_ABOVE_FPS`] in the last second) the thread waits [`LINGER`] between reads, so
     /// that it and the pipeline wake a few hundred times a second instead of once per frame:
     /// measured with the simulator at 8 000 frames/s, a wake-up costs this machine's daemon
-    /// thread ~22 µs (batches every 1 ms: 5.1 % of a core, every 2 ms: 4.0 %, every 10 ms:
-    /// 2.5 %). The kernel keeps the frames meanwhile (4 MiB buffer, ~60 000 frames) with
-    /// their own receive timestamps, so timing is unchanged; the live view sees a frame up
-    /// to 2 ms later.
+    /// thread 8–22 µs (batches every 1 ms: 5.1 % of a core, every 2 ms: 4.0 %, every 10 ms:
+    /// 2.5 %, before the per-frame cuts of issue 18). The kernel keeps the frames meanwhile
+    /// (4 MiB buffer, ~60 000 frames) with their own receive timestamps, so timing is
+    /// unchanged; the live view sees a frame up to [`LINGER`] later (`bench live` hands its
+    /// frames over the same way, and its p99 stays under 5 ms).
     fn read(
         &self,
         sock: &CanSocket,
@@ -402,7 +403,7 @@ impl CanSource {
 
 /// Above this many frames in the last second the reader waits [`LINGER`] between reads.
 const LINGER_ABOVE_FPS: u64 = 1_000;
-const LINGER: Duration = Duration::from_millis(2);
+pub const LINGER: Duration = Duration::from_millis(3);
 
 /// The frame the kernel gave, as the event model's CAN frame (ID, flags, data).
 fn frame_of(interface: &str, f: &libc::can_frame) -> CanFrame {

@@ -43,7 +43,6 @@ pub fn run(frames: usize) -> anyhow::Result<u8> {
     let bytes = std::fs::read(&log_path)?;
     let (recs, _) = candump::parse(&bytes);
     let parse_s = t.elapsed().as_secs_f64();
-    let mut decode_s = 0.0;
     let mut rc = RecorderConfig::new(&dir);
     rc.single_file = Some(dir.join("bench.mcap"));
     let (mut rec, _) = Recorder::start(rc, Default::default())?;
@@ -51,9 +50,7 @@ pub fn run(frames: usize) -> anyhow::Result<u8> {
     let mut ceiling_input: Vec<(u64, bool, Vec<u8>)> = Vec::with_capacity(2 * recs.len());
     for r in recs {
         let env = |p| Envelope::at(r.t_ns, p).with_source_time(Some(r.t_ns));
-        let td = Instant::now();
         let signals = dbc.decode(r.frame.id, r.frame.extended, &r.frame.data);
-        decode_s += td.elapsed().as_secs_f64();
         rec.write(&env(Payload::CanFrame(r.frame)));
         if let Some(s) = signals {
             rec.write(&env(Payload::CanSignals(s)));
@@ -71,10 +68,9 @@ pub fn run(frames: usize) -> anyhow::Result<u8> {
         ours
     );
     println!(
-        "  of which: read + candump parse {:.3} s, DBC decode {:.3} s (timed per frame), record {:.3} s, close with fsync {:.3} s",
+        "  of which: read + candump parse {:.3} s, DBC decode + record {:.3} s, close with fsync {:.3} s",
         parse_s,
-        decode_s,
-        ours - parse_s - decode_s - close_s,
+        ours - parse_s - close_s,
         close_s
     );
     // The ceiling the `mcap` crate sets: the same messages, already encoded, written straight

@@ -93,6 +93,10 @@ fn bench_live_once(clients: usize, seconds: f64) -> anyhow::Result<Vec<f64>> {
     let roller = dbc.message(0x121, false).cloned();
     let t0 = clock::mono_ns();
     let mut tick: u64 = 0;
+    // The CAN frames go over as the SocketCAN source hands them over on a busy bus: one batch
+    // per linger, each frame stamped when it arrived, so the latency includes the wait.
+    let linger_ticks = crate::sources::can::LINGER.as_millis().max(1) as u64;
+    let mut pending: Vec<Input> = vec![];
     while (clock::mono_ns() - t0) as f64 / 1e9 < seconds {
         // One tick per millisecond: 8 CAN frames; every 10th tick a VBOX frame.
         let due = t0 + tick * 1_000_000;
@@ -109,11 +113,14 @@ fn bench_live_once(clients: usize, seconds: f64) -> anyhow::Result<Vec<f64>> {
                 .map(|s| (&*s.name, (tick % 100) as f64))
                 .collect();
             let f = CanFrame::new("can0", m.id, false, &encode(m, &vals));
-            let _ = tx.try_send(Input::Can {
+            pending.push(Input::Can {
                 t_mono_ns: clock::mono_ns(),
                 kernel_ns: None,
                 frame: f,
             });
+        }
+        if (tick + 1).is_multiple_of(linger_ticks) {
+            let _ = tx.try_send(Input::Batch(std::mem::take(&mut pending)));
         }
         if tick.is_multiple_of(10) {
             let wall = clock::wall_ns();
@@ -159,7 +166,8 @@ fn bench_live_once(clients: usize, seconds: f64) -> anyhow::Result<Vec<f64>> {
 /// Latency percentiles with 1 and 10 clients.
 pub fn run() -> anyhow::Result<u8> {
     println!(
-        "live-view latency: 100 Hz VBOX 3i + 8 000 CAN frames/s for 10 s, pipeline + analyses + recorder + WebSocket server, loopback"
+        "live-view latency: 100 Hz VBOX 3i + 8 000 CAN frames/s (handed over every {} ms, as the CAN source does) for 10 s, pipeline + analyses + recorder + WebSocket server, loopback",
+        crate::sources::can::LINGER.as_millis()
     );
     println!(
         "{:>8} {:>10} {:>9} {:>9} {:>9}",

@@ -177,7 +177,7 @@ impl SimSource {
             if let (Some(d), Some(tm), Some(rm)) = (dyno, &torque_msg, &roller_msg) {
                 let inputs = self.dyno_inputs(&d, [tm, rm], mono, t_ns);
                 let n = inputs.len() as u64;
-                for (due_ns, batch) in batches_per_ms(inputs, mono) {
+                for (due_ns, batch) in batches_per_ms(inputs, mono, self.can_buses.max(1) as u64) {
                     if let Some(speedup) = self.speedup {
                         // Each millisecond's frames when they are due, as a CAN source that
                         // reads its socket once a millisecond hands them over.
@@ -248,8 +248,10 @@ impl SimSource {
 
 /// CAN inputs of one sample grouped as each bus's reader hands them over: per bus and per
 /// [`SIM_CAN_BATCH_NS`] (after the sample's monotonic time `mono`), each group with the end
-/// of its period (ns after `mono`), in time order.
-fn batches_per_ms(inputs: Vec<Input>, mono: u64) -> Vec<(u64, Vec<Input>)> {
+/// of its period (ns after `mono`), in time order. The buses' readers are not in step: bus
+/// `b` of `buses` hands over `b / buses` of a period later than bus 0, so the pipeline is
+/// woken by each (a bus's last group of a sample ends with the sample).
+fn batches_per_ms(inputs: Vec<Input>, mono: u64, buses: u64) -> Vec<(u64, Vec<Input>)> {
     let mut groups: BTreeMap<(u64, String), Vec<Input>> = BTreeMap::new();
     for i in inputs {
         let (t, bus) = match &i {
@@ -258,11 +260,18 @@ fn batches_per_ms(inputs: Vec<Input>, mono: u64) -> Vec<(u64, Vec<Input>)> {
             } => (t_mono_ns.saturating_sub(mono), frame.interface.clone()),
             _ => (0, String::new()),
         };
-        let end = (t / SIM_CAN_BATCH_NS + 1) * SIM_CAN_BATCH_NS;
-        groups.entry((end, bus)).or_default().push(i);
+        let b: u64 = bus.trim_start_matches("sim").parse().unwrap_or(0);
+        let phase = SIM_CAN_BATCH_NS * b / buses.max(1);
+        let end = ((t + phase) / SIM_CAN_BATCH_NS + 1) * SIM_CAN_BATCH_NS - phase;
+        groups.entry((end.min(SAMPLE_NS), bus)).or_default().push(i);
     }
     groups.into_iter().map(|((end, _), b)| (end, b)).collect()
 }
 
-/// How often the simulated CAN source hands its frames over (as `sources::can` does when busy).
-const SIM_CAN_BATCH_NS: u64 = 2_000_000;
+/// The simulator's sample period (100 Hz).
+const SAMPLE_NS: u64 = 10_000_000;
+
+/// How often the simulated CAN source hands its frames over: as `sources::can` does when busy
+/// (its [`LINGER`](crate::sources::can::LINGER) of 3 ms plus the read), rounded to a third of
+/// the 10 ms sample so that the batches do not straddle two samples.
+const SIM_CAN_BATCH_NS: u64 = 10_000_000 / 3;

@@ -1,5 +1,5 @@
 //! The recorder's MCAP writer: each chunk's records are built in memory and compressed in
-//! one zstd call when the chunk is full or flushed.
+//! one zstd call when the chunk is full or flushed (on a thread of its own: [`compressor`]).
 //!
 //! Written here, not taken from the `mcap` crate's `Writer`, for one measured reason: the
 //! crate streams every record into its zstd encoder field by field (5–7 small writes per
@@ -14,6 +14,9 @@
 //! (a crash) is still readable chunk by chunk. The `mcap` crate, Python's `mcap` and
 //! `@mcap/core` read it (tests).
 
+mod compressor;
+
+use compressor::{Compressor, Sealed};
 use std::collections::BTreeMap;
 use std::io::{self, Write};
 
@@ -126,8 +129,11 @@ pub struct ChunkedWriter<W: Write> {
     pos: u64,
     crc: crc32fast::Hasher,
     chunk_size: usize,
-    zstd: zstd::bulk::Compressor<'static>,
+    compressor: Compressor,
     chunk: OpenChunk,
+    /// Buffers back from the last chunk written, for the next one sealed.
+    spare_records: Vec<u8>,
+    spare_compressed: Vec<u8>,
     /// Whether each schema/channel (by id − 1) is already in the current chunk.
     schema_in_chunk: Vec<bool>,
     channel_in_chunk: Vec<bool>,
@@ -138,7 +144,6 @@ pub struct ChunkedWriter<W: Write> {
     message_count: u64,
     channel_counts: BTreeMap<u16, u64>,
     bounds: Option<(u64, u64)>,
-    compressed: Vec<u8>,
     /// The message indexes of the chunk being written.
     tail: Vec<u8>,
 }
@@ -166,7 +171,9 @@ impl<W: Write> ChunkedWriter<W> {
             pos: head.len() as u64,
             crc,
             chunk_size,
-            zstd: zstd::bulk::Compressor::new(ZSTD_LEVEL)?,
+            compressor: Compressor::new(ZSTD_LEVEL)?,
+            spare_records: vec![],
+            spare_compressed: vec![],
             chunk: OpenChunk {
                 // Room for the chunk and the message that ends it, so it never doubles.
                 records: Vec::with_capacity(chunk_size + 64 * 1024),
@@ -181,7 +188,6 @@ impl<W: Write> ChunkedWriter<W> {
             message_count: 0,
             channel_counts: BTreeMap::new(),
             bounds: None,
-            compressed: vec![],
             tail: vec![],
         })
     }
@@ -293,46 +299,61 @@ impl<W: Write> ChunkedWriter<W> {
             (a.min(h.log_time), b.max(h.log_time))
         }));
         if c.records.len() >= self.chunk_size {
-            self.finish_chunk()?;
+            self.seal_chunk(false)?;
         }
         Ok(())
     }
 
-    /// Compress and write the open chunk and its message indexes (nothing when it is empty).
-    fn finish_chunk(&mut self) -> io::Result<()> {
-        if self.chunk.records.is_empty() {
-            return Ok(());
+    /// Hand the open chunk to the compression thread (nothing when it is empty), after
+    /// writing the one before it; with `wait`, also write this one before returning.
+    fn seal_chunk(&mut self, wait: bool) -> io::Result<()> {
+        self.write_compressed()?;
+        if !self.chunk.records.is_empty() {
+            self.schema_in_chunk.fill(false);
+            self.channel_in_chunk.fill(false);
+            let mut next = std::mem::take(&mut self.spare_records);
+            // Room for the chunk and the message that ends it, so it never doubles.
+            next.reserve(self.chunk_size + 64 * 1024);
+            self.compressor.start(Sealed {
+                records: std::mem::replace(&mut self.chunk.records, next),
+                bounds: self.chunk.bounds.take().unwrap_or((0, 0)),
+                index: std::mem::take(&mut self.chunk.index),
+                compressed: std::mem::take(&mut self.spare_compressed),
+                uncompressed_crc: 0,
+            })?;
         }
-        self.schema_in_chunk.fill(false);
-        self.channel_in_chunk.fill(false);
-        let (start_time, end_time) = self.chunk.bounds.take().unwrap_or((0, 0));
-        let records = &self.chunk.records;
-        let uncompressed_crc = crc32fast::hash(records);
-        self.compressed.clear();
-        self.compressed
-            .reserve(zstd::zstd_safe::compress_bound(records.len()));
-        self.zstd
-            .compress_to_buffer(records, &mut self.compressed)?;
+        if wait {
+            self.write_compressed()?;
+        }
+        Ok(())
+    }
+
+    /// Write the chunk in flight, once compressed, and its message indexes.
+    fn write_compressed(&mut self) -> io::Result<()> {
+        let Some(done) = self.compressor.take() else {
+            return Ok(());
+        };
+        let mut c = done?;
+        let (start_time, end_time) = c.bounds;
         // The chunk record's head, then the compressed bytes straight from their buffer, then
-        // the message indexes: no third copy of the chunk (the buffers are reused, so the
-        // writer's memory stays at about twice the chunk size).
+        // the message indexes: no third copy of the chunk (the buffers go back for the next
+        // chunk, so the writer's memory stays at about three times the chunk size).
         let mut head = Vec::with_capacity(64);
         head.u8(OP_CHUNK);
-        let body_len = 8 + 8 + 8 + 4 + (4 + 4) + 8 + self.compressed.len();
+        let body_len = 8 + 8 + 8 + 4 + (4 + 4) + 8 + c.compressed.len();
         head.u64(body_len as u64);
         head.u64(start_time);
         head.u64(end_time);
-        head.u64(records.len() as u64);
-        head.u32(uncompressed_crc);
+        head.u64(c.records.len() as u64);
+        head.u32(c.uncompressed_crc);
         head.str("zstd");
-        head.u64(self.compressed.len() as u64);
+        head.u64(c.compressed.len() as u64);
         let offset = self.pos;
-        let length = (head.len() + self.compressed.len()) as u64;
-        let uncompressed_size = records.len() as u64;
+        let length = (head.len() + c.compressed.len()) as u64;
         let mut tail = std::mem::take(&mut self.tail);
         tail.clear();
         let mut message_index_offsets = vec![];
-        for (cid, entries) in self.chunk.index.iter_mut().filter(|(_, e)| !e.is_empty()) {
+        for (cid, entries) in c.index.iter().filter(|(_, e)| !e.is_empty()) {
             message_index_offsets.push((*cid, offset + length + tail.len() as u64));
             tail.record(OP_MESSAGE_INDEX, |b| {
                 b.u16(*cid);
@@ -342,14 +363,11 @@ impl<W: Write> ChunkedWriter<W> {
                     b.u64(*o);
                 }
             });
-            entries.clear();
         }
-        let compressed = std::mem::take(&mut self.compressed);
         let written = self
             .emit(&head)
-            .and_then(|_| self.emit(&compressed))
+            .and_then(|_| self.emit(&c.compressed))
             .and_then(|_| self.emit(&tail));
-        self.compressed = compressed;
         self.chunk_indexes.push(ChunkIndex {
             start_time,
             end_time,
@@ -357,11 +375,13 @@ impl<W: Write> ChunkedWriter<W> {
             length,
             message_index_offsets,
             message_index_length: tail.len() as u64,
-            compressed_size: self.compressed.len() as u64,
-            uncompressed_size,
+            compressed_size: c.compressed.len() as u64,
+            uncompressed_size: c.records.len() as u64,
         });
         self.tail = tail;
-        self.chunk.records.clear();
+        c.records.clear();
+        self.spare_records = c.records;
+        self.spare_compressed = c.compressed;
         written
     }
 
@@ -371,7 +391,7 @@ impl<W: Write> ChunkedWriter<W> {
         name: &str,
         metadata: &BTreeMap<String, String>,
     ) -> io::Result<()> {
-        self.finish_chunk()?;
+        self.seal_chunk(true)?;
         let mut b = vec![];
         b.record(OP_METADATA, |b| {
             b.str(name);
@@ -384,13 +404,13 @@ impl<W: Write> ChunkedWriter<W> {
 
     /// Write the open chunk and flush the stream (the recorder's stream fsyncs on flush).
     pub fn flush(&mut self) -> io::Result<()> {
-        self.finish_chunk()?;
+        self.seal_chunk(true)?;
         self.out.flush()
     }
 
     /// Data end, summary and footer; the file is complete.
     pub fn finish(&mut self) -> io::Result<()> {
-        self.finish_chunk()?;
+        self.seal_chunk(true)?;
         // The data section's CRC covers everything before the data end record.
         let data_crc = self.crc.clone().finalize();
         let mut end = vec![];
@@ -488,71 +508,4 @@ impl<W: Write> ChunkedWriter<W> {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn write_sample(chunk_size: usize) -> Vec<u8> {
-        let mut w = ChunkedWriter::new(Vec::new(), chunk_size, "roadlog/test").unwrap();
-        let meta = BTreeMap::from([("k".to_string(), "v".to_string())]);
-        w.write_metadata("session", &meta).unwrap();
-        let s = w.add_schema("roadlog.X", "jsonschema", b"{}").unwrap();
-        let a = w.add_channel(s, "/a", "json", &BTreeMap::new()).unwrap();
-        let b = w.add_channel(s, "/b", "json", &meta).unwrap();
-        for i in 0..1000u64 {
-            let ch = if i % 3 == 0 { b } else { a };
-            let h = MessageHeader {
-                channel_id: ch,
-                sequence: i as u32,
-                log_time: 1_000 + i,
-                publish_time: 2_000 + i,
-            };
-            w.write_to_known_channel(&h, format!("{{\"i\":{i}}}").as_bytes())
-                .unwrap();
-            if i == 500 {
-                w.flush().unwrap();
-            }
-        }
-        w.finish().unwrap();
-        w.into_inner()
-    }
-
-    #[test]
-    fn the_mcap_crate_reads_every_message_and_the_summary() {
-        for chunk_size in [256, 1 << 20] {
-            let bytes = write_sample(chunk_size);
-            let msgs: Vec<_> = mcap::MessageStream::new(&bytes)
-                .unwrap()
-                .map(|m| m.unwrap())
-                .collect();
-            assert_eq!(msgs.len(), 1000);
-            for (i, m) in msgs.iter().enumerate() {
-                assert_eq!(m.sequence as usize, i);
-                assert_eq!(m.log_time, 1_000 + i as u64);
-                assert_eq!(m.publish_time, 2_000 + i as u64);
-                assert_eq!(m.channel.topic, if i % 3 == 0 { "/b" } else { "/a" });
-                assert_eq!(&*m.data, format!("{{\"i\":{i}}}").as_bytes());
-            }
-            let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
-            let stats = summary.stats.clone().unwrap();
-            assert_eq!(stats.message_count, 1000);
-            assert_eq!(stats.channel_message_counts[&0], 666);
-            assert_eq!(stats.channel_message_counts[&1], 334);
-            assert_eq!(stats.metadata_count, 1);
-            assert!(summary.chunk_indexes.len() >= 2, "flush ends a chunk");
-            assert_eq!(stats.chunk_count as usize, summary.chunk_indexes.len());
-            // Message indexes lead to the messages, chunk by chunk.
-            let mut indexed = 0;
-            for ci in &summary.chunk_indexes {
-                let idx = summary.read_message_indexes(&bytes, ci).unwrap();
-                for entries in idx.values() {
-                    for e in entries {
-                        let m = summary.seek_message(&bytes, ci, e).unwrap();
-                        assert_eq!(m.log_time, e.log_time);
-                        indexed += 1;
-                    }
-                }
-            }
-            assert_eq!(indexed, 1000);
-        }
-    }
-}
+mod tests;

@@ -11,6 +11,7 @@ pub mod runtime;
 pub mod sinks;
 pub mod sources;
 pub mod storage;
+pub mod upload;
 
 /// Software version written into every recording.
 pub const VERSION: &str = env!("CARGO_PKG_VERSION");

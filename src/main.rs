@@ -81,6 +81,12 @@ enum Command {
         after_help = "Reference: docs/commands.md#recover (in the source tree and on the project page)"
     )]
     Recover(commands::recover::RecoverArgs),
+    /// Upload closed recordings to the `[upload]` bucket, each once, verified (exit code 3
+    /// if a file could not be uploaded).
+    #[command(
+        after_help = "Reference: docs/commands.md#upload (in the source tree and on the project page)"
+    )]
+    Upload(commands::upload::UploadArgs),
 }
 
 fn init_logging(quiet: bool) {
@@ -133,6 +139,7 @@ fn main() -> ExitCode {
         Command::Analyze(a) => commands::analyze::run(a),
         Command::Watch(a) => commands::watch::run(a),
         Command::CheckConfig(a) => commands::check_config::run(a),
+        Command::Upload(a) => commands::upload::run(a),
     };
     if std::env::var_os("ROADLOG_PRINT_PEAK_RSS").is_some() {
         // For tests and benchmarks: this process's own peak, which a parent's wait4(2)

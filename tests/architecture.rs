@@ -21,6 +21,7 @@ const ROOT_RULES: &[(&str, &[&str])] = &[
     ("storage", &["core", "os"]),
     ("sources", &["core", "os", "config", "storage"]),
     ("sinks", &["core", "os", "config", "storage"]),
+    ("upload", &["core", "os", "config", "storage"]),
     (
         "runtime",
         &["core", "os", "config", "storage", "sources", "sinks"],
@@ -32,7 +33,7 @@ const ROOT_RULES: &[(&str, &[&str])] = &[
     (
         "commands",
         &[
-            "core", "os", "config", "storage", "sources", "sinks", "runtime", "offline",
+            "core", "os", "config", "storage", "sources", "sinks", "upload", "runtime", "offline",
         ],
     ),
 ];

@@ -187,3 +187,30 @@ fn every_type_and_unknown_key_error_in_one_run() {
         );
     }
 }
+
+#[test]
+fn an_unreadable_or_incomplete_credentials_file_is_reported_without_its_values() {
+    let upload = "[upload]\nendpoint = \"http://127.0.0.1:8333\"\nbucket = \"fleet\"\nvehicle_id = \"a\"\ncredentials_file = \"s3.key\"\n";
+    let text = format!("[gnss]\ndevice = \"/dev/null\"\n[recorder]\ndir = \"rec\"\n{upload}");
+    let (code, out, err, _) = check(&text, &[]);
+    assert_eq!(code, 1, "{out}{err}");
+    assert!(err.contains(":9:20: upload credentials"), "{err}");
+    assert!(err.contains("cannot read"), "{err}");
+    let (code, _, err, _) = check(
+        &text,
+        &[("s3.key", "access_key_id = AKIA\nsecret = hunter2\n")],
+    );
+    assert_eq!(code, 1);
+    assert!(err.contains("unknown name \"secret\""), "{err}");
+    assert!(!err.contains("hunter2") && !err.contains("AKIA"), "{err}");
+    let key = "access_key_id = AKIA\nsecret_access_key = hunter2\n";
+    let (code, out, err, _) = check(&text, &[("s3.key", key)]);
+    assert_eq!(code, 0, "{out}{err}");
+    // Without [recorder] there is nothing to upload.
+    let (code, _, err, _) = check(
+        &format!("[gnss]\ndevice = \"/dev/null\"\n{upload}"),
+        &[("s3.key", key)],
+    );
+    assert_eq!(code, 1);
+    assert!(err.contains("needs a [recorder] section"), "{err}");
+}

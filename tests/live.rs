@@ -4,10 +4,10 @@
 
 mod common;
 
+use common::live_url;
 use roadlog::core::codec;
 use roadlog::core::event::Payload;
 use roadlog::runtime::ws_client::{self, Flow};
-use std::io::{BufRead, BufReader};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -23,22 +23,6 @@ fn demo_with_live(dir: &std::path::Path, extra: &[&str]) -> (Child, String) {
         .unwrap();
     let url = live_url(&mut child);
     (child, url)
-}
-
-/// The URL a daemon prints on its `live view: …` line (stderr piped), within 30 s.
-fn live_url(child: &mut Child) -> String {
-    let stderr = child.stderr.take().unwrap();
-    let (tx, rx) = std::sync::mpsc::channel();
-    std::thread::spawn(move || {
-        for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-            if let Some(rest) = line.strip_prefix("live view: ") {
-                let url = rest.split_whitespace().next().unwrap_or("").to_string();
-                let _ = tx.send(url);
-            }
-        }
-    });
-    rx.recv_timeout(Duration::from_secs(30))
-        .expect("the daemon prints its live URL")
 }
 
 fn rt() -> tokio::runtime::Runtime {

@@ -1,12 +1,13 @@
 //! `roadlog check-config FILE`: everything `run` would refuse or trip over, found before the
 //! vehicle leaves: TOML types and ranges (as `run` checks them), then the things the config
 //! names — the DBC file (readable, parses, has the mapped signals), the GNSS device, the CAN
-//! interface, the recording folder (exists or can be made, writable). Every problem is printed
+//! interface, the recording folder (exists or can be made, writable), the upload credentials
+//! file (reads, has both keys). Every problem is printed
 //! as `FILE:LINE:COLUMN: message`; exit code 1 when there is any.
 
 use crate::config::{
-    CAN_LINK_TYPE, CanConfig, Config, ConfigError, GnssConfig, Problem, RecorderSection, locate,
-    unmapped_signals,
+    CAN_LINK_TYPE, CanConfig, Config, ConfigError, GnssConfig, Problem, RecorderSection,
+    UploadSection, locate, unmapped_signals,
 };
 use crate::core::decode::dbc::DbcDecoder;
 use std::path::{Path, PathBuf};
@@ -36,6 +37,9 @@ pub fn check(file: &Path) -> Vec<String> {
     }
     if let Some(r) = &cfg.recorder {
         check_recorder(r, &mut p);
+    }
+    if let Some(u) = &cfg.upload {
+        check_upload(u, cfg.recorder.is_some(), &mut p);
     }
     let mut problems = p.problems;
     problems.sort_by_key(|p| (p.line, p.column));
@@ -177,6 +181,18 @@ fn check_recorder(r: &RecorderSection, p: &mut Found) {
                 })
             ),
         );
+    }
+}
+
+/// The credentials file reads (its values are never printed) and there is something to
+/// upload. The bucket itself is not contacted: a box may be configured before it has a link.
+fn check_upload(u: &UploadSection, recording: bool, p: &mut Found) {
+    if let Err(e) = crate::upload::credentials::read(&u.credentials_file) {
+        p.bad("upload", "credentials_file", format!("{e:#}"));
+    }
+    if !recording {
+        let msg = "[upload] needs a [recorder] section: there is nothing to upload".to_string();
+        p.bad("upload", "endpoint", msg);
     }
 }
 

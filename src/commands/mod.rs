@@ -12,6 +12,7 @@ pub mod inspect;
 pub mod recover;
 pub mod report;
 pub mod run;
+pub mod upload;
 pub mod watch;
 
 use std::path::PathBuf;

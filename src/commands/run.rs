@@ -12,6 +12,7 @@ use crate::sinks::mcap::{Recorder, RecorderConfig};
 use crate::sources::can::CanSource;
 use crate::sources::serial::SerialSource;
 use crate::storage::metadata::session_metadata;
+use crate::upload::daemon::DaemonUploader;
 use anyhow::Context;
 use crossbeam_channel::Sender;
 use std::collections::BTreeMap;
@@ -58,11 +59,23 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
     );
     let (tx, rx) = crossbeam_channel::bounded::<Input>(16_384);
     let threads = start_sources(&cfg, dbc_ids, &tx, &signals)?;
+    let uploader = match (&cfg.upload, &cfg.recorder) {
+        (Some(u), Some(r)) => Some(DaemonUploader::spawn(u, r.dir.clone(), tx.clone())?),
+        (Some(_), None) => {
+            tracing::warn!("[upload] without [recorder]: there is nothing to upload");
+            None
+        }
+        _ => None,
+    };
     drop(tx);
     let summary = pipeline.run(rx, &signals);
     signals.stop.store(true, Ordering::Relaxed);
     for t in threads {
         let _ = t.join();
+    }
+    // The files are closed: the uploader takes the last ones before the box powers off.
+    if let Some(u) = uploader {
+        u.finish();
     }
     tracing::info!(
         "stopped: {} events, {} file(s) closed",
@@ -111,6 +124,7 @@ fn start_recorder(cfg: &Config, config: &Path) -> anyhow::Result<Option<Recorder
     rc.max_file_bytes = r.max_file_mb.map(|m| (m * 1e6) as u64);
     rc.max_total_bytes = r.max_total_gb.map(|g| (g * 1e9) as u64);
     rc.max_file_duration_ns = r.max_file_minutes.map(|m| (m * 60e9) as u64);
+    rc.uploading = cfg.upload.is_some();
     let text = std::fs::read_to_string(config).unwrap_or_default();
     let meta = session_metadata(&text, &cfg.analysis_setup(), true, "run");
     Ok(Some(Recorder::start(rc, meta)?.0))

@@ -1,7 +1,7 @@
 //! Configuration: TOML files read with serde, unknown keys rejected, every error reported as
 //! `FILE:LINE:COLUMN: what is wrong`.
 //!
-//! Sections: `[gnss]`, `[can]`, `[recorder]`, `[live]`, `[vehicle]`. A missing section means
+//! Sections: `[gnss]`, `[can]`, `[recorder]`, `[live]`, `[upload]`, `[vehicle]`, …. A missing section means
 //! that part is off (except `[vehicle]`, which defaults to the study's Table 2).
 
 use crate::core::analysis::setup::{AnalysisSetup, CoastdownConfig, SignalMap, Vehicle};
@@ -29,6 +29,8 @@ pub struct Config {
     pub can: Option<CanConfig>,
     pub recorder: Option<RecorderSection>,
     pub live: Option<LiveConfig>,
+    /// Finished recordings to S3-compatible storage (`None`: off).
+    pub upload: Option<UploadSection>,
     #[serde(default)]
     pub vehicle: Vehicle,
     #[serde(default)]
@@ -190,6 +192,58 @@ fn default_bind() -> String {
     "127.0.0.1:8765".into()
 }
 
+/// `[upload]`: where finished recordings go. Credentials are never here (this text is
+/// recorded into every file): `credentials_file` names a file with them.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct UploadSection {
+    /// `http(s)://host:port` of the S3-compatible server (`https://s3.REGION.amazonaws.com`).
+    pub endpoint: String,
+    pub bucket: String,
+    /// Key prefix in the bucket (`""`: none).
+    #[serde(default)]
+    pub prefix: String,
+    #[serde(default = "default_region")]
+    pub region: String,
+    /// This box's name in the keys (`vehicle=ID`).
+    pub vehicle_id: String,
+    /// A file with `access_key_id = …` and `secret_access_key = …` lines (the AWS
+    /// credentials-file form). A relative path is looked up in systemd's
+    /// `$CREDENTIALS_DIRECTORY` first (`LoadCredential=`), then beside the config.
+    pub credentials_file: PathBuf,
+    /// Average upload rate limit in kbit/s (`0`: none).
+    #[serde(default)]
+    pub max_kbps: u32,
+    /// Files uploaded at once.
+    #[serde(default = "default_parallel")]
+    pub parallel: usize,
+    /// Delete a local file once a HEAD of its object shows the same size and SHA-256.
+    #[serde(default)]
+    pub delete_after_upload: bool,
+    /// Keep this much disk free by deleting uploaded files, oldest first (`0`: off).
+    #[serde(default)]
+    pub min_free_gb: f64,
+    /// Files larger than this go by multipart upload in parts of this size (≥ 5).
+    #[serde(default = "default_part_mb")]
+    pub part_mb: f64,
+    /// Timeout of one request (a 5 MiB part at 1 Mbit/s takes about 42 s).
+    #[serde(default = "default_request_timeout")]
+    pub request_timeout_s: f64,
+}
+
+fn default_region() -> String {
+    "us-east-1".into()
+}
+fn default_parallel() -> usize {
+    2
+}
+fn default_part_mb() -> f64 {
+    8.0
+}
+fn default_request_timeout() -> f64 {
+    120.0
+}
+
 impl Config {
     /// Parse and validate config text; relative paths are resolved against `base_dir`.
     pub fn from_str_at(text: &str, file: &Path) -> Result<Self, ConfigError> {
@@ -211,6 +265,9 @@ impl Config {
             && r.dir.is_relative()
         {
             r.dir = base.join(&r.dir);
+        }
+        if let Some(u) = cfg.upload.as_mut() {
+            u.credentials_file = resolve_credentials(&u.credentials_file, base);
         }
         let problems = validate::validate(&cfg, text);
         if problems.is_empty() {
@@ -253,6 +310,21 @@ impl Config {
     }
 }
 
+/// Where a credentials file named in the config is: absolute as given; relative in systemd's
+/// `$CREDENTIALS_DIRECTORY` when it is there, else beside the config.
+fn resolve_credentials(p: &Path, base: &Path) -> PathBuf {
+    if p.is_absolute() {
+        return p.to_path_buf();
+    }
+    if let Some(d) = std::env::var_os("CREDENTIALS_DIRECTORY") {
+        let c = Path::new(&d).join(p);
+        if c.exists() {
+            return c;
+        }
+    }
+    base.join(p)
+}
+
 /// A recording prefix is a plain name: it cannot climb out of the folder or into another.
 pub fn valid_prefix(p: &str) -> bool {
     !p.is_empty()
@@ -260,6 +332,23 @@ pub fn valid_prefix(p: &str) -> bool {
         && !p.starts_with('.')
         && p.chars()
             .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+}
+
+/// A name that is one segment of an object key (`vehicle=ID`, a prefix part): plain ASCII,
+/// nothing that climbs or splits.
+pub fn valid_segment(s: &str) -> bool {
+    valid_prefix(s)
+}
+
+/// An S3 bucket name: 3–63 of lowercase letters, digits, `.` and `-`, starting and ending
+/// with a letter or digit.
+pub fn valid_bucket(b: &str) -> bool {
+    let ok_end = |c: Option<char>| c.is_some_and(|c| c.is_ascii_lowercase() || c.is_ascii_digit());
+    (3..=63).contains(&b.len())
+        && b.chars()
+            .all(|c| c.is_ascii_lowercase() || c.is_ascii_digit() || c == '.' || c == '-')
+        && ok_end(b.chars().next())
+        && ok_end(b.chars().last())
 }
 
 /// Read a vehicle file (a TOML file with a `[vehicle]` table).

@@ -215,3 +215,33 @@ fn can_reads_one_interface_or_up_to_four() {
         );
     }
 }
+
+#[test]
+fn upload_section_problems_are_each_reported_at_their_key() {
+    let text = "[upload]\nendpoint = \"s3.example.com\"\nbucket = \"Fleet_Data\"\nvehicle_id = \"../x\"\n\
+                credentials_file = \"k\"\nparallel = 0\npart_mb = 4\nrequest_timeout_s = 0\n";
+    let e = Config::from_str_at(text, Path::new("u.toml")).unwrap_err();
+    let s = e.to_string();
+    for (pos, key) in [
+        ("u.toml:2:", "upload.endpoint"),
+        ("u.toml:3:", "upload.bucket"),
+        ("u.toml:4:", "upload.vehicle_id"),
+        ("u.toml:6:", "upload.parallel"),
+        ("u.toml:7:", "upload.part_mb"),
+        ("u.toml:8:", "upload.request_timeout_s"),
+    ] {
+        assert!(
+            s.lines().any(|l| l.starts_with(pos) && l.contains(key)),
+            "{key} at {pos}: {s}"
+        );
+    }
+    let ok = "[upload]\nendpoint = \"http://127.0.0.1:8333\"\nbucket = \"fleet\"\nvehicle_id = \"rick-07\"\ncredentials_file = \"s3.key\"\n";
+    let c = Config::from_str_at(ok, Path::new("/etc/roadlog/r.toml")).unwrap();
+    let u = c.upload.unwrap();
+    // A relative credentials file is beside the config (no $CREDENTIALS_DIRECTORY here).
+    assert_eq!(u.credentials_file, Path::new("/etc/roadlog/s3.key"));
+    assert_eq!(
+        (u.parallel, u.part_mb, u.delete_after_upload),
+        (2, 8.0, false)
+    );
+}

@@ -3,7 +3,9 @@
 //! in file order.
 
 use super::problems::{Problem, locate};
-use super::{CanConfig, Config, GnssConfig, LiveConfig, MAX_CAN_INTERFACES, RecorderSection};
+use super::{
+    CanConfig, Config, GnssConfig, LiveConfig, MAX_CAN_INTERFACES, RecorderSection, UploadSection,
+};
 use crate::core::analysis::battery::{Battery, Efficiency};
 use crate::core::analysis::motor::Motor;
 use crate::core::analysis::setup::{CoastdownConfig, Vehicle};
@@ -47,6 +49,9 @@ pub(super) fn validate(cfg: &Config, text: &str) -> Vec<Problem> {
     if let Some(c) = &cfg.can {
         can(c, &mut p);
     }
+    if let Some(u) = &cfg.upload {
+        upload(u, &mut p);
+    }
     vehicle(&cfg.vehicle, &mut p);
     motor(&cfg.motor, &mut p);
     battery(&cfg.battery, &mut p);
@@ -65,6 +70,50 @@ pub(super) fn validate_vehicle(v: &Vehicle, text: &str) -> Vec<Problem> {
     vehicle(v, &mut p);
     p.out.sort_by_key(|x| (x.line, x.column));
     p.out
+}
+
+fn upload(u: &UploadSection, p: &mut Problems) {
+    if !(u.endpoint.starts_with("http://") || u.endpoint.starts_with("https://")) {
+        let msg = format!(
+            "{:?} is not a URL; use http://HOST:PORT or https://HOST",
+            u.endpoint
+        );
+        p.bad("upload", "endpoint", msg);
+    }
+    if !super::valid_bucket(&u.bucket) {
+        let msg = format!(
+            "{:?} is not an S3 bucket name (3–63 of a-z, 0-9, '.', '-')",
+            u.bucket
+        );
+        p.bad("upload", "bucket", msg);
+    }
+    if !super::valid_segment(&u.vehicle_id) {
+        let msg = format!(
+            "{:?} must be a plain name (letters, digits, '-', '_', '.'; at most 64)",
+            u.vehicle_id
+        );
+        p.bad("upload", "vehicle_id", msg);
+    }
+    if !u.prefix.is_empty() && !u.prefix.split('/').all(super::valid_segment) {
+        let msg = format!("{:?} must be plain names separated by '/'", u.prefix);
+        p.bad("upload", "prefix", msg);
+    }
+    if !(1..=16).contains(&u.parallel) {
+        let msg = format!("{} is out of range; use 1 to 16", u.parallel);
+        p.bad("upload", "parallel", msg);
+    }
+    if !(u.part_mb >= 5.0 && u.part_mb <= 5000.0) {
+        let msg = format!("{} is out of range; S3 needs 5 <= value <= 5000", u.part_mb);
+        p.bad("upload", "part_mb", msg);
+    }
+    if !(u.request_timeout_s >= 1.0 && u.request_timeout_s <= 3600.0) {
+        let msg = format!("{} is out of range; use 1 to 3600", u.request_timeout_s);
+        p.bad("upload", "request_timeout_s", msg);
+    }
+    if !(u.min_free_gb.is_finite() && u.min_free_gb >= 0.0) {
+        let msg = format!("{} must be 0 or more", u.min_free_gb);
+        p.bad("upload", "min_free_gb", msg);
+    }
 }
 
 fn recorder(r: &RecorderSection, p: &mut Problems) {

@@ -5,6 +5,11 @@ use std::path::PathBuf;
 
 /// A progress bar over the bytes of `files` on stderr, hidden when stderr is not a terminal.
 pub fn progress_bar(files: &[PathBuf]) -> indicatif::ProgressBar {
+    labelled_progress_bar(files, "reading")
+}
+
+/// [`progress_bar`] with another verb in front (`uploading`).
+pub fn labelled_progress_bar(files: &[PathBuf], label: &str) -> indicatif::ProgressBar {
     let total: u64 = files
         .iter()
         .filter_map(|f| f.metadata().ok())
@@ -14,9 +19,9 @@ pub fn progress_bar(files: &[PathBuf]) -> indicatif::ProgressBar {
         Some(total),
         indicatif::ProgressDrawTarget::stderr(),
     );
-    if let Ok(style) = indicatif::ProgressStyle::with_template(
-        "reading {bar:40} {bytes}/{total_bytes} ({eta} left)",
-    ) {
+    if let Ok(style) = indicatif::ProgressStyle::with_template(&format!(
+        "{label} {{bar:40}} {{bytes}}/{{total_bytes}} ({{eta}} left)"
+    )) {
         pb.set_style(style);
     }
     pb

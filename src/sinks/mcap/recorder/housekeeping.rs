@@ -1,8 +1,9 @@
-//! The recorder's housekeeping between writes: the folder quota (oldest finished files go
-//! first, never the session's newest), noticing a file or folder deleted under it, recovering
+//! The recorder's housekeeping between writes: the folder quota (uploaded files first, then
+//! the oldest finished files, never the session's newest), noticing a file or folder deleted under it, recovering
 //! files abandoned after a write error, and retrying when no file is open.
 
 use super::*;
+use crate::storage::upload_ledger;
 
 impl Recorder {
     /// Delete the oldest finished recordings of this prefix until the folder is under
@@ -23,8 +24,10 @@ impl Recorder {
                     .then(|| Some((e.path(), e.metadata().ok()?.len())))?
             })
             .collect();
-        // Names carry the zero-padded session and split: name order is recording order.
-        finished.sort();
+        // Uploaded and verified files go first (they are safe in the bucket), then the rest;
+        // within each, names carry the zero-padded session and split: name order is
+        // recording order.
+        finished.sort_by_cached_key(|(p, _)| (!upload_ledger::is_uploaded(p), p.clone()));
         let open = self
             .file
             .as_ref()
@@ -49,14 +52,29 @@ impl Recorder {
                 }
                 continue;
             }
+            let lost = self.cfg.uploading && !upload_ledger::is_uploaded(&path);
             match std::fs::remove_file(&path) {
                 Ok(()) => {
                     total -= len;
                     self.counters.deleted_for_quota += 1;
-                    tracing::info!("deleted {} (folder over max_total_gb)", path.display());
+                    upload_ledger::forget(&path);
+                    let (kind, what) = if lost {
+                        (
+                            "deleted_not_uploaded",
+                            "; it was NOT uploaded: its data is gone",
+                        )
+                    } else if self.cfg.uploading {
+                        ("deleted_for_quota", "; it was uploaded")
+                    } else {
+                        ("deleted_for_quota", "")
+                    };
+                    tracing::info!(
+                        "deleted {} (folder over max_total_gb{what})",
+                        path.display()
+                    );
                     self.notices.push(notice(
-                        "deleted_for_quota",
-                        format!("{} ({len} bytes)", path.display()),
+                        kind,
+                        format!("{} ({len} bytes{what})", path.display()),
                     ));
                     self.closed.retain(|p| p != &path);
                 }

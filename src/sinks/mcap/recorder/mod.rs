@@ -48,6 +48,9 @@ pub struct RecorderConfig {
     /// Keep the folder's finished recordings (`PREFIX-s*.mcap`) under this many bytes, with
     /// the open file counted: the oldest finished files are deleted first, never an open one.
     pub max_total_bytes: Option<u64>,
+    /// An uploader takes the finished files: the quota deletes uploaded ones first, and
+    /// deleting one not yet uploaded is a `deleted_not_uploaded` event.
+    pub uploading: bool,
 }
 
 impl RecorderConfig {
@@ -63,6 +66,7 @@ impl RecorderConfig {
             fail_after_bytes: None,
             single_file: None,
             max_total_bytes: None,
+            uploading: false,
         }
     }
 }

@@ -226,3 +226,52 @@ fn leftover_active_file_is_recovered_at_start_with_metadata() {
     assert_eq!(r2.session(), 2);
     drop(r2);
 }
+
+#[test]
+fn with_an_uploader_the_quota_deletes_uploaded_files_first_and_says_when_it_cannot() {
+    use crate::storage::upload_ledger::{Done, mark_done};
+    let dir = tempfile::tempdir().unwrap();
+    let mut cfg = RecorderConfig::new(dir.path());
+    cfg.max_file_bytes = Some(30_000);
+    cfg.chunk_size = 8 * 1024;
+    let (mut r, _) = Recorder::start(cfg.clone(), BTreeMap::new()).unwrap();
+    for i in 0..5000 {
+        r.write(&fix_env(i));
+    }
+    let first = r.close();
+    assert!(first.len() >= 4, "{}", first.len());
+    // The third file was uploaded and verified; the others were not.
+    let uploaded = first[2].clone();
+    let done = Done {
+        key: "k".into(),
+        size: uploaded.metadata().unwrap().len(),
+        sha256: "s".into(),
+    };
+    mark_done(&uploaded, &done).unwrap();
+    cfg.uploading = true;
+    cfg.max_total_bytes = Some(first.iter().map(|p| p.metadata().unwrap().len()).sum());
+    let (mut r, _) = Recorder::start(cfg, BTreeMap::new()).unwrap();
+    for i in 0..3000 {
+        r.write(&fix_env(i));
+    }
+    let notices = r.take_notices();
+    let deleted: Vec<&Notice> = notices
+        .iter()
+        .filter(|n| n.kind.starts_with("deleted_"))
+        .collect();
+    assert!(deleted.len() >= 2, "{notices:?}");
+    assert_eq!(deleted[0].kind, "deleted_for_quota");
+    assert!(
+        deleted[0].detail.contains(&*uploaded.to_string_lossy()),
+        "{deleted:?}"
+    );
+    assert!(!uploaded.exists());
+    // Then the oldest file that was not uploaded, with an event that says so.
+    assert_eq!(deleted[1].kind, "deleted_not_uploaded");
+    assert!(
+        deleted[1].detail.contains(&*first[0].to_string_lossy()),
+        "{deleted:?}"
+    );
+    assert!(deleted[1].detail.contains("NOT uploaded"), "{deleted:?}");
+    r.close();
+}

@@ -1,0 +1,80 @@
+//! `roadlog upload DIR|FILE… [--config F]`: the daemon's uploader as a command, to backfill
+//! recording folders or to upload from a laptop. Exit 3 when a file could not be uploaded
+//! (it is kept, and the next run resumes it).
+
+use crate::config::Config;
+use std::path::PathBuf;
+
+#[derive(Debug, clap::Args)]
+pub struct UploadArgs {
+    /// Recording folders (their closed `.mcap` files) or single `.mcap` files.
+    #[arg(required = true)]
+    pub inputs: Vec<PathBuf>,
+    /// The config file with the `[upload]` section.
+    #[arg(long, default_value = "/etc/roadlog/roadlog.toml")]
+    pub config: PathBuf,
+}
+
+pub fn run(a: UploadArgs) -> anyhow::Result<u8> {
+    let cfg = Config::load(&a.config)?;
+    let Some(u) = cfg.upload.as_ref() else {
+        anyhow::bail!(
+            "{}: no [upload] section; add endpoint, bucket, vehicle_id and credentials_file",
+            a.config.display()
+        );
+    };
+    let mut files = vec![];
+    let mut dirs = vec![];
+    for i in &a.inputs {
+        if i.is_dir() {
+            files.extend(crate::upload::pending(i));
+            dirs.push(i.clone());
+        } else if i.is_file() {
+            files.push(i.clone());
+        } else {
+            anyhow::bail!("{}: no such file or folder", i.display());
+        }
+    }
+    let target = crate::upload::target(u)?;
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()?;
+    let pb = crate::offline::progress::labelled_progress_bar(&files, "uploading");
+    let parallel = u.parallel;
+    let results = rt.block_on(async {
+        use futures_util::StreamExt;
+        for d in &dirs {
+            let n = target.abort_orphans(d).await;
+            if n > 0 {
+                pb.println(format!(
+                    "{}: aborted {n} unfinished upload(s) of deleted files",
+                    d.display()
+                ));
+            }
+        }
+        let progress = |n: u64| pb.inc(n);
+        futures_util::stream::iter(files.iter())
+            .map(|f| {
+                let (t, p) = (&target, &progress);
+                async move { (f.clone(), t.upload(f, p).await) }
+            })
+            .buffer_unordered(parallel)
+            .collect::<Vec<_>>()
+            .await
+    });
+    pb.finish_and_clear();
+    let mut failed = 0;
+    for (f, r) in results {
+        match r {
+            Ok(up) => println!("{}", up.describe()),
+            Err(e) => {
+                failed += 1;
+                println!("{}: not uploaded: {e:#}", f.display());
+            }
+        }
+    }
+    if files.is_empty() {
+        println!("nothing to upload");
+    }
+    Ok(if failed > 0 { super::EXIT_LOSSY } else { 0 })
+}

@@ -1,0 +1,83 @@
+//! The fleet upload: closed recordings to S3-compatible storage with the `object_store`
+//! crate, each exactly once (deterministic keys, conditional puts, a resumable multipart
+//! journal, a HEAD check of size and SHA-256 before anything local is deleted).
+//!
+//! The same [`Uploader`] runs in the daemon (on its own thread and tokio runtime, see
+//! [`daemon`]) and as `roadlog upload DIR…`. Nothing here knows about the live stream.
+
+pub mod credentials;
+pub mod daemon;
+pub mod key;
+mod pace;
+pub mod transfer;
+
+use crate::config::UploadSection;
+use anyhow::Context;
+use object_store::aws::AmazonS3Builder;
+use object_store::{BackoffConfig, ClientOptions, RetryConfig};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Duration;
+pub use transfer::{How, Target, Uploaded};
+
+/// Build the uploader of an `[upload]` section (reads its credentials file).
+pub fn target(u: &UploadSection) -> anyhow::Result<Target> {
+    let c = credentials::read(&u.credentials_file)?;
+    let client = ClientOptions::new()
+        .with_timeout(Duration::from_secs_f64(u.request_timeout_s))
+        .with_connect_timeout(Duration::from_secs(10))
+        .with_allow_http(u.endpoint.starts_with("http://"));
+    // The crate's own retries are kept short: a failed file is tried again by the caller
+    // with a growing pause, and resumes where it stopped.
+    let retry = RetryConfig {
+        backoff: BackoffConfig {
+            init_backoff: Duration::from_millis(200),
+            max_backoff: Duration::from_secs(5),
+            base: 2.0,
+        },
+        max_retries: 2,
+        retry_timeout: Duration::from_secs(60),
+    };
+    let mut b = AmazonS3Builder::new()
+        .with_endpoint(&u.endpoint)
+        .with_bucket_name(&u.bucket)
+        .with_region(&u.region)
+        .with_access_key_id(c.access_key_id)
+        .with_secret_access_key(c.secret_access_key)
+        .with_allow_http(u.endpoint.starts_with("http://"))
+        .with_client_options(client)
+        .with_retry(retry);
+    if let Some(t) = c.session_token {
+        b = b.with_token(t);
+    }
+    let store = b
+        .build()
+        .with_context(|| format!("upload endpoint {}", u.endpoint))?;
+    Ok(Target {
+        store: Arc::new(store),
+        prefix: u.prefix.clone(),
+        vehicle_id: u.vehicle_id.clone(),
+        part_size: (u.part_mb * 1024.0 * 1024.0) as u64,
+        pace: pace::Pace::new(u.max_kbps),
+        delete_after_upload: u.delete_after_upload,
+    })
+}
+
+/// The closed recordings in `dir` not yet uploaded and verified, oldest first (by name:
+/// session then split). Open `.active` files, `damaged/` and `.upload/` are not looked at.
+pub fn pending(dir: &Path) -> Vec<PathBuf> {
+    let Ok(rd) = std::fs::read_dir(dir) else {
+        return vec![];
+    };
+    let mut v: Vec<PathBuf> = rd
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| {
+            p.is_file()
+                && p.extension().is_some_and(|x| x == "mcap")
+                && !crate::storage::upload_ledger::is_uploaded(p)
+        })
+        .collect();
+    v.sort();
+    v
+}

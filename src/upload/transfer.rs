@@ -1,0 +1,412 @@
+//! One file to the bucket, never twice and never half:
+//!
+//! 1. SHA-256 of the file; a `.upload/NAME.done` marker with the same size and hash means
+//!    done already.
+//! 2. HEAD of its deterministic key: the same size and `x-amz-meta-sha256` means it is there
+//!    (a reply lost after an earlier upload); a different object keeps its key and this file
+//!    goes to the content key (see [`super::key`]).
+//! 3. A file up to one part is sent with `PutMode::Create` (`If-None-Match: *`): a
+//!    concurrent or earlier copy makes the server answer 412, and the HEAD decides.
+//! 4. A larger file goes by multipart: the upload id and every acknowledged part's ETag are
+//!    fsync'd to `.upload/NAME.journal` before the next request, so a restart or power cut
+//!    resumes after the last acknowledged part; an upload id the server no longer knows
+//!    starts over.
+//! 5. A HEAD must show the size and SHA-256; only then the marker is written and, with
+//!    `delete_after_upload`, the local file deleted.
+
+use super::key::{content_key, object_key, recording_date};
+use super::pace::Pace;
+use crate::storage::file::sync_dir;
+use crate::storage::upload_ledger::{self as ledger, Done, JournalHead, JournalWriter};
+use anyhow::Context;
+use object_store::aws::AmazonS3;
+use object_store::multipart::{MultipartStore, PartId};
+use object_store::path::Path as Key;
+use object_store::{
+    Attribute, Attributes, GetOptions, ObjectStore, PutMode, PutMultipartOptions, PutOptions,
+    PutPayload,
+};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// The metadata name of the object's SHA-256 (`x-amz-meta-sha256`).
+pub const SHA256_META: &str = "sha256";
+
+/// Where and how files go.
+pub struct Target {
+    pub store: Arc<AmazonS3>,
+    pub prefix: String,
+    pub vehicle_id: String,
+    /// Files above this size go by multipart, in parts of this size.
+    pub part_size: u64,
+    pub pace: Pace,
+    pub delete_after_upload: bool,
+}
+
+/// How a file reached the bucket.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum How {
+    /// One `PUT` with `If-None-Match: *`.
+    Put,
+    /// Multipart; `resumed` parts were acknowledged before this run.
+    Multipart { parts: usize, resumed: usize },
+    /// The object was already there with the same size and SHA-256.
+    FoundInBucket,
+    /// The local marker says it was uploaded and verified.
+    AlreadyDone,
+}
+
+/// A verified upload.
+#[derive(Debug, Clone)]
+pub struct Uploaded {
+    pub path: PathBuf,
+    pub key: String,
+    pub size: u64,
+    pub sha256: String,
+    pub how: How,
+    /// The local file was deleted after the verification.
+    pub deleted: bool,
+    /// When the file was last written (closed), as found before the upload.
+    pub modified: Option<std::time::SystemTime>,
+}
+
+impl Uploaded {
+    /// One line: where it went and how.
+    pub fn describe(&self) -> String {
+        let how = match self.how {
+            How::Put => "uploaded".to_string(),
+            How::Multipart { parts, resumed: 0 } => format!("uploaded in {parts} parts"),
+            How::Multipart { parts, resumed } => {
+                format!("uploaded in {parts} parts ({resumed} resumed)")
+            }
+            How::FoundInBucket => "already in the bucket".to_string(),
+            How::AlreadyDone => "already uploaded".to_string(),
+        };
+        let deleted = if self.deleted {
+            "; local file deleted"
+        } else {
+            ""
+        };
+        format!(
+            "{}: {how} to {} ({} bytes, SHA-256 {}){deleted}",
+            self.path.display(),
+            self.key,
+            self.size,
+            self.sha256
+        )
+    }
+}
+
+/// What a HEAD shows: size and the SHA-256 the object carries.
+type Head = Option<(u64, Option<String>)>;
+
+async fn head(store: &AmazonS3, key: &Key) -> anyhow::Result<Head> {
+    let opts = GetOptions {
+        head: true,
+        ..Default::default()
+    };
+    match store.get_opts(key, opts).await {
+        Ok(r) => {
+            let sha = r
+                .attributes
+                .get(&Attribute::Metadata(SHA256_META.into()))
+                .map(|v| v.as_ref().to_string());
+            Ok(Some((r.meta.size, sha)))
+        }
+        Err(object_store::Error::NotFound { .. }) => Ok(None),
+        Err(e) => Err(e).with_context(|| format!("HEAD {key}")),
+    }
+}
+
+fn attributes(sha: &str) -> Attributes {
+    let mut a = Attributes::new();
+    a.insert(
+        Attribute::Metadata(SHA256_META.into()),
+        sha.to_string().into(),
+    );
+    a.insert(Attribute::ContentType, "application/x-mcap".into());
+    a
+}
+
+/// SHA-256 of a file as lowercase hex, read in 1 MiB blocks.
+pub fn sha256_file(path: &Path) -> std::io::Result<String> {
+    use sha2::Digest;
+    use std::io::Read;
+    let mut f = std::fs::File::open(path)?;
+    let mut h = sha2::Sha256::new();
+    let mut buf = vec![0u8; 1 << 20];
+    loop {
+        let n = f.read(&mut buf)?;
+        if n == 0 {
+            break;
+        }
+        h.update(&buf[..n]);
+    }
+    Ok(crate::core::event::hex_encode(&h.finalize()))
+}
+
+fn read_range(path: &Path, offset: u64, len: usize) -> std::io::Result<Vec<u8>> {
+    use std::os::unix::fs::FileExt;
+    let f = std::fs::File::open(path)?;
+    let mut buf = vec![0u8; len];
+    f.read_exact_at(&mut buf, offset)?;
+    Ok(buf)
+}
+
+async fn blocking<T: Send + 'static>(
+    f: impl FnOnce() -> std::io::Result<T> + Send + 'static,
+) -> anyhow::Result<T> {
+    Ok(tokio::task::spawn_blocking(f)
+        .await
+        .context("upload: a file read was cancelled")??)
+}
+
+impl Target {
+    /// Upload `path` (a closed recording), verify it, mark it done; `progress` is told the
+    /// bytes of each request that succeeded.
+    pub async fn upload(
+        &self,
+        path: &Path,
+        progress: &(dyn Fn(u64) + Send + Sync),
+    ) -> anyhow::Result<Uploaded> {
+        let meta =
+            std::fs::metadata(path).with_context(|| format!("{}: cannot read", path.display()))?;
+        let (size, modified) = (meta.len(), meta.modified().ok());
+        let p = path.to_path_buf();
+        let sha = blocking(move || sha256_file(&p)).await?;
+        let done = |key: String, how: How| Uploaded {
+            path: path.to_path_buf(),
+            key,
+            size,
+            sha256: sha.clone(),
+            how,
+            deleted: false,
+            modified,
+        };
+        if let Some(d) = ledger::read_done(path)
+            && d.size == size
+            && d.sha256 == sha
+        {
+            progress(size);
+            return self.finish(done(d.key, How::AlreadyDone)).await;
+        }
+        let p = path.to_path_buf();
+        let date = blocking(move || Ok(recording_date(&p))).await?;
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let mut key = object_key(&self.prefix, &self.vehicle_id, &date, &name);
+        match head(&self.store, &parse_key(&key)?).await? {
+            Some((s, Some(h))) if s == size && h == sha => {
+                progress(size);
+                return self.finish(done(key, How::FoundInBucket)).await;
+            }
+            Some(_) => {
+                key = content_key(&key, &sha);
+                match head(&self.store, &parse_key(&key)?).await? {
+                    Some((s, Some(h))) if s == size && h == sha => {
+                        progress(size);
+                        return self.finish(done(key, How::FoundInBucket)).await;
+                    }
+                    Some(_) => anyhow::bail!(
+                        "{}: two different objects want {key}; the local file is kept",
+                        path.display()
+                    ),
+                    None => {}
+                }
+            }
+            None => {}
+        }
+        let how = if size <= self.part_size {
+            self.put_whole(path, &key, &sha, size).await?;
+            progress(size);
+            How::Put
+        } else {
+            self.multipart(path, &key, &sha, size, progress).await?
+        };
+        match head(&self.store, &parse_key(&key)?).await? {
+            Some((s, Some(h))) if s == size && h == sha => {}
+            other => anyhow::bail!(
+                "{}: after the upload, {key} shows {other:?} instead of {size} bytes with SHA-256 {sha}; the local file is kept",
+                path.display()
+            ),
+        }
+        self.finish(done(key, how)).await
+    }
+
+    /// Write the marker, drop the journal, delete the local file when asked.
+    async fn finish(&self, mut u: Uploaded) -> anyhow::Result<Uploaded> {
+        let d = Done {
+            key: u.key.clone(),
+            size: u.size,
+            sha256: u.sha256.clone(),
+        };
+        let (p, delete) = (u.path.clone(), self.delete_after_upload);
+        u.deleted = blocking(move || {
+            ledger::mark_done(&p, &d)?;
+            ledger::remove_journal(&p);
+            if delete {
+                std::fs::remove_file(&p)?;
+                ledger::forget(&p);
+                if let Some(dir) = p.parent() {
+                    sync_dir(dir)?;
+                }
+            }
+            Ok(delete)
+        })
+        .await
+        .with_context(|| format!("{}: uploaded, but", u.path.display()))?;
+        Ok(u)
+    }
+
+    async fn put_whole(&self, path: &Path, key: &str, sha: &str, size: u64) -> anyhow::Result<()> {
+        let p = path.to_path_buf();
+        let data = blocking(move || std::fs::read(&p)).await?;
+        if data.len() as u64 != size {
+            anyhow::bail!("{}: changed while being uploaded", path.display());
+        }
+        self.pace.wait(size).await;
+        let opts = PutOptions {
+            mode: PutMode::Create,
+            attributes: attributes(sha),
+            ..Default::default()
+        };
+        match self
+            .store
+            .put_opts(&parse_key(key)?, PutPayload::from(data), opts)
+            .await
+        {
+            // Someone (an earlier try whose reply was lost) put it: the HEAD decides.
+            Ok(_) | Err(object_store::Error::AlreadyExists { .. }) => Ok(()),
+            Err(object_store::Error::Precondition { .. }) => Ok(()),
+            Err(e) => Err(e).with_context(|| format!("PUT {key}")),
+        }
+    }
+
+    async fn multipart(
+        &self,
+        path: &Path,
+        key: &str,
+        sha: &str,
+        size: u64,
+        progress: &(dyn Fn(u64) + Send + Sync),
+    ) -> anyhow::Result<How> {
+        let k = parse_key(key)?;
+        let ps = self.part_size;
+        let n_parts = size.div_ceil(ps) as usize;
+        let journal = ledger::read_journal(path);
+        let resumable = journal.filter(|j| {
+            j.head.key == key
+                && j.head.size == size
+                && j.head.sha256 == sha
+                && j.head.part_size == ps
+        });
+        if resumable.is_none()
+            && let Some(old) = ledger::read_journal(path)
+        {
+            // A journal for another key, size or part size: its upload is abandoned.
+            let _ = self
+                .store
+                .abort_multipart(&parse_key(&old.head.key)?, &old.head.upload_id)
+                .await;
+            ledger::remove_journal(path);
+        }
+        let (id, mut etags, mut writer) = match resumable {
+            Some(j) => (j.head.upload_id, j.parts, JournalWriter::append_to(path)?),
+            None => {
+                let opts = PutMultipartOptions {
+                    attributes: attributes(sha),
+                    ..Default::default()
+                };
+                let id = self
+                    .store
+                    .create_multipart_opts(&k, opts)
+                    .await
+                    .with_context(|| format!("starting the multipart upload of {key}"))?;
+                let head = JournalHead {
+                    key: key.to_string(),
+                    upload_id: id.clone(),
+                    size,
+                    sha256: sha.to_string(),
+                    part_size: ps,
+                };
+                (id, vec![], JournalWriter::create(path, &head)?)
+            }
+        };
+        etags.resize(n_parts, None);
+        let resumed = etags.iter().flatten().count();
+        for (i, etag) in etags.iter_mut().enumerate() {
+            let offset = i as u64 * ps;
+            let len = (size - offset).min(ps) as usize;
+            if etag.is_some() {
+                progress(len as u64);
+                continue;
+            }
+            let p = path.to_path_buf();
+            let data = blocking(move || read_range(&p, offset, len)).await?;
+            self.pace.wait(len as u64).await;
+            match self
+                .store
+                .put_part(&k, &id, i, PutPayload::from(data))
+                .await
+            {
+                Ok(part) => {
+                    writer.part_done(i, &part.content_id)?;
+                    *etag = Some(part.content_id);
+                    progress(len as u64);
+                }
+                Err(object_store::Error::NotFound { .. }) => {
+                    // The server forgot the upload (aborted, expired, reset): start over.
+                    ledger::remove_journal(path);
+                    anyhow::bail!("{key}: the server no longer knows upload {id}; starting over");
+                }
+                Err(e) => return Err(e).with_context(|| format!("part {} of {key}", i + 1)),
+            }
+        }
+        let parts = etags
+            .into_iter()
+            .map(|e| PartId {
+                content_id: e.unwrap_or_default(),
+            })
+            .collect();
+        if let Err(e) = self.store.complete_multipart(&k, &id, parts).await {
+            // A completion whose reply was lost leaves the object there: the HEAD decides.
+            match head(&self.store, &k).await? {
+                Some((s, Some(h))) if s == size && h == sha => {}
+                _ => {
+                    if matches!(e, object_store::Error::NotFound { .. }) {
+                        ledger::remove_journal(path);
+                    }
+                    return Err(e).with_context(|| format!("completing {key}"));
+                }
+            }
+        }
+        Ok(How::Multipart {
+            parts: n_parts,
+            resumed,
+        })
+    }
+
+    /// Abort the multipart uploads of recordings that are gone from `dir`.
+    pub async fn abort_orphans(&self, dir: &Path) -> usize {
+        let mut n = 0;
+        for (rec, j) in ledger::orphan_journals(dir) {
+            if let Ok(k) = parse_key(&j.head.key)
+                && self
+                    .store
+                    .abort_multipart(&k, &j.head.upload_id)
+                    .await
+                    .is_ok()
+            {
+                n += 1;
+            }
+            ledger::remove_journal(&rec);
+        }
+        n
+    }
+}
+
+fn parse_key(key: &str) -> anyhow::Result<Key> {
+    Key::parse(key).with_context(|| format!("{key:?} is not a valid object key"))
+}

@@ -65,7 +65,11 @@ fn sha256(p: &Path) -> String {
 /// The bucket holds exactly `files`, each once, byte-identical, with its SHA-256 as metadata,
 /// at `study/raw/vehicle=rick-07/date=2025-12-15/NAME` (the demo started 2025-12-15 12:00 UTC).
 fn assert_bucket_holds(s: &SeaweedFs, files: &[(String, u64, String)]) {
-    let (objs, open) = s.objects("study/");
+    assert_holds_at(&s.endpoint(), files);
+}
+
+fn assert_holds_at(endpoint: &str, files: &[(String, u64, String)]) {
+    let (objs, open) = s3::objects_at(endpoint, "study/");
     let mut got: Vec<(String, u64, String)> = objs
         .iter()
         .map(|o| {
@@ -406,4 +410,88 @@ fn the_daemon_uploads_closed_files_reports_them_and_never_shows_the_secret() {
             .any(|w| w == s3::SECRET.as_bytes());
         assert!(!hit, "{} holds the secret", f.display());
     }
+}
+
+/// Through a loopback proxy at 8 Mbit/s: the link is cut after the first part is
+/// acknowledged; the upload fails with the file kept (exit 3), and once the link is back the
+/// next run sends only the rest (fewer bytes through the proxy than the file holds).
+#[test]
+fn a_cut_link_fails_cleanly_and_the_next_run_sends_only_the_rest() {
+    use common::proxy::Proxy;
+    use std::sync::atomic::Ordering;
+    let t = tempfile::tempdir().unwrap();
+    let s = SeaweedFs::start(&t.path().join("s3"));
+    let files = recordings(t.path());
+    let big = files[0].clone();
+    let size = big.metadata().unwrap().len();
+    let proxy = Proxy::start(s.s3_port, Some(1_000_000));
+    let endpoint = format!("http://127.0.0.1:{}", proxy.port);
+    let cfg = s3::upload_config(t.path(), &endpoint, "request_timeout_s = 30\n");
+    let journal = big.parent().unwrap().join(".upload").join(format!(
+        "{}.journal",
+        big.file_name().unwrap().to_string_lossy()
+    ));
+    let child = bin()
+        .arg("upload")
+        .arg(&big)
+        .arg("--config")
+        .arg(&cfg)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    while std::fs::read_to_string(&journal)
+        .map(|j| j.lines().count())
+        .unwrap_or(0)
+        < 2
+    {
+        assert!(
+            t0.elapsed() < Duration::from_secs(60),
+            "no part acknowledged"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    proxy.cut();
+    let out = child.wait_with_output().unwrap();
+    let first = String::from_utf8_lossy(&out.stdout).into_owned();
+    assert_eq!(out.status.code(), Some(3), "{first}");
+    assert!(first.contains("not uploaded"), "{first}");
+    assert!(big.exists() && journal.exists());
+
+    proxy.restore();
+    let before = proxy.up_bytes.load(Ordering::Relaxed);
+    let o = upload(&cfg, &[&big]);
+    assert!(o.status.success(), "{first}{}", text(&o));
+    assert!(text(&o).contains("(1 resumed)"), "{}", text(&o));
+    let sent = proxy.up_bytes.load(Ordering::Relaxed) - before;
+    assert!(
+        sent < size,
+        "the first part went again: {sent} bytes for a {size}-byte file"
+    );
+    assert_bucket_holds(&s, &described(&[big]));
+}
+
+/// moto's server, a second S3 implementation, gets the same objects, and a rerun without
+/// the markers finds them by HEAD there too.
+#[test]
+fn moto_as_a_second_server_gets_every_file_once() {
+    let t = tempfile::tempdir().unwrap();
+    let m = s3::Moto::start();
+    let files = recordings(t.path());
+    let cfg = s3::upload_config(t.path(), &m.endpoint(), "");
+    let rec = t.path().join("rec");
+    let o = upload(&cfg, &[&rec]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_holds_at(&m.endpoint(), &described(&files));
+    std::fs::remove_dir_all(rec.join(".upload")).unwrap();
+    let o = upload(&cfg, &[&rec]);
+    assert!(o.status.success(), "{}", text(&o));
+    assert_eq!(
+        text(&o).matches("already in the bucket").count(),
+        3,
+        "{}",
+        text(&o)
+    );
+    assert_holds_at(&m.endpoint(), &described(&files));
 }

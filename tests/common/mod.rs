@@ -1,6 +1,7 @@
 //! Helpers shared by the integration test binaries.
 #![allow(dead_code)]
 
+pub mod proxy;
 pub mod s3;
 
 use std::ffi::OsStr;

@@ -113,28 +113,13 @@ impl SeaweedFs {
     }
 
     fn objects_raw(&self, prefix: &str) -> Option<serde_json::Value> {
-        let out = Command::new("python3")
-            .arg(concat!(
-                env!("CARGO_MANIFEST_DIR"),
-                "/tests/py/s3_objects.py"
-            ))
-            .args([self.endpoint().as_str(), BUCKET, prefix])
-            .env("AWS_ACCESS_KEY_ID", KEY_ID)
-            .env("AWS_SECRET_ACCESS_KEY", SECRET)
-            .stderr(Stdio::null())
-            .output()
-            .ok()?;
-        serde_json::from_slice(&out.stdout).ok()
+        bucket_listing(&self.endpoint(), prefix)
     }
 
     /// Every object under `prefix` (boto3: key, size, SHA-256 of the bytes, metadata) and
     /// the number of multipart uploads left open in the bucket.
     pub fn objects(&self, prefix: &str) -> (Vec<serde_json::Value>, u64) {
-        let v = self
-            .objects_raw(prefix)
-            .expect("boto3 could not list the bucket");
-        let objs = v["objects"].as_array().cloned().unwrap_or_default();
-        (objs, v["open_multipart_uploads"].as_u64().unwrap_or(0))
+        objects_at(&self.endpoint(), prefix)
     }
 
     pub fn kill(&mut self) {
@@ -154,6 +139,84 @@ impl SeaweedFs {
 impl Drop for SeaweedFs {
     fn drop(&mut self) {
         self.kill();
+    }
+}
+
+/// The bucket's listing at `endpoint` as `tests/py/s3_objects.py` prints it.
+fn bucket_listing(endpoint: &str, prefix: &str) -> Option<serde_json::Value> {
+    let out = Command::new("python3")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/py/s3_objects.py"
+        ))
+        .args([endpoint, BUCKET, prefix])
+        .env("AWS_ACCESS_KEY_ID", KEY_ID)
+        .env("AWS_SECRET_ACCESS_KEY", SECRET)
+        .stderr(Stdio::null())
+        .output()
+        .ok()?;
+    serde_json::from_slice(&out.stdout).ok()
+}
+
+/// Every object under `prefix` at `endpoint` and the open multipart uploads.
+pub fn objects_at(endpoint: &str, prefix: &str) -> (Vec<serde_json::Value>, u64) {
+    let v = bucket_listing(endpoint, prefix).expect("boto3 could not list the bucket");
+    let objs = v["objects"].as_array().cloned().unwrap_or_default();
+    (objs, v["open_multipart_uploads"].as_u64().unwrap_or(0))
+}
+
+/// moto's S3 server (`pip install "moto[server]"`): a second implementation (conditional
+/// puts right; it accepts any credentials), with the bucket made through boto3.
+pub struct Moto {
+    child: Child,
+    pub port: u16,
+}
+
+impl Moto {
+    pub fn start() -> Self {
+        let port = free_port();
+        let child = Command::new("moto_server")
+            .args(["-H", "127.0.0.1", "-p", &port.to_string()])
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .unwrap_or_else(|e| {
+                panic!("cannot start moto_server (`pip install \"moto[server]\"`): {e}")
+            });
+        let m = Self { child, port };
+        let t0 = Instant::now();
+        let make = format!(
+            "import boto3; boto3.client('s3', endpoint_url='{}', region_name='us-east-1').create_bucket(Bucket='{BUCKET}')",
+            m.endpoint()
+        );
+        loop {
+            let ok = Command::new("python3")
+                .args(["-c", &make])
+                .env("AWS_ACCESS_KEY_ID", KEY_ID)
+                .env("AWS_SECRET_ACCESS_KEY", SECRET)
+                .stderr(Stdio::null())
+                .status()
+                .is_ok_and(|s| s.success());
+            if ok {
+                return m;
+            }
+            assert!(
+                t0.elapsed() < Duration::from_secs(60),
+                "moto_server did not come up"
+            );
+            std::thread::sleep(Duration::from_millis(250));
+        }
+    }
+
+    pub fn endpoint(&self) -> String {
+        format!("http://127.0.0.1:{}", self.port)
+    }
+}
+
+impl Drop for Moto {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
     }
 }
 

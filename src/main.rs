@@ -115,11 +115,13 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     if !matches!(
         &cli.command,
-        Command::Run(_) | Command::Demo(_) | Command::Watch(_)
+        Command::Run(_) | Command::Demo(_) | Command::Watch(_) | Command::Upload(_)
     ) {
         // Offline commands end quietly when their reader goes away (`| head`), like other
         // Unix tools: Rust ignores SIGPIPE, and `println!` then panics on EPIPE. The daemon,
-        // the demo and the live view keep ignoring it (a closed pipe must not stop recording).
+        // the demo and the live view keep ignoring it (a closed pipe must not stop recording),
+        // and so does the uploader: a link cut mid-request is an EPIPE on its socket, which
+        // must be an error to retry, not a death by SIGPIPE.
         // SAFETY: restoring a signal's default disposition before any thread starts.
         unsafe { libc::signal(libc::SIGPIPE, libc::SIG_DFL) };
     }

@@ -66,15 +66,22 @@ pub fn run(a: UploadArgs) -> anyhow::Result<u8> {
     let mut failed = 0;
     for (f, r) in results {
         match r {
-            Ok(up) => println!("{}", up.describe()),
+            Ok(up) => say(&up.describe()),
             Err(e) => {
                 failed += 1;
-                println!("{}: not uploaded: {e:#}", f.display());
+                say(&format!("{}: not uploaded: {e:#}", f.display()));
             }
         }
     }
     if files.is_empty() {
-        println!("nothing to upload");
+        say("nothing to upload");
     }
     Ok(if failed > 0 { super::EXIT_LOSSY } else { 0 })
+}
+
+/// A line on stdout; a closed reader (`| head`) is not an error here. SIGPIPE stays ignored
+/// for this command (see main.rs): a cut link must be a retried error, not a death.
+fn say(line: &str) {
+    use std::io::Write;
+    let _ = writeln!(std::io::stdout(), "{line}");
 }

@@ -565,6 +565,29 @@ fn progress_bar_is_drawn_on_a_terminal() {
     // SAFETY: a duplicate of the slave's descriptor, owned by the child's stderr from here.
     let fd = unsafe { OwnedFd::from_raw_fd(libc::dup(slave.as_raw_fd())) };
     let out = s.report.with_file_name("report-tty");
+    // The terminal is read while the report runs: a pty holds only a few KiB, and a slow
+    // machine redraws the bar often enough to fill it and block the child on its write.
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let finished = done.clone();
+    let reader = std::thread::spawn(move || {
+        use std::io::Read;
+        serialport::SerialPort::set_timeout(&mut master, std::time::Duration::from_millis(300))
+            .unwrap();
+        let (mut seen, mut buf) = (vec![], [0u8; 4096]);
+        loop {
+            match master.read(&mut buf) {
+                Ok(0) => break,
+                Ok(n) => seen.extend_from_slice(&buf[..n]),
+                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {
+                    if finished.load(std::sync::atomic::Ordering::Relaxed) {
+                        break;
+                    }
+                }
+                Err(_) => break,
+            }
+        }
+        seen
+    });
     let status = bin()
         .arg("report")
         .args(&s.files)
@@ -575,18 +598,9 @@ fn progress_bar_is_drawn_on_a_terminal() {
         .stdout(std::process::Stdio::null())
         .status()
         .unwrap();
+    done.store(true, std::sync::atomic::Ordering::Relaxed);
+    let seen = reader.join().unwrap();
     assert!(status.success());
-    let mut seen = vec![];
-    let mut buf = [0u8; 4096];
-    use std::io::Read;
-    serialport::SerialPort::set_timeout(&mut master, std::time::Duration::from_millis(300))
-        .unwrap();
-    while let Ok(n) = master.read(&mut buf) {
-        if n == 0 {
-            break;
-        }
-        seen.extend_from_slice(&buf[..n]);
-    }
     drop(slave);
     let text = String::from_utf8_lossy(&seen);
     assert!(

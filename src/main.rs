@@ -112,6 +112,7 @@ fn init_logging(quiet: bool) {
 static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
 fn main() -> ExitCode {
+    roadlog::os::memory::return_freed_pages_at_once();
     let cli = Cli::parse();
     if !matches!(
         &cli.command,

@@ -4,6 +4,7 @@
 
 pub mod commands;
 pub mod config;
+pub mod mqtt;
 pub mod offline;
 pub mod os;
 pub use roadlog_core as core;

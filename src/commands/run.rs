@@ -52,11 +52,9 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         recorder.as_ref().map(|r| r.session()),
         cfg.recorder.as_ref().map(|r| r.dir.as_path()),
     );
-    let pipeline = Pipeline::new(
-        clock::sample(),
-        pipeline_options(&cfg, &a, dbc, info),
-        recorder,
-    );
+    let mut opts = pipeline_options(&cfg, &a, dbc, info);
+    opts.mqtt = start_mqtt(&cfg, recorder.as_ref().map(|r| r.session()))?;
+    let pipeline = Pipeline::new(clock::sample(), opts, recorder);
     let (tx, rx) = crossbeam_channel::bounded::<Input>(16_384);
     let threads = start_sources(&cfg, dbc_ids, &tx, &signals)?;
     let uploader = match (&cfg.upload, &cfg.recorder) {
@@ -90,6 +88,21 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         return Ok(super::EXIT_LOSSY);
     }
     Ok(0)
+}
+
+/// The MQTT publisher `[mqtt]` asks for (none without the section).
+fn start_mqtt(cfg: &Config, session: Option<u32>) -> anyhow::Result<Option<crate::mqtt::MqttSink>> {
+    let Some(m) = &cfg.mqtt else {
+        return Ok(None);
+    };
+    let vehicle = m
+        .vehicle(cfg.upload.as_ref())
+        .ok_or_else(|| anyhow::anyhow!("[mqtt] needs vehicle_id"))?;
+    let birth = crate::mqtt::Birth {
+        session,
+        mode: "run".into(),
+    };
+    Ok(Some(crate::mqtt::MqttSink::start(m, vehicle, birth)?))
 }
 
 /// The DBC `[can] dbc` names, with every `[can.signals]` entry in it.
@@ -163,6 +176,7 @@ fn pipeline_options(
             live.map_or(crate::config::DEFAULT_MAX_CLIENTS, |l| l.max_clients),
             info,
         ),
+        mqtt: None,
         systemd_notify: true,
     }
 }

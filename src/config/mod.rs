@@ -10,9 +10,11 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 mod devices;
+mod mqtt;
 mod problems;
 mod validate;
 
+pub use mqtt::{BrokerAddress, MqttSection};
 pub use devices::{CAN_LINK_TYPE, fatal_problem, unmapped_signals};
 pub use problems::{ConfigError, Problem, locate};
 use problems::{parse_problems, toml_problem};
@@ -31,6 +33,8 @@ pub struct Config {
     pub live: Option<LiveConfig>,
     /// Finished recordings to S3-compatible storage (`None`: off).
     pub upload: Option<UploadSection>,
+    /// Live summaries, status and events to an MQTT broker (`None`: off).
+    pub mqtt: Option<MqttSection>,
     #[serde(default)]
     pub vehicle: Vehicle,
     #[serde(default)]
@@ -269,6 +273,9 @@ impl Config {
         if let Some(u) = cfg.upload.as_mut() {
             u.credentials_file = resolve_credentials(&u.credentials_file, base);
         }
+        if let Some(m) = cfg.mqtt.as_mut() {
+            m.resolve_paths(base);
+        }
         let problems = validate::validate(&cfg, text);
         if problems.is_empty() {
             Ok(cfg)
@@ -312,7 +319,7 @@ impl Config {
 
 /// Where a credentials file named in the config is: absolute as given; relative in systemd's
 /// `$CREDENTIALS_DIRECTORY` when it is there, else beside the config.
-fn resolve_credentials(p: &Path, base: &Path) -> PathBuf {
+pub(crate) fn resolve_credentials(p: &Path, base: &Path) -> PathBuf {
     if p.is_absolute() {
         return p.to_path_buf();
     }

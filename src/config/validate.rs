@@ -52,6 +52,9 @@ pub(super) fn validate(cfg: &Config, text: &str) -> Vec<Problem> {
     if let Some(u) = &cfg.upload {
         upload(u, &mut p);
     }
+    if let Some(m) = &cfg.mqtt {
+        mqtt(m, cfg.upload.as_ref(), &mut p);
+    }
     vehicle(&cfg.vehicle, &mut p);
     motor(&cfg.motor, &mut p);
     battery(&cfg.battery, &mut p);
@@ -114,6 +117,54 @@ fn upload(u: &UploadSection, p: &mut Problems) {
         let msg = format!("{} must be 0 or more", u.min_free_gb);
         p.bad("upload", "min_free_gb", msg);
     }
+}
+
+fn mqtt(m: &super::MqttSection, upload: Option<&UploadSection>, p: &mut Problems) {
+    match m.address() {
+        Err(msg) => p.bad("mqtt", "url", msg),
+        Ok(a) if !a.tls && m.password_file.is_some() && !is_loopback(&a.host) => p.bad(
+            "mqtt",
+            "url",
+            format!(
+                "{:?} would send the password in clear text; use mqtts:// (or a broker on 127.0.0.1)",
+                m.url
+            ),
+        ),
+        Ok(_) => {}
+    }
+    match m.vehicle(upload) {
+        None => p.bad(
+            "mqtt",
+            "url",
+            "no vehicle id: set [mqtt] vehicle_id (or [upload] vehicle_id)".into(),
+        ),
+        Some(v) if !super::valid_segment(v) => p.bad(
+            "mqtt",
+            "vehicle_id",
+            format!("{v:?} must be a plain name (letters, digits, '-', '_', '.'; at most 64)"),
+        ),
+        Some(_) => {}
+    }
+    if m.client_cert.is_some() != m.client_key.is_some() {
+        let key = if m.client_cert.is_some() { "client_cert" } else { "client_key" };
+        p.bad(
+            "mqtt",
+            key,
+            "client_cert and client_key go together; set both or neither".into(),
+        );
+    }
+    if !(2..=600).contains(&m.keepalive_s) {
+        let msg = format!("{} is out of range; use 2 to 600", m.keepalive_s);
+        p.bad("mqtt", "keepalive_s", msg);
+    }
+    if !(8..=100_000).contains(&m.queue) {
+        let msg = format!("{} is out of range; use 8 to 100000", m.queue);
+        p.bad("mqtt", "queue", msg);
+    }
+}
+
+fn is_loopback(host: &str) -> bool {
+    host == "localhost" || host.parse::<std::net::IpAddr>().is_ok_and(|a| a.is_loopback())
 }
 
 fn recorder(r: &RecorderSection, p: &mut Problems) {

@@ -108,6 +108,7 @@ pub fn run(s: &DemoSession) -> anyhow::Result<DemoOutcome> {
                 crate::config::DEFAULT_MAX_CLIENTS,
                 session_info("demo", Some(recorder.session()), Some(&s.out)),
             ),
+            mqtt: None,
             systemd_notify: false,
         },
         Some(recorder),

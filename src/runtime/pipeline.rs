@@ -49,6 +49,8 @@ pub struct PipelineOptions {
     pub live_print: bool,
     /// The live WebSocket server (`None`: off).
     pub live: Option<crate::sinks::live::LiveSink>,
+    /// Summaries, status and events to an MQTT broker (`None`: off).
+    pub mqtt: Option<crate::mqtt::MqttSink>,
     /// Tell systemd (`sd_notify`): READY when running, STATUS every 5 s, WATCHDOG pings from
     /// the pipeline loop itself (a stuck pipeline stops them), STOPPING at the end. No-op
     /// outside systemd (no NOTIFY_SOCKET).
@@ -68,6 +70,7 @@ pub struct Pipeline {
     live: LivePrinter,
     last_tick_ns: u64,
     live_sink: Option<crate::sinks::live::LiveSink>,
+    mqtt: Option<crate::mqtt::MqttSink>,
     notifier: Option<Notifier>,
     /// Files the recorder has closed (a summary needs them after the recorder is gone).
     files: Vec<std::path::PathBuf>,
@@ -83,6 +86,7 @@ impl Pipeline {
             live: LivePrinter::new(opts.live_print),
             last_tick_ns: 0,
             live_sink: opts.live,
+            mqtt: opts.mqtt,
             notifier: opts.systemd_notify.then(|| Notifier {
                 watchdog_ns: sd_notify::watchdog_enabled().map(|d| d.as_nanos() as u64),
                 last_ping_ns: 0,
@@ -110,6 +114,9 @@ impl Pipeline {
             }
             if let Some(l) = &self.live_sink {
                 l.send(&env);
+            }
+            if let Some(m) = self.mqtt.as_mut() {
+                m.send(&env);
             }
         }
     }
@@ -161,6 +168,7 @@ impl Pipeline {
             .map(|r| r.status(clock::mono_ns()))
             .into_iter()
             .chain(self.live_sink.as_ref().map(|l| l.status()))
+            .chain(self.mqtt.as_ref().map(|m| m.status()))
             .chain(std::iter::once(Status {
                 component: "process".into(),
                 state: "running".into(),
@@ -291,6 +299,9 @@ impl Pipeline {
             self.files = r.close();
         }
         summary.files = std::mem::take(&mut self.files);
+        if let Some(mut m) = self.mqtt.take() {
+            m.stop();
+        }
         if let Some(mut l) = self.live_sink.take() {
             l.stop();
             let lc = l.counts();

@@ -225,3 +225,13 @@ pub fn recover_leftovers(dir: &Path) -> Vec<(PathBuf, Leftover)> {
         })
         .collect()
 }
+
+/// Free bytes on the file system of `dir` (for unprivileged users).
+pub fn free_bytes(dir: &Path) -> Option<u64> {
+    use std::os::unix::ffi::OsStrExt;
+    let c = std::ffi::CString::new(dir.as_os_str().as_bytes()).ok()?;
+    let mut s: libc::statvfs = unsafe { std::mem::zeroed() };
+    // SAFETY: a valid NUL-terminated path and a struct to fill.
+    (unsafe { libc::statvfs(c.as_ptr(), &mut s) } == 0)
+        .then(|| s.f_bavail as u64 * s.f_frsize as u64)
+}

@@ -20,7 +20,7 @@ use crate::core::stream::Input;
 use crate::os::clock;
 use crossbeam_channel::Sender;
 use std::collections::{BTreeMap, HashMap};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
@@ -213,18 +213,7 @@ impl Worker {
                 tracing::info!("{}", u.describe());
                 self.event(
                     "file_uploaded",
-                    format!(
-                        "{} → {} ({} bytes, SHA-256 {}, verified {after} after the file closed{})",
-                        u.path.display(),
-                        u.key,
-                        u.size,
-                        u.sha256,
-                        if u.deleted {
-                            "; local file deleted"
-                        } else {
-                            ""
-                        }
-                    ),
+                    super::uploaded_detail(&u.path, &u.key, u.size, &u.sha256, &after, u.deleted),
                 );
             }
             Err(e) => {
@@ -272,7 +261,7 @@ impl Worker {
             .collect();
         uploaded.sort();
         for p in uploaded {
-            match free_bytes(&self.dir) {
+            match crate::storage::folder::free_bytes(&self.dir) {
                 Some(free) if free < self.min_free => {}
                 _ => return,
             }
@@ -344,12 +333,3 @@ fn closed_ago(modified: Option<std::time::SystemTime>) -> String {
     }
 }
 
-/// Free bytes on the file system of `dir` (for unprivileged users).
-fn free_bytes(dir: &Path) -> Option<u64> {
-    use std::os::unix::ffi::OsStrExt;
-    let c = std::ffi::CString::new(dir.as_os_str().as_bytes()).ok()?;
-    let mut s: libc::statvfs = unsafe { std::mem::zeroed() };
-    // SAFETY: a valid NUL-terminated path and a struct to fill.
-    (unsafe { libc::statvfs(c.as_ptr(), &mut s) } == 0)
-        .then(|| s.f_bavail as u64 * s.f_frsize as u64)
-}

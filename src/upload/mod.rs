@@ -81,3 +81,39 @@ pub fn pending(dir: &Path) -> Vec<PathBuf> {
     v.sort();
     v
 }
+
+/// The `file_uploaded` event's text (read back by [`parse_uploaded_detail`] for MQTT).
+pub fn uploaded_detail(
+    path: &Path,
+    key: &str,
+    size: u64,
+    sha256: &str,
+    after_close: &str,
+    deleted: bool,
+) -> String {
+    format!(
+        "{} → {key} ({size} bytes, SHA-256 {sha256}, verified {after_close} after the file closed{})",
+        path.display(),
+        if deleted { "; local file deleted" } else { "" }
+    )
+}
+
+/// Key, size and SHA-256 of an uploaded file, from its `file_uploaded` event text.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct UploadedFacts {
+    pub key: String,
+    pub size: u64,
+    pub sha256: String,
+}
+
+pub fn parse_uploaded_detail(detail: &str) -> Option<UploadedFacts> {
+    let (_, rest) = detail.split_once(" → ")?;
+    let (key, rest) = rest.split_once(" (")?;
+    let (size, rest) = rest.split_once(" bytes, SHA-256 ")?;
+    let (sha, _) = rest.split_once(',')?;
+    Some(UploadedFacts {
+        key: key.to_string(),
+        size: size.parse().ok()?,
+        sha256: sha.to_string(),
+    })
+}

@@ -557,6 +557,9 @@ impl Recorder {
                 f.stats.syncs.load(Ordering::Relaxed) as f64,
             );
         }
+        if let Some(free) = crate::storage::folder::free_bytes(&self.cfg.dir) {
+            counters.insert("free_bytes".into(), free as f64);
+        }
         if let Some(t) = self.last_flush_ns {
             counters.insert(
                 "since_flush_s".into(),

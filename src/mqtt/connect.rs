@@ -1,0 +1,85 @@
+//! The `rumqttc` options of an `[mqtt]` section: broker address, TLS with the configured CA
+//! and client certificate, the password read from its file, keep-alive and the last will.
+//! The password is read here once and lives only in the client's options; nothing here is
+//! logged, recorded or served.
+
+use crate::config::MqttSection;
+use anyhow::Context;
+use rumqttc::{LastWill, MqttOptions, QoS, TlsConfiguration, Transport};
+use std::time::Duration;
+
+/// `roadlog/v1/VEHICLE/NAME`.
+pub fn topic(vehicle: &str, name: &str) -> String {
+    format!("roadlog/v1/{vehicle}/{name}")
+}
+
+fn read(what: &str, p: &std::path::Path) -> anyhow::Result<Vec<u8>> {
+    std::fs::read(p).with_context(|| format!("[mqtt] {what}: cannot read {}", p.display()))
+}
+
+/// The first line of a password file, without its line end.
+pub fn read_password(p: &std::path::Path) -> anyhow::Result<String> {
+    let bytes = read("password_file", p)?;
+    let text = String::from_utf8(bytes)
+        .map_err(|_| anyhow::anyhow!("[mqtt] password_file {}: not UTF-8 text", p.display()))?;
+    let line = text.lines().next().unwrap_or("").trim_end_matches('\r');
+    if line.is_empty() {
+        anyhow::bail!(
+            "[mqtt] password_file {}: empty; put the password on its first line",
+            p.display()
+        );
+    }
+    Ok(line.to_string())
+}
+
+/// Client options for `m` publishing as `vehicle`, with `will` as its last will.
+pub fn options(m: &MqttSection, vehicle: &str, will: Vec<u8>) -> anyhow::Result<MqttOptions> {
+    let a = m.address().map_err(|e| anyhow::anyhow!("[mqtt] url: {e}"))?;
+    let mut o = MqttOptions::new(format!("roadlog-{vehicle}"), a.host, a.port);
+    o.set_keep_alive(Duration::from_secs(m.keepalive_s));
+    o.set_clean_session(true);
+    o.set_last_will(LastWill::new(
+        topic(vehicle, "status"),
+        will,
+        QoS::AtLeastOnce,
+        true,
+    ));
+    if let Some(p) = &m.password_file {
+        let user = m.username.clone().unwrap_or_else(|| vehicle.to_string());
+        o.set_credentials(user, read_password(p)?);
+    }
+    if a.tls {
+        let client_auth = match (&m.client_cert, &m.client_key) {
+            (Some(c), Some(k)) => Some((read("client_cert", c)?, read("client_key", k)?)),
+            _ => None,
+        };
+        let tls = match &m.ca_file {
+            Some(ca) => TlsConfiguration::Simple {
+                ca: read("ca_file", ca)?,
+                alpn: None,
+                client_auth,
+            },
+            None if client_auth.is_none() => TlsConfiguration::default(),
+            None => anyhow::bail!("[mqtt] client_cert needs ca_file (the broker's CA)"),
+        };
+        o.set_transport(Transport::tls_with_config(tls));
+    }
+    Ok(o)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_password_is_the_first_line_and_an_empty_file_is_an_error() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("pw");
+        std::fs::write(&p, "s3cret\r\nignored\n").unwrap();
+        assert_eq!(read_password(&p).unwrap(), "s3cret");
+        std::fs::write(&p, "\n").unwrap();
+        let e = read_password(&p).unwrap_err().to_string();
+        assert!(e.contains("empty") && !e.contains("s3cret"), "{e}");
+        assert!(read_password(&d.path().join("none")).is_err());
+    }
+}

@@ -22,9 +22,12 @@ const ROOT_RULES: &[(&str, &[&str])] = &[
     ("sources", &["core", "os", "config", "storage"]),
     ("sinks", &["core", "os", "config", "storage"]),
     ("upload", &["core", "os", "config", "storage"]),
+    ("mqtt", &["core", "os", "config", "storage", "upload"]),
     (
         "runtime",
-        &["core", "os", "config", "storage", "sources", "sinks"],
+        &[
+            "core", "os", "config", "storage", "sources", "sinks", "mqtt",
+        ],
     ),
     (
         "offline",
@@ -33,7 +36,8 @@ const ROOT_RULES: &[(&str, &[&str])] = &[
     (
         "commands",
         &[
-            "core", "os", "config", "storage", "sources", "sinks", "upload", "runtime", "offline",
+            "core", "os", "config", "storage", "sources", "sinks", "upload", "mqtt", "runtime",
+            "offline",
         ],
     ),
 ];

@@ -214,3 +214,26 @@ fn an_unreadable_or_incomplete_credentials_file_is_reported_without_its_values()
     assert_eq!(code, 1);
     assert!(err.contains("needs a [recorder] section"), "{err}");
 }
+
+#[test]
+fn the_mqtt_password_file_and_certificates_are_checked_without_showing_the_password() {
+    let mqtt = "[mqtt]\nurl = \"mqtts://127.0.0.1\"\nvehicle_id = \"r1\"\npassword_file = \"mqtt.pw\"\nca_file = \"ca.pem\"\n";
+    let text = format!("[gnss]\ndevice = \"/dev/null\"\n{mqtt}");
+    let (code, out, err, _) = check(&text, &[]);
+    assert_eq!(code, 1, "{out}{err}");
+    assert!(
+        err.contains(":6:17: [mqtt] password_file: cannot read"),
+        "{err}"
+    );
+    assert!(err.contains(":7:11: [mqtt] ca_file: cannot read"), "{err}");
+    let (code, _, err, _) = check(&text, &[("mqtt.pw", "\n"), ("ca.pem", "not a cert")]);
+    assert_eq!(code, 1);
+    assert!(
+        err.contains("empty") && err.contains("not a PEM file"),
+        "{err}"
+    );
+    let pem = "-----BEGIN CERTIFICATE-----\nMIIB\n-----END CERTIFICATE-----\n";
+    let (code, out, err, _) = check(&text, &[("mqtt.pw", "hunter2\n"), ("ca.pem", pem)]);
+    assert_eq!(code, 0, "{out}{err}");
+    assert!(!out.contains("hunter2") && !err.contains("hunter2"));
+}

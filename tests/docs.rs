@@ -46,7 +46,8 @@ fn keys(prefix: &str, v: &Value, out: &mut BTreeSet<String>) {
 /// are the code's defaults, `None` ones included as null).
 fn config_keys() -> BTreeSet<String> {
     let text = "[gnss]\ndevice = \"/dev/ttyUSB0\"\n[can]\ninterface = \"can0\"\n[recorder]\ndir = \"rec\"\n[live]\n\
-                [upload]\nendpoint = \"http://127.0.0.1:8333\"\nbucket = \"fleet\"\nvehicle_id = \"a\"\ncredentials_file = \"k\"\n";
+                [upload]\nendpoint = \"http://127.0.0.1:8333\"\nbucket = \"fleet\"\nvehicle_id = \"a\"\ncredentials_file = \"k\"\n\
+                [mqtt]\nurl = \"mqtts://127.0.0.1\"\n";
     let cfg = Config::from_str_at(text, Path::new("all.toml")).unwrap();
     let mut out = BTreeSet::new();
     keys("", &serde_json::to_value(&cfg).unwrap(), &mut out);

@@ -138,26 +138,38 @@ fn birth_summaries_events_and_a_clean_stop_over_tls_with_a_password() {
     let section = broker.password_section(t.path(), "rick-01", "rick-01", 5);
     let (mut child, rx) = daemon(t.path(), &section);
     let online = sub
-        .wait_for(Duration::from_secs(20), |m| status_is(m, "rick-01", "online"))
+        .wait_for(Duration::from_secs(20), |m| {
+            status_is(m, "rick-01", "online")
+        })
         .unwrap_or_else(|| panic!("no online status: {}", broker.log()));
     let birth = online.json();
     assert_eq!(birth["schema"], "roadlog.status/1");
     assert_eq!(birth["vehicle"], "rick-01");
     assert_eq!(birth["version"], env!("CARGO_PKG_VERSION"));
     assert_eq!(birth["session"], "0001");
-    assert!(birth["boot_time"].is_string() && birth["started"].is_string(), "{birth}");
+    assert!(
+        birth["boot_time"].is_string() && birth["started"].is_string(),
+        "{birth}"
+    );
     // Moving at 8 m/s: a summary a second with the fix in it.
-    let moving = |m: &Message| {
-        m.topic == "roadlog/v1/rick-01/summary" && m.json()["moving"] == true
-    };
+    let moving =
+        |m: &Message| m.topic == "roadlog/v1/rick-01/summary" && m.json()["moving"] == true;
     sub.wait_for(Duration::from_secs(20), moving)
         .expect("a summary while moving");
     std::thread::sleep(Duration::from_secs(4));
-    let last = sub.messages().into_iter().rev().find(|m| moving(m)).unwrap();
+    let last = sub
+        .messages()
+        .into_iter()
+        .rev()
+        .find(|m| moving(m))
+        .unwrap();
     let s = last.json();
     assert_eq!(s["schema"], "roadlog.summary/1");
     assert!((s["speed_kmh"].as_f64().unwrap() - 28.8).abs() < 0.1, "{s}");
-    assert!((s["latitude_deg"].as_f64().unwrap() - 18.52).abs() < 0.01, "{s}");
+    assert!(
+        (s["latitude_deg"].as_f64().unwrap() - 18.52).abs() < 0.01,
+        "{s}"
+    );
     assert!(s["gnss_time"].as_str().unwrap().ends_with('Z'), "{s}");
     assert_eq!(s["recording"]["state"], "recording", "{s}");
     assert!(s["power_kw"].as_f64().is_some_and(|p| p > 0.0), "{s}");
@@ -197,7 +209,9 @@ fn birth_summaries_events_and_a_clean_stop_over_tls_with_a_password() {
     drop(rx);
     let err = stop(&mut child);
     let bye = sub
-        .wait_for(Duration::from_secs(10), |m| status_is(m, "rick-01", "offline"))
+        .wait_for(Duration::from_secs(10), |m| {
+            status_is(m, "rick-01", "offline")
+        })
         .expect("an offline status at the stop");
     assert_eq!(bye.json()["reason"], "stopped");
     // Retained: a reader that comes later is told too.
@@ -205,7 +219,10 @@ fn birth_summaries_events_and_a_clean_stop_over_tls_with_a_password() {
     let kept = late
         .wait_for(Duration::from_secs(5), |_| true)
         .expect("a retained status");
-    assert!(kept.retained && kept.json()["state"] == "offline", "{kept:?}");
+    assert!(
+        kept.retained && kept.json()["state"] == "offline",
+        "{kept:?}"
+    );
     // The password is in no recording, no message and no log line.
     let secret = mosquitto::password("rick-01");
     for f in common::mcaps(&t.path().join("rec")) {
@@ -229,15 +246,19 @@ fn sigkill_leaves_a_retained_offline_and_a_restarted_broker_is_joined_again() {
     let (mut child, _rx) = daemon(t.path(), &broker.cert_section("rick-02", keepalive));
     {
         let sub = broker.subscribe("roadlog/v1/rick-02/#");
-        sub.wait_for(Duration::from_secs(20), |m| status_is(m, "rick-02", "online"))
-            .unwrap_or_else(|| panic!("no online status: {}", broker.log()));
+        sub.wait_for(Duration::from_secs(20), |m| {
+            status_is(m, "rick-02", "online")
+        })
+        .unwrap_or_else(|| panic!("no online status: {}", broker.log()));
     }
     // The broker dies and comes back (its retained messages gone): the box logs in again
     // and says it is online.
     broker.restart();
     let sub = broker.subscribe("roadlog/v1/rick-02/#");
-    sub.wait_for(Duration::from_secs(45), |m| status_is(m, "rick-02", "online"))
-        .unwrap_or_else(|| panic!("not online again after the restart: {}", broker.log()));
+    sub.wait_for(Duration::from_secs(45), |m| {
+        status_is(m, "rick-02", "online")
+    })
+    .unwrap_or_else(|| panic!("not online again after the restart: {}", broker.log()));
     sub.wait_for(Duration::from_secs(10), |m| m.topic.ends_with("/summary"))
         .expect("summaries after the restart");
     // SIGKILL: no goodbye; the broker publishes the last will.
@@ -245,10 +266,9 @@ fn sigkill_leaves_a_retained_offline_and_a_restarted_broker_is_joined_again() {
     child.0.kill().unwrap();
     let _ = child.0.wait();
     let will = sub
-        .wait_for(
-            Duration::from_secs_f64(keepalive as f64 * 1.5 + 2.0),
-            |m| status_is(m, "rick-02", "offline"),
-        )
+        .wait_for(Duration::from_secs_f64(keepalive as f64 * 1.5 + 2.0), |m| {
+            status_is(m, "rick-02", "offline")
+        })
         .unwrap_or_else(|| panic!("no last will: {}", broker.log()));
     eprintln!(
         "last will {:.2} s after SIGKILL (keep-alive {keepalive} s)",
@@ -259,7 +279,10 @@ fn sigkill_leaves_a_retained_offline_and_a_restarted_broker_is_joined_again() {
     let kept = late
         .wait_for(Duration::from_secs(5), |_| true)
         .expect("a retained status");
-    assert!(kept.retained && kept.json()["state"] == "offline", "{kept:?}");
+    assert!(
+        kept.retained && kept.json()["state"] == "offline",
+        "{kept:?}"
+    );
 }
 
 #[test]

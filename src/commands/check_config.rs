@@ -2,7 +2,7 @@
 //! vehicle leaves: TOML types and ranges (as `run` checks them), then the things the config
 //! names — the DBC file (readable, parses, has the mapped signals), the GNSS device, the CAN
 //! interface, the recording folder (exists or can be made, writable), the upload credentials
-//! file (reads, has both keys). Every problem is printed
+//! file (reads, has both keys), the MQTT password file and certificates (read, PEM). Every problem is printed
 //! as `FILE:LINE:COLUMN: message`; exit code 1 when there is any.
 
 use crate::config::{
@@ -40,6 +40,9 @@ pub fn check(file: &Path) -> Vec<String> {
     }
     if let Some(u) = &cfg.upload {
         check_upload(u, cfg.recorder.is_some(), &mut p);
+    }
+    if let Some(m) = &cfg.mqtt {
+        check_mqtt(m, &mut p);
     }
     let mut problems = p.problems;
     problems.sort_by_key(|p| (p.line, p.column));
@@ -193,6 +196,39 @@ fn check_upload(u: &UploadSection, recording: bool, p: &mut Found) {
     if !recording {
         let msg = "[upload] needs a [recorder] section: there is nothing to upload".to_string();
         p.bad("upload", "endpoint", msg);
+    }
+}
+
+/// The MQTT password file reads (never printed) and the certificates are PEM files. The
+/// broker is not contacted.
+fn check_mqtt(m: &crate::config::MqttSection, p: &mut Found) {
+    if let Some(f) = &m.password_file
+        && let Err(e) = crate::mqtt::connect::read_password(f)
+    {
+        p.bad("mqtt", "password_file", format!("{e:#}"));
+    }
+    for (key, file) in [
+        ("ca_file", &m.ca_file),
+        ("client_cert", &m.client_cert),
+        ("client_key", &m.client_key),
+    ] {
+        let Some(f) = file else { continue };
+        match std::fs::read(f) {
+            Err(e) => p.bad(
+                "mqtt",
+                key,
+                format!("[mqtt] {key}: cannot read {}: {e}", f.display()),
+            ),
+            Ok(b) if !b.windows(11).any(|w| w == b"-----BEGIN ") => p.bad(
+                "mqtt",
+                key,
+                format!(
+                    "[mqtt] {key}: {} is not a PEM file (no -----BEGIN line)",
+                    f.display()
+                ),
+            ),
+            Ok(_) => {}
+        }
     }
 }
 

@@ -14,8 +14,8 @@ mod mqtt;
 mod problems;
 mod validate;
 
-pub use mqtt::{BrokerAddress, MqttSection};
 pub use devices::{CAN_LINK_TYPE, fatal_problem, unmapped_signals};
+pub use mqtt::{BrokerAddress, MqttSection};
 pub use problems::{ConfigError, Problem, locate};
 use problems::{parse_problems, toml_problem};
 

@@ -118,7 +118,10 @@ mod tests {
     #[test]
     fn urls_give_host_port_and_tls() {
         let a = section("mqtts://broker.example").address().unwrap();
-        assert_eq!((a.host.as_str(), a.port, a.tls), ("broker.example", 8883, true));
+        assert_eq!(
+            (a.host.as_str(), a.port, a.tls),
+            ("broker.example", 8883, true)
+        );
         let a = section("mqtt://127.0.0.1:1884/").address().unwrap();
         assert_eq!((a.host.as_str(), a.port, a.tls), ("127.0.0.1", 1884, false));
         for bad in ["http://x", "mqtts://", "mqtts://h:99999", "mqtt://u:p@h"] {

@@ -245,3 +245,38 @@ fn upload_section_problems_are_each_reported_at_their_key() {
         (2, 8.0, false)
     );
 }
+
+#[test]
+fn mqtt_section_problems_are_each_reported_at_their_key() {
+    let text = "[mqtt]\nurl = \"mqtt://broker.example\"\nvehicle_id = \"a/b\"\npassword_file = \"pw\"\n\
+                client_cert = \"c.pem\"\nkeepalive_s = 1\nqueue = 2\n";
+    let e = Config::from_str_at(text, Path::new("m.toml")).unwrap_err();
+    let s = e.to_string();
+    for (pos, key) in [
+        ("m.toml:2:", "mqtt.url"),
+        ("m.toml:3:", "mqtt.vehicle_id"),
+        ("m.toml:5:", "mqtt.client_cert"),
+        ("m.toml:6:", "mqtt.keepalive_s"),
+        ("m.toml:7:", "mqtt.queue"),
+    ] {
+        assert!(
+            s.lines().any(|l| l.starts_with(pos) && l.contains(key)),
+            "{key} at {pos}: {s}"
+        );
+    }
+    assert!(s.contains("clear text"), "{s}");
+    // No vehicle id anywhere.
+    let e = Config::from_str_at("[mqtt]\nurl = \"mqtts://b\"\n", Path::new("m.toml")).unwrap_err();
+    assert!(e.to_string().contains("no vehicle id"), "{e}");
+    // The uploader's id serves; a password to a broker on this machine may go in clear.
+    let ok = "[upload]\nendpoint = \"http://127.0.0.1:8333\"\nbucket = \"fleet\"\nvehicle_id = \"rick-07\"\ncredentials_file = \"s3.key\"\n\
+              [mqtt]\nurl = \"mqtt://127.0.0.1:1883\"\npassword_file = \"pw\"\n";
+    let c = Config::from_str_at(ok, Path::new("/etc/roadlog/r.toml")).unwrap();
+    let m = c.mqtt.as_ref().unwrap();
+    assert_eq!(m.vehicle(c.upload.as_ref()), Some("rick-07"));
+    assert_eq!(
+        m.password_file.as_deref(),
+        Some(Path::new("/etc/roadlog/pw"))
+    );
+    assert_eq!((m.keepalive_s, m.queue), (10, 256));
+}

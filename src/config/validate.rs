@@ -146,7 +146,11 @@ fn mqtt(m: &super::MqttSection, upload: Option<&UploadSection>, p: &mut Problems
         Some(_) => {}
     }
     if m.client_cert.is_some() != m.client_key.is_some() {
-        let key = if m.client_cert.is_some() { "client_cert" } else { "client_key" };
+        let key = if m.client_cert.is_some() {
+            "client_cert"
+        } else {
+            "client_key"
+        };
         p.bad(
             "mqtt",
             key,
@@ -164,7 +168,10 @@ fn mqtt(m: &super::MqttSection, upload: Option<&UploadSection>, p: &mut Problems
 }
 
 fn is_loopback(host: &str) -> bool {
-    host == "localhost" || host.parse::<std::net::IpAddr>().is_ok_and(|a| a.is_loopback())
+    host == "localhost"
+        || host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|a| a.is_loopback())
 }
 
 fn recorder(r: &RecorderSection, p: &mut Problems) {

@@ -34,7 +34,9 @@ pub fn read_password(p: &std::path::Path) -> anyhow::Result<String> {
 
 /// Client options for `m` publishing as `vehicle`, with `will` as its last will.
 pub fn options(m: &MqttSection, vehicle: &str, will: Vec<u8>) -> anyhow::Result<MqttOptions> {
-    let a = m.address().map_err(|e| anyhow::anyhow!("[mqtt] url: {e}"))?;
+    let a = m
+        .address()
+        .map_err(|e| anyhow::anyhow!("[mqtt] url: {e}"))?;
     let mut o = MqttOptions::new(format!("roadlog-{vehicle}"), a.host, a.port);
     o.set_keep_alive(Duration::from_secs(m.keepalive_s));
     o.set_clean_session(true);

@@ -83,7 +83,12 @@ fn status_message(state: &str, vehicle: &str, birth: &Birth, reason: &str) -> Ve
 /// When the machine booted (`btime` of `/proc/stat`), ns since the Unix epoch.
 fn boot_time_ns() -> Option<u64> {
     let s = std::fs::read_to_string("/proc/stat").ok()?;
-    let t: u64 = s.lines().find_map(|l| l.strip_prefix("btime "))?.trim().parse().ok()?;
+    let t: u64 = s
+        .lines()
+        .find_map(|l| l.strip_prefix("btime "))?
+        .trim()
+        .parse()
+        .ok()?;
     Some(t * 1_000_000_000)
 }
 

@@ -142,7 +142,10 @@ impl Summary {
     }
 
     fn notice_event(&self, t_ns: u64, n: &Notice) -> Value {
-        let extra = match (n.kind.as_str(), crate::upload::parse_uploaded_detail(&n.detail)) {
+        let extra = match (
+            n.kind.as_str(),
+            crate::upload::parse_uploaded_detail(&n.detail),
+        ) {
             ("file_uploaded", Some(u)) => {
                 json!({ "key": u.key, "bytes": u.size, "sha256": u.sha256 })
             }

@@ -332,4 +332,3 @@ fn closed_ago(modified: Option<std::time::SystemTime>) -> String {
         None => "? s".into(),
     }
 }
-

@@ -77,8 +77,22 @@ fn signed_cert(dir: &Path, name: &str, cn: &str, san: Option<&str>) {
     openssl(
         dir,
         &[
-            "x509", "-req", "-in", &csr, "-CA", "ca.pem", "-CAkey", "ca.key", "-CAcreateserial",
-            "-days", "2", "-sha256", "-extfile", &ext, "-out", &pem,
+            "x509",
+            "-req",
+            "-in",
+            &csr,
+            "-CA",
+            "ca.pem",
+            "-CAkey",
+            "ca.key",
+            "-CAcreateserial",
+            "-days",
+            "2",
+            "-sha256",
+            "-extfile",
+            &ext,
+            "-out",
+            &pem,
         ],
     );
 }
@@ -90,8 +104,19 @@ impl Mosquitto {
         openssl(
             dir,
             &[
-                "req", "-x509", "-newkey", "rsa:2048", "-nodes", "-keyout", "ca.key", "-out",
-                "ca.pem", "-days", "2", "-subj", "/CN=roadlog test CA",
+                "req",
+                "-x509",
+                "-newkey",
+                "rsa:2048",
+                "-nodes",
+                "-keyout",
+                "ca.key",
+                "-out",
+                "ca.pem",
+                "-days",
+                "2",
+                "-subj",
+                "/CN=roadlog test CA",
             ],
         );
         signed_cert(dir, "server", "127.0.0.1", Some("IP:127.0.0.1"));
@@ -118,7 +143,11 @@ impl Mosquitto {
         let d = dir.display();
         // As root mosquitto switches to user `mosquitto`, who cannot read this folder.
         // SAFETY: geteuid has no preconditions.
-        let user = if unsafe { libc::geteuid() } == 0 { "user root\n" } else { "" };
+        let user = if unsafe { libc::geteuid() } == 0 {
+            "user root\n"
+        } else {
+            ""
+        };
         std::fs::write(
             dir.join("mosquitto.conf"),
             format!(
@@ -191,7 +220,13 @@ impl Mosquitto {
 
     /// An `[mqtt]` section for `vehicle` logging in as `user` with its password file
     /// (`DIR/USER.password`), keep-alive `keepalive_s`.
-    pub fn password_section(&self, dir: &Path, vehicle: &str, user: &str, keepalive_s: u64) -> String {
+    pub fn password_section(
+        &self,
+        dir: &Path,
+        vehicle: &str,
+        user: &str,
+        keepalive_s: u64,
+    ) -> String {
         let pw = dir.join(format!("{user}.password"));
         std::fs::write(&pw, format!("{}\n", password(user))).unwrap();
         format!(

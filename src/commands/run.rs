@@ -175,6 +175,14 @@ fn pipeline_options(
             live.map_or(1024, |l| l.backlog),
             live.map_or(crate::config::DEFAULT_MAX_CLIENTS, |l| l.max_clients),
             info,
+            live.and_then(|l| match (&l.tls_cert, &l.tls_key) {
+                (Some(cert), Some(key)) => Some(crate::sinks::live::LiveTls {
+                    cert: cert.clone(),
+                    key: key.clone(),
+                }),
+                _ => None,
+            })
+            .as_ref(),
         ),
         mqtt: None,
         systemd_notify: true,

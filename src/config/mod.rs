@@ -179,6 +179,13 @@ pub struct LiveConfig {
     /// Connections admitted at once (handshaking or connected); more are closed at once.
     #[serde(default = "default_max_clients")]
     pub max_clients: usize,
+    /// A PEM certificate chain and its PEM private key: clients then connect with `wss://`
+    /// and plain `ws://` is refused. Relative paths: `$CREDENTIALS_DIRECTORY` first, then
+    /// beside the config.
+    #[serde(default)]
+    pub tls_cert: Option<PathBuf>,
+    #[serde(default)]
+    pub tls_key: Option<PathBuf>,
 }
 
 /// Live connections admitted at once by default (`[live] max_clients`).
@@ -275,6 +282,11 @@ impl Config {
         }
         if let Some(m) = cfg.mqtt.as_mut() {
             m.resolve_paths(base);
+        }
+        if let Some(l) = cfg.live.as_mut() {
+            for p in [&mut l.tls_cert, &mut l.tls_key].into_iter().flatten() {
+                *p = resolve_credentials(p, base);
+            }
         }
         let problems = validate::validate(&cfg, text);
         if problems.is_empty() {

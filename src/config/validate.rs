@@ -263,6 +263,18 @@ fn gnss(g: &GnssConfig, p: &mut Problems) {
 }
 
 fn live(l: &LiveConfig, p: &mut Problems) {
+    if l.tls_cert.is_some() != l.tls_key.is_some() {
+        let key = if l.tls_cert.is_some() {
+            "tls_cert"
+        } else {
+            "tls_key"
+        };
+        p.bad(
+            "live",
+            key,
+            "tls_cert and tls_key go together; set both or neither".into(),
+        );
+    }
     if l.bind.parse::<std::net::SocketAddr>().is_err() {
         let msg = format!("`{}` is not HOST:PORT (e.g. 127.0.0.1:8765)", l.bind);
         p.bad("live", "bind", msg);

@@ -107,6 +107,7 @@ pub fn run(s: &DemoSession) -> anyhow::Result<DemoOutcome> {
                 1024,
                 crate::config::DEFAULT_MAX_CLIENTS,
                 session_info("demo", Some(recorder.session()), Some(&s.out)),
+                None,
             ),
             mqtt: None,
             systemd_notify: false,

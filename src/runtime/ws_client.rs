@@ -90,8 +90,9 @@ impl std::fmt::Display for ConnectError {
 
 impl std::error::Error for ConnectError {}
 
-/// The WebSocket URL a user meant: `ws://HOST:PORT[/…]` as given, a bare `HOST:PORT` as
-/// `ws://HOST:PORT`; an `http(s)://` or `wss://` address is refused with what to type instead.
+/// The WebSocket URL a user meant: `ws://` or `wss://HOST:PORT[/…]` as given, a bare
+/// `HOST:PORT` as `ws://HOST:PORT`; an `http(s)://` address is refused with what to type
+/// instead.
 pub fn live_url(given: &str) -> Result<String, ConnectError> {
     let fatal = |message: String| ConnectError {
         retry: false,
@@ -103,16 +104,11 @@ pub fn live_url(given: &str) -> Result<String, ConnectError> {
     };
     let host_port = rest.split('/').next().unwrap_or("");
     match scheme.as_str() {
-        "ws" => {}
+        "ws" | "wss" => {}
         "http" | "https" => {
+            let ws = if scheme == "https" { "wss" } else { "ws" };
             return Err(fatal(format!(
-                "{given} is a web address; the live view is a WebSocket: use ws://{host_port}"
-            )));
-        }
-        "wss" => {
-            return Err(fatal(format!(
-                "{given}: TLS (wss://) is not served; use ws://{host_port} (over an SSH tunnel \
-                 when the box is not on your network)"
+                "{given} is a web address; the live view is a WebSocket: use {ws}://{host_port}"
             )));
         }
         other => {
@@ -126,7 +122,35 @@ pub fn live_url(given: &str) -> Result<String, ConnectError> {
             "{given}: no port; use ws://HOST:PORT (the daemon's [live] bind, 8765 by default)"
         )));
     }
-    Ok(format!("ws://{rest}"))
+    Ok(format!("{scheme}://{rest}"))
+}
+
+/// The TLS client set-up for `wss://` trusting only the CA certificates (PEM) in `ca`.
+pub fn trusting(ca: &std::path::Path) -> Result<tokio_tungstenite::Connector, ConnectError> {
+    use rustls::pki_types::{CertificateDer, pem::PemObject};
+    use tokio_rustls::rustls;
+    let fatal = |message: String| ConnectError {
+        retry: false,
+        message,
+    };
+    let mut roots = rustls::RootCertStore::empty();
+    let certs = CertificateDer::pem_file_iter(ca)
+        .and_then(|i| i.collect::<Result<Vec<_>, _>>())
+        .map_err(|e| fatal(format!("--ca {}: {e}", ca.display())))?;
+    let (added, _) = roots.add_parsable_certificates(certs);
+    if added == 0 {
+        return Err(fatal(format!(
+            "--ca {}: no CA certificate in it",
+            ca.display()
+        )));
+    }
+    let provider = Arc::new(rustls::crypto::aws_lc_rs::default_provider());
+    let cfg = rustls::ClientConfig::builder_with_provider(provider)
+        .with_safe_default_protocol_versions()
+        .map_err(|e| fatal(format!("TLS set-up: {e}")))?
+        .with_root_certificates(roots)
+        .with_no_client_auth();
+    Ok(tokio_tungstenite::Connector::Rustls(Arc::new(cfg)))
 }
 
 /// Connect, subscribe to every advertised channel `want` accepts, and call `on_message` for
@@ -149,6 +173,16 @@ pub async fn run(
 pub async fn session(
     url: &str,
     want: impl Fn(&str) -> bool,
+    on_event: impl FnMut(Event) -> Flow,
+) -> Result<bool, ConnectError> {
+    session_with(url, None, want, on_event).await
+}
+
+/// [`session`] with the TLS set-up of a `wss://` URL (`None`: the system's roots).
+pub async fn session_with(
+    url: &str,
+    tls: Option<tokio_tungstenite::Connector>,
+    want: impl Fn(&str) -> bool,
     mut on_event: impl FnMut(Event) -> Flow,
 ) -> Result<bool, ConnectError> {
     let fatal = |message: String| ConnectError {
@@ -162,7 +196,7 @@ pub async fn session(
         "Sec-WebSocket-Protocol",
         HeaderValue::from_static(SUBPROTOCOL),
     );
-    let (ws, _) = tokio_tungstenite::connect_async(req)
+    let (ws, _) = tokio_tungstenite::connect_async_tls_with_config(req, None, false, tls)
         .await
         .map_err(|e| connect_error(url, e))?;
     let (mut tx, mut rx) = ws.split();
@@ -305,10 +339,16 @@ mod tests {
         );
         assert_eq!(live_url("127.0.0.1:8765").unwrap(), "ws://127.0.0.1:8765");
         assert_eq!(live_url("box.local:9000").unwrap(), "ws://box.local:9000");
+        assert_eq!(live_url("wss://box:8765").unwrap(), "wss://box:8765");
+        assert!(
+            live_url("https://box:8765/")
+                .unwrap_err()
+                .message
+                .contains("wss://box:8765")
+        );
         for bad in [
             "http://127.0.0.1:8765",
             "https://box:8765/",
-            "wss://box:8765",
             "ftp://box:1",
             "127.0.0.1",
             "ws://box",

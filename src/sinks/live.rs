@@ -115,6 +115,13 @@ pub fn session_info(
     m
 }
 
+/// The certificate chain and key (PEM files) of a `wss://` live view.
+#[derive(Debug, Clone)]
+pub struct LiveTls {
+    pub cert: std::path::PathBuf,
+    pub key: std::path::PathBuf,
+}
+
 /// The running live server.
 pub struct LiveSink {
     tx: Option<Sender<Envelope>>,
@@ -124,6 +131,8 @@ pub struct LiveSink {
     thread: Option<std::thread::JoinHandle<()>>,
     gate: super::live_gate::Gate,
     pub addr: std::net::SocketAddr,
+    /// Clients connect with `wss://`.
+    tls: bool,
 }
 
 impl LiveSink {
@@ -137,13 +146,20 @@ impl LiveSink {
         backlog: usize,
         max_clients: usize,
         info: BTreeMap<String, String>,
+        tls: Option<&LiveTls>,
     ) -> Option<Self> {
-        match Self::start_with(bind?, backlog, max_clients, info) {
+        let bind = bind?;
+        let started = match tls {
+            None => Self::start_with(bind, backlog, max_clients, info, None),
+            Some(t) => super::live_gate::tls_acceptor(&t.cert, &t.key)
+                .and_then(|a| Self::start_with(bind, backlog, max_clients, info, Some(a))),
+        };
+        match started {
             Ok(l) => {
                 // Machine-readable for tests and scripts (port 0 picks a port).
                 eprintln!(
-                    "live view: ws://{} (Foxglove: open connection, Foxglove WebSocket)",
-                    l.addr
+                    "live view: {} (Foxglove: open connection, Foxglove WebSocket)",
+                    l.url()
                 );
                 Some(l)
             }
@@ -160,7 +176,14 @@ impl LiveSink {
             backlog,
             crate::config::DEFAULT_MAX_CLIENTS,
             BTreeMap::new(),
+            None,
         )
+    }
+
+    /// `ws://HOST:PORT`, or `wss://` with TLS.
+    pub fn url(&self) -> String {
+        let scheme = if self.tls { "wss" } else { "ws" };
+        format!("{scheme}://{}", self.addr)
     }
 
     /// [`LiveSink::start`] admitting at most `max_clients` connections at once, serving
@@ -170,7 +193,9 @@ impl LiveSink {
         backlog: usize,
         max_clients: usize,
         info: BTreeMap<String, String>,
+        tls: Option<super::live_gate::TlsAcceptor>,
     ) -> anyhow::Result<Self> {
+        let with_tls = tls.is_some();
         let public: std::net::SocketAddr = bind.parse().map_err(|_| {
             anyhow::anyhow!("live bind `{bind}` is not HOST:PORT (e.g. 127.0.0.1:8765)")
         })?;
@@ -199,6 +224,7 @@ impl LiveSink {
             inner,
             max_clients,
             super::live_gate::HANDSHAKE_TIMEOUT,
+            tls,
         ) {
             Ok(g) => g,
             Err(e) => {
@@ -226,6 +252,7 @@ impl LiveSink {
             thread: Some(thread),
             gate,
             addr,
+            tls: with_tls,
         })
     }
 
@@ -289,6 +316,10 @@ impl LiveSink {
                     self.gate.counters.refused_full.load(Ordering::Relaxed) as f64,
                 ),
                 (
+                    "tls_failures".to_string(),
+                    self.gate.counters.tls_failures.load(Ordering::Relaxed) as f64,
+                ),
+                (
                     "handshake_timeouts".to_string(),
                     self.gate
                         .counters
@@ -296,7 +327,7 @@ impl LiveSink {
                         .load(Ordering::Relaxed) as f64,
                 ),
             ]),
-            detail: format!("ws://{}", self.addr),
+            detail: self.url(),
         }
     }
 

@@ -8,11 +8,41 @@
 //! `handshake_timeout` to send its complete HTTP upgrade request (else closed and counted),
 //! and then joins it to the SDK's server on 127.0.0.1 byte for byte. Both sockets have
 //! `TCP_NODELAY`; the extra hop is one loopback copy.
+//!
+//! With `[live] tls_cert`/`tls_key` the gate also terminates TLS (`tokio-rustls`; clients
+//! use `wss://`, a plain `ws://` connection fails its TLS handshake and is closed). The SDK's
+//! own `websocket-tls` is not used: behind it the gate would see only ciphertext, and it must
+//! read the upgrade request to keep its handshake deadline and to answer the legacy
+//! subprotocol, so TLS ends here and the SDK stays plain on 127.0.0.1.
 
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
-use tokio::io::{AsyncReadExt, AsyncWriteExt};
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
+pub use tokio_rustls::TlsAcceptor;
+use tokio_rustls::rustls;
+
+/// A TLS acceptor from a PEM certificate chain and its PEM private key.
+pub fn tls_acceptor(cert: &std::path::Path, key: &std::path::Path) -> anyhow::Result<TlsAcceptor> {
+    use rustls::pki_types::pem::PemObject;
+    use rustls::pki_types::{CertificateDer, PrivateKeyDer};
+    let certs = CertificateDer::pem_file_iter(cert)
+        .and_then(|i| i.collect::<Result<Vec<_>, _>>())
+        .map_err(|e| anyhow::anyhow!("[live] tls_cert {}: {e}", cert.display()))?;
+    if certs.is_empty() {
+        anyhow::bail!("[live] tls_cert {}: no certificate in it", cert.display());
+    }
+    let key = PrivateKeyDer::from_pem_file(key)
+        .map_err(|e| anyhow::anyhow!("[live] tls_key {}: {e}", key.display()))?;
+    let provider = Arc::new(rustls::crypto::aws_lc_rs::default_provider());
+    let cfg = rustls::ServerConfig::builder_with_provider(provider)
+        .with_safe_default_protocol_versions()
+        .map_err(|e| anyhow::anyhow!("TLS set-up: {e}"))?
+        .with_no_client_auth()
+        .with_single_cert(certs, key)
+        .map_err(|e| anyhow::anyhow!("[live] tls_cert and tls_key do not go together: {e}"))?;
+    Ok(TlsAcceptor::from(Arc::new(cfg)))
+}
 
 /// Time a new connection has to send its WebSocket upgrade request.
 pub const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(5);
@@ -25,6 +55,8 @@ pub struct GateCounters {
     pub open: AtomicU64,
     pub refused_full: AtomicU64,
     pub handshake_timeouts: AtomicU64,
+    /// Connections whose TLS handshake failed (a plain `ws://` client among them).
+    pub tls_failures: AtomicU64,
 }
 
 pub struct Gate {
@@ -41,6 +73,7 @@ impl Gate {
         inner: std::net::SocketAddr,
         max_clients: usize,
         handshake_timeout: Duration,
+        tls: Option<TlsAcceptor>,
     ) -> anyhow::Result<Self> {
         let std_listener = std::net::TcpListener::bind(public)
             .map_err(|e| anyhow::anyhow!("live server on {public}: {e}; is the port in use?"))?;
@@ -61,7 +94,7 @@ impl Gate {
                     };
                     let slots = Arc::new(tokio::sync::Semaphore::new(max_clients.max(1)));
                     tokio::select! {
-                        _ = accept_loop(listener, inner, slots, c, handshake_timeout) => {}
+                        _ = accept_loop(listener, inner, slots, c, handshake_timeout, tls) => {}
                         _ = stop_rx => {}
                     }
                 });
@@ -96,6 +129,7 @@ async fn accept_loop(
     slots: Arc<tokio::sync::Semaphore>,
     c: Arc<GateCounters>,
     handshake_timeout: Duration,
+    tls: Option<TlsAcceptor>,
 ) {
     loop {
         let Ok((sock, _)) = listener.accept().await else {
@@ -108,10 +142,29 @@ async fn accept_loop(
             drop(sock);
             continue;
         };
-        let c = c.clone();
+        let (c, tls) = (c.clone(), tls.clone());
         tokio::spawn(async move {
             c.open.fetch_add(1, Ordering::Relaxed);
-            serve(sock, inner, &c, handshake_timeout).await;
+            let _ = sock.set_nodelay(true);
+            match tls {
+                None => serve(sock, inner, &c, handshake_timeout).await,
+                // The TLS handshake counts against the same deadline as the upgrade request.
+                Some(t) => {
+                    let t0 = tokio::time::Instant::now();
+                    match tokio::time::timeout(handshake_timeout, t.accept(sock)).await {
+                        Ok(Ok(s)) => {
+                            let left = handshake_timeout.saturating_sub(t0.elapsed());
+                            serve(s, inner, &c, left).await;
+                        }
+                        Ok(Err(_)) => {
+                            c.tls_failures.fetch_add(1, Ordering::Relaxed);
+                        }
+                        Err(_) => {
+                            c.handshake_timeouts.fetch_add(1, Ordering::Relaxed);
+                        }
+                    }
+                }
+            }
             c.open.fetch_sub(1, Ordering::Relaxed);
             drop(permit);
         });
@@ -119,13 +172,12 @@ async fn accept_loop(
 }
 
 /// Wait for the complete upgrade request, then join the client to the SDK's server.
-async fn serve(
-    mut sock: tokio::net::TcpStream,
+async fn serve<S: AsyncRead + AsyncWrite + Unpin>(
+    mut sock: S,
     inner: std::net::SocketAddr,
     c: &GateCounters,
     handshake_timeout: Duration,
 ) {
-    let _ = sock.set_nodelay(true);
     let mut req = Vec::with_capacity(1024);
     let got = tokio::time::timeout(handshake_timeout, async {
         let mut buf = [0u8; 2048];

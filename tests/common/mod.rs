@@ -1,6 +1,7 @@
 //! Helpers shared by the integration test binaries.
 #![allow(dead_code)]
 
+pub mod certs;
 pub mod mosquitto;
 pub mod proxy;
 pub mod s3;

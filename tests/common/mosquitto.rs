@@ -38,90 +38,13 @@ fn free_port() -> u16 {
         .port()
 }
 
-fn openssl(dir: &Path, args: &[&str]) {
-    let out = Command::new("openssl")
-        .args(args)
-        .current_dir(dir)
-        .output()
-        .expect("openssl (apt install openssl)");
-    assert!(
-        out.status.success(),
-        "openssl {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-}
-
-/// `NAME.key` and `NAME.pem` signed by the CA in `dir`, for `cn` (and `san`).
-fn signed_cert(dir: &Path, name: &str, cn: &str, san: Option<&str>) {
-    let (key, csr, pem) = (
-        format!("{name}.key"),
-        format!("{name}.csr"),
-        format!("{name}.pem"),
-    );
-    let subj = format!("/CN={cn}");
-    openssl(
-        dir,
-        &[
-            "req", "-newkey", "rsa:2048", "-nodes", "-keyout", &key, "-out", &csr, "-subj", &subj,
-        ],
-    );
-    let ext = format!("{name}.ext");
-    std::fs::write(
-        dir.join(&ext),
-        match san {
-            Some(s) => format!("subjectAltName={s}\n"),
-            None => "extendedKeyUsage=clientAuth\n".to_string(),
-        },
-    )
-    .unwrap();
-    openssl(
-        dir,
-        &[
-            "x509",
-            "-req",
-            "-in",
-            &csr,
-            "-CA",
-            "ca.pem",
-            "-CAkey",
-            "ca.key",
-            "-CAcreateserial",
-            "-days",
-            "2",
-            "-sha256",
-            "-extfile",
-            &ext,
-            "-out",
-            &pem,
-        ],
-    );
-}
-
 impl Mosquitto {
     /// Certificates, users, ACL and config in `dir`; the broker started and answering.
     pub fn start(dir: &Path) -> Self {
-        std::fs::create_dir_all(dir).unwrap();
-        openssl(
-            dir,
-            &[
-                "req",
-                "-x509",
-                "-newkey",
-                "rsa:2048",
-                "-nodes",
-                "-keyout",
-                "ca.key",
-                "-out",
-                "ca.pem",
-                "-days",
-                "2",
-                "-subj",
-                "/CN=roadlog test CA",
-            ],
-        );
-        signed_cert(dir, "server", "127.0.0.1", Some("IP:127.0.0.1"));
+        super::certs::test_ca(dir);
+        super::certs::signed_cert(dir, "server", "127.0.0.1", Some("IP:127.0.0.1"));
         for (u, _) in USERS {
-            signed_cert(dir, u, u, None);
+            super::certs::signed_cert(dir, u, u, None);
         }
         let pw = dir.join("passwd");
         std::fs::write(&pw, "").unwrap();

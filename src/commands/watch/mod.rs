@@ -22,9 +22,13 @@ use std::time::{Duration, Instant};
 
 #[derive(Debug, clap::Args)]
 pub struct WatchArgs {
-    /// The daemon's live view: ws://HOST:PORT, or just HOST:PORT.
+    /// The daemon's live view: ws://HOST:PORT (wss:// with `[live] tls_cert`), or just
+    /// HOST:PORT.
     #[arg(default_value = "ws://127.0.0.1:8765")]
     pub url: String,
+    /// For wss://: trust only the CA certificate(s) in this PEM file (default: the system's).
+    #[arg(long, value_name = "FILE")]
+    pub ca: Option<std::path::PathBuf>,
     /// Redraw at most this often, seconds.
     #[arg(long, default_value_t = 0.5)]
     pub interval_s: f64,
@@ -371,6 +375,9 @@ impl View {
 
 pub fn run(a: WatchArgs) -> anyhow::Result<u8> {
     let url = ws_client::live_url(&a.url).map_err(|e| anyhow::anyhow!("{e}"))?;
+    if a.ca.is_some() && !url.starts_with("wss://") {
+        anyhow::bail!("--ca is for a wss:// live view; {url} is not one");
+    }
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
@@ -404,7 +411,11 @@ async fn watch(url: String, a: WatchArgs) -> anyhow::Result<u8> {
     let mut sigint = signal(SignalKind::interrupt())?;
     let mut sigterm = signal(SignalKind::terminate())?;
     let result = loop {
-        let session = ws_client::session(&url, want, |e| {
+        let tls = match &a.ca {
+            Some(ca) => Some(ws_client::trusting(ca).map_err(|e| anyhow::anyhow!("{e}"))?),
+            None => None,
+        };
+        let session = ws_client::session_with(&url, tls, want, |e| {
             match e {
                 Event::Info(info) => {
                     // A new connection: nothing of the last one stays on screen.

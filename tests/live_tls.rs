@@ -94,7 +94,11 @@ fn wss_with_the_test_ca_is_served_and_plain_ws_is_refused() {
         .output()
         .unwrap();
     let screen = String::from_utf8_lossy(&w.stdout);
-    assert!(w.status.success(), "{screen}{}", String::from_utf8_lossy(&w.stderr));
+    assert!(
+        w.status.success(),
+        "{screen}{}",
+        String::from_utf8_lossy(&w.stderr)
+    );
     assert!(screen.contains("connected to roadlog"), "{screen}");
     // Python's ssl against the test CA, then the WebSocket upgrade over it.
     let port = url.rsplit(':').next().unwrap().trim_end_matches('/');

@@ -9,37 +9,6 @@ use std::path::{Path, PathBuf};
 use std::process::Output;
 use std::time::{Duration, Instant};
 
-/// Two demo sessions in `dir/rec`: one with a busy CAN bus split into a 7.8 MB file (two
-/// 5 MiB parts: multipart) and a 5.1 MB one (one PUT), one without CAN (0.24 MB).
-fn recordings(dir: &Path) -> Vec<PathBuf> {
-    let rec = dir.join("rec");
-    for extra in [
-        &[
-            "--duration",
-            "30s",
-            "--can-hz",
-            "8000",
-            "--max-file-mb",
-            "7",
-        ][..],
-        &["--duration", "20s"][..],
-    ] {
-        let out = bin()
-            .args(["demo", "--speedup", "max", "--quiet", "--no-live"])
-            .args(["--start-unix-s", "1765800000", "--out"])
-            .arg(&rec)
-            .args(extra)
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-    }
-    mcaps(&rec)
-}
-
 fn upload(cfg: &Path, inputs: &[&Path]) -> Output {
     bin()
         .arg("upload")
@@ -114,7 +83,7 @@ fn described(files: &[PathBuf]) -> Vec<(String, u64, String)> {
 fn every_file_lands_once_byte_identical_and_a_rerun_adds_nothing() {
     let t = tempfile::tempdir().unwrap();
     let s = SeaweedFs::start(&t.path().join("s3"));
-    let files = recordings(t.path());
+    let files = s3::recordings(t.path());
     assert_eq!(files.len(), 3);
     let want = described(&files);
     let cfg = s3::upload_config(t.path(), &s.endpoint(), "");
@@ -149,7 +118,7 @@ fn every_file_lands_once_byte_identical_and_a_rerun_adds_nothing() {
 fn a_different_file_under_a_used_name_keeps_both_objects() {
     let t = tempfile::tempdir().unwrap();
     let s = SeaweedFs::start(&t.path().join("s3"));
-    let files = recordings(t.path());
+    let files = s3::recordings(t.path());
     let small = files.last().unwrap().clone();
     let cfg = s3::upload_config(t.path(), &s.endpoint(), "");
     let o = upload(&cfg, &[&small]);
@@ -178,7 +147,7 @@ fn a_different_file_under_a_used_name_keeps_both_objects() {
 fn a_killed_multipart_upload_resumes_after_its_acknowledged_parts() {
     let t = tempfile::tempdir().unwrap();
     let s = SeaweedFs::start(&t.path().join("s3"));
-    let files = recordings(t.path());
+    let files = s3::recordings(t.path());
     let big = files[0].clone();
     assert!(big.metadata().unwrap().len() > 5 << 20);
     // 20 Mbit/s: the second 5 MiB part waits about 2 s behind the first.
@@ -232,7 +201,7 @@ fn a_killed_multipart_upload_resumes_after_its_acknowledged_parts() {
 fn wrong_credentials_and_a_missing_bucket_keep_the_file_and_exit_3() {
     let t = tempfile::tempdir().unwrap();
     let s = SeaweedFs::start(&t.path().join("s3"));
-    let files = recordings(t.path());
+    let files = s3::recordings(t.path());
     let small = files.last().unwrap().clone();
     let before = sha256(&small);
 
@@ -278,7 +247,7 @@ fn wrong_credentials_and_a_missing_bucket_keep_the_file_and_exit_3() {
 fn the_server_restarted_mid_upload_is_resumed_by_the_next_run() {
     let t = tempfile::tempdir().unwrap();
     let mut s = SeaweedFs::start(&t.path().join("s3"));
-    let files = recordings(t.path());
+    let files = s3::recordings(t.path());
     let cfg = s3::upload_config(t.path(), &s.endpoint(), "max_kbps = 20000\n");
     let rec = t.path().join("rec");
     let child = bin()
@@ -421,7 +390,7 @@ fn a_cut_link_fails_cleanly_and_the_next_run_sends_only_the_rest() {
     use std::sync::atomic::Ordering;
     let t = tempfile::tempdir().unwrap();
     let s = SeaweedFs::start(&t.path().join("s3"));
-    let files = recordings(t.path());
+    let files = s3::recordings(t.path());
     let big = files[0].clone();
     let size = big.metadata().unwrap().len();
     let proxy = Proxy::start(s.s3_port, Some(1_000_000));
@@ -478,7 +447,7 @@ fn a_cut_link_fails_cleanly_and_the_next_run_sends_only_the_rest() {
 fn moto_as_a_second_server_gets_every_file_once() {
     let t = tempfile::tempdir().unwrap();
     let m = s3::Moto::start();
-    let files = recordings(t.path());
+    let files = s3::recordings(t.path());
     let cfg = s3::upload_config(t.path(), &m.endpoint(), "");
     let rec = t.path().join("rec");
     let o = upload(&cfg, &[&rec]);

@@ -20,7 +20,7 @@ pub const STATUS_SCHEMA: &str = "roadlog.status/1";
 pub const MOVING_MPS: f64 = 0.5;
 
 /// The notices that are also MQTT events (component, kind).
-const EVENT_KINDS: [&str; 9] = [
+const EVENT_KINDS: [&str; 10] = [
     "fix_lost",
     "fix_regained",
     "write_error",
@@ -28,6 +28,7 @@ const EVENT_KINDS: [&str; 9] = [
     "file_uploaded",
     "upload_failed",
     "deleted_for_free_space",
+    "low_disk_space",
     "deleted_not_uploaded",
     "open_failed",
 ];

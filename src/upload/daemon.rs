@@ -93,6 +93,8 @@ struct State {
     uploaded_bytes: u64,
     failures: u64,
     deleted_for_space: u64,
+    /// Below `min_free_gb` with nothing uploaded left to delete (told once until it clears).
+    low_disk_told: bool,
     last_success: Option<Instant>,
     last_error: String,
 }
@@ -263,7 +265,10 @@ impl Worker {
         for p in uploaded {
             match crate::storage::folder::free_bytes(&self.dir) {
                 Some(free) if free < self.min_free => {}
-                _ => return,
+                _ => {
+                    self.state.low_disk_told = false;
+                    return;
+                }
             }
             let len = p.metadata().map(|m| m.len()).unwrap_or(0);
             if std::fs::remove_file(&p).is_ok() {
@@ -275,6 +280,24 @@ impl Worker {
                     format!("{} ({len} bytes; uploaded and verified)", p.display()),
                 );
             }
+        }
+        // Still below: what is left waits for the link, and recording goes on.
+        if let Some(free) = crate::storage::folder::free_bytes(&self.dir)
+            && free < self.min_free
+            && !self.state.low_disk_told
+        {
+            self.state.low_disk_told = true;
+            self.event(
+                "low_disk_space",
+                format!(
+                    "{:.2} GB free, below min_free_gb {:.2}; nothing uploaded is left to delete; \
+                     {} file(s), {:.1} MB wait for the upload and are kept",
+                    free as f64 / 1e9,
+                    self.min_free as f64 / 1e9,
+                    self.state.queued_files,
+                    self.state.queued_bytes as f64 / 1e6
+                ),
+            );
         }
     }
 

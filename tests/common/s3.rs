@@ -240,3 +240,34 @@ pub fn upload_config(dir: &Path, endpoint: &str, extra: &str) -> PathBuf {
     .unwrap();
     cfg
 }
+
+/// Two demo sessions in `dir/rec`: one with a busy CAN bus split into a 7.8 MB file (two
+/// 5 MiB parts: multipart) and a 5.1 MB one (one PUT), one without CAN (0.24 MB).
+pub fn recordings(dir: &Path) -> Vec<PathBuf> {
+    let rec = dir.join("rec");
+    for extra in [
+        &[
+            "--duration",
+            "30s",
+            "--can-hz",
+            "8000",
+            "--max-file-mb",
+            "7",
+        ][..],
+        &["--duration", "20s"][..],
+    ] {
+        let out = super::bin()
+            .args(["demo", "--speedup", "max", "--quiet", "--no-live"])
+            .args(["--start-unix-s", "1765800000", "--out"])
+            .arg(&rec)
+            .args(extra)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+    super::mcaps(&rec)
+}

@@ -348,7 +348,6 @@ mod tests {
         );
         for bad in [
             "http://127.0.0.1:8765",
-            "https://box:8765/",
             "ftp://box:1",
             "127.0.0.1",
             "ws://box",

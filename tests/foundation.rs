@@ -227,8 +227,11 @@ fn rotation_by_size_and_duration_has_no_gap_and_no_duplicate() {
         let mut last_seq: std::collections::HashMap<String, u32> = Default::default();
         let mut last_time: std::collections::HashMap<String, u64> = Default::default();
         let mut fixes = 0;
-        for f in &files {
-            python_check(f, &[]);
+        for (i, f) in files.iter().enumerate() {
+            // A rotation just before the end leaves the last file only the session's closing
+            // messages (final status, analyses, report): seen in CI with 11 files of 1.5 MB.
+            let last = i + 1 == files.len();
+            python_check(f, if last { &["--gnss-optional"] } else { &[] });
             for m in read_messages(f) {
                 let prev = last_seq.insert(m.topic.clone(), m.sequence).unwrap_or(0);
                 assert_eq!(

@@ -284,4 +284,28 @@ mod tests {
         let can = Payload::CanFrame(Default::default());
         assert!(!wanted(&can));
     }
+
+    #[test]
+    fn an_accepted_coast_down_set_is_one_event_with_its_fit() {
+        let set = |accepted: bool| {
+            let s: crate::core::results::CoastSet = serde_json::from_value(json!({
+                "candidates": 4, "valid_runs": 4, "pairs": 2, "paired": true,
+                "f0_n": 60.0, "f2_n_per_mps2": 0.4, "crr": 0.015, "cd": 0.9,
+                "accepted": accepted, "rule": "precision 1.8 % <= 2 %"
+            }))
+            .unwrap();
+            Envelope::at(0, Payload::Analysis(Output::CoastSet(Box::new(s))))
+        };
+        let mut s = Summary::default();
+        assert_eq!(s.update(&set(false)), None);
+        let ev = s
+            .update(&set(true))
+            .expect("an event when the set is accepted");
+        assert_eq!(ev["kind"], "coastdown_accepted");
+        assert_eq!(ev["fit"]["crr"], 0.015);
+        assert_eq!(s.update(&set(true)), None, "one event per accepted set");
+        let m = s.message(0);
+        assert_eq!(m["coastdown"]["accepted_sets"], 1);
+        assert_eq!(m["coastdown"]["set"]["cd"], 0.9);
+    }
 }

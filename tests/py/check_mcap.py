@@ -2,9 +2,12 @@
 """Independent check of a finished roadlog MCAP file with the official Python reader.
 
 Usage: check_mcap.py FILE [--expect-topic T ...] [--gnss-rate HZ] [--may-be-empty]
+                     [--gnss-optional]
 
 --may-be-empty: a file cut short right after it was opened (a kill at start) may hold no
 messages; it must still be a valid, fully readable file.
+--gnss-optional: a file that may hold no fix (the last of a rotated session can hold only
+the session's closing messages: the final status, analyses and report).
 Prints a JSON summary on stdout; exits non-zero with a reason when a check fails.
 """
 import argparse
@@ -48,6 +51,7 @@ def main():
     ap.add_argument("--expect-topic", action="append", default=[])
     ap.add_argument("--gnss-rate", type=float, default=None)
     ap.add_argument("--may-be-empty", action="store_true")
+    ap.add_argument("--gnss-optional", action="store_true")
     a = ap.parse_args()
     with open(a.file, "rb") as f:
         r = make_reader(f, validate_crcs=True,
@@ -69,7 +73,7 @@ def main():
             if t not in topics:
                 fail(f"topic {t} missing; have {sorted(topics)}")
         fix = topics.get("/gnss/fix")
-        if fix is None and not a.may_be_empty:
+        if fix is None and not (a.may_be_empty or a.gnss_optional):
             fail("no /gnss/fix channel")
         if fix is not None and summary.schemas[fix.schema_id].name != "foxglove.LocationFix":
             fail("/gnss/fix schema is not foxglove.LocationFix")

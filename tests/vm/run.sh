@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The real-kernel CAN test: boots Debian's kernel under qemu (software emulation; KVM hangs
-# here) with a busybox initramfs carrying a static build of examples/vm_can_check.rs, which
-# creates vcan0 and drives roadlog's CAN source; then checks its result with tests/can_vm.rs.
+# here) with a busybox initramfs carrying the host build of examples/vm_can_check.rs (and its
+# glibc), which creates vcan0 and drives roadlog's CAN source; then checks its result with tests/can_vm.rs.
 #
 #   tests/vm/run.sh      (needs: qemu-system-x86, busybox-static, cpio; apt access for the kernel)
 set -euo pipefail
@@ -19,16 +19,23 @@ if [ ! -f vmlinuz ]; then
 fi
 mods=$(find kroot/lib/modules -name can.ko -o -name can-raw.ko -o -name can-dev.ko -o -name vcan.ko)
 
-echo "vm: building the static guest binary"
-(cd "$root" && RUSTFLAGS="-C target-feature=+crt-static" cargo build --release --quiet \
-    --example vm_can_check --target x86_64-unknown-linux-gnu)
-bin="$root/target/x86_64-unknown-linux-gnu/release/examples/vm_can_check"
+# The guest runs the host's build of the example (`cargo test` has built it already) with the
+# host's glibc beside it in the initramfs: a static (crt-static) build would compile every
+# dependency again for another target, which cost CI 19 minutes.
+echo "vm: building the guest binary"
+(cd "$root" && cargo build --release --quiet --example vm_can_check)
+bin="$root/target/release/examples/vm_can_check"
 
 rm -rf initrd && mkdir -p initrd/{bin,dev,proc,sys,tmp,mods}
 cp /bin/busybox initrd/bin/
 for a in sh mount mkdir insmod poweroff echo cat sleep; do ln -s busybox "initrd/bin/$a"; done
 for m in $mods; do cp "$m" initrd/mods/; done
 cp "$bin" initrd/vm_can_check
+# Its shared libraries (the dynamic loader and glibc), at the paths it looks them up.
+for lib in $(ldd "$bin" | grep -o '/[^ ]*'); do
+    mkdir -p "initrd$(dirname "$lib")"
+    cp -L "$lib" "initrd$lib"
+done
 cat > initrd/init <<'INIT'
 #!/bin/sh
 mount -t proc proc /proc

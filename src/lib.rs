@@ -4,6 +4,7 @@
 
 pub mod commands;
 pub mod config;
+pub mod lake;
 pub mod mqtt;
 pub mod offline;
 pub mod os;

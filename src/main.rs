@@ -87,6 +87,16 @@ enum Command {
         after_help = "Reference: docs/commands.md#upload (in the source tree and on the project page)"
     )]
     Upload(commands::upload::UploadArgs),
+    /// The lake's derived Parquet tables of recordings (a folder or s3://BUCKET/PREFIX).
+    #[command(
+        after_help = "Reference: docs/fleet-lake.md (in the source tree and on the project page)"
+    )]
+    Index(commands::index::IndexArgs),
+    /// Fleet figures from a lake's derived tables.
+    #[command(
+        after_help = "Reference: docs/fleet-lake.md (in the source tree and on the project page)"
+    )]
+    Fleet(commands::fleet::FleetArgs),
 }
 
 fn init_logging(quiet: bool) {
@@ -116,7 +126,12 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     if !matches!(
         &cli.command,
-        Command::Run(_) | Command::Demo(_) | Command::Watch(_) | Command::Upload(_)
+        Command::Run(_)
+            | Command::Demo(_)
+            | Command::Watch(_)
+            | Command::Upload(_)
+            | Command::Index(_)
+            | Command::Fleet(_)
     ) {
         // Offline commands end quietly when their reader goes away (`| head`), like other
         // Unix tools: Rust ignores SIGPIPE, and `println!` then panics on EPIPE. The daemon,
@@ -143,6 +158,8 @@ fn main() -> ExitCode {
         Command::Watch(a) => commands::watch::run(a),
         Command::CheckConfig(a) => commands::check_config::run(a),
         Command::Upload(a) => commands::upload::run(a),
+        Command::Index(a) => commands::index::run(a),
+        Command::Fleet(a) => commands::fleet::run(a),
     };
     if std::env::var_os("ROADLOG_PRINT_PEAK_RSS").is_some() {
         // For tests and benchmarks: this process's own peak, which a parent's wait4(2)

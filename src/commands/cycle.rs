@@ -39,9 +39,16 @@ pub enum CycleCmd {
 
 #[derive(Debug, clap::Args)]
 pub struct BuildArgs {
-    /// Recorded MCAP files (any number of sessions and vehicles).
+    /// Recorded MCAP files (any number of sessions and vehicles), or one lake (a folder
+    /// or `s3://BUCKET/PREFIX`, with or without `/derived`): its `microtrips` and
+    /// `trace_1hz` tables.
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
+    /// A lake's vehicles and days to take.
+    #[command(flatten)]
+    pub lake: super::fleet::LakeFilterArgs,
+    #[command(flatten)]
+    pub s3: crate::lake::store::S3Args,
     /// Folder for the cycle and its tables (created if missing).
     #[arg(long)]
     pub out: PathBuf,
@@ -108,9 +115,32 @@ fn print_side_by_side(b: &Built, cfg: &CycleConfig) {
     }
 }
 
+/// The one lake among the inputs, if they are one.
+fn lake_input(files: &[PathBuf]) -> Option<String> {
+    let [f] = files else { return None };
+    let s = f.to_string_lossy().into_owned();
+    let root = PathBuf::from(super::fleet::lake_root(&s));
+    (crate::lake::store::is_url(&s) || root.join("derived").is_dir()).then_some(s)
+}
+
+/// The micro-trips a lake offers, and from how many recordings.
+fn lake_trips(a: &BuildArgs, lake: &str) -> anyhow::Result<(Vec<Trip>, usize)> {
+    let place = crate::lake::store::open(&super::fleet::lake_root(lake), &a.s3, false)?;
+    let f = a.lake.filter()?;
+    let rt = crate::lake::read::runtime()?;
+    rt.block_on(crate::lake::trips::lake_trips(&place, &f))
+}
+
 fn build(a: BuildArgs) -> anyhow::Result<u8> {
-    for f in &a.files {
-        anyhow::ensure!(f.is_file(), "{}: no such file", f.display());
+    let lake = lake_input(&a.files);
+    if lake.is_none() {
+        anyhow::ensure!(
+            a.lake.vehicles.is_empty() && a.lake.from.is_none() && a.lake.to.is_none(),
+            "--vehicles, --from and --to choose from a lake; give one lake (a folder with derived/ or s3://…) instead of files"
+        );
+        for f in &a.files {
+            anyhow::ensure!(f.is_file(), "{}: no such file", f.display());
+        }
     }
     let mut cfg = match &a.setup.config {
         Some(c) => Config::load(c)?.cycle,
@@ -122,8 +152,17 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
     }
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("{}: cannot create the output folder", a.out.display()))?;
-    let groups = sessions(&a.files);
-    let (trips, lossy) = offered_trips(&a, &groups)?;
+    let (trips, lossy, sessions_read) = match &lake {
+        Some(l) => {
+            let (t, n) = lake_trips(&a, l)?;
+            (t, false, n)
+        }
+        None => {
+            let groups = sessions(&a.files);
+            let (t, lossy) = offered_trips(&a, &groups)?;
+            (t, lossy, groups.len())
+        }
+    };
     let Some(b) = cycle_build::build(&trips, &cfg, a.duration, a.seed) else {
         bail!("no drive-cycle micro-trip in the input (a GNSS speed with stops is needed)");
     };
@@ -134,7 +173,7 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
     let doc = json!({
         "seed": b.seed,
         "target_s": b.target_s,
-        "sessions": groups.len(),
+        "sessions": sessions_read,
         "offered_microtrips": trips.len(),
         "candidates": b.candidates,
         "improvements_kept": b.improvements_kept,
@@ -157,7 +196,7 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
         "cycle: {} of {} micro-trips from {} session(s), {:.1} min, {:.2} km (target {:.1} min; seed {}, {} candidates, criterion {:.4} from {:.4})",
         b.chosen.len(),
         trips.len(),
-        groups.len(),
+        sessions_read,
         b.cycle.duration_s / 60.0,
         b.cycle.distance_km,
         a.duration / 60.0,

@@ -62,6 +62,9 @@ pub struct Analysis {
     /// With [`Collect::traces`]: each coast-down run's samples and the power per second.
     pub coast_traces: Vec<RunTrace>,
     pub power_1hz: Vec<PowerSecond>,
+    /// With [`Collect::traces`]: the first fix's position in each second since the origin
+    /// (second, latitude °, longitude °, East-positive).
+    pub position_1hz: Vec<(i64, f64, f64)>,
 }
 
 /// What one file contributed: where each number of a report came from.
@@ -157,6 +160,7 @@ pub fn analyze_files_with(
         collect,
         scope,
         unfinished: vec![],
+        positions: vec![],
     };
     if collect.traces {
         run.analyses = run.analyses.with_traces();
@@ -185,6 +189,7 @@ struct Run<'a> {
     compare: bool,
     collect: &'a Collect<'a>,
     scope: CheckScope,
+    positions: Vec<(i64, f64, f64)>,
     unfinished: Vec<(PathBuf, String)>,
 }
 
@@ -268,9 +273,22 @@ impl Run<'_> {
             Payload::CanSignals(_) => span.can_signal_messages += 1,
             _ => {}
         }
+        let position = match &env.payload {
+            Payload::Gnss(f) if self.collect.traces && f.has_solution() => f
+                .latitude_deg
+                .zip(f.longitude_deg)
+                .map(|p| (crate::core::analysis::fix_time_s(&env, f), p)),
+            _ => None,
+        };
         match env.payload {
             Payload::Analysis(o) => self.cmp.recorded(o),
             _ => self.analyses.on_envelope(&env, &mut self.out),
+        }
+        if let (Some((t, (lat, lon))), Some(o)) = (position, self.analyses.origin_s()) {
+            let sec = (t - o).floor() as i64;
+            if self.positions.last().is_none_or(|&(l, _, _)| l < sec) {
+                self.positions.push((sec, lat, lon));
+            }
         }
         self.collect_power();
         if self.compare {
@@ -331,6 +349,7 @@ impl Run<'_> {
             origin_s: a.origin_s(),
             coast_traces: a.coast_traces().to_vec(),
             power_1hz: self.per_second.seconds,
+            position_1hz: self.positions,
         }
     }
 }

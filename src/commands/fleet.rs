@@ -1,0 +1,180 @@
+//! `roadlog fleet summary LAKE [--json]`: per vehicle and over the fleet, from the lake's
+//! derived tables (a folder or `s3://BUCKET/PREFIX`, with or without the `/derived`).
+
+use crate::lake::read::{Filter, read_table, runtime};
+use crate::lake::store::{S3Args, open};
+use crate::lake::summary::{Fleet, Tables, summarize};
+
+#[derive(Debug, clap::Args)]
+pub struct FleetArgs {
+    #[command(subcommand)]
+    pub cmd: FleetCmd,
+}
+
+#[derive(Debug, clap::Subcommand)]
+pub enum FleetCmd {
+    /// Days, km, hours, micro-trips, class shares, RMS power, Crr/Cd per vehicle; fleet
+    /// percentiles of daily distance and energy.
+    Summary(SummaryArgs),
+}
+
+/// Which part of a lake to read.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct LakeFilterArgs {
+    /// Only these vehicles (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub vehicles: Vec<String>,
+    /// From this UTC day (`YYYY-MM-DD`, inclusive).
+    #[arg(long)]
+    pub from: Option<String>,
+    /// To this UTC day (inclusive).
+    #[arg(long)]
+    pub to: Option<String>,
+}
+
+impl LakeFilterArgs {
+    pub fn filter(&self) -> anyhow::Result<Filter> {
+        for d in self.from.iter().chain(&self.to) {
+            anyhow::ensure!(
+                chrono::NaiveDate::parse_from_str(d, "%Y-%m-%d").is_ok(),
+                "`{d}` is not a day; use YYYY-MM-DD"
+            );
+        }
+        Ok(Filter {
+            vehicles: self.vehicles.clone(),
+            from: self.from.clone(),
+            to: self.to.clone(),
+        })
+    }
+}
+
+#[derive(Debug, clap::Args)]
+pub struct SummaryArgs {
+    /// The lake: a folder or `s3://BUCKET/PREFIX` (its `derived/` tables are read).
+    pub lake: String,
+    #[command(flatten)]
+    pub filter: LakeFilterArgs,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub s3: S3Args,
+}
+
+/// The lake's root from what the user wrote (`…/derived` is accepted too).
+pub fn lake_root(s: &str) -> String {
+    let t = s.trim_end_matches('/');
+    t.strip_suffix("/derived")
+        .or_else(|| (t == "derived").then_some("."))
+        .unwrap_or(t)
+        .to_string()
+}
+
+/// The fleet summary of a lake.
+pub fn fleet_summary(lake: &str, s3: &S3Args, f: &Filter) -> anyhow::Result<Fleet> {
+    let place = open(&lake_root(lake), s3, false)?;
+    let rt = runtime()?;
+    let tables = rt.block_on(async {
+        let (recordings, microtrips, power, coastdown_sets) = futures_util::try_join!(
+            read_table(&place, "recordings", f),
+            read_table(&place, "microtrips", f),
+            read_table(&place, "power", f),
+            read_table(&place, "coastdown_sets", f),
+        )?;
+        anyhow::Ok(Tables {
+            recordings,
+            microtrips,
+            power,
+            coastdown_sets,
+        })
+    })?;
+    anyhow::ensure!(
+        !tables.recordings.is_empty(),
+        "{lake}: no derived/recordings tables (run `roadlog index RECORDINGS --out {lake}` first)"
+    );
+    Ok(summarize(&tables))
+}
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.map_or("-".into(), |v| format!("{v:.digits$}"))
+}
+
+fn print(f: &Fleet) {
+    println!(
+        "fleet: {} vehicle(s), {} vehicle-day(s), {} recording(s), {:.1} km, {:.1} h, {} micro-trips",
+        f.vehicles.len(),
+        f.vehicle_days,
+        f.recordings,
+        f.distance_km,
+        f.hours,
+        f.microtrips
+    );
+    let shares: Vec<String> = f
+        .class_shares
+        .iter()
+        .map(|(k, v)| format!("{k} {:.1} %", 100.0 * v))
+        .collect();
+    println!("  class shares (time): {}", shares.join(", "));
+    let s = |x: &crate::lake::summary::Spread, d| {
+        format!(
+            "p50 {} p95 {} max {}",
+            opt(x.p50, d),
+            opt(x.p95, d),
+            opt(x.max, d)
+        )
+    };
+    println!("  daily distance km:     {}", s(&f.daily_distance_km, 1));
+    println!("  daily battery kWh:     {}", s(&f.daily_battery_kwh, 2));
+    println!(
+        "  daily battery Wh/km:   {}",
+        s(&f.daily_battery_wh_per_km, 1)
+    );
+    println!(
+        "{:<14} {:>4} {:>9} {:>7} {:>6} {:>7} {:>7} {:>8} {:>18} {:>18}",
+        "vehicle",
+        "days",
+        "km",
+        "hours",
+        "trips",
+        "rms kW",
+        "rms+ kW",
+        "Wh/km",
+        "Crr ± 95 %",
+        "Cd ± 95 %"
+    );
+    for v in &f.vehicles {
+        let pm = |x: Option<f64>, ci: Option<f64>, d| match x {
+            Some(_) => format!("{} ± {}", opt(x, d), opt(ci, d)),
+            None => "-".into(),
+        };
+        println!(
+            "{:<14} {:>4} {:>9.1} {:>7.2} {:>6} {:>7} {:>7} {:>8} {:>18} {:>18}",
+            v.vehicle,
+            v.days,
+            v.distance_km,
+            v.hours,
+            v.microtrips,
+            opt(v.rms_kw, 2),
+            opt(v.rms_positive_kw, 2),
+            opt(v.battery_wh_per_km, 1),
+            pm(v.crr, v.crr_ci95, 4),
+            pm(v.cd, v.cd_ci95, 3)
+        );
+    }
+}
+
+fn summary(a: SummaryArgs) -> anyhow::Result<u8> {
+    let f = fleet_summary(&a.lake, &a.s3, &a.filter.filter()?)?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&f)?);
+    } else {
+        print(&f);
+    }
+    Ok(0)
+}
+
+pub fn run(a: FleetArgs) -> anyhow::Result<u8> {
+    match a.cmd {
+        FleetCmd::Summary(s) => summary(s),
+    }
+}

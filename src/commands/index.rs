@@ -1,0 +1,204 @@
+//! `roadlog index RECORDINGS... --out DIR|s3://BUCKET/PREFIX`: the lake's derived tables of
+//! existing recordings (local files or folders, or `s3://…/raw/…` objects), every core at
+//! work: each worker analyses one recording at a time and puts its parts.
+
+use crate::lake::index::{Indexed, parts, put_parts, recording_of, sweep_staging};
+use crate::lake::store::{Place, S3Args, is_url, open};
+use anyhow::Context;
+use object_store::ObjectStoreExt;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+
+#[derive(Debug, clap::Args)]
+pub struct IndexArgs {
+    /// MCAP files, folders of them, or `s3://BUCKET/PREFIX` (every `.mcap` object under it).
+    #[arg(required = true)]
+    pub inputs: Vec<String>,
+    /// The lake: a folder or `s3://BUCKET/PREFIX` (parts go under `derived/`).
+    #[arg(long)]
+    pub out: String,
+    /// The vehicle's name in the partitions (default: the raw key's `vehicle=`, the recorded
+    /// config's `vehicle_id`, else the recording's host name).
+    #[arg(long)]
+    pub vehicle: Option<String>,
+    /// Recordings analysed at once (default: every core).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Print one JSON array of what was written.
+    #[arg(long)]
+    pub json: bool,
+    #[command(flatten)]
+    pub s3: S3Args,
+}
+
+/// One recording to index: a local file, or an object fetched to a temporary file first.
+#[derive(Clone)]
+enum Input {
+    File(PathBuf),
+    Object(Place, object_store::path::Path),
+}
+
+fn mcap_files(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
+    let mut entries: Vec<_> = std::fs::read_dir(dir)?
+        .flatten()
+        .map(|e| e.path())
+        .collect();
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            mcap_files(&p, out)?;
+        } else if p.extension().is_some_and(|e| e == "mcap") {
+            out.push(p);
+        }
+    }
+    Ok(())
+}
+
+async fn inputs(a: &IndexArgs) -> anyhow::Result<Vec<Input>> {
+    use futures_util::StreamExt;
+    let mut out = vec![];
+    for s in &a.inputs {
+        if is_url(s) {
+            let place = open(s, &a.s3, false)?;
+            let under = (!place.prefix.is_empty()).then(|| place.key(""));
+            let mut list = place.store.list(under.as_ref());
+            let mut keys = vec![];
+            while let Some(m) = list.next().await {
+                let m = m.map_err(|e| anyhow::anyhow!("{s}: cannot list: {e}"))?;
+                if m.location.as_ref().ends_with(".mcap") {
+                    keys.push(m.location);
+                }
+            }
+            keys.sort();
+            out.extend(keys.into_iter().map(|k| Input::Object(place.clone(), k)));
+        } else {
+            let p = PathBuf::from(s);
+            if p.is_dir() {
+                let mut files = vec![];
+                mcap_files(&p, &mut files).with_context(|| format!("{s}: cannot list"))?;
+                out.extend(files.into_iter().map(Input::File));
+            } else {
+                anyhow::ensure!(p.is_file(), "{s}: no such file or folder");
+                out.push(Input::File(p));
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// A temporary file that is removed when dropped.
+struct TempFile(PathBuf);
+impl Drop for TempFile {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_file(&self.0);
+    }
+}
+
+/// Index one input: analyse, encode, put.
+fn index_one(
+    rt: &tokio::runtime::Handle,
+    lake: &Place,
+    input: &Input,
+    a: &IndexArgs,
+    cycle: &crate::core::analysis::cycle_build::CycleConfig,
+) -> anyhow::Result<Indexed> {
+    let (_temp, path, shown) = match input {
+        Input::File(p) => (None, p.clone(), p.display().to_string()),
+        Input::Object(place, key) => {
+            let bytes = rt
+                .block_on(async { place.store.get(key).await?.bytes().await })
+                .map_err(|e| anyhow::anyhow!("{}: cannot fetch {key}: {e}", place.shown))?;
+            let name = format!(
+                "roadlog-index-{}-{}.mcap",
+                std::process::id(),
+                crate::lake::index::safe_name(key.as_ref())
+            );
+            let tmp = std::env::temp_dir().join(name);
+            std::fs::write(&tmp, &bytes)
+                .with_context(|| format!("{}: cannot write a temporary copy", tmp.display()))?;
+            (Some(TempFile(tmp.clone())), tmp, key.to_string())
+        }
+    };
+    let rec = recording_of(&path, &shown, a.vehicle.as_deref())?;
+    let (objects, done) = parts(&path, &rec, cycle).with_context(|| shown.clone())?;
+    rt.block_on(put_parts(lake, objects))?;
+    Ok(done)
+}
+
+pub fn run(a: IndexArgs) -> anyhow::Result<u8> {
+    let rt = crate::lake::read::runtime()?;
+    let lake = open(&a.out, &a.s3, true)?;
+    if let Some(dir) = &lake.local {
+        let n = sweep_staging(dir);
+        if n > 0 {
+            eprintln!("roadlog: removed {n} staging file(s) an interrupted index left");
+        }
+    }
+    let todo = rt.block_on(inputs(&a))?;
+    anyhow::ensure!(!todo.is_empty(), "no .mcap recording in the inputs");
+    let cycle = crate::core::analysis::cycle_build::CycleConfig::default();
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
+        .clamp(1, todo.len());
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: Mutex<Vec<(usize, anyhow::Result<Indexed>)>> = Mutex::new(vec![]);
+    std::thread::scope(|s| {
+        for _ in 0..jobs {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(input) = todo.get(i) else { break };
+                    let r = index_one(rt.handle(), &lake, input, &a, &cycle);
+                    if let Ok(mut v) = results.lock() {
+                        v.push((i, r));
+                    }
+                }
+            });
+        }
+    });
+    let mut results = results.into_inner().unwrap_or_default();
+    results.sort_by_key(|r| r.0);
+    let (mut done, mut failed, mut lossy) = (vec![], 0, false);
+    for (_, r) in results {
+        match r {
+            Ok(d) => {
+                lossy |= !d.problems.is_empty();
+                for p in &d.problems {
+                    eprintln!(
+                        "roadlog: warning: {}: {p}; indexed what could be read",
+                        d.recording
+                    );
+                }
+                done.push(d);
+            }
+            Err(e) => {
+                failed += 1;
+                eprintln!("roadlog: error: {e:#}");
+            }
+        }
+    }
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&done)?);
+    } else {
+        for d in &done {
+            let rows: Vec<String> = d.rows.iter().map(|(t, n)| format!("{t} {n}")).collect();
+            println!(
+                "indexed {} (vehicle={}, date={}): {}; {} bytes",
+                d.recording,
+                d.vehicle,
+                d.date,
+                rows.join(", "),
+                d.bytes
+            );
+        }
+        println!("{} recording(s) into {}", done.len(), lake.shown);
+    }
+    Ok(if failed > 0 {
+        1
+    } else if lossy {
+        super::EXIT_LOSSY
+    } else {
+        0
+    })
+}

@@ -1,0 +1,182 @@
+//! Indexing recordings into the lake: each MCAP file is analysed on its own (the same
+//! analyses as `analyze`), its tables are encoded and put under
+//! `PREFIX/derived/<table>/vehicle=ID/date=YYYY-MM-DD/<recording>.parquet`.
+//!
+//! **No duplicates, no partial rows.** A part's key is made from the recording alone, so
+//! re-indexing replaces it. Each part is put whole (an S3 PUT is atomic; the local store
+//! writes a staging file and renames it), and the `recordings` part goes last: a recording
+//! with a `recordings` row has all its parts. Staging files an interrupted local run left
+//! behind are removed before the next run writes.
+
+use super::store::Place;
+use super::tables::{Recording, TABLES, tables};
+use crate::core::analysis::cycle_build::CycleConfig;
+use crate::offline::session::{Collect, analyze_files_with};
+use crate::storage::metadata;
+use crate::storage::read::read_metadata;
+use anyhow::Context;
+use object_store::ObjectStoreExt;
+use std::path::Path;
+
+/// The object key of a recording's part of `table` (under the lake's prefix).
+pub fn part_key(table: &str, rec: &Recording) -> String {
+    format!(
+        "derived/{table}/vehicle={}/date={}/{}.parquet",
+        rec.vehicle, rec.date, rec.recording
+    )
+}
+
+/// `vehicle=ID` and `date=D` in a path or key, if any.
+pub fn partition_of(path: &str, name: &str) -> Option<String> {
+    let head = format!("{name}=");
+    path.split('/')
+        .find_map(|p| p.strip_prefix(&head))
+        .map(str::to_string)
+}
+
+/// The vehicle of a recording: `--vehicle`, its raw key's `vehicle=`, the recorded config's
+/// `[upload]` or `[mqtt]` `vehicle_id`, its host name, else `unknown`.
+fn vehicle_of(path: &Path, shown: &str, m: &std::collections::BTreeMap<String, String>) -> String {
+    if let Some(v) = partition_of(shown, "vehicle") {
+        return v;
+    }
+    let from_config = m
+        .get(metadata::CONFIG)
+        .and_then(|t| t.parse::<toml::Table>().ok())
+        .and_then(|t| {
+            ["upload", "mqtt"]
+                .iter()
+                .find_map(|s| t.get(*s)?.get("vehicle_id")?.as_str().map(str::to_string))
+        });
+    let v = from_config
+        .or_else(|| m.get(metadata::HOST).cloned())
+        .unwrap_or_else(|| "unknown".into());
+    let _ = path;
+    safe_name(&v)
+}
+
+/// A partition value that is safe in a key and a hive path (no `/`, `=`, spaces).
+pub fn safe_name(s: &str) -> String {
+    let v: String = s
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || "-_.".contains(c) {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect();
+    if v.is_empty() { "unknown".into() } else { v }
+}
+
+/// What identifies `path` in the lake (`shown`: its raw object key, when it came from one).
+pub fn recording_of(path: &Path, shown: &str, vehicle: Option<&str>) -> anyhow::Result<Recording> {
+    let m = read_metadata(path).unwrap_or_default();
+    let name = Path::new(shown)
+        .file_name()
+        .or_else(|| path.file_name())
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "recording.mcap".into());
+    let stem = name.strip_suffix(".mcap").unwrap_or(&name).to_string();
+    let num = |k: &str| m.get(k).and_then(|v| v.parse::<i64>().ok());
+    Ok(Recording {
+        vehicle: vehicle.map_or_else(|| vehicle_of(path, shown, &m), safe_name),
+        date: partition_of(shown, "date")
+            .unwrap_or_else(|| crate::upload::key::recording_date(path)),
+        recording: safe_name(&stem),
+        file_name: name,
+        session: num(metadata::SESSION),
+        split: num(metadata::SPLIT),
+        host: m.get(metadata::HOST).cloned(),
+        software: m.get(metadata::SOFTWARE).cloned(),
+        sha256: crate::upload::transfer::sha256_file(path)
+            .with_context(|| format!("{}: cannot read", path.display()))?,
+        bytes: std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
+    })
+}
+
+/// What indexing one recording wrote.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Indexed {
+    pub recording: String,
+    pub vehicle: String,
+    pub date: String,
+    /// Rows per table.
+    pub rows: Vec<(String, usize)>,
+    pub bytes: u64,
+    /// Problems of the file (damage that was skipped).
+    pub problems: Vec<String>,
+}
+
+/// The encoded parts of one recording: `(key, Parquet bytes)` in [`TABLES`] order.
+pub fn parts(
+    path: &Path,
+    rec: &Recording,
+    cycle: &CycleConfig,
+) -> anyhow::Result<(Vec<(String, Vec<u8>)>, Indexed)> {
+    let a = analyze_files_with(
+        &[path.to_path_buf()],
+        None,
+        &Collect {
+            traces: true,
+            progress: None,
+        },
+    )?;
+    let mut out = vec![];
+    let mut rows = vec![];
+    let mut bytes = 0;
+    for (name, batch) in tables(&a, rec, cycle)? {
+        debug_assert!(TABLES.contains(&name));
+        let data = super::parquet_file::encode(&batch)?;
+        bytes += data.len() as u64;
+        rows.push((name.to_string(), batch.num_rows()));
+        out.push((part_key(name, rec), data));
+    }
+    let problems = a.unfinished.iter().map(|(_, p)| p.clone()).collect();
+    let done = Indexed {
+        recording: rec.recording.clone(),
+        vehicle: rec.vehicle.clone(),
+        date: rec.date.clone(),
+        rows,
+        bytes,
+        problems,
+    };
+    Ok((out, done))
+}
+
+/// Put the parts in order (`recordings` last).
+pub async fn put_parts(lake: &Place, parts: Vec<(String, Vec<u8>)>) -> anyhow::Result<()> {
+    for (key, data) in parts {
+        let k = lake.key(&key);
+        lake.store
+            .put(&k, object_store::PutPayload::from(data))
+            .await
+            .with_context(|| format!("{}: cannot write {k}", lake.shown))?;
+    }
+    Ok(())
+}
+
+/// Remove the staging files (`NAME#N`) an interrupted run left in a local lake.
+pub fn sweep_staging(dir: &Path) -> usize {
+    let mut removed = 0;
+    let mut stack = vec![dir.join("derived")];
+    while let Some(d) = stack.pop() {
+        let Ok(rd) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in rd.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else if p
+                .file_name()
+                .is_some_and(|n| n.to_string_lossy().contains('#'))
+                && std::fs::remove_file(&p).is_ok()
+            {
+                removed += 1;
+            }
+        }
+    }
+    removed
+}

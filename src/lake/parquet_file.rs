@@ -1,0 +1,29 @@
+//! One table part as a Parquet file: written whole into memory (a recording's tables are
+//! small: a day at 1 Hz is 86 400 rows) with zstd, read back from bytes.
+
+use arrow::array::RecordBatch;
+use parquet::arrow::ArrowWriter;
+use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
+use parquet::basic::{Compression, ZstdLevel};
+use parquet::file::properties::WriterProperties;
+
+/// The Parquet bytes of `batch` (zstd level 3, one row group).
+pub fn encode(batch: &RecordBatch) -> anyhow::Result<Vec<u8>> {
+    let props = WriterProperties::builder()
+        .set_compression(Compression::ZSTD(ZstdLevel::try_new(3)?))
+        .set_created_by(format!("roadlog {}", crate::VERSION))
+        .build();
+    let mut out = Vec::new();
+    let mut w = ArrowWriter::try_new(&mut out, batch.schema(), Some(props))?;
+    w.write(batch)?;
+    w.close()?;
+    Ok(out)
+}
+
+/// Every row of a Parquet file's bytes, as batches.
+pub fn decode(bytes: bytes::Bytes) -> anyhow::Result<Vec<RecordBatch>> {
+    let reader = ParquetRecordBatchReaderBuilder::try_new(bytes)?
+        .with_batch_size(64 * 1024)
+        .build()?;
+    Ok(reader.collect::<Result<Vec<_>, _>>()?)
+}

@@ -1,0 +1,101 @@
+//! Reading a table of the lake: its parts are listed under `derived/<table>/`, kept by the
+//! hive partition of their key (`--vehicles`, `--from`, `--to`), fetched and decoded
+//! several at a time (the fetches overlap, the decoding runs on every core).
+
+use super::columns::Read;
+use super::index::partition_of;
+use super::store::Place;
+use arrow::array::RecordBatch;
+use futures_util::StreamExt;
+use object_store::ObjectStoreExt;
+
+/// Which parts to read.
+#[derive(Debug, Clone, Default)]
+pub struct Filter {
+    /// Only these vehicles (empty: all).
+    pub vehicles: Vec<String>,
+    /// Days from and to (inclusive, `YYYY-MM-DD`).
+    pub from: Option<String>,
+    pub to: Option<String>,
+}
+
+impl Filter {
+    pub fn keeps(&self, vehicle: &str, date: &str) -> bool {
+        (self.vehicles.is_empty() || self.vehicles.iter().any(|v| v == vehicle))
+            && self.from.as_deref().is_none_or(|f| date >= f)
+            && self.to.as_deref().is_none_or(|t| date <= t)
+    }
+}
+
+/// One part of a table: its partition and rows.
+pub struct Part {
+    pub vehicle: String,
+    pub date: String,
+    pub batches: Vec<RecordBatch>,
+}
+
+impl Part {
+    pub fn rows(&self) -> usize {
+        self.batches.iter().map(|b| b.num_rows()).sum()
+    }
+    /// Each batch as typed columns.
+    pub fn reads(&self) -> impl Iterator<Item = Read<'_>> {
+        self.batches.iter().map(Read)
+    }
+}
+
+/// The parts of `table` the filter keeps, sorted by vehicle, day and key.
+pub async fn read_table(lake: &Place, table: &str, f: &Filter) -> anyhow::Result<Vec<Part>> {
+    let dir = lake.key(&format!("derived/{table}"));
+    let mut keys = vec![];
+    let mut list = lake.store.list(Some(&dir));
+    while let Some(m) = list.next().await {
+        let m = m.map_err(|e| anyhow::anyhow!("{}: cannot list {dir}: {e}", lake.shown))?;
+        let k = m.location.to_string();
+        if !k.ends_with(".parquet") {
+            continue;
+        }
+        let (Some(v), Some(d)) = (partition_of(&k, "vehicle"), partition_of(&k, "date")) else {
+            continue;
+        };
+        if f.keeps(&v, &d) {
+            keys.push((v, d, m.location));
+        }
+    }
+    keys.sort_by(|a, b| (&a.0, &a.1, a.2.as_ref()).cmp(&(&b.0, &b.1, b.2.as_ref())));
+    let parallel = 4 * std::thread::available_parallelism().map_or(2, |n| n.get());
+    let fetched: Vec<anyhow::Result<Part>> = futures_util::stream::iter(keys)
+        .map(|(vehicle, date, loc)| {
+            let store = lake.store.clone();
+            async move {
+                let bytes = store
+                    .get(&loc)
+                    .await
+                    .map_err(|e| anyhow::anyhow!("cannot read {loc}: {e}"))?
+                    .bytes()
+                    .await
+                    .map_err(|e| anyhow::anyhow!("cannot read {loc}: {e}"))?;
+                let batches = tokio::task::spawn_blocking(move || {
+                    super::parquet_file::decode(bytes)
+                        .map_err(|e| anyhow::anyhow!("{loc}: not a readable Parquet file: {e}"))
+                })
+                .await??;
+                Ok(Part {
+                    vehicle,
+                    date,
+                    batches,
+                })
+            }
+        })
+        .buffered(parallel)
+        .collect()
+        .await;
+    fetched.into_iter().collect()
+}
+
+/// A runtime for the lake commands (every core).
+pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    Ok(tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?)
+}

@@ -1,0 +1,104 @@
+//! The drive-cycle micro-trips of a lake, as the cycle search takes them: each
+//! `microtrips` row (coast-downs left out) with its seconds of `trace_1hz`, in the order of
+//! vehicle, day, recording and micro-trip — the same trips, with the same speeds, that
+//! `cycle build` finds in the recordings themselves.
+
+use super::read::{Filter, Part, read_table};
+use super::store::Place;
+use crate::core::analysis::cycle_build::Trip;
+use crate::offline::trace::schedule;
+use std::collections::{BTreeMap, HashSet};
+
+type TripKey = (String, String, i64);
+
+/// The offered trips and how many recordings they came from.
+pub async fn lake_trips(lake: &Place, f: &Filter) -> anyhow::Result<(Vec<Trip>, usize)> {
+    let (recordings, microtrips, trace) = futures_util::try_join!(
+        read_table(lake, "recordings", f),
+        read_table(lake, "microtrips", f),
+        read_table(lake, "trace_1hz", f),
+    )?;
+    let mut known: HashSet<(String, String)> = HashSet::new();
+    let mut names: BTreeMap<(String, String), String> = BTreeMap::new();
+    for p in &recordings {
+        for r in p.reads() {
+            for (rec, name) in r.str("recording").into_iter().zip(r.str("file_name")) {
+                if let Some(rec) = rec {
+                    known.insert((p.vehicle.clone(), rec.clone()));
+                    names.insert((p.vehicle.clone(), rec.clone()), name.unwrap_or(rec));
+                }
+            }
+        }
+    }
+    let speeds = trip_speeds(&trace, &known);
+    // (vehicle, date, recording, index) → trip.
+    let mut trips: BTreeMap<(String, String, String, i64), Trip> = BTreeMap::new();
+    for p in &microtrips {
+        for r in p.reads() {
+            let (rec, idx, cd) = (r.str("recording"), r.i64("microtrip"), r.bool("coastdown"));
+            let (start, start_utc) = (r.f64("start_s"), r.i64("start_utc"));
+            for i in 0..r.len() {
+                let (Some(rec), Some(idx)) = (rec[i].clone(), idx[i]) else {
+                    continue;
+                };
+                if cd[i] != Some(false) || !known.contains(&(p.vehicle.clone(), rec.clone())) {
+                    continue;
+                }
+                let Some(v) = speeds.get(&(p.vehicle.clone(), rec.clone(), idx)) else {
+                    continue;
+                };
+                let source = names
+                    .get(&(p.vehicle.clone(), rec.clone()))
+                    .cloned()
+                    .unwrap_or_else(|| rec.clone());
+                trips.insert(
+                    (p.vehicle.clone(), p.date.clone(), rec, idx),
+                    Trip {
+                        source,
+                        start_s: start[i].unwrap_or(0.0),
+                        start_utc_s: start_utc[i].map(|n| n as f64 / 1e9),
+                        speeds: schedule(v.iter().map(|&(_, s)| s)),
+                    },
+                );
+            }
+        }
+    }
+    let trips: Vec<Trip> = trips
+        .into_values()
+        .filter(|t| !t.speeds.is_empty())
+        .collect();
+    Ok((trips, known.len()))
+}
+
+/// Each micro-trip's (second, speed) rows, in time order.
+fn trip_speeds(
+    trace: &[Part],
+    known: &HashSet<(String, String)>,
+) -> BTreeMap<TripKey, Vec<(i64, f64)>> {
+    let mut out: BTreeMap<TripKey, Vec<(i64, f64)>> = BTreeMap::new();
+    for p in trace {
+        for r in p.reads() {
+            let (rec, t, v, m) = (
+                r.str("recording"),
+                r.i64("t_s"),
+                r.f64("speed_mps"),
+                r.i64("microtrip"),
+            );
+            for i in 0..r.len() {
+                let (Some(rec), Some(t), Some(v), Some(m)) = (rec[i].clone(), t[i], v[i], m[i])
+                else {
+                    continue;
+                };
+                if known.contains(&(p.vehicle.clone(), rec.clone())) {
+                    out.entry((p.vehicle.clone(), rec, m))
+                        .or_default()
+                        .push((t, v));
+                }
+            }
+        }
+    }
+    for v in out.values_mut() {
+        v.sort_by_key(|x| x.0);
+    }
+    out
+}

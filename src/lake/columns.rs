@@ -4,7 +4,7 @@
 
 use arrow::array::{
     Array, ArrayRef, BooleanArray, Float64Array, Int32Array, Int64Array, RecordBatch, StringArray,
-    TimestampNanosecondArray,
+    TimestampMicrosecondArray,
 };
 use arrow::datatypes::{DataType, Field, Schema, TimeUnit};
 use std::sync::Arc;
@@ -48,10 +48,14 @@ impl Columns {
         self.push(name, true, Arc::new(a));
         self
     }
-    /// UTC instants, ns since the Unix epoch.
+    /// UTC instants given in ns since the Unix epoch, stored in µs: Spark and Athena read
+    /// no nanosecond timestamps (Spark 4: `PARQUET_TYPE_ILLEGAL … TIMESTAMP(NANOS,true)`).
     pub fn utc(&mut self, name: &str, v: impl IntoIterator<Item = Option<i64>>) -> &mut Self {
-        let a =
-            TimestampNanosecondArray::from(v.into_iter().collect::<Vec<_>>()).with_timezone("UTC");
+        let us: Vec<Option<i64>> = v
+            .into_iter()
+            .map(|x| x.map(|ns| ns.div_euclid(1000)))
+            .collect();
+        let a = TimestampMicrosecondArray::from(us).with_timezone("UTC");
         self.push(name, true, Arc::new(a));
         self
     }
@@ -101,10 +105,20 @@ impl Read<'_> {
                 .map(|i| a.is_valid(i).then(|| a.value(i) as i64))
                 .collect();
         }
-        if let Some(a) = any.downcast_ref::<TimestampNanosecondArray>() {
-            return (0..n).map(|i| a.is_valid(i).then(|| a.value(i))).collect();
-        }
         vec![None; n]
+    }
+    /// A UTC timestamp column in ns since the Unix epoch.
+    pub fn utc_ns(&self, name: &str) -> Vec<Option<i64>> {
+        let n = self.len();
+        match self
+            .col(name)
+            .and_then(|c| c.as_any().downcast_ref::<TimestampMicrosecondArray>())
+        {
+            Some(a) => (0..n)
+                .map(|i| a.is_valid(i).then(|| a.value(i) * 1000))
+                .collect(),
+            None => vec![None; n],
+        }
     }
     pub fn str(&self, name: &str) -> Vec<Option<String>> {
         let n = self.len();
@@ -132,5 +146,5 @@ impl Read<'_> {
 
 /// The Arrow type of a UTC timestamp column (for schema checks in tests).
 pub fn utc_type() -> DataType {
-    DataType::Timestamp(TimeUnit::Nanosecond, Some("UTC".into()))
+    DataType::Timestamp(TimeUnit::Microsecond, Some("UTC".into()))
 }

@@ -36,7 +36,7 @@ pub async fn lake_trips(lake: &Place, f: &Filter) -> anyhow::Result<(Vec<Trip>, 
     for p in &microtrips {
         for r in p.reads() {
             let (rec, idx, cd) = (r.str("recording"), r.i64("microtrip"), r.bool("coastdown"));
-            let (start, start_utc) = (r.f64("start_s"), r.i64("start_utc"));
+            let (start, start_utc) = (r.f64("start_s"), r.utc_ns("start_utc"));
             for i in 0..r.len() {
                 let (Some(rec), Some(idx)) = (rec[i].clone(), idx[i]) else {
                     continue;

@@ -1,0 +1,167 @@
+"""Run tests/py/lake_queries.sql in a real query engine over a roadlog lake and print every
+query's rows as one JSON object ({name: [row, ...]}).
+
+    lake_sql.py duckdb LAKE_DIR            DuckDB over the local folder
+    lake_sql.py duckdb-s3 s3://BUCKET/PREFIX ENDPOINT KEYFILE
+                                           DuckDB over the bucket through pyarrow's S3FileSystem
+    lake_sql.py spark LAKE_DIR             Apache Spark (local mode) over the local folder
+
+Partition values are read as strings (a vehicle named 007 stays "007").
+"""
+import datetime
+import decimal
+import json
+import os
+import re
+import sys
+
+TABLES = ["recordings", "microtrips", "power", "coastdown_sets", "trace_1hz"]
+
+
+def queries():
+    here = os.path.dirname(os.path.abspath(__file__))
+    text = open(os.path.join(here, "lake_queries.sql")).read()
+    out = []
+    for block in re.split(r"^-- name: ", text, flags=re.M)[1:]:
+        name, _, body = block.partition("\n")
+        sql = "\n".join(l for l in body.splitlines() if not l.startswith("--")).strip()
+        out.append((name.strip(), sql.rstrip(";")))
+    return out
+
+
+def plain(v):
+    if isinstance(v, decimal.Decimal):
+        return float(v)
+    if isinstance(v, (datetime.date, datetime.datetime)):
+        return v.isoformat()
+    return v
+
+
+def duckdb_local(lake):
+    import duckdb
+
+    con = duckdb.connect()
+    for t in TABLES:
+        path = os.path.join(lake, "derived", t)
+        if not os.path.isdir(path):
+            continue
+        con.execute(
+            f"CREATE VIEW {t} AS SELECT * FROM read_parquet('{path}/*/*/*.parquet', "
+            "hive_partitioning = true, hive_types_autocast = false)"
+        )
+    return con
+
+
+def duckdb_s3(url, endpoint, keyfile):
+    import duckdb
+    import pyarrow.dataset as ds
+    from pyarrow import fs
+
+    keys = {}
+    for line in open(keyfile):
+        if "=" in line:
+            k, v = line.split("=", 1)
+            keys[k.strip().removeprefix("aws_")] = v.strip()
+    scheme, host = endpoint.split("://", 1)
+    s3 = fs.S3FileSystem(
+        access_key=keys["access_key_id"],
+        secret_key=keys["secret_access_key"],
+        endpoint_override=host,
+        scheme=scheme,
+        region="us-east-1",
+    )
+    root = url.removeprefix("s3://").rstrip("/")
+    con = duckdb.connect()
+    for t in TABLES:
+        part = ds.partitioning(
+            flavor="hive",
+            schema=__import__("pyarrow").schema([("vehicle", "string"), ("date", "string")]),
+        )
+        try:
+            d = ds.dataset(f"{root}/derived/{t}", filesystem=s3, format="parquet", partitioning=part)
+        except (FileNotFoundError, OSError):
+            continue
+        con.register(f"{t}_arrow", d)
+        con.execute(f"CREATE VIEW {t} AS SELECT * FROM {t}_arrow")
+    return con
+
+
+def run_duckdb(con):
+    out = {}
+    for name, sql in queries():
+        cur = con.execute(sql)
+        cols = [c[0] for c in cur.description]
+        out[name] = [{c: plain(v) for c, v in zip(cols, row)} for row in cur.fetchall()]
+    return out
+
+
+def run_spark(lake):
+    from pyspark.sql import SparkSession
+
+    spark = (
+        SparkSession.builder.master("local[2]")
+        .appName("roadlog-lake")
+        .config("spark.ui.enabled", "false")
+        .config("spark.ui.showConsoleProgress", "false")
+        .config("spark.driver.bindAddress", "127.0.0.1")
+        .config("spark.driver.host", "127.0.0.1")
+        .config("spark.sql.sources.partitionColumnTypeInference.enabled", "false")
+        .config("spark.sql.session.timeZone", "UTC")
+        .getOrCreate()
+    )
+    spark.sparkContext.setLogLevel("ERROR")
+    for t in TABLES:
+        path = os.path.join(lake, "derived", t)
+        if os.path.isdir(path):
+            spark.read.parquet(path).createOrReplaceTempView(t)
+    out = {}
+    for name, sql in queries():
+        rows = spark.sql(sql).collect()
+        out[name] = [{k: plain(v) for k, v in r.asDict().items()} for r in rows]
+    spark.stop()
+    return out
+
+
+COUNTS = """
+SELECT r.vehicle, r.recording, r.distance_km, r.microtrips AS recorded_microtrips,
+  (SELECT count(*) FROM microtrips m WHERE m.vehicle = r.vehicle AND m.recording = r.recording) AS microtrips_rows,
+  (SELECT sum(m.distance_m) FROM microtrips m WHERE m.vehicle = r.vehicle AND m.recording = r.recording) AS microtrips_distance_m,
+  (SELECT count(*) FROM coastdown_runs c WHERE c.vehicle = r.vehicle AND c.recording = r.recording) AS coastdown_runs_rows,
+  (SELECT count(*) FROM dyno d WHERE d.vehicle = r.vehicle AND d.recording = r.recording) AS dyno_rows,
+  (SELECT count(*) FROM trace_1hz t WHERE t.vehicle = r.vehicle AND t.recording = r.recording) AS trace_rows,
+  (SELECT max(p.rms_kw) FROM power p WHERE p.vehicle = r.vehicle AND p.recording = r.recording) AS rms_kw,
+  (SELECT count(*) FROM power p WHERE p.vehicle = r.vehicle AND p.recording = r.recording) AS power_rows
+FROM recordings r ORDER BY r.vehicle, r.recording
+"""
+
+
+def counts(lake):
+    con = duckdb_local(lake)
+    for t in ["coastdown_runs", "dyno"]:
+        path = os.path.join(lake, "derived", t)
+        con.execute(
+            f"CREATE OR REPLACE VIEW {t} AS SELECT * FROM read_parquet('{path}/*/*/*.parquet', "
+            "hive_partitioning = true, hive_types_autocast = false)"
+        )
+    cur = con.execute(COUNTS)
+    cols = [c[0] for c in cur.description]
+    return [{c: plain(v) for c, v in zip(cols, row)} for row in cur.fetchall()]
+
+
+def main():
+    engine = sys.argv[1]
+    if engine == "counts":
+        out = counts(sys.argv[2])
+    elif engine == "duckdb":
+        out = run_duckdb(duckdb_local(sys.argv[2]))
+    elif engine == "duckdb-s3":
+        out = run_duckdb(duckdb_s3(sys.argv[2], sys.argv[3], sys.argv[4]))
+    elif engine == "spark":
+        out = run_spark(sys.argv[2])
+    else:
+        sys.exit(f"unknown engine {engine}")
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()

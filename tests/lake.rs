@@ -344,3 +344,131 @@ fn a_fleet_lake_equals_analyze_and_duckdb_and_spark_give_the_fleet_summary() {
     let read = |d: &Path| std::fs::read_to_string(d.join("cycle.csv")).unwrap();
     assert_eq!(read(&from_files), read(&from_lake), "the same cycle");
 }
+
+/// Every part of the lake, by relative path.
+fn parts_of(lake: &Path) -> Vec<String> {
+    let mut out = vec![];
+    let mut stack = vec![lake.to_path_buf()];
+    while let Some(d) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(&d) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                stack.push(p);
+            } else {
+                out.push(p.strip_prefix(lake).unwrap().display().to_string());
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn reindexing_replaces_rows_and_an_interrupted_index_leaves_no_partial_rows() {
+    let tmp = tempfile::tempdir().unwrap();
+    let rec = tmp.path().join("rec");
+    for seed in 1..=4 {
+        roadlog_ok([
+            "demo",
+            "--speedup",
+            "max",
+            "--quiet",
+            "--no-live",
+            "--out",
+            rec.to_str().unwrap(),
+            "--duration",
+            "15m",
+            "--parts",
+            "drive",
+            "--seed",
+            &seed.to_string(),
+            "--start-unix-s",
+            &(DAY1 + seed * 3600).to_string(),
+        ]);
+    }
+    let clean = tmp.path().join("clean");
+    index(&[&rec], &clean, "rick-k");
+    let expected = python(&["counts", clean.to_str().unwrap()]);
+    assert_eq!(expected.as_array().unwrap().len(), 4);
+    // Indexed again: the same rows, none twice.
+    index(&[&rec], &clean, "rick-k");
+    assert_eq!(python(&["counts", clean.to_str().unwrap()]), expected);
+
+    // Killed after the first recording is in: whatever is there is whole.
+    let lake = tmp.path().join("lake");
+    let mut child = bin()
+        .args(["index", "--jobs", "1", "--vehicle", "rick-k", "--out"])
+        .arg(&lake)
+        .arg(&rec)
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while !parts_of(&lake.join("derived"))
+        .iter()
+        .any(|p| p.starts_with("recordings/"))
+    {
+        assert!(t0.elapsed().as_secs() < 120, "no recording indexed");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let partial = python(&["counts", lake.to_str().unwrap()]);
+    let partial = partial.as_array().unwrap();
+    assert!(!partial.is_empty() && partial.len() < 4, "{partial:?}");
+    for r in partial {
+        assert!(
+            expected.as_array().unwrap().contains(r),
+            "a whole recording: {r}"
+        );
+    }
+    // A part of a recording whose `recordings` row never came (killed between its puts),
+    // and a staging file of a put cut short: neither counts, the staging file goes.
+    let day = lake.join("derived/microtrips/vehicle=rick-k/date=2026-12-16");
+    let first = std::fs::read_dir(&day)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
+    let orphan = day.join("demo-s0009-001.parquet");
+    let sql = format!(
+        "import duckdb; duckdb.sql(\"COPY (SELECT * REPLACE ('demo-s0009-001' AS recording) FROM read_parquet('{}')) TO '{}' (FORMAT parquet)\")",
+        first.display(),
+        orphan.display()
+    );
+    assert!(
+        Command::new("python3")
+            .args(["-c", &sql])
+            .status()
+            .unwrap()
+            .success()
+    );
+    std::fs::write(day.join("demo-s0009-001.parquet#4"), b"PAR1 cut short").unwrap();
+    let s = summary(lake.to_str().unwrap(), &[]);
+    let trips: u64 = partial
+        .iter()
+        .map(|r| r["recorded_microtrips"].as_u64().unwrap())
+        .sum();
+    assert_eq!(
+        s["microtrips"].as_u64().unwrap(),
+        trips,
+        "the orphan part is not counted"
+    );
+    std::fs::remove_file(&orphan).unwrap();
+    // Run again: the lake is the clean one, every part once, no staging file left.
+    let o = roadlog_ok([
+        "index",
+        "--vehicle",
+        "rick-k",
+        "--out",
+        lake.to_str().unwrap(),
+        rec.to_str().unwrap(),
+    ]);
+    assert!(String::from_utf8_lossy(&o.stderr).contains("removed 1 staging file"));
+    assert_eq!(python(&["counts", lake.to_str().unwrap()]), expected);
+    assert_eq!(parts_of(&lake), parts_of(&clean));
+}

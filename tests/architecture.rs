@@ -24,6 +24,10 @@ const ROOT_RULES: &[(&str, &[&str])] = &[
     ("upload", &["core", "os", "config", "storage"]),
     ("mqtt", &["core", "os", "config", "storage", "upload"]),
     (
+        "lake",
+        &["core", "os", "config", "storage", "upload", "offline"],
+    ),
+    (
         "runtime",
         &[
             "core", "os", "config", "storage", "sources", "sinks", "mqtt",
@@ -37,7 +41,7 @@ const ROOT_RULES: &[(&str, &[&str])] = &[
         "commands",
         &[
             "core", "os", "config", "storage", "sources", "sinks", "upload", "mqtt", "runtime",
-            "offline",
+            "offline", "lake",
         ],
     ),
 ];

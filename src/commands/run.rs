@@ -58,7 +58,12 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
     let (tx, rx) = crossbeam_channel::bounded::<Input>(16_384);
     let threads = start_sources(&cfg, dbc_ids, &tx, &signals)?;
     let uploader = match (&cfg.upload, &cfg.recorder) {
-        (Some(u), Some(r)) => Some(DaemonUploader::spawn(u, r.dir.clone(), tx.clone())?),
+        (Some(u), Some(r)) => Some(DaemonUploader::spawn(
+            u,
+            r.dir.clone(),
+            tx.clone(),
+            crate::lake::index::derive_for(u),
+        )?),
         (Some(_), None) => {
             tracing::warn!("[upload] without [recorder]: there is nothing to upload");
             None

@@ -35,7 +35,8 @@ pub fn run(a: UploadArgs) -> anyhow::Result<u8> {
             anyhow::bail!("{}: no such file or folder", i.display());
         }
     }
-    let target = crate::upload::target(u)?;
+    let mut target = crate::upload::target(u)?;
+    target.derive = crate::lake::index::derive_for(u);
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;

@@ -231,6 +231,10 @@ pub struct UploadSection {
     /// Delete a local file once a HEAD of its object shows the same size and SHA-256.
     #[serde(default)]
     pub delete_after_upload: bool,
+    /// Also put the recording's derived lake tables (`derived/<table>/vehicle=…/date=…/`,
+    /// as `roadlog index` writes them) once the file is verified in the bucket.
+    #[serde(default = "default_true")]
+    pub derived_tables: bool,
     /// Keep this much disk free by deleting uploaded files, oldest first (`0`: off).
     #[serde(default)]
     pub min_free_gb: f64,
@@ -245,6 +249,10 @@ pub struct UploadSection {
 fn default_region() -> String {
     "us-east-1".into()
 }
+fn default_true() -> bool {
+    true
+}
+
 fn default_parallel() -> usize {
     2
 }

@@ -180,3 +180,26 @@ pub fn sweep_staging(dir: &Path) -> usize {
     }
     removed
 }
+
+/// The upload's hook: the parts of a verified file, named by its object key.
+struct LakeDerive;
+
+impl crate::upload::transfer::Derive for LakeDerive {
+    fn parts(
+        &self,
+        path: &Path,
+        key: &str,
+        vehicle: &str,
+    ) -> anyhow::Result<Vec<(String, Vec<u8>)>> {
+        let rec = recording_of(path, key, Some(vehicle))?;
+        Ok(parts(path, &rec, &CycleConfig::default())?.0)
+    }
+}
+
+/// The hook an `[upload]` section asks for (`derived_tables`, on by default).
+pub fn derive_for(
+    u: &crate::config::UploadSection,
+) -> Option<std::sync::Arc<dyn crate::upload::transfer::Derive>> {
+    u.derived_tables
+        .then(|| std::sync::Arc::new(LakeDerive) as std::sync::Arc<dyn crate::upload::transfer::Derive>)
+}

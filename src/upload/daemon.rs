@@ -39,8 +39,15 @@ pub struct DaemonUploader {
 impl DaemonUploader {
     /// Start uploading the closed recordings of `dir`. Fails only if the `[upload]` section
     /// cannot make a client (its credentials file unreadable).
-    pub fn spawn(u: &UploadSection, dir: PathBuf, tx: Sender<Input>) -> anyhow::Result<Self> {
-        let target = super::target(u)?;
+    /// `derive` makes each verified file's derived lake tables (`None`: none are put).
+    pub fn spawn(
+        u: &UploadSection,
+        dir: PathBuf,
+        tx: Sender<Input>,
+        derive: Option<Arc<dyn super::transfer::Derive>>,
+    ) -> anyhow::Result<Self> {
+        let mut target = super::target(u)?;
+        target.derive = derive;
         let closing = Arc::new(AtomicBool::new(false));
         let c = closing.clone();
         let (parallel, min_free) = (u.parallel, (u.min_free_gb * 1e9) as u64);
@@ -213,6 +220,15 @@ impl Worker {
                 self.state.last_success = Some(Instant::now());
                 let after = closed_ago(u.modified);
                 tracing::info!("{}", u.describe());
+                if let Some(Err(e)) = &u.derived {
+                    self.event(
+                        "derive_failed",
+                        format!(
+                            "{}: its derived lake tables were not put: {e}; the upload stands (`roadlog index` rebuilds them)",
+                            u.path.display()
+                        ),
+                    );
+                }
                 self.event(
                     "file_uploaded",
                     super::uploaded_detail(&u.path, &u.key, u.size, &u.sha256, &after, u.deleted),

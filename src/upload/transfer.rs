@@ -23,7 +23,7 @@ use object_store::aws::AmazonS3;
 use object_store::multipart::{MultipartStore, PartId};
 use object_store::path::Path as Key;
 use object_store::{
-    Attribute, Attributes, GetOptions, ObjectStore, PutMode, PutMultipartOptions, PutOptions,
+    Attribute, Attributes, GetOptions, ObjectStore, ObjectStoreExt, PutMode, PutMultipartOptions, PutOptions,
     PutPayload,
 };
 use std::path::{Path, PathBuf};
@@ -41,6 +41,15 @@ pub struct Target {
     pub part_size: u64,
     pub pace: Pace,
     pub delete_after_upload: bool,
+    /// Makes the derived lake tables of each file it verifies (`None`: none put).
+    pub derive: Option<Arc<dyn Derive>>,
+}
+
+/// The derived tables of a recording uploaded at a key, as `(key under the prefix, bytes)`
+/// in the order to put them (the lake, which uses this room, provides it).
+pub trait Derive: Send + Sync {
+    fn parts(&self, path: &Path, key: &str, vehicle: &str)
+    -> anyhow::Result<Vec<(String, Vec<u8>)>>;
 }
 
 /// How a file reached the bucket.
@@ -68,6 +77,9 @@ pub struct Uploaded {
     pub deleted: bool,
     /// When the file was last written (closed), as found before the upload.
     pub modified: Option<std::time::SystemTime>,
+    /// The derived lake tables put beside it: how many parts, or why not (`None`: not
+    /// asked, or uploaded before).
+    pub derived: Option<Result<usize, String>>,
 }
 
 impl Uploaded {
@@ -87,8 +99,13 @@ impl Uploaded {
         } else {
             ""
         };
+        let derived = match &self.derived {
+            Some(Ok(n)) => format!("; {n} derived table parts put"),
+            Some(Err(e)) => format!("; derived tables not put: {e}"),
+            None => String::new(),
+        };
         format!(
-            "{}: {how} to {} ({} bytes, SHA-256 {}){deleted}",
+            "{}: {how} to {} ({} bytes, SHA-256 {}){derived}{deleted}",
             self.path.display(),
             self.key,
             self.size,
@@ -182,13 +199,14 @@ impl Target {
             how,
             deleted: false,
             modified,
+            derived: None,
         };
         if let Some(d) = ledger::read_done(path)
             && d.size == size
             && d.sha256 == sha
         {
             progress(size);
-            return self.finish(done(d.key, How::AlreadyDone)).await;
+            return self.finish(done(d.key, How::AlreadyDone), None).await;
         }
         let p = path.to_path_buf();
         let date = blocking(move || Ok(recording_date(&p))).await?;
@@ -200,14 +218,16 @@ impl Target {
         match head(&self.store, &parse_key(&key)?).await? {
             Some((s, Some(h))) if s == size && h == sha => {
                 progress(size);
-                return self.finish(done(key, How::FoundInBucket)).await;
+                let d = self.derive(path, &key).await;
+                return self.finish(done(key, How::FoundInBucket), d).await;
             }
             Some(_) => {
                 key = content_key(&key, &sha);
                 match head(&self.store, &parse_key(&key)?).await? {
                     Some((s, Some(h))) if s == size && h == sha => {
                         progress(size);
-                        return self.finish(done(key, How::FoundInBucket)).await;
+                        let d = self.derive(path, &key).await;
+                        return self.finish(done(key, How::FoundInBucket), d).await;
                     }
                     Some(_) => anyhow::bail!(
                         "{}: two different objects want {key}; the local file is kept",
@@ -232,11 +252,44 @@ impl Target {
                 path.display()
             ),
         }
-        self.finish(done(key, how)).await
+        let d = self.derive(path, &key).await;
+        self.finish(done(key, how), d).await
     }
 
-    /// Write the marker, drop the journal, delete the local file when asked.
-    async fn finish(&self, mut u: Uploaded) -> anyhow::Result<Uploaded> {
+    /// Put the derived lake tables of `path`, uploaded at `key` (its partitions and name
+    /// name the parts), when asked. Runs on a blocking thread: it analyses the whole file.
+    async fn derive(&self, path: &Path, key: &str) -> Option<Result<usize, String>> {
+        let d = self.derive.clone()?;
+        let (p, k, v) = (path.to_path_buf(), key.to_string(), self.vehicle_id.clone());
+        let r = async {
+            let parts = tokio::task::spawn_blocking(move || d.parts(&p, &k, &v))
+                .await
+                .map_err(|e| anyhow::anyhow!("the analysis stopped: {e}"))??;
+            let n = parts.len();
+            let prefix = self.prefix.trim_matches('/');
+            for (rest, data) in parts {
+                let key = if prefix.is_empty() {
+                    rest
+                } else {
+                    format!("{prefix}/{rest}")
+                };
+                self.store
+                    .put(&parse_key(&key)?, PutPayload::from(data))
+                    .await
+                    .with_context(|| format!("cannot put {key}"))?;
+            }
+            anyhow::Ok(n)
+        }
+        .await;
+        Some(r.map_err(|e| format!("{e:#}")))
+    }
+
+    async fn finish(
+        &self,
+        mut u: Uploaded,
+        derived: Option<Result<usize, String>>,
+    ) -> anyhow::Result<Uploaded> {
+        u.derived = derived;
         let d = Done {
             key: u.key.clone(),
             size: u.size,

@@ -472,3 +472,97 @@ fn reindexing_replaces_rows_and_an_interrupted_index_leaves_no_partial_rows() {
     assert_eq!(python(&["counts", lake.to_str().unwrap()]), expected);
     assert_eq!(parts_of(&lake), parts_of(&clean));
 }
+
+#[test]
+fn a_lake_in_a_real_s3_server_gives_the_same_figures_to_roadlog_and_duckdb() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = common::s3::SeaweedFs::start(&tmp.path().join("weed"));
+    let cfg = common::s3::upload_config(tmp.path(), &s.endpoint(), "");
+    let rec = tmp.path().join("rec");
+    for seed in 1..=2 {
+        roadlog_ok([
+            "demo",
+            "--speedup",
+            "max",
+            "--quiet",
+            "--no-live",
+            "--out",
+            rec.to_str().unwrap(),
+            "--duration",
+            "25m",
+            "--parts",
+            "drive,coastdown",
+            "--seed",
+            &seed.to_string(),
+            "--start-unix-s",
+            &(DAY1 + seed * 86_400).to_string(),
+        ]);
+    }
+    // The uploader puts each verified file's derived tables beside it.
+    let o = roadlog_ok([
+        "upload",
+        "--config",
+        cfg.to_str().unwrap(),
+        rec.to_str().unwrap(),
+    ]);
+    let log = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(log.matches("7 derived table parts put").count(), 2, "{log}");
+    let (objs, _) = s.objects("study/derived/recordings/");
+    assert_eq!(objs.len(), 2, "{objs:?}");
+    // Indexed again from the bucket's raw objects into another prefix, and locally.
+    let c = cfg.to_str().unwrap();
+    roadlog_ok([
+        "index",
+        "s3://fleet/study/raw",
+        "--out",
+        "s3://fleet/again",
+        "--s3-config",
+        c,
+    ]);
+    let local = tmp.path().join("local");
+    index(&[&rec], &local, "rick-07");
+    let from_upload = summary("s3://fleet/study/derived", &["--s3-config", c]);
+    assert_eq!(from_upload["vehicles"][0]["vehicle"], "rick-07");
+    assert_eq!(from_upload["vehicle_days"], 2);
+    assert_eq!(
+        summary("s3://fleet/again", &["--s3-config", c]),
+        from_upload
+    );
+    assert_eq!(summary(local.to_str().unwrap(), &[]), from_upload);
+    // DuckDB over the bucket (through pyarrow's S3 filesystem: DuckDB's httpfs extension
+    // downloads from a host this machine cannot reach).
+    let key = tmp.path().join("s3.key");
+    let q = python(&[
+        "duckdb-s3",
+        "s3://fleet/study",
+        &s.endpoint(),
+        key.to_str().unwrap(),
+    ]);
+    same_as_summary("duckdb over S3", &q, &from_upload);
+    // The representative cycle over the bucket is the one the local lake gives.
+    let (a, b) = (tmp.path().join("c-s3"), tmp.path().join("c-local"));
+    for (lake, out) in [
+        ("s3://fleet/study/derived", &a),
+        (local.to_str().unwrap(), &b),
+    ] {
+        roadlog_ok([
+            "cycle",
+            "build",
+            lake,
+            "--out",
+            out.to_str().unwrap(),
+            "--duration",
+            "20m",
+            "--candidates",
+            "300",
+            "--s3-config",
+            c,
+        ]);
+    }
+    let read = |d: &Path| std::fs::read_to_string(d.join("cycle.csv")).unwrap();
+    assert_eq!(read(&a), read(&b));
+}

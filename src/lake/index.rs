@@ -200,6 +200,7 @@ impl crate::upload::transfer::Derive for LakeDerive {
 pub fn derive_for(
     u: &crate::config::UploadSection,
 ) -> Option<std::sync::Arc<dyn crate::upload::transfer::Derive>> {
-    u.derived_tables
-        .then(|| std::sync::Arc::new(LakeDerive) as std::sync::Arc<dyn crate::upload::transfer::Derive>)
+    u.derived_tables.then(|| {
+        std::sync::Arc::new(LakeDerive) as std::sync::Arc<dyn crate::upload::transfer::Derive>
+    })
 }

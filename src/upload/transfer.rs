@@ -23,8 +23,8 @@ use object_store::aws::AmazonS3;
 use object_store::multipart::{MultipartStore, PartId};
 use object_store::path::Path as Key;
 use object_store::{
-    Attribute, Attributes, GetOptions, ObjectStore, ObjectStoreExt, PutMode, PutMultipartOptions, PutOptions,
-    PutPayload,
+    Attribute, Attributes, GetOptions, ObjectStore, ObjectStoreExt, PutMode, PutMultipartOptions,
+    PutOptions, PutPayload,
 };
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -48,8 +48,12 @@ pub struct Target {
 /// The derived tables of a recording uploaded at a key, as `(key under the prefix, bytes)`
 /// in the order to put them (the lake, which uses this room, provides it).
 pub trait Derive: Send + Sync {
-    fn parts(&self, path: &Path, key: &str, vehicle: &str)
-    -> anyhow::Result<Vec<(String, Vec<u8>)>>;
+    fn parts(
+        &self,
+        path: &Path,
+        key: &str,
+        vehicle: &str,
+    ) -> anyhow::Result<Vec<(String, Vec<u8>)>>;
 }
 
 /// How a file reached the bucket.

@@ -566,3 +566,29 @@ fn a_lake_in_a_real_s3_server_gives_the_same_figures_to_roadlog_and_duckdb() {
     let read = |d: &Path| std::fs::read_to_string(d.join("cycle.csv")).unwrap();
     assert_eq!(read(&a), read(&b));
 }
+
+#[test]
+fn the_fleet_benchmark_runs_short_recorded_uploaded_indexed_and_summarized_from_the_bucket() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = common::s3::SeaweedFs::start(&tmp.path().join("weed"));
+    let stages = common::lake_fleet::run(
+        tmp.path(),
+        &s,
+        &[1, 3],
+        &["--duration", "12m", "--parts", "drive"],
+    );
+    common::lake_fleet::print(&stages);
+    for (st, n) in stages.iter().zip([1, 3]) {
+        assert_eq!(st.vehicles, n);
+        assert_eq!(st.vehicle_days, n as u64);
+        assert_eq!(st.raw_objects as u64, st.recordings);
+        assert_eq!(
+            st.derived_objects as u64,
+            7 * st.recordings,
+            "seven tables each"
+        );
+        assert!(st.derived_bytes > 0 && st.derived_bytes < st.raw_bytes);
+        assert!(st.recording_hours > 0.15 * n as f64, "{st:?}");
+    }
+    assert_eq!(stages[1].indexed, 2, "only the new vehicles are indexed");
+}

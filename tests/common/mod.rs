@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod certs;
+pub mod lake_fleet;
 pub mod mosquitto;
 pub mod proxy;
 pub mod s3;

@@ -89,12 +89,12 @@ enum Command {
     Upload(commands::upload::UploadArgs),
     /// The lake's derived Parquet tables of recordings (a folder or s3://BUCKET/PREFIX).
     #[command(
-        after_help = "Reference: docs/fleet-lake.md (in the source tree and on the project page)"
+        after_help = "Reference: docs/commands.md#index and docs/fleet-lake.md (in the source tree and on the project page)"
     )]
     Index(commands::index::IndexArgs),
     /// Fleet figures from a lake's derived tables.
     #[command(
-        after_help = "Reference: docs/fleet-lake.md (in the source tree and on the project page)"
+        after_help = "Reference: docs/commands.md#fleet and docs/fleet-lake.md (in the source tree and on the project page)"
     )]
     Fleet(commands::fleet::FleetArgs),
 }
@@ -180,5 +180,29 @@ fn main() -> ExitCode {
             eprintln!("roadlog: error: {e:#}");
             ExitCode::from(1)
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    /// Two arguments of one command must not share an id: clap then hands one's value to
+    /// the other, and release builds do not check it (`--s3-config` once fed `--config`).
+    fn ids_are_unique(c: &clap::Command, path: &str) {
+        let mut seen = std::collections::BTreeSet::new();
+        for a in c.get_arguments() {
+            let id = a.get_id().as_str();
+            assert!(seen.insert(id), "{path}: two arguments share the id {id:?}");
+        }
+        for s in c.get_subcommands() {
+            ids_are_unique(s, &format!("{path} {}", s.get_name()));
+        }
+    }
+
+    #[test]
+    fn every_command_line_is_well_formed() {
+        ids_are_unique(&super::Cli::command(), "roadlog");
+        super::Cli::command().debug_assert();
     }
 }

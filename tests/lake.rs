@@ -543,6 +543,41 @@ fn a_lake_in_a_real_s3_server_gives_the_same_figures_to_roadlog_and_duckdb() {
         key.to_str().unwrap(),
     ]);
     same_as_summary("duckdb over S3", &q, &from_upload);
+    // `analyze` reads a raw object by ranged requests and finds what it finds locally.
+    let file = mcaps(&rec).remove(0);
+    let url = format!(
+        "s3://fleet/study/raw/vehicle=rick-07/date=2026-12-17/{}",
+        file.file_name().unwrap().to_str().unwrap()
+    );
+    let o = bin()
+        .args(["analyze", &url, "--json", "--s3-config", c])
+        .env("RUST_LOG", "debug")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let remote: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let here: Value = serde_json::from_slice(
+        &roadlog_ok([Path::new("analyze"), &file, Path::new("--json")]).stdout,
+    )
+    .unwrap();
+    assert_eq!(remote, here);
+    let err = String::from_utf8_lossy(&o.stderr);
+    let reads: u64 = err
+        .lines()
+        .filter_map(|l| {
+            l.split(" in ")
+                .nth(1)?
+                .strip_suffix(" ranged reads")?
+                .parse()
+                .ok()
+        })
+        .max()
+        .unwrap_or_else(|| panic!("no ranged-read line: {err}"));
+    let size = std::fs::metadata(&file).unwrap().len();
+    assert!(
+        reads >= size / (4 << 20),
+        "{reads} ranged reads of {size} bytes"
+    );
     // The representative cycle over the bucket is the one the local lake gives.
     let (a, b) = (tmp.path().join("c-s3"), tmp.path().join("c-local"));
     for (lake, out) in [

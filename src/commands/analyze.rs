@@ -16,7 +16,8 @@ use std::path::{Path, PathBuf};
 
 #[derive(Debug, clap::Args)]
 pub struct AnalyzeArgs {
-    /// Recorded MCAP files (one session, any order).
+    /// Recorded MCAP files (one session, any order), or objects `s3://BUCKET/KEY.mcap`
+    /// (read by ranged requests, the summary first, never downloaded whole).
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
     #[command(flatten)]
@@ -24,6 +25,9 @@ pub struct AnalyzeArgs {
     /// Print one JSON object (keys documented in docs/analyses.md).
     #[arg(long)]
     pub json: bool,
+    /// The S3 server of `s3://` recordings.
+    #[command(flatten)]
+    pub s3: crate::lake::store::S3Args,
 }
 
 fn print_text(r: &Analysis, files: &[PathBuf]) {
@@ -240,8 +244,14 @@ fn print_dyno(rep: &Report) {
 }
 
 pub fn run(a: AnalyzeArgs) -> anyhow::Result<u8> {
+    if a.files
+        .iter()
+        .any(|f| crate::storage::read::source::is_remote(f))
+    {
+        crate::lake::ranged::register(&a.s3)?;
+    }
     for f in &a.files {
-        if !Path::new(f).is_file() {
+        if !crate::storage::read::source::is_remote(f) && !Path::new(f).is_file() {
             anyhow::bail!("{}: no such file", f.display());
         }
     }

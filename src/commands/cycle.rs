@@ -32,7 +32,7 @@ pub enum CycleCmd {
     /// Build a representative cycle from recordings' micro-trips: DIR/cycle.csv (1 Hz),
     /// DIR/cycle.mcap, DIR/microtrips.csv (the chosen ones), DIR/all-microtrips.csv (every
     /// one, with statistics and class), DIR/stats.csv, DIR/classes.csv, DIR/cycle.json.
-    Build(BuildArgs),
+    Build(Box<BuildArgs>),
     /// The statistics of a cycle: a `time_s,speed_kmh` CSV or a recording (its drive cycle).
     Stats(StatsArgs),
 }
@@ -46,7 +46,7 @@ pub struct BuildArgs {
     pub files: Vec<PathBuf>,
     /// A lake's vehicles and days to take.
     #[command(flatten)]
-    pub lake: super::fleet::LakeFilterArgs,
+    pub lake: crate::lake::read::LakeFilterArgs,
     #[command(flatten)]
     pub s3: crate::lake::store::S3Args,
     /// Folder for the cycle and its tables (created if missing).
@@ -119,13 +119,13 @@ fn print_side_by_side(b: &Built, cfg: &CycleConfig) {
 fn lake_input(files: &[PathBuf]) -> Option<String> {
     let [f] = files else { return None };
     let s = f.to_string_lossy().into_owned();
-    let root = PathBuf::from(super::fleet::lake_root(&s));
+    let root = PathBuf::from(crate::lake::store::lake_root(&s));
     (crate::lake::store::is_url(&s) || root.join("derived").is_dir()).then_some(s)
 }
 
 /// The micro-trips a lake offers, and from how many recordings.
 fn lake_trips(a: &BuildArgs, lake: &str) -> anyhow::Result<(Vec<Trip>, usize)> {
-    let place = crate::lake::store::open(&super::fleet::lake_root(lake), &a.s3, false)?;
+    let place = crate::lake::store::open(&crate::lake::store::lake_root(lake), &a.s3, false)?;
     let f = a.lake.filter()?;
     let rt = crate::lake::read::runtime()?;
     rt.block_on(crate::lake::trips::lake_trips(&place, &f))
@@ -412,7 +412,7 @@ fn stats(a: StatsArgs) -> anyhow::Result<u8> {
 
 pub fn run(a: CycleArgs) -> anyhow::Result<u8> {
     match a.cmd {
-        CycleCmd::Build(b) => build(b),
+        CycleCmd::Build(b) => build(*b),
         CycleCmd::Stats(s) => stats(s),
     }
 }

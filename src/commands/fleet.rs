@@ -1,8 +1,8 @@
 //! `roadlog fleet summary LAKE [--json]`: per vehicle and over the fleet, from the lake's
 //! derived tables (a folder or `s3://BUCKET/PREFIX`, with or without the `/derived`).
 
-use crate::lake::read::{Filter, read_table, runtime};
-use crate::lake::store::{S3Args, open};
+use crate::lake::read::{Filter, LakeFilterArgs, read_table, runtime};
+use crate::lake::store::{S3Args, lake_root, open};
 use crate::lake::summary::{Fleet, Tables, summarize};
 
 #[derive(Debug, clap::Args)]
@@ -18,36 +18,6 @@ pub enum FleetCmd {
     Summary(SummaryArgs),
 }
 
-/// Which part of a lake to read.
-#[derive(Debug, Clone, Default, clap::Args)]
-pub struct LakeFilterArgs {
-    /// Only these vehicles (comma-separated).
-    #[arg(long, value_delimiter = ',')]
-    pub vehicles: Vec<String>,
-    /// From this UTC day (`YYYY-MM-DD`, inclusive).
-    #[arg(long)]
-    pub from: Option<String>,
-    /// To this UTC day (inclusive).
-    #[arg(long)]
-    pub to: Option<String>,
-}
-
-impl LakeFilterArgs {
-    pub fn filter(&self) -> anyhow::Result<Filter> {
-        for d in self.from.iter().chain(&self.to) {
-            anyhow::ensure!(
-                chrono::NaiveDate::parse_from_str(d, "%Y-%m-%d").is_ok(),
-                "`{d}` is not a day; use YYYY-MM-DD"
-            );
-        }
-        Ok(Filter {
-            vehicles: self.vehicles.clone(),
-            from: self.from.clone(),
-            to: self.to.clone(),
-        })
-    }
-}
-
 #[derive(Debug, clap::Args)]
 pub struct SummaryArgs {
     /// The lake: a folder or `s3://BUCKET/PREFIX` (its `derived/` tables are read).
@@ -59,15 +29,6 @@ pub struct SummaryArgs {
     pub json: bool,
     #[command(flatten)]
     pub s3: S3Args,
-}
-
-/// The lake's root from what the user wrote (`…/derived` is accepted too).
-pub fn lake_root(s: &str) -> String {
-    let t = s.trim_end_matches('/');
-    t.strip_suffix("/derived")
-        .or_else(|| (t == "derived").then_some("."))
-        .unwrap_or(t)
-        .to_string()
 }
 
 /// The fleet summary of a lake.

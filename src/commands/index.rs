@@ -94,6 +94,29 @@ impl Drop for TempFile {
     }
 }
 
+/// Copy an object to `to` chunk by chunk, as the server sends it: a job holds one chunk in
+/// memory, not the whole recording.
+async fn fetch_to(place: &Place, key: &object_store::path::Path, to: &Path) -> anyhow::Result<()> {
+    use futures_util::StreamExt;
+    use std::io::Write;
+    let fail =
+        |e: &dyn std::fmt::Display| anyhow::anyhow!("{}: cannot fetch {key}: {e}", place.shown);
+    let mut body = place
+        .store
+        .get(key)
+        .await
+        .map_err(|e| fail(&e))?
+        .into_stream();
+    let mut f = std::fs::File::create(to)
+        .with_context(|| format!("{}: cannot write a temporary copy", to.display()))?;
+    while let Some(chunk) = body.next().await {
+        let chunk = chunk.map_err(|e| fail(&e))?;
+        f.write_all(&chunk)
+            .with_context(|| format!("{}: cannot write a temporary copy", to.display()))?;
+    }
+    Ok(())
+}
+
 /// Index one input: analyse, encode, put.
 fn index_one(
     rt: &tokio::runtime::Handle,
@@ -105,18 +128,15 @@ fn index_one(
     let (_temp, path, shown) = match input {
         Input::File(p) => (None, p.clone(), p.display().to_string()),
         Input::Object(place, key) => {
-            let bytes = rt
-                .block_on(async { place.store.get(key).await?.bytes().await })
-                .map_err(|e| anyhow::anyhow!("{}: cannot fetch {key}: {e}", place.shown))?;
             let name = format!(
                 "roadlog-index-{}-{}.mcap",
                 std::process::id(),
                 crate::lake::index::safe_name(key.as_ref())
             );
-            let tmp = std::env::temp_dir().join(name);
-            std::fs::write(&tmp, &bytes)
-                .with_context(|| format!("{}: cannot write a temporary copy", tmp.display()))?;
-            (Some(TempFile(tmp.clone())), tmp, key.to_string())
+            let tmp = TempFile(std::env::temp_dir().join(name));
+            rt.block_on(fetch_to(place, key, &tmp.0))?;
+            let path = tmp.0.clone();
+            (Some(tmp), path, key.to_string())
         }
     };
     let rec = recording_of(&path, &shown, a.vehicle.as_deref())?;

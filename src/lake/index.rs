@@ -109,12 +109,15 @@ pub struct Indexed {
     pub problems: Vec<String>,
 }
 
-/// The encoded parts of one recording: `(key, Parquet bytes)` in [`TABLES`] order.
+/// One encoded part: its key and its Parquet bytes.
+pub type Part = (String, Vec<u8>);
+
+/// The encoded parts of one recording in [`TABLES`] order.
 pub fn parts(
     path: &Path,
     rec: &Recording,
     cycle: &CycleConfig,
-) -> anyhow::Result<(Vec<(String, Vec<u8>)>, Indexed)> {
+) -> anyhow::Result<(Vec<Part>, Indexed)> {
     let a = analyze_files_with(
         &[path.to_path_buf()],
         None,

@@ -27,6 +27,36 @@ impl Filter {
     }
 }
 
+/// Which part of a lake to read, as the commands take it.
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct LakeFilterArgs {
+    /// Only these vehicles (comma-separated).
+    #[arg(long, value_delimiter = ',')]
+    pub vehicles: Vec<String>,
+    /// From this UTC day (`YYYY-MM-DD`, inclusive).
+    #[arg(long)]
+    pub from: Option<String>,
+    /// To this UTC day (inclusive).
+    #[arg(long)]
+    pub to: Option<String>,
+}
+
+impl LakeFilterArgs {
+    pub fn filter(&self) -> anyhow::Result<Filter> {
+        for d in self.from.iter().chain(&self.to) {
+            anyhow::ensure!(
+                chrono::NaiveDate::parse_from_str(d, "%Y-%m-%d").is_ok(),
+                "`{d}` is not a day; use YYYY-MM-DD"
+            );
+        }
+        Ok(Filter {
+            vehicles: self.vehicles.clone(),
+            from: self.from.clone(),
+            to: self.to.clone(),
+        })
+    }
+}
+
 /// One part of a table: its partition and rows.
 pub struct Part {
     pub vehicle: String,

@@ -14,18 +14,20 @@ use std::sync::Arc;
 /// How to reach an S3-compatible server.
 #[derive(Debug, Clone, Default, clap::Args)]
 pub struct S3Args {
-    /// `http(s)://host:port` of the S3-compatible server (default: the `--config` file's
+    /// `http(s)://host:port` of the S3-compatible server (default: the `--s3-config` file's
     /// `[upload] endpoint`).
     #[arg(long)]
     pub endpoint: Option<String>,
     /// A credentials file (`access_key_id = …`, `secret_access_key = …`; default: the
-    /// `--config` file's `[upload] credentials_file`).
+    /// `--s3-config` file's `[upload] credentials_file`).
     #[arg(long)]
     pub credentials: Option<PathBuf>,
+    /// The server's region (default: the `--s3-config` file's, else `us-east-1`).
     #[arg(long)]
     pub region: Option<String>,
-    /// A roadlog config file whose `[upload]` section names the server.
-    #[arg(long = "s3-config")]
+    /// A roadlog config file whose `[upload]` section names the server. (Its own id: a
+    /// command may also take `--config`, and two arguments must not share one.)
+    #[arg(long = "s3-config", id = "s3_config")]
     pub config: Option<PathBuf>,
 }
 
@@ -56,6 +58,15 @@ impl Place {
 /// Whether `s` names an object store rather than a local path.
 pub fn is_url(s: &str) -> bool {
     s.starts_with("s3://")
+}
+
+/// The lake's root from what the user wrote (`…/derived` is accepted too).
+pub fn lake_root(s: &str) -> String {
+    let t = s.trim_end_matches('/');
+    t.strip_suffix("/derived")
+        .or_else(|| (t == "derived").then_some("."))
+        .unwrap_or(t)
+        .to_string()
 }
 
 /// Open `s3://bucket/prefix` or a local folder (`create`: make it if missing).

@@ -139,146 +139,181 @@ fn pooled(w: (f64, f64)) -> (Option<f64>, Option<f64>) {
     }
 }
 
+/// What the tables add up to, per vehicle and per vehicle-day.
+#[derive(Default)]
+struct Work {
+    by: BTreeMap<String, Acc>,
+    /// The recordings with a `recordings` row (others' parts are orphans: not counted).
+    known: HashSet<(String, String)>,
+    /// Per vehicle-day: km, battery Wh, power km.
+    days: BTreeMap<(String, String), (f64, f64, f64)>,
+}
+
+impl Work {
+    fn counted(&self, p: &Part, rec: &Option<String>) -> bool {
+        rec.as_ref()
+            .is_some_and(|r| self.known.contains(&(p.vehicle.clone(), r.clone())))
+    }
+
+    fn recordings(&mut self, parts: &[Part]) {
+        for p in parts {
+            for r in p.reads() {
+                let (rec, km, dur) = (
+                    r.str("recording"),
+                    r.f64("distance_km"),
+                    r.f64("duration_s"),
+                );
+                for i in 0..r.len() {
+                    let Some(rec) = rec[i].clone() else { continue };
+                    if !self.known.insert((p.vehicle.clone(), rec)) {
+                        continue;
+                    }
+                    let a = self.by.entry(p.vehicle.clone()).or_default();
+                    a.recordings += 1;
+                    a.days.insert(p.date.clone());
+                    a.km += km[i].unwrap_or(0.0);
+                    a.secs += dur[i].unwrap_or(0.0);
+                    self.days
+                        .entry((p.vehicle.clone(), p.date.clone()))
+                        .or_default()
+                        .0 += km[i].unwrap_or(0.0);
+                }
+            }
+        }
+    }
+
+    fn microtrips(&mut self, parts: &[Part]) {
+        for p in parts {
+            for r in p.reads() {
+                let (rec, cd, class, dur) = (
+                    r.str("recording"),
+                    r.bool("coastdown"),
+                    r.str("class"),
+                    r.f64("duration_s"),
+                );
+                for i in 0..r.len() {
+                    if !self.counted(p, &rec[i]) || cd[i] != Some(false) {
+                        continue;
+                    }
+                    let a = self.by.entry(p.vehicle.clone()).or_default();
+                    a.trips += 1;
+                    *a.class_s
+                        .entry(class[i].clone().unwrap_or_default())
+                        .or_default() += dur[i].unwrap_or(0.0);
+                }
+            }
+        }
+    }
+
+    fn power(&mut self, parts: &[Part]) {
+        for p in parts {
+            for r in p.reads() {
+                let rec = r.str("recording");
+                let (dur, rms, rmsp) = (
+                    r.f64("duration_s"),
+                    r.f64("rms_kw"),
+                    r.f64("rms_positive_kw"),
+                );
+                let (out, inn, km) = (
+                    r.f64("battery_out_wh"),
+                    r.f64("battery_in_wh"),
+                    r.f64("distance_km"),
+                );
+                for i in 0..r.len() {
+                    if !self.counted(p, &rec[i]) {
+                        continue;
+                    }
+                    let a = self.by.entry(p.vehicle.clone()).or_default();
+                    let d = dur[i].unwrap_or(0.0);
+                    if let Some(x) = rms[i] {
+                        a.rms2_s += x * x * d;
+                        a.rms_s += d;
+                    }
+                    if let Some(x) = rmsp[i] {
+                        a.rmsp2_s += x * x * d;
+                        a.rmsp_s += d;
+                    }
+                    if let (Some(o), Some(n)) = (out[i], inn[i]) {
+                        a.wh += o - n;
+                        a.power_km += km[i].unwrap_or(0.0);
+                        let day = self
+                            .days
+                            .entry((p.vehicle.clone(), p.date.clone()))
+                            .or_default();
+                        day.1 += o - n;
+                        day.2 += km[i].unwrap_or(0.0);
+                    }
+                }
+            }
+        }
+    }
+
+    fn coastdown_sets(&mut self, parts: &[Part]) {
+        for p in parts {
+            for r in p.reads() {
+                let rec = r.str("recording");
+                let acc = r.bool("accepted");
+                let (crr, crr_ci, cd, cd_ci) = (
+                    r.f64("crr"),
+                    r.f64("crr_ci95"),
+                    r.f64("cd"),
+                    r.f64("cd_ci95"),
+                );
+                for i in 0..r.len() {
+                    if !self.counted(p, &rec[i]) || acc[i] != Some(true) {
+                        continue;
+                    }
+                    let a = self.by.entry(p.vehicle.clone()).or_default();
+                    a.sets += 1;
+                    weigh(&mut a.crr_w, crr[i], crr_ci[i]);
+                    weigh(&mut a.cd_w, cd[i], cd_ci[i]);
+                }
+            }
+        }
+    }
+}
+
+fn vehicle_of(vehicle: String, a: &Acc) -> Vehicle {
+    let (crr, crr_ci95) = pooled(a.crr_w);
+    let (cd, cd_ci95) = pooled(a.cd_w);
+    Vehicle {
+        vehicle,
+        recordings: a.recordings,
+        days: a.days.len(),
+        distance_km: a.km,
+        hours: a.secs / 3600.0,
+        microtrips: a.trips,
+        class_shares: shares(&a.class_s),
+        rms_kw: (a.rms_s > 0.0).then(|| (a.rms2_s / a.rms_s).sqrt()),
+        rms_positive_kw: (a.rmsp_s > 0.0).then(|| (a.rmsp2_s / a.rmsp_s).sqrt()),
+        battery_kwh: a.wh / 1000.0,
+        battery_wh_per_km: (a.power_km > 0.0).then(|| a.wh / a.power_km),
+        coastdown_sets: a.sets,
+        crr,
+        crr_ci95,
+        cd,
+        cd_ci95,
+    }
+}
+
 /// The fleet summary of the tables.
 pub fn summarize(t: &Tables) -> Fleet {
-    let mut by: BTreeMap<String, Acc> = BTreeMap::new();
-    let mut known: HashSet<(String, String)> = HashSet::new();
-    // Per vehicle-day: km, battery Wh, power km.
-    let mut days: BTreeMap<(String, String), (f64, f64, f64)> = BTreeMap::new();
-    for p in &t.recordings {
-        for r in p.reads() {
-            let (rec, km, dur) = (
-                r.str("recording"),
-                r.f64("distance_km"),
-                r.f64("duration_s"),
-            );
-            for i in 0..r.len() {
-                let Some(rec) = rec[i].clone() else { continue };
-                if !known.insert((p.vehicle.clone(), rec)) {
-                    continue;
-                }
-                let a = by.entry(p.vehicle.clone()).or_default();
-                a.recordings += 1;
-                a.days.insert(p.date.clone());
-                a.km += km[i].unwrap_or(0.0);
-                a.secs += dur[i].unwrap_or(0.0);
-                days.entry((p.vehicle.clone(), p.date.clone()))
-                    .or_default()
-                    .0 += km[i].unwrap_or(0.0);
-            }
-        }
-    }
-    let counted = |p: &Part, rec: &Option<String>| {
-        rec.as_ref()
-            .is_some_and(|r| known.contains(&(p.vehicle.clone(), r.clone())))
-    };
-    for p in &t.microtrips {
-        for r in p.reads() {
-            let (rec, cd, class, dur) = (
-                r.str("recording"),
-                r.bool("coastdown"),
-                r.str("class"),
-                r.f64("duration_s"),
-            );
-            for i in 0..r.len() {
-                if !counted(p, &rec[i]) || cd[i] != Some(false) {
-                    continue;
-                }
-                let a = by.entry(p.vehicle.clone()).or_default();
-                a.trips += 1;
-                *a.class_s
-                    .entry(class[i].clone().unwrap_or_default())
-                    .or_default() += dur[i].unwrap_or(0.0);
-            }
-        }
-    }
-    for p in &t.power {
-        for r in p.reads() {
-            let rec = r.str("recording");
-            let (dur, rms, rmsp) = (
-                r.f64("duration_s"),
-                r.f64("rms_kw"),
-                r.f64("rms_positive_kw"),
-            );
-            let (out, inn, km) = (
-                r.f64("battery_out_wh"),
-                r.f64("battery_in_wh"),
-                r.f64("distance_km"),
-            );
-            for i in 0..r.len() {
-                if !counted(p, &rec[i]) {
-                    continue;
-                }
-                let a = by.entry(p.vehicle.clone()).or_default();
-                let d = dur[i].unwrap_or(0.0);
-                if let Some(x) = rms[i] {
-                    a.rms2_s += x * x * d;
-                    a.rms_s += d;
-                }
-                if let Some(x) = rmsp[i] {
-                    a.rmsp2_s += x * x * d;
-                    a.rmsp_s += d;
-                }
-                if let (Some(o), Some(n)) = (out[i], inn[i]) {
-                    a.wh += o - n;
-                    a.power_km += km[i].unwrap_or(0.0);
-                    let day = days.entry((p.vehicle.clone(), p.date.clone())).or_default();
-                    day.1 += o - n;
-                    day.2 += km[i].unwrap_or(0.0);
-                }
-            }
-        }
-    }
-    for p in &t.coastdown_sets {
-        for r in p.reads() {
-            let rec = r.str("recording");
-            let acc = r.bool("accepted");
-            let (crr, crr_ci, cd, cd_ci) = (
-                r.f64("crr"),
-                r.f64("crr_ci95"),
-                r.f64("cd"),
-                r.f64("cd_ci95"),
-            );
-            for i in 0..r.len() {
-                if !counted(p, &rec[i]) || acc[i] != Some(true) {
-                    continue;
-                }
-                let a = by.entry(p.vehicle.clone()).or_default();
-                a.sets += 1;
-                weigh(&mut a.crr_w, crr[i], crr_ci[i]);
-                weigh(&mut a.cd_w, cd[i], cd_ci[i]);
-            }
-        }
-    }
+    let mut w = Work::default();
+    w.recordings(&t.recordings);
+    w.microtrips(&t.microtrips);
+    w.power(&t.power);
+    w.coastdown_sets(&t.coastdown_sets);
     let mut fleet_class: BTreeMap<String, f64> = BTreeMap::new();
-    let vehicles: Vec<Vehicle> = by
-        .into_iter()
-        .map(|(vehicle, a)| {
-            for (k, v) in &a.class_s {
-                *fleet_class.entry(k.clone()).or_default() += v;
-            }
-            let (crr, crr_ci95) = pooled(a.crr_w);
-            let (cd, cd_ci95) = pooled(a.cd_w);
-            Vehicle {
-                vehicle,
-                recordings: a.recordings,
-                days: a.days.len(),
-                distance_km: a.km,
-                hours: a.secs / 3600.0,
-                microtrips: a.trips,
-                class_shares: shares(&a.class_s),
-                rms_kw: (a.rms_s > 0.0).then(|| (a.rms2_s / a.rms_s).sqrt()),
-                rms_positive_kw: (a.rmsp_s > 0.0).then(|| (a.rmsp2_s / a.rmsp_s).sqrt()),
-                battery_kwh: a.wh / 1000.0,
-                battery_wh_per_km: (a.power_km > 0.0).then(|| a.wh / a.power_km),
-                coastdown_sets: a.sets,
-                crr,
-                crr_ci95,
-                cd,
-                cd_ci95,
-            }
-        })
-        .collect();
+    let vehicles: Vec<Vehicle> =
+        w.by.into_iter()
+            .map(|(vehicle, a)| {
+                for (k, v) in &a.class_s {
+                    *fleet_class.entry(k.clone()).or_default() += v;
+                }
+                vehicle_of(vehicle, &a)
+            })
+            .collect();
+    let days = &w.days;
     let day_km: Vec<f64> = days.values().map(|d| d.0).collect();
     let day_kwh: Vec<f64> = days.values().map(|d| d.1 / 1000.0).collect();
     let day_whkm: Vec<f64> = days

@@ -24,6 +24,7 @@
 
 use crate::core::can_schema::CanLayout;
 use crate::core::codec;
+pub use source::Source;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
@@ -34,6 +35,7 @@ mod chunk;
 mod records;
 mod report;
 mod resync;
+pub mod source;
 
 use records::*;
 pub use report::{Damage, ReadReport};
@@ -97,7 +99,7 @@ pub enum Item {
 }
 
 /// A bounded, damage-tolerant reader over one MCAP file (or any seekable bytes).
-pub struct McapFile<R = File> {
+pub struct McapFile<R = Source> {
     path: PathBuf,
     file: BufReader<R>,
     /// Where `file` is positioned.
@@ -135,6 +137,10 @@ impl McapFile {
     /// Open `path`; an error when it is not an MCAP file at all (no magic, no header).
     pub fn open(path: &Path) -> anyhow::Result<Self> {
         use anyhow::Context;
+        if source::is_remote(path) {
+            let (bytes, len) = source::open_remote(path)?;
+            return Self::from_reader(Source::Remote(bytes), len, path);
+        }
         let f = File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
         let meta = f
             .metadata()
@@ -142,7 +148,7 @@ impl McapFile {
         if !meta.is_file() {
             anyhow::bail!("{}: not a regular file", path.display());
         }
-        Self::from_reader(f, meta.len(), path)
+        Self::from_reader(Source::File(f), meta.len(), path)
     }
 }
 

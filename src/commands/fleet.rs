@@ -1,9 +1,9 @@
 //! `roadlog fleet summary LAKE [--json]`: per vehicle and over the fleet, from the lake's
 //! derived tables (a folder or `s3://BUCKET/PREFIX`, with or without the `/derived`).
 
-use crate::lake::read::{Filter, LakeFilterArgs, read_table, runtime};
+use crate::lake::read::{Filter, LakeFilterArgs, for_each_part, runtime};
 use crate::lake::store::{S3Args, lake_root, open};
-use crate::lake::summary::{Fleet, Tables, summarize};
+use crate::lake::summary::{Fleet, Totals};
 
 #[derive(Debug, clap::Args)]
 pub struct FleetArgs {
@@ -35,25 +35,21 @@ pub struct SummaryArgs {
 pub fn fleet_summary(lake: &str, s3: &S3Args, f: &Filter) -> anyhow::Result<Fleet> {
     let place = open(&lake_root(lake), s3, false)?;
     let rt = runtime()?;
-    let tables = rt.block_on(async {
-        let (recordings, microtrips, power, coastdown_sets) = futures_util::try_join!(
-            read_table(&place, "recordings", f),
-            read_table(&place, "microtrips", f),
-            read_table(&place, "power", f),
-            read_table(&place, "coastdown_sets", f),
-        )?;
-        anyhow::Ok(Tables {
-            recordings,
-            microtrips,
-            power,
-            coastdown_sets,
-        })
+    // One table at a time, each part folded in as it arrives (memory for the totals, not
+    // the rows); `recordings` first, because it says which recordings count.
+    let totals = rt.block_on(async {
+        let mut t = Totals::default();
+        for_each_part(&place, "recordings", f, |p| t.recordings(&p)).await?;
+        anyhow::ensure!(
+            t.recordings_known() > 0,
+            "{lake}: no derived/recordings tables (run `roadlog index RECORDINGS --out {lake}` first)"
+        );
+        for_each_part(&place, "microtrips", f, |p| t.microtrips(&p)).await?;
+        for_each_part(&place, "power", f, |p| t.power(&p)).await?;
+        for_each_part(&place, "coastdown_sets", f, |p| t.coastdown_sets(&p)).await?;
+        anyhow::Ok(t)
     })?;
-    anyhow::ensure!(
-        !tables.recordings.is_empty(),
-        "{lake}: no derived/recordings tables (run `roadlog index RECORDINGS --out {lake}` first)"
-    );
-    Ok(summarize(&tables))
+    Ok(totals.finish())
 }
 
 fn opt(v: Option<f64>, digits: usize) -> String {

@@ -74,8 +74,53 @@ impl Part {
     }
 }
 
-/// The parts of `table` the filter keeps, sorted by vehicle, day and key.
-pub async fn read_table(lake: &Place, table: &str, f: &Filter) -> anyhow::Result<Vec<Part>> {
+/// Hands each part of `table` the filter keeps to `on`, in the order of vehicle, day and
+/// key, holding only the parts in flight (a few per core): what folds a table into totals
+/// needs memory for the totals, not for the table.
+pub async fn for_each_part(
+    lake: &Place,
+    table: &str,
+    f: &Filter,
+    mut on: impl FnMut(Part),
+) -> anyhow::Result<()> {
+    let keys = part_keys(lake, table, f).await?;
+    let parallel = 4 * std::thread::available_parallelism().map_or(2, |n| n.get());
+    let mut fetched = futures_util::stream::iter(keys)
+        .map(|(vehicle, date, loc)| {
+            let store = lake.store.clone();
+            async move {
+                let bytes = store
+                    .get(&loc)
+                    .await
+                    .map_err(|e| anyhow::anyhow!("cannot read {loc}: {e}"))?
+                    .bytes()
+                    .await
+                    .map_err(|e| anyhow::anyhow!("cannot read {loc}: {e}"))?;
+                let batches = tokio::task::spawn_blocking(move || {
+                    super::parquet_file::decode(bytes)
+                        .map_err(|e| anyhow::anyhow!("{loc}: not a readable Parquet file: {e}"))
+                })
+                .await??;
+                anyhow::Ok(Part {
+                    vehicle,
+                    date,
+                    batches,
+                })
+            }
+        })
+        .buffered(parallel);
+    while let Some(part) = fetched.next().await {
+        on(part?);
+    }
+    Ok(())
+}
+
+/// The keys of `table`'s parts the filter keeps, with their partition, sorted.
+async fn part_keys(
+    lake: &Place,
+    table: &str,
+    f: &Filter,
+) -> anyhow::Result<Vec<(String, String, object_store::path::Path)>> {
     let dir = lake.key(&format!("derived/{table}"));
     let mut keys = vec![];
     let mut list = lake.store.list(Some(&dir));
@@ -93,34 +138,7 @@ pub async fn read_table(lake: &Place, table: &str, f: &Filter) -> anyhow::Result
         }
     }
     keys.sort_by(|a, b| (&a.0, &a.1, a.2.as_ref()).cmp(&(&b.0, &b.1, b.2.as_ref())));
-    let parallel = 4 * std::thread::available_parallelism().map_or(2, |n| n.get());
-    let fetched: Vec<anyhow::Result<Part>> = futures_util::stream::iter(keys)
-        .map(|(vehicle, date, loc)| {
-            let store = lake.store.clone();
-            async move {
-                let bytes = store
-                    .get(&loc)
-                    .await
-                    .map_err(|e| anyhow::anyhow!("cannot read {loc}: {e}"))?
-                    .bytes()
-                    .await
-                    .map_err(|e| anyhow::anyhow!("cannot read {loc}: {e}"))?;
-                let batches = tokio::task::spawn_blocking(move || {
-                    super::parquet_file::decode(bytes)
-                        .map_err(|e| anyhow::anyhow!("{loc}: not a readable Parquet file: {e}"))
-                })
-                .await??;
-                Ok(Part {
-                    vehicle,
-                    date,
-                    batches,
-                })
-            }
-        })
-        .buffered(parallel)
-        .collect()
-        .await;
-    fetched.into_iter().collect()
+    Ok(keys)
 }
 
 /// A runtime for the lake commands (every core).

@@ -66,14 +66,6 @@ pub struct Fleet {
     pub daily_battery_wh_per_km: Spread,
 }
 
-/// The tables the summary reads.
-pub struct Tables {
-    pub recordings: Vec<Part>,
-    pub microtrips: Vec<Part>,
-    pub power: Vec<Part>,
-    pub coastdown_sets: Vec<Part>,
-}
-
 /// Linear interpolation between order statistics (type 7).
 pub fn percentile(sorted: &[f64], p: f64) -> Option<f64> {
     let n = sorted.len();
@@ -139,9 +131,11 @@ fn pooled(w: (f64, f64)) -> (Option<f64>, Option<f64>) {
     }
 }
 
-/// What the tables add up to, per vehicle and per vehicle-day.
+/// What the tables add up to, per vehicle and per vehicle-day: each part is folded in as
+/// it is read (the `recordings` parts first: they say which recordings count), so memory
+/// grows with the vehicles and vehicle-days, not with the rows.
 #[derive(Default)]
-struct Work {
+pub struct Totals {
     by: BTreeMap<String, Acc>,
     /// The recordings with a `recordings` row (others' parts are orphans: not counted).
     known: HashSet<(String, String)>,
@@ -149,125 +143,127 @@ struct Work {
     days: BTreeMap<(String, String), (f64, f64, f64)>,
 }
 
-impl Work {
+impl Totals {
+    /// How many recordings count (have their `recordings` row).
+    pub fn recordings_known(&self) -> usize {
+        self.known.len()
+    }
+
+    /// The fleet summary of what was folded in.
+    pub fn finish(self) -> Fleet {
+        summarize(self)
+    }
+
     fn counted(&self, p: &Part, rec: &Option<String>) -> bool {
         rec.as_ref()
             .is_some_and(|r| self.known.contains(&(p.vehicle.clone(), r.clone())))
     }
 
-    fn recordings(&mut self, parts: &[Part]) {
-        for p in parts {
-            for r in p.reads() {
-                let (rec, km, dur) = (
-                    r.str("recording"),
-                    r.f64("distance_km"),
-                    r.f64("duration_s"),
-                );
-                for i in 0..r.len() {
-                    let Some(rec) = rec[i].clone() else { continue };
-                    if !self.known.insert((p.vehicle.clone(), rec)) {
-                        continue;
-                    }
-                    let a = self.by.entry(p.vehicle.clone()).or_default();
-                    a.recordings += 1;
-                    a.days.insert(p.date.clone());
-                    a.km += km[i].unwrap_or(0.0);
-                    a.secs += dur[i].unwrap_or(0.0);
-                    self.days
+    pub fn recordings(&mut self, p: &Part) {
+        for r in p.reads() {
+            let (rec, km, dur) = (
+                r.str("recording"),
+                r.f64("distance_km"),
+                r.f64("duration_s"),
+            );
+            for i in 0..r.len() {
+                let Some(rec) = rec[i].clone() else { continue };
+                if !self.known.insert((p.vehicle.clone(), rec)) {
+                    continue;
+                }
+                let a = self.by.entry(p.vehicle.clone()).or_default();
+                a.recordings += 1;
+                a.days.insert(p.date.clone());
+                a.km += km[i].unwrap_or(0.0);
+                a.secs += dur[i].unwrap_or(0.0);
+                self.days
+                    .entry((p.vehicle.clone(), p.date.clone()))
+                    .or_default()
+                    .0 += km[i].unwrap_or(0.0);
+            }
+        }
+    }
+
+    pub fn microtrips(&mut self, p: &Part) {
+        for r in p.reads() {
+            let (rec, cd, class, dur) = (
+                r.str("recording"),
+                r.bool("coastdown"),
+                r.str("class"),
+                r.f64("duration_s"),
+            );
+            for i in 0..r.len() {
+                if !self.counted(p, &rec[i]) || cd[i] != Some(false) {
+                    continue;
+                }
+                let a = self.by.entry(p.vehicle.clone()).or_default();
+                a.trips += 1;
+                *a.class_s
+                    .entry(class[i].clone().unwrap_or_default())
+                    .or_default() += dur[i].unwrap_or(0.0);
+            }
+        }
+    }
+
+    pub fn power(&mut self, p: &Part) {
+        for r in p.reads() {
+            let rec = r.str("recording");
+            let (dur, rms, rmsp) = (
+                r.f64("duration_s"),
+                r.f64("rms_kw"),
+                r.f64("rms_positive_kw"),
+            );
+            let (out, inn, km) = (
+                r.f64("battery_out_wh"),
+                r.f64("battery_in_wh"),
+                r.f64("distance_km"),
+            );
+            for i in 0..r.len() {
+                if !self.counted(p, &rec[i]) {
+                    continue;
+                }
+                let a = self.by.entry(p.vehicle.clone()).or_default();
+                let d = dur[i].unwrap_or(0.0);
+                if let Some(x) = rms[i] {
+                    a.rms2_s += x * x * d;
+                    a.rms_s += d;
+                }
+                if let Some(x) = rmsp[i] {
+                    a.rmsp2_s += x * x * d;
+                    a.rmsp_s += d;
+                }
+                if let (Some(o), Some(n)) = (out[i], inn[i]) {
+                    a.wh += o - n;
+                    a.power_km += km[i].unwrap_or(0.0);
+                    let day = self
+                        .days
                         .entry((p.vehicle.clone(), p.date.clone()))
-                        .or_default()
-                        .0 += km[i].unwrap_or(0.0);
+                        .or_default();
+                    day.1 += o - n;
+                    day.2 += km[i].unwrap_or(0.0);
                 }
             }
         }
     }
 
-    fn microtrips(&mut self, parts: &[Part]) {
-        for p in parts {
-            for r in p.reads() {
-                let (rec, cd, class, dur) = (
-                    r.str("recording"),
-                    r.bool("coastdown"),
-                    r.str("class"),
-                    r.f64("duration_s"),
-                );
-                for i in 0..r.len() {
-                    if !self.counted(p, &rec[i]) || cd[i] != Some(false) {
-                        continue;
-                    }
-                    let a = self.by.entry(p.vehicle.clone()).or_default();
-                    a.trips += 1;
-                    *a.class_s
-                        .entry(class[i].clone().unwrap_or_default())
-                        .or_default() += dur[i].unwrap_or(0.0);
+    pub fn coastdown_sets(&mut self, p: &Part) {
+        for r in p.reads() {
+            let rec = r.str("recording");
+            let acc = r.bool("accepted");
+            let (crr, crr_ci, cd, cd_ci) = (
+                r.f64("crr"),
+                r.f64("crr_ci95"),
+                r.f64("cd"),
+                r.f64("cd_ci95"),
+            );
+            for i in 0..r.len() {
+                if !self.counted(p, &rec[i]) || acc[i] != Some(true) {
+                    continue;
                 }
-            }
-        }
-    }
-
-    fn power(&mut self, parts: &[Part]) {
-        for p in parts {
-            for r in p.reads() {
-                let rec = r.str("recording");
-                let (dur, rms, rmsp) = (
-                    r.f64("duration_s"),
-                    r.f64("rms_kw"),
-                    r.f64("rms_positive_kw"),
-                );
-                let (out, inn, km) = (
-                    r.f64("battery_out_wh"),
-                    r.f64("battery_in_wh"),
-                    r.f64("distance_km"),
-                );
-                for i in 0..r.len() {
-                    if !self.counted(p, &rec[i]) {
-                        continue;
-                    }
-                    let a = self.by.entry(p.vehicle.clone()).or_default();
-                    let d = dur[i].unwrap_or(0.0);
-                    if let Some(x) = rms[i] {
-                        a.rms2_s += x * x * d;
-                        a.rms_s += d;
-                    }
-                    if let Some(x) = rmsp[i] {
-                        a.rmsp2_s += x * x * d;
-                        a.rmsp_s += d;
-                    }
-                    if let (Some(o), Some(n)) = (out[i], inn[i]) {
-                        a.wh += o - n;
-                        a.power_km += km[i].unwrap_or(0.0);
-                        let day = self
-                            .days
-                            .entry((p.vehicle.clone(), p.date.clone()))
-                            .or_default();
-                        day.1 += o - n;
-                        day.2 += km[i].unwrap_or(0.0);
-                    }
-                }
-            }
-        }
-    }
-
-    fn coastdown_sets(&mut self, parts: &[Part]) {
-        for p in parts {
-            for r in p.reads() {
-                let rec = r.str("recording");
-                let acc = r.bool("accepted");
-                let (crr, crr_ci, cd, cd_ci) = (
-                    r.f64("crr"),
-                    r.f64("crr_ci95"),
-                    r.f64("cd"),
-                    r.f64("cd_ci95"),
-                );
-                for i in 0..r.len() {
-                    if !self.counted(p, &rec[i]) || acc[i] != Some(true) {
-                        continue;
-                    }
-                    let a = self.by.entry(p.vehicle.clone()).or_default();
-                    a.sets += 1;
-                    weigh(&mut a.crr_w, crr[i], crr_ci[i]);
-                    weigh(&mut a.cd_w, cd[i], cd_ci[i]);
-                }
+                let a = self.by.entry(p.vehicle.clone()).or_default();
+                a.sets += 1;
+                weigh(&mut a.crr_w, crr[i], crr_ci[i]);
+                weigh(&mut a.cd_w, cd[i], cd_ci[i]);
             }
         }
     }
@@ -296,13 +292,7 @@ fn vehicle_of(vehicle: String, a: &Acc) -> Vehicle {
     }
 }
 
-/// The fleet summary of the tables.
-pub fn summarize(t: &Tables) -> Fleet {
-    let mut w = Work::default();
-    w.recordings(&t.recordings);
-    w.microtrips(&t.microtrips);
-    w.power(&t.power);
-    w.coastdown_sets(&t.coastdown_sets);
+fn summarize(w: Totals) -> Fleet {
     let mut fleet_class: BTreeMap<String, f64> = BTreeMap::new();
     let vehicles: Vec<Vehicle> =
         w.by.into_iter()

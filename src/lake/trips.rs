@@ -3,7 +3,7 @@
 //! vehicle, day, recording and micro-trip — the same trips, with the same speeds, that
 //! `cycle build` finds in the recordings themselves.
 
-use super::read::{Filter, Part, read_table};
+use super::read::{Filter, Part, for_each_part};
 use super::store::Place;
 use crate::core::analysis::cycle_build::Trip;
 use crate::offline::trace::schedule;
@@ -13,14 +13,11 @@ type TripKey = (String, String, i64);
 
 /// The offered trips and how many recordings they came from.
 pub async fn lake_trips(lake: &Place, f: &Filter) -> anyhow::Result<(Vec<Trip>, usize)> {
-    let (recordings, microtrips, trace) = futures_util::try_join!(
-        read_table(lake, "recordings", f),
-        read_table(lake, "microtrips", f),
-        read_table(lake, "trace_1hz", f),
-    )?;
+    // One table at a time, each part folded in as it arrives: what is held is the trips'
+    // speeds, not the tables' rows.
     let mut known: HashSet<(String, String)> = HashSet::new();
     let mut names: BTreeMap<(String, String), String> = BTreeMap::new();
-    for p in &recordings {
+    for_each_part(lake, "recordings", f, |p| {
         for r in p.reads() {
             for (rec, name) in r.str("recording").into_iter().zip(r.str("file_name")) {
                 if let Some(rec) = rec {
@@ -29,11 +26,19 @@ pub async fn lake_trips(lake: &Place, f: &Filter) -> anyhow::Result<(Vec<Trip>, 
                 }
             }
         }
+    })
+    .await?;
+    let mut speeds: BTreeMap<TripKey, Vec<(i64, f64)>> = BTreeMap::new();
+    for_each_part(lake, "trace_1hz", f, |p| {
+        add_speeds(&mut speeds, &p, &known)
+    })
+    .await?;
+    for v in speeds.values_mut() {
+        v.sort_by_key(|x| x.0);
     }
-    let speeds = trip_speeds(&trace, &known);
     // (vehicle, date, recording, index) → trip.
     let mut trips: BTreeMap<(String, String, String, i64), Trip> = BTreeMap::new();
-    for p in &microtrips {
+    for_each_part(lake, "microtrips", f, |p| {
         for r in p.reads() {
             let (rec, idx, cd) = (r.str("recording"), r.i64("microtrip"), r.bool("coastdown"));
             let (start, start_utc) = (r.f64("start_s"), r.utc_ns("start_utc"));
@@ -44,7 +49,8 @@ pub async fn lake_trips(lake: &Place, f: &Filter) -> anyhow::Result<(Vec<Trip>, 
                 if cd[i] != Some(false) || !known.contains(&(p.vehicle.clone(), rec.clone())) {
                     continue;
                 }
-                let Some(v) = speeds.get(&(p.vehicle.clone(), rec.clone(), idx)) else {
+                // Taken, not copied: each trip's speeds are held once.
+                let Some(v) = speeds.remove(&(p.vehicle.clone(), rec.clone(), idx)) else {
                     continue;
                 };
                 let source = names
@@ -62,7 +68,8 @@ pub async fn lake_trips(lake: &Place, f: &Filter) -> anyhow::Result<(Vec<Trip>, 
                 );
             }
         }
-    }
+    })
+    .await?;
     let trips: Vec<Trip> = trips
         .into_values()
         .filter(|t| !t.speeds.is_empty())
@@ -70,35 +77,28 @@ pub async fn lake_trips(lake: &Place, f: &Filter) -> anyhow::Result<(Vec<Trip>, 
     Ok((trips, known.len()))
 }
 
-/// Each micro-trip's (second, speed) rows, in time order.
-fn trip_speeds(
-    trace: &[Part],
+/// Adds a `trace_1hz` part's (second, speed) rows to their micro-trips.
+fn add_speeds(
+    out: &mut BTreeMap<TripKey, Vec<(i64, f64)>>,
+    p: &Part,
     known: &HashSet<(String, String)>,
-) -> BTreeMap<TripKey, Vec<(i64, f64)>> {
-    let mut out: BTreeMap<TripKey, Vec<(i64, f64)>> = BTreeMap::new();
-    for p in trace {
-        for r in p.reads() {
-            let (rec, t, v, m) = (
-                r.str("recording"),
-                r.i64("t_s"),
-                r.f64("speed_mps"),
-                r.i64("microtrip"),
-            );
-            for i in 0..r.len() {
-                let (Some(rec), Some(t), Some(v), Some(m)) = (rec[i].clone(), t[i], v[i], m[i])
-                else {
-                    continue;
-                };
-                if known.contains(&(p.vehicle.clone(), rec.clone())) {
-                    out.entry((p.vehicle.clone(), rec, m))
-                        .or_default()
-                        .push((t, v));
-                }
+) {
+    for r in p.reads() {
+        let (rec, t, v, m) = (
+            r.str("recording"),
+            r.i64("t_s"),
+            r.f64("speed_mps"),
+            r.i64("microtrip"),
+        );
+        for i in 0..r.len() {
+            let (Some(rec), Some(t), Some(v), Some(m)) = (rec[i].clone(), t[i], v[i], m[i]) else {
+                continue;
+            };
+            if known.contains(&(p.vehicle.clone(), rec.clone())) {
+                out.entry((p.vehicle.clone(), rec, m))
+                    .or_default()
+                    .push((t, v));
             }
         }
     }
-    for v in out.values_mut() {
-        v.sort_by_key(|x| x.0);
-    }
-    out
 }

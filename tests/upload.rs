@@ -38,7 +38,9 @@ fn assert_bucket_holds(s: &SeaweedFs, files: &[(String, u64, String)]) {
 }
 
 fn assert_holds_at(endpoint: &str, files: &[(String, u64, String)]) {
-    let (objs, open) = s3::objects_at(endpoint, "study/");
+    // The raw objects; the derived lake parts beside them (`[upload] derived_tables`, on by
+    // default) are the lake tests' subject, and carry no SHA-256 metadata.
+    let (objs, open) = s3::objects_at(endpoint, "study/raw/");
     let mut got: Vec<(String, u64, String)> = objs
         .iter()
         .map(|o| {
@@ -348,7 +350,10 @@ fn the_daemon_uploads_closed_files_reports_them_and_never_shows_the_secret() {
     assert!(child.wait().unwrap().success());
     let files = mcaps(&t.path().join("rec"));
     assert_eq!(files.len(), 2, "{files:?}");
-    let (objs, _) = s.objects("study/");
+    // Each closed file's derived lake parts went up beside it: one `recordings` part each.
+    let (derived, _) = s.objects("study/derived/recordings/");
+    assert_eq!(derived.len(), files.len(), "{derived:?}");
+    let (objs, _) = s.objects("study/raw/");
     let mut got: Vec<(u64, String)> = objs
         .iter()
         .map(|o| {

@@ -100,6 +100,10 @@ fn rooms_used(code: &str) -> BTreeSet<String> {
     if code.contains("roadlog_core::") {
         out.insert("core".into());
     }
+    // The MCAP reader crate is the storage room's reader, re-exported there.
+    if code.contains("roadlog_mcap::") {
+        out.insert("storage".into());
+    }
     out
 }
 
@@ -297,6 +301,7 @@ fn no_file_over_600_lines_and_no_function_over_100_except_those_explained() {
     let mut files = vec![];
     rust_files(&Path::new(ROOT).join("src"), &mut files);
     rust_files(&Path::new(ROOT).join("crates/roadlog-core/src"), &mut files);
+    rust_files(&Path::new(ROOT).join("crates/roadlog-mcap/src"), &mut files);
     let mut broken = vec![];
     let mut used_exceptions = BTreeSet::new();
     for f in &files {
@@ -353,12 +358,16 @@ fn the_function_scanner_measures_what_it_should() {
 
 /// `cargo tree` of the core (normal dependencies), one crate name per line.
 fn core_tree(depth: Option<u32>) -> Vec<String> {
+    package_tree("roadlog-core", depth)
+}
+
+fn package_tree(package: &str, depth: Option<u32>) -> Vec<String> {
     let mut cmd = std::process::Command::new(env!("CARGO"));
     cmd.current_dir(ROOT).args([
         "tree",
         "--offline",
         "-p",
-        "roadlog-core",
+        package,
         "-e",
         "normal",
         "--prefix",
@@ -415,4 +424,44 @@ fn the_core_depends_on_no_io_crate_and_the_readme_lists_its_dependencies() {
             "README.md does not list the core's dependency `{c}`"
         );
     }
+}
+
+/// The MCAP reader crate is what the `mcap` fuzz target builds with sanitizers: it must stay
+/// free of the daemon's and the fleet's crates (the whole root package took 30 min 49 s of
+/// CI to build that way), and the fuzz crate must not depend on the root package.
+#[test]
+fn the_mcap_reader_crate_and_the_fuzz_targets_stay_light() {
+    let all = package_tree("roadlog-mcap", None);
+    assert!(all.iter().any(|c| c == "roadlog-mcap"), "{all:?}");
+    for banned in [
+        "roadlog",
+        "tokio",
+        "arrow",
+        "parquet",
+        "object_store",
+        "rumqttc",
+        "tokio-tungstenite",
+        "plotters",
+        "serialport",
+        "socketcan",
+    ] {
+        assert!(
+            !all.iter().any(|c| c == banned),
+            "roadlog-mcap pulls in {banned}: {all:?}"
+        );
+    }
+    let fuzz = std::fs::read_to_string(Path::new(ROOT).join("fuzz/Cargo.toml")).unwrap();
+    let deps = fuzz
+        .split("[dependencies]")
+        .nth(1)
+        .and_then(|d| d.split("\n[").next())
+        .unwrap_or_default();
+    assert!(
+        !deps
+            .lines()
+            .any(|l| l.trim_start().starts_with("roadlog ")
+                || l.trim_start().starts_with("roadlog=")),
+        "fuzz/Cargo.toml depends on the root package: {deps}"
+    );
+    assert!(deps.contains("roadlog-mcap"), "{deps}");
 }

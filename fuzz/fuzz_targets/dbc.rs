@@ -2,8 +2,9 @@
 //! through the loader: no panic.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use roadlog::config::BUILTIN_DYNO_DBC;
-use roadlog::core::decode::dbc::DbcDecoder;
+/// The DBC the daemon builds in (`roadlog::config::BUILTIN_DYNO_DBC`).
+const BUILTIN_DYNO_DBC: &str = include_str!("../../config/dyno.dbc");
+use roadlog_core::decode::dbc::DbcDecoder;
 
 fuzz_target!(|data: &[u8]| {
     if let Ok(d) = DbcDecoder::from_text(BUILTIN_DYNO_DBC)

@@ -3,8 +3,8 @@
 //! recovered is a valid MCAP file that the `mcap` crate reads back with the same messages.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use roadlog::storage::recover::{RecoverReport, recover_into};
-use roadlog::storage::read::McapFile;
+use roadlog_mcap::read::McapFile;
+use roadlog_mcap::recover::{RecoverReport, recover_into};
 use std::io::Cursor;
 use std::path::Path;
 

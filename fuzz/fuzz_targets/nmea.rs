@@ -1,9 +1,9 @@
 //! The NMEA decoder and protocol autodetection on arbitrary bytes: no panic.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use roadlog::core::decode::gnss::{GnssStream, Protocol};
-use roadlog::core::decode::nmea::NmeaDecoder;
-use roadlog::core::decode::vbox3i::VboxOptions;
+use roadlog_core::decode::gnss::{GnssStream, Protocol};
+use roadlog_core::decode::nmea::NmeaDecoder;
+use roadlog_core::decode::vbox3i::VboxOptions;
 
 fuzz_target!(|data: &[u8]| {
     let mut d = NmeaDecoder::default();

@@ -3,6 +3,6 @@
 use libfuzzer_sys::fuzz_target;
 
 fuzz_target!(|data: &[u8]| {
-    let v = roadlog::core::decode::vbo::parse(data);
+    let v = roadlog_core::decode::vbo::parse(data);
     assert!(v.fixes.len() as u64 + v.malformed_rows == v.rows);
 });

@@ -2,7 +2,7 @@
 //! chunking never changes what comes out.
 #![no_main]
 use libfuzzer_sys::fuzz_target;
-use roadlog::core::decode::vbox3i::{VboxFramer, VboxOptions};
+use roadlog_core::decode::vbox3i::{VboxFramer, VboxOptions};
 
 fuzz_target!(|data: &[u8]| {
     let run = |split: usize| {

@@ -65,6 +65,4 @@ impl Seek for SyncFile {
 }
 
 /// fsync a directory so a rename in it is durable.
-pub fn sync_dir(dir: &std::path::Path) -> io::Result<()> {
-    File::open(dir)?.sync_all()
-}
+pub use roadlog_mcap::sync_dir;

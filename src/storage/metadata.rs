@@ -8,7 +8,7 @@ use crate::core::analysis::setup::Vehicle;
 use std::collections::BTreeMap;
 
 /// Name of the metadata record roadlog writes at the start of each file.
-pub const SESSION_RECORD: &str = "roadlog";
+pub use roadlog_mcap::SESSION_RECORD;
 /// Session number (one more than any in the folder when the recorder started).
 pub const SESSION: &str = "session";
 /// Split number within the session (1, 2, … as files rotate).

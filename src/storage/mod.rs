@@ -6,6 +6,7 @@
 pub mod file;
 pub mod folder;
 pub mod metadata;
-pub mod read;
-pub mod recover;
+/// The damage-tolerant reader and recovery live in the `roadlog-mcap` crate (built and fuzzed
+/// without the daemon); here under their old names.
+pub use roadlog_mcap::{read, recover};
 pub mod upload_ledger;

@@ -4,8 +4,8 @@
 //! writer streams it with a placeholder length, see the reference), which is why the recorder
 //! finishes a chunk and fsyncs at least every second.
 
-use super::file::sync_dir;
-use crate::storage::read::{Item, McapFile};
+use crate::read::{Item, McapFile};
+use crate::sync_dir;
 use mcap::records::{MessageHeader, Metadata};
 use std::collections::HashMap;
 use std::fs::File;
@@ -27,7 +27,7 @@ pub struct RecoverReport {
     /// What could not be kept, one line per region.
     pub lost: Vec<String>,
     /// All that was lost is the chunk being written when the input was cut (see
-    /// [`crate::storage::read::ReadReport::only_the_unfinished_chunk`]).
+    /// [`crate::read::ReadReport::only_the_unfinished_chunk`]).
     pub only_unfinished_chunk: bool,
 }
 
@@ -65,7 +65,7 @@ pub fn output_path_for(input: &Path) -> PathBuf {
 
 /// Recover `input` into `output` (written as `output.recovering`, fsync'd, then renamed).
 /// Every intact chunk is kept, damaged ones are skipped and named in the report; memory is
-/// bounded by one chunk (see [`crate::storage::read`]). `output` must not exist: a
+/// bounded by one chunk (see [`crate::read`]). `output` must not exist: a
 /// recovery never replaces a file.
 pub fn recover_file(input: &Path, output: &Path) -> anyhow::Result<RecoverReport> {
     use anyhow::Context;
@@ -111,7 +111,7 @@ pub fn recover_into<R: std::io::Read + std::io::Seek, W: std::io::Write + std::i
     let mut channels: HashMap<u16, u16> = HashMap::new();
     let schema_id = |w: &mut mcap::Writer<_>,
                      schemas: &mut HashMap<u16, u16>,
-                     s: &crate::storage::read::Schema|
+                     s: &crate::read::Schema|
      -> anyhow::Result<u16> {
         if let Some(&id) = schemas.get(&s.id) {
             return Ok(id);

@@ -22,8 +22,8 @@
 //! bodies read here are small and fully bounds-checked; decompression is the `zstd` and `lz4`
 //! crates the `mcap` crate itself uses.
 
-use crate::core::can_schema::CanLayout;
-use crate::core::codec;
+use roadlog_core::can_schema::CanLayout;
+use roadlog_core::codec;
 pub use source::Source;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
@@ -554,7 +554,7 @@ pub fn read_metadata(path: &Path) -> Option<BTreeMap<String, String>> {
     let mut r = McapFile::open(path).ok()?;
     loop {
         match r.next_item()? {
-            Item::Metadata { name, metadata } if name == super::metadata::SESSION_RECORD => {
+            Item::Metadata { name, metadata } if name == crate::SESSION_RECORD => {
                 return Some(metadata);
             }
             Item::Message(_) => return None,

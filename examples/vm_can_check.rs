@@ -163,6 +163,7 @@ fn four_interfaces() -> serde_json::Value {
                 CanSource {
                     interface: n,
                     filters: None,
+                    watched: None,
                 }
                 .run(tx, stop)
             })
@@ -263,6 +264,7 @@ fn main() {
         CanSource {
             interface: "vcan0".into(),
             filters: None,
+            watched: None,
         }
         .run(tx, stop)
     });

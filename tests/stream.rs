@@ -42,6 +42,7 @@ fn capture() -> Vec<Input> {
         can_hz: None,
         can_buses: 1,
         progress_every_s: None,
+        watched: None,
     }
     .run(tx);
     rx.try_iter().collect()

@@ -56,7 +56,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
     opts.mqtt = start_mqtt(&cfg, recorder.as_ref().map(|r| r.session()))?;
     let pipeline = Pipeline::new(clock::sample(), opts, recorder);
     let (tx, rx) = crossbeam_channel::bounded::<Input>(16_384);
-    let threads = start_sources(&cfg, dbc_ids, &tx, &signals)?;
+    let threads = start_sources(&cfg, dbc_ids, &tx, &signals, pipeline.watched())?;
     let uploader = match (&cfg.upload, &cfg.recorder) {
         (Some(u), Some(r)) => Some(DaemonUploader::spawn(
             u,
@@ -200,6 +200,7 @@ fn start_sources(
     dbc_ids: Option<Vec<(u32, bool)>>,
     tx: &Sender<Input>,
     signals: &Signals,
+    watched: Option<crate::sources::Watched>,
 ) -> anyhow::Result<Vec<JoinHandle<()>>> {
     let mut threads = vec![];
     let spawn = |name: &str, f: Box<dyn FnOnce() + Send>| {
@@ -222,6 +223,7 @@ fn start_sources(
                     (Some(ids), false) => Some(ids.clone()),
                     _ => None,
                 },
+                watched: watched.clone(),
             };
             let (tx, stop) = (tx.clone(), signals.stop.clone());
             threads.push(spawn("can", Box::new(move || src.run(tx, stop)))?);

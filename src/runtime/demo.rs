@@ -131,8 +131,13 @@ pub fn run(s: &DemoSession) -> anyhow::Result<DemoOutcome> {
         can_hz: s.can_hz,
         can_buses: s.can_buses,
         progress_every_s: s.progress_every_s,
+        watched: pipeline.watched(),
     };
-    let (tx, rx) = crossbeam_channel::bounded(8192);
+    // Inputs, not frames: a CAN input is a whole hand-over (80 frames at 8 000 frames/s when
+    // nobody watches). At full speed the simulator runs ahead until this is full; 8 192 of
+    // them held 77 MB (`demo --speedup max --can-hz 8000`, max RSS), 1 024 hold a few MB and
+    // still cover 5 s at real time.
+    let (tx, rx) = crossbeam_channel::bounded(1024);
     let wall0 = std::time::Instant::now();
     let handle = std::thread::Builder::new()
         .name("sim".into())

@@ -79,6 +79,12 @@ pub struct Pipeline {
 const TICK_NS: u64 = 50_000_000;
 
 impl Pipeline {
+    /// Whether the live view has a client (`None` without a live server): the sources hand
+    /// over less often when nobody watches.
+    pub fn watched(&self) -> Option<crate::sources::Watched> {
+        self.live_sink.as_ref().map(|l| l.watched())
+    }
+
     pub fn new(first: ClockSample, opts: PipelineOptions, recorder: Option<Recorder>) -> Self {
         let mut p = Self {
             stream: Stream::new(first, opts.stream),

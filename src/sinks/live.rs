@@ -256,6 +256,13 @@ impl LiveSink {
         })
     }
 
+    /// Whether a client is connected now (updated by the live thread at least every 100 ms),
+    /// for the sources that hand over less often when nobody watches.
+    pub fn watched(&self) -> std::sync::Arc<dyn Fn() -> bool + Send + Sync> {
+        let c = self.counters.clone();
+        std::sync::Arc::new(move || c.clients.load(Ordering::Relaxed) > 0)
+    }
+
     /// Offer an envelope to the live view; never blocks.
     pub fn send(&self, env: &Envelope) {
         let Some(tx) = &self.tx else { return };

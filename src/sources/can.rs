@@ -39,6 +39,8 @@ pub struct CanSource {
     pub interface: String,
     /// Kernel filters: only these (id, extended) are delivered. `None`: everything.
     pub filters: Option<Vec<(u32, bool)>>,
+    /// Whether the live view has a client (`None`: never; see [`super::Watched`]).
+    pub watched: Option<super::Watched>,
 }
 
 #[derive(Default)]
@@ -76,8 +78,9 @@ fn setsockopt_int(fd: i32, opt: i32, v: i32) -> std::io::Result<()> {
     }
 }
 
-/// Frames one `recvmmsg` may return (a 2 ms linger at a full 1 Mbit/s bus is ~16).
-const BATCH: usize = 64;
+/// Frames one `recvmmsg` may return (a full 1 Mbit/s bus brings ~80 in
+/// [`LINGER_UNWATCHED`]; more are read at once into the same hand-over).
+const BATCH: usize = 128;
 
 /// Control-message space per frame: a timestamp and the drop counter, with headroom.
 const CMSG_WORDS: usize = 16;
@@ -298,15 +301,19 @@ impl CanSource {
     /// Read frames until the socket fails (`Some(why)`) or `stop` is set or the pipeline hangs
     /// up (`None`); a status goes out every second.
     ///
-    /// Frames go to the pipeline as one batch per `recvmmsg`. On a busy bus (more than
-    /// [`LINGER_ABOVE_FPS`] in the last second) the thread waits [`LINGER`] between reads, so
-    /// that it and the pipeline wake a few hundred times a second instead of once per frame:
+    /// Frames go to the pipeline as one batch per hand-over (the `recvmmsg` calls until one
+    /// comes back less than full). On a busy bus (more than [`LINGER_ABOVE_FPS`] in the last
+    /// second) the thread waits between reads — [`LINGER`] while the live view has a client,
+    /// [`LINGER_UNWATCHED`] otherwise — so that it and the pipeline wake a hundred or a few
+    /// hundred times a second instead of once per frame:
     /// measured with the simulator at 8 000 frames/s, a wake-up costs this machine's daemon
     /// thread 8–22 µs (batches every 1 ms: 5.1 % of a core, every 2 ms: 4.0 %, every 10 ms:
     /// 2.5 %, before the per-frame cuts of issue 18). The kernel keeps the frames meanwhile
     /// (4 MiB buffer, ~60 000 frames) with their own receive timestamps, so timing is
     /// unchanged; the live view sees a frame up to [`LINGER`] later (`bench live` hands its
-    /// frames over the same way, and its p99 stays under 5 ms).
+    /// frames over the same way, and its p99 stays under 5 ms). Unwatched, a 10 ms linger
+    /// instead of 3 ms took the daemon's threads from 1.85–2.15 % to 1.50–1.65 % of a core
+    /// at 8 000 frames/s (`bench daemon-cpu`, 2 runs each, alternating, issue 18).
     fn read(
         &self,
         sock: &CanSocket,
@@ -321,8 +328,10 @@ impl CanSource {
         let mut offset_at = 0u64;
         let mut rt_minus_mono: i128 = 0;
         let (mut frames_at_status, mut busy) = (c.frames, false);
+        let mut inputs = Vec::new();
         loop {
             if stop.load(Ordering::Relaxed) {
+                hand_over(tx, &mut inputs, c)?;
                 return None;
             }
             let now = clock::mono_ns();
@@ -343,6 +352,8 @@ impl CanSource {
                             | std::io::ErrorKind::Interrupted
                     ) =>
                 {
+                    // What full reads gathered goes now (exactly a full read, then a pause).
+                    hand_over(tx, &mut inputs, c)?;
                     continue;
                 }
                 Err(e) => return Some(e.to_string()),
@@ -356,7 +367,6 @@ impl CanSource {
             }
             let wall = (mono as i128 + rt_minus_mono).max(0) as u64;
             let full = received.len() == BATCH;
-            let mut inputs = Vec::with_capacity(received.len());
             for r in received {
                 if let Some(total) = r.dropped_total {
                     let prev = dropped_seen.unwrap_or(0);
@@ -388,22 +398,49 @@ impl CanSource {
                     frame,
                 });
             }
-            let n = inputs.len() as u64;
-            match tx.try_send(Input::Batch(inputs)) {
-                Ok(()) => {}
-                Err(TrySendError::Full(_)) => c.queue_drops += n,
-                Err(TrySendError::Disconnected(_)) => return None,
+            if full && inputs.len() < 8 * BATCH {
+                continue; // more are waiting: read them into the same hand-over
             }
-            if busy && !full {
-                std::thread::sleep(LINGER);
+            hand_over(tx, &mut inputs, c)?;
+            if busy {
+                std::thread::sleep(linger(self.watched.as_ref()));
             }
         }
     }
 }
 
-/// Above this many frames in the last second the reader waits [`LINGER`] between reads.
+/// Send what was read as one batch (nothing when empty); `None` when the pipeline hung up. A
+/// full queue drops the batch and counts its frames.
+fn hand_over(tx: &Sender<Input>, inputs: &mut Vec<Input>, c: &mut Counters) -> Option<()> {
+    if inputs.is_empty() {
+        return Some(());
+    }
+    let n = inputs.len() as u64;
+    match tx.try_send(Input::Batch(std::mem::take(inputs))) {
+        Ok(()) => Some(()),
+        Err(TrySendError::Full(_)) => {
+            c.queue_drops += n;
+            Some(())
+        }
+        Err(TrySendError::Disconnected(_)) => None,
+    }
+}
+
+/// Above this many frames in the last second the reader waits between reads.
 const LINGER_ABOVE_FPS: u64 = 1_000;
+/// The wait between reads of a busy bus while the live view has a client.
 pub const LINGER: Duration = Duration::from_millis(3);
+/// The wait between reads of a busy bus when nobody watches: the GNSS's 100 Hz period, so
+/// the pipeline, which wakes for every fix anyway, wakes for CAN at most as often.
+pub const LINGER_UNWATCHED: Duration = Duration::from_millis(10);
+
+/// The wait between reads of a busy bus.
+pub fn linger(watched: Option<&super::Watched>) -> Duration {
+    match watched {
+        Some(w) if w() => LINGER,
+        _ => LINGER_UNWATCHED,
+    }
+}
 
 /// The frame the kernel gave, as the event model's CAN frame (ID, flags, data).
 fn frame_of(interface: &str, f: &libc::can_frame) -> CanFrame {

@@ -6,3 +6,9 @@ pub mod reopen;
 pub mod replay;
 pub mod serial;
 pub mod sim;
+
+/// Whether someone watches live (a client of the live view is connected): a busy CAN source
+/// then hands its frames over every [`can::LINGER`], otherwise every
+/// [`can::LINGER_UNWATCHED`] (fewer wake-ups; the recording's timestamps are the kernel's
+/// either way). The runtime gets it from the live server.
+pub type Watched = std::sync::Arc<dyn Fn() -> bool + Send + Sync>;

@@ -320,6 +320,17 @@ impl<V> Named<V> {
         }
     }
 
+    /// The entry at place `i` (in name order).
+    pub fn entry_at(&self, i: usize) -> Option<(&Arc<str>, &V)> {
+        self.0.get(i).map(|(k, v)| (k, v))
+    }
+
+    /// The place of `name` and the name as stored.
+    pub fn position(&self, name: &str) -> Option<(usize, Arc<str>)> {
+        let i = self.find(name).ok()?;
+        Some((i, self.0[i].0.clone()))
+    }
+
     pub fn contains_key(&self, name: &str) -> bool {
         self.find(name).is_ok()
     }

@@ -98,6 +98,7 @@ fn sim_alone_cpu_s(seconds: f64) -> anyhow::Result<f64> {
         can_hz: Some(CAN_HZ),
         can_buses: 1,
         progress_every_s: None,
+        watched: None,
     };
     let cpu = std::thread::spawn(move || {
         let t0 = crate::os::cpu::thread_cpu_s();

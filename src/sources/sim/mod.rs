@@ -52,6 +52,9 @@ pub struct SimSource {
     pub can_buses: u32,
     /// Print `sim progress t_s=…` on stderr every this many simulated seconds.
     pub progress_every_s: Option<f64>,
+    /// Whether the live view has a client: the simulated CAN readers hand over as often as
+    /// `sources::can` does then (see [`crate::sources::Watched`]).
+    pub watched: Option<crate::sources::Watched>,
 }
 
 /// What the simulator sent.
@@ -177,7 +180,9 @@ impl SimSource {
             if let (Some(d), Some(tm), Some(rm)) = (dyno, &torque_msg, &roller_msg) {
                 let inputs = self.dyno_inputs(&d, [tm, rm], mono, t_ns);
                 let n = inputs.len() as u64;
-                for (due_ns, batch) in batches_per_ms(inputs, mono, self.can_buses.max(1) as u64) {
+                let period = hand_over_period_ns(self.watched.as_ref());
+                let buses = self.can_buses.max(1) as u64;
+                for (due_ns, batch) in batches_per_ms(inputs, mono, buses, period) {
                     if let Some(speedup) = self.speedup {
                         // Each millisecond's frames when they are due, as a CAN source that
                         // reads its socket once a millisecond hands them over.
@@ -247,11 +252,16 @@ impl SimSource {
 }
 
 /// CAN inputs of one sample grouped as each bus's reader hands them over: per bus and per
-/// [`SIM_CAN_BATCH_NS`] (after the sample's monotonic time `mono`), each group with the end
+/// `period` ns (after the sample's monotonic time `mono`), each group with the end
 /// of its period (ns after `mono`), in time order. The buses' readers are not in step: bus
 /// `b` of `buses` hands over `b / buses` of a period later than bus 0, so the pipeline is
 /// woken by each (a bus's last group of a sample ends with the sample).
-fn batches_per_ms(inputs: Vec<Input>, mono: u64, buses: u64) -> Vec<(u64, Vec<Input>)> {
+fn batches_per_ms(
+    inputs: Vec<Input>,
+    mono: u64,
+    buses: u64,
+    period: u64,
+) -> Vec<(u64, Vec<Input>)> {
     let mut groups: BTreeMap<(u64, String), Vec<Input>> = BTreeMap::new();
     for i in inputs {
         let (t, bus) = match &i {
@@ -261,8 +271,8 @@ fn batches_per_ms(inputs: Vec<Input>, mono: u64, buses: u64) -> Vec<(u64, Vec<In
             _ => (0, String::new()),
         };
         let b: u64 = bus.trim_start_matches("sim").parse().unwrap_or(0);
-        let phase = SIM_CAN_BATCH_NS * b / buses.max(1);
-        let end = ((t + phase) / SIM_CAN_BATCH_NS + 1) * SIM_CAN_BATCH_NS - phase;
+        let phase = period * b / buses.max(1);
+        let end = ((t + phase) / period + 1) * period - phase;
         groups.entry((end.min(SAMPLE_NS), bus)).or_default().push(i);
     }
     groups.into_iter().map(|((end, _), b)| (end, b)).collect()
@@ -272,6 +282,57 @@ fn batches_per_ms(inputs: Vec<Input>, mono: u64, buses: u64) -> Vec<(u64, Vec<In
 const SAMPLE_NS: u64 = 10_000_000;
 
 /// How often the simulated CAN source hands its frames over: as `sources::can` does when busy
-/// (its [`LINGER`](crate::sources::can::LINGER) of 3 ms plus the read), rounded to a third of
-/// the 10 ms sample so that the batches do not straddle two samples.
-const SIM_CAN_BATCH_NS: u64 = 10_000_000 / 3;
+/// (its [`linger`](crate::sources::can::linger) plus the read): a third of the 10 ms sample
+/// while the live view has a client (3 ms), the whole sample otherwise (10 ms), so that the
+/// batches do not straddle two samples.
+fn hand_over_period_ns(watched: Option<&crate::sources::Watched>) -> u64 {
+    let ms = crate::sources::can::linger(watched).as_millis() as u64;
+    if ms >= 10 { SAMPLE_NS } else { SAMPLE_NS / 3 }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::analysis::setup::Vehicle;
+
+    /// CAN hand-overs per simulated second at 8 000 frames/s on `buses` buses.
+    fn hand_overs_per_s(watched: Option<crate::sources::Watched>, buses: u32) -> f64 {
+        let mut params = SimParams::new(Vehicle::default());
+        params.drive_cycle = false;
+        let (tx, rx) = crossbeam_channel::unbounded();
+        let sim = SimSource {
+            params,
+            start: ClockSample {
+                mono_ns: 1_000_000_000,
+                wall_ns: 1_700_000_000_000_000_000,
+            },
+            speedup: None,
+            duration_s: Some(4.0),
+            dbc: DbcDecoder::from_text(crate::config::BUILTIN_DYNO_DBC).unwrap(),
+            repeat: true,
+            can_hz: Some(8000),
+            can_buses: buses,
+            progress_every_s: None,
+            watched,
+        };
+        let totals = sim.run(tx);
+        let batches = rx
+            .try_iter()
+            .filter(|i| matches!(i, Input::Batch(_)))
+            .count();
+        batches as f64 / totals.simulated_s
+    }
+
+    #[test]
+    fn the_simulated_can_readers_hand_over_every_3_ms_watched_and_every_10_ms_otherwise() {
+        let unwatched = hand_overs_per_s(None, 1);
+        assert!((95.0..=105.0).contains(&unwatched), "{unwatched}");
+        let w: crate::sources::Watched = std::sync::Arc::new(|| true);
+        let watched = hand_overs_per_s(Some(w), 1);
+        assert!((285.0..=315.0).contains(&watched), "{watched}");
+        // Four readers out of step: each at least once a sample (the three whose period
+        // straddles the sample's end hand over twice, a harsher load than real readers).
+        let four = hand_overs_per_s(None, 4);
+        assert!((680.0..=720.0).contains(&four), "{four}");
+    }
+}

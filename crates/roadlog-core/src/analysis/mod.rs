@@ -15,6 +15,7 @@ pub mod cycle;
 pub mod cycle_build;
 pub mod dyno;
 pub mod fit;
+mod mapped;
 pub mod motor;
 pub mod power;
 pub mod sensitivity;
@@ -32,7 +33,7 @@ use serde::Deserialize;
 pub struct Analyses {
     setup: AnalysisSetup,
     /// The mapped signals as (message, signal), split once: speed, gear, roller speed, torque.
-    mapped: [Option<(String, String)>; 4],
+    mapped: [Option<mapped::MappedSignal>; 4],
     smoother: smooth::Smoother,
     power: power::PowerEstimator,
     /// The micro-trip in progress, and the drive cycle's closed trips (coast-downs left out).
@@ -53,14 +54,8 @@ pub struct Analyses {
     roller: Option<f64>,
 }
 
-fn split(q: &Option<String>) -> Option<(String, String)> {
-    let (m, s) = q.as_deref()?.split_once('.')?;
-    Some((m.to_string(), s.to_string()))
-}
-
-fn signal(s: &CanSignals, q: &Option<(String, String)>) -> Option<f64> {
-    let (m, sig) = q.as_ref()?;
-    (*s.message == **m).then(|| s.signals.get(sig).copied())?
+fn signal(s: &CanSignals, q: &mut Option<mapped::MappedSignal>) -> Option<f64> {
+    q.as_mut()?.value(s)
 }
 
 /// The fields of a JSON `/gnss/fields` record (files from before the protobuf channel) the
@@ -121,7 +116,8 @@ impl Analyses {
     pub fn new(setup: AnalysisSetup) -> Self {
         let m = &setup.signals;
         Self {
-            mapped: [&m.speed, &m.gear, &m.roller_speed, &m.torque].map(split),
+            mapped: [&m.speed, &m.gear, &m.roller_speed, &m.torque]
+                .map(mapped::MappedSignal::parse),
             smoother: smooth::Smoother::default(),
             power: estimator(&setup),
             trip_power: estimator(&setup),
@@ -195,7 +191,7 @@ impl Analyses {
     }
 
     fn on_signals(&mut self, t_s: f64, s: &CanSignals, out: &mut Vec<Output>) {
-        let [speed, gear, roller, torque] = &self.mapped;
+        let [speed, gear, roller, torque] = &mut self.mapped;
         if let Some(x) = signal(s, speed) {
             self.speed = Some(x);
         }

@@ -21,8 +21,9 @@ pub(crate) fn encode_proto_into(layout: &CanLayout, s: &CanSignals, out: &mut Ve
     encode_varint(u64::from(s.id), out);
     // Both in name order: one pass, and the names are the DBC's own (same pointer).
     let mut values = s.signals.iter().peekable();
+    let mut labels = s.labels.iter().peekable();
     for f in &layout.signals {
-        match value_of(&mut values, &f.name) {
+        match value_of(&mut values, &f.name).copied() {
             // Only a value that is exactly a whole number goes as one (anything else a
             // caller put there falls back to the double's wire type, which decode reads).
             Some(v) if f.integer && v.fract() == 0.0 && v.abs() < 9.0e15 => {
@@ -37,7 +38,8 @@ pub(crate) fn encode_proto_into(layout: &CanLayout, s: &CanSignals, out: &mut Ve
             }
             None => {}
         }
-        if let (Some(n), Some(text)) = (f.label_number, s.labels.get(&f.name))
+        if let Some(n) = f.label_number
+            && let Some(text) = value_of(&mut labels, &f.name)
             && let Some((raw, _)) = f
                 .labels
                 .iter()
@@ -51,11 +53,11 @@ pub(crate) fn encode_proto_into(layout: &CanLayout, s: &CanSignals, out: &mut Ve
 }
 
 /// The value named `name` among `values` (in name order, advanced past it), if any.
-fn value_of<'a>(
-    values: &mut std::iter::Peekable<impl Iterator<Item = (&'a Arc<str>, &'a f64)>>,
+fn value_of<'a, V: Copy + 'a>(
+    values: &mut std::iter::Peekable<impl Iterator<Item = (&'a Arc<str>, V)>>,
     name: &Arc<str>,
-) -> Option<f64> {
-    while let Some(&(k, &v)) = values.peek() {
+) -> Option<V> {
+    while let Some(&(k, v)) = values.peek() {
         if Arc::ptr_eq(k, name) || **k == **name {
             values.next();
             return Some(v);

@@ -6,7 +6,6 @@
 //! Measured (`roadlog bench can`, 200 000 frames, 2 cores): zstd level 1 of a chunk is about
 //! 0.15 µs a frame (137 bytes at 914 MB/s), a fifth of the whole parse + decode + record.
 
-use std::collections::BTreeMap;
 use std::io;
 
 /// A chunk's records, sealed: compressed on the thread, then written by the writer.
@@ -14,8 +13,8 @@ pub(super) struct Sealed {
     pub records: Vec<u8>,
     /// (first, last) log time.
     pub bounds: (u64, u64),
-    /// Per channel id: (log_time, offset in `records`) of each message.
-    pub index: BTreeMap<u16, Vec<(u64, u64)>>,
+    /// By channel id: (log_time, offset in `records`) of each message.
+    pub index: Vec<Vec<(u64, u64)>>,
     /// Filled on the thread, with the CRC of `records`.
     pub compressed: Vec<u8>,
     pub uncompressed_crc: u32,

@@ -119,8 +119,10 @@ struct ChunkIndex {
 struct OpenChunk {
     records: Vec<u8>,
     bounds: Option<(u64, u64)>,
-    /// Per channel id: (log_time, offset in `records`) of each message.
-    index: BTreeMap<u16, Vec<(u64, u64)>>,
+    /// By channel id: (log_time, offset in `records`) of each message. The vectors come back
+    /// from the chunk written before (cleared, their capacity kept): growing fresh ones
+    /// for every chunk was 0.6 % of the daemon's CPU at 8 000 CAN frames/s (perf, issue 18).
+    index: Vec<Vec<(u64, u64)>>,
 }
 
 pub struct ChunkedWriter<W: Write> {
@@ -134,6 +136,7 @@ pub struct ChunkedWriter<W: Write> {
     /// Buffers back from the last chunk written, for the next one sealed.
     spare_records: Vec<u8>,
     spare_compressed: Vec<u8>,
+    spare_index: Vec<Vec<(u64, u64)>>,
     /// Whether each schema/channel (by id − 1) is already in the current chunk.
     schema_in_chunk: Vec<bool>,
     channel_in_chunk: Vec<bool>,
@@ -142,7 +145,8 @@ pub struct ChunkedWriter<W: Write> {
     chunk_indexes: Vec<ChunkIndex>,
     metadata_indexes: Vec<(u64, u64, String)>,
     message_count: u64,
-    channel_counts: BTreeMap<u16, u64>,
+    /// Messages per channel id.
+    channel_counts: Vec<u64>,
     bounds: Option<(u64, u64)>,
     /// The message indexes of the chunk being written.
     tail: Vec<u8>,
@@ -174,6 +178,7 @@ impl<W: Write> ChunkedWriter<W> {
             compressor: Compressor::new(ZSTD_LEVEL)?,
             spare_records: vec![],
             spare_compressed: vec![],
+            spare_index: vec![],
             chunk: OpenChunk {
                 // Room for the chunk and the message that ends it, so it never doubles.
                 records: Vec::with_capacity(chunk_size + 64 * 1024),
@@ -186,7 +191,7 @@ impl<W: Write> ChunkedWriter<W> {
             chunk_indexes: vec![],
             metadata_indexes: vec![],
             message_count: 0,
-            channel_counts: BTreeMap::new(),
+            channel_counts: vec![],
             bounds: None,
             tail: vec![],
         })
@@ -229,6 +234,8 @@ impl<W: Write> ChunkedWriter<W> {
             metadata: metadata.clone(),
         });
         self.channel_in_chunk.push(false);
+        self.channel_counts.push(0);
+        self.chunk.index.push(Vec::new());
         Ok(id)
     }
 
@@ -286,15 +293,12 @@ impl<W: Write> ChunkedWriter<W> {
             b.u64(h.publish_time);
             data(b);
         });
-        c.index
-            .entry(h.channel_id)
-            .or_default()
-            .push((h.log_time, offset));
+        c.index[cid].push((h.log_time, offset));
         c.bounds = Some(c.bounds.map_or((h.log_time, h.log_time), |(a, b)| {
             (a.min(h.log_time), b.max(h.log_time))
         }));
         self.message_count += 1;
-        *self.channel_counts.entry(h.channel_id).or_default() += 1;
+        self.channel_counts[cid] += 1;
         self.bounds = Some(self.bounds.map_or((h.log_time, h.log_time), |(a, b)| {
             (a.min(h.log_time), b.max(h.log_time))
         }));
@@ -314,10 +318,12 @@ impl<W: Write> ChunkedWriter<W> {
             let mut next = std::mem::take(&mut self.spare_records);
             // Room for the chunk and the message that ends it, so it never doubles.
             next.reserve(self.chunk_size + 64 * 1024);
+            let mut next_index = std::mem::take(&mut self.spare_index);
+            next_index.resize_with(self.channels.len(), Vec::new);
             self.compressor.start(Sealed {
                 records: std::mem::replace(&mut self.chunk.records, next),
                 bounds: self.chunk.bounds.take().unwrap_or((0, 0)),
-                index: std::mem::take(&mut self.chunk.index),
+                index: std::mem::replace(&mut self.chunk.index, next_index),
                 compressed: std::mem::take(&mut self.spare_compressed),
                 uncompressed_crc: 0,
             })?;
@@ -353,10 +359,11 @@ impl<W: Write> ChunkedWriter<W> {
         let mut tail = std::mem::take(&mut self.tail);
         tail.clear();
         let mut message_index_offsets = vec![];
-        for (cid, entries) in c.index.iter().filter(|(_, e)| !e.is_empty()) {
-            message_index_offsets.push((*cid, offset + length + tail.len() as u64));
+        for (cid, entries) in c.index.iter().enumerate().filter(|(_, e)| !e.is_empty()) {
+            let cid = cid as u16;
+            message_index_offsets.push((cid, offset + length + tail.len() as u64));
             tail.record(OP_MESSAGE_INDEX, |b| {
-                b.u16(*cid);
+                b.u16(cid);
                 b.u32((entries.len() * 16) as u32);
                 for (t, o) in entries.iter() {
                     b.u64(*t);
@@ -380,7 +387,11 @@ impl<W: Write> ChunkedWriter<W> {
         });
         self.tail = tail;
         c.records.clear();
+        for entries in &mut c.index {
+            entries.clear();
+        }
         self.spare_records = c.records;
+        self.spare_index = c.index;
         self.spare_compressed = c.compressed;
         written
     }
@@ -447,9 +458,14 @@ impl<W: Write> ChunkedWriter<W> {
                 let (t0, t1) = self.bounds.unwrap_or((0, 0));
                 b.u64(t0);
                 b.u64(t1);
-                b.u32((self.channel_counts.len() * 10) as u32);
-                for (cid, n) in &self.channel_counts {
-                    b.u16(*cid);
+                let counted = self
+                    .channel_counts
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, n)| **n > 0);
+                b.u32((counted.clone().count() * 10) as u32);
+                for (cid, n) in counted {
+                    b.u16(cid as u16);
                     b.u64(*n);
                 }
             });

@@ -180,12 +180,10 @@ impl SimSource {
             if let (Some(d), Some(tm), Some(rm)) = (dyno, &torque_msg, &roller_msg) {
                 let inputs = self.dyno_inputs(&d, [tm, rm], mono, t_ns);
                 let n = inputs.len() as u64;
-                let period = hand_over_period_ns(self.watched.as_ref());
-                let buses = self.can_buses.max(1) as u64;
-                for (due_ns, batch) in batches_per_ms(inputs, mono, buses, period) {
+                for (due_ns, batch) in self.hand_overs(inputs, mono) {
                     if let Some(speedup) = self.speedup {
-                        // Each millisecond's frames when they are due, as a CAN source that
-                        // reads its socket once a millisecond hands them over.
+                        // Each hand-over when it is due, as a CAN source that reads its
+                        // socket every linger hands its frames over.
                         let due = real_start + ((t_ns + due_ns) as f64 / speedup) as u64;
                         let now = clock::mono_ns();
                         if due > now + 200_000 {
@@ -202,6 +200,12 @@ impl SimSource {
             totals.simulated_s = s.t_s;
         }
         totals
+    }
+
+    /// One sample's CAN inputs as the buses' readers hand them over (see [`batches_per_ms`]).
+    fn hand_overs(&self, inputs: Vec<Input>, mono: u64) -> Vec<(u64, Vec<Input>)> {
+        let period = hand_over_period_ns(self.watched.as_ref());
+        batches_per_ms(inputs, mono, self.can_buses.max(1) as u64, period)
     }
 
     /// The dyno's CAN frames for one 10 ms sample: 2 frames (1 ms apart after the VBOX

@@ -4,6 +4,8 @@
 //! Log lines go through [`LogWriter`], which clears a drawn live line first so the two never
 //! share a line.
 
+use crate::core::analysis::mapped::MappedSignal;
+use crate::core::analysis::setup::SignalMap;
 use crate::core::event::{Envelope, Payload, Status};
 use std::collections::BTreeMap;
 use std::io::{IsTerminal, Write};
@@ -57,6 +59,10 @@ pub struct LivePrinter {
     sats: u8,
     torque_nm: Option<f64>,
     rpm: Option<f64>,
+    /// The `[can.signals]` torque and speed (`Message.Signal`); without a mapping, any
+    /// message's `EngineTorque` and `EngineSpeed` (the built-in dyno DBC's names).
+    torque_signal: Option<MappedSignal>,
+    speed_signal: Option<MappedSignal>,
     rec_messages: f64,
     rec_bytes: f64,
     since_flush_s: f64,
@@ -81,6 +87,8 @@ impl LivePrinter {
             sats: 0,
             torque_nm: None,
             rpm: None,
+            torque_signal: None,
+            speed_signal: None,
             rec_messages: 0.0,
             rec_bytes: 0.0,
             since_flush_s: 0.0,
@@ -88,6 +96,13 @@ impl LivePrinter {
             devices: BTreeMap::new(),
             printed: false,
         }
+    }
+
+    /// Show the dyno's torque and speed from these mapped signals.
+    pub fn with_signals(mut self, map: Option<&SignalMap>) -> Self {
+        self.torque_signal = map.and_then(|m| MappedSignal::parse(&m.torque));
+        self.speed_signal = map.and_then(|m| MappedSignal::parse(&m.speed));
+        self
     }
 
     pub fn update(&mut self, env: &Envelope) {
@@ -104,11 +119,15 @@ impl LivePrinter {
                 self.sats = f.satellites.unwrap_or(0).min(255) as u8;
             }
             Payload::CanSignals(s) => {
-                if let Some(t) = s.signals.get("EngineTorque") {
-                    self.torque_nm = Some(*t);
+                let value = |m: &mut Option<MappedSignal>, name: &str| match m {
+                    Some(m) => m.value(s),
+                    None => s.signals.get(name).copied(),
+                };
+                if let Some(t) = value(&mut self.torque_signal, "EngineTorque") {
+                    self.torque_nm = Some(t);
                 }
-                if let Some(r) = s.signals.get("EngineSpeed") {
-                    self.rpm = Some(*r);
+                if let Some(r) = value(&mut self.speed_signal, "EngineSpeed") {
+                    self.rpm = Some(r);
                 }
             }
             Payload::Status(s) => self.update_status(s),
@@ -236,6 +255,44 @@ mod tests {
                 detail: detail.into(),
             }),
         )
+    }
+
+    #[test]
+    fn the_dyno_values_come_from_the_mapped_signals() {
+        use crate::core::event::{CanSignals, Named};
+        let map = SignalMap {
+            torque: Some("Brake.Tq".into()),
+            speed: Some("Brake.Rpm".into()),
+            ..Default::default()
+        };
+        let mut p = LivePrinter::new(true).with_signals(Some(&map));
+        p.tty = false;
+        let frame = |message: &str, names: [&str; 3], values: [f64; 3]| {
+            let mut signals = Named::default();
+            for (n, v) in names.iter().zip(values) {
+                signals.insert((*n).into(), v);
+            }
+            Envelope::at(
+                1,
+                Payload::CanSignals(CanSignals {
+                    message: message.into(),
+                    id: 1,
+                    signals,
+                    labels: Named::default(),
+                    layout: None,
+                }),
+            )
+        };
+        // Another message with the built-in DBC's names is not what the map names.
+        p.update(&frame(
+            "Other",
+            ["EngineSpeed", "EngineTorque", "X"],
+            [1.0, 2.0, 3.0],
+        ));
+        assert!(!p.line(1_000_000_000).contains("N·m"));
+        p.update(&frame("Brake", ["Rpm", "Tq", "X"], [3000.0, 12.5, 0.0]));
+        let l = p.line(1_000_000_000);
+        assert!(l.contains("dyno  12.5 N·m @ 3000 rpm"), "{l}");
     }
 
     #[test]

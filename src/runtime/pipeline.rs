@@ -86,10 +86,11 @@ impl Pipeline {
     }
 
     pub fn new(first: ClockSample, opts: PipelineOptions, recorder: Option<Recorder>) -> Self {
+        let signals = opts.stream.analyses.as_ref().map(|a| a.signals.clone());
         let mut p = Self {
             stream: Stream::new(first, opts.stream),
             recorder,
-            live: LivePrinter::new(opts.live_print),
+            live: LivePrinter::new(opts.live_print).with_signals(signals.as_ref()),
             last_tick_ns: 0,
             live_sink: opts.live,
             mqtt: opts.mqtt,

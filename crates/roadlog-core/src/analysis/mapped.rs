@@ -25,7 +25,7 @@ struct Seen {
 }
 
 #[derive(Debug, Clone)]
-pub(crate) struct MappedSignal {
+pub struct MappedSignal {
     message: String,
     signal: String,
     seen: Vec<Seen>,

@@ -15,7 +15,7 @@ pub mod cycle;
 pub mod cycle_build;
 pub mod dyno;
 pub mod fit;
-mod mapped;
+pub mod mapped;
 pub mod motor;
 pub mod power;
 pub mod sensitivity;

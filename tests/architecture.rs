@@ -391,27 +391,35 @@ fn package_tree(package: &str, depth: Option<u32>) -> Vec<String> {
         .collect()
 }
 
-#[test]
-fn the_core_depends_on_no_io_crate_and_the_readme_lists_its_dependencies() {
-    let all = core_tree(None);
-    assert!(all.iter().any(|c| c == "roadlog-core"), "{all:?}");
-    for banned in [
-        "tokio",
-        "mio",
-        "serialport",
-        "socketcan",
-        "tracing-subscriber",
-        "tempfile",
-        "walkdir",
-        "notify",
-        "tokio-tungstenite",
-        "getrandom",
-    ] {
+/// `package`'s whole dependency tree (normal edges) holds it and none of `banned`.
+fn assert_tree_free_of(package: &str, banned: &[&str]) {
+    let all = package_tree(package, None);
+    assert!(all.iter().any(|c| c == package), "{all:?}");
+    for b in banned {
         assert!(
-            !all.iter().any(|c| c == banned),
-            "the core pulls in {banned}: {all:?}"
+            !all.iter().any(|c| c == b),
+            "{package} pulls in {b}: {all:?}"
         );
     }
+}
+
+#[test]
+fn the_core_depends_on_no_io_crate_and_the_readme_lists_its_dependencies() {
+    assert_tree_free_of(
+        "roadlog-core",
+        &[
+            "tokio",
+            "mio",
+            "serialport",
+            "socketcan",
+            "tracing-subscriber",
+            "tempfile",
+            "walkdir",
+            "notify",
+            "tokio-tungstenite",
+            "getrandom",
+        ],
+    );
     let readme = std::fs::read_to_string(Path::new(ROOT).join("README.md")).unwrap();
     let direct: Vec<String> = core_tree(Some(1))
         .into_iter()
@@ -431,25 +439,21 @@ fn the_core_depends_on_no_io_crate_and_the_readme_lists_its_dependencies() {
 /// CI to build that way), and the fuzz crate must not depend on the root package.
 #[test]
 fn the_mcap_reader_crate_and_the_fuzz_targets_stay_light() {
-    let all = package_tree("roadlog-mcap", None);
-    assert!(all.iter().any(|c| c == "roadlog-mcap"), "{all:?}");
-    for banned in [
-        "roadlog",
-        "tokio",
-        "arrow",
-        "parquet",
-        "object_store",
-        "rumqttc",
-        "tokio-tungstenite",
-        "plotters",
-        "serialport",
-        "socketcan",
-    ] {
-        assert!(
-            !all.iter().any(|c| c == banned),
-            "roadlog-mcap pulls in {banned}: {all:?}"
-        );
-    }
+    assert_tree_free_of(
+        "roadlog-mcap",
+        &[
+            "roadlog",
+            "tokio",
+            "arrow",
+            "parquet",
+            "object_store",
+            "rumqttc",
+            "tokio-tungstenite",
+            "plotters",
+            "serialport",
+            "socketcan",
+        ],
+    );
     let fuzz = std::fs::read_to_string(Path::new(ROOT).join("fuzz/Cargo.toml")).unwrap();
     let deps = fuzz
         .split("[dependencies]")

@@ -59,22 +59,11 @@ impl MappedSignal {
                 return Some(*v);
             }
             seen.at = s.signals.position(&self.signal);
-            return seen
-                .at
-                .as_ref()
-                .and_then(|(i, _)| s.signals.entry_at(*i))
-                .map(|e| *e.1);
+            return value_at(s, &seen.at);
         }
         let mapped = *s.message == *self.message;
-        let at = if mapped {
-            s.signals.position(&self.signal)
-        } else {
-            None
-        };
-        let value = at
-            .as_ref()
-            .and_then(|(i, _)| s.signals.entry_at(*i))
-            .map(|e| *e.1);
+        let at = mapped.then(|| s.signals.position(&self.signal)).flatten();
+        let value = value_at(s, &at);
         if self.seen.len() >= REMEMBERED {
             self.seen.clear();
         }
@@ -85,6 +74,13 @@ impl MappedSignal {
         });
         value
     }
+}
+
+/// The value at a remembered place.
+fn value_at(s: &CanSignals, at: &Option<(usize, Arc<str>)>) -> Option<f64> {
+    at.as_ref()
+        .and_then(|(i, _)| s.signals.entry_at(*i))
+        .map(|e| *e.1)
 }
 
 #[cfg(test)]

@@ -481,3 +481,69 @@ fn a_foxglove_websocket_v1_client_from_npm_is_served() {
     assert_eq!(v["fixes"], 5, "{v}");
     assert!((v["latitude"].as_f64().unwrap() - 12.97).abs() < 0.1, "{v}");
 }
+
+/// Voluntary context switches of a process's main thread (the pipeline's) a second, over
+/// `over`: counted by the kernel, not timed.
+fn pipeline_wakeups_per_s(pid: u32, over: Duration) -> f64 {
+    let read = || {
+        let s = std::fs::read_to_string(format!("/proc/{pid}/task/{pid}/status")).unwrap();
+        s.lines()
+            .find_map(|l| l.strip_prefix("voluntary_ctxt_switches:"))
+            .and_then(|v| v.trim().parse::<u64>().ok())
+            .unwrap()
+    };
+    let (a, t0) = (read(), Instant::now());
+    std::thread::sleep(over);
+    (read() - a) as f64 / t0.elapsed().as_secs_f64()
+}
+
+/// While nobody watches live, the pipeline lets its inputs gather between wake-ups (10 a
+/// second, issue 18) instead of waking for each GNSS fix and CAN hand-over (~104 a second
+/// before); a connected client brings back a wake-up per input, for the live view's latency.
+#[test]
+fn the_pipeline_wakes_seldom_unwatched_and_for_each_input_when_watched() {
+    let dir = tempfile::tempdir().unwrap();
+    let (mut child, url) = demo_with_live(
+        dir.path(),
+        &[
+            "--realtime",
+            "--repeat",
+            "--can-hz",
+            "2000",
+            "--duration",
+            "3600s",
+        ],
+    );
+    let pid = child.id();
+    std::thread::sleep(Duration::from_secs(2));
+    let unwatched = pipeline_wakeups_per_s(pid, Duration::from_secs(3));
+    let counter = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_secs(1));
+        pipeline_wakeups_per_s(pid, Duration::from_secs(3))
+    });
+    let (mut fixes, started) = (0u64, Instant::now());
+    rt().block_on(ws_client::run(
+        &url,
+        |t| t == "/gnss/fix",
+        |_| {
+            fixes += 1;
+            match started.elapsed() < Duration::from_secs(5) {
+                true => Flow::Continue,
+                false => Flow::Stop,
+            }
+        },
+    ))
+    .unwrap();
+    let watched = counter.join().unwrap();
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(fixes > 200, "the client saw {fixes} fixes in 5 s");
+    assert!(
+        unwatched <= 25.0,
+        "{unwatched:.1} wake-ups a second with nobody watching"
+    );
+    assert!(
+        watched >= 60.0,
+        "{watched:.1} wake-ups a second with a client (one per fix expected)"
+    );
+}

@@ -191,6 +191,7 @@ fn pipeline_options(
         ),
         mqtt: None,
         systemd_notify: true,
+        gather_unwatched: Some(crate::runtime::pipeline::GATHER_UNWATCHED),
     }
 }
 

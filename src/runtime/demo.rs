@@ -111,6 +111,11 @@ pub fn run(s: &DemoSession) -> anyhow::Result<DemoOutcome> {
             ),
             mqtt: None,
             systemd_notify: false,
+            // A paced simulator waits between hand-overs anyway; at full speed it would
+            // block on the full queue through every pause.
+            gather_unwatched: s
+                .speedup
+                .map(|_| crate::runtime::pipeline::GATHER_UNWATCHED),
         },
         Some(recorder),
     );

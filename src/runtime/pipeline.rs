@@ -4,7 +4,10 @@
 //! It runs on one thread and owns all decoder and time-base state, so the order in which it
 //! takes inputs is the stream's order. Sources run on their own threads and feed it through a
 //! bounded crossbeam channel: real devices `try_send` and count what they drop, the simulator
-//! and replay block (they can wait).
+//! and replay block (they can wait). While nobody watches live, the daemon's pipeline wakes
+//! every [`GATHER_UNWATCHED`] and takes what has gathered (a wake-up per GNSS fix and CAN
+//! hand-over cost more than their work, issue 18); a live client brings back a wake-up per
+//! input.
 
 use crate::core::event::{Payload, Status};
 use crate::core::stream::{Stream, StreamOptions};
@@ -55,6 +58,10 @@ pub struct PipelineOptions {
     /// the pipeline loop itself (a stuck pipeline stops them), STOPPING at the end. No-op
     /// outside systemd (no NOTIFY_SOCKET).
     pub systemd_notify: bool,
+    /// While no live client watches, let the inputs gather this long between wake-ups
+    /// (`None`: wake for each input). Only for sources that pace themselves (real devices, a
+    /// paced simulator): a producer that blocks on a full queue would wait out each pause.
+    pub gather_unwatched: Option<Duration>,
 }
 
 /// sd_notify state of the pipeline.
@@ -74,9 +81,17 @@ pub struct Pipeline {
     notifier: Option<Notifier>,
     /// Files the recorder has closed (a summary needs them after the recorder is gone).
     files: Vec<std::path::PathBuf>,
+    gather_unwatched: Option<Duration>,
+    /// Whether a live client is connected (`None`: no live server, so nobody ever watches).
+    watched: Option<crate::sources::Watched>,
 }
 
 const TICK_NS: u64 = 50_000_000;
+
+/// The pause between wake-ups while nobody watches live (`PipelineOptions::gather_unwatched`):
+/// the housekeeping tick's period, a tenth of the recorder's flush interval, and 400 CAN
+/// frames of one full bus in the queue (16 384 inputs deep in `run`).
+pub const GATHER_UNWATCHED: Duration = Duration::from_millis(100);
 
 impl Pipeline {
     /// Whether the live view has a client (`None` without a live server): the sources hand
@@ -87,6 +102,7 @@ impl Pipeline {
 
     pub fn new(first: ClockSample, opts: PipelineOptions, recorder: Option<Recorder>) -> Self {
         let signals = opts.stream.analyses.as_ref().map(|a| a.signals.clone());
+        let watched = opts.live.as_ref().map(|l| l.watched());
         let mut p = Self {
             stream: Stream::new(first, opts.stream),
             recorder,
@@ -100,6 +116,8 @@ impl Pipeline {
                 last_status_ns: 0,
             }),
             files: vec![],
+            gather_unwatched: opts.gather_unwatched,
+            watched,
         };
         p.forward(true);
         p
@@ -260,6 +278,7 @@ impl Pipeline {
             if signals.take_hup() {
                 self.rotate("SIGHUP");
             }
+            let woke = std::time::Instant::now();
             match rx.recv_timeout(Duration::from_millis(20)) {
                 Ok(i) => {
                     self.handle(i);
@@ -272,8 +291,20 @@ impl Pipeline {
                 Err(RecvTimeoutError::Disconnected) => break,
             }
             self.tick();
+            if let Some(pause) = self.pause(rx.is_empty()) {
+                std::thread::sleep(pause.saturating_sub(woke.elapsed()));
+            }
         }
         self.finish()
+    }
+
+    /// How long to let the inputs gather before the next wake-up, once the queue is empty:
+    /// only while nobody watches live. A sleeping receiver costs the senders nothing (a send
+    /// wakes only a receiver blocked in `recv`), and the 50 ms pauses turn 100–500 wake-ups a
+    /// second (one per GNSS fix and CAN hand-over) into 20.
+    fn pause(&self, queue_empty: bool) -> Option<Duration> {
+        let watched = self.watched.as_ref().is_some_and(|w| w());
+        self.gather_unwatched.filter(|_| queue_empty && !watched)
     }
 
     /// Close the recorder and return the totals.

@@ -17,14 +17,17 @@ pub const MAX_CLAMP_NS: i64 = 1_000_000_000;
 /// The last `log_time` handed on per channel.
 #[derive(Debug)]
 pub struct LogOrder<K> {
-    last: HashMap<K, u64>,
+    /// foldhash, not SipHash: this lookup runs for every message recorded or served, and
+    /// SipHash's was 3.4 % of the daemon thread at 8 000 CAN frames/s (perf, issue 18). The
+    /// keys are our own channel ids, not input an attacker chooses.
+    last: HashMap<K, u64, foldhash::fast::FixedState>,
     clamped: u64,
 }
 
 impl<K: Hash + Eq> Default for LogOrder<K> {
     fn default() -> Self {
         Self {
-            last: HashMap::new(),
+            last: HashMap::default(),
             clamped: 0,
         }
     }

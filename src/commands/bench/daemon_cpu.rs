@@ -90,7 +90,7 @@ pub fn measure(can_hz: u32, buses: u32, warmup_s: f64, seconds: f64) -> anyhow::
 
 pub fn run(can_hz: &[u32], buses: &[u32], seconds: f64) -> anyhow::Result<u8> {
     println!(
-        "daemon CPU at real time: 100 Hz VBOX + CAN buses (each read in 2 ms batches), {seconds:.0} s after a 5 s warm-up, the simulator's thread left out"
+        "daemon CPU at real time: 100 Hz VBOX + CAN buses (handed over every 10 ms, the pipeline waking every 100 ms: nobody watches live), {seconds:.0} s after a 5 s warm-up, the simulator's thread left out"
     );
     let runs = can_hz
         .iter()

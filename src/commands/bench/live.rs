@@ -57,6 +57,8 @@ fn bench_live_once(clients: usize, seconds: f64) -> anyhow::Result<Vec<f64>> {
                 ..Default::default()
             },
             live: Some(live),
+            // As the daemon runs: the pauses stop while a client watches.
+            gather_unwatched: Some(crate::runtime::pipeline::GATHER_UNWATCHED),
             ..Default::default()
         },
         Some(recorder),

@@ -12,6 +12,7 @@
 //! * `/roadlog/events` — notable occurrences (`roadlog.Notice`);
 //! * `/analysis/...` — analysis results (JSON, tagged by `kind`; see `core::analysis::Output`).
 
+mod can_frame;
 mod can_signals;
 mod descriptors;
 
@@ -287,11 +288,11 @@ pub fn encode(env: &Envelope) -> Vec<Encoded> {
             });
             v
         }
-        Payload::CanFrame(f) => one(
-            TOPIC_CAN_RAW,
-            prost::Message::encode_to_vec(f),
-            can_frame_spec,
-        ),
+        Payload::CanFrame(f) => {
+            let mut data = Vec::new();
+            can_frame::encode_into(f, &mut data);
+            one(TOPIC_CAN_RAW, data, can_frame_spec)
+        }
         Payload::CanSignals(s) => vec![match &s.layout {
             Some(l) => Encoded {
                 topic: Topic::Shared(l.topic.clone()),
@@ -343,10 +344,7 @@ impl Direct<'_> {
     /// Append the message's bytes to `out` (the same bytes [`encode`] gives).
     pub fn encode_into(&self, out: &mut Vec<u8>) {
         match self.payload {
-            Payload::CanFrame(f) => {
-                // Encoding into a growable vector cannot run out of space.
-                let _ = prost::Message::encode(f, out);
-            }
+            Payload::CanFrame(f) => can_frame::encode_into(f, out),
             Payload::CanSignals(s) => {
                 if let Some(l) = &s.layout {
                     can_signals::encode_proto_into(l, s, out);

@@ -48,6 +48,10 @@ pub struct MessageDef {
     /// Indexes of `signals` in name order: decoded in this order, a frame's signals are
     /// appended to their sorted map without searching.
     by_name: Vec<usize>,
+    /// The multiplexor signal's index, found once (not per frame).
+    multiplexor: Option<usize>,
+    /// How many signals have a value table: a frame's labels are allocated once, at size.
+    labeled: usize,
 }
 
 impl MessageDef {
@@ -55,6 +59,8 @@ impl MessageDef {
         self.by_name = (0..self.signals.len()).collect();
         self.by_name
             .sort_by(|&a, &b| self.signals[a].name.cmp(&self.signals[b].name));
+        self.multiplexor = self.signals.iter().position(|s| s.is_multiplexor);
+        self.labeled = self.signals.iter().filter(|s| !s.labels.is_empty()).count();
         let specs: Vec<SignalSpec> = self
             .signals
             .iter()
@@ -191,6 +197,8 @@ impl DbcDecoder {
                     signals,
                     layout: None,
                     by_name: vec![],
+                    multiplexor: None,
+                    labeled: 0,
                 }
                 .with_layout(),
             );
@@ -222,16 +230,12 @@ impl DbcDecoder {
     /// Decode a frame; `None` when the ID is not in the DBC.
     pub fn decode(&self, id: u32, extended: bool, data: &[u8]) -> Option<CanSignals> {
         let m = self.messages.get(&(id, extended))?;
-        let mux = m
-            .signals
-            .iter()
-            .find(|s| s.is_multiplexor)
-            .and_then(|s| raw_bits(s, data));
+        let mux = m.multiplexor.and_then(|i| raw_bits(&m.signals[i], data));
         let mut out = CanSignals {
             message: m.name.clone(),
             id,
             signals: crate::event::Named::with_capacity(m.signals.len()),
-            labels: Default::default(),
+            labels: crate::event::Named::with_capacity(m.labeled),
             layout: m.layout.clone(),
         };
         for s in m.by_name.iter().map(|&k| &m.signals[k]) {
@@ -254,7 +258,8 @@ impl DbcDecoder {
                         raw as f64
                     };
                     if let Ok(i) = s.labels.binary_search_by_key(&(r as i64), |(k, _)| *k) {
-                        out.labels.insert(s.name.clone(), s.labels[i].1.clone());
+                        out.labels
+                            .push_in_order(s.name.clone(), s.labels[i].1.clone());
                     }
                     r * s.factor + s.offset
                 }

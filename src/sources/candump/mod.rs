@@ -23,7 +23,11 @@ pub struct Logged {
 /// Parse a whole log; lines that do not parse are counted, not fatal. Each line is read on
 /// its own, so a damaged one (bad UTF-8 included) costs only itself.
 pub fn parse(bytes: &[u8]) -> (Vec<Logged>, u64) {
-    let mut out = vec![];
+    // A line is a frame: sized once, the vector is not grown and copied (~20 times for a
+    // million frames: a fifth of `bench can`'s parse time) while it fills. A candump line
+    // is 20 bytes or more, so a file of empty lines cannot reserve more than that allows.
+    let lines_in = bytes.iter().filter(|&&b| b == b'\n').count() + 1;
+    let mut out = Vec::with_capacity(lines_in.min(bytes.len() / 20 + 1));
     let mut bad = 0;
     let mut lines = bytes.split(|&b| b == b'\n').peekable();
     while let Some(line) = lines.next() {

@@ -542,8 +542,10 @@ fn the_pipeline_wakes_seldom_unwatched_and_for_each_input_when_watched() {
         unwatched <= 25.0,
         "{unwatched:.1} wake-ups a second with nobody watching"
     );
+    // One per fix and hand-over is 100–400 a second; 40 leaves room for a loaded machine,
+    // where the pipeline falls behind and takes several inputs a wake-up.
     assert!(
-        watched >= 60.0,
-        "{watched:.1} wake-ups a second with a client (one per fix expected)"
+        watched >= 40.0,
+        "{watched:.1} wake-ups a second with a client (one per input expected)"
     );
 }

@@ -201,7 +201,7 @@ fn four_interfaces() -> serde_json::Value {
         match r.envelope().map(|e| e.payload) {
             Some(Payload::CanFrame(f)) if !f.error && f.data.len() == 8 => {
                 let b = &f.data;
-                seq.entry(f.interface)
+                seq.entry(f.interface.to_string())
                     .or_default()
                     .push(u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
             }

@@ -497,13 +497,15 @@ fn pipeline_wakeups_per_s(pid: u32, over: Duration) -> f64 {
     (read() - a) as f64 / t0.elapsed().as_secs_f64()
 }
 
-/// While nobody watches live, the pipeline lets its inputs gather between wake-ups (10 a
-/// second, issue 18) instead of waking for each GNSS fix and CAN hand-over (~104 a second
-/// before); a connected client brings back a wake-up per input, for the live view's latency.
+/// While nobody watches live, the pipeline lets its inputs gather between wake-ups (every
+/// 100 ms, issue 18) instead of waking for each GNSS fix and CAN hand-over: 103 a second
+/// before. (That a client brings the per-input wake-ups back is `runtime::pipeline`'s unit
+/// test: on a loaded machine a watched pipeline that falls behind stops blocking at all, so
+/// its context switches say nothing; `bench live` measures its latency.)
 #[test]
-fn the_pipeline_wakes_seldom_unwatched_and_for_each_input_when_watched() {
+fn the_pipeline_wakes_seldom_while_nobody_watches() {
     let dir = tempfile::tempdir().unwrap();
-    let (mut child, url) = demo_with_live(
+    let (mut child, _url) = demo_with_live(
         dir.path(),
         &[
             "--realtime",
@@ -514,38 +516,12 @@ fn the_pipeline_wakes_seldom_unwatched_and_for_each_input_when_watched() {
             "3600s",
         ],
     );
-    let pid = child.id();
     std::thread::sleep(Duration::from_secs(2));
-    let unwatched = pipeline_wakeups_per_s(pid, Duration::from_secs(3));
-    let counter = std::thread::spawn(move || {
-        std::thread::sleep(Duration::from_secs(1));
-        pipeline_wakeups_per_s(pid, Duration::from_secs(3))
-    });
-    let (mut fixes, started) = (0u64, Instant::now());
-    rt().block_on(ws_client::run(
-        &url,
-        |t| t == "/gnss/fix",
-        |_| {
-            fixes += 1;
-            match started.elapsed() < Duration::from_secs(5) {
-                true => Flow::Continue,
-                false => Flow::Stop,
-            }
-        },
-    ))
-    .unwrap();
-    let watched = counter.join().unwrap();
+    let unwatched = pipeline_wakeups_per_s(child.id(), Duration::from_secs(3));
     let _ = child.kill();
     let _ = child.wait();
-    assert!(fixes > 200, "the client saw {fixes} fixes in 5 s");
     assert!(
         unwatched <= 25.0,
         "{unwatched:.1} wake-ups a second with nobody watching"
-    );
-    // One per fix and hand-over is 100–400 a second; 40 leaves room for a loaded machine,
-    // where the pipeline falls behind and takes several inputs a wake-up.
-    assert!(
-        watched >= 40.0,
-        "{watched:.1} wake-ups a second with a client (one per input expected)"
     );
 }

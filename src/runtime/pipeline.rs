@@ -349,3 +349,40 @@ impl Pipeline {
         summary
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pipeline(gather: Option<Duration>) -> Pipeline {
+        let first = ClockSample {
+            mono_ns: 1,
+            wall_ns: 1_765_800_000_000_000_000,
+        };
+        let opts = PipelineOptions {
+            gather_unwatched: gather,
+            ..Default::default()
+        };
+        Pipeline::new(first, opts, None)
+    }
+
+    #[test]
+    fn it_pauses_only_unwatched_with_an_empty_queue_when_asked_to() {
+        let mut p = pipeline(Some(GATHER_UNWATCHED));
+        assert_eq!(p.pause(true), Some(GATHER_UNWATCHED), "no live server");
+        assert_eq!(p.pause(false), None, "inputs still queued");
+        let client = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let c = client.clone();
+        p.watched = Some(std::sync::Arc::new(move || {
+            c.load(std::sync::atomic::Ordering::Relaxed)
+        }));
+        assert_eq!(p.pause(true), Some(GATHER_UNWATCHED), "a server, no client");
+        client.store(true, std::sync::atomic::Ordering::Relaxed);
+        assert_eq!(p.pause(true), None, "a client watches: a wake-up per input");
+        assert_eq!(
+            pipeline(None).pause(true),
+            None,
+            "a producer that does not pace itself"
+        );
+    }
+}

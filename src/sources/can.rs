@@ -322,7 +322,10 @@ impl CanSource {
         c: &mut Counters,
         last_status: &mut u64,
     ) -> Option<String> {
-        let fd = sock.as_raw_fd();
+        let (fd, name) = (
+            sock.as_raw_fd(),
+            std::sync::Arc::from(self.interface.as_str()),
+        );
         let mut batch = Batch::new();
         let mut dropped_seen: Option<u32> = None;
         let mut offset_at = 0u64;
@@ -382,7 +385,7 @@ impl CanSource {
                 }
                 let k = r.kernel_ns.unwrap_or(wall);
                 let t_mono = (mono as i128 - (wall as i128 - k as i128)).max(0) as u64;
-                let frame = frame_of(&self.interface, &r.frame);
+                let frame = frame_of(&name, &r.frame);
                 if frame.error {
                     c.error_frames += 1;
                     for (kind, detail) in error_notices(&r.frame) {
@@ -443,7 +446,7 @@ pub fn linger(watched: Option<&super::Watched>) -> Duration {
 }
 
 /// The frame the kernel gave, as the event model's CAN frame (ID, flags, data).
-fn frame_of(interface: &str, f: &libc::can_frame) -> CanFrame {
+fn frame_of(interface: &std::sync::Arc<str>, f: &libc::can_frame) -> CanFrame {
     let id_word = f.can_id;
     let ext = id_word & CAN_EFF_FLAG != 0;
     let is_err = id_word & CAN_ERR_FLAG != 0;
@@ -454,7 +457,8 @@ fn frame_of(interface: &str, f: &libc::can_frame) -> CanFrame {
     } else {
         id_word & CAN_SFF_MASK
     };
-    let mut frame = CanFrame::new(interface, id, ext, if rtr { &[] } else { &f.data[..dlc] });
+    let data = if rtr { &[][..] } else { &f.data[..dlc] };
+    let mut frame = CanFrame::on(interface.clone(), id, ext, data);
     frame.rtr = rtr;
     if rtr {
         frame.dlc = Some(f.can_dlc as u32);

@@ -192,45 +192,44 @@ impl GnssFix {
 }
 
 /// A raw CAN frame as received. It is also the protobuf message `roadlog.CanFrame` of the
-/// compact `/can/raw` channel (prost derive; field numbers are the schema's, see
+/// compact `/can/raw` channel (a hand-written `prost::Message` in `codec::can_frame`, whose
+/// bytes a test compares with prost's derive; field numbers are the schema's, see
 /// `codec::can_frame_descriptor`), and serialises to JSON with the payload as hex.
-#[derive(Clone, PartialEq, Serialize, Deserialize, prost::Message)]
+#[derive(Debug, Default, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CanFrame {
-    #[prost(string, tag = "1")]
-    pub interface: String,
+    /// Shared: a source names every frame of its bus with one allocation (a `String` a
+    /// frame was made on the reader thread and freed on the pipeline's, issue 18).
+    pub interface: Arc<str>,
     /// Identifier without flag bits.
-    #[prost(uint32, tag = "2")]
     pub id: u32,
-    #[prost(bool, tag = "3")]
     pub extended: bool,
     #[serde(default)]
-    #[prost(bool, tag = "4")]
     pub rtr: bool,
     #[serde(default)]
-    #[prost(bool, tag = "5")]
     pub error: bool,
     #[serde(default)]
-    #[prost(bool, tag = "6")]
     pub fd: bool,
     /// Payload bytes (JSON: lowercase hex).
     #[serde(with = "hex_bytes")]
-    #[prost(bytes = "vec", tag = "7")]
     pub data: Vec<u8>,
     /// Data length code of a remote (RTR) frame, which carries no data.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[prost(uint32, optional, tag = "8")]
     pub dlc: Option<u32>,
     /// CAN FD flags (BRS 0x1, ESI 0x2, FDF 0x4) of an FD frame.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    #[prost(uint32, optional, tag = "9")]
     pub fd_flags: Option<u32>,
 }
 
 impl CanFrame {
     pub fn new(interface: &str, id: u32, extended: bool, data: &[u8]) -> Self {
+        Self::on(Arc::from(interface), id, extended, data)
+    }
+
+    /// A frame of a bus whose shared name the caller holds (no allocation for the name).
+    pub fn on(interface: Arc<str>, id: u32, extended: bool, data: &[u8]) -> Self {
         Self {
-            interface: interface.to_string(),
+            interface,
             id,
             extended,
             rtr: false,

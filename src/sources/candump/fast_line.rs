@@ -10,7 +10,7 @@
 //! which the crate's parser then reads as before. A test checks that on every line this
 //! accepts, it gives exactly what the crate gives.
 
-use super::Logged;
+use super::{Logged, Names};
 use crate::core::event::CanFrame;
 
 /// Seconds with more digits than this go to the crate (no overflow to check here).
@@ -32,7 +32,7 @@ fn decimal(digits: &[u8]) -> Option<u64> {
 }
 
 /// One line without its newline, when it is a classic data frame with nothing around it.
-pub(super) fn data_frame(line: &[u8]) -> Option<Logged> {
+pub(super) fn data_frame(line: &[u8], names: &mut Names) -> Option<Logged> {
     let rest = line.strip_prefix(b"(")?;
     let close = rest.iter().position(|&b| b == b')')?;
     let (stamp, rest) = (&rest[..close], rest[close + 1..].strip_prefix(b" ")?);
@@ -73,6 +73,6 @@ pub(super) fn data_frame(line: &[u8]) -> Option<Logged> {
     let iface = std::str::from_utf8(iface).ok()?;
     Some(Logged {
         t_ns: t_us * 1000,
-        frame: CanFrame::new(iface, id, extended, &data[..data_hex.len() / 2]),
+        frame: CanFrame::on(names.get(iface), id, extended, &data[..data_hex.len() / 2]),
     })
 }

@@ -28,18 +28,39 @@ pub fn parse(bytes: &[u8]) -> (Vec<Logged>, u64) {
     // is 20 bytes or more, so a file of empty lines cannot reserve more than that allows.
     let lines_in = bytes.iter().filter(|&&b| b == b'\n').count() + 1;
     let mut out = Vec::with_capacity(lines_in.min(bytes.len() / 20 + 1));
-    let mut bad = 0;
+    let (mut bad, mut names) = (0, Names::default());
     let mut lines = bytes.split(|&b| b == b'\n').peekable();
     while let Some(line) = lines.next() {
         if line.is_empty() && lines.peek().is_none() {
             break; // after the last newline
         }
-        match fast_line::data_frame(line).or_else(|| with_crate(line)) {
+        match fast_line::data_frame(line, &mut names).or_else(|| with_crate(line)) {
             Some(l) => out.push(l),
             None => bad += 1,
         }
     }
     (out, bad)
+}
+
+/// The interface names a log has used so far, shared by their frames: a log names a handful
+/// of buses, and a name a frame was an allocation a frame. Bounded: past [`Names::MAX`]
+/// distinct names, each frame gets its own.
+#[derive(Default)]
+pub(super) struct Names(Vec<std::sync::Arc<str>>);
+
+impl Names {
+    const MAX: usize = 16;
+
+    pub(super) fn get(&mut self, name: &str) -> std::sync::Arc<str> {
+        if let Some(n) = self.0.iter().find(|n| ***n == *name) {
+            return n.clone();
+        }
+        let n: std::sync::Arc<str> = name.into();
+        if self.0.len() < Self::MAX {
+            self.0.push(n.clone());
+        }
+        n
+    }
 }
 
 /// One line through the `socketcan` crate's parser.
@@ -119,7 +140,7 @@ pub fn format_line(t_ns: u64, f: &CanFrame) -> Option<String> {
         device: if f.interface.is_empty() {
             "can0".into()
         } else {
-            f.interface.clone()
+            f.interface.to_string()
         },
         frame: to_any(f)?,
         direction: None,
@@ -211,7 +232,7 @@ this is not a frame\n\
         let lines = edge_lines(50_000);
         let mut taken = 0;
         for l in &lines {
-            if let Some(fast) = fast_line::data_frame(l.as_bytes()) {
+            if let Some(fast) = fast_line::data_frame(l.as_bytes(), &mut Names::default()) {
                 taken += 1;
                 assert_eq!(Some(fast), with_crate(l.as_bytes()), "line {l:?}");
             }

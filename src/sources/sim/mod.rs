@@ -22,6 +22,7 @@ use crate::os::clock;
 use crossbeam_channel::Sender;
 use scenario::{Sample, Scenario, SimParams};
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 /// The channel mask the simulated VBOX sends.
 pub const SIM_MASK: u32 = bit::SATS
@@ -233,7 +234,7 @@ impl SimSource {
         let frames = [(tm, encode(tm, &a)), (rm, encode(rm, &b))];
         let per_sample = self.can_hz.map_or(2, |hz| (hz / 100).max(1)) as u64;
         let buses = self.can_buses.max(1) as u64;
-        let names: Vec<String> = (0..buses).map(|b| format!("sim{b}")).collect();
+        let names: Vec<Arc<str>> = (0..buses).map(|b| format!("sim{b}").into()).collect();
         // The buses' frames interleaved in time order (bus b's k-th frame at the same instant
         // as the others': a kernel would stamp them a few µs apart).
         (0..per_sample * buses)
@@ -248,7 +249,7 @@ impl SimSource {
                 Input::Can {
                     t_mono_ns: t,
                     kernel_ns: Some(self.start.wall_ns + t_ns + dt),
-                    frame: CanFrame::new(&names[bus], m.id, m.extended, data),
+                    frame: CanFrame::on(names[bus].clone(), m.id, m.extended, data),
                 }
             })
             .collect()
@@ -266,13 +267,13 @@ fn batches_per_ms(
     buses: u64,
     period: u64,
 ) -> Vec<(u64, Vec<Input>)> {
-    let mut groups: BTreeMap<(u64, String), Vec<Input>> = BTreeMap::new();
+    let mut groups: BTreeMap<(u64, Arc<str>), Vec<Input>> = BTreeMap::new();
     for i in inputs {
         let (t, bus) = match &i {
             Input::Can {
                 t_mono_ns, frame, ..
             } => (t_mono_ns.saturating_sub(mono), frame.interface.clone()),
-            _ => (0, String::new()),
+            _ => (0, Arc::from("")),
         };
         let b: u64 = bus.trim_start_matches("sim").parse().unwrap_or(0);
         let phase = period * b / buses.max(1);

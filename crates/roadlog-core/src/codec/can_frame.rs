@@ -1,10 +1,15 @@
-//! The `/can/raw` message (`roadlog.CanFrame`) written by hand into a writer's buffer: the
-//! same bytes as prost's derive (a test compares them on random frames), without its length
-//! pass and its call per field. Every frame of a busy bus comes through here: prost's
-//! `encode` with its `encoded_len` and string copy was ~5 % of the pipeline thread at 8 000
-//! frames/s (perf, issue 18).
+//! The `/can/raw` message (`roadlog.CanFrame`) by hand: written straight into a writer's
+//! buffer, without prost's length pass and its call per field (prost's `encode` with its
+//! `encoded_len` and string copy was ~5 % of the pipeline thread at 8 000 frames/s, issue
+//! 18), and its `prost::Message` impl, which prost's derive cannot give a shared
+//! (`Arc<str>`) interface name. Tests compare both with a derived twin of the message, on
+//! random frames, both ways.
 
 use crate::event::CanFrame;
+use prost::DecodeError;
+use prost::bytes::{Buf, BufMut};
+use prost::encoding::{self, DecodeContext, WireType};
+use std::sync::Arc;
 
 /// Append `v` as a protobuf varint.
 fn varint(out: &mut Vec<u8>, mut v: u64) {
@@ -53,32 +58,159 @@ pub(super) fn encode_into(f: &CanFrame, out: &mut Vec<u8>) {
     }
 }
 
+impl prost::Message for CanFrame {
+    fn encode_raw(&self, buf: &mut impl BufMut) {
+        let mut bytes = Vec::with_capacity(self.interface.len() + self.data.len() + 32);
+        encode_into(self, &mut bytes);
+        buf.put_slice(&bytes);
+    }
+
+    fn merge_field(
+        &mut self,
+        tag: u32,
+        wire_type: WireType,
+        buf: &mut impl Buf,
+        ctx: DecodeContext,
+    ) -> Result<(), DecodeError> {
+        let optional = |slot: &mut Option<u32>, buf: &mut _| {
+            let mut v = slot.unwrap_or(0);
+            encoding::uint32::merge(wire_type, &mut v, buf, ctx.clone())?;
+            *slot = Some(v);
+            Ok(())
+        };
+        match tag {
+            1 => {
+                let mut name = String::new();
+                encoding::string::merge(wire_type, &mut name, buf, ctx)?;
+                self.interface = Arc::from(name);
+                Ok(())
+            }
+            2 => encoding::uint32::merge(wire_type, &mut self.id, buf, ctx),
+            3 => encoding::bool::merge(wire_type, &mut self.extended, buf, ctx),
+            4 => encoding::bool::merge(wire_type, &mut self.rtr, buf, ctx),
+            5 => encoding::bool::merge(wire_type, &mut self.error, buf, ctx),
+            6 => encoding::bool::merge(wire_type, &mut self.fd, buf, ctx),
+            7 => encoding::bytes::merge(wire_type, &mut self.data, buf, ctx),
+            8 => optional(&mut self.dlc, buf),
+            9 => optional(&mut self.fd_flags, buf),
+            _ => encoding::skip_field(wire_type, tag, buf, ctx),
+        }
+    }
+
+    fn encoded_len(&self) -> usize {
+        // A field of `len` bytes (0: left out), a varint field, a true flag.
+        let bytes = |len: usize| match len {
+            0 => 0,
+            n => 1 + encoding::encoded_len_varint(n as u64) + n,
+        };
+        let varint = |v: u32| 1 + encoding::encoded_len_varint(u64::from(v));
+        let flags = [self.extended, self.rtr, self.error, self.fd];
+        bytes(self.interface.len())
+            + if self.id == 0 { 0 } else { varint(self.id) }
+            + 2 * flags.iter().filter(|&&f| f).count()
+            + bytes(self.data.len())
+            + [self.dlc, self.fd_flags]
+                .into_iter()
+                .flatten()
+                .map(varint)
+                .sum::<usize>()
+    }
+
+    fn clear(&mut self) {
+        *self = Self::default();
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use prost::Message;
     use rand::{Rng, SeedableRng};
 
+    /// The message as prost's derive gives it (the reference: `interface` as a `String`).
+    #[derive(Clone, PartialEq, prost::Message)]
+    struct Derived {
+        #[prost(string, tag = "1")]
+        interface: String,
+        #[prost(uint32, tag = "2")]
+        id: u32,
+        #[prost(bool, tag = "3")]
+        extended: bool,
+        #[prost(bool, tag = "4")]
+        rtr: bool,
+        #[prost(bool, tag = "5")]
+        error: bool,
+        #[prost(bool, tag = "6")]
+        fd: bool,
+        #[prost(bytes = "vec", tag = "7")]
+        data: Vec<u8>,
+        #[prost(uint32, optional, tag = "8")]
+        dlc: Option<u32>,
+        #[prost(uint32, optional, tag = "9")]
+        fd_flags: Option<u32>,
+    }
+
+    fn derived(f: &CanFrame) -> Derived {
+        Derived {
+            interface: f.interface.to_string(),
+            id: f.id,
+            extended: f.extended,
+            rtr: f.rtr,
+            error: f.error,
+            fd: f.fd,
+            data: f.data.clone(),
+            dlc: f.dlc,
+            fd_flags: f.fd_flags,
+        }
+    }
+
+    fn random_frame(rng: &mut impl Rng) -> CanFrame {
+        let iface = [
+            "",
+            "can0",
+            "vcan3",
+            "a-much-longer-interface-name-0123456789",
+        ][rng.random_range(0..4)];
+        let len = [0, 1, 8, 12, 64, 200][rng.random_range(0..6)];
+        let data: Vec<u8> = (0..len).map(|_| rng.random()).collect();
+        let id = [0, 1, 0x7f, 0x80, 0x7ff, 0x1fff_ffff, u32::MAX][rng.random_range(0..7)];
+        let mut f = CanFrame::new(iface, id, rng.random(), &data);
+        (f.rtr, f.error, f.fd) = (rng.random(), rng.random(), rng.random());
+        f.dlc = rng.random_bool(0.3).then(|| rng.random_range(0..300));
+        f.fd_flags = rng.random_bool(0.3).then(|| rng.random());
+        f
+    }
+
     #[test]
-    fn the_bytes_are_prosts_on_random_frames() {
+    fn our_message_and_prosts_derive_agree_both_ways() {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(180);
+        for _ in 0..20_000 {
+            let f = random_frame(&mut rng);
+            let theirs = derived(&f).encode_to_vec();
+            assert_eq!(f.encode_to_vec(), theirs, "{f:?}");
+            assert_eq!(f.encoded_len(), theirs.len(), "{f:?}");
+            assert_eq!(CanFrame::decode(&theirs[..]).unwrap(), f);
+        }
+        // Unknown fields are skipped, a later value wins, damaged bytes are an error.
+        let mut with_extra = derived(&CanFrame::new("can1", 5, false, &[1])).encode_to_vec();
+        with_extra.extend_from_slice(&[0x50, 0x07, 0x10, 0x06]);
+        let back = CanFrame::decode(&with_extra[..]).unwrap();
+        assert_eq!(
+            (&*back.interface, back.id, &back.data[..]),
+            ("can1", 6, &[1u8][..])
+        );
+        assert!(CanFrame::decode(&[0x0a, 0x05, b'c'][..]).is_err());
+    }
+
+    #[test]
+    fn the_bytes_written_straight_into_a_buffer_are_prosts() {
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(18);
         for _ in 0..20_000 {
-            let iface = [
-                "",
-                "can0",
-                "vcan3",
-                "a-much-longer-interface-name-0123456789",
-            ][rng.random_range(0..4)];
-            let len = [0, 1, 8, 12, 64, 200][rng.random_range(0..6)];
-            let data: Vec<u8> = (0..len).map(|_| rng.random()).collect();
-            let id = [0, 1, 0x7f, 0x80, 0x7ff, 0x1fff_ffff, u32::MAX][rng.random_range(0..7)];
-            let mut f = CanFrame::new(iface, id, rng.random(), &data);
-            (f.rtr, f.error, f.fd) = (rng.random(), rng.random(), rng.random());
-            f.dlc = rng.random_bool(0.3).then(|| rng.random_range(0..300));
-            f.fd_flags = rng.random_bool(0.3).then(|| rng.random());
+            let f = random_frame(&mut rng);
             let mut ours = vec![0xee];
             encode_into(&f, &mut ours);
             let mut theirs = vec![0xee];
-            prost::Message::encode(&f, &mut theirs).unwrap();
+            derived(&f).encode(&mut theirs).unwrap();
             assert_eq!(ours, theirs, "{f:?}");
         }
     }

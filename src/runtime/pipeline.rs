@@ -300,8 +300,8 @@ impl Pipeline {
 
     /// How long to let the inputs gather before the next wake-up, once the queue is empty:
     /// only while nobody watches live. A sleeping receiver costs the senders nothing (a send
-    /// wakes only a receiver blocked in `recv`), and the 50 ms pauses turn 100–500 wake-ups a
-    /// second (one per GNSS fix and CAN hand-over) into 20.
+    /// wakes only a receiver blocked in `recv`), and the 100 ms pauses turn 100–500 wake-ups
+    /// a second (one per GNSS fix and CAN hand-over) into ~13 (measured at 8 000 frames/s).
     fn pause(&self, queue_empty: bool) -> Option<Duration> {
         let watched = self.watched.as_ref().is_some_and(|w| w());
         self.gather_unwatched.filter(|_| queue_empty && !watched)

@@ -11,58 +11,43 @@ use prost::bytes::{Buf, BufMut};
 use prost::encoding::{self, DecodeContext, WireType};
 use std::sync::Arc;
 
-/// Append `v` as a protobuf varint.
-fn varint(out: &mut Vec<u8>, mut v: u64) {
-    while v >= 0x80 {
-        out.push(v as u8 | 0x80);
-        v >>= 7;
-    }
-    out.push(v as u8);
-}
-
 /// Append `f` as prost encodes it: fields in tag order, proto3 defaults (empty, 0, false)
 /// left out, the two optional fields written whenever set.
-pub(super) fn encode_into(f: &CanFrame, out: &mut Vec<u8>) {
-    out.reserve(f.interface.len() + f.data.len() + 32);
-    if !f.interface.is_empty() {
-        out.push(0x0a);
-        varint(out, f.interface.len() as u64);
-        out.extend_from_slice(f.interface.as_bytes());
+pub(super) fn encode_into(f: &CanFrame, out: &mut impl BufMut) {
+    fn field(out: &mut impl BufMut, key: u8, bytes: &[u8]) {
+        if !bytes.is_empty() {
+            out.put_u8(key);
+            encoding::encode_varint(bytes.len() as u64, out);
+            out.put_slice(bytes);
+        }
     }
+    field(out, 0x0a, f.interface.as_bytes());
     if f.id != 0 {
-        out.push(0x10);
-        varint(out, f.id as u64);
+        out.put_u8(0x10);
+        encoding::encode_varint(u64::from(f.id), out);
     }
-    for (tag, set) in [
+    for (key, set) in [
         (0x18, f.extended),
         (0x20, f.rtr),
         (0x28, f.error),
         (0x30, f.fd),
     ] {
         if set {
-            out.extend_from_slice(&[tag, 1]);
+            out.put_slice(&[key, 1]);
         }
     }
-    if !f.data.is_empty() {
-        out.push(0x3a);
-        varint(out, f.data.len() as u64);
-        out.extend_from_slice(&f.data);
-    }
-    if let Some(d) = f.dlc {
-        out.push(0x40);
-        varint(out, d as u64);
-    }
-    if let Some(x) = f.fd_flags {
-        out.push(0x48);
-        varint(out, x as u64);
+    field(out, 0x3a, &f.data);
+    for (key, v) in [(0x40, f.dlc), (0x48, f.fd_flags)] {
+        if let Some(v) = v {
+            out.put_u8(key);
+            encoding::encode_varint(u64::from(v), out);
+        }
     }
 }
 
 impl prost::Message for CanFrame {
     fn encode_raw(&self, buf: &mut impl BufMut) {
-        let mut bytes = Vec::with_capacity(self.interface.len() + self.data.len() + 32);
-        encode_into(self, &mut bytes);
-        buf.put_slice(&bytes);
+        encode_into(self, buf);
     }
 
     fn merge_field(

@@ -252,7 +252,11 @@ pub fn run(a: AnalyzeArgs) -> anyhow::Result<u8> {
     }
     for f in &a.files {
         if !crate::storage::read::source::is_remote(f) && !Path::new(f).is_file() {
-            anyhow::bail!("{}: no such file", f.display());
+            anyhow::bail!(
+                "{}",
+                crate::storage::regular::not_regular(f)
+                    .unwrap_or_else(|| format!("{}: no such file", f.display()))
+            );
         }
     }
     let (setup, _) = a.setup.resolve(&a.files)?;

@@ -18,19 +18,35 @@ pub struct CheckConfigArgs {
     pub file: PathBuf,
 }
 
-/// Every problem of a config file (empty: it is fine).
-pub fn check(file: &Path) -> Vec<String> {
+/// Every problem of a config file (empty: it is fine), and its warnings.
+pub fn check(file: &Path) -> (Vec<String>, Vec<String>) {
     let cfg = match Config::load(file) {
         Ok(c) => c,
-        Err(e) => return e.to_string().lines().map(str::to_string).collect(),
+        Err(e) => return (e.to_string().lines().map(str::to_string).collect(), vec![]),
     };
-    let text = std::fs::read_to_string(file).unwrap_or_default();
+    let text = crate::storage::regular::read_text_limited(file, crate::config::CONFIG_LIMIT)
+        .unwrap_or_default();
     let mut p = Found {
         text: &text,
         problems: vec![],
     };
+    // The files the config names, read and checked exactly as `run` does.
+    let (named, findings) = crate::config::named_files::load(&cfg);
+    let mut warnings = vec![];
+    for f in findings {
+        if f.warning {
+            let (line, column) = locate(&text, f.section, f.key);
+            warnings.push(format!(
+                "{}:{line}:{column}: warning: {}",
+                file.display(),
+                f.message
+            ));
+        } else {
+            p.bad(f.section, f.key, f.message);
+        }
+    }
     if let Some(can) = &cfg.can {
-        check_can(can, &mut p);
+        check_can(can, named.dbc.as_ref(), &mut p);
     }
     if let Some(g) = &cfg.gnss {
         check_gnss(g, &mut p);
@@ -41,20 +57,19 @@ pub fn check(file: &Path) -> Vec<String> {
     if let Some(u) = &cfg.upload {
         check_upload(u, cfg.recorder.is_some(), &mut p);
     }
-    if let Some(m) = &cfg.mqtt {
-        check_mqtt(m, &mut p);
-    }
     let mut problems = p.problems;
     problems.sort_by_key(|p| (p.line, p.column));
+    problems.dedup();
     let e = ConfigError {
         file: file.to_path_buf(),
         problems,
     };
-    if e.problems.is_empty() {
+    let errors = if e.problems.is_empty() {
         vec![]
     } else {
         e.to_string().lines().map(str::to_string).collect()
-    }
+    };
+    (errors, warnings)
 }
 
 /// Problems found so far, each placed at its key in the file's text.
@@ -74,29 +89,21 @@ impl Found<'_> {
     }
 }
 
-/// The DBC (readable, parses, has the mapped signals) and the interface (exists, is CAN).
-fn check_can(can: &CanConfig, p: &mut Found) {
+/// The DBC's mapped signals (the file itself is read by `config::named_files`) and the
+/// interface (exists, is CAN).
+fn check_can(can: &CanConfig, dbc: Option<&DbcDecoder>, p: &mut Found) {
     let mut bad = |section: &str, key: &str, message: String| p.bad(section, key, message);
-    match &can.dbc {
-        Some(p) => match std::fs::read(p) {
-            Err(e) => bad(
-                "can",
-                "dbc",
-                format!("{}: cannot read the DBC: {e}", p.display()),
-            ),
-            Ok(t) => match DbcDecoder::from_bytes(&t) {
-                Err(e) => bad("can", "dbc", format!("{}: {e}", p.display())),
-                Ok(d) => {
-                    for (key, q) in unmapped_signals(&can.signals, &d) {
-                        let msg = format!(
-                            "`{q}` is not a signal of the DBC; use Message.Signal as the DBC names them"
-                        );
-                        bad("can.signals", key, msg);
-                    }
-                }
-            },
-        },
-        None => {
+    match (&can.dbc, dbc) {
+        (Some(_), Some(d)) => {
+            for (key, q) in unmapped_signals(&can.signals, d) {
+                let msg = format!(
+                    "`{q}` is not a signal of the DBC; use Message.Signal as the DBC names them"
+                );
+                bad("can.signals", key, msg);
+            }
+        }
+        (Some(_), None) => {} // its problem is already reported
+        (None, _) => {
             if !can.signals.named().is_empty() {
                 bad(
                     "can",
@@ -131,21 +138,13 @@ fn check_can(can: &CanConfig, p: &mut Found) {
     }
 }
 
-/// The GNSS device: not a folder, present now.
+/// The GNSS device: present now, and a serial device (the check `run` refuses by).
 fn check_gnss(g: &GnssConfig, p: &mut Found) {
-    let mut bad = |section: &str, key: &str, message: String| p.bad(section, key, message);
-    if g.device.is_dir() {
-        bad(
-            "gnss",
-            "device",
-            format!(
-                "{} is a folder, not a serial device (e.g. /dev/ttyUSB0 or a /dev/serial/by-id/ name)",
-                g.device.display()
-            ),
-        );
+    if let Some(why) = crate::config::not_a_serial_device(&g.device) {
+        p.bad("gnss", "device", why);
     }
     if !g.device.exists() {
-        bad(
+        p.bad(
             "gnss",
             "device",
             format!(
@@ -187,53 +186,20 @@ fn check_recorder(r: &RecorderSection, p: &mut Found) {
     }
 }
 
-/// The credentials file reads (its values are never printed) and there is something to
-/// upload. The bucket itself is not contacted: a box may be configured before it has a link.
-fn check_upload(u: &UploadSection, recording: bool, p: &mut Found) {
-    if let Err(e) = crate::upload::credentials::read(&u.credentials_file) {
-        p.bad("upload", "credentials_file", format!("{e:#}"));
-    }
+/// There is something to upload (the credentials file is read by `config::named_files`; the
+/// bucket itself is not contacted: a box may be configured before it has a link).
+fn check_upload(_u: &UploadSection, recording: bool, p: &mut Found) {
     if !recording {
         let msg = "[upload] needs a [recorder] section: there is nothing to upload".to_string();
         p.bad("upload", "endpoint", msg);
     }
 }
 
-/// The MQTT password file reads (never printed) and the certificates are PEM files. The
-/// broker is not contacted.
-fn check_mqtt(m: &crate::config::MqttSection, p: &mut Found) {
-    if let Some(f) = &m.password_file
-        && let Err(e) = crate::mqtt::connect::read_password(f)
-    {
-        p.bad("mqtt", "password_file", format!("{e:#}"));
-    }
-    for (key, file) in [
-        ("ca_file", &m.ca_file),
-        ("client_cert", &m.client_cert),
-        ("client_key", &m.client_key),
-    ] {
-        let Some(f) = file else { continue };
-        match std::fs::read(f) {
-            Err(e) => p.bad(
-                "mqtt",
-                key,
-                format!("[mqtt] {key}: cannot read {}: {e}", f.display()),
-            ),
-            Ok(b) if !b.windows(11).any(|w| w == b"-----BEGIN ") => p.bad(
-                "mqtt",
-                key,
-                format!(
-                    "[mqtt] {key}: {} is not a PEM file (no -----BEGIN line)",
-                    f.display()
-                ),
-            ),
-            Ok(_) => {}
-        }
-    }
-}
-
 pub fn run(a: CheckConfigArgs) -> anyhow::Result<u8> {
-    let problems = check(&a.file);
+    let (problems, warnings) = check(&a.file);
+    for w in &warnings {
+        eprintln!("{w}");
+    }
     if problems.is_empty() {
         println!("{}: ok", a.file.display());
         return Ok(0);

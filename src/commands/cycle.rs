@@ -124,7 +124,7 @@ fn lake_input(files: &[PathBuf]) -> Option<String> {
 }
 
 /// The micro-trips a lake offers, and from how many recordings.
-fn lake_trips(a: &BuildArgs, lake: &str) -> anyhow::Result<(Vec<Trip>, usize)> {
+fn lake_trips(a: &BuildArgs, lake: &str) -> anyhow::Result<(Vec<Trip>, usize, Vec<String>)> {
     let place = crate::lake::store::open(&crate::lake::store::lake_root(lake), &a.s3, false)?;
     let f = a.lake.filter()?;
     let rt = crate::lake::read::runtime()?;
@@ -139,7 +139,9 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
             "--vehicles, --from and --to choose from a lake; give one lake (a folder with derived/ or s3://…) instead of files"
         );
         for f in &a.files {
-            anyhow::ensure!(f.is_file(), "{}: no such file", f.display());
+            if let Some(why) = crate::storage::regular::not_regular(f) {
+                bail!("{why}");
+            }
         }
     }
     let mut cfg = match &a.setup.config {
@@ -154,8 +156,11 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
         .with_context(|| format!("{}: cannot create the output folder", a.out.display()))?;
     let (trips, lossy, sessions_read) = match &lake {
         Some(l) => {
-            let (t, n) = lake_trips(&a, l)?;
-            (t, false, n)
+            let (t, n, skipped) = lake_trips(&a, l)?;
+            for s in &skipped {
+                eprintln!("roadlog: warning: {s}");
+            }
+            (t, !skipped.is_empty(), n)
         }
         None => {
             let groups = sessions(&a.files);

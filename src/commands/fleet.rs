@@ -37,19 +37,27 @@ pub fn fleet_summary(lake: &str, s3: &S3Args, f: &Filter) -> anyhow::Result<Flee
     let rt = runtime()?;
     // One table at a time, each part folded in as it arrives (memory for the totals, not
     // the rows); `recordings` first, because it says which recordings count.
-    let totals = rt.block_on(async {
+    // A part that fails its check is left out and named (`skipped_parts`).
+    let (totals, skipped) = rt.block_on(async {
         let mut t = Totals::default();
-        for_each_part(&place, "recordings", f, |p| t.recordings(&p)).await?;
+        let mut skipped = for_each_part(&place, "recordings", f, |p| t.recordings(&p)).await?.0;
         anyhow::ensure!(
             t.recordings_known() > 0,
-            "{lake}: no derived/recordings tables (run `roadlog index RECORDINGS --out {lake}` first)"
+            "{lake}: no derived/recordings tables (run `roadlog index RECORDINGS --out {lake}` first){}",
+            if skipped.is_empty() { String::new() } else { format!("; skipped: {}", skipped.join("; ")) }
         );
-        for_each_part(&place, "microtrips", f, |p| t.microtrips(&p)).await?;
-        for_each_part(&place, "power", f, |p| t.power(&p)).await?;
-        for_each_part(&place, "coastdown_sets", f, |p| t.coastdown_sets(&p)).await?;
-        anyhow::Ok(t)
+        skipped.extend(for_each_part(&place, "microtrips", f, |p| t.microtrips(&p)).await?.0);
+        skipped.extend(for_each_part(&place, "power", f, |p| t.power(&p)).await?.0);
+        skipped.extend(
+            for_each_part(&place, "coastdown_sets", f, |p| t.coastdown_sets(&p))
+                .await?
+                .0,
+        );
+        anyhow::Ok((t, skipped))
     })?;
-    Ok(totals.finish())
+    let mut fleet = totals.finish();
+    fleet.skipped_parts = skipped;
+    Ok(fleet)
 }
 
 fn opt(v: Option<f64>, digits: usize) -> String {
@@ -127,7 +135,18 @@ fn summary(a: SummaryArgs) -> anyhow::Result<u8> {
     } else {
         print(&f);
     }
-    Ok(0)
+    for s in &f.skipped_parts {
+        eprintln!("roadlog: warning: {s}");
+    }
+    Ok(if f.skipped_parts.is_empty() {
+        0
+    } else {
+        eprintln!(
+            "roadlog: {} lake part(s) failed their check and were left out of the summary",
+            f.skipped_parts.len()
+        );
+        super::EXIT_LOSSY
+    })
 }
 
 pub fn run(a: FleetArgs) -> anyhow::Result<u8> {

@@ -39,13 +39,15 @@ enum Input {
 }
 
 fn mcap_files(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
+    // The entry's own type (a symbolic link to a folder is not followed: no loops); a FIFO
+    // or device named `.mcap` is kept, to be refused with one line of its own.
     let mut entries: Vec<_> = std::fs::read_dir(dir)?
         .flatten()
-        .map(|e| e.path())
+        .map(|e| (e.path(), e.file_type().is_ok_and(|t| t.is_dir())))
         .collect();
     entries.sort();
-    for p in entries {
-        if p.is_dir() {
+    for (p, is_dir) in entries {
+        if is_dir {
             mcap_files(&p, out)?;
         } else if p.extension().is_some_and(|e| e == "mcap") {
             out.push(p);
@@ -78,7 +80,9 @@ async fn inputs(a: &IndexArgs) -> anyhow::Result<Vec<Input>> {
                 mcap_files(&p, &mut files).with_context(|| format!("{s}: cannot list"))?;
                 out.extend(files.into_iter().map(Input::File));
             } else {
-                anyhow::ensure!(p.is_file(), "{s}: no such file or folder");
+                if let Some(why) = crate::storage::regular::not_regular(&p) {
+                    anyhow::bail!("{why}");
+                }
                 out.push(Input::File(p));
             }
         }

@@ -13,8 +13,8 @@ pub struct RecoverArgs {
 }
 
 pub fn run(a: RecoverArgs) -> anyhow::Result<u8> {
-    if !a.file.is_file() {
-        anyhow::bail!("{}: no such file", a.file.display());
+    if let Some(why) = crate::storage::regular::not_regular(&a.file) {
+        anyhow::bail!("{why}");
     }
     let out = a.output.unwrap_or_else(|| output_path_for(&a.file));
     if out.exists() {

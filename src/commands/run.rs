@@ -38,7 +38,25 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
     if let Some(why) = crate::config::fatal_problem(&cfg) {
         anyhow::bail!("{}: {why}", a.config.display());
     }
-    let dbc = load_dbc(&cfg, &a.config)?;
+    // The files the config names, read and checked as `check-config` does.
+    let (named, findings) = crate::config::named_files::load(&cfg);
+    let mut errors = vec![];
+    for f in findings {
+        if f.warning {
+            tracing::warn!("{}: {}", a.config.display(), f.message);
+        } else {
+            errors.push(format!("{}: {}", a.config.display(), f.message));
+        }
+    }
+    if !errors.is_empty() {
+        anyhow::bail!("{}", errors.join("\n"));
+    }
+    let crate::config::named_files::NamedFiles {
+        dbc,
+        live_tls,
+        mqtt,
+    } = named;
+    let dbc = mapped_dbc(&cfg, &a.config, dbc)?;
     let mut dbc_ids = dbc.as_ref().map(|d| d.message_ids());
     if cfg.can.as_ref().is_some_and(|c| c.vbox)
         && let Ok(v) = DbcDecoder::from_text(crate::core::decode::vbox_can::VBOX_CAN_DBC)
@@ -52,8 +70,8 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         recorder.as_ref().map(|r| r.session()),
         cfg.recorder.as_ref().map(|r| r.dir.as_path()),
     );
-    let mut opts = pipeline_options(&cfg, &a, dbc, info);
-    opts.mqtt = start_mqtt(&cfg, recorder.as_ref().map(|r| r.session()))?;
+    let mut opts = pipeline_options(&cfg, &a, dbc, info, live_tls.as_ref());
+    opts.mqtt = start_mqtt(&cfg, recorder.as_ref().map(|r| r.session()), &mqtt)?;
     let pipeline = Pipeline::new(clock::sample(), opts, recorder);
     let (tx, rx) = crossbeam_channel::bounded::<Input>(16_384);
     let threads = start_sources(&cfg, dbc_ids, &tx, &signals, pipeline.watched())?;
@@ -77,9 +95,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         let _ = t.join();
     }
     // The files are closed: the uploader takes the last ones before the box powers off.
-    if let Some(u) = uploader {
-        u.finish();
-    }
+    let upload_failed = uploader.is_some_and(|u| !u.finish());
     tracing::info!(
         "stopped: {} events, {} file(s) closed",
         summary.envelopes,
@@ -92,11 +108,19 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         );
         return Ok(super::EXIT_LOSSY);
     }
+    if upload_failed {
+        eprintln!("roadlog: the upload thread failed (see /roadlog/events); restart the daemon");
+        return Ok(1);
+    }
     Ok(0)
 }
 
 /// The MQTT publisher `[mqtt]` asks for (none without the section).
-fn start_mqtt(cfg: &Config, session: Option<u32>) -> anyhow::Result<Option<crate::mqtt::MqttSink>> {
+fn start_mqtt(
+    cfg: &Config,
+    session: Option<u32>,
+    files: &crate::config::named_files::MqttFiles,
+) -> anyhow::Result<Option<crate::mqtt::MqttSink>> {
     let Some(m) = &cfg.mqtt else {
         return Ok(None);
     };
@@ -107,18 +131,21 @@ fn start_mqtt(cfg: &Config, session: Option<u32>) -> anyhow::Result<Option<crate
         session,
         mode: "run".into(),
     };
-    Ok(Some(crate::mqtt::MqttSink::start(m, vehicle, birth)?))
+    Ok(Some(crate::mqtt::MqttSink::start(
+        m, vehicle, birth, files,
+    )?))
 }
 
-/// The DBC `[can] dbc` names, with every `[can.signals]` entry in it.
-fn load_dbc(cfg: &Config, config: &Path) -> anyhow::Result<Option<DbcDecoder>> {
-    let Some(p) = cfg.can.as_ref().and_then(|c| c.dbc.as_ref()) else {
+/// The DBC `[can] dbc` names (read by `config::named_files`), with every `[can.signals]`
+/// entry in it.
+fn mapped_dbc(
+    cfg: &Config,
+    config: &Path,
+    dbc: Option<DbcDecoder>,
+) -> anyhow::Result<Option<DbcDecoder>> {
+    let Some(d) = dbc else {
         return Ok(None);
     };
-    let bytes = std::fs::read(p)
-        .with_context(|| format!("{}: cannot read the DBC named by [can] dbc", p.display()))?;
-    let d =
-        DbcDecoder::from_bytes(&bytes).with_context(|| format!("{}: [can] dbc", p.display()))?;
     if let Some(c) = &cfg.can
         && let Some((key, q)) = crate::config::unmapped_signals(&c.signals, &d).first()
     {
@@ -143,7 +170,7 @@ fn start_recorder(cfg: &Config, config: &Path) -> anyhow::Result<Option<Recorder
     rc.max_total_bytes = r.max_total_gb.map(|g| (g * 1e9) as u64);
     rc.max_file_duration_ns = r.max_file_minutes.map(|m| (m * 60e9) as u64);
     rc.uploading = cfg.upload.is_some();
-    let text = std::fs::read_to_string(config).unwrap_or_default();
+    let text = crate::config::read_config_text(config).unwrap_or_default();
     let meta = session_metadata(&text, &cfg.analysis_setup(), true, "run");
     Ok(Some(Recorder::start(rc, meta)?.0))
 }
@@ -154,6 +181,7 @@ fn pipeline_options(
     a: &RunArgs,
     dbc: Option<DbcDecoder>,
     info: BTreeMap<String, String>,
+    live_tls: Option<&crate::sinks::live::LiveTls>,
 ) -> PipelineOptions {
     let gnss = cfg.gnss.as_ref();
     let vbox = VboxOptions {
@@ -180,14 +208,7 @@ fn pipeline_options(
             live.map_or(1024, |l| l.backlog),
             live.map_or(crate::config::DEFAULT_MAX_CLIENTS, |l| l.max_clients),
             info,
-            live.and_then(|l| match (&l.tls_cert, &l.tls_key) {
-                (Some(cert), Some(key)) => Some(crate::sinks::live::LiveTls {
-                    cert: cert.clone(),
-                    key: key.clone(),
-                }),
-                _ => None,
-            })
-            .as_ref(),
+            live_tls,
         ),
         mqtt: None,
         systemd_notify: true,

@@ -32,7 +32,10 @@ pub fn run(a: UploadArgs) -> anyhow::Result<u8> {
         } else if i.is_file() {
             files.push(i.clone());
         } else {
-            anyhow::bail!("{}: no such file or folder", i.display());
+            match crate::storage::regular::not_regular(i) {
+                Some(why) if i.exists() => anyhow::bail!("{why}"),
+                _ => anyhow::bail!("{}: no such file or folder", i.display()),
+            }
         }
     }
     let mut target = crate::upload::target(u)?;

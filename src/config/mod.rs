@@ -11,10 +11,13 @@ use std::path::{Path, PathBuf};
 
 mod devices;
 mod mqtt;
+pub mod named_files;
 mod problems;
+pub mod urls;
 mod validate;
+pub use validate::validate_setup;
 
-pub use devices::{CAN_LINK_TYPE, fatal_problem, unmapped_signals};
+pub use devices::{CAN_LINK_TYPE, fatal_problem, not_a_serial_device, unmapped_signals};
 pub use mqtt::{BrokerAddress, MqttSection};
 pub use problems::{ConfigError, Problem, locate};
 use problems::{parse_problems, toml_problem};
@@ -325,16 +328,23 @@ impl Config {
 
     /// Read a config file.
     pub fn load(file: &Path) -> Result<Self, ConfigError> {
-        let text = std::fs::read_to_string(file).map_err(|e| ConfigError {
-            file: file.to_path_buf(),
-            problems: vec![Problem {
-                line: 1,
-                column: 1,
-                message: format!("cannot read the file: {e}"),
-            }],
-        })?;
-        Self::from_str_at(&text, file)
+        Self::from_str_at(&read_config_text(file)?, file)
     }
+}
+
+/// The largest config or vehicle file read.
+pub const CONFIG_LIMIT: u64 = 1 << 20;
+
+/// A config file's text: a regular file of at most [`CONFIG_LIMIT`] bytes of UTF-8.
+pub fn read_config_text(file: &Path) -> Result<String, ConfigError> {
+    crate::storage::regular::read_text_limited(file, CONFIG_LIMIT).map_err(|e| ConfigError {
+        file: file.to_path_buf(),
+        problems: vec![Problem {
+            line: 1,
+            column: 1,
+            message: format!("cannot read the file: {e}"),
+        }],
+    })
 }
 
 /// Where a credentials file named in the config is: absolute as given; relative in systemd's
@@ -385,14 +395,7 @@ pub fn load_vehicle(file: &Path) -> Result<Vehicle, ConfigError> {
     struct W {
         vehicle: Vehicle,
     }
-    let text = std::fs::read_to_string(file).map_err(|e| ConfigError {
-        file: file.to_path_buf(),
-        problems: vec![Problem {
-            line: 1,
-            column: 1,
-            message: format!("cannot read the file: {e}"),
-        }],
-    })?;
+    let text = read_config_text(file)?;
     let w: W = toml::from_str(&text).map_err(|e| ConfigError {
         file: file.to_path_buf(),
         problems: match parse_problems(&text) {

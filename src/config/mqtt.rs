@@ -77,33 +77,8 @@ impl MqttSection {
 
     /// `mqtt(s)://HOST[:PORT]`, or what is wrong with it.
     pub fn address(&self) -> Result<BrokerAddress, String> {
-        let (tls, rest) = if let Some(r) = self.url.strip_prefix("mqtts://") {
-            (true, r)
-        } else if let Some(r) = self.url.strip_prefix("mqtt://") {
-            (false, r)
-        } else {
-            return Err(format!(
-                "{:?} is not an MQTT URL; use mqtts://HOST:PORT (or mqtt:// without TLS)",
-                self.url
-            ));
-        };
-        let rest = rest.trim_end_matches('/');
-        let (host, port) = match rest.rsplit_once(':') {
-            Some((h, p)) => (
-                h,
-                p.parse::<u16>()
-                    .map_err(|_| format!("{p:?} in {:?} is not a port", self.url))?,
-            ),
-            None => (rest, if tls { 8883 } else { 1883 }),
-        };
-        if host.is_empty() || host.contains('/') || host.contains('@') {
-            return Err(format!("{:?} has no plain host name", self.url));
-        }
-        Ok(BrokerAddress {
-            host: host.to_string(),
-            port,
-            tls,
-        })
+        let (host, port, tls) = super::urls::mqtt_broker(&self.url)?;
+        Ok(BrokerAddress { host, port, tls })
     }
 }
 

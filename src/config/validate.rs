@@ -26,10 +26,16 @@ impl Problems<'_> {
         });
     }
 
-    /// `key` must be a finite number above zero.
-    fn positive(&mut self, section: &str, key: &str, x: f64) {
-        if !(x.is_finite() && x > 0.0) {
-            self.bad(section, key, format!("{x} must be a positive number"));
+    /// `key` must be a positive number no larger than `max` (a bound no real vehicle, motor
+    /// or pack comes near: it stops a typo or a damaged recording from giving a 300-digit
+    /// result).
+    fn positive_to(&mut self, section: &str, key: &str, x: f64, max: f64) {
+        if !(x.is_finite() && x > 0.0 && x <= max) {
+            self.bad(
+                section,
+                key,
+                format!("{x} is out of range; use 0 < value <= {max}"),
+            );
         }
     }
 }
@@ -67,6 +73,21 @@ pub(super) fn validate(cfg: &Config, text: &str) -> Vec<Problem> {
     out
 }
 
+/// An analysis setup read from elsewhere (a recording's `analysis_setup` metadata): the same
+/// checks as a config's `[vehicle]`, `[motor]`, `[battery]` and `[coastdown]`, one message
+/// per problem (no file positions: the setup is JSON).
+pub fn validate_setup(s: &crate::core::analysis::setup::AnalysisSetup) -> Vec<String> {
+    let mut p = Problems {
+        text: "",
+        out: vec![],
+    };
+    vehicle(&s.vehicle, &mut p);
+    motor(&s.motor, &mut p);
+    battery(&s.battery, &mut p);
+    coastdown(&s.coastdown, &mut p);
+    p.out.into_iter().map(|x| x.message).collect()
+}
+
 /// The vehicle table alone (a `--vehicle` file).
 pub(super) fn validate_vehicle(v: &Vehicle, text: &str) -> Vec<Problem> {
     let mut p = Problems { text, out: vec![] };
@@ -76,12 +97,11 @@ pub(super) fn validate_vehicle(v: &Vehicle, text: &str) -> Vec<Problem> {
 }
 
 fn upload(u: &UploadSection, p: &mut Problems) {
-    if !(u.endpoint.starts_with("http://") || u.endpoint.starts_with("https://")) {
-        let msg = format!(
-            "{:?} is not a URL; use http://HOST:PORT or https://HOST",
-            u.endpoint
-        );
+    if let Err(msg) = super::urls::check_endpoint(&u.endpoint) {
         p.bad("upload", "endpoint", msg);
+    }
+    if let Err(msg) = super::urls::check_region(&u.region) {
+        p.bad("upload", "region", msg);
     }
     if !super::valid_bucket(&u.bucket) {
         let msg = format!(
@@ -156,6 +176,10 @@ fn mqtt(m: &super::MqttSection, upload: Option<&UploadSection>, p: &mut Problems
             key,
             "client_cert and client_key go together; set both or neither".into(),
         );
+    }
+    if m.client_cert.is_some() && m.ca_file.is_none() {
+        let msg = "client_cert needs ca_file (the CA that signed the broker's certificate)";
+        p.bad("mqtt", "client_cert", msg.into());
     }
     if !(2..=600).contains(&m.keepalive_s) {
         let msg = format!("{} is out of range; use 2 to 600", m.keepalive_s);
@@ -279,6 +303,13 @@ fn live(l: &LiveConfig, p: &mut Problems) {
         let msg = format!("`{}` is not HOST:PORT (e.g. 127.0.0.1:8765)", l.bind);
         p.bad("live", "bind", msg);
     }
+    if !(1..=1_000_000).contains(&l.backlog) {
+        let msg = format!(
+            "{} is out of range; use 1 to 1000000 messages per client (default 1024)",
+            l.backlog
+        );
+        p.bad("live", "backlog", msg);
+    }
     if l.max_clients == 0 {
         let msg = "0 would admit nobody; use at least 1 (default 16)".to_string();
         p.bad("live", "max_clients", msg);
@@ -286,18 +317,36 @@ fn live(l: &LiveConfig, p: &mut Problems) {
 }
 
 fn vehicle(v: &Vehicle, p: &mut Problems) {
-    let positive: [(&str, f64); 8] = [
-        ("mass_vehicle_kg", v.mass_vehicle_kg),
-        ("wheel_radius_m", v.wheel_radius_m),
-        ("g_mps2", v.g_mps2),
-        ("air_density_kgpm3", v.air_density_kgpm3),
-        ("cd", v.cd),
-        ("frontal_area_m2", v.frontal_area_m2),
-        ("rotational_inertia_factor", v.rotational_inertia_factor),
-        ("driveline_efficiency", v.driveline_efficiency),
+    let bounded: [(&str, f64, f64); 7] = [
+        ("mass_vehicle_kg", v.mass_vehicle_kg, 100_000.0),
+        ("wheel_radius_m", v.wheel_radius_m, 5.0),
+        ("g_mps2", v.g_mps2, 30.0),
+        ("air_density_kgpm3", v.air_density_kgpm3, 5.0),
+        ("cd", v.cd, 5.0),
+        ("frontal_area_m2", v.frontal_area_m2, 50.0),
+        (
+            "rotational_inertia_factor",
+            v.rotational_inertia_factor,
+            5.0,
+        ),
     ];
-    for (k, x) in positive {
-        p.positive("vehicle", k, x);
+    for (k, x, max) in bounded {
+        p.positive_to("vehicle", k, x, max);
+    }
+    if !(v.wind_mps.is_finite() && v.wind_mps.abs() <= 60.0) {
+        let msg = format!(
+            "{} is out of range; use -60 <= value <= 60 (m/s)",
+            v.wind_mps
+        );
+        p.bad("vehicle", "wind_mps", msg);
+    }
+    if let Some(g) = v
+        .gear_ratios
+        .iter()
+        .find(|g| !(g.is_finite() && **g > 0.0 && **g <= 1000.0))
+    {
+        let msg = format!("{g} is out of range; every ratio must be 0 < value <= 1000");
+        p.bad("vehicle", "gear_ratios", msg);
     }
     if !(v.crr.is_finite() && (0.0..0.1).contains(&v.crr)) {
         let msg = format!("{} is out of range; use 0 <= crr < 0.1", v.crr);
@@ -308,21 +357,25 @@ fn vehicle(v: &Vehicle, p: &mut Problems) {
         let msg = format!("{eff} is out of range; use 0 < value <= 1 (a fraction, e.g. 0.9)");
         p.bad("vehicle", "driveline_efficiency", msg);
     }
-    if !(v.mass_payload_kg.is_finite() && v.mass_payload_kg >= 0.0) {
-        let msg = format!("{} must be >= 0", v.mass_payload_kg);
+    if !(v.mass_payload_kg.is_finite() && (0.0..=100_000.0).contains(&v.mass_payload_kg)) {
+        let msg = format!(
+            "{} is out of range; use 0 <= value <= 100000",
+            v.mass_payload_kg
+        );
         p.bad("vehicle", "mass_payload_kg", msg);
     }
 }
 
 fn motor(m: &Motor, p: &mut Problems) {
-    p.positive("motor", "rated_power_kw", m.rated_power_kw);
-    p.positive("motor", "max_torque_nm", m.max_torque_nm);
-    p.positive("motor", "reduction_ratio", m.reduction_ratio);
+    p.positive_to("motor", "voltage_v", m.voltage_v, 5_000.0);
+    p.positive_to("motor", "rated_power_kw", m.rated_power_kw, 100_000.0);
+    p.positive_to("motor", "max_torque_nm", m.max_torque_nm, 1_000_000.0);
+    p.positive_to("motor", "reduction_ratio", m.reduction_ratio, 1_000.0);
 }
 
 fn battery(b: &Battery, p: &mut Problems) {
-    p.positive("battery", "daily_km", b.daily_km);
-    p.positive("battery", "motor_ratio", b.motor_ratio);
+    p.positive_to("battery", "daily_km", b.daily_km, 100_000.0);
+    p.positive_to("battery", "motor_ratio", b.motor_ratio, 1_000.0);
     let mut fraction = |key: &str, x: f64, zero_ok: bool| {
         if !(x.is_finite() && x <= 1.0 && (x > 0.0 || (zero_ok && x == 0.0))) {
             let range = if zero_ok {
@@ -349,9 +402,12 @@ fn battery(b: &Battery, p: &mut Problems) {
             }
         }
     }
-    for (key, x) in [("voltage_v", b.voltage_v), ("pack_kwh", b.pack_kwh)] {
+    for (key, x, max) in [
+        ("voltage_v", b.voltage_v, 5_000.0),
+        ("pack_kwh", b.pack_kwh, 100_000.0),
+    ] {
         if let Some(x) = x {
-            p.positive("battery", key, x);
+            p.positive_to("battery", key, x, max);
         }
     }
 }
@@ -361,8 +417,8 @@ fn coastdown(c: &CoastdownConfig, p: &mut Problems) {
         let msg = format!("{} must exceed 1", c.min_v2_ratio);
         p.bad("coastdown", "min_v2_ratio", msg);
     }
-    p.positive("coastdown", "min_duration_s", c.min_duration_s);
-    p.positive("coastdown", "max_precision_pct", c.max_precision_pct);
+    p.positive_to("coastdown", "min_duration_s", c.min_duration_s, 3_600.0);
+    p.positive_to("coastdown", "max_precision_pct", c.max_precision_pct, 100.0);
     if !(c.torque_max_nm.is_finite() && c.torque_max_nm >= 0.0) {
         let msg = format!("{} must be a number >= 0 (N·m)", c.torque_max_nm);
         p.bad("coastdown", "torque_max_nm", msg);

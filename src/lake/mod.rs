@@ -6,6 +6,7 @@
 pub mod columns;
 pub mod index;
 pub mod parquet_file;
+pub mod part_check;
 pub mod ranged;
 pub mod read;
 pub mod store;

@@ -20,10 +20,19 @@ pub fn encode(batch: &RecordBatch) -> anyhow::Result<Vec<u8>> {
     Ok(out)
 }
 
+/// Rows per batch read back.
+pub const BATCH_ROWS: usize = 64 * 1024;
+
+/// A Parquet file's rows, a batch of at most [`BATCH_ROWS`] at a time.
+pub fn batches(
+    bytes: bytes::Bytes,
+) -> anyhow::Result<parquet::arrow::arrow_reader::ParquetRecordBatchReader> {
+    Ok(ParquetRecordBatchReaderBuilder::try_new(bytes)?
+        .with_batch_size(BATCH_ROWS)
+        .build()?)
+}
+
 /// Every row of a Parquet file's bytes, as batches.
 pub fn decode(bytes: bytes::Bytes) -> anyhow::Result<Vec<RecordBatch>> {
-    let reader = ParquetRecordBatchReaderBuilder::try_new(bytes)?
-        .with_batch_size(64 * 1024)
-        .build()?;
-    Ok(reader.collect::<Result<Vec<_>, _>>()?)
+    Ok(batches(bytes)?.collect::<Result<Vec<_>, _>>()?)
 }

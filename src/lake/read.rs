@@ -3,8 +3,9 @@
 //! several at a time (the fetches overlap, the decoding runs on every core).
 
 use super::columns::Read;
-use super::index::partition_of;
+pub use super::part_check::Skipped;
 use super::store::Place;
+use super::{parquet_file, part_check};
 use arrow::array::RecordBatch;
 use futures_util::StreamExt;
 use object_store::ObjectStoreExt;
@@ -74,55 +75,124 @@ impl Part {
     }
 }
 
+/// A part fetched and checked: its partition, its bytes, and its rows when they fit in one
+/// batch (larger parts are decoded again, batch by batch, as they are handed on).
+struct Checked {
+    vehicle: String,
+    date: String,
+    bytes: bytes::Bytes,
+    one: Option<Vec<RecordBatch>>,
+}
+
 /// Hands each part of `table` the filter keeps to `on`, in the order of vehicle, day and
-/// key, holding only the parts in flight (a few per core): what folds a table into totals
-/// needs memory for the totals, not for the table.
+/// key, holding only the parts in flight (a few per core) and, of a large part, one batch at
+/// a time: what folds a table into totals needs memory for the totals, not for the table.
+/// Every part is checked first (`part_check`): one that fails is skipped whole and named in
+/// the returned list, and the others are read.
 pub async fn for_each_part(
     lake: &Place,
     table: &str,
     f: &Filter,
     mut on: impl FnMut(Part),
-) -> anyhow::Result<()> {
-    let keys = part_keys(lake, table, f).await?;
+) -> anyhow::Result<Skipped> {
+    let (keys, mut skipped) = part_keys(lake, table, f).await?;
     let parallel = 4 * std::thread::available_parallelism().map_or(2, |n| n.get());
     let mut fetched = futures_util::stream::iter(keys)
-        .map(|(vehicle, date, loc)| {
+        .map(|(vehicle, date, recording, loc)| {
             let store = lake.store.clone();
+            let table = table.to_string();
             async move {
-                let bytes = store
-                    .get(&loc)
-                    .await
-                    .map_err(|e| anyhow::anyhow!("cannot read {loc}: {e}"))?
-                    .bytes()
-                    .await
-                    .map_err(|e| anyhow::anyhow!("cannot read {loc}: {e}"))?;
-                let batches = tokio::task::spawn_blocking(move || {
-                    super::parquet_file::decode(bytes)
-                        .map_err(|e| anyhow::anyhow!("{loc}: not a readable Parquet file: {e}"))
-                })
-                .await??;
-                anyhow::Ok(Part {
+                let got = async { store.get(&loc).await?.bytes().await }.await;
+                let bytes = match got {
+                    Ok(b) => b,
+                    Err(e) => return (loc, Err(format!("cannot read it: {e}"))),
+                };
+                let b = bytes.clone();
+                let checked =
+                    tokio::task::spawn_blocking(move || check_part(&table, &recording, b))
+                        .await
+                        .unwrap_or_else(|e| Err(format!("its check failed: {e}")));
+                let r = checked.map(|one| Checked {
                     vehicle,
                     date,
-                    batches,
-                })
+                    bytes,
+                    one,
+                });
+                (loc, r)
             }
         })
         .buffered(parallel);
-    while let Some(part) = fetched.next().await {
-        on(part?);
+    while let Some((loc, part)) = fetched.next().await {
+        let c = match part {
+            Ok(c) => c,
+            Err(why) => {
+                skipped.0.push(format!("{loc}: {why}; skipped"));
+                continue;
+            }
+        };
+        match c.one {
+            Some(batches) => on(Part {
+                vehicle: c.vehicle,
+                date: c.date,
+                batches,
+            }),
+            None => {
+                // Checked whole before: each batch is handed on as it is decoded.
+                let reader = parquet_file::batches(c.bytes)?;
+                for batch in reader {
+                    on(Part {
+                        vehicle: c.vehicle.clone(),
+                        date: c.date.clone(),
+                        batches: vec![batch?],
+                    });
+                }
+            }
+        }
     }
-    Ok(())
+    Ok(skipped)
 }
 
-/// The keys of `table`'s parts the filter keeps, with their partition, sorted.
+/// Check a part's schema and every row (a batch at a time); its rows when one batch holds
+/// them all.
+fn check_part(
+    table: &str,
+    recording: &str,
+    bytes: bytes::Bytes,
+) -> Result<Option<Vec<RecordBatch>>, String> {
+    let reader =
+        parquet_file::batches(bytes).map_err(|e| format!("not a readable Parquet file: {e}"))?;
+    use arrow::array::RecordBatchReader;
+    part_check::check_schema(table, &reader.schema())
+        .map_err(|e| format!("not a {table} part: {e}"))?;
+    let (mut kept, mut many) = (vec![], false);
+    for b in reader {
+        let b = b.map_err(|e| format!("not a readable Parquet file: {e}"))?;
+        part_check::check_rows(&b, recording)?;
+        if !many {
+            kept.push(b);
+            if kept.len() > 1 {
+                // More than one batch: not kept, decoded again when handed on.
+                kept.clear();
+                many = true;
+            }
+        }
+    }
+    Ok((!many).then_some(kept))
+}
+
+/// The keys of `table`'s parts the filter keeps, with their partition and recording,
+/// sorted; keys that are not a part's are skipped and named.
 async fn part_keys(
     lake: &Place,
     table: &str,
     f: &Filter,
-) -> anyhow::Result<Vec<(String, String, object_store::path::Path)>> {
+) -> anyhow::Result<(
+    Vec<(String, String, String, object_store::path::Path)>,
+    Skipped,
+)> {
     let dir = lake.key(&format!("derived/{table}"));
     let mut keys = vec![];
+    let mut skipped = Skipped::default();
     let mut list = lake.store.list(Some(&dir));
     while let Some(m) = list.next().await {
         let m = m.map_err(|e| anyhow::anyhow!("{}: cannot list {dir}: {e}", lake.shown))?;
@@ -130,15 +200,17 @@ async fn part_keys(
         if !k.ends_with(".parquet") {
             continue;
         }
-        let (Some(v), Some(d)) = (partition_of(&k, "vehicle"), partition_of(&k, "date")) else {
-            continue;
-        };
-        if f.keeps(&v, &d) {
-            keys.push((v, d, m.location));
+        match part_check::key_parts(&k, table) {
+            Ok((v, d, r)) => {
+                if f.keeps(&v, &d) {
+                    keys.push((v, d, r, m.location));
+                }
+            }
+            Err(why) => skipped.0.push(format!("{why}; skipped")),
         }
     }
-    keys.sort_by(|a, b| (&a.0, &a.1, a.2.as_ref()).cmp(&(&b.0, &b.1, b.2.as_ref())));
-    Ok(keys)
+    keys.sort_by(|a, b| (&a.0, &a.1, a.3.as_ref()).cmp(&(&b.0, &b.1, b.3.as_ref())));
+    Ok((keys, skipped))
 }
 
 /// A runtime for the lake commands (every core).

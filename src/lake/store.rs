@@ -123,6 +123,10 @@ fn s3_store(bucket: &str, a: &S3Args) -> anyhow::Result<object_store::aws::Amazo
         .clone()
         .or_else(|| section.as_ref().map(|u| u.region.clone()))
         .unwrap_or_else(|| "us-east-1".into());
+    // Checked here too: --endpoint and --region come from the command line.
+    crate::config::urls::check_endpoint(&endpoint)
+        .map_err(|e| anyhow::anyhow!("S3 endpoint: {e}"))?;
+    crate::config::urls::check_region(&region).map_err(|e| anyhow::anyhow!("S3 region: {e}"))?;
     let c = crate::upload::credentials::read(&cred_file)?;
     let http = endpoint.starts_with("http://");
     let mut b = AmazonS3Builder::new()
@@ -136,5 +140,6 @@ fn s3_store(bucket: &str, a: &S3Args) -> anyhow::Result<object_store::aws::Amazo
     if let Some(t) = c.session_token {
         b = b.with_token(t);
     }
-    b.build().with_context(|| format!("S3 endpoint {endpoint}"))
+    b.build()
+        .with_context(|| format!("S3 endpoint {}", crate::config::urls::shown(&endpoint)))
 }

@@ -64,6 +64,8 @@ pub struct Fleet {
     pub daily_distance_km: Spread,
     pub daily_battery_kwh: Spread,
     pub daily_battery_wh_per_km: Spread,
+    /// Lake parts that failed their check and were left out, one line each.
+    pub skipped_parts: Vec<String>,
 }
 
 /// Linear interpolation between order statistics (type 7).
@@ -322,6 +324,7 @@ fn summarize(w: Totals) -> Fleet {
         daily_battery_kwh: spread(day_kwh),
         daily_battery_wh_per_km: spread(day_whkm),
         vehicles,
+        skipped_parts: vec![],
     }
 }
 

@@ -88,6 +88,17 @@ pub fn tables(
     ])
 }
 
+/// Each table's columns and types, from the tables of an analysis of no recording: what a
+/// part read back is checked against (`part_check`).
+pub fn empty_tables() -> anyhow::Result<Vec<(&'static str, arrow::datatypes::SchemaRef)>> {
+    let a = crate::offline::session::analyze_files(&[], None)?;
+    let cycle = crate::core::analysis::cycle_build::CycleConfig::default();
+    Ok(tables(&a, &Recording::default(), &cycle)?
+        .into_iter()
+        .map(|(n, b)| (n, b.schema()))
+        .collect())
+}
+
 /// The 1 Hz speeds of a micro-trip as the cycle search takes them.
 fn trip_speeds(a: &Analysis, start_s: f64, duration_s: f64) -> Vec<f64> {
     schedule(

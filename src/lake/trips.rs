@@ -11,13 +11,17 @@ use std::collections::{BTreeMap, HashSet};
 
 type TripKey = (String, String, i64);
 
-/// The offered trips and how many recordings they came from.
-pub async fn lake_trips(lake: &Place, f: &Filter) -> anyhow::Result<(Vec<Trip>, usize)> {
+/// The offered trips, how many recordings they came from, and the parts left out (failed
+/// their check).
+pub async fn lake_trips(
+    lake: &Place,
+    f: &Filter,
+) -> anyhow::Result<(Vec<Trip>, usize, Vec<String>)> {
     // One table at a time, each part folded in as it arrives: what is held is the trips'
     // speeds, not the tables' rows.
     let mut known: HashSet<(String, String)> = HashSet::new();
     let mut names: BTreeMap<(String, String), String> = BTreeMap::new();
-    for_each_part(lake, "recordings", f, |p| {
+    let mut skipped = for_each_part(lake, "recordings", f, |p| {
         for r in p.reads() {
             for (rec, name) in r.str("recording").into_iter().zip(r.str("file_name")) {
                 if let Some(rec) = rec {
@@ -27,18 +31,20 @@ pub async fn lake_trips(lake: &Place, f: &Filter) -> anyhow::Result<(Vec<Trip>, 
             }
         }
     })
-    .await?;
+    .await?
+    .0;
     let mut speeds: BTreeMap<TripKey, Vec<(i64, f64)>> = BTreeMap::new();
-    for_each_part(lake, "trace_1hz", f, |p| {
+    let s = for_each_part(lake, "trace_1hz", f, |p| {
         add_speeds(&mut speeds, &p, &known)
     })
     .await?;
+    skipped.extend(s.0);
     for v in speeds.values_mut() {
         v.sort_by_key(|x| x.0);
     }
     // (vehicle, date, recording, index) → trip.
     let mut trips: BTreeMap<(String, String, String, i64), Trip> = BTreeMap::new();
-    for_each_part(lake, "microtrips", f, |p| {
+    let s = for_each_part(lake, "microtrips", f, |p| {
         for r in p.reads() {
             let (rec, idx, cd) = (r.str("recording"), r.i64("microtrip"), r.bool("coastdown"));
             let (start, start_utc) = (r.f64("start_s"), r.utc_ns("start_utc"));
@@ -70,11 +76,12 @@ pub async fn lake_trips(lake: &Place, f: &Filter) -> anyhow::Result<(Vec<Trip>, 
         }
     })
     .await?;
+    skipped.extend(s.0);
     let trips: Vec<Trip> = trips
         .into_values()
         .filter(|t| !t.speeds.is_empty())
         .collect();
-    Ok((trips, known.len()))
+    Ok((trips, known.len(), skipped))
 }
 
 /// Adds a `trace_1hz` part's (second, speed) rows to their micro-trips.

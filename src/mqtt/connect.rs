@@ -4,7 +4,7 @@
 //! logged, recorded or served.
 
 use crate::config::MqttSection;
-use anyhow::Context;
+use crate::config::named_files::{MqttFiles, SMALL_FILE_LIMIT};
 use rumqttc::{LastWill, MqttOptions, QoS, TlsConfiguration, Transport};
 use std::time::Duration;
 
@@ -14,7 +14,8 @@ pub fn topic(vehicle: &str, name: &str) -> String {
 }
 
 fn read(what: &str, p: &std::path::Path) -> anyhow::Result<Vec<u8>> {
-    std::fs::read(p).with_context(|| format!("[mqtt] {what}: cannot read {}", p.display()))
+    crate::storage::regular::read_limited(p, SMALL_FILE_LIMIT)
+        .map_err(|e| anyhow::anyhow!("[mqtt] {what}: cannot read {}: {e}", p.display()))
 }
 
 /// The first line of a password file, without its line end.
@@ -32,8 +33,14 @@ pub fn read_password(p: &std::path::Path) -> anyhow::Result<String> {
     Ok(line.to_string())
 }
 
-/// Client options for `m` publishing as `vehicle`, with `will` as its last will.
-pub fn options(m: &MqttSection, vehicle: &str, will: Vec<u8>) -> anyhow::Result<MqttOptions> {
+/// Client options for `m` publishing as `vehicle`, with `will` as its last will; `files`
+/// are the section's files as `config::named_files` read and checked them.
+pub fn options(
+    m: &MqttSection,
+    vehicle: &str,
+    will: Vec<u8>,
+    files: &MqttFiles,
+) -> anyhow::Result<MqttOptions> {
     let a = m
         .address()
         .map_err(|e| anyhow::anyhow!("[mqtt] url: {e}"))?;
@@ -46,18 +53,23 @@ pub fn options(m: &MqttSection, vehicle: &str, will: Vec<u8>) -> anyhow::Result<
         QoS::AtLeastOnce,
         true,
     ));
-    if let Some(p) = &m.password_file {
+    let missing = |key: &str| anyhow::anyhow!("[mqtt] {key}: not read (check the config first)");
+    if m.password_file.is_some() {
         let user = m.username.clone().unwrap_or_else(|| vehicle.to_string());
-        o.set_credentials(user, read_password(p)?);
+        let pw = files
+            .password
+            .clone()
+            .ok_or_else(|| missing("password_file"))?;
+        o.set_credentials(user, pw);
     }
     if a.tls {
         let client_auth = match (&m.client_cert, &m.client_key) {
-            (Some(c), Some(k)) => Some((read("client_cert", c)?, read("client_key", k)?)),
+            (Some(_), Some(_)) => Some(files.client.clone().ok_or_else(|| missing("client_cert"))?),
             _ => None,
         };
         let tls = match &m.ca_file {
-            Some(ca) => TlsConfiguration::Simple {
-                ca: read("ca_file", ca)?,
+            Some(_) => TlsConfiguration::Simple {
+                ca: files.ca.clone().ok_or_else(|| missing("ca_file"))?,
                 alpn: None,
                 client_auth,
             },

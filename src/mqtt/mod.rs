@@ -95,9 +95,14 @@ fn boot_time_ns() -> Option<u64> {
 impl MqttSink {
     /// Connect (in the background) and start publishing; an error is a bad section or an
     /// unreadable certificate or password file.
-    pub fn start(m: &MqttSection, vehicle: &str, birth: Birth) -> anyhow::Result<Self> {
+    pub fn start(
+        m: &MqttSection,
+        vehicle: &str,
+        birth: Birth,
+        files: &crate::config::named_files::MqttFiles,
+    ) -> anyhow::Result<Self> {
         let will = status_message("offline", vehicle, &birth, "connection lost");
-        let opts = connect::options(m, vehicle, will)?;
+        let opts = connect::options(m, vehicle, will, files)?;
         let (client, mut connection) = Client::new(opts, m.queue);
         let counters = Arc::new(Counters::default());
         let stopping = Arc::new(AtomicBool::new(false));

@@ -93,12 +93,31 @@ pub struct Collect<'a> {
     pub progress: Option<&'a dyn Fn(u64)>,
 }
 
-/// The setup recorded in the first file that has one.
-pub fn recorded_setup(files: &[PathBuf]) -> Option<AnalysisSetup> {
-    files
-        .iter()
-        .filter_map(|f| read_metadata(f))
-        .find_map(|m| serde_json::from_str(m.get(metadata::ANALYSIS_SETUP)?).ok())
+/// The setup recorded in the first file that has one, checked exactly as a config's
+/// sections are (`config::validate_setup`). A recorded setup that does not parse or does not
+/// check is never used: the second value names the file and why, for the caller to report.
+pub fn recorded_setup(files: &[PathBuf]) -> (Option<AnalysisSetup>, Option<(PathBuf, String)>) {
+    for f in files {
+        let Some(text) = read_metadata(f).and_then(|mut m| m.remove(metadata::ANALYSIS_SETUP))
+        else {
+            continue;
+        };
+        let why = match serde_json::from_str::<AnalysisSetup>(&text) {
+            Ok(s) => match crate::config::validate_setup(&s) {
+                problems if problems.is_empty() => return (Some(s), None),
+                problems => problems.join("; "),
+            },
+            Err(e) => format!("does not parse ({e})"),
+        };
+        return (
+            None,
+            Some((
+                f.clone(),
+                format!("its recorded analysis setup is invalid: {why}"),
+            )),
+        );
+    }
+    (None, None)
 }
 
 /// Whether the files say the daemon ran no analyses live (then there is nothing to compare
@@ -146,10 +165,17 @@ pub fn analyze_files_with(
 ) -> anyhow::Result<Analysis> {
     let (files, notes) = without_repeats(files);
     let files = &files[..];
-    let recorded = recorded_setup(files);
-    let compare = (setup.is_none() || setup == recorded) && !recorded_without_analyses(files);
+    let (recorded, invalid) = recorded_setup(files);
+    let compare = invalid.is_none()
+        && (setup.is_none() || setup == recorded)
+        && !recorded_without_analyses(files);
     let scope = session_scope(files);
     let ordered = in_recording_order(files)?;
+    let instead = if setup.is_some() {
+        "the given setup was used instead"
+    } else {
+        "the built-in defaults were used instead"
+    };
     let setup = setup.or(recorded).unwrap_or_else(default_setup);
     let mut run = Run {
         analyses: Analyses::new(setup.clone()),
@@ -164,6 +190,9 @@ pub fn analyze_files_with(
     };
     if collect.traces {
         run.analyses = run.analyses.with_traces();
+    }
+    if let Some((f, why)) = invalid {
+        run.unfinished.push((f, format!("{why}; {instead}")));
     }
     let mut spans = vec![];
     let mut read_before = 0u64;
@@ -370,7 +399,7 @@ pub fn setup_for(
     }
     if let Some(v) = vehicle {
         let vehicle = load_vehicle(v)?;
-        let base = setup.or_else(|| recorded_setup(files));
+        let base = setup.or_else(|| recorded_setup(files).0);
         if source.is_empty() {
             source.push(if base.is_some() {
                 "signals, coast-down rules and motor as recorded".to_string()
@@ -384,14 +413,19 @@ pub fn setup_for(
         source.push(format!("vehicle from {}", v.display()));
     }
     if setup.is_none() {
-        source.push(
-            match files.iter().find(|f| {
+        source.push(match recorded_setup(files) {
+            (Some(_), _) => match files.iter().find(|f| {
                 read_metadata(f).is_some_and(|m| m.contains_key(metadata::ANALYSIS_SETUP))
             }) {
                 Some(f) => format!("as recorded (analysis_setup in {})", f.display()),
-                None => "built-in defaults (no setup recorded in the files)".to_string(),
+                None => "as recorded".to_string(),
             },
-        );
+            (None, Some((f, _))) => format!(
+                "built-in defaults (the analysis_setup recorded in {} is invalid)",
+                f.display()
+            ),
+            (None, None) => "built-in defaults (no setup recorded in the files)".to_string(),
+        });
     }
     Ok((setup, source.join("; ")))
 }

@@ -301,6 +301,23 @@ fn connect_error(url: &str, e: tungstenite::Error) -> ConnectError {
             retry: false,
             message: format!("{url}: {u}"),
         },
+        // The server's certificate is not trusted (expired, another CA, another name):
+        // waiting does not change that, so `watch` says so and exits non-zero.
+        tungstenite::Error::Io(io)
+            if io
+                .get_ref()
+                .and_then(|e| e.downcast_ref::<tokio_rustls::rustls::Error>())
+                .is_some_and(|e| {
+                    matches!(e, tokio_rustls::rustls::Error::InvalidCertificate(_))
+                }) =>
+        {
+            ConnectError {
+                retry: false,
+                message: format!(
+                    "{url}: TLS: {io}; the live view's certificate is not trusted (check --ca, and the daemon's [live] tls_cert and its dates)"
+                ),
+            }
+        }
         tungstenite::Error::Io(io) if io.kind() == std::io::ErrorKind::ConnectionRefused => {
             ConnectError {
                 retry: true,

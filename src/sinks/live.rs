@@ -115,12 +115,9 @@ pub fn session_info(
     m
 }
 
-/// The certificate chain and key (PEM files) of a `wss://` live view.
-#[derive(Debug, Clone)]
-pub struct LiveTls {
-    pub cert: std::path::PathBuf,
-    pub key: std::path::PathBuf,
-}
+/// The TLS set-up of a `wss://` live view (its files read and checked by
+/// `config::named_files`).
+pub type LiveTls = Arc<tokio_rustls::rustls::ServerConfig>;
 
 /// The running live server.
 pub struct LiveSink {
@@ -149,11 +146,8 @@ impl LiveSink {
         tls: Option<&LiveTls>,
     ) -> Option<Self> {
         let bind = bind?;
-        let started = match tls {
-            None => Self::start_with(bind, backlog, max_clients, info, None),
-            Some(t) => super::live_gate::tls_acceptor(&t.cert, &t.key)
-                .and_then(|a| Self::start_with(bind, backlog, max_clients, info, Some(a))),
-        };
+        let acceptor = tls.map(|t| super::live_gate::TlsAcceptor::from(t.clone()));
+        let started = Self::start_with(bind, backlog, max_clients, info, acceptor);
         match started {
             Ok(l) => {
                 // Machine-readable for tests and scripts (port 0 picks a port).

@@ -22,26 +22,19 @@ use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 pub use tokio_rustls::TlsAcceptor;
 use tokio_rustls::rustls;
 
-/// A TLS acceptor from a PEM certificate chain and its PEM private key.
-pub fn tls_acceptor(cert: &std::path::Path, key: &std::path::Path) -> anyhow::Result<TlsAcceptor> {
-    use rustls::pki_types::pem::PemObject;
-    use rustls::pki_types::{CertificateDer, PrivateKeyDer};
-    let certs = CertificateDer::pem_file_iter(cert)
-        .and_then(|i| i.collect::<Result<Vec<_>, _>>())
-        .map_err(|e| anyhow::anyhow!("[live] tls_cert {}: {e}", cert.display()))?;
-    if certs.is_empty() {
-        anyhow::bail!("[live] tls_cert {}: no certificate in it", cert.display());
-    }
-    let key = PrivateKeyDer::from_pem_file(key)
-        .map_err(|e| anyhow::anyhow!("[live] tls_key {}: {e}", key.display()))?;
+/// The server TLS set-up for a certificate chain and its private key (rustls checks that
+/// the key is the certificate's). The files are read and checked by `config::named_files`.
+pub fn server_config(
+    certs: Vec<rustls::pki_types::CertificateDer<'static>>,
+    key: rustls::pki_types::PrivateKeyDer<'static>,
+) -> anyhow::Result<rustls::ServerConfig> {
     let provider = Arc::new(rustls::crypto::aws_lc_rs::default_provider());
-    let cfg = rustls::ServerConfig::builder_with_provider(provider)
+    rustls::ServerConfig::builder_with_provider(provider)
         .with_safe_default_protocol_versions()
         .map_err(|e| anyhow::anyhow!("TLS set-up: {e}"))?
         .with_no_client_auth()
         .with_single_cert(certs, key)
-        .map_err(|e| anyhow::anyhow!("[live] tls_cert and tls_key do not go together: {e}"))?;
-    Ok(TlsAcceptor::from(Arc::new(cfg)))
+        .map_err(|e| anyhow::anyhow!("{e}"))
 }
 
 /// Time a new connection has to send its WebSocket upgrade request.

@@ -8,5 +8,5 @@ pub mod folder;
 pub mod metadata;
 /// The damage-tolerant reader and recovery live in the `roadlog-mcap` crate (built and fuzzed
 /// without the daemon); here under their old names.
-pub use roadlog_mcap::{read, recover};
+pub use roadlog_mcap::{read, recover, regular};
 pub mod upload_ledger;

@@ -111,21 +111,40 @@ pub fn forget(recording: &Path) {
     }
 }
 
-/// The multipart journal of `recording`, if one is there with a readable head.
+/// S3's largest part number: a journal names no part beyond it.
+pub const MAX_PARTS: usize = 10_000;
+/// The longest journal line read (a head with a long upload id is a few hundred bytes; a
+/// part line is under 100).
+pub const MAX_JOURNAL_LINE: usize = 4096;
+
+/// The multipart journal of `recording`, if one is there with a readable head. A journal
+/// that is not one (too large, a line too long, a part number beyond S3's) is none: its
+/// upload starts over. A 300 MB line took 1.19 GB to read.
 pub fn read_journal(recording: &Path) -> Option<Journal> {
-    let text = std::fs::read_to_string(side_file(recording, "journal")).ok()?;
+    let limit = (MAX_PARTS as u64 + 1) * MAX_JOURNAL_LINE as u64;
+    let text = super::regular::read_text_limited(&side_file(recording, "journal"), limit).ok()?;
     let mut lines = text.split_inclusive('\n');
-    let head: JournalHead = serde_json::from_str(lines.next()?.trim_end()).ok()?;
+    let first = lines.next()?;
+    if first.len() > MAX_JOURNAL_LINE {
+        return None;
+    }
+    let head: JournalHead = serde_json::from_str(first.trim_end()).ok()?;
     let mut parts = vec![];
     for line in lines {
         // A line without its newline was torn by a power cut: that part goes again.
         let Some(line) = line.strip_suffix('\n') else {
             break;
         };
+        if line.len() > MAX_JOURNAL_LINE {
+            return None;
+        }
         // A torn line ended by a later append is skipped (its part was sent again after it).
         let Ok(p) = serde_json::from_str::<PartLine>(line) else {
             continue;
         };
+        if p.part >= MAX_PARTS {
+            return None;
+        }
         if parts.len() <= p.part {
             parts.resize(p.part + 1, None);
         }

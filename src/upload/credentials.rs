@@ -26,7 +26,11 @@ impl std::fmt::Debug for Credentials {
 
 /// Read credentials from `path`; the error names the file and the missing key, never a value.
 pub fn read(path: &Path) -> anyhow::Result<Credentials> {
-    let text = std::fs::read_to_string(path).map_err(|e| {
+    let text = crate::storage::regular::read_text_limited(
+        path,
+        crate::config::named_files::SMALL_FILE_LIMIT,
+    )
+    .map_err(|e| {
         anyhow::anyhow!(
             "upload credentials {}: cannot read ({e}); create it with access_key_id = … and secret_access_key = … lines",
             path.display()

@@ -33,7 +33,41 @@ const MAX_BACKOFF: Duration = Duration::from_secs(300);
 /// The running uploader; [`DaemonUploader::finish`] stops it.
 pub struct DaemonUploader {
     closing: Arc<AtomicBool>,
+    /// The upload thread itself failed (not a file: those are retried).
+    failed: Arc<AtomicBool>,
     thread: Option<std::thread::JoinHandle<()>>,
+}
+
+/// A panic's message.
+fn panic_text(p: &Box<dyn std::any::Any + Send>) -> String {
+    p.downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| p.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "no message".into())
+}
+
+/// Tell the pipeline the upload thread is gone: an `upload_failed` event and the status
+/// `failed` (shown live, recorded, and in systemd's `STATUS=`).
+fn thread_failed(tx: &Sender<Input>, why: &str) {
+    let detail = format!("the upload thread stopped: {why}; restart the daemon");
+    let _ = tx.send(Input::Notice {
+        t_mono_ns: clock::mono_ns(),
+        notice: Notice {
+            component: "upload".into(),
+            kind: "upload_failed".into(),
+            detail: detail.clone(),
+        },
+        reset: None,
+    });
+    let _ = tx.send(Input::Status {
+        t_mono_ns: clock::mono_ns(),
+        status: Status {
+            component: "upload".into(),
+            state: "failed".into(),
+            counters: BTreeMap::new(),
+            detail,
+        },
+    });
 }
 
 impl DaemonUploader {
@@ -50,43 +84,57 @@ impl DaemonUploader {
         target.derive = derive;
         let closing = Arc::new(AtomicBool::new(false));
         let c = closing.clone();
+        let failed = Arc::new(AtomicBool::new(false));
+        let failed_in = failed.clone();
         let (parallel, min_free) = (u.parallel, (u.min_free_gb * 1e9) as u64);
         let thread = std::thread::Builder::new()
             .name("upload".into())
             .spawn(move || {
-                let rt = match tokio::runtime::Builder::new_current_thread()
-                    .enable_all()
-                    .build()
-                {
-                    Ok(rt) => rt,
-                    Err(e) => {
-                        tracing::error!("upload: cannot start its runtime: {e}; not uploading");
-                        return;
-                    }
+                let tell = tx.clone();
+                // A failure of the thread itself (its runtime, a panic in a library) must be
+                // seen: an event, the status `failed`, and a non-zero exit of the daemon.
+                let why = match std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    let rt = tokio::runtime::Builder::new_current_thread()
+                        .enable_all()
+                        .build()
+                        .map_err(|e| format!("cannot start its runtime: {e}"))?;
+                    let mut w = Worker {
+                        target,
+                        dir,
+                        tx,
+                        parallel,
+                        min_free,
+                        state: State::default(),
+                        retry: HashMap::new(),
+                    };
+                    rt.block_on(w.run(&c));
+                    Ok::<(), String>(())
+                })) {
+                    Ok(Ok(())) => return,
+                    Ok(Err(e)) => e,
+                    Err(p) => format!("it stopped on an internal error ({})", panic_text(&p)),
                 };
-                let mut w = Worker {
-                    target,
-                    dir,
-                    tx,
-                    parallel,
-                    min_free,
-                    state: State::default(),
-                    retry: HashMap::new(),
-                };
-                rt.block_on(w.run(&c));
+                failed_in.store(true, Ordering::Relaxed);
+                tracing::error!(
+                    "upload: {why}; nothing more is uploaded until the daemon restarts"
+                );
+                thread_failed(&tell, &why);
             })?;
         Ok(Self {
             closing,
+            failed,
             thread: Some(thread),
         })
     }
 
-    /// Upload what is left for at most [`GRACE`], then stop.
-    pub fn finish(mut self) {
+    /// Upload what is left for at most [`GRACE`], then stop. `false` when the upload thread
+    /// failed (the daemon then exits non-zero).
+    pub fn finish(mut self) -> bool {
         self.closing.store(true, Ordering::Relaxed);
         if let Some(t) = self.thread.take() {
             let _ = t.join();
         }
+        !self.failed.load(Ordering::Relaxed)
     }
 }
 

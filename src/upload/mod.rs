@@ -38,6 +38,9 @@ pub fn target(u: &UploadSection) -> anyhow::Result<Target> {
         max_retries: 2,
         retry_timeout: Duration::from_secs(60),
     };
+    crate::config::urls::check_endpoint(&u.endpoint)
+        .and_then(|()| crate::config::urls::check_region(&u.region))
+        .map_err(|e| anyhow::anyhow!("[upload] {e}"))?;
     let mut b = AmazonS3Builder::new()
         .with_endpoint(&u.endpoint)
         .with_bucket_name(&u.bucket)
@@ -50,9 +53,12 @@ pub fn target(u: &UploadSection) -> anyhow::Result<Target> {
     if let Some(t) = c.session_token {
         b = b.with_token(t);
     }
-    let store = b
-        .build()
-        .with_context(|| format!("upload endpoint {}", u.endpoint))?;
+    let store = b.build().with_context(|| {
+        format!(
+            "upload endpoint {}",
+            crate::config::urls::shown(&u.endpoint)
+        )
+    })?;
     Ok(Target {
         store: Arc::new(store),
         prefix: u.prefix.clone(),

@@ -139,6 +139,36 @@ async fn head(store: &AmazonS3, key: &Key) -> anyhow::Result<Head> {
     }
 }
 
+/// Whether the object at `key` holds `size` bytes with SHA-256 `sha`: by its
+/// `x-amz-meta-sha256`, or — an object put by another tool carries none — by fetching and
+/// hashing it (a copy that is already there is never put a second time).
+async fn holds(
+    store: &AmazonS3,
+    key: &Key,
+    h: &Head,
+    size: u64,
+    sha: &str,
+) -> anyhow::Result<bool> {
+    use futures_util::StreamExt;
+    use sha2::Digest;
+    match h {
+        Some((s, Some(x))) => Ok(*s == size && x == sha),
+        Some((s, None)) if *s == size => {
+            let r = store
+                .get(key)
+                .await
+                .with_context(|| format!("GET {key} (to compare it with the local file)"))?;
+            let mut stream = r.into_stream();
+            let mut hash = sha2::Sha256::new();
+            while let Some(chunk) = stream.next().await {
+                hash.update(&chunk.with_context(|| format!("GET {key}"))?);
+            }
+            Ok(crate::core::event::hex_encode(&hash.finalize()) == sha)
+        }
+        _ => Ok(false),
+    }
+}
+
 fn attributes(sha: &str) -> Attributes {
     let mut a = Attributes::new();
     a.insert(
@@ -153,7 +183,7 @@ fn attributes(sha: &str) -> Attributes {
 pub fn sha256_file(path: &Path) -> std::io::Result<String> {
     use sha2::Digest;
     use std::io::Read;
-    let mut f = std::fs::File::open(path)?;
+    let mut f = crate::storage::regular::open_regular(path)?;
     let mut h = sha2::Sha256::new();
     let mut buf = vec![0u8; 1 << 20];
     loop {
@@ -168,7 +198,7 @@ pub fn sha256_file(path: &Path) -> std::io::Result<String> {
 
 fn read_range(path: &Path, offset: u64, len: usize) -> std::io::Result<Vec<u8>> {
     use std::os::unix::fs::FileExt;
-    let f = std::fs::File::open(path)?;
+    let f = crate::storage::regular::open_regular(path)?;
     let mut buf = vec![0u8; len];
     f.read_exact_at(&mut buf, offset)?;
     Ok(buf)
@@ -219,28 +249,29 @@ impl Target {
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
         let mut key = object_key(&self.prefix, &self.vehicle_id, &date, &name);
-        match head(&self.store, &parse_key(&key)?).await? {
-            Some((s, Some(h))) if s == size && h == sha => {
+        let k = parse_key(&key)?;
+        let h = head(&self.store, &k).await?;
+        if holds(&self.store, &k, &h, size, &sha).await? {
+            progress(size);
+            let d = self.derive(path, &key).await;
+            return self.finish(done(key, How::FoundInBucket), d).await;
+        }
+        if h.is_some() {
+            // Another file has the key: this one goes beside it, under its content's name.
+            key = content_key(&key, &sha);
+            let k = parse_key(&key)?;
+            let h = head(&self.store, &k).await?;
+            if holds(&self.store, &k, &h, size, &sha).await? {
                 progress(size);
                 let d = self.derive(path, &key).await;
                 return self.finish(done(key, How::FoundInBucket), d).await;
             }
-            Some(_) => {
-                key = content_key(&key, &sha);
-                match head(&self.store, &parse_key(&key)?).await? {
-                    Some((s, Some(h))) if s == size && h == sha => {
-                        progress(size);
-                        let d = self.derive(path, &key).await;
-                        return self.finish(done(key, How::FoundInBucket), d).await;
-                    }
-                    Some(_) => anyhow::bail!(
-                        "{}: two different objects want {key}; the local file is kept",
-                        path.display()
-                    ),
-                    None => {}
-                }
+            if h.is_some() {
+                anyhow::bail!(
+                    "{}: two different objects want {key}; the local file is kept",
+                    path.display()
+                );
             }
-            None => {}
         }
         let how = if size <= self.part_size {
             self.put_whole(path, &key, &sha, size).await?;
@@ -431,12 +462,16 @@ impl Target {
             // A completion whose reply was lost leaves the object there: the HEAD decides.
             match head(&self.store, &k).await? {
                 Some((s, Some(h))) if s == size && h == sha => {}
-                _ => {
-                    if matches!(e, object_store::Error::NotFound { .. }) {
-                        ledger::remove_journal(path);
-                    }
-                    return Err(e).with_context(|| format!("completing {key}"));
+                _ if server_refused(&e) => {
+                    // The server contradicts the journal (a wrong ETag, an upload it no
+                    // longer knows): resuming would fail the same way forever.
+                    let _ = self.store.abort_multipart(&k, &id).await;
+                    ledger::remove_journal(path);
+                    return Err(e).with_context(|| {
+                        format!("completing {key}: the server refused the journal's parts; the upload starts over")
+                    });
                 }
+                _ => return Err(e).with_context(|| format!("completing {key}")),
             }
         }
         Ok(How::Multipart {
@@ -462,6 +497,26 @@ impl Target {
         }
         n
     }
+}
+
+/// Whether an S3 error is the server's answer about the request itself (the upload or a part
+/// it does not know, a part it will not take) rather than a network or server failure worth
+/// retrying as it is.
+fn server_refused(e: &object_store::Error) -> bool {
+    if matches!(e, object_store::Error::NotFound { .. }) {
+        return true;
+    }
+    let text = format!("{e:#}");
+    [
+        "InvalidPart",
+        "InvalidPartOrder",
+        "NoSuchUpload",
+        "EntityTooSmall",
+        "400 Bad Request",
+        "404 Not Found",
+    ]
+    .iter()
+    .any(|c| text.contains(c))
 }
 
 fn parse_key(key: &str) -> anyhow::Result<Key> {

@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod certs;
+pub mod damaged;
 pub mod lake_fleet;
 pub mod mosquitto;
 pub mod proxy;
@@ -163,7 +164,38 @@ pub fn payload_json(topic: &str, data: &[u8]) -> serde_json::Value {
 /// Exit code, peak resident memory (KiB, the binary's own VmHWM) and stderr of
 /// `roadlog ARGS`.
 pub fn run_peak_rss<S: AsRef<OsStr>>(args: &[S]) -> (i32, u64, String) {
-    let out = bin()
+    run_peak_rss_within(args, None)
+}
+
+/// `roadlog` whose address space is limited to `mib` MiB (`ulimit -v`): a case that could
+/// take unbounded memory fails its own allocation instead of waking the kernel's OOM killer,
+/// which takes other processes on the machine too.
+pub fn bin_within(mib: u64) -> Command {
+    use std::os::unix::process::CommandExt;
+    let mut c = bin();
+    // SAFETY: setrlimit(2) is async-signal-safe; nothing else runs between fork and exec.
+    unsafe {
+        c.pre_exec(move || {
+            let lim = libc::rlimit {
+                rlim_cur: mib << 20,
+                rlim_max: mib << 20,
+            };
+            if libc::setrlimit(libc::RLIMIT_AS, &lim) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    c
+}
+
+/// [`run_peak_rss`] with the address space limited to `limit_mib` MiB when given.
+pub fn run_peak_rss_within<S: AsRef<OsStr>>(
+    args: &[S],
+    limit_mib: Option<u64>,
+) -> (i32, u64, String) {
+    let out = limit_mib
+        .map_or_else(bin, bin_within)
         .args(args)
         .env("ROADLOG_PRINT_PEAK_RSS", "1")
         .stdout(std::process::Stdio::null())

@@ -5,6 +5,7 @@
 
 pub mod read;
 pub mod recover;
+pub mod regular;
 
 /// Name of the metadata record roadlog writes at the start of each file.
 pub const SESSION_RECORD: &str = "roadlog";

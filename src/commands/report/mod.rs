@@ -442,7 +442,9 @@ pub fn table_file(id: &str) -> String {
 
 pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
     for f in &a.files {
-        anyhow::ensure!(f.is_file(), "{}: no such file", f.display());
+        if let Some(why) = crate::storage::regular::not_regular(f) {
+            anyhow::bail!("{why}");
+        }
     }
     figures::register_font()?;
     std::fs::create_dir_all(&a.out)

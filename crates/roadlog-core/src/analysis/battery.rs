@@ -140,10 +140,18 @@ impl EfficiencyTable {
     fn at(&self, rpm: f64, torque: f64) -> f64 {
         let (i, fx) = locate(&self.speed_rpm, rpm);
         let (j, fy) = locate(&self.torque_nm, torque);
-        let e = |j: usize, i: usize| self.efficiency[j][i];
+        // A table that fails `problem()` is refused by every reader of setups; should one
+        // get here anyway, it gives NaN (counted as no answer), never an index panic.
+        let e = |j: usize, i: usize| {
+            self.efficiency
+                .get(j)
+                .and_then(|r| r.get(i))
+                .copied()
+                .unwrap_or(f64::NAN)
+        };
         let (i1, j1) = (
-            (i + 1).min(self.speed_rpm.len() - 1),
-            (j + 1).min(self.torque_nm.len() - 1),
+            (i + 1).min(self.speed_rpm.len().saturating_sub(1)),
+            (j + 1).min(self.torque_nm.len().saturating_sub(1)),
         );
         let low = e(j, i) + (e(j, i1) - e(j, i)) * fx;
         let high = e(j1, i) + (e(j1, i1) - e(j1, i)) * fx;
@@ -153,7 +161,9 @@ impl EfficiencyTable {
 
 /// The cell of a rising axis holding `x` and the fraction across it (clamped to the ends).
 fn locate(axis: &[f64], x: f64) -> (usize, f64) {
-    let last = axis.len() - 1;
+    let Some(last) = axis.len().checked_sub(1) else {
+        return (0, 0.0);
+    };
     if last == 0 || x <= axis[0] {
         return (0, 0.0);
     }

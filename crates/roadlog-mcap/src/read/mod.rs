@@ -26,19 +26,21 @@ use roadlog_core::can_schema::CanLayout;
 use roadlog_core::codec;
 pub use source::Source;
 use std::collections::{BTreeMap, HashMap};
-use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 mod chunk;
+mod conflict;
 mod records;
 mod report;
 mod resync;
+mod summary;
+use conflict::Conflicted;
 pub mod source;
 
 use records::*;
-pub use report::{Damage, ReadReport};
+pub use report::{Conflict, Damage, ReadReport};
 
 /// The largest decompressed chunk accepted in a file of `file_len` bytes: 64 times the file
 /// (zstd on recorded vehicle data compresses 4–10×), at least 16 MiB, at most 1 GiB.
@@ -116,6 +118,20 @@ pub struct McapFile<R = Source> {
     summary_schema_ids: HashMap<u16, u16>,
     /// Chunk start offsets from the summary's chunk index (sorted), when it is intact.
     chunk_starts: Option<Vec<u64>>,
+    /// The record length of each chunk in `chunk_starts` (same order).
+    chunk_lengths: Vec<u64>,
+    /// Chunks met that the summary's index lists as they are.
+    indexed_met: u64,
+    /// The summary's Statistics message count, checked against the messages read.
+    summary_messages: Option<u64>,
+    /// The schema id each defined channel named (its schema may not have been found).
+    channel_sids: HashMap<u16, u16>,
+    /// Channel ids whose definition conflicted → their entry in `report.conflicts`.
+    conflicted_channels: HashMap<u16, usize>,
+    /// The end-of-read checks ran.
+    finished: bool,
+    /// Where the record being read starts in the file (its chunk's start, inside a chunk).
+    record_at: u64,
     chunk: Vec<u8>,
     chunk_pos: usize,
     /// Where the current chunk's record starts in the file.
@@ -141,13 +157,15 @@ impl McapFile {
             let (bytes, len) = source::open_remote(path)?;
             return Self::from_reader(Source::Remote(bytes), len, path);
         }
-        let f = File::open(path).with_context(|| format!("{}: cannot open", path.display()))?;
+        let f = crate::regular::open_regular(path).map_err(|e| match e.kind() {
+            std::io::ErrorKind::InvalidInput => {
+                anyhow::anyhow!("{e}; give a recording (.mcap) file")
+            }
+            _ => anyhow::anyhow!("{}: cannot open: {e}", path.display()),
+        })?;
         let meta = f
             .metadata()
             .with_context(|| format!("{}: cannot read its size", path.display()))?;
-        if !meta.is_file() {
-            anyhow::bail!("{}: not a regular file", path.display());
-        }
         Self::from_reader(Source::File(f), meta.len(), path)
     }
 }
@@ -170,6 +188,13 @@ impl<R: Read + Seek> McapFile<R> {
             summary_channels: HashMap::new(),
             summary_schema_ids: HashMap::new(),
             chunk_starts: None,
+            chunk_lengths: vec![],
+            indexed_met: 0,
+            summary_messages: None,
+            finished: false,
+            channel_sids: HashMap::new(),
+            conflicted_channels: HashMap::new(),
+            record_at: 0,
             chunk: vec![],
             chunk_pos: 0,
             chunk_at: 0,
@@ -240,75 +265,14 @@ impl<R: Read + Seek> McapFile<R> {
         Ok(buf)
     }
 
-    /// The footer, when the file ends with one and the closing magic.
-    fn footer(&mut self) -> Option<(u64, u64)> {
-        if self.len < 8 + 17 + FOOTER_LEN + 8 {
-            return None;
-        }
-        let at = self.len - 8 - FOOTER_LEN;
-        let b = self.read_at(at, (FOOTER_LEN + 8) as usize).ok()?;
-        if b.len() != (FOOTER_LEN + 8) as usize
-            || b[0] != OP_FOOTER
-            || le64(&b[1..9]) != 20
-            || b[FOOTER_LEN as usize..] != *mcap::MAGIC
-        {
-            return None;
-        }
-        Some((le64(&b[9..17]), at))
-    }
-
-    /// Schemas, channels and chunk offsets from the summary section, when it is intact.
-    fn read_summary(&mut self) {
-        let Some((start, footer_at)) = self.footer() else {
-            return;
-        };
-        self.report.has_footer = true;
-        if start < 8 + 9 || start > footer_at {
-            return;
-        }
-        self.data_limit = start;
-        if start == footer_at {
-            return; // no summary
-        }
-        let Ok(buf) = self.read_at(start, (footer_at - start) as usize) else {
-            return;
-        };
-        let mut starts = vec![];
-        let mut p = 0usize;
-        while let Some((op, body, next)) = frame(&buf, p) {
-            p = next;
-            match op {
-                OP_SCHEMA => {
-                    if let Some(s) = parse_schema(body) {
-                        self.summary_schemas.insert(s.id, Arc::new(s));
-                    }
-                }
-                OP_CHANNEL => {
-                    if let Some((c, sid)) = parse_channel(body) {
-                        self.summary_schema_ids.insert(c.id, sid);
-                        self.summary_channels.insert(c.id, c);
-                    }
-                }
-                OP_CHUNK_INDEX if body.len() >= 24 => {
-                    let off = le64(&body[16..24]);
-                    if off >= 8 && off < start {
-                        starts.push(off);
-                    }
-                }
-                _ => {}
-            }
-        }
-        if !starts.is_empty() {
-            starts.sort_unstable();
-            starts.dedup();
-            self.chunk_starts = Some(starts);
-        }
-    }
-
     /// The next item, or `None` at the end of the data (damage is in `report`).
     pub fn next_item(&mut self) -> Option<Item> {
         loop {
             if self.done {
+                if !self.finished {
+                    self.finished = true;
+                    self.check_summary_at_end();
+                }
                 return None;
             }
             if self.chunk_pos < self.chunk.len() {
@@ -352,6 +316,7 @@ impl<R: Read + Seek> McapFile<R> {
             return None;
         };
         self.chunk_pos = next;
+        self.record_at = self.chunk_at;
         let item = self.record(op, body);
         self.chunk = chunk;
         if self.chunk_pos >= self.chunk.len() {
@@ -365,12 +330,27 @@ impl<R: Read + Seek> McapFile<R> {
     fn record(&mut self, op: u8, body: &[u8]) -> Option<Item> {
         match op {
             OP_SCHEMA => {
-                let s = Arc::new(parse_schema(body)?);
+                let s = parse_schema(body)?;
+                if let Some(known) = self.schemas.get(&s.id) {
+                    if **known != s {
+                        let what = format!("schema {} (`{}` → `{}`)", s.id, known.name, s.name);
+                        self.conflict(Conflicted::Schema(s.id), what);
+                    }
+                    return None;
+                }
+                let s = Arc::new(s);
                 self.schemas.insert(s.id, s.clone());
                 Some(Item::Schema(s))
             }
             OP_CHANNEL => {
                 let (c, sid) = parse_channel(body)?;
+                if let Some(why) = self.channel_conflict(&c, sid) {
+                    self.conflict(Conflicted::Channel(c.id), why);
+                    return None;
+                }
+                if self.channels.contains_key(&c.id) {
+                    return None; // the same definition again (writers repeat it per chunk)
+                }
                 let schema = if sid == 0 {
                     None
                 } else {
@@ -381,6 +361,7 @@ impl<R: Read + Seek> McapFile<R> {
                 };
                 let c = Arc::new(c.with_schema(schema));
                 self.channels.insert(c.id, c.clone());
+                self.channel_sids.insert(c.id, sid);
                 Some(Item::Channel(c))
             }
             OP_MESSAGE => {
@@ -388,6 +369,10 @@ impl<R: Read + Seek> McapFile<R> {
                     return None;
                 }
                 let cid = u16::from_le_bytes([body[0], body[1]]);
+                if let Some(&i) = self.conflicted_channels.get(&cid) {
+                    self.report.conflicts[i].skipped += 1;
+                    return None;
+                }
                 let channel = match self.channels.get(&cid) {
                     Some(c) => c.clone(),
                     None => match self.summary_channels.get(&cid).cloned() {
@@ -400,11 +385,18 @@ impl<R: Read + Seek> McapFile<R> {
                                 .cloned();
                             let c = Arc::new(c.with_schema(schema));
                             self.channels.insert(cid, c.clone());
+                            self.channel_sids.insert(cid, sid);
                             self.report.channels_from_summary += 1;
                             c
                         }
                         None => {
                             self.report.orphan_messages += 1;
+                            if self.report.damage.is_empty() {
+                                self.report.undefined_messages += 1;
+                                self.report
+                                    .first_undefined
+                                    .get_or_insert((cid, self.record_at));
+                            }
                             return None;
                         }
                     },
@@ -484,6 +476,7 @@ impl<R: Read + Seek> McapFile<R> {
         match op {
             OP_CHUNK => {
                 self.chunks_seen += 1;
+                self.check_indexed(at, 9 + rlen);
                 self.pos = next;
                 let body = match self.read_at(at + 9, rlen as usize) {
                     Ok(b) if b.len() as u64 == rlen => b,
@@ -515,6 +508,7 @@ impl<R: Read + Seek> McapFile<R> {
             OP_SCHEMA | OP_CHANNEL | OP_MESSAGE | OP_METADATA => {
                 self.pos = next;
                 let body = self.read_at(at + 9, rlen as usize).ok()?;
+                self.record_at = at;
                 self.record(op, &body)
             }
             _ => {

@@ -5,6 +5,8 @@ use crate::storage::read::McapFile;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
+mod timing;
+
 #[derive(Debug, clap::Args)]
 pub struct InspectArgs {
     /// The MCAP file (a finished `.mcap`, or an unfinished `.mcap.active`).
@@ -39,7 +41,7 @@ pub struct ChannelInfo {
     pub gaps: u64,
     pub longest_gap_s: f64,
     #[serde(skip)]
-    times: Vec<u64>,
+    times: timing::TimeStats,
 }
 
 #[derive(Debug, Default, serde::Serialize)]
@@ -89,7 +91,7 @@ pub fn inspect(path: &std::path::Path) -> anyhow::Result<FileInfo> {
             });
         c.messages += 1;
         c.last_ns = c.last_ns.max(m.log_time);
-        c.times.push(m.log_time);
+        c.times.add(m.log_time);
         info.messages += 1;
         info.start_ns = Some(info.start_ns.map_or(m.log_time, |s| s.min(m.log_time)));
         info.end_ns = Some(info.end_ns.map_or(m.log_time, |s| s.max(m.log_time)));
@@ -102,62 +104,16 @@ pub fn inspect(path: &std::path::Path) -> anyhow::Result<FileInfo> {
         info.problem = Some("no footer: the writer did not finish this file".into());
     }
     for (_, mut c) in chans {
-        c.times.sort_unstable();
-        timing(&mut c);
+        let t = std::mem::take(&mut c.times).finish();
+        (c.periodic, c.nominal_period_s, c.rate_hz) = (t.periodic, t.nominal_period_s, t.rate_hz);
+        (c.gaps, c.longest_gap_s) = (t.gaps, t.longest_gap_s);
         c.first_utc = utc_ns(c.first_ns);
         c.last_utc = utc_ns(c.last_ns);
-        c.times = vec![];
         info.channels.push(c);
     }
     info.start_utc = info.start_ns.map(utc_ns);
     info.end_utc = info.end_ns.map(utc_ns);
     Ok(info)
-}
-
-/// Periodicity, nominal period, rate and gaps of a channel from its sorted log times.
-///
-/// A channel is periodic when, over the seconds in which it has messages, the count per
-/// second is steady (80 % of those seconds within half the median count, ±1), and either it
-/// sends at least two a second or it is present in at least half of its span's seconds: a
-/// 100 Hz fix stream with a long fix loss is periodic (the loss is a gap), a coast-down
-/// verdict now and then is not. Gaps are intervals longer than twice the 90th-percentile
-/// interval (bursts of several messages at one instant, as CAN pairs or the smoother's
-/// released samples, do not count as gaps).
-fn timing(c: &mut ChannelInfo) {
-    let t = &c.times;
-    if t.len() < 4 {
-        return;
-    }
-    let first = t[0];
-    let span = t[t.len() - 1] - first;
-    let mut per_second: BTreeMap<u64, u64> = BTreeMap::new();
-    for &x in t {
-        *per_second.entry((x - first) / 1_000_000_000).or_default() += 1;
-    }
-    let mut counts: Vec<u64> = per_second.values().copied().collect();
-    counts.sort_unstable();
-    let m = counts[counts.len() / 2] as f64;
-    let steady = counts
-        .iter()
-        .filter(|&&n| (n as f64 - m).abs() <= 0.5 * m + 1.0)
-        .count();
-    let span_seconds = span / 1_000_000_000 + 1;
-    let dense = m >= 2.0 || 2 * counts.len() as u64 >= span_seconds;
-    c.periodic = dense && steady * 10 >= counts.len() * 8;
-    if !c.periodic {
-        return;
-    }
-    c.nominal_period_s = Some(1.0 / m);
-    if span > 0 {
-        c.rate_hz = Some((t.len() - 1) as f64 / (span as f64 / 1e9));
-    }
-    let mut d: Vec<u64> = t.windows(2).map(|w| w[1] - w[0]).collect();
-    let mut sorted = d.clone();
-    sorted.sort_unstable();
-    let p90 = sorted[(sorted.len() * 9) / 10];
-    d.retain(|&x| x > 2 * p90 && x > 0);
-    c.gaps = d.len() as u64;
-    c.longest_gap_s = d.iter().copied().max().unwrap_or(0) as f64 / 1e9;
 }
 
 /// UTC text of ns since the Unix epoch, with all nine decimals.

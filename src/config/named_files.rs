@@ -1,0 +1,303 @@
+//! Every file a config names — the DBC, the live view's certificate and key, the upload
+//! credentials, the MQTT password, CA and client pair — read once, by the one function that
+//! both `check-config` and `run` call, so the two can never disagree: `check-config` said
+//! "ok" for `tls_cert = "/dev/zero"` (then `run` read it until the OOM killer came), for a
+//! certificate and key that do not belong together, for an expired certificate and for an
+//! MQTT CA file that was a key.
+//!
+//! Each file is opened as a regular file and read with a size limit
+//! (`storage::regular::read_limited`); certificates and keys are parsed as PEM of the right
+//! kind, the live view's pair is matched (rustls compares the key with the certificate's
+//! public key), and every certificate's validity is checked: expired or not yet valid is an
+//! error, expiring within [`EXPIRY_WARNING_DAYS`] a warning with the days left.
+
+use super::{Config, MqttSection};
+use crate::core::decode::dbc::DbcDecoder;
+use crate::storage::regular::read_limited;
+use std::path::Path;
+use std::sync::Arc;
+use tokio_rustls::rustls;
+use tokio_rustls::rustls::pki_types::{CertificateDer, PrivateKeyDer};
+
+/// The largest certificate, key, password or credentials file read (a PEM chain of a few
+/// certificates is a few KiB).
+pub const SMALL_FILE_LIMIT: u64 = 1 << 20;
+/// The largest DBC file read (large production DBCs are a few MB).
+pub const DBC_LIMIT: u64 = 64 << 20;
+/// A certificate that expires within this many days gives a warning.
+pub const EXPIRY_WARNING_DAYS: i64 = 30;
+
+/// One problem with a named file, at its config key.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Finding {
+    pub section: &'static str,
+    pub key: &'static str,
+    pub message: String,
+    /// A warning (the config still runs), not an error.
+    pub warning: bool,
+}
+
+/// What the named files hold, parsed and checked.
+#[derive(Default)]
+pub struct NamedFiles {
+    pub dbc: Option<DbcDecoder>,
+    /// The live view's TLS set-up (certificate and key matched).
+    pub live_tls: Option<Arc<rustls::ServerConfig>>,
+    pub mqtt: MqttFiles,
+}
+
+/// The MQTT section's files, as `rumqttc` takes them.
+#[derive(Default, Clone)]
+pub struct MqttFiles {
+    pub password: Option<String>,
+    pub ca: Option<Vec<u8>>,
+    pub client: Option<(Vec<u8>, Vec<u8>)>,
+}
+
+/// Read and check every file `cfg` names.
+pub fn load(cfg: &Config) -> (NamedFiles, Vec<Finding>) {
+    let mut out = NamedFiles::default();
+    let mut f = Findings(vec![]);
+    if let Some(p) = cfg.can.as_ref().and_then(|c| c.dbc.as_ref()) {
+        out.dbc = f.ok("can", "dbc", dbc(p));
+    }
+    if let Some(l) = &cfg.live
+        && let (Some(c), Some(k)) = (&l.tls_cert, &l.tls_key)
+    {
+        out.live_tls = live_tls(c, k, &mut f);
+    }
+    if let Some(u) = &cfg.upload
+        && let Err(e) = crate::upload::credentials::read(&u.credentials_file)
+    {
+        f.error("upload", "credentials_file", format!("{e:#}"));
+    }
+    if let Some(m) = &cfg.mqtt {
+        out.mqtt = mqtt(m, &mut f);
+    }
+    (out, f.0)
+}
+
+struct Findings(Vec<Finding>);
+
+impl Findings {
+    fn error(&mut self, section: &'static str, key: &'static str, message: String) {
+        self.0.push(Finding {
+            section,
+            key,
+            message,
+            warning: false,
+        });
+    }
+    fn warn(&mut self, section: &'static str, key: &'static str, message: String) {
+        self.0.push(Finding {
+            section,
+            key,
+            message,
+            warning: true,
+        });
+    }
+    fn ok<T>(
+        &mut self,
+        section: &'static str,
+        key: &'static str,
+        r: Result<T, String>,
+    ) -> Option<T> {
+        r.map_err(|e| self.error(section, key, e)).ok()
+    }
+}
+
+fn read(section: &str, key: &str, p: &Path, limit: u64) -> Result<Vec<u8>, String> {
+    read_limited(p, limit).map_err(|e| match e.kind() {
+        std::io::ErrorKind::InvalidInput | std::io::ErrorKind::InvalidData => {
+            format!("[{section}] {key}: {e}")
+        }
+        _ => format!("[{section}] {key}: cannot read {}: {e}", p.display()),
+    })
+}
+
+/// The DBC, read and parsed (its mapped signals are checked by the caller).
+pub fn dbc(p: &Path) -> Result<DbcDecoder, String> {
+    let bytes = read("can", "dbc", p, DBC_LIMIT)?;
+    DbcDecoder::from_bytes(&bytes).map_err(|e| format!("[can] dbc {}: {e}", p.display()))
+}
+
+/// A PEM file's bytes and its certificates (at least one), each within its validity.
+type Pem<T> = (Vec<u8>, T);
+
+fn certificates(
+    section: &'static str,
+    key: &'static str,
+    p: &Path,
+    f: &mut Findings,
+) -> Option<Pem<Vec<CertificateDer<'static>>>> {
+    use rustls::pki_types::pem::PemObject;
+    let bytes = f.ok(section, key, read(section, key, p, SMALL_FILE_LIMIT))?;
+    let certs: Vec<_> = match CertificateDer::pem_slice_iter(&bytes).collect() {
+        Ok(c) => c,
+        Err(e) => {
+            f.error(
+                section,
+                key,
+                format!("[{section}] {key} {}: {e}", p.display()),
+            );
+            return None;
+        }
+    };
+    if certs.is_empty() {
+        let what = if PrivateKeyDer::from_pem_slice(&bytes).is_ok() {
+            "it holds a private key, not a certificate"
+        } else {
+            "no PEM certificate (-----BEGIN CERTIFICATE-----) in it"
+        };
+        f.error(
+            section,
+            key,
+            format!("[{section}] {key} {}: {what}", p.display()),
+        );
+        return None;
+    }
+    for (i, c) in certs.iter().enumerate() {
+        match validity(c, (crate::os::clock::wall_ns() / 1_000_000_000) as i64) {
+            Ok(None) => {}
+            Ok(Some(w)) => f.warn(
+                section,
+                key,
+                format!("[{section}] {key} {}: {w}", p.display()),
+            ),
+            Err(e) => {
+                let which = if i == 0 {
+                    String::new()
+                } else {
+                    format!(" (certificate {} of the chain)", i + 1)
+                };
+                f.error(
+                    section,
+                    key,
+                    format!("[{section}] {key} {}{which}: {e}", p.display()),
+                );
+                return None;
+            }
+        }
+    }
+    Some((bytes, certs))
+}
+
+/// The private key of a PEM file.
+fn private_key(
+    section: &'static str,
+    key: &'static str,
+    p: &Path,
+    f: &mut Findings,
+) -> Option<Pem<PrivateKeyDer<'static>>> {
+    use rustls::pki_types::pem::PemObject;
+    let bytes = f.ok(section, key, read(section, key, p, SMALL_FILE_LIMIT))?;
+    match PrivateKeyDer::from_pem_slice(&bytes) {
+        Ok(k) => Some((bytes, k)),
+        Err(e) => {
+            let what = if CertificateDer::pem_slice_iter(&bytes).next().is_some() {
+                "it holds a certificate, not a private key".to_string()
+            } else {
+                format!("no PEM private key in it ({e})")
+            };
+            f.error(
+                section,
+                key,
+                format!("[{section}] {key} {}: {what}", p.display()),
+            );
+            None
+        }
+    }
+}
+
+/// Whether a certificate is valid at `now_s` (Unix seconds): `Err` when it is not yet or no
+/// longer valid, a warning when it expires within [`EXPIRY_WARNING_DAYS`].
+pub fn validity(cert: &CertificateDer, now_s: i64) -> Result<Option<String>, String> {
+    let (_, c) = x509_parser::parse_x509_certificate(cert.as_ref())
+        .map_err(|e| format!("not an X.509 certificate ({e})"))?;
+    let v = c.validity();
+    let (from, to) = (v.not_before.timestamp(), v.not_after.timestamp());
+    let day = |t: i64| {
+        let (y, m, d) = crate::core::time::civil_from_days(t.div_euclid(86_400));
+        format!("{y:04}-{m:02}-{d:02}")
+    };
+    if now_s < from {
+        return Err(format!(
+            "the certificate is not valid before {} (check the box's clock, or the certificate)",
+            day(from)
+        ));
+    }
+    if now_s > to {
+        return Err(format!(
+            "the certificate expired on {} ({} days ago); renew it",
+            day(to),
+            (now_s - to) / 86_400
+        ));
+    }
+    let left = (to - now_s) / 86_400;
+    Ok((left < EXPIRY_WARNING_DAYS).then(|| {
+        format!(
+            "the certificate expires on {} (in {left} days); renew it soon",
+            day(to)
+        )
+    }))
+}
+
+/// The live view's server TLS: the certificate chain and its key, matched.
+fn live_tls(cert: &Path, key: &Path, f: &mut Findings) -> Option<Arc<rustls::ServerConfig>> {
+    let certs = certificates("live", "tls_cert", cert, f);
+    let k = private_key("live", "tls_key", key, f);
+    let ((_, certs), (_, k)) = (certs?, k?);
+    match crate::sinks::live_gate::server_config(certs, k) {
+        Ok(c) => Some(Arc::new(c)),
+        Err(e) => {
+            let msg = format!(
+                "[live] tls_cert {} and tls_key {} do not go together: {e}",
+                cert.display(),
+                key.display()
+            );
+            f.error("live", "tls_key", msg);
+            None
+        }
+    }
+}
+
+/// The MQTT password, CA and client pair, each of the right kind.
+fn mqtt(m: &MqttSection, f: &mut Findings) -> MqttFiles {
+    let mut out = MqttFiles::default();
+    if let Some(p) = &m.password_file {
+        out.password = f.ok(
+            "mqtt",
+            "password_file",
+            crate::mqtt::connect::read_password(p).map_err(|e| format!("{e:#}")),
+        );
+    }
+    if let Some(p) = &m.ca_file {
+        out.ca = certificates("mqtt", "ca_file", p, f).map(|(bytes, _)| bytes);
+    }
+    if let (Some(c), Some(k)) = (&m.client_cert, &m.client_key) {
+        let certs = certificates("mqtt", "client_cert", c, f);
+        let key = private_key("mqtt", "client_key", k, f);
+        if let (Some((cb, certs)), Some((kb, key))) = (certs, key) {
+            match client_pair_matches(certs, key) {
+                Ok(()) => out.client = Some((cb, kb)),
+                Err(e) => f.error(
+                    "mqtt",
+                    "client_key",
+                    format!("[mqtt] client_cert and client_key do not go together: {e}"),
+                ),
+            }
+        }
+    }
+    out
+}
+
+/// Whether a client certificate chain and key belong together.
+fn client_pair_matches(
+    certs: Vec<CertificateDer<'static>>,
+    key: PrivateKeyDer<'static>,
+) -> Result<(), String> {
+    let provider = rustls::crypto::aws_lc_rs::default_provider();
+    rustls::sign::CertifiedKey::from_der(certs, key, &provider)
+        .map(|_| ())
+        .map_err(|e| e.to_string())
+}

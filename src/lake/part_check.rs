@@ -1,0 +1,166 @@
+//! A lake part is believed only once checked, against its key and its table: the lake is
+//! written by boxes and by anyone with the bucket's keys, and one part printed "NaN km", a
+//! 300-digit hours figure, a fourth recording made of string columns, eight vehicles out of
+//! `vehicle=` and `date=2026-13-45`, or made 19 km vanish by naming another recording.
+//!
+//! * **The key**: `…derived/<table>/vehicle=<V>/date=<D>/<recording>.parquet`, in that
+//!   order, `V` a plain name and `D` a real day.
+//! * **The schema**: every column the table defines has, when present, the type roadlog
+//!   writes (`recording` must be there).
+//! * **The rows**: `recording` is the key's name in every row; numbers are finite and within
+//!   ±10¹² (durations and distances not negative).
+//!
+//! A part that fails is skipped whole, named in one line and counted ([`Skipped`]); the
+//! others are read as if it were not there.
+
+use super::index::partition_of;
+use arrow::array::{Array, Float64Array, RecordBatch, StringArray};
+use arrow::datatypes::{DataType, SchemaRef};
+use std::collections::BTreeMap;
+use std::sync::OnceLock;
+
+/// The largest magnitude a lake number may have.
+const MAX_ABS: f64 = 1e12;
+/// Columns that are never negative.
+const NOT_NEGATIVE: [&str; 3] = ["duration_s", "distance_km", "distance_m"];
+
+/// Parts skipped, one line each.
+#[derive(Debug, Default, Clone, serde::Serialize)]
+pub struct Skipped(pub Vec<String>);
+
+/// What a part's key says: vehicle, day and recording, checked.
+pub fn key_parts(key: &str, table: &str) -> Result<(String, String, String), String> {
+    let segs: Vec<&str> = key.split('/').collect();
+    let at = segs
+        .windows(2)
+        .position(|w| w[0] == "derived" && w[1] == table)
+        .ok_or_else(|| format!("{key}: not under derived/{table}/"))?;
+    let rest = &segs[at + 2..];
+    let [v, d, name] = rest else {
+        return Err(format!(
+            "{key}: not derived/{table}/vehicle=ID/date=YYYY-MM-DD/NAME.parquet"
+        ));
+    };
+    let vehicle = v
+        .strip_prefix("vehicle=")
+        .filter(|v| crate::config::valid_segment(v))
+        .ok_or_else(|| format!("{key}: `{v}` is not vehicle=ID with a plain ID"))?;
+    let date = d
+        .strip_prefix("date=")
+        .filter(|d| {
+            chrono::NaiveDate::parse_from_str(d, "%Y-%m-%d")
+                .is_ok_and(|x| x.format("%Y-%m-%d").to_string() == **d)
+        })
+        .ok_or_else(|| format!("{key}: `{d}` is not date=YYYY-MM-DD with a real day"))?;
+    let recording = name
+        .strip_suffix(".parquet")
+        .filter(|n| !n.is_empty())
+        .ok_or_else(|| format!("{key}: not a .parquet part"))?;
+    debug_assert_eq!(partition_of(key, "vehicle").as_deref(), Some(vehicle));
+    Ok((vehicle.into(), date.into(), recording.into()))
+}
+
+/// The column types roadlog writes for `table` (from the tables of an empty analysis).
+fn expected(table: &str) -> Option<&'static BTreeMap<String, DataType>> {
+    static TYPES: OnceLock<BTreeMap<String, BTreeMap<String, DataType>>> = OnceLock::new();
+    TYPES
+        .get_or_init(|| {
+            let mut out = BTreeMap::new();
+            if let Ok(tables) = super::tables::empty_tables() {
+                for (name, schema) in tables {
+                    let cols = schema
+                        .fields()
+                        .iter()
+                        .map(|f| (f.name().clone(), f.data_type().clone()))
+                        .collect();
+                    out.insert(name.to_string(), cols);
+                }
+            }
+            out
+        })
+        .get(table)
+}
+
+/// Whether a part's schema is its table's.
+pub fn check_schema(table: &str, schema: &SchemaRef) -> Result<(), String> {
+    let Some(want) = expected(table) else {
+        return Ok(());
+    };
+    if schema.field_with_name("recording").is_err() {
+        return Err("it has no `recording` column".into());
+    }
+    for f in schema.fields() {
+        if let Some(t) = want.get(f.name())
+            && t != f.data_type()
+        {
+            return Err(format!(
+                "column `{}` is {}, the table's is {t}",
+                f.name(),
+                f.data_type()
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Whether every row of `batch` belongs to `recording` and holds plausible numbers.
+pub fn check_rows(batch: &RecordBatch, recording: &str) -> Result<(), String> {
+    if let Some(c) = batch.column_by_name("recording") {
+        let Some(a) = c.as_any().downcast_ref::<StringArray>() else {
+            return Err("its `recording` column is not text".into());
+        };
+        if let Some(i) = (0..a.len()).find(|&i| !a.is_valid(i) || a.value(i) != recording) {
+            let got = if a.is_valid(i) { a.value(i) } else { "null" };
+            return Err(format!(
+                "row {i} names recording `{got}`, its key names `{recording}`"
+            ));
+        }
+    }
+    for (f, c) in batch.schema().fields().iter().zip(batch.columns()) {
+        let Some(a) = c.as_any().downcast_ref::<Float64Array>() else {
+            continue;
+        };
+        let low = if NOT_NEGATIVE.contains(&f.name().as_str()) {
+            0.0
+        } else {
+            -MAX_ABS
+        };
+        if let Some(i) = (0..a.len()).find(|&i| {
+            a.is_valid(i) && !(a.value(i).is_finite() && a.value(i) >= low && a.value(i) <= MAX_ABS)
+        }) {
+            return Err(format!(
+                "column `{}` row {i} holds {}, not a plausible value",
+                f.name(),
+                a.value(i)
+            ));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_are_checked() {
+        let ok = "p/derived/power/vehicle=rick-03/date=2026-12-01/demo-s0001-001.parquet";
+        assert_eq!(
+            key_parts(ok, "power").unwrap(),
+            (
+                "rick-03".into(),
+                "2026-12-01".into(),
+                "demo-s0001-001".into()
+            )
+        );
+        for bad in [
+            "derived/power/vehicle=/date=2026-12-01/x.parquet",
+            "derived/power/vehicle=a/date=notadate/x.parquet",
+            "derived/power/vehicle=a/date=2026-13-45/x.parquet",
+            "derived/power/date=2026-12-01/vehicle=a/x.parquet",
+            "derived/power/vehicle=a/date=2026-12-01/extra/x.parquet",
+        ] {
+            assert!(key_parts(bad, "power").is_err(), "{bad}");
+        }
+    }
+}

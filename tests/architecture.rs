@@ -17,7 +17,7 @@ const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 /// `roadlog-core` crate, re-exported as `roadlog::core`.
 const ROOT_RULES: &[(&str, &[&str])] = &[
     ("os", &["core"]),
-    ("config", &["core"]),
+    ("config", &["core", "os", "storage"]),
     ("storage", &["core", "os"]),
     ("sources", &["core", "os", "config", "storage"]),
     ("sinks", &["core", "os", "config", "storage"]),

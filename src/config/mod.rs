@@ -9,6 +9,7 @@ use crate::core::decode::gnss::Protocol;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+pub mod credentials;
 mod devices;
 mod mqtt;
 pub mod named_files;

@@ -67,7 +67,7 @@ pub fn load(cfg: &Config) -> (NamedFiles, Vec<Finding>) {
         out.live_tls = live_tls(c, k, &mut f);
     }
     if let Some(u) = &cfg.upload
-        && let Err(e) = crate::upload::credentials::read(&u.credentials_file)
+        && let Err(e) = super::credentials::read(&u.credentials_file)
     {
         f.error("upload", "credentials_file", format!("{e:#}"));
     }
@@ -157,7 +157,7 @@ fn certificates(
         return None;
     }
     for (i, c) in certs.iter().enumerate() {
-        match validity(c, (crate::os::clock::wall_ns() / 1_000_000_000) as i64) {
+        match validity(c, crate::os::clock::unix_s()) {
             Ok(None) => {}
             Ok(Some(w)) => f.warn(
                 section,
@@ -247,7 +247,16 @@ fn live_tls(cert: &Path, key: &Path, f: &mut Findings) -> Option<Arc<rustls::Ser
     let certs = certificates("live", "tls_cert", cert, f);
     let k = private_key("live", "tls_key", key, f);
     let ((_, certs), (_, k)) = (certs?, k?);
-    match crate::sinks::live_gate::server_config(certs, k) {
+    let provider = Arc::new(rustls::crypto::aws_lc_rs::default_provider());
+    let built = rustls::ServerConfig::builder_with_provider(provider)
+        .with_safe_default_protocol_versions()
+        .map_err(|e| e.to_string())
+        .and_then(|b| {
+            b.with_no_client_auth()
+                .with_single_cert(certs, k)
+                .map_err(|e| e.to_string())
+        });
+    match built {
         Ok(c) => Some(Arc::new(c)),
         Err(e) => {
             let msg = format!(
@@ -261,6 +270,20 @@ fn live_tls(cert: &Path, key: &Path, f: &mut Findings) -> Option<Arc<rustls::Ser
     }
 }
 
+/// The first line of a password file, without its line end (never shown in an error).
+pub fn read_password(p: &Path) -> anyhow::Result<String> {
+    let text = crate::storage::regular::read_text_limited(p, SMALL_FILE_LIMIT)
+        .map_err(|e| anyhow::anyhow!("[mqtt] password_file: cannot read {}: {e}", p.display()))?;
+    let line = text.lines().next().unwrap_or("").trim_end_matches('\r');
+    if line.is_empty() {
+        anyhow::bail!(
+            "[mqtt] password_file {}: empty; put the password on its first line",
+            p.display()
+        );
+    }
+    Ok(line.to_string())
+}
+
 /// The MQTT password, CA and client pair, each of the right kind.
 fn mqtt(m: &MqttSection, f: &mut Findings) -> MqttFiles {
     let mut out = MqttFiles::default();
@@ -268,7 +291,7 @@ fn mqtt(m: &MqttSection, f: &mut Findings) -> MqttFiles {
         out.password = f.ok(
             "mqtt",
             "password_file",
-            crate::mqtt::connect::read_password(p).map_err(|e| format!("{e:#}")),
+            read_password(p).map_err(|e| format!("{e:#}")),
         );
     }
     if let Some(p) = &m.ca_file {

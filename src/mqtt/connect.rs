@@ -4,7 +4,7 @@
 //! logged, recorded or served.
 
 use crate::config::MqttSection;
-use crate::config::named_files::{MqttFiles, SMALL_FILE_LIMIT};
+use crate::config::named_files::MqttFiles;
 use rumqttc::{LastWill, MqttOptions, QoS, TlsConfiguration, Transport};
 use std::time::Duration;
 
@@ -13,25 +13,7 @@ pub fn topic(vehicle: &str, name: &str) -> String {
     format!("roadlog/v1/{vehicle}/{name}")
 }
 
-fn read(what: &str, p: &std::path::Path) -> anyhow::Result<Vec<u8>> {
-    crate::storage::regular::read_limited(p, SMALL_FILE_LIMIT)
-        .map_err(|e| anyhow::anyhow!("[mqtt] {what}: cannot read {}: {e}", p.display()))
-}
-
-/// The first line of a password file, without its line end.
-pub fn read_password(p: &std::path::Path) -> anyhow::Result<String> {
-    let bytes = read("password_file", p)?;
-    let text = String::from_utf8(bytes)
-        .map_err(|_| anyhow::anyhow!("[mqtt] password_file {}: not UTF-8 text", p.display()))?;
-    let line = text.lines().next().unwrap_or("").trim_end_matches('\r');
-    if line.is_empty() {
-        anyhow::bail!(
-            "[mqtt] password_file {}: empty; put the password on its first line",
-            p.display()
-        );
-    }
-    Ok(line.to_string())
-}
+pub use crate::config::named_files::read_password;
 
 /// Client options for `m` publishing as `vehicle`, with `will` as its last will; `files`
 /// are the section's files as `config::named_files` read and checked them.

@@ -29,6 +29,11 @@ pub fn wall_ns() -> u64 {
 }
 
 /// Sample both clocks together (monotonic read on both sides of the wall read, averaged).
+/// Wall-clock seconds since the Unix epoch (for dates shown to a user: certificate expiry).
+pub fn unix_s() -> i64 {
+    (wall_ns() / 1_000_000_000) as i64
+}
+
 pub fn sample() -> ClockSample {
     let a = mono_ns();
     let w = wall_ns();

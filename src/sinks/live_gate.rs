@@ -20,22 +20,6 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Duration;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 pub use tokio_rustls::TlsAcceptor;
-use tokio_rustls::rustls;
-
-/// The server TLS set-up for a certificate chain and its private key (rustls checks that
-/// the key is the certificate's). The files are read and checked by `config::named_files`.
-pub fn server_config(
-    certs: Vec<rustls::pki_types::CertificateDer<'static>>,
-    key: rustls::pki_types::PrivateKeyDer<'static>,
-) -> anyhow::Result<rustls::ServerConfig> {
-    let provider = Arc::new(rustls::crypto::aws_lc_rs::default_provider());
-    rustls::ServerConfig::builder_with_provider(provider)
-        .with_safe_default_protocol_versions()
-        .map_err(|e| anyhow::anyhow!("TLS set-up: {e}"))?
-        .with_no_client_auth()
-        .with_single_cert(certs, key)
-        .map_err(|e| anyhow::anyhow!("{e}"))
-}
 
 /// Time a new connection has to send its WebSocket upgrade request.
 pub const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(5);

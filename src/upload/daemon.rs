@@ -268,6 +268,21 @@ impl Worker {
                 self.state.last_success = Some(Instant::now());
                 let after = closed_ago(u.modified);
                 tracing::info!("{}", u.describe());
+                if matches!(
+                    u.how,
+                    super::How::Multipart {
+                        restarted: true,
+                        ..
+                    }
+                ) {
+                    self.event(
+                        "upload_restarted",
+                        format!(
+                            "{}: the server refused the parts its journal named; the upload started over",
+                            u.path.display()
+                        ),
+                    );
+                }
                 if let Some(Err(e)) = &u.derived {
                     self.event(
                         "derive_failed",

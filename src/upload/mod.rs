@@ -5,7 +5,8 @@
 //! The same [`Uploader`] runs in the daemon (on its own thread and tokio runtime, see
 //! [`daemon`]) and as `roadlog upload DIR…`. Nothing here knows about the live stream.
 
-pub mod credentials;
+/// The key pair, read by the config room (so `check-config` reads it as `run` does).
+pub use crate::config::credentials;
 pub mod daemon;
 pub mod key;
 mod pace;

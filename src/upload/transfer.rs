@@ -61,8 +61,13 @@ pub trait Derive: Send + Sync {
 pub enum How {
     /// One `PUT` with `If-None-Match: *`.
     Put,
-    /// Multipart; `resumed` parts were acknowledged before this run.
-    Multipart { parts: usize, resumed: usize },
+    /// Multipart; `resumed` parts were acknowledged before this run; `restarted`: the
+    /// server refused the journal's parts and the upload started over.
+    Multipart {
+        parts: usize,
+        resumed: usize,
+        restarted: bool,
+    },
     /// The object was already there with the same size and SHA-256.
     FoundInBucket,
     /// The local marker says it was uploaded and verified.
@@ -91,8 +96,17 @@ impl Uploaded {
     pub fn describe(&self) -> String {
         let how = match self.how {
             How::Put => "uploaded".to_string(),
-            How::Multipart { parts, resumed: 0 } => format!("uploaded in {parts} parts"),
-            How::Multipart { parts, resumed } => {
+            How::Multipart {
+                parts,
+                restarted: true,
+                ..
+            } => format!(
+                "uploaded in {parts} parts (started over: the server refused the parts its journal named)"
+            ),
+            How::Multipart {
+                parts, resumed: 0, ..
+            } => format!("uploaded in {parts} parts"),
+            How::Multipart { parts, resumed, .. } => {
                 format!("uploaded in {parts} parts ({resumed} resumed)")
             }
             How::FoundInBucket => "already in the bucket".to_string(),
@@ -372,7 +386,34 @@ impl Target {
         }
     }
 
+    /// A multipart upload, resumed from its journal; when the server refuses what the journal
+    /// says (a wrong ETag, an upload it no longer knows), once more from the start.
     async fn multipart(
+        &self,
+        path: &Path,
+        key: &str,
+        sha: &str,
+        size: u64,
+        progress: &(dyn Fn(u64) + Send + Sync),
+    ) -> anyhow::Result<How> {
+        match self.multipart_once(path, key, sha, size, progress).await {
+            Err(e) if e.is::<StartedOver>() => {
+                tracing::warn!("{}: {e:#}", path.display());
+                let how = self.multipart_once(path, key, sha, size, progress).await?;
+                Ok(match how {
+                    How::Multipart { parts, resumed, .. } => How::Multipart {
+                        parts,
+                        resumed,
+                        restarted: true,
+                    },
+                    other => other,
+                })
+            }
+            r => r,
+        }
+    }
+
+    async fn multipart_once(
         &self,
         path: &Path,
         key: &str,
@@ -447,7 +488,9 @@ impl Target {
                 Err(object_store::Error::NotFound { .. }) => {
                     // The server forgot the upload (aborted, expired, reset): start over.
                     ledger::remove_journal(path);
-                    anyhow::bail!("{key}: the server no longer knows upload {id}; starting over");
+                    return Err(anyhow::Error::new(StartedOver(format!(
+                        "{key}: the server no longer knows upload {id}; the upload starts over"
+                    ))));
                 }
                 Err(e) => return Err(e).with_context(|| format!("part {} of {key}", i + 1)),
             }
@@ -467,9 +510,9 @@ impl Target {
                     // longer knows): resuming would fail the same way forever.
                     let _ = self.store.abort_multipart(&k, &id).await;
                     ledger::remove_journal(path);
-                    return Err(e).with_context(|| {
-                        format!("completing {key}: the server refused the journal's parts; the upload starts over")
-                    });
+                    return Err(anyhow::Error::new(StartedOver(format!(
+                        "completing {key}: the server refused the journal's parts ({e}); the upload starts over"
+                    ))));
                 }
                 _ => return Err(e).with_context(|| format!("completing {key}")),
             }
@@ -477,6 +520,7 @@ impl Target {
         Ok(How::Multipart {
             parts: n_parts,
             resumed,
+            restarted: false,
         })
     }
 
@@ -498,6 +542,18 @@ impl Target {
         n
     }
 }
+
+/// The server contradicted a multipart journal; its upload is aborted and starts over.
+#[derive(Debug)]
+struct StartedOver(String);
+
+impl std::fmt::Display for StartedOver {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for StartedOver {}
 
 /// Whether an S3 error is the server's answer about the request itself (the upload or a part
 /// it does not know, a part it will not take) rather than a network or server failure worth

@@ -1,0 +1,129 @@
+//! Lake parts are checked against their key and their table before a fleet number uses
+//! them: parts written by pyarrow beside a real index's — NaN, infinite and −1e308 numbers,
+//! every column as text, partitions `vehicle=`, `date=notadate`, `date=2026-13-45` and
+//! `date=…/vehicle=…`, rows naming another recording — are each skipped with one line, the
+//! summary and the cycle build give exactly the figures of the clean lake and exit 3; a
+//! 4.2 M-row part is read in bounded memory.
+
+mod common;
+
+use serde_json::Value;
+use std::path::Path;
+use std::process::Command;
+
+fn fleet_summary(lake: &Path) -> (i32, Value, String) {
+    let o = common::bin()
+        .args(["fleet", "summary", "--json"])
+        .arg(lake)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(!err.contains("panicked"), "{err}");
+    let v = serde_json::from_slice(&o.stdout).unwrap_or(Value::Null);
+    (o.status.code().unwrap_or(-1), v, err)
+}
+
+#[test]
+fn bad_lake_parts_are_skipped_named_and_change_no_figure() {
+    let t = tempfile::tempdir().unwrap();
+    let rec = t.path().join("rec");
+    common::roadlog_ok([
+        "demo",
+        "--speedup",
+        "max",
+        "--quiet",
+        "--no-live",
+        "--duration",
+        "15m",
+        "--parts",
+        "drive",
+        "--start-unix-s",
+        "1765800000",
+        "--out",
+        rec.to_str().unwrap(),
+    ]);
+    let lake = t.path().join("lake");
+    common::roadlog_ok([
+        "index",
+        rec.to_str().unwrap(),
+        "--vehicle",
+        "rick-03",
+        "--out",
+        lake.to_str().unwrap(),
+    ]);
+    let (code, clean, err) = fleet_summary(&lake);
+    assert_eq!(code, 0, "{err}");
+    assert_eq!(clean["recordings"], 1, "{clean}");
+    let cycle = |out: &str| {
+        common::bin()
+            .args(["cycle", "build", "--out"])
+            .arg(t.path().join(out))
+            .arg(&lake)
+            .output()
+            .unwrap()
+    };
+    let clean_cycle = cycle("clean-cycle");
+    assert!(
+        clean_cycle.status.success(),
+        "{}",
+        String::from_utf8_lossy(&clean_cycle.stderr)
+    );
+
+    let o = Command::new("python3")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/py/bad_lake_parts.py"
+        ))
+        .arg(&lake)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let written = String::from_utf8_lossy(&o.stdout).into_owned();
+
+    // Under a 4 GiB address-space limit (the 4.2 M-row part took 2.0 GB).
+    let (code, rss, err) = common::run_peak_rss_within(
+        &["fleet".as_ref(), "summary".as_ref(), lake.as_os_str()],
+        Some(4096),
+    );
+    println!(
+        "fleet summary beside a 4.2 M-row part: max RSS {} MB",
+        rss / 1024
+    );
+    assert_eq!(code, 3, "{err}");
+    assert!(rss < 400 * 1024, "max RSS {rss} KiB");
+    let (code, dirty, err) = fleet_summary(&lake);
+    assert_eq!(code, 3, "{err}");
+    let skipped: Vec<&str> = dirty["skipped_parts"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s.as_str().unwrap())
+        .collect();
+    // Every bad part is named (the 4.2 M-row one is sound: it has no recording row, so it
+    // counts for nothing).
+    for key in written.lines().filter(|k| !k.contains("bad-many")) {
+        assert!(
+            skipped.iter().any(|s| s.contains(key)),
+            "{key} not named among the skipped: {skipped:#?}"
+        );
+    }
+    assert!(err.contains("failed their check"), "{err}");
+    let mut same = dirty.clone();
+    same["skipped_parts"] = clean["skipped_parts"].clone();
+    assert_eq!(same, clean, "the figures of the clean lake");
+    for bad in ["NaN", "inf"] {
+        assert!(!dirty.to_string().contains(bad), "{dirty}");
+    }
+    // The cycle build over the lake: the same cycle, the bad parts named.
+    let dirty_cycle = cycle("dirty-cycle");
+    assert_eq!(
+        dirty_cycle.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&dirty_cycle.stderr)
+    );
+    assert_eq!(
+        std::fs::read(t.path().join("dirty-cycle/cycle.csv")).ok(),
+        std::fs::read(t.path().join("clean-cycle/cycle.csv")).ok()
+    );
+}

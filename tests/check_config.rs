@@ -1,8 +1,24 @@
 //! `roadlog check-config`: every problem of a config, each at its file:line:column.
 
+mod common;
+
 use std::process::Command;
+use std::sync::OnceLock;
+
+/// A pseudo-terminal's name, held open for the test binary: a GNSS device must be a
+/// terminal, so the configs' `"/dev/null"` stands for it.
+fn tty() -> &'static str {
+    static TTY: OnceLock<String> = OnceLock::new();
+    TTY.get_or_init(|| {
+        let (master, slave) = common::pty_pair();
+        let name = serialport::SerialPort::name(&slave).unwrap();
+        Box::leak(Box::new((master, slave)));
+        name
+    })
+}
 
 fn check(text: &str, files: &[(&str, &str)]) -> (i32, String, String, std::path::PathBuf) {
+    let text = &text.replace("\"/dev/null\"", &format!("{:?}", tty()));
     let dir = tempfile::tempdir().unwrap();
     for (name, body) in files {
         std::fs::write(dir.path().join(name), body).unwrap();
@@ -27,7 +43,7 @@ const DBC: &str = include_str!("../config/dyno.dbc");
 
 #[test]
 fn a_good_config_is_ok() {
-    // /dev/null stands for the serial device (this machine has no CAN interface).
+    // A pty stands for the serial device (this machine has no CAN interface).
     let (code, out, err, _) = check(
         "[gnss]\ndevice = \"/dev/null\"\n\n[recorder]\ndir = \"rec\"\n",
         &[],
@@ -229,11 +245,17 @@ fn the_mqtt_password_file_and_certificates_are_checked_without_showing_the_passw
     let (code, _, err, _) = check(&text, &[("mqtt.pw", "\n"), ("ca.pem", "not a cert")]);
     assert_eq!(code, 1);
     assert!(
-        err.contains("empty") && err.contains("not a PEM file"),
+        err.contains("empty") && err.contains("no PEM certificate"),
         "{err}"
     );
-    let pem = "-----BEGIN CERTIFICATE-----\nMIIB\n-----END CERTIFICATE-----\n";
-    let (code, out, err, _) = check(&text, &[("mqtt.pw", "hunter2\n"), ("ca.pem", pem)]);
+    // A PEM block that is no certificate is refused too (it was accepted).
+    let fake = "-----BEGIN CERTIFICATE-----\nMIIB\n-----END CERTIFICATE-----\n";
+    let (code, _, err, _) = check(&text, &[("mqtt.pw", "hunter2\n"), ("ca.pem", fake)]);
+    assert_eq!(code, 1, "{err}");
+    let ca_dir = tempfile::tempdir().unwrap();
+    common::certs::test_ca(ca_dir.path());
+    let pem = std::fs::read_to_string(ca_dir.path().join("ca.pem")).unwrap();
+    let (code, out, err, _) = check(&text, &[("mqtt.pw", "hunter2\n"), ("ca.pem", &pem)]);
     assert_eq!(code, 0, "{out}{err}");
     assert!(!out.contains("hunter2") && !err.contains("hunter2"));
 }

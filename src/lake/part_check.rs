@@ -129,7 +129,7 @@ pub fn check_rows(batch: &RecordBatch, recording: &str) -> Result<(), String> {
             a.is_valid(i) && !(a.value(i).is_finite() && a.value(i) >= low && a.value(i) <= MAX_ABS)
         }) {
             return Err(format!(
-                "column `{}` row {i} holds {}, not a plausible value",
+                "column `{}` row {i} holds {:e}, not a plausible value",
                 f.name(),
                 a.value(i)
             ));

@@ -74,6 +74,10 @@ pub fn open(s: &str, s3: &S3Args, create: bool) -> anyhow::Result<Place> {
     if let Some(rest) = s.strip_prefix("s3://") {
         let (bucket, prefix) = rest.split_once('/').unwrap_or((rest, ""));
         anyhow::ensure!(!bucket.is_empty(), "{s}: no bucket; use s3://BUCKET/PREFIX");
+        anyhow::ensure!(
+            crate::config::valid_bucket(bucket),
+            "{s}: `{bucket}` is not an S3 bucket name (3–63 of a-z, 0-9, '.', '-')"
+        );
         return Ok(Place {
             store: Arc::new(s3_store(bucket, s3)?),
             prefix: prefix.trim_matches('/').to_string(),

@@ -12,8 +12,13 @@ use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+/// The `roadlog` under test: this build's, or `ROADLOG_TEST_BIN` (to show that a test
+/// fails on an older build, as docs/measured.md does).
 pub fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_roadlog"))
+    match std::env::var_os("ROADLOG_TEST_BIN") {
+        Some(b) => Command::new(b),
+        None => Command::new(env!("CARGO_BIN_EXE_roadlog")),
+    }
 }
 
 /// Run `roadlog ARGS...` and require success (stderr in the failure message).
@@ -171,8 +176,12 @@ pub fn run_peak_rss<S: AsRef<OsStr>>(args: &[S]) -> (i32, u64, String) {
 /// take unbounded memory fails its own allocation instead of waking the kernel's OOM killer,
 /// which takes other processes on the machine too.
 pub fn bin_within(mib: u64) -> Command {
+    within(bin(), mib)
+}
+
+/// `c` with its address space limited to `mib` MiB (see [`bin_within`]).
+pub fn within(mut c: Command, mib: u64) -> Command {
     use std::os::unix::process::CommandExt;
-    let mut c = bin();
     // SAFETY: setrlimit(2) is async-signal-safe; nothing else runs between fork and exec.
     unsafe {
         c.pre_exec(move || {

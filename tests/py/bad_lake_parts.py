@@ -54,7 +54,13 @@ for part in ["vehicle=/date=2025-12-16", f"vehicle={vehicle}/date=notadate",
 # A part whose rows name the first recording: it would replace that recording's row.
 first = rec.column("recording")[0].as_py()
 put("recordings", good, "bad-other", rec)
-# 4.2 M micro-trip rows of one recording, compressing to about a megabyte.
-big = pa.concat_tables([renamed(trips, "bad-many")] * (4_200_000 // max(trips.num_rows, 1) + 1))
-put("microtrips", good, "bad-many", big.slice(0, 4_200_000))
+# 4.2 M micro-trip rows of one recording, compressing to about a megabyte: a block of 65 536
+# rows (the first part's rows over and over) written 64 times, so this script holds one block.
+block = renamed(trips, "bad-many").take(pa.array([i % trips.num_rows for i in range(65_536)]))
+d = f"{lake}/derived/microtrips/{good}"
+os.makedirs(d, exist_ok=True)
+with pq.ParquetWriter(f"{d}/bad-many.parquet", block.schema, compression="zstd") as w:
+    for _ in range(64):
+        w.write_table(block)
+written.append(os.path.relpath(f"{d}/bad-many.parquet", lake))
 print("\n".join(written))

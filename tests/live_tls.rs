@@ -100,6 +100,18 @@ fn wss_with_the_test_ca_is_served_and_plain_ws_is_refused() {
         String::from_utf8_lossy(&w.stderr)
     );
     assert!(screen.contains("connected to roadlog"), "{screen}");
+    // `watch --ca` with a CA that did not sign the daemon's certificate: one line, exit 1
+    // (it drew "waiting" screens and exited 0).
+    let other = t.path().join("other");
+    common::certs::test_ca(&other);
+    let w = bin()
+        .args(["watch", &url, "--count", "3", "--interval-s", "0.5", "--ca"])
+        .arg(other.join("ca.pem"))
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&w.stderr);
+    assert_eq!(w.status.code(), Some(1), "{err}");
+    assert!(err.contains("certificate is not trusted"), "{err}");
     // Python's ssl against the test CA, then the WebSocket upgrade over it.
     let port = url.rsplit(':').next().unwrap().trim_end_matches('/');
     let out = std::process::Command::new("python3")

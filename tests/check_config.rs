@@ -3,22 +3,9 @@
 mod common;
 
 use std::process::Command;
-use std::sync::OnceLock;
-
-/// A pseudo-terminal's name, held open for the test binary: a GNSS device must be a
-/// terminal, so the configs' `"/dev/null"` stands for it.
-fn tty() -> &'static str {
-    static TTY: OnceLock<String> = OnceLock::new();
-    TTY.get_or_init(|| {
-        let (master, slave) = common::pty_pair();
-        let name = serialport::SerialPort::name(&slave).unwrap();
-        Box::leak(Box::new((master, slave)));
-        name
-    })
-}
 
 fn check(text: &str, files: &[(&str, &str)]) -> (i32, String, String, std::path::PathBuf) {
-    let text = &text.replace("\"/dev/null\"", &format!("{:?}", tty()));
+    let text = &text.replace("\"/dev/null\"", &format!("{:?}", common::held_tty()));
     let dir = tempfile::tempdir().unwrap();
     for (name, body) in files {
         std::fs::write(dir.path().join(name), body).unwrap();

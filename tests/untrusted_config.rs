@@ -9,20 +9,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
-use std::sync::OnceLock;
 use std::time::{Duration, Instant};
-
-/// A pseudo-terminal's device name, held open for the whole test binary: the GNSS device of
-/// every config here (a serial device must be a terminal).
-fn tty() -> &'static str {
-    static TTY: OnceLock<String> = OnceLock::new();
-    TTY.get_or_init(|| {
-        let (master, slave) = common::pty_pair();
-        let name = serialport::SerialPort::name(&slave).unwrap();
-        Box::leak(Box::new((master, slave)));
-        name
-    })
-}
 
 /// A self-signed certificate and key valid from `from` to `to` days from now (`kind`: rsa or
 /// ec), made by Python's `cryptography` (tests/py/make_cert.py).
@@ -95,7 +82,7 @@ fn config(dir: &Path, name: &str, body: &str) -> PathBuf {
     let p = dir.join(name);
     let text = format!(
         "[gnss]\ndevice = \"{}\"\n[recorder]\ndir = \"rec\"\n{body}",
-        tty()
+        common::held_tty()
     );
     std::fs::write(&p, text).unwrap();
     p

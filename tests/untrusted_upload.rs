@@ -5,27 +5,15 @@
 //! without roadlog's SHA-256 metadata — count as uploaded, never as a second copy.
 
 mod common;
+use common::output_text as text;
+use common::s3::upload as upload_all;
 use common::s3::{self, SeaweedFs};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 fn upload(cfg: &Path, file: &Path) -> Output {
-    common::bin()
-        .arg("upload")
-        .arg(file)
-        .arg("--config")
-        .arg(cfg)
-        .output()
-        .unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
+    upload_all(cfg, &[file])
 }
 
 fn journal_of(file: &Path) -> PathBuf {

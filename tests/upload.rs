@@ -3,29 +3,11 @@
 //! key, once; a killed upload resumed; wrong credentials and a missing bucket keep the file.
 
 mod common;
+use common::s3::upload;
 use common::s3::{self, SeaweedFs};
-use common::{bin, mcaps};
+use common::{bin, mcaps, output_text as text};
 use std::path::{Path, PathBuf};
-use std::process::Output;
 use std::time::{Duration, Instant};
-
-fn upload(cfg: &Path, inputs: &[&Path]) -> Output {
-    bin()
-        .arg("upload")
-        .args(inputs)
-        .arg("--config")
-        .arg(cfg)
-        .output()
-        .unwrap()
-}
-
-fn text(o: &Output) -> String {
-    format!(
-        "{}{}",
-        String::from_utf8_lossy(&o.stdout),
-        String::from_utf8_lossy(&o.stderr)
-    )
-}
 
 fn sha256(p: &Path) -> String {
     roadlog::upload::transfer::sha256_file(p).unwrap()

@@ -262,17 +262,12 @@ impl Target {
             .file_name()
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_default();
-        let mut key = object_key(&self.prefix, &self.vehicle_id, &date, &name);
-        let k = parse_key(&key)?;
-        let h = head(&self.store, &k).await?;
-        if holds(&self.store, &k, &h, size, &sha).await? {
-            progress(size);
-            let d = self.derive(path, &key).await;
-            return self.finish(done(key, How::FoundInBucket), d).await;
-        }
-        if h.is_some() {
-            // Another file has the key: this one goes beside it, under its content's name.
-            key = content_key(&key, &sha);
+        // The object key, then (another file has it) the content-named key beside it: the
+        // first that holds these bytes means done; the first that is free is where it goes.
+        let first = object_key(&self.prefix, &self.vehicle_id, &date, &name);
+        let mut key = first.clone();
+        for candidate in [first.clone(), content_key(&first, &sha)] {
+            key = candidate;
             let k = parse_key(&key)?;
             let h = head(&self.store, &k).await?;
             if holds(&self.store, &k, &h, size, &sha).await? {
@@ -280,7 +275,10 @@ impl Target {
                 let d = self.derive(path, &key).await;
                 return self.finish(done(key, How::FoundInBucket), d).await;
             }
-            if h.is_some() {
+            if h.is_none() {
+                break;
+            }
+            if key != first {
                 anyhow::bail!(
                     "{}: two different objects want {key}; the local file is kept",
                     path.display()

@@ -115,6 +115,27 @@ pub fn python_check(file: &Path, extra: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
+/// A pseudo-terminal's device name, held open for the whole test binary: the GNSS device of
+/// configs that must pass the check that a serial device is a terminal.
+pub fn held_tty() -> &'static str {
+    static TTY: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+    TTY.get_or_init(|| {
+        let (master, slave) = pty_pair();
+        let name = serialport::SerialPort::name(&slave).unwrap_or_default();
+        Box::leak(Box::new((master, slave)));
+        name
+    })
+}
+
+/// The text a command printed, stdout then stderr.
+pub fn output_text(o: &Output) -> String {
+    format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    )
+}
+
 /// A pseudo-terminal pair. `TTYPort::pair()` opens the master without O_CLOEXEC; a spawned
 /// daemon would inherit it and keep the pty alive after the test closes its end, hiding an
 /// unplug — so both ends are marked close-on-exec.

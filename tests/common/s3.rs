@@ -246,6 +246,17 @@ impl Drop for Moto {
     }
 }
 
+/// `roadlog upload INPUTS --config CFG`.
+pub fn upload(cfg: &Path, inputs: &[&Path]) -> std::process::Output {
+    super::bin()
+        .arg("upload")
+        .args(inputs)
+        .arg("--config")
+        .arg(cfg)
+        .output()
+        .unwrap()
+}
+
 /// A credentials file and a config with `[recorder] dir = "rec"` and `[upload]` aimed at
 /// `endpoint` (extra `[upload]` lines appended); the config's path.
 pub fn upload_config(dir: &Path, endpoint: &str, extra: &str) -> PathBuf {

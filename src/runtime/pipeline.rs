@@ -242,8 +242,14 @@ impl Pipeline {
                 .map(|r| r.status(now).detail)
                 .unwrap_or_else(|| "not recording".into());
             let c = self.stream.counts();
+            let failed = self.stream.failed_components();
+            let failed = if failed.is_empty() {
+                String::new()
+            } else {
+                format!("FAILED: {} (see /roadlog/events); ", failed.join(", "))
+            };
             let status = format!(
-                "{} fixes, {} CAN frames; {file}",
+                "{failed}{} fixes, {} CAN frames; {file}",
                 c.gnss_fixes, c.can_frames
             );
             let _ = sd_notify::notify(&[sd_notify::NotifyState::Status(&status)]);

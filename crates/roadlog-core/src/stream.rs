@@ -411,6 +411,16 @@ impl Stream {
         }
     }
 
+    /// The components (from their own status inputs) whose last state is `failed`: a
+    /// background thread that stopped (the uploader), for systemd's `STATUS=`.
+    pub fn failed_components(&self) -> Vec<&str> {
+        self.device_statuses
+            .iter()
+            .filter(|(_, (_, s))| s.state == "failed")
+            .map(|(c, _)| c.as_str())
+            .collect()
+    }
+
     /// The status of every GNSS source (serial ones; the VBOX on CAN is counted with CAN)
     /// and of the CAN decoding.
     pub fn statuses(&self) -> Vec<Status> {
@@ -465,5 +475,32 @@ impl Stream {
             }
         }
         self.queue_statuses(t);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_component_whose_last_state_is_failed_is_named() {
+        let first = crate::time::ClockSample {
+            mono_ns: 1_000,
+            wall_ns: 1_700_000_000_000_000_000,
+        };
+        let mut s = Stream::new(first, StreamOptions::default());
+        let status = |state: &str| Input::Status {
+            t_mono_ns: 2_000,
+            status: Status {
+                component: "upload".into(),
+                state: state.into(),
+                counters: Default::default(),
+                detail: String::new(),
+            },
+        };
+        s.push(status("uploading"));
+        assert!(s.failed_components().is_empty());
+        s.push(status("failed"));
+        assert_eq!(s.failed_components(), ["upload"]);
     }
 }

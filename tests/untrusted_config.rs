@@ -36,7 +36,12 @@ fn cert(dir: &Path, name: &str, from: f64, to: f64, kind: &str) -> (PathBuf, Pat
 }
 
 fn check_config(cfg: &Path) -> (i32, String) {
-    let out = common::bin().arg("check-config").arg(cfg).output().unwrap();
+    // Under a 4 GiB address-space limit: `/dev/zero` as a certificate read without end.
+    let out = common::bin_within(4096)
+        .arg("check-config")
+        .arg(cfg)
+        .output()
+        .unwrap();
     let said = format!(
         "{}{}",
         String::from_utf8_lossy(&out.stdout),

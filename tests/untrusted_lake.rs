@@ -55,7 +55,7 @@ fn bad_lake_parts_are_skipped_named_and_change_no_figure() {
     assert_eq!(code, 0, "{err}");
     assert_eq!(clean["recordings"], 1, "{clean}");
     let cycle = |out: &str| {
-        common::bin()
+        common::bin_within(4096)
             .args(["cycle", "build", "--out"])
             .arg(t.path().join(out))
             .arg(&lake)

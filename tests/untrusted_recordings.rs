@@ -238,7 +238,7 @@ fn inspects_memory_does_not_grow_with_the_decompressed_messages() {
     assert_eq!(code, 0, "{err}");
     // One 60 MiB chunk decompressed, its compressed bytes and the statistics: not 24 M × 16 B.
     assert!(rss < 200 * 1024, "max RSS {rss} KiB");
-    let out = common::bin()
+    let out = common::bin_within(2048)
         .args(["inspect", "--json", f.to_str().unwrap()])
         .output()
         .unwrap();

@@ -8,19 +8,11 @@ mod common;
 use common::output_text as text;
 use common::s3::upload as upload_all;
 use common::s3::{self, SeaweedFs};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
-use std::time::{Duration, Instant};
 
 fn upload(cfg: &Path, file: &Path) -> Output {
     upload_all(cfg, &[file])
-}
-
-fn journal_of(file: &Path) -> PathBuf {
-    file.parent().unwrap().join(".upload").join(format!(
-        "{}.journal",
-        file.file_name().unwrap().to_string_lossy()
-    ))
 }
 
 /// The object key roadlog gives a recording of the fixed-time demo.
@@ -58,27 +50,8 @@ fn a_journal_the_server_refuses_starts_its_upload_over() {
     let big = s3::recordings(t.path())[0].clone();
     assert!(big.metadata().unwrap().len() > 5 << 20);
     let cfg = s3::upload_config(t.path(), &s.endpoint(), "max_kbps = 20000\n");
-    let journal = journal_of(&big);
     // Stop an upload once its journal holds the first acknowledged part…
-    let mut child = common::bin()
-        .arg("upload")
-        .arg(&big)
-        .arg("--config")
-        .arg(&cfg)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let t0 = Instant::now();
-    while std::fs::read_to_string(&journal).map_or(0, |j| j.lines().count()) < 2 {
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "no part acknowledged"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    child.kill().unwrap();
-    child.wait().unwrap();
+    let journal = s3::upload_killed_after_first_part(&cfg, &big);
     // …and give that part an ETag the server never issued.
     let j = std::fs::read_to_string(&journal).unwrap();
     let head = j.lines().next().unwrap();
@@ -103,7 +76,7 @@ fn a_huge_journal_line_is_no_journal_and_needs_no_memory() {
     let s = SeaweedFs::start(&t.path().join("s3"));
     let big = s3::recordings(t.path())[0].clone();
     let cfg = s3::upload_config(t.path(), &s.endpoint(), "");
-    let journal = journal_of(&big);
+    let journal = s3::journal_of(&big);
     std::fs::create_dir_all(journal.parent().unwrap()).unwrap();
     {
         use std::io::Write;

@@ -136,36 +136,8 @@ fn a_killed_multipart_upload_resumes_after_its_acknowledged_parts() {
     assert!(big.metadata().unwrap().len() > 5 << 20);
     // 20 Mbit/s: the second 5 MiB part waits about 2 s behind the first.
     let cfg = s3::upload_config(t.path(), &s.endpoint(), "max_kbps = 20000\n");
-    let journal = big.parent().unwrap().join(".upload").join(format!(
-        "{}.journal",
-        big.file_name().unwrap().to_string_lossy()
-    ));
-    let mut child = bin()
-        .arg("upload")
-        .arg(&big)
-        .arg("--config")
-        .arg(&cfg)
-        .stdout(std::process::Stdio::null())
-        .stderr(std::process::Stdio::null())
-        .spawn()
-        .unwrap();
-    let t0 = Instant::now();
-    // Kill it once the journal holds the first acknowledged part.
-    loop {
-        let lines = std::fs::read_to_string(&journal)
-            .map(|j| j.lines().count())
-            .unwrap_or(0);
-        if lines >= 2 {
-            break;
-        }
-        assert!(
-            t0.elapsed() < Duration::from_secs(60),
-            "no part acknowledged"
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    child.kill().unwrap();
-    child.wait().unwrap();
+    // Killed once the journal holds the first acknowledged part.
+    let journal = s3::upload_killed_after_first_part(&cfg, &big);
     let (objs, open) = s.objects("study/");
     assert!(objs.is_empty(), "{objs:?}");
     assert_eq!(open, 1, "the killed upload is still open on the server");

@@ -257,6 +257,40 @@ pub fn upload(cfg: &Path, inputs: &[&Path]) -> std::process::Output {
         .unwrap()
 }
 
+/// The multipart journal the uploader keeps for `file`.
+pub fn journal_of(file: &Path) -> PathBuf {
+    file.parent().unwrap().join(".upload").join(format!(
+        "{}.journal",
+        file.file_name().unwrap().to_string_lossy()
+    ))
+}
+
+/// Start `roadlog upload FILE --config CFG` and kill it once the journal holds the first
+/// acknowledged part (within 60 s); the journal's path.
+pub fn upload_killed_after_first_part(cfg: &Path, file: &Path) -> PathBuf {
+    let journal = journal_of(file);
+    let mut child = super::bin()
+        .arg("upload")
+        .arg(file)
+        .arg("--config")
+        .arg(cfg)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let t0 = std::time::Instant::now();
+    while std::fs::read_to_string(&journal).map_or(0, |j| j.lines().count()) < 2 {
+        assert!(
+            t0.elapsed() < std::time::Duration::from_secs(60),
+            "no part acknowledged"
+        );
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    journal
+}
+
 /// A credentials file and a config with `[recorder] dir = "rec"` and `[upload]` aimed at
 /// `endpoint` (extra `[upload]` lines appended); the config's path.
 pub fn upload_config(dir: &Path, endpoint: &str, extra: &str) -> PathBuf {

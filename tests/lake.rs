@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{bin, mcaps, roadlog_ok};
+use common::{bin, mcaps, recording_id, roadlog_ok};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -250,9 +250,10 @@ fn a_fleet_lake_equals_analyze_and_duckdb_and_spark_give_the_fleet_summary() {
     assert_eq!(counts.len(), files.len(), "one recordings row per file");
     for (vehicle, f) in &files {
         let stem = f.file_stem().unwrap().to_str().unwrap();
+        let id = recording_id(f);
         let row = counts
             .iter()
-            .find(|r| r["vehicle"] == *vehicle && r["recording"] == stem)
+            .find(|r| r["vehicle"] == *vehicle && r["recording_id"] == id)
             .unwrap_or_else(|| panic!("{vehicle}/{stem} not in the lake"));
         let r: Value = serde_json::from_slice(
             &roadlog_ok([Path::new("analyze"), f, Path::new("--json")]).stdout,
@@ -436,7 +437,7 @@ fn reindexing_replaces_rows_and_an_interrupted_index_leaves_no_partial_rows() {
         .path();
     let orphan = day.join("demo-s0009-001.parquet");
     let sql = format!(
-        "import duckdb; duckdb.sql(\"COPY (SELECT * REPLACE ('demo-s0009-001' AS recording) FROM read_parquet('{}')) TO '{}' (FORMAT parquet)\")",
+        "import duckdb; duckdb.sql(\"COPY (SELECT * REPLACE ('demo-s0009-001' AS recording_id) FROM read_parquet('{}')) TO '{}' (FORMAT parquet)\")",
         first.display(),
         orphan.display()
     );

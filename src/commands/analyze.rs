@@ -16,8 +16,10 @@ use std::path::{Path, PathBuf};
 
 #[derive(Debug, clap::Args)]
 pub struct AnalyzeArgs {
-    /// Recorded MCAP files (one session, any order), or objects `s3://BUCKET/KEY.mcap`
-    /// (read by ranged requests, the summary first, never downloaded whole).
+    /// Recorded MCAP files or folders of them (any recordings, any order: each recording is
+    /// analysed as a stream of its own and the results combine), or objects
+    /// `s3://BUCKET/KEY.mcap` (read by ranged requests, the summary first, never downloaded
+    /// whole).
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
     #[command(flatten)]
@@ -243,7 +245,8 @@ fn print_dyno(rep: &Report) {
     }
 }
 
-pub fn run(a: AnalyzeArgs) -> anyhow::Result<u8> {
+pub fn run(mut a: AnalyzeArgs) -> anyhow::Result<u8> {
+    a.files = crate::offline::recordings::expand_folders(&a.files)?;
     if a.files
         .iter()
         .any(|f| crate::storage::read::source::is_remote(f))

@@ -2,9 +2,9 @@
 //! representative drive cycle from many recordings (see `core::analysis::cycle_build`), and
 //! the statistics of any cycle.
 //!
-//! Recordings are grouped into sessions (the recorder's `session` metadata in one folder;
-//! a file without it is a session of its own), each session is analysed as `analyze` does
-//! (so micro-trips that cross a file boundary stay whole), and the drive-cycle micro-trips
+//! Files (or folders of them) are grouped into recordings by their identity
+//! (`offline::recordings`), each recording is analysed as `analyze` does (so micro-trips
+//! that cross a file boundary stay whole), and the drive-cycle micro-trips
 //! (coast-down manoeuvres left out) are offered to the search with their 1 Hz speed.
 
 use super::SetupArgs;
@@ -16,7 +16,7 @@ use crate::offline::cycle_stats::{MICROTRIP_COLUMNS, comparison, stat_rows};
 use crate::offline::format::write;
 use crate::offline::session::{Collect, analyze_files_with, warn_skipped};
 use crate::offline::tables::{Table, csv_field};
-use crate::offline::trace::{cycle_speeds, sessions, trips_of};
+use crate::offline::trace::{cycle_speeds, trips_of};
 use anyhow::{Context, bail};
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
@@ -39,7 +39,8 @@ pub enum CycleCmd {
 
 #[derive(Debug, clap::Args)]
 pub struct BuildArgs {
-    /// Recorded MCAP files (any number of sessions and vehicles), or one lake (a folder
+    /// Recorded MCAP files or folders of them (any number of recordings and vehicles), or
+    /// one lake (a folder with `derived/`
     /// or `s3://BUCKET/PREFIX`, with or without `/derived`): its `microtrips` and
     /// `trace_1hz` tables.
     #[arg(required = true)]
@@ -131,9 +132,10 @@ fn lake_trips(a: &BuildArgs, lake: &str) -> anyhow::Result<(Vec<Trip>, usize, Ve
     rt.block_on(crate::lake::trips::lake_trips(&place, &f))
 }
 
-fn build(a: BuildArgs) -> anyhow::Result<u8> {
+fn build(mut a: BuildArgs) -> anyhow::Result<u8> {
     let lake = lake_input(&a.files);
     if lake.is_none() {
+        a.files = crate::offline::recordings::expand_folders(&a.files)?;
         anyhow::ensure!(
             a.lake.vehicles.is_empty() && a.lake.from.is_none() && a.lake.to.is_none(),
             "--vehicles, --from and --to choose from a lake; give one lake (a folder with derived/ or s3://…) instead of files"
@@ -163,7 +165,12 @@ fn build(a: BuildArgs) -> anyhow::Result<u8> {
             (t, !skipped.is_empty(), n)
         }
         None => {
-            let groups = sessions(&a.files);
+            let grouped = crate::offline::recordings::group(&a.files)?;
+            for n in &grouped.notes {
+                eprintln!("roadlog: warning: {n}");
+            }
+            let groups: Vec<Vec<PathBuf>> =
+                grouped.recordings.into_iter().map(|r| r.files).collect();
             let (t, lossy) = offered_trips(&a, &groups)?;
             (t, lossy, groups.len())
         }

@@ -26,7 +26,7 @@ pub enum ExportFormat {
 
 #[derive(Debug, clap::Args)]
 pub struct ExportArgs {
-    /// Recorded MCAP files (one session, any order).
+    /// Recorded MCAP files or folders of them (`.vbo`: one recording's files, any order).
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
     /// What to write.
@@ -37,7 +37,8 @@ pub struct ExportArgs {
     pub out: PathBuf,
 }
 
-pub fn run(a: ExportArgs) -> anyhow::Result<u8> {
+pub fn run(mut a: ExportArgs) -> anyhow::Result<u8> {
+    a.files = crate::offline::recordings::expand_folders(&a.files)?;
     if let ExportFormat::CycleCsv | ExportFormat::FastsimCsv = a.format {
         let (text, n, lossy) = match a.format {
             ExportFormat::FastsimCsv => crate::offline::trace::fastsim_csv(&a.files)?,
@@ -47,6 +48,20 @@ pub fn run(a: ExportArgs) -> anyhow::Result<u8> {
             .with_context(|| format!("{}: cannot write", a.out.display()))?;
         println!("wrote a {n} s drive cycle (1 Hz) to {}", a.out.display());
         return Ok(if lossy { super::EXIT_LOSSY } else { 0 });
+    }
+    // A .vbo file is one recording: its files in recording order.
+    let grouped = crate::offline::recordings::group(&a.files)?;
+    if let [one] = &grouped.recordings[..] {
+        a.files = one.files.clone();
+    } else {
+        anyhow::bail!(
+            "the files are {} recordings ({}); a .vbo file holds one: export each recording's files on their own",
+            grouped.recordings.len(),
+            grouped.recordings.iter().map(|r| r.id.as_str()).collect::<Vec<_>>().join(", ")
+        );
+    }
+    for n in &grouped.notes {
+        eprintln!("roadlog: warning: {n}");
     }
     let mut replay = Replay::open(&a.files)?;
     let mut fixes = vec![];

@@ -486,7 +486,7 @@ pub fn run(a: ImportArgs) -> anyhow::Result<u8> {
     };
     let mut rc = RecorderConfig::new(out_dir);
     rc.single_file = Some(a.out.clone());
-    let meta = crate::offline::write::import_metadata("import", &a.files);
+    let meta = crate::offline::write::import_metadata("import", &a.files)?;
     let (mut rec, _) = Recorder::start(rc, meta)?;
     let mut heads: Vec<Option<Envelope>> = vec![];
     for s in &mut streams {

@@ -1,6 +1,8 @@
 //! `roadlog index RECORDINGS... --out DIR|s3://BUCKET/PREFIX`: the lake's derived tables of
 //! existing recordings (local files or folders, or `s3://…/raw/…` objects), every core at
-//! work: each worker analyses one recording at a time and puts its parts.
+//! work. Objects are first copied to temporary files; the files are then grouped into
+//! recordings by their identity (`offline::recordings`), and each worker analyses one
+//! recording (all its files, as one stream) at a time and puts its parts.
 
 use crate::lake::index::{Indexed, parts, put_parts, recording_of, sweep_staging};
 use crate::lake::store::{Place, S3Args, is_url, open};
@@ -121,15 +123,13 @@ async fn fetch_to(place: &Place, key: &object_store::path::Path, to: &Path) -> a
     Ok(())
 }
 
-/// Index one input: analyse, encode, put.
-fn index_one(
+/// An input as a local file: itself, or a temporary copy of the object (removed on drop),
+/// with how it is shown (its path, or its object key).
+fn local_copy(
     rt: &tokio::runtime::Handle,
-    lake: &Place,
     input: &Input,
-    a: &IndexArgs,
-    cycle: &crate::core::analysis::cycle_build::CycleConfig,
-) -> anyhow::Result<Indexed> {
-    let (_temp, path, shown) = match input {
+) -> anyhow::Result<(Option<TempFile>, PathBuf, String)> {
+    Ok(match input {
         Input::File(p) => (None, p.clone(), p.display().to_string()),
         Input::Object(place, key) => {
             let name = format!(
@@ -142,11 +142,51 @@ fn index_one(
             let path = tmp.0.clone();
             (Some(tmp), path, key.to_string())
         }
-    };
-    let rec = recording_of(&path, &shown, a.vehicle.as_deref())?;
-    let (objects, done) = parts(&path, &rec, cycle).with_context(|| shown.clone())?;
+    })
+}
+
+/// Index one recording (its files in recording order, each with how it is shown): analyse,
+/// encode, put.
+fn index_one(
+    rt: &tokio::runtime::Handle,
+    lake: &Place,
+    files: &[(PathBuf, String)],
+    a: &IndexArgs,
+    cycle: &crate::core::analysis::cycle_build::CycleConfig,
+) -> anyhow::Result<Indexed> {
+    let rec = recording_of(files, a.vehicle.as_deref())?;
+    let paths: Vec<PathBuf> = files.iter().map(|(p, _)| p.clone()).collect();
+    let shown = files.first().map_or_else(String::new, |f| f.1.clone());
+    let (objects, done) = parts(&paths, &rec, cycle).with_context(|| shown.clone())?;
     rt.block_on(put_parts(lake, objects))?;
     Ok(done)
+}
+
+/// Run `f` on every item with `jobs` worker threads; the results in the items' order.
+fn on_workers<T: Sync, R: Send>(
+    items: &[T],
+    jobs: usize,
+    f: impl Fn(&T) -> R + Sync,
+) -> Vec<R> {
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let results: Mutex<Vec<(usize, R)>> = Mutex::new(vec![]);
+    std::thread::scope(|s| {
+        for _ in 0..jobs.clamp(1, items.len().max(1)) {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(item) = items.get(i) else { break };
+                    let r = f(item);
+                    if let Ok(mut v) = results.lock() {
+                        v.push((i, r));
+                    }
+                }
+            });
+        }
+    });
+    let mut results = results.into_inner().unwrap_or_default();
+    results.sort_by_key(|r| r.0);
+    results.into_iter().map(|(_, r)| r).collect()
 }
 
 pub fn run(a: IndexArgs) -> anyhow::Result<u8> {
@@ -163,35 +203,46 @@ pub fn run(a: IndexArgs) -> anyhow::Result<u8> {
     let cycle = crate::core::analysis::cycle_build::CycleConfig::default();
     let jobs = a
         .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()))
-        .clamp(1, todo.len());
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let results: Mutex<Vec<(usize, anyhow::Result<Indexed>)>> = Mutex::new(vec![]);
-    std::thread::scope(|s| {
-        for _ in 0..jobs {
-            s.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    let Some(input) = todo.get(i) else { break };
-                    let r = index_one(rt.handle(), &lake, input, &a, &cycle);
-                    if let Ok(mut v) = results.lock() {
-                        v.push((i, r));
-                    }
-                }
-            });
-        }
-    });
-    let mut results = results.into_inner().unwrap_or_default();
-    results.sort_by_key(|r| r.0);
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
     let (mut done, mut failed, mut lossy) = (vec![], 0, false);
-    for (_, r) in results {
+    // Every input as a local file (objects fetched), then the recordings among them.
+    let mut copies = vec![];
+    for r in on_workers(&todo, jobs, |i| local_copy(rt.handle(), i)) {
+        match r {
+            Ok(c) => copies.push(c),
+            Err(e) => {
+                failed += 1;
+                eprintln!("roadlog: error: {e:#}");
+            }
+        }
+    }
+    let paths: Vec<PathBuf> = copies.iter().map(|c| c.1.clone()).collect();
+    let grouped = crate::offline::recordings::group(&paths)?;
+    for n in &grouped.notes {
+        eprintln!("roadlog: warning: {n}");
+    }
+    let shown_of = |p: &PathBuf| {
+        copies
+            .iter()
+            .find(|c| &c.1 == p)
+            .map_or_else(|| p.display().to_string(), |c| c.2.clone())
+    };
+    let recordings: Vec<Vec<(PathBuf, String)>> = grouped
+        .recordings
+        .iter()
+        .map(|r| r.files.iter().map(|f| (f.clone(), shown_of(f))).collect())
+        .collect();
+    let results = on_workers(&recordings, jobs, |files| {
+        index_one(rt.handle(), &lake, files, &a, &cycle)
+    });
+    for r in results {
         match r {
             Ok(d) => {
                 lossy |= !d.problems.is_empty();
                 for p in &d.problems {
                     eprintln!(
                         "roadlog: warning: {}: {p}; indexed what could be read",
-                        d.recording
+                        d.recording_id
                     );
                 }
                 done.push(d);
@@ -208,8 +259,9 @@ pub fn run(a: IndexArgs) -> anyhow::Result<u8> {
         for d in &done {
             let rows: Vec<String> = d.rows.iter().map(|(t, n)| format!("{t} {n}")).collect();
             println!(
-                "indexed {} (vehicle={}, date={}): {}; {} bytes",
-                d.recording,
+                "indexed {} ({}; vehicle={}, date={}): {}; {} bytes",
+                d.recording_id,
+                d.files.join(" "),
                 d.vehicle,
                 d.date,
                 rows.join(", "),

@@ -171,7 +171,13 @@ fn start_recorder(cfg: &Config, config: &Path) -> anyhow::Result<Option<Recorder
     rc.max_file_duration_ns = r.max_file_minutes.map(|m| (m * 60e9) as u64);
     rc.uploading = cfg.upload.is_some();
     let text = crate::config::read_config_text(config).unwrap_or_default();
-    let meta = session_metadata(&text, &cfg.analysis_setup(), true, "run");
+    let meta = session_metadata(
+        &text,
+        &cfg.analysis_setup(),
+        true,
+        "run",
+        crate::os::new_recording_id(),
+    );
     Ok(Some(Recorder::start(rc, meta)?.0))
 }
 

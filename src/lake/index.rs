@@ -1,28 +1,31 @@
-//! Indexing recordings into the lake: each MCAP file is analysed on its own (the same
-//! analyses as `analyze`), its tables are encoded and put under
-//! `PREFIX/derived/<table>/vehicle=ID/date=YYYY-MM-DD/<recording>.parquet`.
+//! Indexing recordings into the lake: the files of each recording (one session, told apart
+//! by its identity, `storage::identity`) are analysed as one stream (the same analyses as
+//! `analyze`), its tables are encoded and put under
+//! `PREFIX/derived/<table>/vehicle=ID/date=YYYY-MM-DD/<recording_id>.parquet`. A micro-trip
+//! that spans a file rotation is one row, as in `analyze` of the whole session.
 //!
-//! **No duplicates, no partial rows.** A part's key is made from the recording alone, so
-//! re-indexing replaces it. Each part is put whole (an S3 PUT is atomic; the local store
+//! **No duplicates, no partial rows.** A part's key is made from the recording's identity
+//! alone, so re-indexing replaces it (with every file of the recording known so far) and two
+//! recordings never share a key, whatever their files are called. Each part is put whole (an S3 PUT is atomic; the local store
 //! writes a staging file and renames it), and the `recordings` part goes last: a recording
 //! with a `recordings` row has all its parts. Staging files an interrupted local run left
 //! behind are removed before the next run writes.
 
 use super::store::Place;
-use super::tables::{Recording, TABLES, tables};
+use super::tables::{Recording, RecordingFile, TABLES, tables};
 use crate::core::analysis::cycle_build::CycleConfig;
 use crate::offline::session::{Collect, analyze_files_with};
 use crate::storage::metadata;
 use crate::storage::read::read_metadata;
 use anyhow::Context;
 use object_store::ObjectStoreExt;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 /// The object key of a recording's part of `table` (under the lake's prefix).
 pub fn part_key(table: &str, rec: &Recording) -> String {
     format!(
         "derived/{table}/vehicle={}/date={}/{}.parquet",
-        rec.vehicle, rec.date, rec.recording
+        rec.vehicle, rec.date, rec.recording_id
     )
 }
 
@@ -36,23 +39,13 @@ pub fn partition_of(path: &str, name: &str) -> Option<String> {
 
 /// The vehicle of a recording: `--vehicle`, its raw key's `vehicle=`, the recorded config's
 /// `[upload]` or `[mqtt]` `vehicle_id`, its host name, else `unknown`.
-fn vehicle_of(path: &Path, shown: &str, m: &std::collections::BTreeMap<String, String>) -> String {
+fn vehicle_of(shown: &str, m: &std::collections::BTreeMap<String, String>) -> String {
     if let Some(v) = partition_of(shown, "vehicle") {
         return v;
     }
-    let from_config = m
-        .get(metadata::CONFIG)
-        .and_then(|t| t.parse::<toml::Table>().ok())
-        .and_then(|t| {
-            ["upload", "mqtt"]
-                .iter()
-                .find_map(|s| t.get(*s)?.get("vehicle_id")?.as_str().map(str::to_string))
-        });
-    let v = from_config
-        .or_else(|| m.get(metadata::HOST).cloned())
-        .unwrap_or_else(|| "unknown".into());
-    let _ = path;
-    safe_name(&v)
+    safe_name(
+        &crate::offline::recordings::vehicle_named(m).unwrap_or_else(|| "unknown".into()),
+    )
 }
 
 /// A partition value that is safe in a key and a hive path (no `/`, `=`, spaces).
@@ -70,36 +63,51 @@ pub fn safe_name(s: &str) -> String {
     if v.is_empty() { "unknown".into() } else { v }
 }
 
-/// What identifies `path` in the lake (`shown`: its raw object key, when it came from one).
-pub fn recording_of(path: &Path, shown: &str, vehicle: Option<&str>) -> anyhow::Result<Recording> {
+/// What identifies the recording of `files` (in recording order, each with how it is
+/// shown: its raw object key when it came from one) in the lake.
+pub fn recording_of(files: &[(PathBuf, String)], vehicle: Option<&str>) -> anyhow::Result<Recording> {
+    let Some((path, shown)) = files.first() else {
+        anyhow::bail!("a recording without files");
+    };
     let m = read_metadata(path).unwrap_or_default();
-    let name = Path::new(shown)
-        .file_name()
-        .or_else(|| path.file_name())
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "recording.mcap".into());
-    let stem = name.strip_suffix(".mcap").unwrap_or(&name).to_string();
+    let (who, _) = crate::storage::identity::of_file(path, &m)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
     let num = |k: &str| m.get(k).and_then(|v| v.parse::<i64>().ok());
-    Ok(Recording {
-        vehicle: vehicle.map_or_else(|| vehicle_of(path, shown, &m), safe_name),
+    let mut out = Recording {
+        vehicle: vehicle.map_or_else(|| vehicle_of(shown, &m), safe_name),
         date: partition_of(shown, "date")
             .unwrap_or_else(|| crate::upload::key::recording_date(path)),
-        recording: safe_name(&stem),
-        file_name: name,
+        recording_id: who.id,
+        files: vec![],
         session: num(metadata::SESSION),
-        split: num(metadata::SPLIT),
         host: m.get(metadata::HOST).cloned(),
         software: m.get(metadata::SOFTWARE).cloned(),
-        sha256: crate::upload::transfer::sha256_file(path)
-            .with_context(|| format!("{}: cannot read", path.display()))?,
-        bytes: std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
-    })
+    };
+    for (path, shown) in files {
+        let split = read_metadata(path)
+            .and_then(|m| m.get(metadata::SPLIT).and_then(|v| v.parse::<i64>().ok()));
+        let name = Path::new(shown)
+            .file_name()
+            .or_else(|| path.file_name())
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "recording.mcap".into());
+        out.files.push(RecordingFile {
+            file_name: name,
+            split,
+            sha256: crate::upload::transfer::sha256_file(path)
+                .with_context(|| format!("{}: cannot read", path.display()))?,
+            bytes: std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
+        });
+    }
+    Ok(out)
 }
 
 /// What indexing one recording wrote.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Indexed {
-    pub recording: String,
+    pub recording_id: String,
+    /// Its files' names, in recording order.
+    pub files: Vec<String>,
     pub vehicle: String,
     pub date: String,
     /// Rows per table.
@@ -112,14 +120,14 @@ pub struct Indexed {
 /// One encoded part: its key and its Parquet bytes.
 pub type Part = (String, Vec<u8>);
 
-/// The encoded parts of one recording in [`TABLES`] order.
+/// The encoded parts of one recording (its files in recording order) in [`TABLES`] order.
 pub fn parts(
-    path: &Path,
+    files: &[PathBuf],
     rec: &Recording,
     cycle: &CycleConfig,
 ) -> anyhow::Result<(Vec<Part>, Indexed)> {
     let a = analyze_files_with(
-        &[path.to_path_buf()],
+        files,
         None,
         &Collect {
             traces: true,
@@ -138,7 +146,8 @@ pub fn parts(
     }
     let problems = a.unfinished.iter().map(|(_, p)| p.clone()).collect();
     let done = Indexed {
-        recording: rec.recording.clone(),
+        recording_id: rec.recording_id.clone(),
+        files: rec.files.iter().map(|f| f.file_name.clone()).collect(),
         vehicle: rec.vehicle.clone(),
         date: rec.date.clone(),
         rows,
@@ -184,7 +193,9 @@ pub fn sweep_staging(dir: &Path) -> usize {
     removed
 }
 
-/// The upload's hook: the parts of a verified file, named by its object key.
+/// The upload's hook: the parts of the recording a verified file belongs to, from every
+/// finished file of that recording still in the file's folder (so they are replaced, whole,
+/// as each split is uploaded). The part's day is the recording's first file's.
 struct LakeDerive;
 
 impl crate::upload::transfer::Derive for LakeDerive {
@@ -194,9 +205,51 @@ impl crate::upload::transfer::Derive for LakeDerive {
         key: &str,
         vehicle: &str,
     ) -> anyhow::Result<Vec<(String, Vec<u8>)>> {
-        let rec = recording_of(path, key, Some(vehicle))?;
-        Ok(parts(path, &rec, &CycleConfig::default())?.0)
+        let files = same_recording(path)?;
+        let shown: Vec<(PathBuf, String)> = files
+            .iter()
+            .map(|f| {
+                let k = if f == path {
+                    key.to_string()
+                } else {
+                    f.display().to_string()
+                };
+                (f.clone(), k)
+            })
+            .collect();
+        let mut rec = recording_of(&shown, Some(vehicle))?;
+        if let Some(first) = files.first() {
+            rec.date = crate::upload::key::recording_date(first);
+        }
+        Ok(parts(&files, &rec, &CycleConfig::default())?.0)
     }
+}
+
+/// The finished files (`*.mcap`) in `path`'s folder of the recording `path` belongs to, in
+/// recording order (`path` itself included).
+fn same_recording(path: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    let mut candidates = vec![path.to_path_buf()];
+    if let Ok(rd) = std::fs::read_dir(dir) {
+        for e in rd.flatten() {
+            let p = e.path();
+            if p != path
+                && p.extension().is_some_and(|x| x == "mcap")
+                && e.file_type().is_ok_and(|t| t.is_file())
+            {
+                candidates.push(p);
+            }
+        }
+    }
+    let grouped = crate::offline::recordings::group(&candidates)?;
+    Ok(grouped
+        .recordings
+        .into_iter()
+        .find(|r| r.files.iter().any(|f| f == path))
+        .map_or_else(|| vec![path.to_path_buf()], |r| r.files))
 }
 
 /// The hook an `[upload]` section asks for (`derived_tables`, on by default).

@@ -3,11 +3,11 @@
 //! 300-digit hours figure, a fourth recording made of string columns, eight vehicles out of
 //! `vehicle=` and `date=2026-13-45`, or made 19 km vanish by naming another recording.
 //!
-//! * **The key**: `…derived/<table>/vehicle=<V>/date=<D>/<recording>.parquet`, in that
+//! * **The key**: `…derived/<table>/vehicle=<V>/date=<D>/<recording_id>.parquet`, in that
 //!   order, `V` a plain name and `D` a real day.
 //! * **The schema**: every column the table defines has, when present, the type roadlog
-//!   writes (`recording` must be there).
-//! * **The rows**: `recording` is the key's name in every row; numbers are finite and within
+//!   writes (`recording_id` must be there).
+//! * **The rows**: `recording_id` is the key's name in every row; numbers are finite and within
 //!   ±10¹² (durations and distances not negative).
 //!
 //! A part that fails is skipped whole, named in one line and counted ([`Skipped`]); the
@@ -86,8 +86,11 @@ pub fn check_schema(table: &str, schema: &SchemaRef) -> Result<(), String> {
     let Some(want) = expected(table) else {
         return Ok(());
     };
-    if schema.field_with_name("recording").is_err() {
-        return Err("it has no `recording` column".into());
+    if schema.field_with_name("recording_id").is_err() {
+        return Err(
+            "it has no `recording_id` column (a part of schema 1, one per file, from a roadlog before recording ids): run `roadlog index` over the recordings again"
+                .into(),
+        );
     }
     for f in schema.fields() {
         if let Some(t) = want.get(f.name())
@@ -105,9 +108,9 @@ pub fn check_schema(table: &str, schema: &SchemaRef) -> Result<(), String> {
 
 /// Whether every row of `batch` belongs to `recording` and holds plausible numbers.
 pub fn check_rows(batch: &RecordBatch, recording: &str) -> Result<(), String> {
-    if let Some(c) = batch.column_by_name("recording") {
+    if let Some(c) = batch.column_by_name("recording_id") {
         let Some(a) = c.as_any().downcast_ref::<StringArray>() else {
-            return Err("its `recording` column is not text".into());
+            return Err("its `recording_id` column is not text".into());
         };
         if let Some(i) = (0..a.len()).find(|&i| !a.is_valid(i) || a.value(i) != recording) {
             let got = if a.is_valid(i) { a.value(i) } else { "null" };

@@ -164,7 +164,7 @@ impl Totals {
     pub fn recordings(&mut self, p: &Part) {
         for r in p.reads() {
             let (rec, km, dur) = (
-                r.str("recording"),
+                r.str("recording_id"),
                 r.f64("distance_km"),
                 r.f64("duration_s"),
             );
@@ -189,7 +189,7 @@ impl Totals {
     pub fn microtrips(&mut self, p: &Part) {
         for r in p.reads() {
             let (rec, cd, class, dur) = (
-                r.str("recording"),
+                r.str("recording_id"),
                 r.bool("coastdown"),
                 r.str("class"),
                 r.f64("duration_s"),
@@ -209,7 +209,7 @@ impl Totals {
 
     pub fn power(&mut self, p: &Part) {
         for r in p.reads() {
-            let rec = r.str("recording");
+            let rec = r.str("recording_id");
             let (dur, rms, rmsp) = (
                 r.f64("duration_s"),
                 r.f64("rms_kw"),
@@ -250,7 +250,7 @@ impl Totals {
 
     pub fn coastdown_sets(&mut self, p: &Part) {
         for r in p.reads() {
-            let rec = r.str("recording");
+            let rec = r.str("recording_id");
             let acc = r.bool("accepted");
             let (crr, crr_ci, cd, cd_ci) = (
                 r.f64("crr"),

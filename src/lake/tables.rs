@@ -1,6 +1,7 @@
 //! The derived tables of one recording, from its analysis: `recordings` (one row),
 //! `microtrips`, `trace_1hz`, `coastdown_runs`, `coastdown_sets` (one row), `power` (one
-//! row) and `dyno` (curve bins). Every row carries `schema_version` and `recording`; the
+//! row) and `dyno` (curve bins). A recording is all the files of one session, analysed as
+//! one stream (`storage::identity`). Every row carries `schema_version` and `recording_id`; the
 //! vehicle and the day are the hive partition of the object's key, not columns (Athena and
 //! Spark refuse a column that is also a partition).
 
@@ -10,8 +11,10 @@ use crate::offline::session::Analysis;
 use crate::offline::trace::schedule;
 use arrow::array::RecordBatch;
 
-/// Version of the tables' columns; a reader takes older files (missing columns read null).
-pub const SCHEMA_VERSION: i32 = 1;
+/// Version of the tables' columns. 2: parts are per recording (all its files) and keyed by
+/// `recording_id`; parts of version 1 (per file, keyed by the file's stem) are refused by
+/// `part_check` with a line that says to index again.
+pub const SCHEMA_VERSION: i32 = 2;
 
 /// The tables, in the order they are written: `recordings` last, so a recording whose
 /// `recordings` row is in the lake has every other table there too.
@@ -25,19 +28,26 @@ pub const TABLES: [&str; 7] = [
     "recordings",
 ];
 
-/// What identifies a recording in the lake and what the file says about itself.
+/// What identifies a recording in the lake and what its files say about themselves.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Recording {
     pub vehicle: String,
-    /// UTC day of the first message, `YYYY-MM-DD` (as the raw object's key).
+    /// UTC day of the first file's first message, `YYYY-MM-DD` (as its raw object's key).
     pub date: String,
-    /// The file's stem: the object name of every table's part.
-    pub recording: String,
-    pub file_name: String,
+    /// The recording's identity: the object name of every table's part.
+    pub recording_id: String,
+    /// Its files in recording order.
+    pub files: Vec<RecordingFile>,
     pub session: Option<i64>,
-    pub split: Option<i64>,
     pub host: Option<String>,
     pub software: Option<String>,
+}
+
+/// One file of a recording.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RecordingFile {
+    pub file_name: String,
+    pub split: Option<i64>,
     pub sha256: String,
     pub bytes: u64,
 }
@@ -56,8 +66,8 @@ pub fn safd_columns() -> Vec<String> {
 fn head(c: &mut Columns, rows: usize, rec: &Recording) {
     c.i32("schema_version", std::iter::repeat_n(SCHEMA_VERSION, rows));
     c.str(
-        "recording",
-        std::iter::repeat_n(Some(rec.recording.clone()), rows),
+        "recording_id",
+        std::iter::repeat_n(Some(rec.recording_id.clone()), rows),
     );
 }
 
@@ -100,11 +110,10 @@ pub fn empty_tables() -> anyhow::Result<Vec<(&'static str, arrow::datatypes::Sch
 }
 
 /// The 1 Hz speeds of a micro-trip as the cycle search takes them.
-fn trip_speeds(a: &Analysis, start_s: f64, duration_s: f64) -> Vec<f64> {
+fn trip_speeds(a: &Analysis, t: &crate::core::analysis::cycle::MicroTrip) -> Vec<f64> {
     schedule(
-        a.trace_1hz
+        a.trip_seconds(t.index, t.start_s, t.duration_s)
             .iter()
-            .filter(|(s, _)| (*s as f64) >= start_s && (*s as f64) < start_s + duration_s)
             .map(|&(_, v)| v),
     )
 }
@@ -121,7 +130,7 @@ fn microtrips(
         .map_or(&[], |d| &d.microtrips[..]);
     let safd: Vec<Vec<f64>> = m
         .iter()
-        .map(|t| Sums::of(&trip_speeds(a, t.start_s, t.duration_s)).safd)
+        .map(|t| Sums::of(&trip_speeds(a, t)).safd)
         .collect();
     let mut c = Columns::default();
     head(&mut c, m.len(), rec);
@@ -151,7 +160,8 @@ fn microtrips(
     c.batch()
 }
 
-/// The micro-trip a second belongs to (by start and duration).
+/// The micro-trip a second belongs to (by start and duration; one recording's seconds do
+/// not overlap).
 fn trip_at(a: &Analysis, s: i64) -> Option<i64> {
     let dc = a.report.drive_cycle.as_ref()?;
     dc.microtrips
@@ -301,14 +311,22 @@ fn recording(a: &Analysis, rec: &Recording) -> anyhow::Result<RecordBatch> {
     let trips = dc.map_or(0, |d| d.microtrips.iter().filter(|m| !m.coastdown).count());
     let mut c = Columns::default();
     head(&mut c, 1, rec);
-    c.str("file_name", [Some(rec.file_name.clone())])
+    let first_file = rec.files.first();
+    let joined = |f: fn(&super::tables::RecordingFile) -> String| {
+        rec.files.iter().map(f).collect::<Vec<_>>().join(" ")
+    };
+    c.str("file_name", [first_file.map(|f| f.file_name.clone())])
+        .i64("files", [Some(rec.files.len() as i64)])
+        .str("file_names", [Some(joined(|f| f.file_name.clone()))])
         .i64("session", [rec.session])
-        .i64("split", [rec.split])
+        .i64("split", [first_file.and_then(|f| f.split)])
+        .i64("last_split", [rec.files.last().and_then(|f| f.split)])
         .str("host", [rec.host.clone()])
         .str("software", [rec.software.clone()])
         .str("indexed_by", [Some(format!("roadlog {}", crate::VERSION))])
-        .str("sha256", [Some(rec.sha256.clone())])
-        .i64("bytes", [Some(rec.bytes as i64)])
+        .str("sha256", [first_file.map(|f| f.sha256.clone())])
+        .str("file_sha256s", [Some(joined(|f| f.sha256.clone()))])
+        .i64("bytes", [Some(rec.files.iter().map(|f| f.bytes).sum::<u64>() as i64)])
         .utc("first_log_utc", [first.map(|n| n as i64)])
         .utc("last_log_utc", [last.map(|n| n as i64)])
         .utc("first_fix_utc", [utc_ns(a, 0.0)])

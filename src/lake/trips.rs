@@ -23,7 +23,7 @@ pub async fn lake_trips(
     let mut names: BTreeMap<(String, String), String> = BTreeMap::new();
     let mut skipped = for_each_part(lake, "recordings", f, |p| {
         for r in p.reads() {
-            for (rec, name) in r.str("recording").into_iter().zip(r.str("file_name")) {
+            for (rec, name) in r.str("recording_id").into_iter().zip(r.str("file_name")) {
                 if let Some(rec) = rec {
                     known.insert((p.vehicle.clone(), rec.clone()));
                     names.insert((p.vehicle.clone(), rec.clone()), name.unwrap_or(rec));
@@ -46,7 +46,7 @@ pub async fn lake_trips(
     let mut trips: BTreeMap<(String, String, String, i64), Trip> = BTreeMap::new();
     let s = for_each_part(lake, "microtrips", f, |p| {
         for r in p.reads() {
-            let (rec, idx, cd) = (r.str("recording"), r.i64("microtrip"), r.bool("coastdown"));
+            let (rec, idx, cd) = (r.str("recording_id"), r.i64("microtrip"), r.bool("coastdown"));
             let (start, start_utc) = (r.f64("start_s"), r.utc_ns("start_utc"));
             for i in 0..r.len() {
                 let (Some(rec), Some(idx)) = (rec[i].clone(), idx[i]) else {
@@ -92,7 +92,7 @@ fn add_speeds(
 ) {
     for r in p.reads() {
         let (rec, t, v, m) = (
-            r.str("recording"),
+            r.str("recording_id"),
             r.i64("t_s"),
             r.f64("speed_mps"),
             r.i64("microtrip"),

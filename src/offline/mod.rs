@@ -6,6 +6,7 @@
 pub mod cycle_stats;
 pub mod format;
 pub mod progress;
+pub mod recordings;
 pub mod replay_check;
 pub mod session;
 pub mod tables;

@@ -7,7 +7,7 @@ use crate::core::analysis::Output;
 use crate::storage::metadata;
 use crate::storage::read::read_metadata;
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 /// Comparison of the recomputed analysis messages with those recorded live.
 #[derive(Debug, Clone, Default, PartialEq, serde::Serialize)]
@@ -34,27 +34,21 @@ pub enum CheckScope {
     None(String),
 }
 
-/// The scope the files' metadata allows (before reading them): one session, splits 1..N.
-pub fn session_scope(files: &[PathBuf]) -> CheckScope {
-    let mut sessions = std::collections::BTreeSet::new();
+/// The scope the files' metadata allows (before reading them): one recording, splits 1..N.
+pub fn session_scope(g: &super::recordings::Grouped) -> CheckScope {
+    if g.recordings.len() > 1 {
+        return CheckScope::None(format!(
+            "the files are {} recordings; the live analyses started afresh in each",
+            g.recordings.len()
+        ));
+    }
     let mut splits = vec![];
-    for f in files {
-        let m = read_metadata(f).unwrap_or_default();
-        let (Some(session), Some(split)) = (m.get(metadata::SESSION), m.get(metadata::SPLIT))
-        else {
+    for f in g.files() {
+        let m = read_metadata(&f).unwrap_or_default();
+        let (Some(_), Some(split)) = (m.get(metadata::SESSION), m.get(metadata::SPLIT)) else {
             continue; // an import or an older file: nothing to say
         };
-        sessions.insert((
-            m.get(metadata::HOST).cloned().unwrap_or_default(),
-            session.clone(),
-        ));
         splits.push(split.parse::<u32>().unwrap_or(0));
-    }
-    if sessions.len() > 1 {
-        return CheckScope::None(format!(
-            "the files are {} sessions; the live analyses started afresh in each",
-            sessions.len()
-        ));
     }
     splits.sort_unstable();
     if !splits.is_empty() && splits != (1..=splits.len() as u32).collect::<Vec<_>>() {

@@ -15,37 +15,6 @@ use crate::storage::read::{Item, McapFile, read_metadata};
 use crate::storage::recover::{RECOVERY_METADATA, RECOVERY_ONLY_THE_TAIL};
 use std::path::{Path, PathBuf};
 
-/// `files` without repeats (the same file, or the same session and split twice), and a note
-/// for each repeat.
-fn without_repeats(files: &[PathBuf]) -> (Vec<PathBuf>, Vec<String>) {
-    let mut seen = std::collections::BTreeSet::new();
-    let mut out = vec![];
-    let mut notes = vec![];
-    for f in files {
-        let m = read_metadata(f).unwrap_or_default();
-        let key = match (m.get(metadata::SESSION), m.get(metadata::SPLIT)) {
-            (Some(s), Some(p)) => format!(
-                "{}\0{s}\0{p}\0{}",
-                m.get(metadata::HOST).map_or("", |h| h.as_str()),
-                m.get(metadata::SOFTWARE).map_or("", |h| h.as_str())
-            ),
-            _ => std::fs::canonicalize(f)
-                .unwrap_or_else(|_| f.clone())
-                .display()
-                .to_string(),
-        };
-        if seen.insert(key) {
-            out.push(f.clone());
-        } else {
-            notes.push(format!(
-                "{}: the same recording given twice; read once",
-                f.display()
-            ));
-        }
-    }
-    (out, notes)
-}
-
 /// The result of an analysis run over files.
 pub struct Analysis {
     pub report: Report,
@@ -57,6 +26,8 @@ pub struct Analysis {
     pub notes: Vec<String>,
     /// What each file held (in recording order).
     pub files: Vec<FileSpan>,
+    /// The recordings read, in the order they began (`offline::recordings`).
+    pub recordings: Vec<RecordingSpan>,
     /// The first fix's time (s): the results' `*_s` times count from it.
     pub origin_s: Option<f64>,
     /// With [`Collect::traces`]: each coast-down run's samples and the power per second.
@@ -65,6 +36,47 @@ pub struct Analysis {
     /// With [`Collect::traces`]: the first fix's position in each second since the origin
     /// (second, latitude °, longitude °, East-positive).
     pub position_1hz: Vec<(i64, f64, f64)>,
+}
+
+/// One recording of an analysis: its id and where its files, micro-trips and seconds of the
+/// 1 Hz trace are in the [`Analysis`]. Recordings are analysed one after the other, each as
+/// a stream of its own, so their seconds may overlap: a micro-trip's seconds are looked up in
+/// its own recording's part of the trace ([`Analysis::trip_seconds`]).
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct RecordingSpan {
+    pub id: String,
+    pub vehicle: Option<String>,
+    /// Ranges into `files`, the report's micro-trips and `trace_1hz`.
+    pub files: std::ops::Range<usize>,
+    pub microtrips: std::ops::Range<usize>,
+    #[serde(skip)]
+    pub trace: std::ops::Range<usize>,
+}
+
+impl Analysis {
+    /// The 1 Hz trace seconds of the micro-trip with index `index` starting at `start_s`
+    /// for `duration_s` (seconds since the origin), from its own recording's trace.
+    pub fn trip_seconds(&self, index: usize, start_s: f64, duration_s: f64) -> &[(i64, f64)] {
+        let range = self
+            .recordings
+            .iter()
+            .find(|r| r.microtrips.contains(&index))
+            .map_or(0..self.trace_1hz.len(), |r| r.trace.clone());
+        let t = &self.trace_1hz[range];
+        let from = t.partition_point(|(s, _)| (*s as f64) < start_s);
+        let to = t.partition_point(|(s, _)| (*s as f64) < start_s + duration_s);
+        &t[from..to.max(from)]
+    }
+
+    /// The file a micro-trip (index, start) began in, among its own recording's files.
+    pub fn trip_file(&self, index: usize, start_s: f64) -> Option<&FileSpan> {
+        let range = self
+            .recordings
+            .iter()
+            .find(|r| r.microtrips.contains(&index))
+            .map_or(0..self.files.len(), |r| r.files.clone());
+        super::format::file_at(&self.files[range], self.origin_s, start_s)
+    }
 }
 
 /// What one file contributed: where each number of a report came from.
@@ -129,21 +141,6 @@ fn recorded_without_analyses(files: &[PathBuf]) -> bool {
     })
 }
 
-/// The files in the order they were recorded (by their first message's log time): the
-/// daemon fed its analyses in the order it wrote the messages, so reading each file front to
-/// back, file after file, gives the analyses exactly the stream they saw live.
-fn in_recording_order(files: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
-    let mut keyed = vec![];
-    for f in files {
-        let first = McapFile::open(f)?
-            .next_message()
-            .map_or(u64::MAX, |m| m.log_time);
-        keyed.push((first, f.clone()));
-    }
-    keyed.sort();
-    Ok(keyed.into_iter().map(|(_, f)| f).collect())
-}
-
 /// Run the analyses over `files` with `setup` (`None`: the recorded setup, else defaults).
 pub fn analyze_files(files: &[PathBuf], setup: Option<AnalysisSetup>) -> anyhow::Result<Analysis> {
     analyze_files_with(files, setup, &Collect::default())
@@ -163,14 +160,15 @@ pub fn analyze_files_with(
     setup: Option<AnalysisSetup>,
     collect: &Collect,
 ) -> anyhow::Result<Analysis> {
-    let (files, notes) = without_repeats(files);
-    let files = &files[..];
-    let (recorded, invalid) = recorded_setup(files);
+    let grouped = super::recordings::group(&super::recordings::expand_folders(files)?)?;
+    let mut notes = grouped.notes.clone();
+    notes.extend(grouped.setup_note());
+    let all = grouped.files();
+    let (recorded, invalid) = recorded_setup(&all);
     let compare = invalid.is_none()
         && (setup.is_none() || setup == recorded)
-        && !recorded_without_analyses(files);
-    let scope = session_scope(files);
-    let ordered = in_recording_order(files)?;
+        && !recorded_without_analyses(&all);
+    let scope = session_scope(&grouped);
     let instead = if setup.is_some() {
         "the given setup was used instead"
     } else {
@@ -195,16 +193,36 @@ pub fn analyze_files_with(
         run.unfinished.push((f, format!("{why}; {instead}")));
     }
     let mut spans = vec![];
+    let mut recordings = vec![];
     let mut read_before = 0u64;
-    for (k, file) in ordered.iter().enumerate() {
-        let span = run.read_file(file, k + 1 == ordered.len(), read_before)?;
-        read_before += span.bytes;
-        if let Some(p) = collect.progress {
-            p(read_before);
+    for (n, r) in grouped.recordings.iter().enumerate() {
+        if n > 0 {
+            run.end_recording();
         }
-        spans.push(span);
+        let (files_from, trips_from, trace_from) = (
+            spans.len(),
+            run.analyses.microtrips_closed(),
+            run.analyses.trace_1hz().len(),
+        );
+        for (k, file) in r.files.iter().enumerate() {
+            let is_last = n + 1 == grouped.recordings.len() && k + 1 == r.files.len();
+            let span = run.read_file(file, is_last, read_before)?;
+            read_before += span.bytes;
+            if let Some(p) = collect.progress {
+                p(read_before);
+            }
+            spans.push(span);
+        }
+        recordings.push(RecordingSpan {
+            id: r.id.clone(),
+            vehicle: r.vehicle.clone(),
+            files: files_from..spans.len(),
+            microtrips: trips_from..run.analyses.microtrips_closed(),
+            trace: trace_from..run.analyses.trace_1hz().len(),
+        });
     }
-    Ok(run.finish(setup, spans, notes))
+    notes.extend(super::recordings::overlaps(&recordings, &spans));
+    Ok(run.finish(setup, spans, recordings, notes))
 }
 
 /// One analysis run over the files, file after file.
@@ -340,11 +358,28 @@ impl Run<'_> {
         }
     }
 
+    /// Between two recordings: the first one's stream ends (`Analyses::end_recording`).
+    fn end_recording(&mut self) {
+        self.analyses.end_recording(&mut self.out);
+        self.collect_power();
+        if self.collect.traces {
+            self.per_second.finish();
+        }
+        if self.compare {
+            for o in self.out.drain(..) {
+                self.cmp.recomputed(o);
+            }
+        } else {
+            self.out.clear();
+        }
+    }
+
     /// End of the files: the analyses' last results, the replay check, the whole result.
     fn finish(
         mut self,
         setup: AnalysisSetup,
         files: Vec<FileSpan>,
+        recordings: Vec<RecordingSpan>,
         notes: Vec<String>,
     ) -> Analysis {
         self.analyses.finish(&mut self.out);
@@ -367,6 +402,12 @@ impl Run<'_> {
             s => cmp.finish(s),
         });
         let a = &self.analyses;
+        // The last recording's trip in progress closed just now.
+        let mut recordings = recordings;
+        if let Some(r) = recordings.last_mut() {
+            r.microtrips.end = a.microtrips_closed();
+            r.trace.end = a.trace_1hz().len();
+        }
         Analysis {
             report: a.report(),
             setup,
@@ -375,6 +416,7 @@ impl Run<'_> {
             unfinished: self.unfinished,
             notes,
             files,
+            recordings,
             origin_s: a.origin_s(),
             coast_traces: a.coast_traces().to_vec(),
             power_1hz: self.per_second.seconds,

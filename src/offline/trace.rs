@@ -1,12 +1,10 @@
-//! The drive cycle second by second, and the files grouped by session: the 1 Hz smoothed
+//! The drive cycle second by second: the 1 Hz smoothed
 //! speed sliced into micro-trips (coast-down runs left out), re-timed from 0, as `export`,
 //! `cycle` and `report` use it; and the 1 Hz speed of a cycle file (CSV or recording).
 
 use super::session::{Analysis, analyze_files, warn_skipped};
 use crate::core::analysis::cycle_build::Trip;
 use crate::core::decode::cycle_csv;
-use crate::storage::metadata;
-use crate::storage::read::read_metadata;
 use anyhow::{Context, bail};
 use std::path::{Path, PathBuf};
 
@@ -41,13 +39,7 @@ pub fn cycle_seconds(r: &Analysis) -> Option<Vec<CycleSecond>> {
     let dc = r.report.drive_cycle.as_ref()?;
     let mut out = vec![];
     for m in dc.microtrips.iter().filter(|m| !m.coastdown) {
-        let (a, b) = (m.start_s, m.start_s + m.duration_s);
-        let secs: Vec<(i64, f64)> = r
-            .trace_1hz
-            .iter()
-            .filter(|(s, _)| (*s as f64) >= a && (*s as f64) < b)
-            .copied()
-            .collect();
+        let secs = r.trip_seconds(m.index, m.start_s, m.duration_s);
         let Some(&(last_s, _)) = secs.last() else {
             continue;
         };
@@ -97,33 +89,6 @@ pub fn fastsim_csv(files: &[PathBuf]) -> anyhow::Result<(String, usize, bool)> {
     Ok((out, secs.len(), lossy))
 }
 
-/// The files grouped into recording sessions, each in the order given.
-pub fn sessions(files: &[PathBuf]) -> Vec<Vec<PathBuf>> {
-    let mut keys: Vec<String> = vec![];
-    let mut groups: Vec<Vec<PathBuf>> = vec![];
-    for f in files {
-        let key = match read_metadata(f) {
-            Some(m) if m.contains_key(metadata::SESSION) => format!(
-                "{}\u{0}{}\u{0}{}",
-                f.parent()
-                    .map(|p| p.display().to_string())
-                    .unwrap_or_default(),
-                m.get(metadata::HOST).map_or("", |s| s.as_str()),
-                m[metadata::SESSION]
-            ),
-            _ => format!("file\u{0}{}", f.display()),
-        };
-        match keys.iter().position(|k| *k == key) {
-            Some(i) => groups[i].push(f.clone()),
-            None => {
-                keys.push(key);
-                groups.push(vec![f.clone()]);
-            }
-        }
-    }
-    groups
-}
-
 /// The drive-cycle micro-trips of one analysed session, with their 1 Hz speed.
 pub fn trips_of(a: &Analysis) -> Vec<Trip> {
     let Some(dc) = &a.report.drive_cycle else {
@@ -133,14 +98,12 @@ pub fn trips_of(a: &Analysis) -> Vec<Trip> {
         .iter()
         .filter(|m| !m.coastdown)
         .map(|m| {
-            let (from, to) = (m.start_s, m.start_s + m.duration_s);
-            let source = super::format::file_at(&a.files, a.origin_s, m.start_s)
+            let source = a.trip_file(m.index, m.start_s)
                 .and_then(|s| s.path.file_name())
                 .map_or_else(|| "?".into(), |n| n.to_string_lossy().into_owned());
             let speeds = schedule(
-                a.trace_1hz
+                a.trip_seconds(m.index, m.start_s, m.duration_s)
                     .iter()
-                    .filter(|(s, _)| (*s as f64) >= from && (*s as f64) < to)
                     .map(|&(_, v)| v),
             );
             Trip {

@@ -20,7 +20,7 @@ pub fn write_mcap(
     };
     let mut rc = RecorderConfig::new(dir);
     rc.single_file = Some(out.to_path_buf());
-    let meta = import_metadata(mode, sources);
+    let meta = import_metadata(mode, sources)?;
     let (mut rec, _) = Recorder::start(rc, meta)?;
     for e in envs {
         rec.write(e);
@@ -32,18 +32,31 @@ pub fn write_mcap(
     Ok(out_file.clone())
 }
 
-pub fn import_metadata(mode: &str, sources: &[PathBuf]) -> BTreeMap<String, String> {
+/// The session record of a file made offline. Its recording id is derived from `mode` and
+/// the bytes of `sources`: making it again from the same files gives the same recording.
+pub fn import_metadata(mode: &str, sources: &[PathBuf]) -> anyhow::Result<BTreeMap<String, String>> {
+    let mut hashes = vec![];
+    for f in sources {
+        hashes.push(
+            crate::storage::identity::sha256_file(f)
+                .map_err(|e| anyhow::anyhow!("{}: cannot read ({e})", f.display()))?,
+        );
+    }
+    let mut parts: Vec<&[u8]> = vec![mode.as_bytes()];
+    parts.extend(hashes.iter().map(|h| h.as_bytes()));
+    let id = crate::storage::identity::derived_id(&parts);
     let sources = sources
         .iter()
         .map(|f| f.display().to_string())
         .collect::<Vec<_>>()
         .join("\n");
-    BTreeMap::from([
+    Ok(BTreeMap::from([
+        (crate::storage::metadata::RECORDING_ID.to_string(), id),
         (
             "software".to_string(),
             format!("roadlog {}", crate::VERSION),
         ),
         ("mode".to_string(), mode.to_string()),
         ("sources".to_string(), sources),
-    ])
+    ]))
 }

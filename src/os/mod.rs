@@ -1,6 +1,7 @@
 //! Thin wrappers around the operating system that every other room may use: the clocks (the
 //! one place they are read), the process's and threads' CPU time and memory, and the
-//! termination and hang-up signals, and the box's host name.
+//! termination and hang-up signals, the box's host name and the entropy of a new recording's
+//! id.
 
 pub mod clock;
 pub mod cpu;
@@ -13,4 +14,10 @@ pub fn host_name() -> String {
     hostname::get()
         .map(|h| h.to_string_lossy().into_owned())
         .unwrap_or_else(|_| "unknown".into())
+}
+
+/// A new recording's id, drawn at session start: a UUIDv7 (48 bits of Unix milliseconds, 74
+/// random bits from the OS), unique by construction however the box's folders are wiped.
+pub fn new_recording_id() -> String {
+    uuid::Uuid::now_v7().to_string()
 }

@@ -15,6 +15,7 @@ use crate::sinks::live::{LiveSink, session_info};
 use crate::sinks::mcap::{Recorder, RecorderConfig};
 use crate::sources::sim::scenario::SimParams;
 use crate::sources::sim::{SimSource, SimTotals, demo_signal_map};
+use crate::storage::identity::derived_id;
 use crate::storage::metadata::session_metadata;
 use anyhow::Context;
 use std::path::PathBuf;
@@ -86,12 +87,30 @@ pub fn run(s: &DemoSession) -> anyhow::Result<DemoOutcome> {
         signals: demo_signal_map(),
         ..Default::default()
     };
-    let meta = session_metadata(&demo_cfg, &setup, s.analyses, "demo");
-    let (recorder, _) = Recorder::start(recorder_config(s), meta)?;
     let mut start = clock::sample();
     if let Some(t) = s.start_unix_s {
         start.wall_ns = t.saturating_mul(1_000_000_000);
     }
+    // The same seed and start (and settings) give the same recording, byte for byte: its id
+    // too. What the simulation and the files depend on is hashed, not where they go.
+    let what = format!(
+        "{demo_cfg}{:?}{:?}{:?}{:?}{:?}{:?}{:?}",
+        s.vehicle,
+        (s.drive, s.coastdown, s.dyno, s.coast_runs),
+        s.traffic_mix,
+        s.analyses,
+        s.repeat,
+        (s.can_hz, s.can_buses),
+        s.max_total_gb
+    );
+    let id = derived_id(&[
+        b"roadlog demo",
+        &s.seed.to_le_bytes(),
+        &start.wall_ns.to_le_bytes(),
+        what.as_bytes(),
+    ]);
+    let meta = session_metadata(&demo_cfg, &setup, s.analyses, "demo", id);
+    let (recorder, _) = Recorder::start(recorder_config(s), meta)?;
     let pipeline = Pipeline::new(
         start,
         PipelineOptions {

@@ -13,6 +13,9 @@ pub use roadlog_mcap::SESSION_RECORD;
 pub const SESSION: &str = "session";
 /// Split number within the session (1, 2, … as files rotate).
 pub const SPLIT: &str = "split";
+/// The recording's identity, the same in every file of one session
+/// (`storage::identity`): a UUID, unique by construction.
+pub const RECORDING_ID: &str = "recording_id";
 /// Host name of the recording box.
 pub const HOST: &str = "host";
 /// `roadlog VERSION`.
@@ -37,15 +40,17 @@ pub fn vehicle_metadata(v: &Vehicle) -> BTreeMap<String, String> {
     m
 }
 
-/// The session record of a live recording (`run`, `demo`); the recorder adds
-/// [`SESSION`] and [`SPLIT`] to each file's copy.
+/// The session record of a live recording (`run`, `demo`) of the recording `recording_id`;
+/// the recorder adds [`SESSION`] and [`SPLIT`] to each file's copy.
 pub fn session_metadata(
     config_toml: &str,
     setup: &AnalysisSetup,
     live_analyses: bool,
     mode: &str,
+    recording_id: String,
 ) -> BTreeMap<String, String> {
     let mut m = vehicle_metadata(&setup.vehicle);
+    m.insert(RECORDING_ID.into(), recording_id);
     m.insert(LIVE_ANALYSES.into(), live_analyses.to_string());
     m.insert(
         ANALYSIS_SETUP.into(),

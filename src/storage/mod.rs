@@ -5,6 +5,7 @@
 
 pub mod file;
 pub mod folder;
+pub mod identity;
 pub mod metadata;
 /// The damage-tolerant reader and recovery live in the `roadlog-mcap` crate (built and fuzzed
 /// without the daemon); here under their old names.

@@ -194,21 +194,7 @@ fn attributes(sha: &str) -> Attributes {
 }
 
 /// SHA-256 of a file as lowercase hex, read in 1 MiB blocks.
-pub fn sha256_file(path: &Path) -> std::io::Result<String> {
-    use sha2::Digest;
-    use std::io::Read;
-    let mut f = crate::storage::regular::open_regular(path)?;
-    let mut h = sha2::Sha256::new();
-    let mut buf = vec![0u8; 1 << 20];
-    loop {
-        let n = f.read(&mut buf)?;
-        if n == 0 {
-            break;
-        }
-        h.update(&buf[..n]);
-    }
-    Ok(crate::core::event::hex_encode(&h.finalize()))
-}
+pub use crate::storage::identity::sha256_file;
 
 fn read_range(path: &Path, offset: u64, len: usize) -> std::io::Result<Vec<u8>> {
     use std::os::unix::fs::FileExt;

@@ -37,6 +37,18 @@ where
 }
 
 /// The finished `.mcap` files in a folder, sorted by name.
+/// The recording id `roadlog inspect` gives a file (its `recording_id`, or one derived from
+/// its content).
+#[allow(dead_code)]
+pub fn recording_id(file: &Path) -> String {
+    let o = roadlog_ok([OsStr::new("inspect"), OsStr::new("--json"), file.as_os_str()]);
+    let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("inspect --json");
+    v["recording"]["id"]
+        .as_str()
+        .expect("inspect names the recording")
+        .to_string()
+}
+
 pub fn mcaps(dir: &Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
         .unwrap()

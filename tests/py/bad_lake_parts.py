@@ -39,7 +39,7 @@ def with_column(t, name, values):
 
 
 def renamed(t, recording):
-    return with_column(t, "recording", [recording] * t.num_rows)
+    return with_column(t, "recording_id", [recording] * t.num_rows)
 
 
 good = f"vehicle={vehicle}/date=2025-12-16"
@@ -47,12 +47,12 @@ for name, value in [("bad-nan", math.nan), ("bad-inf", math.inf), ("bad-tiny", -
     put("recordings", good, name, with_column(renamed(rec, name), "distance_km", [value]))
 as_text = pa.table({c: pa.array([str(v) for v in rec.column(c).to_pylist()], pa.string())
                     for c in rec.column_names})
-put("recordings", good, "bad-text", renamed(as_text, "bad-text") if "recording" in as_text.column_names else as_text)
+put("recordings", good, "bad-text", renamed(as_text, "bad-text") if "recording_id" in as_text.column_names else as_text)
 for part in ["vehicle=/date=2025-12-16", f"vehicle={vehicle}/date=notadate",
              f"vehicle={vehicle}/date=2026-13-45", f"date=2025-12-16/vehicle={vehicle}"]:
     put("recordings", part, "bad-key", renamed(rec, "bad-key"))
 # A part whose rows name the first recording: it would replace that recording's row.
-first = rec.column("recording")[0].as_py()
+first = rec.column("recording_id")[0].as_py()
 put("recordings", good, "bad-other", rec)
 # 4.2 M micro-trip rows of one recording, compressing to about a megabyte: a block of 65 536
 # rows (the first part's rows over and over) written 64 times, so this script holds one block.

@@ -11,12 +11,12 @@ FROM recordings GROUP BY vehicle ORDER BY vehicle;
 -- name: class_shares
 SELECT m.vehicle, m.class, count(*) AS microtrips,
        sum(m.duration_s) / sum(sum(m.duration_s)) OVER (PARTITION BY m.vehicle) AS share
-FROM microtrips m JOIN recordings r ON m.vehicle = r.vehicle AND m.recording = r.recording
+FROM microtrips m JOIN recordings r ON m.vehicle = r.vehicle AND m.recording_id = r.recording_id
 WHERE NOT m.coastdown GROUP BY m.vehicle, m.class ORDER BY m.vehicle, m.class;
 
 -- name: fleet_class_shares
 SELECT m.class, sum(m.duration_s) / sum(sum(m.duration_s)) OVER () AS share
-FROM microtrips m JOIN recordings r ON m.vehicle = r.vehicle AND m.recording = r.recording
+FROM microtrips m JOIN recordings r ON m.vehicle = r.vehicle AND m.recording_id = r.recording_id
 WHERE NOT m.coastdown GROUP BY m.class ORDER BY m.class;
 
 -- name: power
@@ -29,7 +29,7 @@ SELECT p.vehicle,
        sum(p.battery_out_wh - p.battery_in_wh)
          / sum(CASE WHEN p.battery_out_wh - p.battery_in_wh IS NOT NULL THEN p.distance_km END)
          AS battery_wh_per_km
-FROM power p JOIN recordings r ON p.vehicle = r.vehicle AND p.recording = r.recording
+FROM power p JOIN recordings r ON p.vehicle = r.vehicle AND p.recording_id = r.recording_id
 GROUP BY p.vehicle ORDER BY p.vehicle;
 
 -- name: coastdown
@@ -40,14 +40,14 @@ SELECT s.vehicle, count(*) AS coastdown_sets,
        sum(CASE WHEN s.cd_ci95 > 0 THEN s.cd / (s.cd_ci95 * s.cd_ci95) END)
          / sum(CASE WHEN s.cd_ci95 > 0 AND s.cd IS NOT NULL THEN 1 / (s.cd_ci95 * s.cd_ci95) END) AS cd,
        1 / sqrt(sum(CASE WHEN s.cd_ci95 > 0 AND s.cd IS NOT NULL THEN 1 / (s.cd_ci95 * s.cd_ci95) END)) AS cd_ci95
-FROM coastdown_sets s JOIN recordings r ON s.vehicle = r.vehicle AND s.recording = r.recording
+FROM coastdown_sets s JOIN recordings r ON s.vehicle = r.vehicle AND s.recording_id = r.recording_id
 WHERE s.accepted GROUP BY s.vehicle ORDER BY s.vehicle;
 
 -- name: daily
 WITH d AS (SELECT vehicle, date, sum(distance_km) AS km FROM recordings GROUP BY vehicle, date),
      e AS (SELECT p.vehicle, p.date, sum(p.battery_out_wh - p.battery_in_wh) AS wh,
                   sum(CASE WHEN p.battery_out_wh - p.battery_in_wh IS NOT NULL THEN p.distance_km END) AS km
-           FROM power p JOIN recordings r ON p.vehicle = r.vehicle AND p.recording = r.recording
+           FROM power p JOIN recordings r ON p.vehicle = r.vehicle AND p.recording_id = r.recording_id
            GROUP BY p.vehicle, p.date),
      v AS (SELECT d.km AS km, coalesce(e.wh, 0) / 1000 AS kwh,
                   CASE WHEN e.km > 0 THEN e.wh / e.km END AS wh_per_km

@@ -123,15 +123,15 @@ def run_spark(lake):
 
 
 COUNTS = """
-SELECT r.vehicle, r.recording, r.distance_km, r.microtrips AS recorded_microtrips,
-  (SELECT count(*) FROM microtrips m WHERE m.vehicle = r.vehicle AND m.recording = r.recording) AS microtrips_rows,
-  (SELECT sum(m.distance_m) FROM microtrips m WHERE m.vehicle = r.vehicle AND m.recording = r.recording) AS microtrips_distance_m,
-  (SELECT count(*) FROM coastdown_runs c WHERE c.vehicle = r.vehicle AND c.recording = r.recording) AS coastdown_runs_rows,
-  (SELECT count(*) FROM dyno d WHERE d.vehicle = r.vehicle AND d.recording = r.recording) AS dyno_rows,
-  (SELECT count(*) FROM trace_1hz t WHERE t.vehicle = r.vehicle AND t.recording = r.recording) AS trace_rows,
-  (SELECT max(p.rms_kw) FROM power p WHERE p.vehicle = r.vehicle AND p.recording = r.recording) AS rms_kw,
-  (SELECT count(*) FROM power p WHERE p.vehicle = r.vehicle AND p.recording = r.recording) AS power_rows
-FROM recordings r ORDER BY r.vehicle, r.recording
+SELECT r.vehicle, r.recording_id, r.distance_km, r.microtrips AS recorded_microtrips,
+  (SELECT count(*) FROM microtrips m WHERE m.vehicle = r.vehicle AND m.recording_id = r.recording_id) AS microtrips_rows,
+  (SELECT sum(m.distance_m) FROM microtrips m WHERE m.vehicle = r.vehicle AND m.recording_id = r.recording_id) AS microtrips_distance_m,
+  (SELECT count(*) FROM coastdown_runs c WHERE c.vehicle = r.vehicle AND c.recording_id = r.recording_id) AS coastdown_runs_rows,
+  (SELECT count(*) FROM dyno d WHERE d.vehicle = r.vehicle AND d.recording_id = r.recording_id) AS dyno_rows,
+  (SELECT count(*) FROM trace_1hz t WHERE t.vehicle = r.vehicle AND t.recording_id = r.recording_id) AS trace_rows,
+  (SELECT max(p.rms_kw) FROM power p WHERE p.vehicle = r.vehicle AND p.recording_id = r.recording_id) AS rms_kw,
+  (SELECT count(*) FROM power p WHERE p.vehicle = r.vehicle AND p.recording_id = r.recording_id) AS power_rows
+FROM recordings r ORDER BY r.vehicle, r.recording_id
 """
 
 

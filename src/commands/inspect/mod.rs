@@ -58,7 +58,38 @@ pub struct FileInfo {
     /// `start_ns` and `end_ns` as UTC text (nine decimals).
     pub start_utc: Option<String>,
     pub end_utc: Option<String>,
+    /// Which recording the file belongs to (`storage::identity`).
+    pub recording: Option<RecordingInfo>,
     pub channels: Vec<ChannelInfo>,
+}
+
+/// The file's identity, and the session record's names for it.
+#[derive(Debug, Default, serde::Serialize)]
+pub struct RecordingInfo {
+    pub id: String,
+    /// 0: not recorded.
+    pub split: u32,
+    /// The id was derived from the file's content (the file records none, or an invalid one).
+    pub from_content: bool,
+    pub session: Option<String>,
+    pub host: Option<String>,
+    /// Why a recorded id was refused.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub refused: Option<String>,
+}
+
+fn recording_info(path: &std::path::Path) -> Option<RecordingInfo> {
+    use crate::storage::metadata;
+    let meta = crate::storage::read::read_metadata(path).unwrap_or_default();
+    let (who, refused) = crate::storage::identity::of_file(path, &meta).ok()?;
+    Some(RecordingInfo {
+        id: who.id,
+        split: who.split,
+        from_content: who.from_content,
+        session: meta.get(metadata::SESSION).cloned(),
+        host: meta.get(metadata::HOST).cloned(),
+        refused,
+    })
 }
 
 pub fn inspect(path: &std::path::Path) -> anyhow::Result<FileInfo> {
@@ -113,6 +144,7 @@ pub fn inspect(path: &std::path::Path) -> anyhow::Result<FileInfo> {
     }
     info.start_utc = info.start_ns.map(utc_ns);
     info.end_utc = info.end_ns.map(utc_ns);
+    info.recording = recording_info(path);
     Ok(info)
 }
 
@@ -155,6 +187,22 @@ pub fn run(a: InspectArgs) -> anyhow::Result<u8> {
         return Ok(code);
     }
     println!("file:     {}", info.file);
+    if let Some(r) = &info.recording {
+        let split = if r.split > 0 {
+            format!(" split {}", r.split)
+        } else {
+            String::new()
+        };
+        let how = match (&r.refused, r.from_content) {
+            (Some(why), _) => format!(" (derived from the content: {why})"),
+            (None, true) => " (derived from the content: the file records no id)".to_string(),
+            (None, false) => match (&r.session, &r.host) {
+                (Some(s), Some(h)) => format!(" (session {s} on {h})"),
+                _ => String::new(),
+            },
+        };
+        println!("recording: {}{split}{how}", r.id);
+    }
     println!(
         "status:   {}",
         if info.finished {

@@ -440,7 +440,8 @@ pub fn table_file(id: &str) -> String {
     format!("{id}.csv")
 }
 
-pub fn run(a: ReportArgs) -> anyhow::Result<u8> {
+pub fn run(mut a: ReportArgs) -> anyhow::Result<u8> {
+    a.files = crate::offline::recordings::expand_folders(&a.files)?;
     for f in &a.files {
         if let Some(why) = crate::storage::regular::not_regular(f) {
             anyhow::bail!("{why}");

@@ -167,6 +167,14 @@ impl DriveCycle {
         }
     }
 
+    /// After [`Self::finish`], when another recording follows: it starts with no trip in
+    /// progress and no last second (its seconds may overlap this one's). The closed trips,
+    /// the origin and the 1 Hz trace so far are kept.
+    pub fn forget_stream(&mut self) {
+        self.cur = Acc::default();
+        self.last_sec = None;
+    }
+
     pub fn summary(&self) -> Option<CycleSummary> {
         let kept: Vec<&MicroTrip> = self.trips.iter().filter(|m| !m.coastdown).collect();
         if kept.is_empty() {

@@ -281,6 +281,33 @@ impl Analyses {
         out.push(Output::Report(Box::new(self.report())));
     }
 
+    /// End of one recording's stream when another recording follows: what is open closes
+    /// (the coast-down run, the micro-trip), the stream's continuity is forgotten (the
+    /// smoother's window, the last second, the CAN signals' last values) and every result so
+    /// far is kept. So each recording is analysed as a stream of its own, however the
+    /// recordings lie in time, and the results combine: micro-trips and coast-down runs are
+    /// listed together, the power statistics and dyno curves add up, the coast-down set is
+    /// fitted on the runs of all of them. Times keep counting from the first recording's
+    /// first fix.
+    pub fn end_recording(&mut self, out: &mut Vec<Output>) {
+        self.smoother.flush(&mut self.kin);
+        self.drain(out, true);
+        self.smoother = smooth::Smoother::default();
+        self.cycle.forget_stream();
+        self.coast.forget_stream();
+        self.last_stats_s = None;
+        self.last_dyno_s = None;
+        self.dyno_dirty = false;
+        self.speed = None;
+        self.gear = None;
+        self.roller = None;
+    }
+
+    /// How many micro-trips have closed (coast-downs included): the next one's index.
+    pub fn microtrips_closed(&self) -> usize {
+        self.cycle.trips().len()
+    }
+
     /// The 1 Hz smoothed speed trace (seconds since the first fix, m/s).
     pub fn trace_1hz(&self) -> &[(i64, f64)] {
         &self.cycle.trace_1hz

@@ -192,6 +192,12 @@ impl CoastDown {
         self.close(c, "end of data")
     }
 
+    /// After [`Self::finish`], when another recording follows: its torque gate starts
+    /// without this one's last torque. The runs so far are kept.
+    pub fn forget_stream(&mut self) {
+        self.torque = None;
+    }
+
     fn close(&mut self, c: Candidate, ended_by: &str) -> Option<CoastRun> {
         let (first, last) = (c.samples.first()?, c.samples.last()?);
         let duration = last.raw.t_s - first.raw.t_s;

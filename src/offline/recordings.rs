@@ -1,0 +1,214 @@
+//! The recordings among the files a command is given. Files are grouped by their identity
+//! (`storage::identity`), never by name, path or session number: two different recordings
+//! that share a file name stay two, a file given twice (the same identity and split, or the
+//! same bytes) is read once with a note. Each recording's files are in recording order (by
+//! their first message, then split), and the recordings in the order they began.
+
+use crate::storage::identity::{self, Identity};
+use crate::storage::metadata;
+use crate::storage::read::{McapFile, read_metadata};
+use std::collections::{BTreeMap, BTreeSet};
+use std::path::{Path, PathBuf};
+
+/// The files of one recording, in recording order.
+#[derive(Debug, Clone)]
+pub struct RecordingFiles {
+    pub id: String,
+    /// The vehicle the files name (`vehicle_id` of the recorded config, else the host).
+    pub vehicle: Option<String>,
+    pub files: Vec<PathBuf>,
+    /// The recorded analysis setup's text, if any (to see recordings made differently).
+    setup_text: Option<String>,
+}
+
+/// The recordings of some files, and a note for each file left out as a repeat or each id
+/// that was refused.
+#[derive(Debug, Default)]
+pub struct Grouped {
+    pub recordings: Vec<RecordingFiles>,
+    pub notes: Vec<String>,
+}
+
+impl Grouped {
+    /// Every file, recording after recording.
+    pub fn files(&self) -> Vec<PathBuf> {
+        self.recordings
+            .iter()
+            .flat_map(|r| r.files.iter().cloned())
+            .collect()
+    }
+
+    /// A note when the recordings were recorded with different analysis setups (the first
+    /// one's is used for all).
+    pub fn setup_note(&self) -> Option<String> {
+        let texts: BTreeSet<&str> = self
+            .recordings
+            .iter()
+            .filter_map(|r| r.setup_text.as_deref())
+            .collect();
+        (texts.len() > 1).then(|| {
+            format!(
+                "the {} recordings were made with {} different analysis setups; the first one's is used for all (give --config or --vehicle to choose)",
+                self.recordings.len(),
+                texts.len()
+            )
+        })
+    }
+}
+
+/// The vehicle a session record names: the recorded config's `[upload]` or `[mqtt]`
+/// `vehicle_id`, else the host name.
+pub fn vehicle_named(m: &BTreeMap<String, String>) -> Option<String> {
+    m.get(metadata::CONFIG)
+        .and_then(|t| t.parse::<toml::Table>().ok())
+        .and_then(|t| {
+            ["upload", "mqtt"]
+                .iter()
+                .find_map(|s| t.get(*s)?.get("vehicle_id")?.as_str().map(str::to_string))
+        })
+        .or_else(|| m.get(metadata::HOST).cloned())
+}
+
+/// The identity of one file; a file whose bytes cannot be hashed (a remote object without
+/// an id) is named by its path, which is unique where it lives.
+fn identity_of(f: &Path, m: &BTreeMap<String, String>) -> (Identity, Option<String>) {
+    match identity::of_file(f, m) {
+        Ok(x) => x,
+        Err(_) => (
+            Identity {
+                id: format!(
+                    "path-{}",
+                    identity::derived_id(&[f.display().to_string().as_bytes()])
+                ),
+                split: 0,
+                from_content: true,
+            },
+            None,
+        ),
+    }
+}
+
+/// What one file is: its identity, its content hash when derived, its first message's time.
+struct FileKey {
+    path: PathBuf,
+    who: Identity,
+    first_log: u64,
+    vehicle: Option<String>,
+    setup_text: Option<String>,
+}
+
+/// Group `files` into recordings.
+pub fn group(files: &[PathBuf]) -> anyhow::Result<Grouped> {
+    let mut keys = vec![];
+    let mut notes = vec![];
+    let mut seen = BTreeSet::new();
+    for f in files {
+        let m = read_metadata(f).unwrap_or_default();
+        let (who, refused) = identity_of(f, &m);
+        if let Some(why) = refused {
+            notes.push(format!("{}: {why}", f.display()));
+        }
+        // A file given twice has the same identity and split: for an older file the
+        // identity is its content, so the same bytes under two names are one file too.
+        if !seen.insert((who.id.clone(), who.split)) {
+            notes.push(format!(
+                "{}: the same recording given twice; read once",
+                f.display()
+            ));
+            continue;
+        }
+        let first_log = McapFile::open(f)?
+            .next_message()
+            .map_or(u64::MAX, |m| m.log_time);
+        keys.push(FileKey {
+            path: f.clone(),
+            who,
+            first_log,
+            vehicle: vehicle_named(&m),
+            setup_text: m.get(metadata::ANALYSIS_SETUP).cloned(),
+        });
+    }
+    keys.sort_by(|a, b| {
+        (a.first_log, a.who.split, &a.path).cmp(&(b.first_log, b.who.split, &b.path))
+    });
+    let mut recordings: Vec<RecordingFiles> = vec![];
+    for k in keys {
+        match recordings.iter_mut().find(|r| r.id == k.who.id) {
+            Some(r) => r.files.push(k.path),
+            None => recordings.push(RecordingFiles {
+                id: k.who.id,
+                vehicle: k.vehicle,
+                files: vec![k.path],
+                setup_text: k.setup_text,
+            }),
+        }
+    }
+    Ok(Grouped { recordings, notes })
+}
+
+/// The files given, with every folder among them replaced by the `.mcap` files in it (not
+/// recursively, sorted by name). A folder without any is an error that says so.
+pub fn expand_folders(given: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
+    let mut out = vec![];
+    for g in given {
+        if !g.is_dir() {
+            out.push(g.clone());
+            continue;
+        }
+        let mut found: Vec<PathBuf> = std::fs::read_dir(g)
+            .map_err(|e| anyhow::anyhow!("{}: cannot list the folder ({e})", g.display()))?
+            .flatten()
+            .map(|e| e.path())
+            .filter(|p| p.extension().is_some_and(|x| x == "mcap") && !p.is_dir())
+            .collect();
+        if found.is_empty() {
+            anyhow::bail!(
+                "{}: the folder holds no .mcap file (give recordings or a folder of them)",
+                g.display()
+            );
+        }
+        found.sort();
+        out.extend(found);
+    }
+    Ok(out)
+}
+
+/// A note for each two recordings of one vehicle whose messages overlap in time (two boxes
+/// on one vehicle, or a clock set wrong): they are analysed as two recordings, not merged.
+pub fn overlaps(recordings: &[super::session::RecordingSpan], spans: &[super::session::FileSpan]) -> Vec<String> {
+    let range = |r: &super::session::RecordingSpan| {
+        let s = &spans[r.files.clone()];
+        let first = s.iter().filter_map(|f| f.first_log_ns).min()?;
+        let last = s.iter().filter_map(|f| f.last_log_ns).max()?;
+        Some((first, last))
+    };
+    let mut notes = vec![];
+    for (i, a) in recordings.iter().enumerate() {
+        for b in &recordings[i + 1..] {
+            let (Some(va), Some(vb)) = (&a.vehicle, &b.vehicle) else {
+                continue;
+            };
+            if va != vb {
+                continue;
+            }
+            let (Some((a0, a1)), Some((b0, b1))) = (range(a), range(b)) else {
+                continue;
+            };
+            let overlap = a1.min(b1).saturating_sub(a0.max(b0));
+            if a0.max(b0) <= a1.min(b1) {
+                let name = |r: &super::session::RecordingSpan| {
+                    spans[r.files.start].path.display().to_string()
+                };
+                notes.push(format!(
+                    "recordings {} ({}) and {} ({}) of vehicle {va} overlap in time by {:.1} min: analysed as two recordings, not merged",
+                    a.id,
+                    name(a),
+                    b.id,
+                    name(b),
+                    overlap as f64 / 60e9
+                ));
+            }
+        }
+    }
+    notes
+}

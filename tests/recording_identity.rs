@@ -14,7 +14,15 @@ use std::process::Command;
 /// A demo of `minutes` (drive only) into `dir` with this seed and start: its one file.
 fn demo(dir: &Path, seed: u64, start: u64, minutes: u32, extra: &[&str]) -> Vec<PathBuf> {
     let o = bin()
-        .args(["demo", "--speedup", "max", "--quiet", "--no-live", "--parts", "drive"])
+        .args([
+            "demo",
+            "--speedup",
+            "max",
+            "--quiet",
+            "--no-live",
+            "--parts",
+            "drive",
+        ])
         .args(["--duration", &format!("{minutes}m")])
         .args(["--seed", &seed.to_string()])
         .args(["--start-unix-s", &start.to_string()])
@@ -107,7 +115,12 @@ fn docs_sql_agrees(rows: &[Value], s: &Value, what: &str) {
             assert_eq!(data.len(), shares.len(), "{w}");
             for r in data {
                 let c = r[0].as_str().unwrap();
-                near(r[1].as_f64().unwrap(), shares[c].as_f64().unwrap(), 1e-9, &w);
+                near(
+                    r[1].as_f64().unwrap(),
+                    shares[c].as_f64().unwrap(),
+                    1e-9,
+                    &w,
+                );
             }
         } else if cols.iter().all(|c| c.ends_with("_daily_km")) {
             for (k, c) in cols.iter().enumerate() {
@@ -264,7 +277,12 @@ fn recordings_that_overlap_in_time_are_analysed_apart_and_reported() {
     let (all, warned) = analyze(&refs);
     let n: usize = alone.iter().map(|r| trips(r).len()).sum();
     assert_eq!(trips(&all).len(), n, "{warned}");
-    near(km(&all), alone.iter().map(km).sum(), 1e-9, "overlapping demos");
+    near(
+        km(&all),
+        alone.iter().map(km).sum(),
+        1e-9,
+        "overlapping demos",
+    );
     assert_eq!(
         warned.matches("overlap in time").count(),
         3,
@@ -272,11 +290,14 @@ fn recordings_that_overlap_in_time_are_analysed_apart_and_reported() {
     );
     // The drive cycle exported from them is the three recordings' micro-trips.
     let csv = tmp.path().join("cycle.csv");
-    let mut args: Vec<&std::ffi::OsStr> = vec!["export".as_ref()];
-    args.extend(files.iter().map(|f| f.as_os_str()));
-    args.extend(["--format".as_ref(), "cycle-csv".as_ref(), "--out".as_ref()]);
-    args.push(csv.as_os_str());
-    roadlog_ok(args);
+    let o = bin()
+        .arg("export")
+        .args(&files)
+        .args(["--format", "cycle-csv", "--out"])
+        .arg(&csv)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", output_text(&o));
     let rows = std::fs::read_to_string(&csv).unwrap().lines().count() - 1;
     let each: usize = files
         .iter()
@@ -354,5 +375,8 @@ fn a_session_rotated_every_5_minutes_is_one_session_in_analyze_and_the_lake() {
         assert_eq!(fleet_totals(&s).0, 1, "{name}: one recording");
         traces.push(trace);
     }
-    assert_eq!(traces[0], traces[1], "no seam in the 1 Hz trace at rotations");
+    assert_eq!(
+        traces[0], traces[1],
+        "no seam in the 1 Hz trace at rotations"
+    );
 }

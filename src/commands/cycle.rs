@@ -175,6 +175,15 @@ fn build(mut a: BuildArgs) -> anyhow::Result<u8> {
             (t, lossy, groups.len())
         }
     };
+    // One order, whatever the trips came from (files in any order, a lake's parts named by
+    // recording id): by when they started, then where, so that the seed's search is the same.
+    let mut trips = trips;
+    trips.sort_by(|x, y| {
+        let t = |t: &Trip| t.start_utc_s.unwrap_or(f64::INFINITY);
+        t(x).total_cmp(&t(y))
+            .then_with(|| x.source.cmp(&y.source))
+            .then_with(|| x.start_s.total_cmp(&y.start_s))
+    });
     let Some(b) = cycle_build::build(&trips, &cfg, a.duration, a.seed) else {
         bail!("no drive-cycle micro-trip in the input (a GNSS speed with stops is needed)");
     };

@@ -57,7 +57,12 @@ pub fn run(mut a: ExportArgs) -> anyhow::Result<u8> {
         anyhow::bail!(
             "the files are {} recordings ({}); a .vbo file holds one: export each recording's files on their own",
             grouped.recordings.len(),
-            grouped.recordings.iter().map(|r| r.id.as_str()).collect::<Vec<_>>().join(", ")
+            grouped
+                .recordings
+                .iter()
+                .map(|r| r.id.as_str())
+                .collect::<Vec<_>>()
+                .join(", ")
         );
     }
     for n in &grouped.notes {

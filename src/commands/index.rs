@@ -163,11 +163,7 @@ fn index_one(
 }
 
 /// Run `f` on every item with `jobs` worker threads; the results in the items' order.
-fn on_workers<T: Sync, R: Send>(
-    items: &[T],
-    jobs: usize,
-    f: impl Fn(&T) -> R + Sync,
-) -> Vec<R> {
+fn on_workers<T: Sync, R: Send>(items: &[T], jobs: usize, f: impl Fn(&T) -> R + Sync) -> Vec<R> {
     let next = std::sync::atomic::AtomicUsize::new(0);
     let results: Mutex<Vec<(usize, R)>> = Mutex::new(vec![]);
     std::thread::scope(|s| {

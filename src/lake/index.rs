@@ -43,9 +43,7 @@ fn vehicle_of(shown: &str, m: &std::collections::BTreeMap<String, String>) -> St
     if let Some(v) = partition_of(shown, "vehicle") {
         return v;
     }
-    safe_name(
-        &crate::offline::recordings::vehicle_named(m).unwrap_or_else(|| "unknown".into()),
-    )
+    safe_name(&crate::offline::recordings::vehicle_named(m).unwrap_or_else(|| "unknown".into()))
 }
 
 /// A partition value that is safe in a key and a hive path (no `/`, `=`, spaces).
@@ -65,7 +63,10 @@ pub fn safe_name(s: &str) -> String {
 
 /// What identifies the recording of `files` (in recording order, each with how it is
 /// shown: its raw object key when it came from one) in the lake.
-pub fn recording_of(files: &[(PathBuf, String)], vehicle: Option<&str>) -> anyhow::Result<Recording> {
+pub fn recording_of(
+    files: &[(PathBuf, String)],
+    vehicle: Option<&str>,
+) -> anyhow::Result<Recording> {
     let Some((path, shown)) = files.first() else {
         anyhow::bail!("a recording without files");
     };

@@ -326,7 +326,10 @@ fn recording(a: &Analysis, rec: &Recording) -> anyhow::Result<RecordBatch> {
         .str("indexed_by", [Some(format!("roadlog {}", crate::VERSION))])
         .str("sha256", [first_file.map(|f| f.sha256.clone())])
         .str("file_sha256s", [Some(joined(|f| f.sha256.clone()))])
-        .i64("bytes", [Some(rec.files.iter().map(|f| f.bytes).sum::<u64>() as i64)])
+        .i64(
+            "bytes",
+            [Some(rec.files.iter().map(|f| f.bytes).sum::<u64>() as i64)],
+        )
         .utc("first_log_utc", [first.map(|n| n as i64)])
         .utc("last_log_utc", [last.map(|n| n as i64)])
         .utc("first_fix_utc", [utc_ns(a, 0.0)])

@@ -46,7 +46,11 @@ pub async fn lake_trips(
     let mut trips: BTreeMap<(String, String, String, i64), Trip> = BTreeMap::new();
     let s = for_each_part(lake, "microtrips", f, |p| {
         for r in p.reads() {
-            let (rec, idx, cd) = (r.str("recording_id"), r.i64("microtrip"), r.bool("coastdown"));
+            let (rec, idx, cd) = (
+                r.str("recording_id"),
+                r.i64("microtrip"),
+                r.bool("coastdown"),
+            );
             let (start, start_utc) = (r.f64("start_s"), r.utc_ns("start_utc"));
             for i in 0..r.len() {
                 let (Some(rec), Some(idx)) = (rec[i].clone(), idx[i]) else {

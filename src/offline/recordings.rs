@@ -175,7 +175,10 @@ pub fn expand_folders(given: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
 
 /// A note for each two recordings of one vehicle whose messages overlap in time (two boxes
 /// on one vehicle, or a clock set wrong): they are analysed as two recordings, not merged.
-pub fn overlaps(recordings: &[super::session::RecordingSpan], spans: &[super::session::FileSpan]) -> Vec<String> {
+pub fn overlaps(
+    recordings: &[super::session::RecordingSpan],
+    spans: &[super::session::FileSpan],
+) -> Vec<String> {
     let range = |r: &super::session::RecordingSpan| {
         let s = &spans[r.files.clone()];
         let first = s.iter().filter_map(|f| f.first_log_ns).min()?;

@@ -193,11 +193,16 @@ pub fn analyze_files_with(
         run.unfinished.push((f, format!("{why}; {instead}")));
     }
     let mut spans = vec![];
-    let mut recordings = vec![];
+    let mut recordings: Vec<RecordingSpan> = vec![];
     let mut read_before = 0u64;
     for (n, r) in grouped.recordings.iter().enumerate() {
         if n > 0 {
+            // What the previous recording's end closed is its own.
             run.end_recording();
+            if let Some(prev) = recordings.last_mut() {
+                prev.microtrips.end = run.analyses.microtrips_closed();
+                prev.trace.end = run.analyses.trace_1hz().len();
+            }
         }
         let (files_from, trips_from, trace_from) = (
             spans.len(),

@@ -98,7 +98,8 @@ pub fn trips_of(a: &Analysis) -> Vec<Trip> {
         .iter()
         .filter(|m| !m.coastdown)
         .map(|m| {
-            let source = a.trip_file(m.index, m.start_s)
+            let source = a
+                .trip_file(m.index, m.start_s)
                 .and_then(|s| s.path.file_name())
                 .map_or_else(|| "?".into(), |n| n.to_string_lossy().into_owned());
             let speeds = schedule(

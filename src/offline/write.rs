@@ -33,14 +33,20 @@ pub fn write_mcap(
 }
 
 /// The session record of a file made offline. Its recording id is derived from `mode` and
-/// the bytes of `sources`: making it again from the same files gives the same recording.
-pub fn import_metadata(mode: &str, sources: &[PathBuf]) -> anyhow::Result<BTreeMap<String, String>> {
+/// the bytes of `sources` (of a source that is not a file, such as a lake, its name): making
+/// it again from the same files gives the same recording.
+pub fn import_metadata(
+    mode: &str,
+    sources: &[PathBuf],
+) -> anyhow::Result<BTreeMap<String, String>> {
     let mut hashes = vec![];
     for f in sources {
-        hashes.push(
+        hashes.push(if f.is_file() {
             crate::storage::identity::sha256_file(f)
-                .map_err(|e| anyhow::anyhow!("{}: cannot read ({e})", f.display()))?,
-        );
+                .map_err(|e| anyhow::anyhow!("{}: cannot read ({e})", f.display()))?
+        } else {
+            format!("not a file: {}", f.display())
+        });
     }
     let mut parts: Vec<&[u8]> = vec![mode.as_bytes()];
     parts.extend(hashes.iter().map(|h| h.as_bytes()));

@@ -41,7 +41,11 @@ where
 /// its content).
 #[allow(dead_code)]
 pub fn recording_id(file: &Path) -> String {
-    let o = roadlog_ok([OsStr::new("inspect"), OsStr::new("--json"), file.as_os_str()]);
+    let o = roadlog_ok([
+        OsStr::new("inspect"),
+        OsStr::new("--json"),
+        file.as_os_str(),
+    ]);
     let v: serde_json::Value = serde_json::from_slice(&o.stdout).expect("inspect --json");
     v["recording"]["id"]
         .as_str()

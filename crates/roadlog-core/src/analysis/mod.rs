@@ -379,4 +379,55 @@ mod tests {
         let back: Result<Output, _> = serde_json::from_slice(&j);
         assert_eq!(back.map_err(|e| e.to_string()), Ok(r));
     }
+
+    /// Drives of 20 s at 10 m/s between stops, at 10 Hz, from `t0` (s) for `secs` seconds.
+    fn drive(a: &mut Analyses, t0: f64, secs: usize, out: &mut Vec<Output>) {
+        for i in 0..secs * 10 {
+            let t = t0 + i as f64 / 10.0;
+            let phase = (i / 10) % 30;
+            let v = if phase < 20 { 10.0 } else { 0.0 };
+            let fix = GnssFix {
+                speed_mps: Some(v),
+                utc_ns: Some((t * 1e9) as u64),
+                ..Default::default()
+            };
+            a.on_envelope(
+                &Envelope::at((t * 1e9) as u64, Payload::Gnss(Box::new(fix))),
+                out,
+            );
+        }
+    }
+
+    fn trips(a: &Analyses) -> Vec<(f64, f64)> {
+        a.cycle
+            .trips()
+            .iter()
+            .map(|m| (m.duration_s, m.distance_m))
+            .collect()
+    }
+
+    #[test]
+    fn recordings_that_overlap_in_time_are_each_their_own_stream() {
+        let mut out = vec![];
+        let (mut one, mut two) = (
+            Analyses::new(AnalysisSetup::default()),
+            Analyses::new(AnalysisSetup::default()),
+        );
+        drive(&mut one, 1000.0, 120, &mut out);
+        one.finish(&mut out);
+        drive(&mut two, 1050.0, 90, &mut out);
+        two.finish(&mut out);
+        // The second recording starts before the first one ends.
+        let mut both = Analyses::new(AnalysisSetup::default());
+        drive(&mut both, 1000.0, 120, &mut out);
+        both.end_recording(&mut out);
+        drive(&mut both, 1050.0, 90, &mut out);
+        both.finish(&mut out);
+        let mut want = trips(&one);
+        want.extend(trips(&two));
+        assert!(want.len() >= 6, "{want:?}");
+        assert_eq!(trips(&both), want);
+        let d = |a: &Analyses| a.power.stats().distance_km.unwrap_or(0.0);
+        assert!((d(&both) - d(&one) - d(&two)).abs() < 1e-9);
+    }
 }

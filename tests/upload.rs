@@ -304,9 +304,10 @@ fn the_daemon_uploads_closed_files_reports_them_and_never_shows_the_secret() {
     assert!(child.wait().unwrap().success());
     let files = mcaps(&t.path().join("rec"));
     assert_eq!(files.len(), 2, "{files:?}");
-    // Each closed file's derived lake parts went up beside it: one `recordings` part each.
+    // The derived lake parts of the recording went up beside its files: one `recordings`
+    // part for the session, replaced as each split was uploaded.
     let (derived, _) = s.objects("study/derived/recordings/");
-    assert_eq!(derived.len(), files.len(), "{derived:?}");
+    assert_eq!(derived.len(), 1, "{derived:?}");
     let (objs, _) = s.objects("study/raw/");
     let mut got: Vec<(u64, String)> = objs
         .iter()

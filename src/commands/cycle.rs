@@ -175,15 +175,7 @@ fn build(mut a: BuildArgs) -> anyhow::Result<u8> {
             (t, lossy, groups.len())
         }
     };
-    // One order, whatever the trips came from (files in any order, a lake's parts named by
-    // recording id): by when they started, then where, so that the seed's search is the same.
-    let mut trips = trips;
-    trips.sort_by(|x, y| {
-        let t = |t: &Trip| t.start_utc_s.unwrap_or(f64::INFINITY);
-        t(x).total_cmp(&t(y))
-            .then_with(|| x.source.cmp(&y.source))
-            .then_with(|| x.start_s.total_cmp(&y.start_s))
-    });
+    let trips = in_one_order(trips);
     let Some(b) = cycle_build::build(&trips, &cfg, a.duration, a.seed) else {
         bail!("no drive-cycle micro-trip in the input (a GNSS speed with stops is needed)");
     };
@@ -262,6 +254,18 @@ fn offered_trips(a: &BuildArgs, groups: &[Vec<PathBuf>]) -> anyhow::Result<(Vec<
     }
     pb.finish_and_clear();
     Ok((trips, lossy))
+}
+
+/// The trips in one order, whatever they came from (files in any order, a lake's parts named
+/// by recording id): by when they started, then where, so that a seed's search is the same.
+fn in_one_order(mut trips: Vec<Trip>) -> Vec<Trip> {
+    trips.sort_by(|x, y| {
+        let t = |t: &Trip| t.start_utc_s.unwrap_or(f64::INFINITY);
+        t(x).total_cmp(&t(y))
+            .then_with(|| x.source.cmp(&y.source))
+            .then_with(|| x.start_s.total_cmp(&y.start_s))
+    });
+    trips
 }
 
 /// cycle.csv, and cycle.mcap driving the CSV's (rounded) speeds as `import cycle.csv` would.

@@ -1,11 +1,14 @@
 //! `roadlog index RECORDINGS... --out DIR|s3://BUCKET/PREFIX`: the lake's derived tables of
 //! existing recordings (local files or folders, or `s3://…/raw/…` objects), every core at
-//! work. Objects are first copied to temporary files; the files are then grouped into
-//! recordings by their identity (`offline::recordings`), and each worker analyses one
-//! recording (all its files, as one stream) at a time and puts its parts.
+//! work. Each input's identity is read first (an object's by ranged reads of its summary and
+//! first chunk; an object without a recorded id is fetched, its identity being its
+//! content), the inputs are grouped into recordings (`offline::recordings`), and each
+//! worker indexes one recording at a time: it fetches that recording's objects to temporary
+//! files, analyses them as one stream, puts the parts and removes its copies.
 
 use crate::lake::index::{Indexed, parts, put_parts, recording_of, sweep_staging};
 use crate::lake::store::{Place, S3Args, is_url, open};
+use crate::offline::recordings::{FileKey, key_of};
 use anyhow::Context;
 use object_store::ObjectStoreExt;
 use std::path::{Path, PathBuf};
@@ -33,11 +36,11 @@ pub struct IndexArgs {
     pub s3: S3Args,
 }
 
-/// One recording to index: a local file, or an object fetched to a temporary file first.
+/// One file to index: a local file, or an object (in the bucket named last).
 #[derive(Clone)]
 enum Input {
     File(PathBuf),
-    Object(Place, object_store::path::Path),
+    Object(Place, object_store::path::Path, String),
 }
 
 fn mcap_files(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
@@ -74,7 +77,15 @@ async fn inputs(a: &IndexArgs) -> anyhow::Result<Vec<Input>> {
                 }
             }
             keys.sort();
-            out.extend(keys.into_iter().map(|k| Input::Object(place.clone(), k)));
+            let bucket = s
+                .strip_prefix("s3://")
+                .and_then(|r| r.split('/').next())
+                .unwrap_or_default()
+                .to_string();
+            out.extend(
+                keys.into_iter()
+                    .map(|k| Input::Object(place.clone(), k, bucket.clone())),
+            );
         } else {
             let p = PathBuf::from(s);
             if p.is_dir() {
@@ -131,7 +142,7 @@ fn local_copy(
 ) -> anyhow::Result<(Option<TempFile>, PathBuf, String)> {
     Ok(match input {
         Input::File(p) => (None, p.clone(), p.display().to_string()),
-        Input::Object(place, key) => {
+        Input::Object(place, key, _) => {
             let name = format!(
                 "roadlog-index-{}-{}.mcap",
                 std::process::id(),
@@ -143,6 +154,68 @@ fn local_copy(
             (Some(tmp), path, key.to_string())
         }
     })
+}
+
+/// An input read far enough to know its recording: its identity and first message (an
+/// object by ranged reads of its summary and first chunk; one without a recorded id is
+/// fetched, because its identity is its content), how it is shown, and the copy made.
+struct Known {
+    key: (FileKey, Option<String>),
+    shown: String,
+    copy: Option<TempFile>,
+    input: Input,
+}
+
+fn know(rt: &tokio::runtime::Handle, input: &Input) -> anyhow::Result<Known> {
+    let (path, shown) = match input {
+        Input::File(p) => (p.clone(), p.display().to_string()),
+        Input::Object(_, key, bucket) => (
+            PathBuf::from(format!("s3://{bucket}/{key}")),
+            key.to_string(),
+        ),
+    };
+    let key = key_of(&path)?;
+    if matches!(input, Input::Object(..)) && key.0.who.from_content {
+        let (copy, path, shown) = local_copy(rt, input)?;
+        return Ok(Known {
+            key: key_of(&path)?,
+            shown,
+            copy,
+            input: input.clone(),
+        });
+    }
+    Ok(Known {
+        key,
+        shown,
+        copy: None,
+        input: input.clone(),
+    })
+}
+
+/// Index one recording (its files in recording order): fetch the objects not yet copied
+/// (this job's copies are removed when it is done), analyse, encode, put.
+fn index_known(
+    rt: &tokio::runtime::Handle,
+    lake: &Place,
+    files: &[&Known],
+    a: &IndexArgs,
+    cycle: &crate::core::analysis::cycle_build::CycleConfig,
+) -> anyhow::Result<Indexed> {
+    let mut held = vec![];
+    let mut local = vec![];
+    for k in files {
+        let path = match (&k.copy, &k.input) {
+            (Some(c), _) => c.0.clone(),
+            (None, Input::File(p)) => p.clone(),
+            (None, input) => {
+                let (copy, path, _) = local_copy(rt, input)?;
+                held.extend(copy);
+                path
+            }
+        };
+        local.push((path, k.shown.clone()));
+    }
+    index_one(rt, lake, &local, a, cycle)
 }
 
 /// Index one recording (its files in recording order, each with how it is shown): analyse,
@@ -201,35 +274,39 @@ pub fn run(a: IndexArgs) -> anyhow::Result<u8> {
         .jobs
         .unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
     let (mut done, mut failed, mut lossy) = (vec![], 0, false);
-    // Every input as a local file (objects fetched), then the recordings among them.
-    let mut copies = vec![];
-    for r in on_workers(&todo, jobs, |i| local_copy(rt.handle(), i)) {
+    if todo.iter().any(|i| matches!(i, Input::Object(..))) {
+        crate::lake::ranged::register(&a.s3)?;
+    }
+    // What recording each input belongs to, then the recordings among them.
+    let mut known = vec![];
+    for r in on_workers(&todo, jobs, |i| know(rt.handle(), i)) {
         match r {
-            Ok(c) => copies.push(c),
+            Ok(k) => known.push(k),
             Err(e) => {
                 failed += 1;
                 eprintln!("roadlog: error: {e:#}");
             }
         }
     }
-    let paths: Vec<PathBuf> = copies.iter().map(|c| c.1.clone()).collect();
-    let grouped = crate::offline::recordings::group(&paths)?;
+    let grouped =
+        crate::offline::recordings::group_keys(known.iter().map(|k| k.key.clone()).collect());
     for n in &grouped.notes {
         eprintln!("roadlog: warning: {n}");
     }
-    let shown_of = |p: &PathBuf| {
-        copies
-            .iter()
-            .find(|c| &c.1 == p)
-            .map_or_else(|| p.display().to_string(), |c| c.2.clone())
-    };
-    let recordings: Vec<Vec<(PathBuf, String)>> = grouped
+    let by_path: std::collections::HashMap<&Path, &Known> =
+        known.iter().map(|k| (k.key.0.path.as_path(), k)).collect();
+    let recordings: Vec<Vec<&Known>> = grouped
         .recordings
         .iter()
-        .map(|r| r.files.iter().map(|f| (f.clone(), shown_of(f))).collect())
+        .map(|r| {
+            r.files
+                .iter()
+                .filter_map(|f| by_path.get(f.as_path()).copied())
+                .collect()
+        })
         .collect();
     let results = on_workers(&recordings, jobs, |files| {
-        index_one(rt.handle(), &lake, files, &a, &cycle)
+        index_known(rt.handle(), &lake, files, &a, &cycle)
     });
     for r in results {
         match r {

@@ -229,6 +229,17 @@ impl crate::upload::transfer::Derive for LakeDerive {
 /// The finished files (`*.mcap`) in `path`'s folder of the recording `path` belongs to, in
 /// recording order (`path` itself included).
 fn same_recording(path: &Path) -> anyhow::Result<Vec<PathBuf>> {
+    use crate::storage::identity::is_valid_id;
+    // Only the session records are read to find the siblings: a file without an id (or of
+    // another recording) is never hashed here.
+    let id_of = |p: &Path| {
+        read_metadata(p)
+            .and_then(|mut m| m.remove(metadata::RECORDING_ID))
+            .filter(|id| is_valid_id(id))
+    };
+    let Some(id) = id_of(path) else {
+        return Ok(vec![path.to_path_buf()]);
+    };
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
         _ => Path::new("."),
@@ -240,6 +251,7 @@ fn same_recording(path: &Path) -> anyhow::Result<Vec<PathBuf>> {
             if p != path
                 && p.extension().is_some_and(|x| x == "mcap")
                 && e.file_type().is_ok_and(|t| t.is_file())
+                && id_of(&p).as_deref() == Some(id.as_str())
             {
                 candidates.push(p);
             }

@@ -88,62 +88,82 @@ fn identity_of(f: &Path, m: &BTreeMap<String, String>) -> (Identity, Option<Stri
     }
 }
 
-/// What one file is: its identity, its content hash when derived, its first message's time.
-struct FileKey {
-    path: PathBuf,
-    who: Identity,
+/// What one file is: its identity, its first message's time and what its session record
+/// names.
+#[derive(Debug, Clone)]
+pub struct FileKey {
+    pub path: PathBuf,
+    pub who: Identity,
     first_log: u64,
     vehicle: Option<String>,
     setup_text: Option<String>,
 }
 
+/// The [`FileKey`] of `f` (its session record and first message are read), and a note when
+/// its recorded id was refused.
+pub fn key_of(f: &Path) -> anyhow::Result<(FileKey, Option<String>)> {
+    let m = read_metadata(f).unwrap_or_default();
+    let (who, refused) = identity_of(f, &m);
+    let first_log = McapFile::open(f)?
+        .next_message()
+        .map_or(u64::MAX, |m| m.log_time);
+    let key = FileKey {
+        path: f.to_path_buf(),
+        who,
+        first_log,
+        vehicle: vehicle_named(&m),
+        setup_text: m.get(metadata::ANALYSIS_SETUP).cloned(),
+    };
+    Ok((key, refused.map(|why| format!("{}: {why}", f.display()))))
+}
+
 /// Group `files` into recordings.
 pub fn group(files: &[PathBuf]) -> anyhow::Result<Grouped> {
     let mut keys = vec![];
+    for f in files {
+        keys.push(key_of(f)?);
+    }
+    Ok(group_keys(keys))
+}
+
+/// Group files already read ([`key_of`], in the order given) into recordings.
+pub fn group_keys(keys: Vec<(FileKey, Option<String>)>) -> Grouped {
     let mut notes = vec![];
     let mut seen = BTreeSet::new();
-    for f in files {
-        let m = read_metadata(f).unwrap_or_default();
-        let (who, refused) = identity_of(f, &m);
-        if let Some(why) = refused {
-            notes.push(format!("{}: {why}", f.display()));
-        }
+    let mut kept = vec![];
+    for (k, refused) in keys {
+        notes.extend(refused);
         // A file given twice has the same identity and split: for an older file the
         // identity is its content, so the same bytes under two names are one file too.
-        if !seen.insert((who.id.clone(), who.split)) {
+        if !seen.insert((k.who.id.clone(), k.who.split)) {
             notes.push(format!(
                 "{}: the same recording given twice; read once",
-                f.display()
+                k.path.display()
             ));
             continue;
         }
-        let first_log = McapFile::open(f)?
-            .next_message()
-            .map_or(u64::MAX, |m| m.log_time);
-        keys.push(FileKey {
-            path: f.clone(),
-            who,
-            first_log,
-            vehicle: vehicle_named(&m),
-            setup_text: m.get(metadata::ANALYSIS_SETUP).cloned(),
-        });
+        kept.push(k);
     }
-    keys.sort_by(|a, b| {
+    kept.sort_by(|a, b| {
         (a.first_log, a.who.split, &a.path).cmp(&(b.first_log, b.who.split, &b.path))
     });
     let mut recordings: Vec<RecordingFiles> = vec![];
-    for k in keys {
-        match recordings.iter_mut().find(|r| r.id == k.who.id) {
-            Some(r) => r.files.push(k.path),
-            None => recordings.push(RecordingFiles {
-                id: k.who.id,
-                vehicle: k.vehicle,
-                files: vec![k.path],
-                setup_text: k.setup_text,
-            }),
+    let mut by_id: BTreeMap<String, usize> = BTreeMap::new();
+    for k in kept {
+        match by_id.get(&k.who.id) {
+            Some(&i) => recordings[i].files.push(k.path),
+            None => {
+                by_id.insert(k.who.id.clone(), recordings.len());
+                recordings.push(RecordingFiles {
+                    id: k.who.id,
+                    vehicle: k.vehicle,
+                    files: vec![k.path],
+                    setup_text: k.setup_text,
+                });
+            }
         }
     }
-    Ok(Grouped { recordings, notes })
+    Grouped { recordings, notes }
 }
 
 /// The files given, with every folder among them replaced by the `.mcap` files in it (not
@@ -214,4 +234,47 @@ pub fn overlaps(
         }
     }
     notes
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn key(path: &str, id: &str, split: u32, first_log: u64) -> (FileKey, Option<String>) {
+        let who = Identity {
+            id: id.into(),
+            split,
+            from_content: false,
+        };
+        let k = FileKey {
+            path: path.into(),
+            who,
+            first_log,
+            vehicle: None,
+            setup_text: None,
+        };
+        (k, None)
+    }
+
+    #[test]
+    fn files_are_grouped_by_identity_never_by_name() {
+        let g = group_keys(vec![
+            key("dayB/demo-s0001-001.mcap", "b", 1, 200),
+            key("dayA/demo-s0001-002.mcap", "a", 2, 150),
+            key("dayA/demo-s0001-001.mcap", "a", 1, 100),
+            key("copy/demo-s0001-001.mcap", "a", 1, 100),
+            key("wiped/demo-s0001-001.mcap", "c", 1, 120),
+        ]);
+        let ids: Vec<&str> = g.recordings.iter().map(|r| r.id.as_str()).collect();
+        assert_eq!(ids, ["a", "c", "b"], "in the order they began");
+        assert_eq!(
+            g.recordings[0].files,
+            [
+                PathBuf::from("dayA/demo-s0001-001.mcap"),
+                PathBuf::from("dayA/demo-s0001-002.mcap")
+            ]
+        );
+        assert_eq!(g.notes.len(), 1, "{:?}", g.notes);
+        assert!(g.notes[0].starts_with("copy/"), "{:?}", g.notes);
+    }
 }

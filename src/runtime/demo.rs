@@ -74,6 +74,28 @@ fn recorder_config(s: &DemoSession) -> RecorderConfig {
     rc
 }
 
+/// The demo's recording id: the same seed and start (and settings) give the same recording,
+/// byte for byte, so its id too. What the simulation and the files depend on is hashed, not
+/// where they go.
+fn demo_recording_id(s: &DemoSession, demo_cfg: &str, start_wall_ns: u64) -> String {
+    let what = format!(
+        "{demo_cfg}{:?}{:?}{:?}{:?}{:?}{:?}{:?}",
+        s.vehicle,
+        (s.drive, s.coastdown, s.dyno, s.coast_runs),
+        s.traffic_mix,
+        s.analyses,
+        s.repeat,
+        (s.can_hz, s.can_buses),
+        s.max_total_gb
+    );
+    derived_id(&[
+        b"roadlog demo",
+        &s.seed.to_le_bytes(),
+        &start_wall_ns.to_le_bytes(),
+        what.as_bytes(),
+    ])
+}
+
 /// Run the session to its end (or SIGINT/SIGTERM).
 pub fn run(s: &DemoSession) -> anyhow::Result<DemoOutcome> {
     let dbc = DbcDecoder::from_text(BUILTIN_DYNO_DBC).context("built-in dyno DBC")?;
@@ -91,24 +113,7 @@ pub fn run(s: &DemoSession) -> anyhow::Result<DemoOutcome> {
     if let Some(t) = s.start_unix_s {
         start.wall_ns = t.saturating_mul(1_000_000_000);
     }
-    // The same seed and start (and settings) give the same recording, byte for byte: its id
-    // too. What the simulation and the files depend on is hashed, not where they go.
-    let what = format!(
-        "{demo_cfg}{:?}{:?}{:?}{:?}{:?}{:?}{:?}",
-        s.vehicle,
-        (s.drive, s.coastdown, s.dyno, s.coast_runs),
-        s.traffic_mix,
-        s.analyses,
-        s.repeat,
-        (s.can_hz, s.can_buses),
-        s.max_total_gb
-    );
-    let id = derived_id(&[
-        b"roadlog demo",
-        &s.seed.to_le_bytes(),
-        &start.wall_ns.to_le_bytes(),
-        what.as_bytes(),
-    ]);
+    let id = demo_recording_id(s, &demo_cfg, start.wall_ns);
     let meta = session_metadata(&demo_cfg, &setup, s.analyses, "demo", id);
     let (recorder, _) = Recorder::start(recorder_config(s), meta)?;
     let pipeline = Pipeline::new(

@@ -207,11 +207,9 @@ impl Recorder {
             }
         }
         let session = max_session(&cfg.dir, &cfg.prefix) + 1;
-        // Every session is a recording of its own, whoever starts the recorder.
-        let mut metadata = metadata;
-        metadata
-            .entry(metadata::RECORDING_ID.into())
-            .or_insert_with(crate::os::new_recording_id);
+        let mut metadata = metadata; // every session is a recording, whoever starts it
+        let id = metadata.entry(metadata::RECORDING_ID.into());
+        id.or_insert_with(crate::os::new_recording_id);
         let mut rec = Self {
             cfg,
             metadata,

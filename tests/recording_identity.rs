@@ -288,6 +288,18 @@ fn recordings_that_overlap_in_time_are_analysed_apart_and_reported() {
         3,
         "each pair named: {warned}"
     );
+    // In the lake of one vehicle: three recordings, nothing merged or dropped.
+    let lake = tmp.path().join("lake");
+    let mut c = bin();
+    c.args(["index", "--vehicle", "rick-09", "--out"])
+        .arg(&lake);
+    let o = c.args(&files).output().unwrap();
+    assert!(o.status.success(), "{}", output_text(&o));
+    let s = summary(lake.to_str().unwrap(), &[]);
+    let (recs, days, dist, mt) = fleet_totals(&s);
+    assert_eq!((recs, days, mt as usize), (3, 1, n), "{s}");
+    near(dist, km(&all), 1e-9, "the lake of overlapping recordings");
+    docs_sql_agrees(&docs_sql(lake.to_str().unwrap(), None), &s, "overlaps");
     // The drive cycle exported from them is the three recordings' micro-trips.
     let csv = tmp.path().join("cycle.csv");
     let o = bin()
@@ -347,6 +359,27 @@ fn a_session_rotated_every_5_minutes_is_one_session_in_analyze_and_the_lake() {
     let refs: Vec<&Path> = rotated.iter().map(|f| f.as_path()).collect();
     let (split, warned) = analyze(&refs);
     assert!(!warned.contains("overlap"), "{warned}");
+    // A folder stands for its files, in `analyze` and in `cycle build`.
+    let folder = tmp.path().join("rotated");
+    assert_eq!(analyze(&[&folder]).0, split);
+    let out = tmp.path().join("cycle");
+    let o = bin()
+        .args(["cycle", "build"])
+        .arg(&folder)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", output_text(&o));
+    let cycle: Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("cycle.json")).unwrap()).unwrap();
+    assert_eq!(cycle["sessions"], 1, "one recording");
+    assert_eq!(cycle["offered_microtrips"].as_u64().unwrap() as usize, {
+        trips(&split)
+            .iter()
+            .filter(|t| t["coastdown"] == false)
+            .count()
+    });
     let (wt, st) = (trips(&whole), trips(&split));
     assert_eq!(wt.len(), st.len());
     for (a, b) in wt.iter().zip(&st) {
@@ -373,6 +406,7 @@ fn a_session_rotated_every_5_minutes_is_one_session_in_analyze_and_the_lake() {
         near(x, dist, 1e-3, &format!("{name} Σ distance"));
         let s = summary(lake.to_str().unwrap(), &[]);
         assert_eq!(fleet_totals(&s).0, 1, "{name}: one recording");
+        docs_sql_agrees(&docs_sql(lake.to_str().unwrap(), None), &s, name);
         traces.push(trace);
     }
     assert_eq!(

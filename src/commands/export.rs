@@ -49,13 +49,13 @@ pub fn run(mut a: ExportArgs) -> anyhow::Result<u8> {
         println!("wrote a {n} s drive cycle (1 Hz) to {}", a.out.display());
         return Ok(if lossy { super::EXIT_LOSSY } else { 0 });
     }
-    // A .vbo file is one recording: its files in recording order.
+    // A .vbo file or a candump log is one recording: its files in recording order.
     let grouped = crate::offline::recordings::group(&a.files)?;
     if let [one] = &grouped.recordings[..] {
         a.files = one.files.clone();
     } else {
         anyhow::bail!(
-            "the files are {} recordings ({}); a .vbo file holds one: export each recording's files on their own",
+            "the files are {} recordings ({}); a .vbo file or a candump log holds one: export each recording's files on their own",
             grouped.recordings.len(),
             grouped
                 .recordings

@@ -6,7 +6,7 @@
 
 mod common;
 
-use common::{bin, mcaps, recording_id, roadlog_ok};
+use common::{bin, mcaps, orphan_copy, recording_id, roadlog_ok};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -436,18 +436,7 @@ fn reindexing_replaces_rows_and_an_interrupted_index_leaves_no_partial_rows() {
         .unwrap()
         .path();
     let orphan = day.join("demo-s0009-001.parquet");
-    let sql = format!(
-        "import duckdb; duckdb.sql(\"COPY (SELECT * REPLACE ('demo-s0009-001' AS recording_id) FROM read_parquet('{}')) TO '{}' (FORMAT parquet)\")",
-        first.display(),
-        orphan.display()
-    );
-    assert!(
-        Command::new("python3")
-            .args(["-c", &sql])
-            .status()
-            .unwrap()
-            .success()
-    );
+    orphan_copy(&first, &orphan);
     std::fs::write(day.join("demo-s0009-001.parquet#4"), b"PAR1 cut short").unwrap();
     let s = summary(lake.to_str().unwrap(), &[]);
     let trips: u64 = partial

@@ -6,7 +6,7 @@
 
 mod common;
 use common::s3::{self, SeaweedFs};
-use common::{bin, mcaps, output_text, recording_id, roadlog_ok};
+use common::{bin, mcaps, orphan_copy, output_text, recording_id, roadlog_ok};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -165,19 +165,7 @@ fn add_orphan(lake: &Path) {
         .map(|e| e.path())
         .next()
         .unwrap();
-    let orphan = part.with_file_name("0000-orphan.parquet");
-    let sql = format!(
-        "import duckdb; duckdb.sql(\"COPY (SELECT * REPLACE ('0000-orphan' AS recording_id) FROM read_parquet('{}')) TO '{}' (FORMAT parquet)\")",
-        part.display(),
-        orphan.display()
-    );
-    assert!(
-        Command::new("python3")
-            .args(["-c", &sql])
-            .status()
-            .unwrap()
-            .success()
-    );
+    orphan_copy(&part, &part.with_file_name("0000-orphan.parquet"));
 }
 
 #[test]

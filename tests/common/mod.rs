@@ -53,6 +53,21 @@ pub fn recording_id(file: &Path) -> String {
         .to_string()
 }
 
+/// A copy of the lake part `part` at `orphan`, every row's `recording_id` the new file's
+/// stem (written by DuckDB): a part of a recording whose `recordings` row never came, as a
+/// killed `index` can leave.
+#[allow(dead_code)]
+pub fn orphan_copy(part: &Path, orphan: &Path) {
+    let id = orphan.file_stem().unwrap().to_string_lossy();
+    let sql = format!(
+        "import duckdb; duckdb.sql(\"COPY (SELECT * REPLACE ('{id}' AS recording_id) FROM read_parquet('{}')) TO '{}' (FORMAT parquet)\")",
+        part.display(),
+        orphan.display()
+    );
+    let ok = Command::new("python3").args(["-c", &sql]).status().unwrap();
+    assert!(ok.success(), "duckdb could not write {}", orphan.display());
+}
+
 pub fn mcaps(dir: &Path) -> Vec<PathBuf> {
     let mut v: Vec<PathBuf> = std::fs::read_dir(dir)
         .unwrap()

@@ -43,24 +43,6 @@ enum Input {
     Object(Place, object_store::path::Path, String),
 }
 
-fn mcap_files(dir: &Path, out: &mut Vec<PathBuf>) -> std::io::Result<()> {
-    // The entry's own type (a symbolic link to a folder is not followed: no loops); a FIFO
-    // or device named `.mcap` is kept, to be refused with one line of its own.
-    let mut entries: Vec<_> = std::fs::read_dir(dir)?
-        .flatten()
-        .map(|e| (e.path(), e.file_type().is_ok_and(|t| t.is_dir())))
-        .collect();
-    entries.sort();
-    for (p, is_dir) in entries {
-        if is_dir {
-            mcap_files(&p, out)?;
-        } else if p.extension().is_some_and(|e| e == "mcap") {
-            out.push(p);
-        }
-    }
-    Ok(())
-}
-
 async fn inputs(a: &IndexArgs) -> anyhow::Result<Vec<Input>> {
     use futures_util::StreamExt;
     let mut out = vec![];
@@ -89,8 +71,8 @@ async fn inputs(a: &IndexArgs) -> anyhow::Result<Vec<Input>> {
         } else {
             let p = PathBuf::from(s);
             if p.is_dir() {
-                let mut files = vec![];
-                mcap_files(&p, &mut files).with_context(|| format!("{s}: cannot list"))?;
+                let files = crate::offline::recordings::mcap_files_in(&p, true)
+                    .with_context(|| format!("{s}: cannot list"))?;
                 out.extend(files.into_iter().map(Input::File));
             } else {
                 if let Some(why) = crate::storage::regular::not_regular(&p) {
@@ -134,26 +116,20 @@ async fn fetch_to(place: &Place, key: &object_store::path::Path, to: &Path) -> a
     Ok(())
 }
 
-/// An input as a local file: itself, or a temporary copy of the object (removed on drop),
-/// with how it is shown (its path, or its object key).
-fn local_copy(
+/// A temporary copy of an object (removed on drop).
+fn fetch_copy(
     rt: &tokio::runtime::Handle,
-    input: &Input,
-) -> anyhow::Result<(Option<TempFile>, PathBuf, String)> {
-    Ok(match input {
-        Input::File(p) => (None, p.clone(), p.display().to_string()),
-        Input::Object(place, key, _) => {
-            let name = format!(
-                "roadlog-index-{}-{}.mcap",
-                std::process::id(),
-                crate::lake::index::safe_name(key.as_ref())
-            );
-            let tmp = TempFile(std::env::temp_dir().join(name));
-            rt.block_on(fetch_to(place, key, &tmp.0))?;
-            let path = tmp.0.clone();
-            (Some(tmp), path, key.to_string())
-        }
-    })
+    place: &Place,
+    key: &object_store::path::Path,
+) -> anyhow::Result<TempFile> {
+    let name = format!(
+        "roadlog-index-{}-{}.mcap",
+        std::process::id(),
+        crate::lake::index::safe_name(key.as_ref())
+    );
+    let tmp = TempFile(std::env::temp_dir().join(name));
+    rt.block_on(fetch_to(place, key, &tmp.0))?;
+    Ok(tmp)
 }
 
 /// An input read far enough to know its recording: its identity and first message (an
@@ -175,12 +151,14 @@ fn know(rt: &tokio::runtime::Handle, input: &Input) -> anyhow::Result<Known> {
         ),
     };
     let key = key_of(&path)?;
-    if matches!(input, Input::Object(..)) && key.0.who.from_content {
-        let (copy, path, shown) = local_copy(rt, input)?;
+    if let Input::Object(place, object, _) = input
+        && key.0.who.from_content
+    {
+        let copy = fetch_copy(rt, place, object)?;
         return Ok(Known {
-            key: key_of(&path)?,
+            key: key_of(&copy.0)?,
             shown,
-            copy,
+            copy: Some(copy),
             input: input.clone(),
         });
     }
@@ -207,30 +185,21 @@ fn index_known(
         let path = match (&k.copy, &k.input) {
             (Some(c), _) => c.0.clone(),
             (None, Input::File(p)) => p.clone(),
-            (None, input) => {
-                let (copy, path, _) = local_copy(rt, input)?;
-                held.extend(copy);
+            (None, Input::Object(place, object, _)) => {
+                let copy = fetch_copy(rt, place, object)?;
+                let path = copy.0.clone();
+                held.push(copy);
                 path
             }
         };
         local.push((path, k.shown.clone()));
     }
-    index_one(rt, lake, &local, a, cycle)
-}
-
-/// Index one recording (its files in recording order, each with how it is shown): analyse,
-/// encode, put.
-fn index_one(
-    rt: &tokio::runtime::Handle,
-    lake: &Place,
-    files: &[(PathBuf, String)],
-    a: &IndexArgs,
-    cycle: &crate::core::analysis::cycle_build::CycleConfig,
-) -> anyhow::Result<Indexed> {
-    let rec = recording_of(files, a.vehicle.as_deref())?;
-    let paths: Vec<PathBuf> = files.iter().map(|(p, _)| p.clone()).collect();
-    let shown = files.first().map_or_else(String::new, |f| f.1.clone());
-    let (objects, done) = parts(&paths, &rec, cycle).with_context(|| shown.clone())?;
+    let Some(first) = files.first() else {
+        anyhow::bail!("a recording without files");
+    };
+    let rec = recording_of(&first.key.0.who.id, &local, a.vehicle.as_deref())?;
+    let paths: Vec<PathBuf> = local.iter().map(|(p, _)| p.clone()).collect();
+    let (objects, done) = parts(&paths, &rec, cycle).with_context(|| first.shown.clone())?;
     rt.block_on(put_parts(lake, objects))?;
     Ok(done)
 }

@@ -61,9 +61,10 @@ pub fn safe_name(s: &str) -> String {
     if v.is_empty() { "unknown".into() } else { v }
 }
 
-/// What identifies the recording of `files` (in recording order, each with how it is
+/// What identifies the recording `id` of `files` (in recording order, each with how it is
 /// shown: its raw object key when it came from one) in the lake.
 pub fn recording_of(
+    id: &str,
     files: &[(PathBuf, String)],
     vehicle: Option<&str>,
 ) -> anyhow::Result<Recording> {
@@ -71,14 +72,12 @@ pub fn recording_of(
         anyhow::bail!("a recording without files");
     };
     let m = read_metadata(path).unwrap_or_default();
-    let (who, _) = crate::storage::identity::of_file(path, &m)
-        .with_context(|| format!("{}: cannot read", path.display()))?;
     let num = |k: &str| m.get(k).and_then(|v| v.parse::<i64>().ok());
     let mut out = Recording {
         vehicle: vehicle.map_or_else(|| vehicle_of(shown, &m), safe_name),
         date: partition_of(shown, "date")
             .unwrap_or_else(|| crate::upload::key::recording_date(path)),
-        recording_id: who.id,
+        recording_id: id.to_string(),
         files: vec![],
         session: num(metadata::SESSION),
         host: m.get(metadata::HOST).cloned(),
@@ -86,7 +85,8 @@ pub fn recording_of(
     };
     for (path, shown) in files {
         let split = read_metadata(path)
-            .and_then(|m| m.get(metadata::SPLIT).and_then(|v| v.parse::<i64>().ok()));
+            .map(|m| i64::from(crate::storage::identity::split_of(&m)))
+            .filter(|&s| s > 0);
         let name = Path::new(shown)
             .file_name()
             .or_else(|| path.file_name())
@@ -206,7 +206,7 @@ impl crate::upload::transfer::Derive for LakeDerive {
         key: &str,
         vehicle: &str,
     ) -> anyhow::Result<Vec<(String, Vec<u8>)>> {
-        let files = same_recording(path)?;
+        let (id, files) = same_recording(path)?;
         let shown: Vec<(PathBuf, String)> = files
             .iter()
             .map(|f| {
@@ -218,7 +218,7 @@ impl crate::upload::transfer::Derive for LakeDerive {
                 (f.clone(), k)
             })
             .collect();
-        let mut rec = recording_of(&shown, Some(vehicle))?;
+        let mut rec = recording_of(&id, &shown, Some(vehicle))?;
         if let Some(first) = files.first() {
             rec.date = crate::upload::key::recording_date(first);
         }
@@ -226,9 +226,9 @@ impl crate::upload::transfer::Derive for LakeDerive {
     }
 }
 
-/// The finished files (`*.mcap`) in `path`'s folder of the recording `path` belongs to, in
-/// recording order (`path` itself included).
-fn same_recording(path: &Path) -> anyhow::Result<Vec<PathBuf>> {
+/// The recording `path` belongs to: its id, and its finished files (`*.mcap`) in `path`'s
+/// folder in recording order (`path` itself included).
+fn same_recording(path: &Path) -> anyhow::Result<(String, Vec<PathBuf>)> {
     use crate::storage::identity::is_valid_id;
     // Only the session records are read to find the siblings: a file without an id (or of
     // another recording) is never hashed here.
@@ -238,7 +238,8 @@ fn same_recording(path: &Path) -> anyhow::Result<Vec<PathBuf>> {
             .filter(|id| is_valid_id(id))
     };
     let Some(id) = id_of(path) else {
-        return Ok(vec![path.to_path_buf()]);
+        let (who, _) = crate::storage::identity::of_file(path, &Default::default())?;
+        return Ok((who.id, vec![path.to_path_buf()]));
     };
     let dir = match path.parent() {
         Some(p) if !p.as_os_str().is_empty() => p,
@@ -258,11 +259,12 @@ fn same_recording(path: &Path) -> anyhow::Result<Vec<PathBuf>> {
         }
     }
     let grouped = crate::offline::recordings::group(&candidates)?;
-    Ok(grouped
+    let files = grouped
         .recordings
         .into_iter()
         .find(|r| r.files.iter().any(|f| f == path))
-        .map_or_else(|| vec![path.to_path_buf()], |r| r.files))
+        .map_or_else(|| vec![path.to_path_buf()], |r| r.files);
+    Ok((id, files))
 }
 
 /// The hook an `[upload]` section asks for (`derived_tables`, on by default).

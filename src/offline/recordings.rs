@@ -17,6 +17,8 @@ pub struct RecordingFiles {
     /// The vehicle the files name (`vehicle_id` of the recorded config, else the host).
     pub vehicle: Option<String>,
     pub files: Vec<PathBuf>,
+    /// Each file's split number (0: not recorded), as `files`.
+    pub splits: Vec<u32>,
     /// The recorded analysis setup's text, if any (to see recordings made differently).
     setup_text: Option<String>,
 }
@@ -69,23 +71,29 @@ pub fn vehicle_named(m: &BTreeMap<String, String>) -> Option<String> {
         .or_else(|| m.get(metadata::HOST).cloned())
 }
 
-/// The identity of one file; a file whose bytes cannot be hashed (a remote object without
-/// an id) is named by its path, which is unique where it lives.
-fn identity_of(f: &Path, m: &BTreeMap<String, String>) -> (Identity, Option<String>) {
-    match identity::of_file(f, m) {
-        Ok(x) => x,
-        Err(_) => (
-            Identity {
-                id: format!(
-                    "path-{}",
-                    identity::derived_id(&[f.display().to_string().as_bytes()])
-                ),
-                split: 0,
-                from_content: true,
-            },
-            None,
-        ),
+/// The identity of one file. A remote object without an id, whose bytes are not hashed
+/// here, is named by its URL, which is unique where it lives; a local file that cannot be
+/// read is an error.
+fn identity_of(
+    f: &Path,
+    m: &BTreeMap<String, String>,
+) -> anyhow::Result<(Identity, Option<String>)> {
+    if !crate::storage::read::source::is_remote(f) {
+        return identity::of_file(f, m)
+            .map_err(|e| anyhow::anyhow!("{}: cannot read ({e})", f.display()));
     }
+    Ok(match identity::recorded(m) {
+        Ok(who) => (who, None),
+        Err(refused) => {
+            let url = f.display().to_string();
+            let who = Identity {
+                id: format!("path-{}", identity::derived_id(&[url.as_bytes()])),
+                split: identity::split_of(m),
+                from_content: true,
+            };
+            (who, refused)
+        }
+    })
 }
 
 /// What one file is: its identity, its first message's time and what its session record
@@ -103,7 +111,7 @@ pub struct FileKey {
 /// its recorded id was refused.
 pub fn key_of(f: &Path) -> anyhow::Result<(FileKey, Option<String>)> {
     let m = read_metadata(f).unwrap_or_default();
-    let (who, refused) = identity_of(f, &m);
+    let (who, refused) = identity_of(f, &m)?;
     let first_log = McapFile::open(f)?
         .next_message()
         .map_or(u64::MAX, |m| m.log_time);
@@ -151,19 +159,45 @@ pub fn group_keys(keys: Vec<(FileKey, Option<String>)>) -> Grouped {
     let mut by_id: BTreeMap<String, usize> = BTreeMap::new();
     for k in kept {
         match by_id.get(&k.who.id) {
-            Some(&i) => recordings[i].files.push(k.path),
+            Some(&i) => {
+                recordings[i].files.push(k.path);
+                recordings[i].splits.push(k.who.split);
+            }
             None => {
                 by_id.insert(k.who.id.clone(), recordings.len());
                 recordings.push(RecordingFiles {
                     id: k.who.id,
                     vehicle: k.vehicle,
                     files: vec![k.path],
+                    splits: vec![k.who.split],
                     setup_text: k.setup_text,
                 });
             }
         }
     }
     Grouped { recordings, notes }
+}
+
+/// The `.mcap` entries of `dir`, sorted, and of its sub-folders when `recursive`. An entry's
+/// own type is used: a symbolic link to a folder is not followed (no loops), and a FIFO or
+/// device named `.mcap` is kept, to be refused with one line of its own by the reader.
+pub fn mcap_files_in(dir: &Path, recursive: bool) -> std::io::Result<Vec<PathBuf>> {
+    let mut entries: Vec<_> = std::fs::read_dir(dir)?
+        .flatten()
+        .map(|e| (e.path(), e.file_type().is_ok_and(|t| t.is_dir())))
+        .collect();
+    entries.sort();
+    let mut out = vec![];
+    for (p, is_dir) in entries {
+        if is_dir {
+            if recursive {
+                out.extend(mcap_files_in(&p, true)?);
+            }
+        } else if p.extension().is_some_and(|e| e == "mcap") {
+            out.push(p);
+        }
+    }
+    Ok(out)
 }
 
 /// The files given, with every folder among them replaced by the `.mcap` files in it (not
@@ -175,19 +209,14 @@ pub fn expand_folders(given: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
             out.push(g.clone());
             continue;
         }
-        let mut found: Vec<PathBuf> = std::fs::read_dir(g)
-            .map_err(|e| anyhow::anyhow!("{}: cannot list the folder ({e})", g.display()))?
-            .flatten()
-            .map(|e| e.path())
-            .filter(|p| p.extension().is_some_and(|x| x == "mcap") && !p.is_dir())
-            .collect();
+        let found = mcap_files_in(g, false)
+            .map_err(|e| anyhow::anyhow!("{}: cannot list the folder ({e})", g.display()))?;
         if found.is_empty() {
             anyhow::bail!(
                 "{}: the folder holds no .mcap file (give recordings or a folder of them)",
                 g.display()
             );
         }
-        found.sort();
         out.extend(found);
     }
     Ok(out)
@@ -223,11 +252,12 @@ pub fn overlaps(
                     spans[r.files.start].path.display().to_string()
                 };
                 notes.push(format!(
-                    "recordings {} ({}) and {} ({}) of vehicle {va} overlap in time by {:.1} min: analysed as two recordings, not merged",
+                    "recordings {} ({}) and {} ({}) of vehicle {:?} overlap in time by {:.1} min: analysed as two recordings, not merged",
                     a.id,
                     name(a),
                     b.id,
                     name(b),
+                    va.chars().take(64).collect::<String>(),
                     overlap as f64 / 60e9
                 ));
             }

@@ -4,8 +4,6 @@
 //! be compared, and the check says so.
 
 use crate::core::analysis::Output;
-use crate::storage::metadata;
-use crate::storage::read::read_metadata;
 use std::collections::BTreeMap;
 use std::path::Path;
 
@@ -42,14 +40,13 @@ pub fn session_scope(g: &super::recordings::Grouped) -> CheckScope {
             g.recordings.len()
         ));
     }
-    let mut splits = vec![];
-    for f in g.files() {
-        let m = read_metadata(&f).unwrap_or_default();
-        let (Some(_), Some(split)) = (m.get(metadata::SESSION), m.get(metadata::SPLIT)) else {
-            continue; // an import or an older file: nothing to say
-        };
-        splits.push(split.parse::<u32>().unwrap_or(0));
-    }
+    // An import or an older file without a split number: nothing to say.
+    let mut splits: Vec<u32> = g
+        .recordings
+        .iter()
+        .flat_map(|r| r.splits.iter().copied())
+        .filter(|&s| s > 0)
+        .collect();
     splits.sort_unstable();
     if !splits.is_empty() && splits != (1..=splits.len() as u32).collect::<Vec<_>>() {
         return CheckScope::None(format!(

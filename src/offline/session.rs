@@ -54,13 +54,18 @@ pub struct RecordingSpan {
 }
 
 impl Analysis {
+    /// The recording of the micro-trip with index `index`.
+    fn recording_of_trip(&self, index: usize) -> Option<&RecordingSpan> {
+        self.recordings
+            .iter()
+            .find(|r| r.microtrips.contains(&index))
+    }
+
     /// The 1 Hz trace seconds of the micro-trip with index `index` starting at `start_s`
     /// for `duration_s` (seconds since the origin), from its own recording's trace.
     pub fn trip_seconds(&self, index: usize, start_s: f64, duration_s: f64) -> &[(i64, f64)] {
         let range = self
-            .recordings
-            .iter()
-            .find(|r| r.microtrips.contains(&index))
+            .recording_of_trip(index)
             .map_or(0..self.trace_1hz.len(), |r| r.trace.clone());
         let t = &self.trace_1hz[range];
         let from = t.partition_point(|(s, _)| (*s as f64) < start_s);
@@ -71,9 +76,7 @@ impl Analysis {
     /// The file a micro-trip (index, start) began in, among its own recording's files.
     pub fn trip_file(&self, index: usize, start_s: f64) -> Option<&FileSpan> {
         let range = self
-            .recordings
-            .iter()
-            .find(|r| r.microtrips.contains(&index))
+            .recording_of_trip(index)
             .map_or(0..self.files.len(), |r| r.files.clone());
         super::format::file_at(&self.files[range], self.origin_s, start_s)
     }
@@ -197,12 +200,8 @@ pub fn analyze_files_with(
     let mut read_before = 0u64;
     for (n, r) in grouped.recordings.iter().enumerate() {
         if n > 0 {
-            // What the previous recording's end closed is its own.
             run.end_recording();
-            if let Some(prev) = recordings.last_mut() {
-                prev.microtrips.end = run.analyses.microtrips_closed();
-                prev.trace.end = run.analyses.trace_1hz().len();
-            }
+            close_last(&mut recordings, &run.analyses);
         }
         let (files_from, trips_from, trace_from) = (
             spans.len(),
@@ -228,6 +227,15 @@ pub fn analyze_files_with(
     }
     notes.extend(super::recordings::overlaps(&recordings, &spans));
     Ok(run.finish(setup, spans, recordings, notes))
+}
+
+/// The last recording's ranges end where the analyses are now: what its stream's end closed
+/// (the trip in progress, the smoother's last seconds) is its own.
+fn close_last(recordings: &mut [RecordingSpan], a: &Analyses) {
+    if let Some(r) = recordings.last_mut() {
+        r.microtrips.end = a.microtrips_closed();
+        r.trace.end = a.trace_1hz().len();
+    }
 }
 
 /// One analysis run over the files, file after file.
@@ -407,12 +415,8 @@ impl Run<'_> {
             s => cmp.finish(s),
         });
         let a = &self.analyses;
-        // The last recording's trip in progress closed just now.
         let mut recordings = recordings;
-        if let Some(r) = recordings.last_mut() {
-            r.microtrips.end = a.microtrips_closed();
-            r.trace.end = a.trace_1hz().len();
-        }
+        close_last(&mut recordings, a);
         Analysis {
             report: a.report(),
             setup,

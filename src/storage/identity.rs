@@ -66,6 +66,30 @@ pub fn sha256_file(path: &Path) -> std::io::Result<String> {
     Ok(crate::core::event::hex_encode(&h.finalize()))
 }
 
+/// The file's split number as its session record gives it (0: not recorded).
+pub fn split_of(meta: &BTreeMap<String, String>) -> u32 {
+    meta.get(metadata::SPLIT)
+        .and_then(|s| s.parse::<u32>().ok())
+        .unwrap_or(0)
+}
+
+/// The identity a session record gives, checked; `Err` when it gives none, with why when
+/// it gives one that is refused.
+pub fn recorded(meta: &BTreeMap<String, String>) -> Result<Identity, Option<String>> {
+    match meta.get(metadata::RECORDING_ID) {
+        Some(id) if is_valid_id(id) => Ok(Identity {
+            id: id.clone(),
+            split: split_of(meta),
+            from_content: false,
+        }),
+        Some(id) => Err(Some(format!(
+            "its recording_id {:?} is not an id (1 to {MAX_ID_LEN} letters, digits or '-'); the file is its own recording",
+            id.chars().take(80).collect::<String>()
+        ))),
+        None => Err(None),
+    }
+}
+
 /// The identity of the file at `path` whose session record is `meta` (empty: none). A
 /// missing or invalid id is replaced by one derived from the file's content; the second value
 /// says why when a recorded id was refused.
@@ -73,38 +97,17 @@ pub fn of_file(
     path: &Path,
     meta: &BTreeMap<String, String>,
 ) -> std::io::Result<(Identity, Option<String>)> {
-    let split = meta
-        .get(metadata::SPLIT)
-        .and_then(|s| s.parse::<u32>().ok())
-        .unwrap_or(0);
-    let refused = match meta.get(metadata::RECORDING_ID) {
-        Some(id) if is_valid_id(id) => {
-            let id = id.clone();
-            let from_content = false;
-            return Ok((
-                Identity {
-                    id,
-                    split,
-                    from_content,
-                },
-                None,
-            ));
-        }
-        Some(id) => Some(format!(
-            "its recording_id {:?} is not an id (1 to {MAX_ID_LEN} letters, digits or '-'); the file is its own recording",
-            id.chars().take(80).collect::<String>()
-        )),
-        None => None,
+    let refused = match recorded(meta) {
+        Ok(who) => return Ok((who, None)),
+        Err(refused) => refused,
     };
     let sha = sha256_file(path)?;
-    Ok((
-        Identity {
-            id: format!("sha256-{}", &sha[..32]),
-            split,
-            from_content: true,
-        },
-        refused,
-    ))
+    let who = Identity {
+        id: format!("sha256-{}", &sha[..32]),
+        split: split_of(meta),
+        from_content: true,
+    };
+    Ok((who, refused))
 }
 
 #[cfg(test)]

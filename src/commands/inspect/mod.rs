@@ -197,7 +197,10 @@ pub fn run(a: InspectArgs) -> anyhow::Result<u8> {
             (Some(why), _) => format!(" (derived from the content: {why})"),
             (None, true) => " (derived from the content: the file records no id)".to_string(),
             (None, false) => match (&r.session, &r.host) {
-                (Some(s), Some(h)) => format!(" (session {s} on {h})"),
+                // As recorded, escaped: a file's text never moves the terminal's cursor.
+                (Some(s), Some(h)) => {
+                    format!(" (session {} on {})", s.escape_debug(), h.escape_debug())
+                }
                 _ => String::new(),
             },
         };

@@ -160,20 +160,6 @@ fn the_default_model_recovers_a_hidden_vehicle() {
         assert_eq!((s.f1_ci95_n_per_mps, s.f1_significant), (None, None));
         let (hc, hd) = (s.crr_ci95.unwrap(), s.cd_ci95.unwrap());
         assert!(hc > 0.0 && hd > 0.0);
-        // From the fits' covariances: the noise alone; every valid run has its errors.
-        let (fc, fd) = (s.crr_ci95_fit.unwrap(), s.cd_ci95_fit.unwrap());
-        eprintln!(
-            "  from the fits: Crr ± {fc:.6}, Cd ± {fd:.5}; from the pairs: ± {hc:.6}, ± {hd:.5}"
-        );
-        assert!(fc > 0.0 && fd > 0.0);
-        if wind == 0.0 {
-            // The simulator's speed noise is white: the covariance describes the scatter the
-            // pairs show (3 pairs: within a factor of 4), and holds the truth.
-            for (a, b) in [(fc, hc), (fd, hd)] {
-                assert!((0.25..=4.0).contains(&(a / b)), "fits ± {a} vs pairs ± {b}");
-            }
-            assert!((crr - truth.crr).abs() <= fc && (cd - truth.cd).abs() <= fd);
-        }
         for run in r.coastdown.runs.iter().filter(|r| r.valid) {
             let se = run
                 .fit_se

@@ -410,7 +410,7 @@ fn key_value_tables_keep_a_logical_order() {
 }
 
 /// Crr and Cd are shown with their 95 % intervals where a user reads them: the report's
-/// card and Fig. 3b's caption, and `analyze`'s summary (both kinds of interval).
+/// card and Fig. 3b's caption, and `analyze`'s summary (with the wind's).
 #[test]
 fn crr_and_cd_are_shown_with_their_intervals() {
     let r = report();
@@ -430,8 +430,10 @@ fn crr_and_cd_are_shown_with_their_intervals() {
     let out = common::roadlog_ok(&args);
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains(&format!("Crr {crr}, Cd {cd}")), "{text}");
-    assert!(
-        text.contains(&format!("± {} (fits' covariance)", f("crr_ci95_fit", 5))),
-        "{text}"
+    let wind = format!(
+        "wind along the road {} ± {} m/s",
+        f("wind_mps", 2),
+        f("wind_ci95_mps", 2)
     );
+    assert!(text.contains(&wind), "{text}");
 }

@@ -161,7 +161,7 @@ fn print_battery(rep: &Report) {
     }
 }
 
-/// The coast-down set and its runs (those below 30 km/h only counted).
+/// The coast-down set, its runs, and the candidates that were not runs (counted by reason).
 fn print_coastdown(rep: &Report) {
     let c = &rep.coastdown;
     println!(
@@ -181,20 +181,14 @@ fn print_coastdown(rep: &Report) {
             "not accepted"
         }
     );
-    if let (Some(a), Some(b)) = (c.set.crr_ci95_fit, c.set.cd_ci95_fit) {
-        println!(
-            "  95 % intervals: Crr {} (pairs), ± {a:.5} (fits' covariance); Cd {} (pairs), ± {b:.4} (fits' covariance)",
-            c.set.crr_ci95.map_or("n/a".into(), |h| format!("± {h:.5}")),
-            c.set.cd_ci95.map_or("n/a".into(), |h| format!("± {h:.4}")),
-        );
-    }
+    println!("  {}", wind_and_grade(&c.set));
     if let Some(w) = f1_warning(&c.set) {
         println!("  warning: {w}");
     }
     if let Some(g) = c.set.guidance.as_ref().filter(|_| !c.runs.is_empty()) {
         println!("  guidance: {}", g.advice);
     }
-    for run in c.runs.iter().filter(|r| r.valid || r.v_start_kmh > 30.0) {
+    for run in &c.runs {
         println!(
             "  run {:<3} {:>7.1}–{:<7.1} s {:>5.1}→{:<5.1} km/h heading {:>5} {}",
             run.index,
@@ -210,17 +204,41 @@ fn print_coastdown(rep: &Report) {
             }
         );
     }
-    let shown = c
-        .runs
-        .iter()
-        .filter(|r| r.valid || r.v_start_kmh > 30.0)
-        .count();
-    if shown < c.runs.len() {
+    let others: usize = c.set.candidate_reasons.values().sum();
+    if others > 0 {
+        let why: Vec<String> = c
+            .set
+            .candidate_reasons
+            .iter()
+            .map(|(why, n)| format!("{n} {why}"))
+            .collect();
         println!(
-            "  ({} more candidates below 30 km/h, all invalid; see --json)",
-            c.runs.len() - shown
+            "  {} not runs: {} (candidate_reasons in --json)",
+            count(others as u64, "candidate"),
+            why.join(", ")
         );
     }
+}
+
+/// The along-road wind the pairs show and where the grade came from, in one line.
+fn wind_and_grade(s: &crate::core::analysis::coastdown::CoastSet) -> String {
+    let wind = match (s.wind_mps, s.wind_heading_deg) {
+        (Some(w), h) => format!(
+            "wind along the road {w:.2}{} m/s (a head wind on {}), f2·w² taken out of f0",
+            s.wind_ci95_mps
+                .map_or(String::new(), |c| format!(" ± {c:.2}")),
+            h.map_or("the first run's heading".into(), |h| format!("{h:.0}°")),
+        ),
+        (None, _) => "wind not estimated (no pair): f2·w² is in f0".to_string(),
+    };
+    format!(
+        "{wind}; grade {}",
+        if s.grade.is_empty() {
+            "measured"
+        } else {
+            &s.grade
+        }
+    )
 }
 
 /// The dyno peak and the peak per gear.

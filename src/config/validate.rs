@@ -428,6 +428,14 @@ fn coastdown(c: &CoastdownConfig, p: &mut Problems) {
         let msg = format!("{tol} is out of range; use 0 < value <= 180");
         p.bad("coastdown", "heading_tol_deg", msg);
     }
+    p.positive_to("coastdown", "gate_high_kmh", c.gate_high_kmh, 500.0);
+    if !(c.gate_low_kmh.is_finite() && c.gate_low_kmh >= 5.0 && c.gate_low_kmh < c.gate_high_kmh) {
+        let msg = format!(
+            "{} km/h is out of range; use 5 <= value < gate_high_kmh ({} km/h)",
+            c.gate_low_kmh, c.gate_high_kmh
+        );
+        p.bad("coastdown", "gate_low_kmh", msg);
+    }
     if c.min_pairs == 0 {
         let msg = "0 pairs cannot be judged; use at least 1 (the standards ask 3)".to_string();
         p.bad("coastdown", "min_pairs", msg);

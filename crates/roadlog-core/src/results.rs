@@ -98,8 +98,27 @@ pub struct CoastRun {
 /// The set of runs so far.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CoastSet {
-    /// Candidate runs reported so far (valid or not).
+    /// Manoeuvres seen so far: the runs (valid or not) and the candidates that were not runs.
     pub candidates: usize,
+    /// Why each candidate that is not a run is not one (reason → count): it started below
+    /// the high gate, ended above the low gate, or lasted under 2 s.
+    #[serde(default)]
+    pub candidate_reasons: std::collections::BTreeMap<String, usize>,
+    /// Where the fit's grade came from: `paired` or `measured` (`[coastdown] grade`).
+    #[serde(default)]
+    pub grade: String,
+    /// The mean along-road wind from the pairs (m/s, blowing against `wind_heading_deg`:
+    /// a head wind for runs on that heading), its 95 % half-width over the pairs, and the
+    /// heading it is counted against (the first pair's first run). `None` without a pair.
+    #[serde(default)]
+    pub wind_mps: Option<f64>,
+    #[serde(default)]
+    pub wind_ci95_mps: Option<f64>,
+    #[serde(default)]
+    pub wind_heading_deg: Option<f64>,
+    /// Each pair's joint fit: the values the set averages.
+    #[serde(default)]
+    pub pair_fits: Vec<CoastPair>,
     pub valid_runs: usize,
     pub pairs: usize,
     pub paired: bool,
@@ -113,10 +132,6 @@ pub struct CoastSet {
     /// of the pairs' values; runs when unpaired): `crr ± crr_ci95`. `None` below two.
     pub crr_ci95: Option<f64>,
     pub cd_ci95: Option<f64>,
-    /// The same half-widths from the runs' fit covariances (1.96·σ of the set's mean): the
-    /// measurement noise alone, without the run-to-run scatter the pairs show.
-    pub crr_ci95_fit: Option<f64>,
-    pub cd_ci95_fit: Option<f64>,
     /// When f1 is fitted: its 95 % half-width over the pairs, and whether the interval
     /// excludes 0 (`false`: f1 is not significantly different from 0; fix it, `fit_f1 =
     /// false`). `None` when f1 is not fitted.
@@ -129,6 +144,30 @@ pub struct CoastSet {
     pub rule: String,
     /// What the driver should do next (`None` in files recorded before it existed).
     pub guidance: Option<CoastGuidance>,
+}
+
+/// One opposite-direction pair fitted jointly: both runs share f0, f1, f2; the air speed is
+/// v + w on the first run and v − w on the second (so the wind's f2·w² is not left in f0);
+/// with `grade = paired` a force ±`offset_n` (m·g·sin θ of a constant grade, and anything
+/// else that changes sign with the direction) is fitted too.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CoastPair {
+    /// The two runs' indices.
+    pub runs: [usize; 2],
+    pub f0_n: f64,
+    pub f1_n_per_mps: f64,
+    pub f2_n_per_mps2: f64,
+    /// Head wind on the first run (m/s; the second run has it from behind).
+    pub wind_mps: f64,
+    /// The first run's extra force (N; the second run's is minus it): m·g·sin θ of the grade
+    /// climbing in the first run's direction. `None` with `grade = measured`.
+    pub offset_n: Option<f64>,
+    pub rmse_mps: f64,
+    pub converged: bool,
+    /// Standard errors of f0, f1, f2 and w from the fit's covariance, widened for the
+    /// residuals' autocorrelation (see `analysis::fit::standard_errors`).
+    pub se: Option<Coefficients>,
+    pub wind_se_mps: Option<f64>,
 }
 
 /// Advice after each run: the direction of the next one, and how many more pairs the set

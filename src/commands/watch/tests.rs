@@ -72,8 +72,6 @@ fn the_fit_line_says_whether_the_fit_is_accepted() {
         precision_pct: Some(4.0),
         crr_ci95: Some(0.0004),
         cd_ci95: Some(0.02),
-        crr_ci95_fit: None,
-        cd_ci95_fit: None,
         f1_ci95_n_per_mps: None,
         f1_significant: None,
         time_in_band_crr: None,

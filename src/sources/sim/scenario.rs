@@ -281,7 +281,10 @@ impl Scenario {
             self.next_turn_at_m = self.dist + self.rng.random_range(250.0..1200.0);
         }
         let grade = (road_height(self.dist + 1.0) - road_height(self.dist - 1.0)) / 2.0;
-        (v_new, a, grade, false)
+        // Slowing down faster than the road load would (with 0.05 m/s² to spare) takes the
+        // brakes, and the VBOX's brake trigger says so.
+        let brake = self.v > 0.0 && a < -self.coast_decel(self.v, self.heading, grade) - 0.05;
+        (v_new, a, grade, brake)
     }
 
     fn step_coast(&mut self) -> (f64, f64, f64, bool) {

@@ -23,13 +23,27 @@ pub fn coast_speeds(
     m_eff: f64,
     m_g: f64,
 ) -> Vec<f64> {
+    coast_speeds_in_wind(rl, 0.0, v0, t, sin_theta, m_eff, m_g)
+}
+
+/// [`coast_speeds`] in a head wind `w` (m/s): the drag is `f2·(v + w)·|v + w|`, so a tail
+/// wind faster than the vehicle pushes it.
+pub fn coast_speeds_in_wind(
+    rl: RoadLoad,
+    w: f64,
+    v0: f64,
+    t: &[f64],
+    sin_theta: &[f64],
+    m_eff: f64,
+    m_g: f64,
+) -> Vec<f64> {
     let mut out = Vec::with_capacity(t.len());
     let mut v = v0;
     out.push(v);
     for i in 1..t.len() {
         let h = t[i] - t[i - 1];
         let s = sin_theta[i - 1];
-        let f = |v: f64| -(rl.f0 + rl.f1 * v + rl.f2 * v * v.abs() + m_g * s) / m_eff;
+        let f = |v: f64| -(rl.f0 + rl.f1 * v + rl.f2 * (v + w) * (v + w).abs() + m_g * s) / m_eff;
         let k1 = f(v);
         let k2 = f(v + 0.5 * h * k1);
         let k3 = f(v + 0.5 * h * k2);
@@ -181,9 +195,12 @@ pub fn levenberg_marquardt<F: Fn(&[f64]) -> Vec<f64>>(
 }
 
 /// Standard errors of a least-squares fit's parameters at `p` (the minimum): the square roots
-/// of the diagonal of `s²·(JᵀJ)⁻¹`, with `J` the forward-difference Jacobian (steps `h`) and
-/// `s² = Σr²/(n − k)`. They assume independent residuals; correlated samples make them
-/// optimistic. `None` when `JᵀJ` is singular or there are no spare degrees of freedom.
+/// of the diagonal of `s²·(JᵀJ)⁻¹·(1 + ρ)/(1 − ρ)`, with `J` the forward-difference Jacobian
+/// (steps `h`), `s² = Σr²/(n − k)` and ρ the residuals' lag-1 autocorrelation (clamped to
+/// 0…0.95): the AR(1) effective-sample-size correction, since GNSS speed errors are
+/// correlated from sample to sample (the receiver smooths them) and independent-residual
+/// errors would be optimistic. `None` when `JᵀJ` is singular or there are no spare degrees
+/// of freedom.
 pub fn standard_errors<F: Fn(&[f64]) -> Vec<f64>>(
     residuals: F,
     p: &[f64],
@@ -213,7 +230,13 @@ pub fn standard_errors<F: Fn(&[f64]) -> Vec<f64>>(
                 .collect()
         })
         .collect();
-    let s2 = r.iter().map(|x| x * x).sum::<f64>() / (n - k) as f64;
+    let ss = r.iter().map(|x| x * x).sum::<f64>();
+    let rho = if ss > 0.0 {
+        (r.windows(2).map(|w| w[0] * w[1]).sum::<f64>() / ss).clamp(0.0, 0.95)
+    } else {
+        0.0
+    };
+    let s2 = ss / (n - k) as f64 * (1.0 + rho) / (1.0 - rho);
     (0..k)
         .map(|c| {
             let mut e = vec![0.0; k];

@@ -95,6 +95,35 @@ pub struct CoastdownConfig {
     pub fit_f1: bool,
     pub min_pairs: usize,
     pub max_precision_pct: f64,
+    /// A manoeuvre is a *run* only when it starts at or above this speed (km/h) and gets
+    /// down to `gate_low_kmh`; the rest are candidates, counted by reason.
+    pub gate_high_kmh: f64,
+    /// The low speed gate (km/h) a run must reach; it goes on below it to the end of the
+    /// deceleration (never under 2 m/s).
+    pub gate_low_kmh: f64,
+    /// Where the grade comes from: `paired` (the default: each run is fitted on a level
+    /// road and the pair cancels a constant grade with a term of its own) or `measured`
+    /// (the fix's grade, from vertical velocity, in every sample: only worth it where the
+    /// grade varies along the stretch, since it adds the receiver's vertical noise).
+    pub grade: GradeSource,
+}
+
+/// The grade the coast-down fit uses (`[coastdown] grade`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GradeSource {
+    #[default]
+    Paired,
+    Measured,
+}
+
+impl GradeSource {
+    pub fn name(self) -> &'static str {
+        match self {
+            GradeSource::Paired => "paired",
+            GradeSource::Measured => "measured",
+        }
+    }
 }
 
 impl Default for CoastdownConfig {
@@ -107,6 +136,9 @@ impl Default for CoastdownConfig {
             fit_f1: false,
             min_pairs: 3,
             max_precision_pct: 2.0,
+            gate_high_kmh: 30.0,
+            gate_low_kmh: 15.0,
+            grade: GradeSource::Paired,
         }
     }
 }

@@ -6,19 +6,21 @@
 //! way starts a new pair.
 //!
 //! **Pairs needed.** The set's precision after N pairs is `p(N) = t95(N)/√N · s/x̄` for f0 and
-//! f2. With two pairs or more, `s/x̄` is estimated from the pairs so far — but never below the
-//! scatter the runs' fit covariances alone imply (two pairs give one degree of freedom: by
-//! chance their spread can be near 0) — and the smallest N ≥ max(pairs, min_pairs) with
-//! `p(N) ≤ max_precision_pct` is the estimate, searched up to [`GUIDANCE_MAX_PAIRS`].
+//! f2 — the verdict's own rule, with `s/x̄` the pairs' relative scatter so far, never below
+//! what the pair fits' covariances alone imply (two pairs give one degree of freedom: by
+//! chance their spread can be near 0). A set that is not accepted needs at least one more
+//! pair: the estimate is the smallest N ≥ max(pairs + 1, min_pairs, 2) with
+//! `p(N) ≤ max_precision_pct`, searched up to [`GUIDANCE_MAX_PAIRS`]; an accepted set
+//! needs none.
 
 use super::fit;
-use crate::results::{CoastGuidance, CoastRun, Coefficients, GUIDANCE_MAX_PAIRS};
+use crate::results::{CoastGuidance, CoastRun, GUIDANCE_MAX_PAIRS};
 
 /// What the set's pairs show for one coefficient (f0 or f2).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Scatter {
     pub mean: f64,
-    /// Standard deviation of a pair's value (pooled: see [`scatter`]).
+    /// Standard deviation of a pair's value (the verdict's `s`).
     pub sd: f64,
     /// The standard deviation of a pair's value the fits' covariances imply (noise alone).
     pub noise_sd: Option<f64>,
@@ -32,66 +34,37 @@ impl Scatter {
     }
 }
 
-/// The scatter of a pair's value (the mean of its two runs' `coef`) over `pairs`, with the
-/// noise floor from the runs' standard errors; `None` below two pairs with fits.
-///
-/// Two estimates of the same variance are pooled: the pairs' means, and the differences
-/// within each pair. A run's value is the truth, plus a bias of its direction (grade, the
-/// mean wind; the same in every pair), plus the run's own error (the wind of the moment,
-/// noise) of variance σ². A pair's mean has variance σ²/2; the difference of its runs has
-/// the bias as its mean and variance 2σ², so its sample variance / 4 estimates σ²/2 too,
-/// with as many degrees of freedom again (after two pairs: 2 instead of 1).
-pub fn scatter(pairs: &[Vec<&CoastRun>], coef: impl Fn(&Coefficients) -> f64) -> Option<Scatter> {
-    let two: Vec<(f64, f64)> = pairs
-        .iter()
-        .filter_map(|g| match g[..] {
-            [a, b] => Some((coef(&a.fit?), coef(&b.fit?))),
-            _ => None,
-        })
-        .collect();
-    if two.len() < 2 {
-        return None;
-    }
-    let means: Vec<f64> = two.iter().map(|(a, b)| (a + b) / 2.0).collect();
-    let diffs: Vec<f64> = two.iter().map(|(a, b)| a - b).collect();
-    let (mean, sd_means) = fit::mean_sd(&means)?;
-    let (_, sd_diffs) = fit::mean_sd(&diffs)?;
-    let sd = ((sd_means.powi(2) + sd_diffs.powi(2) / 4.0) / 2.0).sqrt();
-    // A pair's value is the mean of its runs: its variance is Σ(se/2)².
-    let vars: Option<Vec<f64>> = pairs
-        .iter()
-        .map(|g| {
-            g.iter()
-                .map(|r| Some((coef(&r.fit_se?) / g.len() as f64).powi(2)))
-                .sum::<Option<f64>>()
-        })
-        .collect();
-    let noise_sd = vars
+/// The scatter of the pairs' `values` (one per pair), with the noise floor from their
+/// standard errors `se` (one per pair, when every pair has one); `None` below two pairs.
+pub fn scatter(values: &[f64], se: Option<Vec<f64>>) -> Option<Scatter> {
+    let (mean, sd) = fit::mean_sd(values)?;
+    let noise_sd = se
         .filter(|v| !v.is_empty())
-        .map(|v| (v.iter().sum::<f64>() / v.len() as f64).sqrt());
+        .map(|v| (v.iter().map(|e| e * e).sum::<f64>() / v.len() as f64).sqrt());
     Some(Scatter { mean, sd, noise_sd })
 }
 
-/// The smallest number of pairs, at least `max(pairs_now, min_pairs, 2)`, whose precision
-/// at the relative scatter `cv_pct` is within `max_precision_pct`; `None` beyond
-/// [`GUIDANCE_MAX_PAIRS`].
+/// The smallest number of pairs, at least `max(pairs_now + 1, min_pairs, 2)` (the set is
+/// not accepted yet), whose precision at the relative scatter `cv_pct` is within
+/// `max_precision_pct`; `None` beyond [`GUIDANCE_MAX_PAIRS`].
 pub fn pairs_needed(
     cv_pct: f64,
     pairs_now: usize,
     min_pairs: usize,
     max_precision_pct: f64,
 ) -> Option<usize> {
-    let from = pairs_now.max(min_pairs).max(2);
+    let from = (pairs_now + 1).max(min_pairs).max(2);
     (from..=GUIDANCE_MAX_PAIRS.max(from))
         .find(|&n| fit::student_t95(n) / (n as f64).sqrt() * cv_pct <= max_precision_pct)
 }
 
 /// The runs the set is built from, as the guidance needs them.
 pub struct SetState<'a> {
-    /// Valid runs in order.
-    pub valid: &'a [&'a CoastRun],
-    /// The pairs (empty when there is none).
-    pub pairs: &'a [Vec<&'a CoastRun>],
+    /// Valid runs so far.
+    pub valid_runs: usize,
+    /// The valid run waiting for its partner, if any.
+    pub waiting: Option<&'a CoastRun>,
+    pub pairs: usize,
     /// f0 and f2 over the pairs (`None` below two pairs).
     pub scatter: [Option<Scatter>; 2],
     pub accepted: bool,
@@ -101,17 +74,11 @@ pub struct SetState<'a> {
 
 /// The advice after the runs so far.
 pub fn advise(s: &SetState) -> CoastGuidance {
-    let in_pair = |r: &CoastRun| {
-        s.pairs
-            .iter()
-            .flatten()
-            .any(|p| std::ptr::eq::<CoastRun>(*p, r))
-    };
-    let waiting = s.valid.last().filter(|r| !in_pair(r));
+    let waiting = s.waiting;
     let next_heading_deg = waiting
         .and_then(|r| r.heading_deg)
         .map(|h| (h + 180.0).rem_euclid(360.0));
-    let n = s.pairs.len();
+    let n = s.pairs;
     let needed = if s.accepted {
         Some(n)
     } else {
@@ -128,7 +95,7 @@ pub fn advise(s: &SetState) -> CoastGuidance {
     let next = match (waiting, next_heading_deg) {
         (Some(r), Some(h)) => format!("next: heading {h:.0}° to pair run {}", r.index),
         _ if s.accepted => "coast-downs done".to_string(),
-        _ if s.valid.is_empty() => "next: a first run, either way".to_string(),
+        _ if s.valid_runs == 0 => "next: a first run, either way".to_string(),
         _ => "next: a new pair, either way".to_string(),
     };
     let estimate = match needed {
@@ -167,9 +134,10 @@ mod tests {
         // p(N) = t95(N)/√N · cv: cv 1.5 % → N = 4: 3.182/2·1.5 = 2.39; N = 5: 2.776/√5·1.5 = 1.86.
         assert_eq!(pairs_needed(1.5, 2, 3, 2.0), Some(5));
         // A small scatter: min_pairs decides.
-        assert_eq!(pairs_needed(0.1, 2, 3, 2.0), Some(3));
-        // Never fewer than the pairs already driven.
-        assert_eq!(pairs_needed(0.1, 7, 3, 2.0), Some(7));
+        assert_eq!(pairs_needed(0.1, 1, 3, 2.0), Some(3));
+        // A set not accepted needs at least one pair more than it has.
+        assert_eq!(pairs_needed(0.1, 7, 3, 2.0), Some(8));
+        assert_eq!(pairs_needed(0.1, 3, 3, 2.0), Some(4));
         // Too much scatter: no estimate.
         assert_eq!(pairs_needed(50.0, 2, 3, 2.0), None);
     }

@@ -5,8 +5,9 @@ use super::*;
 use crate::analysis::fit;
 use crate::analysis::smooth::{Raw, Smoother};
 
-/// A clean 30 s coast from 15 m/s of the configured vehicle, at 100 Hz, as smoothed
-/// samples; `brake_from` sets the brake-trigger flag from that time on.
+/// A clean 150 s coast from 15 m/s of the configured vehicle (down through the 15 km/h low
+/// gate to the 2 m/s floor), at 100 Hz, as smoothed samples; `brake_from` sets the brake-trigger flag from that
+/// time on.
 fn coast(brake_from: Option<f64>) -> Vec<Kin> {
     let v = Vehicle::default();
     let rl = fit::RoadLoad {
@@ -14,7 +15,7 @@ fn coast(brake_from: Option<f64>) -> Vec<Kin> {
         f1: 0.0,
         f2: 0.5 * v.air_density_kgpm3 * v.cd * v.frontal_area_m2,
     };
-    let t: Vec<f64> = (0..3000).map(|i| i as f64 * 0.01).collect();
+    let t: Vec<f64> = (0..15000).map(|i| i as f64 * 0.01).collect();
     let speeds = fit::coast_speeds(
         rl,
         15.0,
@@ -67,9 +68,30 @@ fn drive_torque_means_no_coast_down() {
 }
 
 #[test]
-fn the_brake_trigger_ends_the_run() {
-    let r = runs(&coast(Some(10.0)), None);
-    assert_eq!(r.len(), 1);
-    assert_eq!(r[0].ended_by, "brake");
-    assert!(r[0].end_s - r[0].start_s < 10.1, "{:?}", r[0]);
+fn the_brake_trigger_ends_the_candidate_and_it_is_no_run() {
+    let mut c = CoastDown::new(Vehicle::default(), CoastdownConfig::default());
+    let mut out = vec![];
+    for k in &coast(Some(10.0)) {
+        out.extend(c.push(k));
+    }
+    out.extend(c.finish());
+    assert!(out.is_empty(), "{out:?}");
+    let set = c.set();
+    assert_eq!(set.candidates, 1);
+    assert_eq!(
+        set.candidate_reasons
+            .get("did not reach the low gate (ended by brake)"),
+        Some(&1),
+        "{:?}",
+        set.candidate_reasons
+    );
+}
+
+#[test]
+fn a_whole_coast_is_one_run_down_to_the_floor() {
+    let r = runs(&coast(None), None);
+    assert_eq!(r.len(), 1, "{r:?}");
+    assert_eq!(r[0].ended_by, "slow");
+    assert!(r[0].v_end_kmh < 7.3 && r[0].v_end_kmh > 7.0, "{:?}", r[0]);
+    assert!(r[0].v_start_kmh > 53.0, "{:?}", r[0]);
 }

@@ -61,6 +61,12 @@ fn values_of_a_lost_connection_are_marked_stale() {
 fn the_fit_line_says_whether_the_fit_is_accepted() {
     let set = |pairs: usize, accepted: bool| crate::core::analysis::coastdown::CoastSet {
         candidates: 2 * pairs,
+        candidate_reasons: Default::default(),
+        grade: "paired".into(),
+        wind_mps: None,
+        wind_ci95_mps: None,
+        wind_heading_deg: None,
+        pair_fits: vec![],
         valid_runs: 2 * pairs,
         pairs,
         paired: true,

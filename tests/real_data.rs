@@ -5,6 +5,7 @@
 
 mod common;
 
+use common::power_trace::{off_pct, power_over, stated_vehicle};
 use common::{read_messages, roadlog_ok};
 use std::ffi::OsStr;
 use std::path::Path;
@@ -58,4 +59,58 @@ fn every_real_recording_imports() {
         n += 1;
     }
     assert!(n >= 5, "found {n} recordings");
+}
+
+/// Tractive power on the real 25 Hz NMEA trace (GPL: read from `../shared`, never copied):
+/// RMS and traction energy within 1 % of the zero-phase reference that
+/// `tests/py/real_trace_reference.py --nmea` computes for it (scipy's Butterworth). Skips,
+/// saying so, without the trace or without scipy.
+#[test]
+fn power_on_the_real_nmea_trace_is_within_one_percent_of_the_zero_phase_reference() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let nmea = root.join("../shared/data/real/okc-tillotson-plain.nmea");
+    let Ok(bytes) = std::fs::read(&nmea) else {
+        eprintln!(
+            "SKIP: {} not present (only on the development machine)",
+            nmea.display()
+        );
+        return;
+    };
+    let py = std::process::Command::new("python3")
+        .arg(root.join("tests/py/real_trace_reference.py"))
+        .arg("--nmea")
+        .arg(&nmea)
+        .output()
+        .expect("python3 runs");
+    if !py.status.success() {
+        eprintln!(
+            "SKIP: the reference needs scipy: {}",
+            String::from_utf8_lossy(&py.stderr)
+        );
+        return;
+    }
+    let z: serde_json::Value = serde_json::from_slice(&py.stdout).unwrap();
+    let refs: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(root.join("fixtures/real-trace/reference.json")).unwrap(),
+    )
+    .unwrap();
+    let mut dec = roadlog::core::decode::nmea::NmeaDecoder::default();
+    dec.push(&bytes);
+    dec.flush();
+    let fixes: Vec<_> = std::iter::from_fn(|| dec.next_fix())
+        .filter(|f| f.utc_ns.is_some() && f.speed_mps.is_some())
+        .collect();
+    let (_, rms, energy) = power_over(fixes, stated_vehicle(&refs));
+    let want = |k: &str| z[k].as_f64().unwrap();
+    let (d_rms, d_e) = (
+        off_pct(rms, want("rms_kw")),
+        off_pct(energy, want("energy_traction_wh")),
+    );
+    eprintln!(
+        "25 Hz NMEA: RMS {rms:.2} kW ({d_rms:+.2} % off the zero-phase {:.2} kW), traction {energy:.1} Wh ({d_e:+.2} % off {:.1} Wh)",
+        want("rms_kw"),
+        want("energy_traction_wh")
+    );
+    assert!(d_rms.abs() <= 1.0, "RMS {d_rms:+.2} %");
+    assert!(d_e.abs() <= 1.0, "traction energy {d_e:+.2} %");
 }

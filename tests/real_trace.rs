@@ -6,10 +6,10 @@
 //! vehicle; and a zero-phase reference acceleration (4th-order Butterworth low-pass at 1 Hz,
 //! run forwards and backwards over the whole trace).
 
+mod common;
+
+use common::power_trace::{off_pct, power_over, stated_vehicle};
 use roadlog::core::analysis::setup::Vehicle;
-use roadlog::core::analysis::{Analyses, AnalysisSetup, Output};
-use roadlog::core::derive::Derive;
-use roadlog::core::event::{Envelope, Payload};
 use std::path::Path;
 
 fn fixture(name: &str) -> std::path::PathBuf {
@@ -18,55 +18,47 @@ fn fixture(name: &str) -> std::path::PathBuf {
         .join(name)
 }
 
+fn reference() -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(fixture("real-trace/reference.json")).unwrap())
+        .unwrap()
+}
+
 /// The trace's power samples and the statistics over all of them.
-fn roadlog_on_the_trace(v: Vehicle) -> (Vec<roadlog::core::results::PowerSample>, f64, f64) {
-    let bytes = std::fs::read(fixture("road-america-run05.vbo")).unwrap();
+fn roadlog_on(name: &str, v: Vehicle) -> (Vec<roadlog::core::results::PowerSample>, f64, f64) {
+    let bytes = std::fs::read(fixture(name)).unwrap();
     let file = roadlog::core::decode::vbo::parse(&bytes);
     assert_eq!(file.malformed_rows, 0);
-    let mut a = Analyses::new(AnalysisSetup {
-        vehicle: v,
-        ..Default::default()
-    });
-    let mut d = Derive::default();
-    let (mut out, mut all) = (vec![], vec![]);
-    for mut f in file.fixes {
-        let t = f.utc_ns.expect("the .vbo gives each row its UTC");
-        d.apply(&mut f, t);
-        let env = Envelope {
-            t_mono_ns: t,
-            log_time_ns: t,
-            source_time_ns: Some(t),
-            payload: Payload::Gnss(Box::new(f)),
-        };
-        a.on_envelope(&env, &mut out);
-        all.append(&mut out);
+    power_over(file.fixes, v)
+}
+
+/// RMS tractive power and traction energy within 1 % of the zero-phase reference (a
+/// 4th-order Butterworth low-pass at 1 Hz, forwards and backwards, of the speed) on both real
+/// Road America traces.
+#[test]
+fn power_on_real_traces_is_within_one_percent_of_the_zero_phase_reference() {
+    let r = reference();
+    for (name, file) in [
+        ("run05", "road-america-run05.vbo"),
+        ("run01", "road-america-run01.vbo"),
+    ] {
+        let z = &r["zero_phase"][name];
+        let (_, rms, energy) = roadlog_on(file, stated_vehicle(&r));
+        let want = |k: &str| z[k].as_f64().unwrap_or_else(|| panic!("{name} {k}"));
+        let (d_rms, d_e) = (
+            off_pct(rms, want("rms_kw")),
+            off_pct(energy, want("energy_traction_wh")),
+        );
+        eprintln!(
+            "{name}: RMS {rms:.2} kW ({d_rms:+.2} % off the zero-phase reference), traction {energy:.1} Wh ({d_e:+.2} %)"
+        );
+        assert!(d_rms.abs() <= 1.0, "{name}: RMS {d_rms:+.2} %");
+        assert!(d_e.abs() <= 1.0, "{name}: traction energy {d_e:+.2} %");
     }
-    a.finish(&mut out);
-    all.append(&mut out);
-    let stats = all
-        .iter()
-        .rev()
-        .find_map(|o| match o {
-            Output::PowerStats(s) => Some(s.clone()),
-            _ => None,
-        })
-        .unwrap();
-    let samples = all
-        .into_iter()
-        .filter_map(|o| match o {
-            Output::Power(p) => Some(p),
-            _ => None,
-        })
-        .collect();
-    (samples, stats.rms_kw.unwrap(), stats.energy_traction_wh)
 }
 
 #[test]
 fn power_on_a_real_trace_agrees_with_fastsim_and_a_zero_phase_reference() {
-    let r: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(fixture("real-trace/reference.json")).unwrap(),
-    )
-    .unwrap();
+    let r = reference();
     let fs = &r["fastsim_filtered"];
     let raw = &r["fastsim_raw"];
     let num = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap_or_else(|| panic!("{k}"));
@@ -86,13 +78,13 @@ fn power_on_a_real_trace_agrees_with_fastsim_and_a_zero_phase_reference() {
         air_density_kgpm3: num(fs, "fastsim_air_density_kgpm3"),
         ..Vehicle::default()
     };
-    let (samples, rms, energy) = roadlog_on_the_trace(vehicle);
+    let (samples, rms, energy) = roadlog_on("road-america-run05.vbo", vehicle);
     assert_eq!(
         samples.len() as u64,
         num(&r, "rows") as u64,
         "one sample per row"
     );
-    let rel = |a: f64, b: f64| (a / b - 1.0) * 100.0;
+    let rel = off_pct;
     eprintln!(
         "RMS power: roadlog {rms:.2} kW, FASTSim on the zero-phase trace {:.2} kW ({:+.2} %), on the raw trace {:.2} kW ({:+.2} %)",
         num(fs, "rms_kw"),
@@ -141,13 +133,11 @@ fn power_on_a_real_trace_agrees_with_fastsim_and_a_zero_phase_reference() {
         noise / signal * 100.0
     );
     assert!(noise < 0.1 * signal, "acceleration noise {noise} m/s²");
-    // Measured: RMS −2.05 %, energy −1.5 %. The goal (RMS within 2 %) is missed by
-    // 0.05 points on this race trace: the 1 s local-linear window passes 77 % of a 0.5 Hz
-    // acceleration, the 1 Hz Butterworth reference nearly all (docs/analyses.md). The bound
-    // here is the measured figure with a margin, so a worse estimator still fails.
-    assert!(rms_off.abs() < 2.5, "RMS {rms_off:+.2} % off FASTSim");
+    // Measured with the 1.3 s local cubic: RMS +0.00 %, energy −0.04 % (the 1 s local
+    // linear fit gave −2.05 % and −1.5 %: docs/analyses.md).
+    assert!(rms_off.abs() < 1.0, "RMS {rms_off:+.2} % off FASTSim");
     assert!(
-        energy_off.abs() < 2.0,
+        energy_off.abs() < 1.0,
         "traction energy {energy_off:+.2} % off FASTSim"
     );
 }

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Reference numbers for roadlog's power estimator on a real GNSS trace (issue 19, item 4).
+"""Reference numbers for roadlog's power estimator on real GNSS traces (issues 19 and 31).
 
 Input: fixtures/road-america-run05.vbo (a real Racelogic Video VBOX HD2 at 25 Hz, 223 s at
 Road America, 0-265 km/h; MIT, see fixtures/README.md). Parsed here on its own (no roadlog
@@ -14,15 +14,26 @@ code): time of day HHMMSS.sss, `velocity` km/h, `vert-vel` m/s.
    car: below), twice: on the zero-phase filtered speed (the reference) and on the raw speed
    (what FASTSim's backward differences make of receiver noise).
 
+4. The zero-phase power reference itself (issue 31): tractive power from the filtered speed and
+   its derivative, P = v·(m_eff·a + m·g·(Crr·cos θ + sin θ) + ½·ρ·Cd·A·v²), RMS and traction
+   energy weighted by each row's interval to the next (0 across a gap over 0.5 s), as roadlog
+   weighs its samples; for Run05 and Run01 (fixtures/road-america-run01.vbo, MIT too).
+
 Writes fixtures/real-trace/reference.json (the vehicle, FASTSim's rho and g measured from its
-own output, RMS power both ways, traction energy, for both runs) and
+own output, RMS power both ways, traction energy, for both runs; `zero_phase` per trace) and
 fixtures/real-trace/accel-reference.csv (time since the first row, a_ref, grade at 25 Hz).
 
 Run:  pip install fastsim==3.1.0 scipy && python3 tests/py/real_trace_reference.py
+
+By hand, on a trace that must not be copied here (the GPL 25 Hz NMEA trace of
+../shared/data/real): `python3 tests/py/real_trace_reference.py --nmea FILE` prints the
+zero-phase reference for it (RMC speeds with a valid checksum, grade 0: NMEA has no vertical
+velocity) and writes nothing.
 """
 import json
 import math
 import os
+import sys
 
 import fastsim as fsim
 import numpy as np
@@ -39,6 +50,10 @@ CRR, CD, AREA, R_WHEEL = 0.012, 0.35, 1.9, 0.32
 GAMMA = 1.04
 WHEELS = 4
 CUTOFF_HZ = 1.0
+# g and air density of the zero-phase reference (roadlog's defaults; the FASTSim runs measure
+# FASTSim's own).
+G_REF, RHO_REF = 9.81, 1.2
+RUN01 = os.path.join(ROOT, "fixtures", "road-america-run01.vbo")
 RATE_HZ = 25.0
 FASTSIM_DT = 0.1
 
@@ -71,6 +86,58 @@ def read_vbo(path):
             kept.append(x)
     t0 = kept[0][0]
     return [(t - t0, v, vz) for t, v, vz in kept], len(out) - len(kept)
+
+
+def read_nmea_rmc(path):
+    """(t since the first, speed m/s) of each RMC sentence with a valid checksum and fix, time
+    increasing; the count of sentences dropped."""
+    out, dropped = [], 0
+    for line in open(path, "rb").read().decode("latin-1").splitlines():
+        line = line.strip()
+        if not line.startswith("$GPRMC") and not line.startswith("$GNRMC"):
+            continue
+        if "*" not in line:
+            dropped += 1
+            continue
+        body, ck = line[1:].rsplit("*", 1)
+        x = 0
+        for ch in body:
+            x ^= ord(ch)
+        f = body.split(",")
+        try:
+            ok = x == int(ck[:2], 16) and len(f) > 7 and f[2] == "A"
+            hms = f[1]
+            tod = int(hms[0:2]) * 3600 + int(hms[2:4]) * 60 + float(hms[4:])
+            v = float(f[7]) * 1852.0 / 3600.0
+        except ValueError:
+            ok = False
+        if not ok or (out and tod <= out[-1][0]):
+            dropped += 1
+            continue
+        out.append((tod, v))
+    t0 = out[0][0]
+    return [(t - t0, v, 0.0) for t, v in out], dropped
+
+
+def zero_phase(t, v, grade):
+    """The zero-phase tractive power reference on rows (t, v, grade): RMS kW and traction Wh."""
+    rate = round(1.0 / float(np.median(np.diff(t))))
+    grid = np.arange(0.0, t[-1] + 1e-9, 1.0 / rate)
+    b, a = butter(4, CUTOFF_HZ / (rate / 2))
+    v_f = filtfilt(b, a, np.interp(grid, t, v))
+    a_f = np.gradient(v_f, grid)
+    vr, ar = np.maximum(np.interp(t, grid, v_f), 0.0), np.interp(t, grid, a_f)
+    th = np.arctan(grade)
+    m, m_eff = M_VEHICLE + M_PAYLOAD, GAMMA * M_VEHICLE + M_PAYLOAD
+    f = m_eff * ar + m * G_REF * (CRR * np.cos(th) + np.sin(th)) + 0.5 * RHO_REF * CD * AREA * vr ** 2
+    p = f * vr
+    dt = np.append(np.diff(t), 0.0)
+    dt[dt > 0.5] = 0.0
+    return {
+        "rate_hz": rate,
+        "rms_kw": float(math.sqrt(np.sum(p * p * dt) / np.sum(dt)) / 1000),
+        "energy_traction_wh": float(np.sum(np.maximum(p, 0) * dt) / 3600),
+    }
 
 
 def roadlog_grade(rows):
@@ -142,6 +209,13 @@ def fastsim_run(times, speeds, grade):
 
 
 def main():
+    if len(sys.argv) == 3 and sys.argv[1] == "--nmea":
+        rows, dropped = read_nmea_rmc(sys.argv[2])
+        t = np.array([r[0] for r in rows])
+        ref = zero_phase(t, np.array([r[1] for r in rows]), np.zeros(len(rows)))
+        ref.update({"rows": len(rows), "dropped": dropped, "duration_s": float(t[-1])})
+        print(json.dumps(ref, indent=1))
+        return
     rows, dropped = read_vbo(VBO)
     t = np.array([r[0] for r in rows])
     v = np.array([r[1] for r in rows])
@@ -176,7 +250,13 @@ def main():
         "cutoff_hz": CUTOFF_HZ,
         "fastsim_filtered": filt,
         "fastsim_raw": raw,
+        "zero_phase": {},
     }
+    for name, path in (("run05", VBO), ("run01", RUN01)):
+        rs, _ = read_vbo(path)
+        tt = np.array([r[0] for r in rs])
+        ref["zero_phase"][name] = zero_phase(tt, np.array([r[1] for r in rs]),
+                                             np.array(roadlog_grade(rs)))
     with open(os.path.join(OUT, "reference.json"), "w") as f:
         json.dump(ref, f, indent=1)
     print(json.dumps(ref, indent=1))

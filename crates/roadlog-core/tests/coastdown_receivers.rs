@@ -85,7 +85,9 @@ fn clean_100_hz_is_exact_and_accepted() {
     assert!(s.accepted, "{s:#?}");
     assert!(err_pct(s.crr.unwrap(), c.truth.crr).abs() < 0.01);
     assert!(err_pct(s.cd.unwrap(), c.truth.cd).abs() < 0.01);
-    assert!(s.candidate_reasons.is_empty(), "{:?}", s.candidate_reasons);
+    for r in &runs {
+        assert!(r.v_start_kmh > 49.5 && r.v_end_kmh < 10.6, "{r:?}");
+    }
 }
 
 /// The measured grade is still available, and says so; on a flat road it only adds the

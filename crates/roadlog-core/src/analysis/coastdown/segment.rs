@@ -5,7 +5,7 @@
 //! deceleration began and where the rise began.
 //!
 //! A run ends on a **rise** (the 2 s slope at or above +0.05 m/s²: throttle) or a **level
-//! stretch** (the 4 s slope at or above −0.02 m/s²). At 10 Hz with 0.05 m/s of white speed
+//! stretch** (the 4 s and the 2 s slopes at or above −0.02 m/s²). At 10 Hz with 0.05 m/s of white speed
 //! noise the slope of a line over T seconds has σ = `σ_v·√(12/(rate·T³))`: 0.019 m/s² over
 //! 2 s, 0.007 m/s² over 4 s. A heavy vehicle coasting at 10 km/h decelerates at ≈ 0.07 m/s²:
 //! 6σ from the rise and 7σ from the level rule, where one 2 s rule at −0.02 m/s² was 2.6σ
@@ -23,9 +23,12 @@ pub const LEVEL_MPS2: f64 = -0.02;
 /// How far into a run (from either end) its kink is looked for, seconds: past the level
 /// window, so the kink is inside.
 const KINK_SPAN_S: f64 = 6.0;
-/// The slope change at a kink that counts as the start or end of the coast (m/s²): below
-/// it the run's edge is kept as the detector found it.
+/// The slope change at a kink that counts as the start or end of the coast (m/s²), and how
+/// much better than one straight line the broken line must fit (the F statistic of its one
+/// extra parameter; 12 is beyond the 99.9 % point): else the run's edge is kept as the
+/// detector found it, however noisy the speeds or fast the rate.
 const KINK_MIN_CHANGE: f64 = 0.03;
+const KINK_MIN_F: f64 = 12.0;
 
 /// Least-squares slope (m/s per s) of the raw speeds of `s` against time; `None` below three
 /// samples or without spread in time.
@@ -56,7 +59,10 @@ pub fn stopped_decelerating(s: &[Kin]) -> Option<&'static str> {
     if age >= RISE_WINDOW_S && over(RISE_WINDOW_S).is_some_and(|a| a >= RISE_MPS2) {
         return Some("rise");
     }
-    if age >= LEVEL_WINDOW_S && over(LEVEL_WINDOW_S).is_some_and(|a| a >= LEVEL_MPS2) {
+    // Level over 4 s and over the last 2 s: a candidate that began on a level stretch and
+    // has just started to coast is not ended (the start kink then cuts the level part).
+    let level = |span: f64| over(span).is_some_and(|a| a >= LEVEL_MPS2);
+    if age >= LEVEL_WINDOW_S && level(LEVEL_WINDOW_S) && level(RISE_WINDOW_S) {
         return Some("level");
     }
     None
@@ -75,7 +81,8 @@ pub fn last_seconds(s: &[Kin], span_s: f64) -> &[Kin] {
 const KINK_SAMPLES: usize = 100;
 
 /// A broken line `v = c + b1·min(t − τ, 0) + b2·max(t − τ, 0)` fitted to `s` for each
-/// sample time τ strictly inside: the best τ (an index into `s`) and its slopes (b1, b2).
+/// sample time τ strictly inside: the best τ (an index into `s`) and its slopes (b1, b2),
+/// when it fits significantly better than one straight line.
 fn kink(s: &[Kin]) -> Option<(usize, f64, f64)> {
     let stride = s.len().div_ceil(KINK_SAMPLES).max(1);
     let pts: Vec<&Kin> = s.iter().step_by(stride).collect();
@@ -107,7 +114,18 @@ fn kink(s: &[Kin]) -> Option<(usize, f64, f64)> {
             best = Some((sse, i * stride, b[1], b[2]));
         }
     }
-    best.map(|(_, i, b1, b2)| (i, b1, b2))
+    let (sse, i, b1, b2) = best?;
+    let line_rows: Vec<Vec<f64>> = pts.iter().map(|q| vec![1.0, q.raw.t_s]).collect();
+    let y: Vec<f64> = pts.iter().map(|q| q.raw.v_mps).collect();
+    let line = super::fit::least_squares(&line_rows, &y)?;
+    let sse_line: f64 = line_rows
+        .iter()
+        .zip(&y)
+        .map(|(r, y)| (line[0] + line[1] * r[1] - y).powi(2))
+        .sum();
+    let dof = pts.len().saturating_sub(3).max(1) as f64;
+    let f = (sse_line - sse) / (sse / dof).max(1e-300);
+    (f >= KINK_MIN_F).then_some((i, b1, b2))
 }
 
 /// The run without what lies before the coast began: the first [`KINK_SPAN_S`] are searched

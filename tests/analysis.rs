@@ -58,8 +58,11 @@ fn check_coast(wind: f64, grade: f64, fit_f1: bool, tol: f64) {
             wind_mps: 0.0,
             ..v.clone()
         },
+        // A 1 % grade with the wind behind levels the downhill coasts out near 20 km/h: the
+        // low gate above that (see `a_coast_that_levels_out_above_the_low_gate_is_no_run`).
         coastdown: CoastdownConfig {
             fit_f1,
+            gate_low_kmh: if grade > 0.005 { 25.0 } else { 15.0 },
             ..Default::default()
         },
         ..Default::default()
@@ -101,6 +104,33 @@ fn coastdown_flat_no_wind_within_2_percent() {
 fn coastdown_wind_and_grade_paired_within_5_percent() {
     check_coast(2.0, 0.01, false, 0.05);
     check_coast(2.0, 0.01, true, 0.05);
+}
+
+/// Down a 1 % grade with 2 m/s of wind behind it the default vehicle stops decelerating near
+/// 20 km/h (f0 + f2·(v − w)² = m·g·sin θ plus the level rule's 0.02 m/s²): those coasts never
+/// reach the default 15 km/h low gate, so they are candidates, not runs, unless the gate is
+/// set where such a stretch lets the vehicle go.
+#[test]
+fn a_coast_that_levels_out_above_the_low_gate_is_no_run() {
+    let setup = AnalysisSetup {
+        vehicle: Vehicle {
+            wind_mps: 0.0,
+            ..Vehicle::default()
+        },
+        ..Default::default()
+    };
+    let (r, _) = run_sim(coast_params(2.0, 0.01), setup);
+    let s = &r.coastdown.set;
+    assert_eq!(r.coastdown.runs.len(), 3, "{:#?}", r.coastdown.runs);
+    assert_eq!(s.pairs, 0);
+    assert_eq!(
+        s.candidate_reasons
+            .get("did not reach the low gate (ended by level)")
+            .copied(),
+        Some(3),
+        "{:?}",
+        s.candidate_reasons
+    );
 }
 
 /// A vehicle the code was never tuned on: heavier, draggier, rolling harder than the
@@ -665,11 +695,11 @@ fn battery_sizing_matches_a_hand_calculation_on_a_fixture() {
         7.2 * 0.75 * 0.9 * 1000.0 / wh_per_km,
         0.01,
     );
-    // The peak is pulling away at 10 m/s: (F_road + m_eff·a)·v / η; the 1 s smoothing rounds
-    // the step from +1 m/s² to 0 there, so the estimate is a few per cent lower.
+    // The peak is pulling away at 10 m/s: (F_road + m_eff·a)·v / η; the 1.3 s local cubic
+    // follows the step from +1 m/s² to 0 there closely, overshooting it by under 1 %.
     let peak = (road(10.0) + m_eff) * 10.0 / eta / 1000.0;
     assert!(
-        (0.9 * peak..=peak).contains(&f("battery_peak_kw")),
+        (0.98 * peak..=1.02 * peak).contains(&f("battery_peak_kw")),
         "peak {} vs {peak}",
         f("battery_peak_kw")
     );

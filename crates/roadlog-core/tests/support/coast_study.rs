@@ -20,6 +20,8 @@ pub struct Row {
     pub crr_covered: (usize, usize),
     pub cd_covered: (usize, usize),
     pub wind_covered: (usize, usize),
+    /// Sums of the half-widths (Crr and Cd in percent of the truth, wind in m/s), for means.
+    pub half_sums: [f64; 3],
 }
 
 impl Row {
@@ -73,17 +75,20 @@ fn add(row: &mut Row, s: &CoastSet, case: &Case, crr: f64, cd: f64) {
         s.wind_ci95_mps,
         case.wind_along_mps,
     );
+    row.half_sums[0] += s.crr_ci95.unwrap_or(0.0) / crr * 100.0;
+    row.half_sums[1] += s.cd_ci95.unwrap_or(0.0) / cd * 100.0;
+    row.half_sums[2] += s.wind_ci95_mps.unwrap_or(0.0);
 }
 
 /// The table's header and one line per row (Markdown).
 pub fn table(rows: &[Row]) -> String {
     let mut out = String::from(
-        "| case | sessions | accepted | max \\|Crr err\\| | max \\|Cd err\\| | max \\|wind err\\| | Crr covered | Cd covered | wind covered |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| case | sessions | accepted | max \\|Crr err\\| | max \\|Cd err\\| | max \\|wind err\\| | Crr covered | Cd covered | wind covered | mean ± Crr, Cd, wind |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
     let pct = |c: (usize, usize)| format!("{:.0} % ({}/{})", Row::share(c) * 100.0, c.0, c.1);
     for r in rows {
         out.push_str(&format!(
-            "| {} | {} | {} | {:.2} % | {:.2} % | {:.2} m/s | {} | {} | {} |\n",
+            "| {} | {} | {} | {:.2} % | {:.2} % | {:.2} m/s | {} | {} | {} | {:.2} %, {:.2} %, {:.2} m/s |\n",
             r.name,
             r.sessions,
             r.accepted,
@@ -93,6 +98,9 @@ pub fn table(rows: &[Row]) -> String {
             pct(r.crr_covered),
             pct(r.cd_covered),
             pct(r.wind_covered),
+            r.half_sums[0] / r.fitted.max(1) as f64,
+            r.half_sums[1] / r.fitted.max(1) as f64,
+            r.half_sums[2] / r.fitted.max(1) as f64,
         ));
     }
     out

@@ -6,9 +6,9 @@
 //! way starts a new pair.
 //!
 //! **Pairs needed.** The set's precision after N pairs is `p(N) = t95(N)/√N · s/x̄` for f0 and
-//! f2 — the verdict's own rule, with `s/x̄` the pairs' relative scatter so far, never below
-//! what the pair fits' covariances alone imply (two pairs give one degree of freedom: by
-//! chance their spread can be near 0). A set that is not accepted needs at least one more
+//! f2 — the verdict's own rule, with `s` estimated from the pairs so far (see [`scatter`]),
+//! never below what the pair fits' covariances alone imply (two pairs give one degree of
+//! freedom: by chance their spread can be near 0). A set that is not accepted needs at least one more
 //! pair: the estimate is the smallest N ≥ max(pairs + 1, min_pairs, 2) with
 //! `p(N) ≤ max_precision_pct`, searched up to [`GUIDANCE_MAX_PAIRS`]; an accepted set
 //! needs none.
@@ -34,10 +34,22 @@ impl Scatter {
     }
 }
 
-/// The scatter of the pairs' `values` (one per pair), with the noise floor from their
-/// standard errors `se` (one per pair, when every pair has one); `None` below two pairs.
-pub fn scatter(values: &[f64], se: Option<Vec<f64>>) -> Option<Scatter> {
-    let (mean, sd) = fit::mean_sd(values)?;
+/// The scatter of a pair's value over the pairs, from the pairs' `values`, the differences
+/// `diffs` of their two runs' single fits (one per pair, when every pair has them) and the
+/// noise floor from their standard errors `se`; `None` below two pairs.
+///
+/// Two estimates of the same variance are pooled: the pairs' values, and the differences
+/// within each pair. A run's value is the truth, plus a bias of its direction (grade, the
+/// mean wind; the same in every pair), plus the run's own error (the wind of the moment,
+/// noise) of variance σ². A pair's value has variance σ²/2; the difference of its runs has
+/// the bias as its mean and variance 2σ², so its sample variance / 4 estimates σ²/2 too,
+/// with as many degrees of freedom again (after two pairs: 2 instead of 1).
+pub fn scatter(values: &[f64], diffs: Option<Vec<f64>>, se: Option<Vec<f64>>) -> Option<Scatter> {
+    let (mean, sd_values) = fit::mean_sd(values)?;
+    let sd = match diffs.as_deref().and_then(fit::mean_sd) {
+        Some((_, sd_diffs)) => ((sd_values.powi(2) + sd_diffs.powi(2) / 4.0) / 2.0).sqrt(),
+        None => sd_values,
+    };
     let noise_sd = se
         .filter(|v| !v.is_empty())
         .map(|v| (v.iter().map(|e| e * e).sum::<f64>() / v.len() as f64).sqrt());

@@ -68,7 +68,19 @@ impl CoastDown {
             self.v.effective_mass_kg(),
             self.v.total_mass_kg() * self.v.g_mps2,
         );
-        match self.judge(rl, converged) {
+        // With the grade left to the pair, a single run's f0 holds m·g·sin θ: it is judged
+        // on the run's mean measured grade taken out (noisy, but enough to tell a descent
+        // from braking).
+        let grade_force = if self.uses_measured_grade() {
+            0.0
+        } else {
+            self.v.total_mass_kg() * self.v.g_mps2 * run.mean_grade.atan().sin()
+        };
+        let judged = RoadLoad {
+            f0: rl.f0 - grade_force,
+            ..rl
+        };
+        match self.judge(judged, converged) {
             Ok(()) => {
                 run.valid = true;
                 run.reason = "ok".into();

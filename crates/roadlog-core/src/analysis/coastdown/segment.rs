@@ -29,6 +29,8 @@ const KINK_SPAN_S: f64 = 6.0;
 /// detector found it, however noisy the speeds or fast the rate.
 const KINK_MIN_CHANGE: f64 = 0.03;
 const KINK_MIN_F: f64 = 12.0;
+/// Kinks cut at most this many times from each end.
+const KINK_PASSES: usize = 3;
 
 /// Least-squares slope (m/s per s) of the raw speeds of `s` against time; `None` below three
 /// samples or without spread in time.
@@ -115,7 +117,8 @@ fn kink(s: &[Kin]) -> Option<(usize, f64, f64)> {
         }
     }
     let (sse, i, b1, b2) = best?;
-    let line_rows: Vec<Vec<f64>> = pts.iter().map(|q| vec![1.0, q.raw.t_s]).collect();
+    let t0 = pts[0].raw.t_s;
+    let line_rows: Vec<Vec<f64>> = pts.iter().map(|q| vec![1.0, q.raw.t_s - t0]).collect();
     let y: Vec<f64> = pts.iter().map(|q| q.raw.v_mps).collect();
     let line = super::fit::least_squares(&line_rows, &y)?;
     let sse_line: f64 = line_rows
@@ -130,28 +133,39 @@ fn kink(s: &[Kin]) -> Option<(usize, f64, f64)> {
 
 /// The run without what lies before the coast began: the first [`KINK_SPAN_S`] are searched
 /// for the kink where the slope drops (cruise or acceleration, then the coast).
-pub fn trim_start(s: &[Kin]) -> &[Kin] {
-    let Some(first) = s.first().map(|k| k.raw.t_s) else {
-        return s;
-    };
-    let head = s.partition_point(|k| k.raw.t_s <= first + KINK_SPAN_S);
-    match kink(&s[..head]) {
-        Some((i, before, after)) if before - after >= KINK_MIN_CHANGE => &s[i..],
-        _ => s,
+pub fn trim_start(mut s: &[Kin]) -> &[Kin] {
+    // Again after a cut: acceleration, then a level hold, then the coast has two kinks.
+    for _ in 0..KINK_PASSES {
+        let Some(first) = s.first().map(|k| k.raw.t_s) else {
+            return s;
+        };
+        let head = s.partition_point(|k| k.raw.t_s <= first + KINK_SPAN_S);
+        match kink(&s[..head]) {
+            Some((i, before, after)) if i > 0 && before - after >= KINK_MIN_CHANGE => s = &s[i..],
+            _ => break,
+        }
     }
+    s
 }
 
 /// The run without the rise that ended it: the last [`KINK_SPAN_S`] are searched for the
 /// kink where the slope climbs (the coast, then throttle or a level stretch).
-pub fn trim_end(s: &[Kin]) -> &[Kin] {
-    let Some(last) = s.last().map(|k| k.raw.t_s) else {
-        return s;
-    };
-    let tail = s.partition_point(|k| k.raw.t_s < last - KINK_SPAN_S);
-    match kink(&s[tail..]) {
-        Some((i, before, after)) if after - before >= KINK_MIN_CHANGE => &s[..=tail + i],
-        _ => s,
+pub fn trim_end(mut s: &[Kin]) -> &[Kin] {
+    for _ in 0..KINK_PASSES {
+        let Some(last) = s.last().map(|k| k.raw.t_s) else {
+            return s;
+        };
+        let tail = s.partition_point(|k| k.raw.t_s < last - KINK_SPAN_S);
+        match kink(&s[tail..]) {
+            Some((i, before, after))
+                if tail + i + 1 < s.len() && after - before >= KINK_MIN_CHANGE =>
+            {
+                s = &s[..=tail + i]
+            }
+            _ => break,
+        }
     }
+    s
 }
 
 #[cfg(test)]

@@ -2,8 +2,10 @@
 //! precision, the along-road wind, the 95 % intervals and the driver's guidance.
 //!
 //! **Intervals.** `crr_ci95`, `cd_ci95` and `wind_ci95_mps` are Student-t intervals of the
-//! mean over the pairs: each pair's own wind estimate corrects its own f0, so the wind's
-//! uncertainty is in the pairs' scatter and widens Crr's interval with it. Intervals from
+//! mean over the pairs, `t95(n)/√n · s`, with `s` the pairs' standard deviation but never
+//! below the one the pair fits' covariances imply (three pairs can agree by chance closer
+//! than their noise allows): each pair's own wind estimate corrects its own f0, so the
+//! wind's uncertainty is in the pairs' scatter and widens Crr's interval with it. Intervals from
 //! the fits' covariances are not given: even widened for autocorrelated residuals they
 //! held the truth in only 85 % of flat 100 Hz sessions and 22 % with a wind changing from
 //! run to run (the simulation study in docs/analyses.md); the covariance's standard errors
@@ -119,15 +121,27 @@ impl CoastDown {
             n_pairs >= self.cfg.min_pairs && p.is_some_and(|p| p <= self.cfg.max_precision_pct);
         let fitted_f1 = self.cfg.fit_f1;
         let (winds, wind_heading) = self.winds();
+        let wind_se: Option<Vec<f64>> = self.pairs.iter().map(|p| p.wind_se_mps).collect();
         let waiting = self.waiting.as_ref().and_then(|w| self.run(w.index));
-        let scatter = |x: &[f64], se: &Option<Vec<f64>>| {
-            paired.then(|| guidance::scatter(x, se.clone())).flatten()
+        let diffs = |f: fn(&Coefficients) -> f64| -> Option<Vec<f64>> {
+            self.pairs
+                .iter()
+                .map(|p| Some(f(&self.run(p.runs[0])?.fit?) - f(&self.run(p.runs[1])?.fit?)))
+                .collect()
+        };
+        let scatter = |x: &[f64], d: Option<Vec<f64>>, se: &Option<Vec<f64>>| {
+            paired
+                .then(|| guidance::scatter(x, d, se.clone()))
+                .flatten()
         };
         let guidance = guidance::advise(&guidance::SetState {
             valid_runs: valid.len(),
             waiting,
             pairs: n_pairs,
-            scatter: [scatter(&col.f0, &col.se0), scatter(&col.f2, &col.se2)],
+            scatter: [
+                scatter(&col.f0, diffs(|c| c.f0_n), &col.se0),
+                scatter(&col.f2, diffs(|c| c.f2_n_per_mps2), &col.se2),
+            ],
             accepted,
             min_pairs: self.cfg.min_pairs,
             max_precision_pct: self.cfg.max_precision_pct,
@@ -138,7 +152,7 @@ impl CoastDown {
             candidate_reasons: self.not_runs.clone(),
             grade: self.cfg.grade.name().into(),
             wind_mps: mean(&winds),
-            wind_ci95_mps: ci95(&winds),
+            wind_ci95_mps: ci95_floored(&winds, wind_se.as_deref()),
             wind_heading_deg: wind_heading,
             pair_fits: self.pairs.clone(),
             valid_runs: valid.len(),
@@ -150,8 +164,8 @@ impl CoastDown {
             crr: f0.map(|f| f / mg),
             cd: f2.map(|f| f / half_rho_a),
             precision_pct: p,
-            crr_ci95: ci95(&col.f0).map(|h| h / mg),
-            cd_ci95: ci95(&col.f2).map(|h| h / half_rho_a),
+            crr_ci95: ci95_floored(&col.f0, col.se0.as_deref()).map(|h| h / mg),
+            cd_ci95: ci95_floored(&col.f2, col.se2.as_deref()).map(|h| h / half_rho_a),
             f1_ci95_n_per_mps: fitted_f1.then(|| ci95(&col.f1)).flatten(),
             f1_significant: fitted_f1
                 .then(|| Some(mean(&col.f1)?.abs() > ci95(&col.f1)?))
@@ -171,6 +185,16 @@ impl CoastDown {
 /// The mean of some values, `None` for none.
 fn mean(x: &[f64]) -> Option<f64> {
     (!x.is_empty()).then(|| x.iter().sum::<f64>() / x.len() as f64)
+}
+
+/// [`ci95`] with `s` at least the root-mean-square of the values' standard errors `se` (one
+/// per value, when every value has one).
+fn ci95_floored(x: &[f64], se: Option<&[f64]>) -> Option<f64> {
+    let (_, sd) = fit::mean_sd(x)?;
+    let floor = se.filter(|e| e.len() == x.len()).map_or(0.0, |e| {
+        (e.iter().map(|v| v * v).sum::<f64>() / e.len() as f64).sqrt()
+    });
+    Some(fit::student_t95(x.len()) / (x.len() as f64).sqrt() * sd.max(floor))
 }
 
 /// The 95 % half-width of the mean of `x` (Student t: t95(n)/√n · s), in the values' unit;

@@ -218,10 +218,11 @@ fn solve_small(a: &mut [[f64; 4]; 4], b: &mut [f64; 4], k: usize) -> Option<[f64
         }
         a.swap(col, p);
         b.swap(col, p);
+        let pivot = a[col];
         for row in col + 1..k {
-            let f = a[row][col] / a[col][col];
-            for j in col..k {
-                a[row][j] -= f * a[col][j];
+            let f = a[row][col] / pivot[col];
+            for (x, p) in a[row][col..k].iter_mut().zip(&pivot[col..k]) {
+                *x -= f * p;
             }
             b[row] -= f * b[col];
         }

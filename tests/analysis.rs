@@ -706,3 +706,119 @@ fn battery_sizing_matches_a_hand_calculation_on_a_fixture() {
     close("c_rate_peak", f("battery_peak_kw") / capacity, 0.01);
     assert_eq!(f("pack_kwh"), 7.2);
 }
+
+/// The whole pipeline (the simulated VBOX's frames, the decoder, the recording, `analyze`)
+/// with a 10 Hz receiver, 0.05 m/s of speed noise and the 2 m/s wind along the coast-down
+/// stretch: six runs each time, Crr within 1 %, Cd within 2 %, the wind within 0.3 m/s and
+/// inside its interval; the candidates that are not runs only counted.
+#[test]
+fn the_demo_at_ten_hertz_with_noise_and_wind_recovers_the_vehicle() {
+    let truth = Vehicle::default();
+    for seed in 1..=3 {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("d");
+        let seed_s = seed.to_string();
+        common::roadlog_ok([
+            "demo",
+            "--out",
+            out.to_str().unwrap(),
+            "--speedup",
+            "max",
+            "--quiet",
+            "--no-live",
+            "--start-unix-s",
+            "1750000000",
+            "--parts",
+            "coastdown",
+            "--gnss-hz",
+            "10",
+            "--speed-noise",
+            "0.05",
+            "--wind",
+            "2",
+            "--seed",
+            &seed_s,
+        ]);
+        let mut args = vec!["analyze".to_string(), "--json".to_string()];
+        args.extend(common::mcaps(&out).iter().map(|p| p.display().to_string()));
+        let o = common::roadlog_ok(&args);
+        let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        let c = &j["coastdown"];
+        let runs = c["runs"].as_array().unwrap();
+        assert_eq!(runs.len(), 6, "seed {seed}: {runs:#?}");
+        for r in runs {
+            for k in ["index", "valid", "reason", "heading_deg"] {
+                assert!(r.get(k).is_some(), "runs[] keeps `{k}`");
+            }
+            assert_eq!(r["valid"], true, "seed {seed}: {r}");
+        }
+        assert!(c["candidate_reasons"].is_object(), "{c}");
+        let f = |k: &str| c[k].as_f64().unwrap_or_else(|| panic!("{k}: {c}"));
+        assert!(
+            rel(f("crr"), truth.crr) <= 0.01,
+            "seed {seed}: Crr {}",
+            f("crr")
+        );
+        assert!(
+            rel(f("cd"), truth.cd) <= 0.02,
+            "seed {seed}: Cd {}",
+            f("cd")
+        );
+        assert!(
+            (f("wind_mps") - 2.0).abs() <= 0.3,
+            "seed {seed}: wind {}",
+            f("wind_mps")
+        );
+        assert!(
+            (f("wind_mps") - 2.0).abs() <= f("wind_ci95_mps"),
+            "seed {seed}: {c}"
+        );
+        assert!(
+            (f("crr") - truth.crr).abs() <= f("crr_ci95"),
+            "seed {seed}: {c}"
+        );
+        assert_eq!(c["grade"], "paired");
+    }
+}
+
+/// The demo's own session (its drive, six coast-downs and the dyno) lists its six runs and
+/// only counts the rest; its Crr is the simulated one, the wind's f2·w² out of it.
+#[test]
+fn the_demo_lists_its_six_runs_and_its_crr_holds_the_wind_out() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("d");
+    common::roadlog_ok([
+        "demo",
+        "--out",
+        out.to_str().unwrap(),
+        "--speedup",
+        "max",
+        "--quiet",
+        "--no-live",
+        "--start-unix-s",
+        "1750000000",
+    ]);
+    let mut args = vec!["analyze".to_string()];
+    args.extend(common::mcaps(&out).iter().map(|p| p.display().to_string()));
+    let o = common::roadlog_ok(&args);
+    let text = String::from_utf8_lossy(&o.stdout);
+    let listed = text
+        .lines()
+        .filter(|l| l.trim_start().starts_with("run "))
+        .count();
+    assert_eq!(listed, 6, "{text}");
+    assert!(
+        text.contains("coast-down: 6 runs (6 valid), 3 pairs"),
+        "{text}"
+    );
+    assert!(text.contains("not runs:"), "{text}");
+    let mut args = vec!["analyze".to_string(), "--json".to_string()];
+    args.extend(common::mcaps(&out).iter().map(|p| p.display().to_string()));
+    let j: serde_json::Value = serde_json::from_slice(&common::roadlog_ok(&args).stdout).unwrap();
+    let crr = j["coastdown"]["crr"].as_f64().unwrap();
+    let truth = Vehicle::default().crr;
+    assert!(
+        rel(crr, truth) < 0.002,
+        "Crr {crr} vs the simulated {truth}"
+    );
+}

@@ -44,6 +44,17 @@ pub struct DemoArgs {
     /// Number of coast-down runs (alternating directions).
     #[arg(long, default_value_t = 6)]
     pub coast_runs: usize,
+    /// The simulated VBOX's output rate, Hz: 10, 20, 25, 50 or 100 (a u-blox-class 10 Hz
+    /// receiver, or a VBOX set lower).
+    #[arg(long, default_value_t = 100, value_parser = parse_gnss_hz)]
+    pub gnss_hz: u32,
+    /// The simulated receiver's speed noise, m/s (1 σ; default 0.03).
+    #[arg(long, value_parser = parse_speed_noise)]
+    pub speed_noise: Option<f64>,
+    /// The simulated wind, m/s, blowing from 60° (along the coast-down stretch; default: the
+    /// vehicle's `wind_mps`).
+    #[arg(long, value_parser = parse_wind)]
+    pub wind: Option<f64>,
     /// Drive a traffic mix instead of the study's eight micro-trips: shares of time for
     /// congested, urban, arterial and free-flow traffic (e.g. 0.4,0.3,0.2,0.1), micro-trips
     /// of 150–700 s at mean speeds of 6–8.5, 12–17, 22–27 and 31–35 km/h.
@@ -98,6 +109,29 @@ fn parse_mix(s: &str) -> Result<[f64; 4], String> {
     }
 }
 
+fn parse_gnss_hz(s: &str) -> Result<u32, String> {
+    match s.trim().parse::<u32>() {
+        Ok(hz @ (10 | 20 | 25 | 50 | 100)) => Ok(hz),
+        _ => Err(format!("`{s}`: use 10, 20, 25, 50 or 100 (Hz)")),
+    }
+}
+
+/// A number in `lo..=hi` (the flag's unit in the message).
+fn number_within(s: &str, lo: f64, hi: f64, unit: &str) -> Result<f64, String> {
+    match s.trim().parse::<f64>() {
+        Ok(x) if x.is_finite() && (lo..=hi).contains(&x) => Ok(x),
+        _ => Err(format!("`{s}`: use a number from {lo} to {hi} ({unit})")),
+    }
+}
+
+fn parse_speed_noise(s: &str) -> Result<f64, String> {
+    number_within(s, 0.0, 1.0, "m/s")
+}
+
+fn parse_wind(s: &str) -> Result<f64, String> {
+    number_within(s, -15.0, 15.0, "m/s")
+}
+
 pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
     let speedup = if a.realtime {
         Some(1.0)
@@ -142,6 +176,9 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
         dyno: parts.contains(&"dyno"),
         coast_runs: a.coast_runs,
         traffic_mix: a.traffic_mix,
+        gnss_hz: a.gnss_hz,
+        speed_noise_mps: a.speed_noise,
+        wind_mps: a.wind,
         analyses: !a.no_analysis,
         live: (!a.no_live).then_some(a.live),
         start_unix_s: a.start_unix_s,

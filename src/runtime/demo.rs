@@ -42,6 +42,11 @@ pub struct DemoSession {
     pub dyno: bool,
     pub coast_runs: usize,
     pub traffic_mix: Option<[f64; 4]>,
+    /// The simulated receiver and weather: the VBOX's rate (Hz), its speed noise (m/s) and
+    /// the wind (m/s); `None`: the simulator's own (0.03 m/s, the vehicle's wind).
+    pub gnss_hz: u32,
+    pub speed_noise_mps: Option<f64>,
+    pub wind_mps: Option<f64>,
     /// Run the analyses live.
     pub analyses: bool,
     /// Serve the live view on HOST:PORT.
@@ -88,6 +93,13 @@ fn demo_recording_id(s: &DemoSession, demo_cfg: &str, start_wall_ns: u64) -> Str
         (s.can_hz, s.can_buses),
         s.max_total_gb
     );
+    // The receiver's settings only when they are not the default's (the default demo's id
+    // stays what it was).
+    let receiver = match (s.gnss_hz, s.speed_noise_mps, s.wind_mps) {
+        (100, None, None) => String::new(),
+        r => format!("{r:?}"),
+    };
+    let what = what + &receiver;
     derived_id(&[
         b"roadlog demo",
         &s.seed.to_le_bytes(),
@@ -150,6 +162,13 @@ pub fn run(s: &DemoSession) -> anyhow::Result<DemoOutcome> {
     params.traffic_mix = s.traffic_mix;
     params.coastdown = s.coastdown;
     params.dyno = s.dyno;
+    params.gnss_hz = s.gnss_hz;
+    if let Some(n) = s.speed_noise_mps {
+        params.speed_noise_mps = n;
+    }
+    if let Some(w) = s.wind_mps {
+        params.wind_mps = w;
+    }
     let sim = SimSource {
         params,
         start,

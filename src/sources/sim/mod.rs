@@ -161,18 +161,21 @@ impl SimSource {
                     break;
                 }
             }
-            let frame = encode_frame(SIM_MASK, &fix_of(&s, g, self.start.wall_ns));
-            if tx
-                .send(Input::Bytes {
-                    source: 0,
-                    t_mono_ns: mono + LATENCY_NS,
-                    data: frame,
-                })
-                .is_err()
-            {
-                break;
+            let every = (100 / self.params.gnss_hz.clamp(1, 100)) as u64;
+            if totals.samples.is_multiple_of(every) {
+                let frame = encode_frame(SIM_MASK, &fix_of(&s, g, self.start.wall_ns));
+                if tx
+                    .send(Input::Bytes {
+                        source: 0,
+                        t_mono_ns: mono + LATENCY_NS,
+                        data: frame,
+                    })
+                    .is_err()
+                {
+                    break;
+                }
+                totals.vbox_frames += 1;
             }
-            totals.vbox_frames += 1;
             let dyno = match (s.dyno, self.can_hz) {
                 (Some(d), _) => Some(d),
                 (None, Some(_)) => Some(scenario::DynoSample::default()),

@@ -47,6 +47,9 @@ pub struct SimParams {
     pub traffic_mix: Option<[f64; 4]>,
     pub coastdown: bool,
     pub dyno: bool,
+    /// The VBOX's output rate: a frame every `100 / gnss_hz` samples (a divisor of 100:
+    /// 10, 20, 25, 50 or 100 Hz); the physics runs at 100 Hz regardless.
+    pub gnss_hz: u32,
 }
 
 impl SimParams {
@@ -69,6 +72,7 @@ impl SimParams {
             traffic_mix: None,
             coastdown: true,
             dyno: true,
+            gnss_hz: 100,
         }
     }
 }

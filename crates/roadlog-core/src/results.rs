@@ -168,6 +168,9 @@ pub struct CoastPair {
     /// residuals' autocorrelation (see `analysis::fit::standard_errors`).
     pub se: Option<Coefficients>,
     pub wind_se_mps: Option<f64>,
+    /// The wind came from an anemometer (`[can.signals] air_speed`), not the fit.
+    #[serde(default)]
+    pub wind_measured: bool,
 }
 
 /// Advice after each run: the direction of the next one, and how many more pairs the set

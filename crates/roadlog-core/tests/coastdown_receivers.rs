@@ -184,3 +184,44 @@ fn segmentation_does_not_depend_on_the_rate() {
         }
     }
 }
+
+/// With an anemometer mapped, the fit uses the wind each sample met: a wind changing from
+/// run to run (which the pair's single fitted wind cannot follow) no longer biases Crr.
+#[test]
+fn an_anemometer_takes_the_wind_the_runs_met() {
+    let gusty = Case {
+        wind_along_mps: 2.0,
+        gust_mps: 0.3,
+        ..noisy_10hz()
+    };
+    let measured = Case {
+        anemometer: true,
+        ..gusty
+    };
+    let (mut worst_fitted, mut worst_measured) = (0.0f64, 0.0f64);
+    for seed in 0..SEEDS {
+        let (a, _) = analyse(&gusty, seed, CoastdownConfig::default());
+        let (b, _) = analyse(&measured, seed, CoastdownConfig::default());
+        assert!(
+            b.pair_fits.iter().all(|p| p.wind_measured),
+            "{:?}",
+            b.pair_fits
+        );
+        assert!(a.pair_fits.iter().all(|p| !p.wind_measured));
+        worst_fitted = worst_fitted.max(err_pct(a.crr.unwrap(), gusty.truth.crr).abs());
+        worst_measured = worst_measured.max(err_pct(b.crr.unwrap(), gusty.truth.crr).abs());
+        assert!(
+            (b.wind_mps.unwrap() - 2.0).abs() < 0.3,
+            "seed {seed}: {:?}",
+            b.wind_mps
+        );
+    }
+    assert!(
+        worst_measured <= 1.0,
+        "Crr off by {worst_measured} % with the anemometer"
+    );
+    assert!(
+        worst_measured < worst_fitted / 2.0,
+        "{worst_measured} vs {worst_fitted}"
+    );
+}

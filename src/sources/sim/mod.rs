@@ -98,6 +98,7 @@ pub fn demo_signal_map() -> crate::core::analysis::setup::SignalMap {
         speed: Some("DynoTorque.EngineSpeed".into()),
         gear: Some("DynoTorque.Gear".into()),
         roller_speed: Some("DynoRoller.RollerSpeed".into()),
+        air_speed: None,
     }
 }
 

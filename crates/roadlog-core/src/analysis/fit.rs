@@ -23,14 +23,14 @@ pub fn coast_speeds(
     m_eff: f64,
     m_g: f64,
 ) -> Vec<f64> {
-    coast_speeds_in_wind(rl, 0.0, v0, t, sin_theta, m_eff, m_g)
+    coast_speeds_in_wind(rl, |_| 0.0, v0, t, sin_theta, m_eff, m_g)
 }
 
-/// [`coast_speeds`] in a head wind `w` (m/s): the drag is `f2·(v + w)·|v + w|`, so a tail
-/// wind faster than the vehicle pushes it.
+/// [`coast_speeds`] in a head wind `w(i)` (m/s, held over each step like the grade): the drag
+/// is `f2·(v + w)·|v + w|`, so a tail wind faster than the vehicle pushes it.
 pub fn coast_speeds_in_wind(
     rl: RoadLoad,
-    w: f64,
+    w: impl Fn(usize) -> f64,
     v0: f64,
     t: &[f64],
     sin_theta: &[f64],
@@ -43,6 +43,7 @@ pub fn coast_speeds_in_wind(
     for i in 1..t.len() {
         let h = t[i] - t[i - 1];
         let s = sin_theta[i - 1];
+        let w = w(i - 1);
         let f = |v: f64| -(rl.f0 + rl.f1 * v + rl.f2 * (v + w) * (v + w).abs() + m_g * s) / m_eff;
         let k1 = f(v);
         let k2 = f(v + 0.5 * h * k1);

@@ -32,8 +32,9 @@ use serde::Deserialize;
 #[derive(Debug, Clone)]
 pub struct Analyses {
     setup: AnalysisSetup,
-    /// The mapped signals as (message, signal), split once: speed, gear, roller speed, torque.
-    mapped: [Option<mapped::MappedSignal>; 4],
+    /// The mapped signals as (message, signal), split once: speed, gear, roller speed, torque,
+    /// air speed.
+    mapped: [Option<mapped::MappedSignal>; 5],
     smoother: smooth::Smoother,
     power: power::PowerEstimator,
     /// The micro-trip in progress, and the drive cycle's closed trips (coast-downs left out).
@@ -116,7 +117,7 @@ impl Analyses {
     pub fn new(setup: AnalysisSetup) -> Self {
         let m = &setup.signals;
         Self {
-            mapped: [&m.speed, &m.gear, &m.roller_speed, &m.torque]
+            mapped: [&m.speed, &m.gear, &m.roller_speed, &m.torque, &m.air_speed]
                 .map(mapped::MappedSignal::parse),
             smoother: smooth::Smoother::default(),
             power: estimator(&setup),
@@ -191,7 +192,10 @@ impl Analyses {
     }
 
     fn on_signals(&mut self, t_s: f64, s: &CanSignals, out: &mut Vec<Output>) {
-        let [speed, gear, roller, torque] = &mut self.mapped;
+        let [speed, gear, roller, torque, air] = &mut self.mapped;
+        if let Some(x) = signal(s, air) {
+            self.coast.on_air_speed(t_s, x);
+        }
         if let Some(x) = signal(s, speed) {
             self.speed = Some(x);
         }

@@ -155,6 +155,11 @@ pub struct SignalMap {
     pub gear: Option<String>,
     /// Roller speed, rpm: lets the gear be inferred from the speed ratio.
     pub roller_speed: Option<String>,
+    /// Air speed along the vehicle's axis from an anemometer on it, m/s (what the vehicle
+    /// meets: its speed plus the head wind). The coast-down fit then uses the measured wind
+    /// instead of estimating one per pair.
+    #[serde(default)]
+    pub air_speed: Option<String>,
 }
 
 impl SignalMap {
@@ -165,6 +170,7 @@ impl SignalMap {
             ("speed", &self.speed),
             ("gear", &self.gear),
             ("roller_speed", &self.roller_speed),
+            ("air_speed", &self.air_speed),
         ]
         .into_iter()
         .filter_map(|(k, v)| Some((k, v.as_deref()?)))

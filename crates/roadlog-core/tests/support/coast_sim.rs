@@ -59,6 +59,9 @@ pub struct Case {
     pub pairs: usize,
     pub v_top_kmh: f64,
     pub v_bottom_kmh: f64,
+    /// An anemometer on the vehicle reports the air speed along it with each fix (0.1 m/s
+    /// of noise).
+    pub anemometer: bool,
 }
 
 impl Case {
@@ -76,6 +79,7 @@ impl Case {
             pairs: 3,
             v_top_kmh: 50.0,
             v_bottom_kmh: 10.0,
+            anemometer: false,
         }
     }
 }
@@ -87,8 +91,8 @@ fn normal(rng: &mut ChaCha8Rng) -> f64 {
     (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
 }
 
-/// The session's receiver samples.
-pub fn session(c: &Case, seed: u64) -> Vec<Raw> {
+/// The session's receiver samples, each with the anemometer's air speed when it has one.
+pub fn session(c: &Case, seed: u64) -> Vec<(Raw, Option<f64>)> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let tr = c.truth;
     let m_eff = tr.mass_kg * tr.inertia_factor;
@@ -144,13 +148,17 @@ pub fn session(c: &Case, seed: u64) -> Vec<Raw> {
                 next_sample += period;
                 err = phi * err + (1.0 - phi * phi).sqrt() * c.noise_mps * normal(&mut rng);
                 let vz_noise = 0.05 * normal(&mut rng);
-                out.push(Raw {
-                    t_s: 1000.0 + t,
-                    v_mps: (v + err).max(0.0),
-                    grade: sign * c.grade + vz_noise / v.max(1.0),
-                    heading_deg: Some(heading + 0.3 * normal(&mut rng)),
-                    brake: Some(false),
-                });
+                let air = c.anemometer.then(|| v + wind + 0.1 * normal(&mut rng));
+                out.push((
+                    Raw {
+                        t_s: 1000.0 + t,
+                        v_mps: (v + err).max(0.0),
+                        grade: sign * c.grade + vz_noise / v.max(1.0),
+                        heading_deg: Some(heading + 0.3 * normal(&mut rng)),
+                        brake: Some(false),
+                    },
+                    air,
+                ));
             }
         }
     }
@@ -178,7 +186,10 @@ pub fn analyse(c: &Case, seed: u64, cfg: CoastdownConfig) -> (CoastSet, Vec<Coas
     let mut coast = CoastDown::new(configured(&c.truth), cfg);
     let mut smoother = Smoother::default();
     let mut kin = vec![];
-    for r in session(c, seed) {
+    for (r, air) in session(c, seed) {
+        if let Some(a) = air {
+            coast.on_air_speed(r.t_s, a);
+        }
         smoother.push(r, &mut kin);
         for k in kin.drain(..) {
             coast.push(&k);
@@ -232,6 +243,12 @@ pub fn study_cases() -> Vec<Case> {
                 "2 m/s wind changing 0.3 m/s run to run, 10 Hz, 0.05 m/s",
                 10.0,
             )
+        },
+        Case {
+            wind_along_mps: 2.0,
+            gust_mps: 0.3,
+            anemometer: true,
+            ..noisy("the same with an anemometer mapped (0.1 m/s noise)", 10.0)
         },
         Case {
             wind_cross_mps: 2.0,

@@ -48,7 +48,7 @@ use super::fit;
 use super::setup::{CoastdownConfig, GradeSource, Vehicle};
 use super::smooth::Kin;
 pub use crate::results::{CoastPair, CoastRun, CoastSet, Coefficients};
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, VecDeque};
 pub use trace::RunTrace;
 
 const START_DECEL: f64 = -0.02;
@@ -60,6 +60,11 @@ const FIT_PERIOD_S: f64 = 0.01;
 /// A longer silence between fixes ends a candidate (shorter ones are coasted through: the
 /// fit integrates across them).
 const MAX_RUN_GAP_S: f64 = 2.0;
+/// Air speeds are kept this long (longer than any coast) and at most this many.
+const AIR_KEEP_S: f64 = 900.0;
+const AIR_KEEP_MAX: usize = 200_000;
+/// A fit sample takes the anemometer's reading within this much time of it.
+const AIR_MATCH_S: f64 = 0.5;
 
 #[derive(Debug, Clone)]
 struct Candidate {
@@ -84,6 +89,8 @@ pub struct CoastDown {
     cur: Option<Candidate>,
     runs: Vec<CoastRun>,
     torque: Option<(f64, f64)>,
+    /// The anemometer's air speeds (time, m/s) of the last [`AIR_KEEP_S`], for the fit.
+    air: VecDeque<(f64, f64)>,
     /// Candidates that were not runs, by reason.
     not_runs: BTreeMap<String, usize>,
     waiting: Option<Waiting>,
@@ -106,6 +113,7 @@ impl CoastDown {
             cur: None,
             runs: vec![],
             torque: None,
+            air: VecDeque::new(),
             not_runs: BTreeMap::new(),
             waiting: None,
             pairs: vec![],
@@ -137,6 +145,32 @@ impl CoastDown {
     /// The latest drive torque (N·m) at time `t_s`.
     pub fn on_torque(&mut self, t_s: f64, torque_nm: f64) {
         self.torque = Some((t_s, torque_nm));
+    }
+
+    /// The anemometer's air speed along the vehicle (m/s) at time `t_s`.
+    pub fn on_air_speed(&mut self, t_s: f64, air_mps: f64) {
+        if !(t_s.is_finite() && air_mps.is_finite()) || self.air.back().is_some_and(|b| t_s <= b.0)
+        {
+            return;
+        }
+        self.air.push_back((t_s, air_mps));
+        while self.air.len() > AIR_KEEP_MAX
+            || self.air.front().is_some_and(|f| t_s - f.0 > AIR_KEEP_S)
+        {
+            self.air.pop_front();
+        }
+    }
+
+    /// The anemometer's reading nearest `t_s`, within [`AIR_MATCH_S`].
+    fn air_at(&self, t_s: f64) -> Option<f64> {
+        let i = self.air.partition_point(|a| a.0 < t_s);
+        [i.checked_sub(1), Some(i)]
+            .into_iter()
+            .flatten()
+            .filter_map(|j| self.air.get(j))
+            .filter(|a| (a.0 - t_s).abs() <= AIR_MATCH_S)
+            .min_by(|x, y| (x.0 - t_s).abs().total_cmp(&(y.0 - t_s).abs()))
+            .map(|a| a.1)
     }
 
     /// Sets the stream origin (first fix time) so run times are relative to it.
@@ -209,6 +243,7 @@ impl CoastDown {
     /// next. The runs and pairs so far are kept.
     pub fn forget_stream(&mut self) {
         self.torque = None;
+        self.air.clear();
         self.waiting = None;
     }
 

@@ -14,6 +14,9 @@ pub(super) struct FitData {
     pub sin: Vec<f64>,
     /// Absolute time of `t = 0`.
     pub t0: f64,
+    /// The head wind per sample from an anemometer (air speed − GNSS speed), when every
+    /// sample has a reading.
+    pub wind: Option<Vec<f64>>,
 }
 
 /// The fit leaves this much out at each end of a run: the kinks that place its ends are
@@ -170,6 +173,10 @@ impl CoastDown {
                 })
                 .collect(),
             t0,
+            wind: core
+                .iter()
+                .map(|k| Some(self.air_at(k.raw.t_s)? - k.raw.v_mps))
+                .collect(),
         }
     }
 
@@ -192,8 +199,9 @@ impl CoastDown {
             f1: if fit_f1 { p[3] } else { 0.0 },
             f2: p[2],
         };
+        let wind = |i: usize| d.wind.as_ref().map_or(0.0, |w| w[i]);
         let residuals = |p: &[f64]| -> Vec<f64> {
-            fit::coast_speeds(to_rl(p), p[0], &d.t, &d.sin, m_eff, m * g)
+            fit::coast_speeds_in_wind(to_rl(p), wind, p[0], &d.t, &d.sin, m_eff, m * g)
                 .iter()
                 .zip(&d.v)
                 .map(|(a, b)| a - b)
@@ -213,7 +221,8 @@ impl CoastDown {
             f2_n_per_mps2: e[2],
         });
         if self.keep_traces {
-            let model = fit::coast_speeds(rl, r.params[0], &d.t, &d.sin, m_eff, m * g);
+            let model =
+                fit::coast_speeds_in_wind(rl, wind, r.params[0], &d.t, &d.sin, m_eff, m * g);
             *fit_curve = d.t.iter().zip(model).map(|(t, v)| [t + d.t0, v]).collect();
         }
         (rl, r.rmse, r.converged, se)

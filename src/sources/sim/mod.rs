@@ -105,7 +105,6 @@ pub fn demo_signal_map() -> crate::core::analysis::setup::SignalMap {
 impl SimSource {
     /// Run the simulation, sending inputs until done or the receiver hangs up.
     pub fn run(self, tx: Sender<Input>) -> SimTotals {
-        let g = self.params.vehicle.g_mps2;
         let torque_msg = self.dbc.message(0x120, false).cloned();
         let roller_msg = self.dbc.message(0x121, false).cloned();
         let real_start = clock::mono_ns();
@@ -162,20 +161,9 @@ impl SimSource {
                     break;
                 }
             }
-            let every = (100 / self.params.gnss_hz.clamp(1, 100)) as u64;
-            if totals.samples.is_multiple_of(every) {
-                let frame = encode_frame(SIM_MASK, &fix_of(&s, g, self.start.wall_ns));
-                if tx
-                    .send(Input::Bytes {
-                        source: 0,
-                        t_mono_ns: mono + LATENCY_NS,
-                        data: frame,
-                    })
-                    .is_err()
-                {
-                    break;
-                }
-                totals.vbox_frames += 1;
+            match self.send_fix(&tx, &s, totals.samples, mono) {
+                Err(()) => break,
+                Ok(sent) => totals.vbox_frames += u64::from(sent),
             }
             let dyno = match (s.dyno, self.can_hz) {
                 (Some(d), _) => Some(d),
@@ -205,6 +193,23 @@ impl SimSource {
             totals.simulated_s = s.t_s;
         }
         totals
+    }
+
+    /// The VBOX frame of sample number `k` when the receiver's rate sends one (every
+    /// `100 / gnss_hz` samples): whether one went out; `Err` when the receiver hung up.
+    fn send_fix(&self, tx: &Sender<Input>, s: &Sample, k: u64, mono: u64) -> Result<bool, ()> {
+        let every = u64::from(100 / self.params.gnss_hz.clamp(1, 100));
+        if !k.is_multiple_of(every) {
+            return Ok(false);
+        }
+        let g = self.params.vehicle.g_mps2;
+        let frame = encode_frame(SIM_MASK, &fix_of(s, g, self.start.wall_ns));
+        let input = Input::Bytes {
+            source: 0,
+            t_mono_ns: mono + LATENCY_NS,
+            data: frame,
+        };
+        tx.send(input).map(|_| true).map_err(|_| ())
     }
 
     /// One sample's CAN inputs as the buses' readers hand them over (see [`batches_per_ms`]).

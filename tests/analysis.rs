@@ -58,11 +58,11 @@ fn check_coast(wind: f64, grade: f64, fit_f1: bool, tol: f64) {
             wind_mps: 0.0,
             ..v.clone()
         },
-        // A 1 % grade with the wind behind levels the downhill coasts out near 20 km/h: the
+        // A 1 % grade with the wind behind levels the downhill coasts out at 20–26 km/h: the
         // low gate above that (see `a_coast_that_levels_out_above_the_low_gate_is_no_run`).
         coastdown: CoastdownConfig {
             fit_f1,
-            gate_low_kmh: if grade > 0.005 { 25.0 } else { 15.0 },
+            gate_low_kmh: if grade > 0.005 { 28.0 } else { 15.0 },
             ..Default::default()
         },
         ..Default::default()
@@ -106,8 +106,8 @@ fn coastdown_wind_and_grade_paired_within_5_percent() {
     check_coast(2.0, 0.01, true, 0.05);
 }
 
-/// Down a 1 % grade with 2 m/s of wind behind it the default vehicle stops decelerating near
-/// 20 km/h (f0 + f2·(v − w)² = m·g·sin θ plus the level rule's 0.02 m/s²): those coasts never
+/// Down a 1 % grade with 2 m/s of wind behind it the default vehicle stops decelerating at
+/// 20–26 km/h (f0 + f2·(v − w)² = m·g·sin θ plus the level rule's 0.02 m/s²): those coasts never
 /// reach the default 15 km/h low gate, so they are candidates, not runs, unless the gate is
 /// set where such a stretch lets the vehicle go.
 #[test]

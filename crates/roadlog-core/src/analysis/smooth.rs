@@ -16,7 +16,7 @@
 //! 0.08 m/s² in both.
 //!
 //! A sample is released when the window after it is complete (half a window of latency, or
-//! two fixes, whichever is longer), or when the stream ends or has a gap (longer than
+//! four fixes, whichever is longer), or when the stream ends or has a gap (longer than
 //! [`MAX_GAP_S`] and 2.5 intervals of its rate); near such edges the window is one-sided and the fit linear (a one-sided
 //! cubic's slope at its end is mostly noise). Grade (rise over run, already smoothed by
 //! `core::derive`), heading and the brake flag ride along unchanged.
@@ -63,6 +63,73 @@ pub struct Smoother {
     /// The last intervals between fixes (a ring), for what counts as a gap.
     recent: [f64; RECENT],
     recent_n: usize,
+    /// The last release's time window `[lo_t, hi_t)` (±half a window: both only move
+    /// forward) and its fitted window `[lo, hi)` (widened to [`MIN_POINTS`]), whose running
+    /// moments are `sums` (times relative to `t_ref`). Running, not rescanned: the smoother
+    /// is on the hot path of `analyze` (a rescan of the 130 fixes of a 100 Hz window cost
+    /// 3.3 µs per fix, twenty times the rest of the analyses).
+    lo_t: usize,
+    hi_t: usize,
+    lo: usize,
+    hi: usize,
+    sums: Moments,
+    t_ref: f64,
+    since_rebuild: u32,
+}
+
+/// Running sums of a window: `Σx^k` (k = 0…6) and `Σx^k·v` (k = 0…3), x = t − t_ref.
+#[derive(Debug, Default, Clone, Copy)]
+struct Moments {
+    x: [f64; 7],
+    xv: [f64; 4],
+}
+
+impl Moments {
+    fn add(&mut self, x: f64, v: f64, sign: f64) {
+        let mut p = sign;
+        for k in 0..7 {
+            self.x[k] += p;
+            if k < 4 {
+                self.xv[k] += p * v;
+            }
+            p *= x;
+        }
+    }
+
+    /// The moments about `c`, with x scaled by `w`: `Σu^m` (m = 0…6) and `Σu^m·v`
+    /// (m = 0…3) for u = (x − c)/w, by the binomial expansion.
+    fn about(&self, c: f64, w: f64) -> ([f64; 7], [f64; 4]) {
+        const BINOM: [[f64; 7]; 7] = [
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [1.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            [1.0, 2.0, 1.0, 0.0, 0.0, 0.0, 0.0],
+            [1.0, 3.0, 3.0, 1.0, 0.0, 0.0, 0.0],
+            [1.0, 4.0, 6.0, 4.0, 1.0, 0.0, 0.0],
+            [1.0, 5.0, 10.0, 10.0, 5.0, 1.0, 0.0],
+            [1.0, 6.0, 15.0, 20.0, 15.0, 6.0, 1.0],
+        ];
+        let mut neg = [1.0f64; 7];
+        for k in 1..7 {
+            neg[k] = neg[k - 1] * -c;
+        }
+        let (mut m, mut mv) = ([0.0f64; 7], [0.0f64; 4]);
+        let mut scale = 1.0;
+        for d in 0..7 {
+            let row = &BINOM[d];
+            m[d] = (0..=d)
+                .map(|j| row[j] * self.x[j] * neg[d - j])
+                .sum::<f64>()
+                / scale;
+            if d < 4 {
+                mv[d] = (0..=d)
+                    .map(|j| row[j] * self.xv[j] * neg[d - j])
+                    .sum::<f64>()
+                    / scale;
+            }
+            scale *= w;
+        }
+        (m, mv)
+    }
 }
 
 /// Fixes needed on each side of a sample for the cubic fit (else it is linear).
@@ -90,8 +157,9 @@ impl Smoother {
         let half = WINDOW_S / 2.0;
         while self.next < self.buf.len() {
             let t = self.buf[self.next].t_s;
+            // Enough after it for any widening (which may take all its points after it).
             let after = self.buf.len() - 1 - self.next;
-            if r.t_s - t < half || after < SIDE_POINTS {
+            if r.t_s - t < half || after < MIN_POINTS - 1 {
                 break;
             }
             self.release(out);
@@ -104,8 +172,7 @@ impl Smoother {
                 .get(1)
                 .is_some_and(|f| self.buf[self.next].t_s - f.t_s > half)
         {
-            self.buf.pop_front();
-            self.next -= 1;
+            self.pop_front();
         }
     }
 
@@ -128,20 +195,40 @@ impl Smoother {
         }
         self.buf.clear();
         self.next = 0;
+        (self.lo_t, self.hi_t, self.lo, self.hi) = (0, 0, 0, 0);
+        self.sums = Moments::default();
     }
 
-    /// The window of the sample at `c`: the fixes within ±half a window, widened to the
-    /// nearest [`MIN_POINTS`] when there are fewer.
-    fn window(&self, c: usize) -> (usize, usize) {
+    /// Drop the oldest fix (no future window reaches it), keeping the indices and sums.
+    fn pop_front(&mut self) {
+        let Some(f) = self.buf.pop_front() else {
+            return;
+        };
+        if self.lo == 0 && self.hi > 0 {
+            self.sums.add(f.t_s - self.t_ref, f.v_mps, -1.0);
+            self.hi -= 1;
+        } else if self.lo > 0 {
+            self.lo -= 1;
+            self.hi -= 1;
+        }
+        self.lo_t = self.lo_t.saturating_sub(1);
+        self.hi_t = self.hi_t.saturating_sub(1);
+        self.next -= 1;
+    }
+
+    /// The window of the sample at `c`: the fixes within ±half a window (advanced from the
+    /// last one's), widened to the nearest [`MIN_POINTS`] when there are fewer.
+    fn window(&mut self, c: usize) -> (usize, usize) {
         let t = self.buf[c].t_s;
         let half = WINDOW_S / 2.0 + 1e-9;
-        let (mut lo, mut hi) = (c, c + 1);
-        while lo > 0 && t - self.buf[lo - 1].t_s <= half {
-            lo -= 1;
+        let (mut lo, mut hi) = (self.lo_t.min(c), self.hi_t.max(c + 1));
+        while lo < c && t - self.buf[lo].t_s > half {
+            lo += 1;
         }
         while hi < self.buf.len() && self.buf[hi].t_s - t <= half {
             hi += 1;
         }
+        (self.lo_t, self.hi_t) = (lo, hi);
         while hi - lo < MIN_POINTS && (lo > 0 || hi < self.buf.len()) {
             let before = (lo > 0).then(|| t - self.buf[lo - 1].t_s);
             let after = (hi < self.buf.len()).then(|| self.buf[hi].t_s - t);
@@ -154,14 +241,50 @@ impl Smoother {
         (lo, hi)
     }
 
+    /// Move the running sums to the window `[lo, hi)`; rebuilt exactly every
+    /// [`REBUILD_EVERY`] releases, when the centre `t` is a window from `t_ref` (bounds
+    /// rounding drift and keeps the powers of x small; deterministic) or when the windows do
+    /// not overlap.
+    fn move_sums(&mut self, lo: usize, hi: usize, t: f64) {
+        self.since_rebuild += 1;
+        let disjoint = lo >= self.hi || hi <= self.lo;
+        if disjoint || self.since_rebuild >= REBUILD_EVERY || (t - self.t_ref).abs() > WINDOW_S {
+            self.since_rebuild = 0;
+            self.t_ref = t;
+            self.sums = Moments::default();
+            for s in self.buf.range(lo..hi) {
+                self.sums.add(s.t_s - t, s.v_mps, 1.0);
+            }
+            (self.lo, self.hi) = (lo, hi);
+            return;
+        }
+        let r = self.t_ref;
+        let add = |m: &mut Moments, s: &Raw, sign: f64| m.add(s.t_s - r, s.v_mps, sign);
+        while self.lo > lo {
+            self.lo -= 1;
+            add(&mut self.sums, &self.buf[self.lo], 1.0);
+        }
+        while self.lo < lo {
+            add(&mut self.sums, &self.buf[self.lo], -1.0);
+            self.lo += 1;
+        }
+        while self.hi < hi {
+            add(&mut self.sums, &self.buf[self.hi], 1.0);
+            self.hi += 1;
+        }
+        while self.hi > hi {
+            self.hi -= 1;
+            add(&mut self.sums, &self.buf[self.hi], -1.0);
+        }
+    }
+
     fn release(&mut self, out: &mut Vec<Kin>) {
         let c = self.buf[self.next];
         let (lo, hi) = self.window(self.next);
+        self.move_sums(lo, hi, c.t_s);
         let cubic = self.next - lo >= SIDE_POINTS && hi - self.next > SIDE_POINTS;
-        let fitted = local_fit(
-            self.buf.range(lo..hi).map(|s| (s.t_s - c.t_s, s.v_mps)),
-            if cubic { 3 } else { 1 },
-        );
+        let (m, mv) = self.sums.about(c.t_s - self.t_ref, WINDOW_S);
+        let fitted = local_fit(&m, &mv, hi - lo, if cubic { 3 } else { 1 });
         let (v, a) = fitted.unwrap_or((c.v_mps, 0.0));
         let dt = self.buf.get(self.next + 1).map_or(0.0, |nx| nx.t_s - c.t_s);
         // Rounding leaves residue where the data are exactly constant (a vehicle standing
@@ -177,36 +300,26 @@ impl Smoother {
     }
 }
 
-/// Least-squares polynomial of `order` (1 or 3) through `(x, v)` with x relative to the
-/// sample (so the value and slope at x = 0 are the first two coefficients), x scaled by the
-/// window for conditioning; `None` without enough spread.
-fn local_fit(points: impl Iterator<Item = (f64, f64)>, order: usize) -> Option<(f64, f64)> {
-    const N: usize = 4;
+/// Least-squares polynomial of `order` (1 or 3) from the window's moments about the sample
+/// (`Σu^m`, `Σu^m·v`, u = x/W: the value and slope at the sample are the first two
+/// coefficients, the slope divided by W); `None` without enough points or spread.
+fn local_fit(m: &[f64; 7], mv: &[f64; 4], n: usize, order: usize) -> Option<(f64, f64)> {
     let k = order + 1;
-    let scale = WINDOW_S;
-    let mut a = [[0.0f64; N]; N];
-    let mut b = [0.0f64; N];
-    let mut n = 0usize;
-    for (x, v) in points {
-        let u = x / scale;
-        let mut pw = [1.0f64; N];
-        for i in 1..k {
-            pw[i] = pw[i - 1] * u;
-        }
-        for i in 0..k {
-            b[i] += pw[i] * v;
-            for j in 0..k {
-                a[i][j] += pw[i] * pw[j];
-            }
-        }
-        n += 1;
-    }
     if n < k.max(3) {
         return None;
     }
+    let mut a = [[0.0f64; 4]; 4];
+    let mut b = [0.0f64; 4];
+    for i in 0..k {
+        b[i] = mv[i];
+        a[i][..k].copy_from_slice(&m[i..i + k]);
+    }
     let c = solve_small(&mut a, &mut b, k)?;
-    Some((c[0], c[1] / scale))
+    Some((c[0], c[1] / WINDOW_S))
 }
+
+/// Rebuild the running sums exactly this often.
+const REBUILD_EVERY: u32 = 128;
 
 /// Gaussian elimination with partial pivoting on the leading `k`×`k` block.
 fn solve_small(a: &mut [[f64; 4]; 4], b: &mut [f64; 4], k: usize) -> Option<[f64; 4]> {
@@ -285,6 +398,70 @@ mod tests {
                 assert!((k.a_mps2 - a(t)).abs() < 1e-7, "{period}: {t} {}", k.a_mps2);
                 assert!((k.v_mps - v(t)).abs() < 1e-7, "{period}: {t}");
             }
+        }
+    }
+
+    /// The running moments give what a direct fit over each window gives, on uneven times
+    /// with jitter, dropouts and gaps, at 100 and 1 Hz.
+    #[test]
+    fn running_sums_match_a_direct_fit() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        for period in [0.01, 0.1, 1.0] {
+            let (mut t, mut raws) = (0.0, vec![]);
+            for i in 0..3000 {
+                t += period * (0.7 + 0.6 * rng.random::<f64>());
+                if i % 500 == 499 {
+                    t += 2.0; // a gap
+                }
+                let v = 10.0 + 3.0 * (0.3 * t).sin() + 0.05 * (rng.random::<f64>() - 0.5);
+                raws.push(raw(t, v));
+            }
+            let mut s = Smoother::default();
+            let mut out = vec![];
+            for r in &raws {
+                s.push(*r, &mut out);
+            }
+            s.flush(&mut out);
+            assert_eq!(out.len(), raws.len());
+            // Direct: the same window rule over the segment between gaps.
+            let segments: Vec<&[Raw]> = raws
+                .chunk_by(|a, b| b.t_s - a.t_s <= MAX_GAP_S.max(2.5 * period * 0.7))
+                .collect();
+            let mut k = 0;
+            for seg in segments {
+                for (c, r) in seg.iter().enumerate() {
+                    let half = WINDOW_S / 2.0 + 1e-9;
+                    let (mut lo, mut hi) = (c, c + 1);
+                    while lo > 0 && r.t_s - seg[lo - 1].t_s <= half {
+                        lo -= 1;
+                    }
+                    while hi < seg.len() && seg[hi].t_s - r.t_s <= half {
+                        hi += 1;
+                    }
+                    while hi - lo < MIN_POINTS && (lo > 0 || hi < seg.len()) {
+                        let b = (lo > 0).then(|| r.t_s - seg[lo - 1].t_s);
+                        let a = (hi < seg.len()).then(|| seg[hi].t_s - r.t_s);
+                        match (b, a) {
+                            (Some(b), Some(a)) if b <= a => lo -= 1,
+                            (Some(_), None) => lo -= 1,
+                            _ => hi += 1,
+                        }
+                    }
+                    let cubic = c - lo >= SIDE_POINTS && hi - c > SIDE_POINTS;
+                    let mut m = Moments::default();
+                    for q in &seg[lo..hi] {
+                        m.add(q.t_s - r.t_s, q.v_mps, 1.0);
+                    }
+                    let (mm, mv) = m.about(0.0, WINDOW_S);
+                    let want = local_fit(&mm, &mv, hi - lo, if cubic { 3 } else { 1 })
+                        .map_or(0.0, |f| f.1);
+                    let got = out[k].a_mps2;
+                    assert!((got - want).abs() < 1e-7, "{period}: #{k} {got} vs {want}");
+                    k += 1;
+                }
+            }
+            assert_eq!(k, out.len());
         }
     }
 

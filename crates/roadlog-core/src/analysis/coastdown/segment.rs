@@ -35,13 +35,16 @@ const KINK_PASSES: usize = 3;
 /// Least-squares slope (m/s per s) of the raw speeds of `s` against time; `None` below three
 /// samples or without spread in time.
 pub fn slope(s: &[Kin]) -> Option<f64> {
-    let n = s.len() as f64;
     if s.len() < 3 {
         return None;
     }
+    // At most [`SLOPE_SAMPLES`] evenly taken: the slope of a 100 Hz window hardly changes,
+    // and the detector asks every sample of a candidate (a 4 s window at 100 Hz is 400).
+    let stride = s.len().div_ceil(SLOPE_SAMPLES).max(1);
+    let n = s.iter().step_by(stride).count() as f64;
     let t0 = s[0].raw.t_s;
     let (mut sx, mut sv, mut sxx, mut sxv) = (0.0, 0.0, 0.0, 0.0);
-    for k in s {
+    for k in s.iter().step_by(stride) {
         let x = k.raw.t_s - t0;
         sx += x;
         sv += k.raw.v_mps;
@@ -79,6 +82,8 @@ pub fn last_seconds(s: &[Kin], span_s: f64) -> &[Kin] {
     &s[from..]
 }
 
+/// At most this many samples take part in a slope.
+const SLOPE_SAMPLES: usize = 50;
 /// At most this many samples take part in a kink search (every n-th of a faster stream).
 const KINK_SAMPLES: usize = 100;
 

@@ -153,9 +153,17 @@ fn live_log_times_never_step_back_when_the_time_base_anchors_to_gnss() {
     use std::io::Write;
     let dir = tempfile::tempdir().unwrap();
     let (mut child, url, mut pty) = run_with_live_on_pty(dir.path());
+    // Fixes go on until the client has what it needs (at most 30 s of them): on a loaded
+    // machine the daemon and the client may take seconds to start, and a fixed 40 fixes
+    // (4 s) could all pass before the client subscribes (a fresh-clone CI run saw 0).
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let writer_done = done.clone();
     let writer = std::thread::spawn(move || {
         std::thread::sleep(Duration::from_millis(800)); // the client connects
-        for i in 0..40 {
+        for i in 0..300 {
+            if writer_done.load(std::sync::atomic::Ordering::Relaxed) {
+                return;
+            }
             if pty
                 .write_all(&vbox_frame_behind(Duration::from_millis(500), i))
                 .is_err()
@@ -186,6 +194,7 @@ fn live_log_times_never_step_back_when_the_time_base_anchors_to_gnss() {
             },
         ))
         .unwrap();
+    done.store(true, std::sync::atomic::Ordering::Relaxed);
     let _ = child.kill();
     let _ = child.wait();
     let _ = writer.join();

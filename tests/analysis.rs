@@ -716,20 +716,8 @@ fn the_demo_at_ten_hertz_with_noise_and_wind_recovers_the_vehicle() {
     let truth = Vehicle::default();
     for seed in 1..=3 {
         let dir = tempfile::tempdir().unwrap();
-        let out = dir.path().join("d");
         let seed_s = seed.to_string();
-        common::roadlog_ok([
-            "demo",
-            "--out",
-            out.to_str().unwrap(),
-            "--speedup",
-            "max",
-            "--quiet",
-            "--no-live",
-            "--start-unix-s",
-            "1750000000",
-            "--parts",
-            "coastdown",
+        let receiver = [
             "--gnss-hz",
             "10",
             "--speed-noise",
@@ -738,11 +726,9 @@ fn the_demo_at_ten_hertz_with_noise_and_wind_recovers_the_vehicle() {
             "2",
             "--seed",
             &seed_s,
-        ]);
-        let mut args = vec!["analyze".to_string(), "--json".to_string()];
-        args.extend(common::mcaps(&out).iter().map(|p| p.display().to_string()));
-        let o = common::roadlog_ok(&args);
-        let j: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        ];
+        let files = common::seeded_demo_with(&dir.path().join("d"), "coastdown", &receiver);
+        let j = analyze_json(&files);
         let c = &j["coastdown"];
         let runs = c["runs"].as_array().unwrap();
         assert_eq!(runs.len(), 6, "seed {seed}: {runs:#?}");
@@ -786,20 +772,9 @@ fn the_demo_at_ten_hertz_with_noise_and_wind_recovers_the_vehicle() {
 #[test]
 fn the_demo_lists_its_six_runs_and_its_crr_holds_the_wind_out() {
     let dir = tempfile::tempdir().unwrap();
-    let out = dir.path().join("d");
-    common::roadlog_ok([
-        "demo",
-        "--out",
-        out.to_str().unwrap(),
-        "--speedup",
-        "max",
-        "--quiet",
-        "--no-live",
-        "--start-unix-s",
-        "1750000000",
-    ]);
+    let files = common::seeded_demo(&dir.path().join("d"), "drive,coastdown,dyno");
     let mut args = vec!["analyze".to_string()];
-    args.extend(common::mcaps(&out).iter().map(|p| p.display().to_string()));
+    args.extend(files.iter().map(|p| p.display().to_string()));
     let o = common::roadlog_ok(&args);
     let text = String::from_utf8_lossy(&o.stdout);
     let listed = text
@@ -812,13 +787,18 @@ fn the_demo_lists_its_six_runs_and_its_crr_holds_the_wind_out() {
         "{text}"
     );
     assert!(text.contains("not runs:"), "{text}");
-    let mut args = vec!["analyze".to_string(), "--json".to_string()];
-    args.extend(common::mcaps(&out).iter().map(|p| p.display().to_string()));
-    let j: serde_json::Value = serde_json::from_slice(&common::roadlog_ok(&args).stdout).unwrap();
+    let j = analyze_json(&files);
     let crr = j["coastdown"]["crr"].as_f64().unwrap();
     let truth = Vehicle::default().crr;
     assert!(
         rel(crr, truth) < 0.002,
         "Crr {crr} vs the simulated {truth}"
     );
+}
+
+/// `roadlog analyze --json` of some files.
+fn analyze_json(files: &[std::path::PathBuf]) -> serde_json::Value {
+    let mut args = vec!["analyze".to_string(), "--json".to_string()];
+    args.extend(files.iter().map(|p| p.display().to_string()));
+    serde_json::from_slice(&common::roadlog_ok(&args).stdout).unwrap()
 }

@@ -275,19 +275,24 @@ pub fn run_peak_rss_within<S: AsRef<OsStr>>(
 /// The demo of `parts` at full speed into `dir`, started at a fixed UTC time so every run
 /// records the same session (no live server, no live line); its MCAP files.
 pub fn seeded_demo(dir: &Path, parts: &str) -> Vec<PathBuf> {
-    roadlog_ok([
-        OsStr::new("demo"),
-        OsStr::new("--out"),
-        dir.as_os_str(),
-        OsStr::new("--speedup"),
-        OsStr::new("max"),
-        OsStr::new("--quiet"),
-        OsStr::new("--no-live"),
-        OsStr::new("--start-unix-s"),
-        OsStr::new("1765800000"),
-        OsStr::new("--parts"),
-        OsStr::new(parts),
-    ]);
+    seeded_demo_with(dir, parts, &[])
+}
+
+/// [`seeded_demo`] with more `demo` flags (`--seed`, `--gnss-hz`, …).
+pub fn seeded_demo_with(dir: &Path, parts: &str, extra: &[&str]) -> Vec<PathBuf> {
+    let mut args = vec![OsStr::new("demo"), OsStr::new("--out"), dir.as_os_str()];
+    let flags = [
+        "--speedup",
+        "max",
+        "--quiet",
+        "--no-live",
+        "--start-unix-s",
+        "1765800000",
+    ];
+    args.extend(flags.iter().map(OsStr::new));
+    args.extend([OsStr::new("--parts"), OsStr::new(parts)]);
+    args.extend(extra.iter().map(OsStr::new));
+    roadlog_ok(args);
     mcaps(dir)
 }
 

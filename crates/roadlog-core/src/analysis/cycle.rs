@@ -197,21 +197,9 @@ impl DriveCycle {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::analysis::smooth::Raw;
 
     fn k(t: f64, v: f64, a: f64) -> Kin {
-        Kin {
-            raw: Raw {
-                t_s: t,
-                v_mps: v,
-                grade: 0.0,
-                heading_deg: None,
-                brake: None,
-            },
-            v_mps: v,
-            a_mps2: a,
-            dt_s: 0.1,
-        }
+        crate::analysis::smooth::test_kin(t, v, a)
     }
 
     #[test]

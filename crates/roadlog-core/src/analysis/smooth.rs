@@ -300,6 +300,24 @@ impl Smoother {
     }
 }
 
+/// A smoothed sample for the analyses' unit tests: speed `v` at `t`, slope `a`, 0.1 s to the
+/// next, level and without heading or brake flag.
+#[cfg(test)]
+pub(crate) fn test_kin(t: f64, v: f64, a: f64) -> Kin {
+    Kin {
+        raw: Raw {
+            t_s: t,
+            v_mps: v,
+            grade: 0.0,
+            heading_deg: None,
+            brake: None,
+        },
+        v_mps: v,
+        a_mps2: a,
+        dt_s: 0.1,
+    }
+}
+
 /// Least-squares polynomial of `order` (1 or 3) from the window's moments about the sample
 /// (`Σu^m`, `Σu^m·v`, u = x/W: the value and slope at the sample are the first two
 /// coefficients, the slope divided by W); `None` without enough points or spread.

@@ -63,6 +63,8 @@ const MAX_RUN_GAP_S: f64 = 2.0;
 /// Air speeds are kept this long (longer than any coast) and at most this many.
 const AIR_KEEP_S: f64 = 900.0;
 const AIR_KEEP_MAX: usize = 200_000;
+/// Air speeds beyond this (m/s) are not readings of a coasting vehicle's air.
+const MAX_AIR_MPS: f64 = 100.0;
 /// A fit sample takes the anemometer's reading within this much time of it.
 const AIR_MATCH_S: f64 = 0.5;
 
@@ -149,8 +151,9 @@ impl CoastDown {
 
     /// The anemometer's air speed along the vehicle (m/s) at time `t_s`.
     pub fn on_air_speed(&mut self, t_s: f64, air_mps: f64) {
-        if !(t_s.is_finite() && air_mps.is_finite()) || self.air.back().is_some_and(|b| t_s <= b.0)
-        {
+        // A reading no vehicle meets (a broken probe, a wrong scale) is not used.
+        let plausible = air_mps.is_finite() && air_mps.abs() <= MAX_AIR_MPS;
+        if !(t_s.is_finite() && plausible) || self.air.back().is_some_and(|b| t_s <= b.0) {
             return;
         }
         self.air.push_back((t_s, air_mps));

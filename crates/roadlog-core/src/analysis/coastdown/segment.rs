@@ -176,21 +176,8 @@ pub fn trim_end(mut s: &[Kin]) -> &[Kin] {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::analysis::smooth::Raw;
-
     fn kin(t: f64, v: f64) -> Kin {
-        Kin {
-            raw: Raw {
-                t_s: t,
-                v_mps: v,
-                grade: 0.0,
-                heading_deg: None,
-                brake: None,
-            },
-            v_mps: v,
-            a_mps2: 0.0,
-            dt_s: 0.1,
-        }
+        crate::analysis::smooth::test_kin(t, v, 0.0)
     }
 
     /// 2 s level, then −0.3 m/s² for 6 s, then +0.5 m/s² for 2 s, at 10 Hz.

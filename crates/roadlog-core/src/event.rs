@@ -63,7 +63,7 @@ pub enum Payload {
 #[derive(Clone, PartialEq, Serialize, Deserialize, prost::Message)]
 #[serde(deny_unknown_fields)]
 pub struct GnssFix {
-    /// Which receiver protocol produced it ("vbox3i", "nmea", "vbo", "sim").
+    /// Which receiver protocol produced it ("vbox3i", "nmea", "ubx", "vbo", "sim").
     #[prost(string, tag = "1")]
     pub protocol: String,
     /// Time of day, seconds since UTC midnight, as sent (the VBOX sends no date).
@@ -111,6 +111,32 @@ pub struct GnssFix {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[prost(double, optional, tag = "19")]
     pub cumulative_distance_m: Option<f64>,
+    /// Receiver fix type (u-blox NAV-PVT `fixType`: 0 none, 1 dead reckoning, 2 2D, 3 3D,
+    /// 4 GNSS + dead reckoning, 5 time only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[prost(uint32, optional, tag = "21")]
+    pub fix_type: Option<u32>,
+    /// The receiver's horizontal position accuracy estimate, m (UBX `hAcc`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[prost(double, optional, tag = "22")]
+    pub horizontal_accuracy_m: Option<f64>,
+    /// The receiver's vertical position accuracy estimate, m (UBX `vAcc`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[prost(double, optional, tag = "23")]
+    pub vertical_accuracy_m: Option<f64>,
+    /// The receiver's speed accuracy estimate, m/s (UBX `sAcc`): the speed's noise for the
+    /// coast-down and power analyses.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[prost(double, optional, tag = "24")]
+    pub speed_accuracy_mps: Option<f64>,
+    /// The receiver's heading accuracy estimate, degrees (UBX `headAcc`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[prost(double, optional, tag = "25")]
+    pub heading_accuracy_deg: Option<f64>,
+    /// Position dilution of precision (UBX `pDOP`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[prost(double, optional, tag = "26")]
+    pub pdop: Option<f64>,
     /// Any other decoded field, by name (analogue inputs, Kalman status, ...).
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     #[prost(btree_map = "string, double", tag = "20")]
@@ -157,6 +183,17 @@ impl GnssFix {
             .or_else(|| range("lateral acceleration", self.lateral_accel_g, -50.0, 50.0))
             .or_else(|| range("time of day", self.time_of_day_s, 0.0, 86_401.0))
             .or_else(|| range("distance", self.distance_m, 0.0, 1e12))
+            .or_else(|| {
+                [
+                    ("horizontal accuracy", self.horizontal_accuracy_m),
+                    ("vertical accuracy", self.vertical_accuracy_m),
+                    ("speed accuracy", self.speed_accuracy_mps),
+                    ("heading accuracy", self.heading_accuracy_deg),
+                    ("pDOP", self.pdop),
+                ]
+                .into_iter()
+                .find_map(|(name, v)| range(name, v, 0.0, f64::MAX))
+            })
             .or_else(|| {
                 self.satellites
                     .filter(|&n| n > MAX_SATELLITES)

@@ -436,6 +436,7 @@ impl Stream {
                     Protocol::Auto => "detecting",
                     Protocol::Vbox3i => "vbox3i",
                     Protocol::Nmea => "nmea",
+                    Protocol::Ubx => "ubx",
                 }
                 .into(),
                 counters,

@@ -74,6 +74,12 @@ pub fn gnss_fix_descriptor() -> Vec<u8> {
         pb_field("fix_valid", 17, b),
         pb_field("grade", 18, d),
         pb_field("cumulative_distance_m", 19, d),
+        pb_field("fix_type", 21, Type::Uint32),
+        pb_field("horizontal_accuracy_m", 22, d),
+        pb_field("vertical_accuracy_m", 23, d),
+        pb_field("speed_accuracy_mps", 24, d),
+        pb_field("heading_accuracy_deg", 25, d),
+        pb_field("pdop", 26, d),
     ];
     let mut extra = pb_field("extra", 20, Type::Message);
     extra.label = Some(Label::Repeated as i32);

@@ -1,23 +1,31 @@
-//! One GNSS byte stream, whatever the receiver speaks: `$VBOX3i` binary or NMEA 0183, fixed
-//! by config or detected (`auto`).
+//! One GNSS byte stream, whatever the receiver speaks: `$VBOX3i` binary, u-blox UBX or NMEA
+//! 0183, fixed by config or detected (`auto`).
 //!
-//! Detection feeds the same bytes to both decoders and commits to the first that produces a
-//! CRC-checked VBOX frame or a checksum-verified NMEA sentence — at 115200 baud that happens
-//! within the first frame or sentence, well inside the first second. Nothing is lost by
+//! Detection feeds the same bytes to the three decoders and commits to the first CRC-checked
+//! VBOX frame or checksum-checked UBX frame. NMEA wins only after [`NMEA_EPOCHS_TO_COMMIT`]
+//! whole epochs with no UBX frame among them, because a u-blox that sends both is read as UBX
+//! (its NMEA counted): a receiver sends its UBX within every epoch. At 115200 baud VBOX and
+//! UBX are decided within the first frame, NMEA within two epochs. Nothing is lost by
 //! detecting: the winner has seen every byte.
 
 use crate::decode::frame::GnssFrame;
 use crate::decode::nmea::NmeaDecoder;
+use crate::decode::ubx::UbxFramer;
+use crate::decode::ubx_messages::UbxMessage;
 use crate::decode::vbox3i::{VboxFramer, VboxOptions};
 use std::collections::{BTreeMap, VecDeque};
 
-/// What a GNSS byte stream speaks (`[gnss] protocol` in the config: auto, vbox3i, nmea).
+/// NMEA epochs decoded, with no UBX or VBOX frame seen, before `auto` settles on NMEA.
+pub const NMEA_EPOCHS_TO_COMMIT: u64 = 2;
+
+/// What a GNSS byte stream speaks (`[gnss] protocol` in the config: auto, vbox3i, ubx, nmea).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Protocol {
     #[default]
     Auto,
     Vbox3i,
+    Ubx,
     Nmea,
 }
 
@@ -26,6 +34,7 @@ pub struct GnssStream {
     mode: Protocol,
     vbox: VboxFramer,
     nmea: NmeaDecoder,
+    ubx: UbxFramer,
     pending: VecDeque<GnssFrame>,
     bytes: u64,
     /// Bytes seen when the protocol was decided (auto only).
@@ -38,6 +47,7 @@ impl GnssStream {
             mode: protocol,
             vbox: VboxFramer::new(opts),
             nmea: NmeaDecoder::default(),
+            ubx: UbxFramer::default(),
             pending: VecDeque::new(),
             bytes: 0,
             detected_after_bytes: None,
@@ -54,23 +64,47 @@ impl GnssStream {
         match self.mode {
             Protocol::Vbox3i => self.vbox.push(bytes),
             Protocol::Nmea => self.nmea.push(bytes),
+            Protocol::Ubx => self.ubx.push(bytes),
             Protocol::Auto => {
                 self.vbox.push(bytes);
                 self.nmea.push(bytes);
-                while let Some(f) = self.vbox.next_frame() {
-                    self.pending.push_back(f);
-                }
-                if !self.pending.is_empty() {
-                    self.mode = Protocol::Vbox3i;
-                    self.nmea = NmeaDecoder::default();
-                } else if self.nmea.counters.sentences > 0 {
-                    self.mode = Protocol::Nmea;
-                    self.vbox = VboxFramer::new(VboxOptions::default());
-                }
-                if self.mode != Protocol::Auto {
-                    self.detected_after_bytes = Some(self.bytes);
-                }
+                self.ubx.push(bytes);
+                self.detect(false);
             }
+        }
+    }
+
+    /// Commit to a protocol if the bytes so far tell it (`at_end`: no more bytes will come,
+    /// so one NMEA epoch is enough).
+    fn detect(&mut self, at_end: bool) {
+        while let Some(f) = self.vbox.next_frame() {
+            self.pending.push_back(f);
+        }
+        let mut ubx_frames = VecDeque::new();
+        while let Some(m) = self.ubx.next_message() {
+            ubx_frames.push_back(m);
+        }
+        if !self.pending.is_empty() {
+            self.mode = Protocol::Vbox3i;
+            self.nmea = NmeaDecoder::default();
+            self.ubx = UbxFramer::default();
+        } else if self.ubx.counters.ubx_frames > 0 {
+            self.mode = Protocol::Ubx;
+            self.pending.extend(ubx_frames.into_iter().filter_map(ubx_frame));
+            self.nmea = NmeaDecoder::default();
+            self.vbox = VboxFramer::new(VboxOptions::default());
+        } else {
+            let needed = if at_end { 1 } else { NMEA_EPOCHS_TO_COMMIT };
+            if self.nmea.counters.epochs >= needed
+                || (at_end && self.nmea.counters.sentences > 0)
+            {
+                self.mode = Protocol::Nmea;
+                self.vbox = VboxFramer::new(VboxOptions::default());
+                self.ubx = UbxFramer::default();
+            }
+        }
+        if self.mode != Protocol::Auto {
+            self.detected_after_bytes = Some(self.bytes);
         }
     }
 
@@ -82,6 +116,12 @@ impl GnssStream {
         match self.mode {
             Protocol::Vbox3i => self.vbox.next_frame(),
             Protocol::Nmea => self.nmea.next_fix().map(|f| GnssFrame::Fix(Box::new(f))),
+            Protocol::Ubx => loop {
+                let m = self.ubx.next_message()?;
+                if let Some(f) = ubx_frame(m) {
+                    return Some(f);
+                }
+            },
             Protocol::Auto => None,
         }
     }
@@ -89,25 +129,32 @@ impl GnssStream {
     /// End of input (import): emit what is buffered.
     pub fn flush(&mut self) {
         self.nmea.flush();
+        self.ubx.flush();
+        if self.mode == Protocol::Auto {
+            self.detect(true);
+        }
     }
 
     /// A gap on the link: drop partial frames and sentences.
     pub fn reset(&mut self) {
         self.vbox.reset();
         self.nmea.reset();
+        self.ubx.reset();
     }
 
     /// Bytes the decoder(s) could not use so far (garbage, frames failing their check).
     pub fn skipped_bytes(&self) -> u64 {
-        let (v, n) = (
+        let (v, n, u) = (
             self.vbox.counters.bytes_skipped,
             self.nmea.counters.bytes_skipped,
+            self.ubx.counters.bytes_skipped,
         );
         match self.mode {
             Protocol::Vbox3i => v,
             Protocol::Nmea => n,
-            // Both saw the same bytes while detecting.
-            Protocol::Auto => v.max(n),
+            Protocol::Ubx => u,
+            // All saw the same bytes while detecting.
+            Protocol::Auto => v.max(n).max(u),
         }
     }
 
@@ -128,6 +175,21 @@ impl GnssStream {
                 put("reserved_rejected", v.reserved_rejected);
                 put("bytes_skipped", v.bytes_skipped);
             }
+            Protocol::Ubx => {
+                let u = &self.ubx.counters;
+                put("frames", u.nav_pvt);
+                put("ubx_frames", u.ubx_frames);
+                put("ubx_other", u.ubx_other);
+                put("crc_failures", u.crc_failures);
+                put("malformed", u.nav_pvt_malformed);
+                put("bad_time", u.bad_time);
+                put("acks", u.acks);
+                put("naks", u.naks);
+                put("nmea_sentences", u.nmea_sentences);
+                put("nmea_checksum_errors", u.nmea_checksum_errors);
+                put("rtcm3_frames", u.rtcm3_frames);
+                put("bytes_skipped", u.bytes_skipped);
+            }
             Protocol::Nmea => {
                 put("frames", n.epochs);
                 put("sentences", n.sentences);
@@ -141,6 +203,15 @@ impl GnssStream {
             }
         }
         m
+    }
+}
+
+/// The frame a UBX message gives the stream: fixes; ACK/NAK and MON-VER are for the
+/// receiver's set-up and only counted here.
+fn ubx_frame(m: UbxMessage) -> Option<GnssFrame> {
+    match m {
+        UbxMessage::Fix(f) => Some(GnssFrame::Fix(f)),
+        _ => None,
     }
 }
 
@@ -194,5 +265,59 @@ mod tests {
             n += 1;
         }
         assert_eq!(n, 1, "two sentences of the same time are one epoch");
+    }
+
+    fn rmc(hms: &str) -> String {
+        let body = format!("GPRMC,{hms}.00,A,1258.29,N,07735.67,E,0.0,0.0,010126,,,A");
+        let sum = body.bytes().fold(0u8, |a, b| a ^ b);
+        format!("${body}*{sum:02X}\r\n")
+    }
+
+    #[test]
+    fn a_ublox_sending_nmea_before_its_ubx_is_read_as_ubx() {
+        use crate::decode::ubx_messages::NavPvt;
+        let mut s = Vec::new();
+        for k in 0..3u32 {
+            s.extend(rmc(&format!("1200{k:02}")).bytes());
+            let f = GnssFix {
+                utc_ns: Some(1_767_268_800_000_000_000 + k as u64 * 1_000_000_000),
+                latitude_deg: Some(12.97),
+                longitude_deg: Some(77.59),
+                speed_mps: Some(3.0),
+                ..Default::default()
+            };
+            s.extend(NavPvt::from_fix(&f, k * 1000).frame());
+        }
+        let mut g = GnssStream::new(Protocol::Auto, VboxOptions::default());
+        let mut n = 0;
+        for c in s.chunks(16) {
+            g.push(c);
+            while let Some(GnssFrame::Fix(f)) = g.next_frame() {
+                assert_eq!(f.protocol, "ubx");
+                n += 1;
+            }
+        }
+        assert_eq!(g.protocol(), Protocol::Ubx);
+        assert_eq!(n, 3, "every NAV-PVT, the first included");
+        assert_eq!(g.counters()["nmea_sentences"], 3.0);
+    }
+
+    #[test]
+    fn plain_nmea_is_decided_after_two_epochs_and_loses_none() {
+        let s: String = (0..5).map(|k| rmc(&format!("1200{k:02}"))).collect();
+        let mut g = GnssStream::new(Protocol::Auto, VboxOptions::default());
+        let mut n = 0;
+        for c in s.as_bytes().chunks(10) {
+            g.push(c);
+            while g.next_frame().is_some() {
+                n += 1;
+            }
+        }
+        assert_eq!(g.protocol(), Protocol::Nmea);
+        g.flush();
+        while g.next_frame().is_some() {
+            n += 1;
+        }
+        assert_eq!(n, 5);
     }
 }

@@ -5,6 +5,8 @@ pub mod dbc;
 pub mod frame;
 pub mod gnss;
 pub mod nmea;
+pub mod ubx;
+pub mod ubx_messages;
 pub mod vbo;
 pub mod vbox3i;
 pub mod vbox_can;

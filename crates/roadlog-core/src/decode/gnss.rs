@@ -90,14 +90,13 @@ impl GnssStream {
             self.ubx = UbxFramer::default();
         } else if self.ubx.counters.ubx_frames > 0 {
             self.mode = Protocol::Ubx;
-            self.pending.extend(ubx_frames.into_iter().filter_map(ubx_frame));
+            self.pending
+                .extend(ubx_frames.into_iter().filter_map(ubx_frame));
             self.nmea = NmeaDecoder::default();
             self.vbox = VboxFramer::new(VboxOptions::default());
         } else {
             let needed = if at_end { 1 } else { NMEA_EPOCHS_TO_COMMIT };
-            if self.nmea.counters.epochs >= needed
-                || (at_end && self.nmea.counters.sentences > 0)
-            {
+            if self.nmea.counters.epochs >= needed || (at_end && self.nmea.counters.sentences > 0) {
                 self.mode = Protocol::Nmea;
                 self.vbox = VboxFramer::new(VboxOptions::default());
                 self.ubx = UbxFramer::default();

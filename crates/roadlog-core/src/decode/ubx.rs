@@ -253,7 +253,10 @@ fn nmea_at(a: &[u8], c: &mut UbxCounters) -> Found {
         return Found::Skip;
     }
     let body = &line[1..n - 3];
-    if body.iter().any(|&b| b == b'$' || !(0x20..0x7f).contains(&b)) {
+    if body
+        .iter()
+        .any(|&b| b == b'$' || !(0x20..0x7f).contains(&b))
+    {
         return Found::Skip;
     }
     let sum = body.iter().fold(0u8, |s, &b| s ^ b);

@@ -31,11 +31,19 @@ const NAV_PVT_MIN_LEN: usize = 84;
 pub enum UbxMessage {
     Fix(Box<GnssFix>),
     /// ACK-ACK for the message (class, id).
-    Ack { class: u8, id: u8 },
+    Ack {
+        class: u8,
+        id: u8,
+    },
     /// ACK-NAK for the message (class, id).
-    Nak { class: u8, id: u8 },
+    Nak {
+        class: u8,
+        id: u8,
+    },
     /// MON-VER: the protocol version ×100 (27.11 → 2711), when its extensions give one.
-    Version { protocol_x100: Option<u32> },
+    Version {
+        protocol_x100: Option<u32>,
+    },
 }
 
 /// The message a good frame holds, or `None` for a message that is only counted.
@@ -172,7 +180,12 @@ impl NavPvt {
         let mut put = |o: usize, b: &[u8]| p[o..o + b.len()].copy_from_slice(b);
         put(0, &self.itow_ms.to_le_bytes());
         put(4, &self.year.to_le_bytes());
-        put(6, &[self.month, self.day, self.hour, self.min, self.sec, self.valid]);
+        put(
+            6,
+            &[
+                self.month, self.day, self.hour, self.min, self.sec, self.valid,
+            ],
+        );
         put(12, &self.t_acc_ns.to_le_bytes());
         put(16, &self.nano_ns.to_le_bytes());
         put(20, &[self.fix_type, self.flags, self.flags2, self.num_sv]);

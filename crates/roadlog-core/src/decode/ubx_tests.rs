@@ -88,7 +88,11 @@ fn a_fix_without_valid_time_or_date_carries_no_time_and_invalid_llh_no_position(
         let mut p = pvt(0);
         p.valid = valid;
         let x = p.to_fix();
-        assert_eq!((x.utc_ns, x.time_of_day_s), (None, None), "valid {valid:#x}");
+        assert_eq!(
+            (x.utc_ns, x.time_of_day_s),
+            (None, None),
+            "valid {valid:#x}"
+        );
         assert!(x.latitude_deg.is_some());
     }
     let mut p = pvt(0);
@@ -159,7 +163,10 @@ fn a_bad_checksum_is_counted_once_and_never_costs_the_next_frame() {
     f.flush();
     let got: Vec<_> = fixes(&mut f).iter().map(|x| x.extra["itow_ms"]).collect();
     assert_eq!(got, [3.0, 4.0]);
-    assert_eq!(f.counters.crc_failures, 2, "the bad one and the truncated one");
+    assert_eq!(
+        f.counters.crc_failures, 2,
+        "the bad one and the truncated one"
+    );
     assert_eq!(f.pending(), 0);
 }
 

@@ -1,7 +1,8 @@
 //! `roadlog import FILE... --out X.mcap`: recordings from other tools into one MCAP file,
 //! format detected from the content: Racelogic `.vbo` text, a drive cycle as
-//! `time_s,speed_kmh` CSV (driven as 10 Hz fixes), or a raw VBOX 3i serial capture
-//! (`$VBOX3i` binary), an NMEA 0183 log, or a candump log (`--dbc` decodes its signals). Derived values (grade, cumulative distance) are
+//! `time_s,speed_kmh` CSV (driven as 10 Hz fixes), a raw VBOX 3i serial capture
+//! (`$VBOX3i` binary), a raw u-blox capture (UBX NAV-PVT, with NMEA/RTCM3 counted), an NMEA
+//! 0183 log, or a candump log (`--dbc` decodes its signals). Derived values (grade, cumulative distance) are
 //! added as the daemon adds them live.
 
 use crate::core::decode::cycle_csv;
@@ -16,11 +17,16 @@ use crate::core::time::{resolve_following, resolve_time_of_day};
 use crate::sinks::mcap::{Recorder, RecorderConfig};
 use crate::sources::candump;
 use anyhow::{Context, bail};
+use input::{BLOCK_BYTES, Input};
+pub use input::{Format, SNIFF_BYTES, detect};
 use std::path::{Path, PathBuf};
+
+mod input;
+mod ubx;
 
 #[derive(Debug, clap::Args)]
 pub struct ImportArgs {
-    /// Input files, each `.vbo`, a raw VBOX 3i serial capture, an NMEA log, a candump log
+    /// Input files, each `.vbo`, a raw VBOX 3i or u-blox UBX serial capture, an NMEA log, a candump log
     /// (`candump -L`) or a `time_s,speed_kmh` cycle CSV (the format is taken from the
     /// content); several are merged in time order.
     #[arg(required = true)]
@@ -36,136 +42,6 @@ pub struct ImportArgs {
     pub dbc: Option<PathBuf>,
 }
 
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Format {
-    Candump,
-    CycleCsv,
-    Vbo,
-    VboxBinary,
-    Nmea,
-}
-
-pub fn detect(bytes: &[u8]) -> Option<Format> {
-    let head = &bytes[..bytes.len().min(SNIFF_BYTES)];
-    let has = |n: &[u8]| head.windows(n.len()).any(|w| w == n);
-    let candump_line =
-        head.first() == Some(&b'(') && head.iter().take_while(|&&b| b != b'\n').any(|&b| b == b'#');
-    if candump_line {
-        Some(Format::Candump)
-    } else if head.starts_with(b"time_s,speed_kmh") {
-        Some(Format::CycleCsv)
-    } else if head.starts_with(b"File created") || (has(b"[header]") && has(b"[column names]")) {
-        Some(Format::Vbo)
-    } else if has(b"$VBOX3i,") {
-        Some(Format::VboxBinary)
-    } else if has(b"$GPRMC") || has(b"$GNRMC") || has(b"$GPGGA") || has(b"$GNGGA") {
-        Some(Format::Nmea)
-    } else {
-        None
-    }
-}
-
-/// How much of an input is read to tell its format.
-pub const SNIFF_BYTES: usize = 64 * 1024;
-/// Bytes read at a time after that.
-const BLOCK_BYTES: usize = 256 * 1024;
-/// A text line longer than this is malformed (dropped up to its end).
-const MAX_LINE_BYTES: usize = 64 * 1024;
-
-/// One input, read exactly once (pipes, FIFOs and `<(...)` work): a prefix to tell the
-/// format, then blocks. Memory is a block, whatever the input's size.
-struct Input {
-    path: PathBuf,
-    reader: std::fs::File,
-    /// Bytes read but not yet handed out.
-    pending: Vec<u8>,
-    eof: bool,
-    /// Text formats: inside an over-long line being dropped.
-    dropping: bool,
-    long_lines: u64,
-}
-
-impl Input {
-    fn open(path: &Path) -> anyhow::Result<(Self, Option<Format>)> {
-        let reader = std::fs::File::open(path)
-            .with_context(|| format!("{}: cannot open", path.display()))?;
-        if reader.metadata().is_ok_and(|m| m.is_dir()) {
-            bail!("{}: a folder, not a recording", path.display());
-        }
-        let mut i = Self {
-            path: path.to_path_buf(),
-            reader,
-            pending: vec![],
-            eof: false,
-            dropping: false,
-            long_lines: 0,
-        };
-        while i.pending.len() < SNIFF_BYTES && !i.eof {
-            i.fill(SNIFF_BYTES - i.pending.len())?;
-        }
-        let format = detect(&i.pending);
-        Ok((i, format))
-    }
-
-    fn fill(&mut self, n: usize) -> anyhow::Result<()> {
-        use std::io::Read;
-        let at = self.pending.len();
-        self.pending.resize(at + n, 0);
-        let got = loop {
-            match self.reader.read(&mut self.pending[at..]) {
-                Ok(g) => break g,
-                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                Err(e) => {
-                    self.pending.truncate(at);
-                    return Err(e).with_context(|| format!("{}: cannot read", self.path.display()));
-                }
-            }
-        };
-        self.pending.truncate(at + got);
-        self.eof |= got == 0;
-        Ok(())
-    }
-
-    /// The next bytes (binary formats); `None` at the end.
-    fn block(&mut self) -> anyhow::Result<Option<Vec<u8>>> {
-        if self.pending.is_empty() && !self.eof {
-            self.fill(BLOCK_BYTES)?;
-        }
-        if self.pending.is_empty() {
-            return Ok(None);
-        }
-        Ok(Some(std::mem::take(&mut self.pending)))
-    }
-
-    /// The next block of whole lines (text formats); over-long lines are dropped and counted.
-    fn lines(&mut self) -> anyhow::Result<Option<Vec<u8>>> {
-        loop {
-            if let Some(nl) = self.pending.iter().rposition(|&b| b == b'\n') {
-                let rest = self.pending.split_off(nl + 1);
-                let mut block = std::mem::replace(&mut self.pending, rest);
-                if self.dropping {
-                    let first = block.iter().position(|&b| b == b'\n').unwrap_or(0);
-                    block.drain(..=first);
-                    self.dropping = false;
-                }
-                return Ok(Some(block));
-            }
-            if self.pending.len() > MAX_LINE_BYTES {
-                if !self.dropping {
-                    self.long_lines += 1;
-                }
-                self.dropping = true;
-                self.pending.clear();
-            }
-            if self.eof {
-                let last = std::mem::take(&mut self.pending);
-                return Ok((!last.is_empty() && !self.dropping).then_some(last));
-            }
-            self.fill(BLOCK_BYTES)?;
-        }
-    }
-}
-
 /// The decoder of one input's format, with its state.
 enum Decoder {
     Vbo(Box<vbo::VboParser>),
@@ -179,6 +55,7 @@ enum Decoder {
         decoder: Box<NmeaDecoder>,
         reference: Option<u64>,
     },
+    Ubx(Box<ubx::UbxImport>),
     Candump,
     Cycle(cycle_csv::CycleFixes),
 }
@@ -205,14 +82,19 @@ struct Out<'a> {
 
 impl Out<'_> {
     /// A fix, unless it is impossible (then counted as malformed).
-    fn fix(&mut self, mut f: GnssFix) {
+    fn fix(&mut self, f: GnssFix) {
+        let t = f.utc_ns.unwrap_or(self.last_t);
+        self.fix_at(f, t);
+    }
+
+    /// A fix logged at `t`.
+    fn fix_at(&mut self, mut f: GnssFix, t: u64) {
         if f.implausible().is_some() {
             self.malformed += 1;
             return;
         }
         self.derive.apply(&mut f, self.fixes);
         self.fixes += 1;
-        let t = f.utc_ns.unwrap_or(self.last_t);
         self.last_t = t;
         let utc = f.utc_ns;
         self.pending
@@ -298,12 +180,13 @@ impl<'a> FileStream<'a> {
                     started: false,
                 }
             }
+            Some(Format::Ubx) => Decoder::Ubx(Box::default()),
             Some(Format::Nmea) => Decoder::Nmea {
                 decoder: Box::default(),
                 reference: date_noon_ns,
             },
             None => bail!(
-                "{}: unknown format (expected a .vbo file, a raw VBOX 3i capture, an NMEA log, a candump log or a time_s,speed_kmh CSV)",
+                "{}: unknown format (expected a .vbo file, a raw VBOX 3i or u-blox UBX capture, an NMEA log, a candump log or a time_s,speed_kmh CSV)",
                 path.display()
             ),
         };
@@ -379,6 +262,19 @@ impl<'a> FileStream<'a> {
                     out.fix(*f);
                 }
             }
+            Decoder::Ubx(d) => {
+                let block = input.block()?;
+                match &block {
+                    Some(b) => d.framer.push(b),
+                    None => d.framer.flush(),
+                }
+                while let Some((f, t)) = d.next_fix() {
+                    out.fix_at(f, t);
+                }
+                if block.is_none() {
+                    return Ok(!out.pending.is_empty());
+                }
+            }
             Decoder::Nmea { decoder, reference } => {
                 let block = input.block()?;
                 match &block {
@@ -427,6 +323,7 @@ impl<'a> FileStream<'a> {
                 let c = &decoder.counters;
                 c.checksum_errors + c.parse_errors + c.truncated
             }
+            Decoder::Ubx(d) => d.malformed(),
             Decoder::Candump | Decoder::Cycle(_) => 0,
         };
         self.out.malformed + decoder + self.input.long_lines
@@ -440,6 +337,12 @@ impl<'a> FileStream<'a> {
                 self.out.frames,
                 self.out.decoded,
                 self.malformed()
+            ),
+            Decoder::Ubx(d) => format!(
+                "{p}: {} fixes, {} malformed skipped; {}",
+                self.out.fixes,
+                self.malformed(),
+                d.summary()
             ),
             _ => format!(
                 "{p}: {} fixes, {} malformed rows skipped",

@@ -1,0 +1,195 @@
+//! u-blox UBX captures: the real receivers' files in `fixtures/ubx/` (BSD-3-Clause, from
+//! pyubx2) decode value for value as pyubx2 decodes them, what is interleaved is counted, a
+//! damaged frame is rejected alone and damaged bytes never invent a fix.
+
+mod common;
+
+use common::roadlog_ok;
+use std::ffi::OsStr;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn fixture(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("fixtures/ubx")
+        .join(name)
+}
+
+/// Run tests/py/ubx_reference.py and parse its JSON answer.
+fn reference(args: &[&OsStr]) -> serde_json::Value {
+    let out = Command::new("python3")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/py/ubx_reference.py"
+        ))
+        .args(args)
+        .output()
+        .expect("python3 runs (pip install pyubx2==1.4.0 mcap==1.6.0 mcap-protobuf-support)");
+    assert!(
+        out.status.success(),
+        "ubx_reference.py {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// `roadlog import` of one file: the summary line it printed.
+fn import(input: &Path, out: &Path) -> String {
+    let o = roadlog_ok([
+        OsStr::new("import"),
+        input.as_os_str(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .next()
+        .unwrap_or_default()
+        .to_string()
+}
+
+/// The number before `what` in an import summary ("39 fixes, …").
+fn count(summary: &str, what: &str) -> u64 {
+    // After the file's name, which may hold the same words.
+    let summary = summary.split_once(": ").map_or(summary, |(_, s)| s);
+    let at = summary
+        .find(what)
+        .unwrap_or_else(|| panic!("{what:?} in {summary}"));
+    summary[..at]
+        .trim_end()
+        .rsplit([' ', '('])
+        .next()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("a count before {what:?} in {summary}"))
+}
+
+const CAPTURES: [&str; 5] = [
+    "pygpsdata-ALL.log",
+    "pygpsdata-BADCK2.log",
+    "pygpsdata-MIXED-RTCM3.log",
+    "pygpsdata-MIXED.log",
+    "pygpsdata-NAV-ZED-X20P.log",
+];
+
+#[test]
+fn real_captures_decode_value_for_value_as_pyubx2_and_count_the_rest() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut pvts = 0;
+    for name in CAPTURES {
+        let raw = fixture(name);
+        let mcap = tmp.path().join(format!("{name}.mcap"));
+        let summary = import(&raw, &mcap);
+        let same = reference(&["compare".as_ref(), raw.as_os_str(), mcap.as_os_str()]);
+        let n = same["nav_pvt"].as_u64().unwrap();
+        assert!(n >= 1, "{name}: {same}");
+        assert_eq!(same["fields"], 26, "{name}");
+        pvts += n;
+        // What pyubx2 finds beside the NAV-PVTs is what roadlog counted and skipped.
+        let theirs = reference(&["counts".as_ref(), raw.as_os_str()]);
+        let ubx: u64 = theirs["ubx"]
+            .as_object()
+            .unwrap()
+            .values()
+            .map(|v| v.as_u64().unwrap())
+            .sum();
+        assert_eq!(count(&summary, "fixes"), n, "{summary}");
+        assert_eq!(count(&summary, "UBX frames"), ubx, "{name}: {summary}");
+        assert_eq!(count(&summary, "NAV-PVT"), n, "{summary}");
+        assert_eq!(count(&summary, "other messages"), ubx - n, "{summary}");
+        assert_eq!(
+            count(&summary, "NMEA sentences"),
+            theirs["nmea"],
+            "{name}: {summary}"
+        );
+        assert_eq!(
+            count(&summary, "RTCM3 frames"),
+            theirs["rtcm3"],
+            "{name}: {summary}"
+        );
+        let bad = if name.contains("BADCK") { 1 } else { 0 };
+        assert_eq!(count(&summary, "bad checksums"), bad, "{name}: {summary}");
+    }
+    assert_eq!(pvts, 44);
+}
+
+#[test]
+fn a_ublox_configuration_capture_with_nmea_fixes_imports_its_nmea() {
+    // CFG-VALGET and ACK traffic, no NAV-PVT: the receiver's NMEA is what holds the fixes.
+    let tmp = tempfile::tempdir().unwrap();
+    let summary = import(
+        &fixture("2023-4-17_82912_serial-COM3.ubx"),
+        &tmp.path().join("c.mcap"),
+    );
+    assert!(count(&summary, "fixes") >= 80, "{summary}");
+}
+
+/// The recorded fixes without what roadlog derives from the fixes before them.
+fn fixes_of(mcap: &Path) -> Vec<serde_json::Value> {
+    common::read_messages(mcap)
+        .into_iter()
+        .filter(|m| m.topic == "/gnss/fields")
+        .map(|m| {
+            let mut v = common::payload_json(&m.topic, &m.data);
+            let o = v.as_object_mut().unwrap();
+            o.remove("grade");
+            o.remove("cumulative_distance_m");
+            v
+        })
+        .collect()
+}
+
+/// Damage of several kinds (flipped bytes, cut frames, inserted garbage) at seeded places:
+/// the import never fails on it, and every fix it gives is one of the capture's own.
+#[test]
+fn damaged_captures_never_invent_a_fix() {
+    use rand::{Rng, SeedableRng};
+    let tmp = tempfile::tempdir().unwrap();
+    let clean = std::fs::read(fixture("pygpsdata-MIXED.log")).unwrap();
+    let good_mcap = tmp.path().join("good.mcap");
+    import(&fixture("pygpsdata-MIXED.log"), &good_mcap);
+    let good: Vec<serde_json::Value> = fixes_of(&good_mcap);
+    assert_eq!(good.len(), 39);
+    for seed in 0..12u64 {
+        let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+        let mut bytes = clean.clone();
+        for _ in 0..rng.random_range(1..40) {
+            let at = rng.random_range(0..bytes.len());
+            match rng.random_range(0..3) {
+                0 => bytes[at] ^= 1 << rng.random_range(0..8),
+                1 => {
+                    let n = rng.random_range(1..60).min(bytes.len() - at);
+                    bytes.drain(at..at + n);
+                }
+                _ => {
+                    let junk: Vec<u8> =
+                        (0..rng.random_range(1..30)).map(|_| rng.random()).collect();
+                    bytes.splice(at..at, junk);
+                }
+            }
+        }
+        let raw = tmp.path().join(format!("d{seed}.ubx"));
+        std::fs::write(&raw, &bytes).unwrap();
+        let mcap = tmp.path().join(format!("d{seed}.mcap"));
+        let o = common::bin_within(1024)
+            .args([
+                OsStr::new("import"),
+                raw.as_os_str(),
+                "--out".as_ref(),
+                mcap.as_os_str(),
+            ])
+            .output()
+            .unwrap();
+        let text = common::output_text(&o);
+        assert!(!text.contains("panicked"), "seed {seed}: {text}");
+        if !o.status.success() {
+            assert!(text.contains("nothing usable"), "seed {seed}: {text}");
+            continue;
+        }
+        for f in fixes_of(&mcap) {
+            assert!(
+                good.contains(&f),
+                "seed {seed}: a fix not in the capture: {f}"
+            );
+        }
+    }
+}

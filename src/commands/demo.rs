@@ -4,6 +4,7 @@
 use crate::config::load_vehicle;
 use crate::core::analysis::setup::Vehicle;
 use crate::runtime::demo::{self, DemoSession};
+use crate::sources::sim::scenario::SimReceiver;
 use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
@@ -44,10 +45,14 @@ pub struct DemoArgs {
     /// Number of coast-down runs (alternating directions).
     #[arg(long, default_value_t = 6)]
     pub coast_runs: usize,
-    /// The simulated VBOX's output rate, Hz: 10, 20, 25, 50 or 100 (a u-blox-class 10 Hz
-    /// receiver, or a VBOX set lower).
-    #[arg(long, default_value_t = 100, value_parser = parse_gnss_hz)]
-    pub gnss_hz: u32,
+    /// The simulated receiver: `vbox3i` (a Racelogic VBOX 3i, `$VBOX3i` frames) or `ublox`
+    /// (a u-blox, UBX NAV-PVT frames with its speed accuracy; detected as `auto`).
+    #[arg(long, default_value = "vbox3i", value_parser = parse_receiver)]
+    pub gnss: SimReceiver,
+    /// The simulated receiver's output rate, Hz: 10, 20, 25, 50 or 100 for the VBOX
+    /// (default 100), 10, 20 or 25 for the u-blox (default 10).
+    #[arg(long, value_parser = parse_gnss_hz)]
+    pub gnss_hz: Option<u32>,
     /// The simulated receiver's speed noise, m/s (1 σ; default 0.03).
     #[arg(long, value_parser = parse_speed_noise)]
     pub speed_noise: Option<f64>,
@@ -109,6 +114,14 @@ fn parse_mix(s: &str) -> Result<[f64; 4], String> {
     }
 }
 
+fn parse_receiver(s: &str) -> Result<SimReceiver, String> {
+    match s.trim() {
+        "vbox3i" | "vbox" => Ok(SimReceiver::Vbox3i),
+        "ublox" | "u-blox" | "ubx" => Ok(SimReceiver::Ublox),
+        _ => Err(format!("`{s}`: use vbox3i or ublox")),
+    }
+}
+
 fn parse_gnss_hz(s: &str) -> Result<u32, String> {
     match s.trim().parse::<u32>() {
         Ok(hz @ (10 | 20 | 25 | 50 | 100)) => Ok(hz),
@@ -156,6 +169,14 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
     {
         anyhow::bail!("--parts: `{bad}` is not one of drive, coastdown, dyno");
     }
+    let gnss_hz = match (a.gnss, a.gnss_hz) {
+        (SimReceiver::Vbox3i, hz) => hz.unwrap_or(100),
+        (SimReceiver::Ublox, None) => 10,
+        (SimReceiver::Ublox, Some(hz @ (10 | 20 | 25))) => hz,
+        (SimReceiver::Ublox, Some(hz)) => anyhow::bail!(
+            "--gnss-hz {hz}: a u-blox sends at most 25 Hz; use 10, 20 or 25 with --gnss ublox"
+        ),
+    };
     let vehicle = match &a.vehicle {
         Some(p) => load_vehicle(p)?,
         None => Vehicle::default(),
@@ -176,7 +197,8 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
         dyno: parts.contains(&"dyno"),
         coast_runs: a.coast_runs,
         traffic_mix: a.traffic_mix,
-        gnss_hz: a.gnss_hz,
+        gnss_hz,
+        receiver: a.gnss,
         speed_noise_mps: a.speed_noise,
         wind_mps: a.wind,
         analyses: !a.no_analysis,
@@ -188,7 +210,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
         progress_every_s: a.progress_every_s,
     };
     let done = demo::run(&session)?;
-    print_outcome(&done, session.live.is_some());
+    print_outcome(&done, session.live.is_some(), session.receiver);
     let summary = &done.summary;
     if summary.recorder_files_lost > 0 || summary.recorder_dropped > 0 {
         eprintln!(
@@ -200,7 +222,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
     Ok(0)
 }
 
-fn print_outcome(done: &demo::DemoOutcome, live: bool) {
+fn print_outcome(done: &demo::DemoOutcome, live: bool, receiver: SimReceiver) {
     let (summary, totals) = (&done.summary, &done.totals);
     let bytes: u64 = summary
         .files
@@ -224,8 +246,13 @@ fn print_outcome(done: &demo::DemoOutcome, live: bool) {
         bytes as f64 / 1e6
     );
     println!(
-        "simulator: sent {} VBOX frames, {} CAN frames",
-        totals.vbox_frames, totals.can_frames
+        "simulator: sent {} {} frames, {} CAN frames",
+        totals.vbox_frames,
+        match receiver {
+            SimReceiver::Vbox3i => "VBOX",
+            SimReceiver::Ublox => "UBX NAV-PVT",
+        },
+        totals.can_frames
     );
     println!(
         "recorder: {} messages written, {} dropped, {} old file(s) deleted for the quota",

@@ -13,7 +13,7 @@ use crate::os::shutdown::Signals;
 use crate::runtime::pipeline::{Pipeline, PipelineOptions, RunSummary};
 use crate::sinks::live::{LiveSink, session_info};
 use crate::sinks::mcap::{Recorder, RecorderConfig};
-use crate::sources::sim::scenario::SimParams;
+use crate::sources::sim::scenario::{SimParams, SimReceiver};
 use crate::sources::sim::{SimSource, SimTotals, demo_signal_map};
 use crate::storage::identity::derived_id;
 use crate::storage::metadata::session_metadata;
@@ -45,6 +45,8 @@ pub struct DemoSession {
     /// The simulated receiver and weather: the VBOX's rate (Hz), its speed noise (m/s) and
     /// the wind (m/s); `None`: the simulator's own (0.03 m/s, the vehicle's wind).
     pub gnss_hz: u32,
+    /// The simulated receiver: a VBOX 3i (`$VBOX3i`) or a u-blox (UBX NAV-PVT).
+    pub receiver: SimReceiver,
     pub speed_noise_mps: Option<f64>,
     pub wind_mps: Option<f64>,
     /// Run the analyses live.
@@ -98,6 +100,9 @@ fn demo_recording_id(s: &DemoSession, demo_cfg: &str, start_wall_ns: u64) -> Str
     let receiver = match (s.gnss_hz, s.speed_noise_mps, s.wind_mps) {
         (100, None, None) => String::new(),
         r => format!("{r:?}"),
+    } + match s.receiver {
+        SimReceiver::Vbox3i => "",
+        SimReceiver::Ublox => "ublox",
     };
     let what = what + &receiver;
     derived_id(&[
@@ -132,7 +137,11 @@ pub fn run(s: &DemoSession) -> anyhow::Result<DemoOutcome> {
         start,
         PipelineOptions {
             stream: StreamOptions {
-                gnss_protocol: Protocol::Vbox3i,
+                // A u-blox is detected as a user's default config would (`auto`).
+                gnss_protocol: match s.receiver {
+                    SimReceiver::Vbox3i => Protocol::Vbox3i,
+                    SimReceiver::Ublox => Protocol::Auto,
+                },
                 dbc: Some(dbc.clone()),
                 analyses: s.analyses.then_some(setup),
                 ..Default::default()
@@ -163,6 +172,7 @@ pub fn run(s: &DemoSession) -> anyhow::Result<DemoOutcome> {
     params.coastdown = s.coastdown;
     params.dyno = s.dyno;
     params.gnss_hz = s.gnss_hz;
+    params.receiver = s.receiver;
     if let Some(n) = s.speed_noise_mps {
         params.speed_noise_mps = n;
     }

@@ -352,7 +352,8 @@ impl Stream {
         if let Some(v) = fix.speed_mps {
             self.counts.max_speed_mps = self.counts.max_speed_mps.max(v);
         }
-        if let Some(d) = fix.distance_m {
+        // The receiver's own distance (the VBOX's), else the one integrated from the speed.
+        if let Some(d) = fix.distance_m.or(fix.cumulative_distance_m) {
             self.counts.last_distance_m = d;
         }
         self.stamp(t, utc, Payload::Gnss(Box::new(fix)));

@@ -29,6 +29,7 @@ pub fn run() -> anyhow::Result<u8> {
         dyno: true,
         coast_runs: 6,
         gnss_hz: 100,
+        receiver: crate::sources::sim::scenario::SimReceiver::Vbox3i,
         speed_noise_mps: None,
         wind_mps: None,
         traffic_mix: None,

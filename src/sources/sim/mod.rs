@@ -20,7 +20,7 @@ use crate::core::stream::Input;
 use crate::core::time::ClockSample;
 use crate::os::clock;
 use crossbeam_channel::Sender;
-use scenario::{Sample, Scenario, SimParams};
+use scenario::{Sample, Scenario, SimParams, SimReceiver};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
@@ -89,6 +89,23 @@ pub fn fix_of(s: &Sample, g: f64, start_wall_ns: u64) -> GnssFix {
         distance_m: Some(s.distance_m),
         ..Default::default()
     }
+}
+
+/// GPS time of week, ms, of a UTC time (18 leap seconds, as since 2017).
+fn gps_time_of_week_ms(utc_ns: u64) -> u32 {
+    const GPS_EPOCH_UNIX_MS: u64 = 315_964_800_000;
+    let gps_ms = (utc_ns / 1_000_000 + 18_000).saturating_sub(GPS_EPOCH_UNIX_MS);
+    (gps_ms % 604_800_000) as u32
+}
+
+/// A u-blox's NAV-PVT frame for a fix: UTC with date, the speed accuracy it reports being the
+/// noise the simulator added (at least 0.02 m/s, as receivers never report less).
+fn ublox_frame(mut fix: GnssFix, s: &Sample, start_wall_ns: u64, speed_noise_mps: f64) -> Vec<u8> {
+    let utc_ns = start_wall_ns + (s.t_s * NS_PER_S).round() as u64;
+    fix.utc_ns = Some(utc_ns);
+    fix.speed_accuracy_mps = Some(speed_noise_mps.max(0.02));
+    let itow = gps_time_of_week_ms(utc_ns);
+    crate::core::decode::ubx_messages::NavPvt::from_fix(&fix, itow).frame()
 }
 
 /// The simulated dyno's signals (the built-in dyno DBC) as the analyses read them.
@@ -203,7 +220,13 @@ impl SimSource {
             return Ok(false);
         }
         let g = self.params.vehicle.g_mps2;
-        let frame = encode_frame(SIM_MASK, &fix_of(s, g, self.start.wall_ns));
+        let fix = fix_of(s, g, self.start.wall_ns);
+        let frame = match self.params.receiver {
+            SimReceiver::Vbox3i => encode_frame(SIM_MASK, &fix),
+            SimReceiver::Ublox => {
+                ublox_frame(fix, s, self.start.wall_ns, self.params.speed_noise_mps)
+            }
+        };
         let input = Input::Bytes {
             source: 0,
             t_mono_ns: mono + LATENCY_NS,

@@ -47,9 +47,21 @@ pub struct SimParams {
     pub traffic_mix: Option<[f64; 4]>,
     pub coastdown: bool,
     pub dyno: bool,
-    /// The VBOX's output rate: a frame every `100 / gnss_hz` samples (a divisor of 100:
+    /// The receiver's output rate: a frame every `100 / gnss_hz` samples (a divisor of 100:
     /// 10, 20, 25, 50 or 100 Hz); the physics runs at 100 Hz regardless.
     pub gnss_hz: u32,
+    /// Which receiver the simulator is: a VBOX 3i or a u-blox.
+    pub receiver: SimReceiver,
+}
+
+/// The simulated receiver's protocol.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum SimReceiver {
+    /// `$VBOX3i` frames, with the brake trigger and the VBOX's accelerations.
+    #[default]
+    Vbox3i,
+    /// UBX NAV-PVT frames (at most 25 Hz), `sAcc` the speed noise it adds.
+    Ublox,
 }
 
 impl SimParams {
@@ -73,6 +85,7 @@ impl SimParams {
             coastdown: true,
             dyno: true,
             gnss_hz: 100,
+            receiver: SimReceiver::Vbox3i,
         }
     }
 }

@@ -278,11 +278,23 @@ impl CoastDown {
             return self.not_a_run(format!("did not reach the low gate (ended by {ended_by})"));
         }
         let samples = segment::trim_start(&c.samples);
-        let samples = if matches!(ended_by, "rise" | "level") {
-            segment::trim_end(samples)
-        } else {
-            samples
+        let (samples, ended_by) = match ended_by {
+            "rise" | "level" => (segment::trim_end(samples), ended_by),
+            // The flags end a run where they rose; without a brake flag, braking is found
+            // by its kink.
+            "brake" | "torque" => (samples, ended_by),
+            _ => match segment::trim_braking(samples) {
+                (cut, true) => (cut, "braking"),
+                (same, false) => (same, ended_by),
+            },
         };
+        let v_min = samples
+            .iter()
+            .map(|k| k.v_mps)
+            .fold(f64::INFINITY, f64::min);
+        if v_min * 3.6 > self.cfg.gate_low_kmh {
+            return self.not_a_run(format!("did not reach the low gate (ended by {ended_by})"));
+        }
         let c = Candidate {
             samples: samples.to_vec(),
             heading0: samples

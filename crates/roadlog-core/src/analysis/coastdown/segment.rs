@@ -29,6 +29,11 @@ const KINK_SPAN_S: f64 = 6.0;
 /// detector found it, however noisy the speeds or fast the rate.
 const KINK_MIN_CHANGE: f64 = 0.03;
 const KINK_MIN_F: f64 = 12.0;
+/// The steepening of the slope at a kink in a run's last seconds that counts as braking
+/// (m/s²), for receivers that send no brake flag (UBX, NMEA): a coast's own deceleration
+/// only eases as the speed falls, so a steepening this large is the brakes (or a climb of
+/// 1.5 %). The demo's braking at the end of a run steepens it by 1.8 m/s².
+pub const BRAKE_MIN_CHANGE: f64 = 0.15;
 /// Kinks cut at most this many times from each end.
 const KINK_PASSES: usize = 3;
 
@@ -173,6 +178,28 @@ pub fn trim_end(mut s: &[Kin]) -> &[Kin] {
     s
 }
 
+/// The run without the braking that ended it, and whether braking was found: the last
+/// [`KINK_SPAN_S`] are searched for the kink where the slope drops by [`BRAKE_MIN_CHANGE`].
+pub fn trim_braking(mut s: &[Kin]) -> (&[Kin], bool) {
+    let mut found = false;
+    for _ in 0..KINK_PASSES {
+        let Some(last) = s.last().map(|k| k.raw.t_s) else {
+            break;
+        };
+        let tail = s.partition_point(|k| k.raw.t_s < last - KINK_SPAN_S);
+        match kink(&s[tail..]) {
+            Some((i, before, after))
+                if tail + i + 1 < s.len() && before - after >= BRAKE_MIN_CHANGE =>
+            {
+                s = &s[..=tail + i];
+                found = true;
+            }
+            _ => break,
+        }
+    }
+    (s, found)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -239,5 +266,29 @@ mod tests {
         let level: Vec<Kin> = (0..60).map(|i| kin(i as f64 * 0.1, 10.0)).collect();
         assert_eq!(stopped_decelerating(&level[..35]), None);
         assert_eq!(stopped_decelerating(&level[..45]), Some("level"));
+    }
+
+    #[test]
+    fn braking_without_a_brake_flag_is_cut_where_it_began() {
+        // −0.3 m/s² coasting for 8 s, then −2 m/s² braking for 1.5 s, at 25 Hz.
+        let s: Vec<Kin> = (0..238)
+            .map(|i| {
+                let t = i as f64 * 0.04;
+                let v = if t < 8.0 {
+                    6.0 - 0.3 * t
+                } else {
+                    3.6 - 2.0 * (t - 8.0)
+                };
+                kin(t, v)
+            })
+            .collect();
+        let (cut, found) = trim_braking(&s);
+        assert!(found);
+        let end = cut.last().unwrap().raw.t_s;
+        assert!((end - 8.0).abs() < 0.1, "{end}");
+        // A clean coast has no braking.
+        let (same, found) = trim_braking(&s[..190]);
+        assert!(!found);
+        assert_eq!(same.len(), 190);
     }
 }

@@ -277,6 +277,7 @@ fn main() {
                 path: link,
                 baud: 115_200,
                 source: 0,
+                ublox: None,
             }
             .run(tx, stop)
         })

@@ -239,6 +239,7 @@ fn start_sources(
             path: g.device,
             baud: g.baud,
             source: 0,
+            ublox: g.ublox,
         };
         let (tx, stop) = (tx.clone(), signals.stop.clone());
         threads.push(spawn("serial", Box::new(move || src.run(tx, stop)))?);

@@ -76,6 +76,9 @@ pub struct GnssConfig {
     /// UTC date `YYYY-MM-DD` for a receiver that sends only a time of day (the VBOX), when the
     /// host clock cannot be trusted. Default: the host clock, then GNSS.
     pub date: Option<String>,
+    /// `[gnss.ublox]`: the set-up sent to a u-blox receiver at every (re)open; none: the
+    /// receiver is used as it is.
+    pub ublox: Option<crate::core::decode::ubx_setup::UbloxSetup>,
 }
 
 fn default_baud() -> u32 {

@@ -284,6 +284,24 @@ fn gnss(g: &GnssConfig, p: &mut Problems) {
         let msg = format!("{} is not a standard baud rate", g.baud);
         p.bad("gnss", "baud", msg);
     }
+    if let Some(u) = &g.ublox {
+        use crate::core::decode::ubx_setup::MAX_RATE_HZ;
+        if let Some(hz) = u.rate_hz.filter(|hz| !(1..=MAX_RATE_HZ).contains(hz)) {
+            let msg = format!("{hz} Hz: use 1 to {MAX_RATE_HZ} (u-blox receivers top out at 25)");
+            p.bad("gnss.ublox", "rate_hz", msg);
+        }
+        if let Some(b) = u.baud.filter(|b| !STANDARD_BAUDS.contains(b)) {
+            p.bad(
+                "gnss.ublox",
+                "baud",
+                format!("{b} is not a standard baud rate"),
+            );
+        }
+        if g.protocol == crate::core::decode::gnss::Protocol::Vbox3i {
+            let msg = "a u-blox set-up with protocol = \"vbox3i\"; use \"auto\" or \"ubx\"".into();
+            p.bad("gnss", "protocol", msg);
+        }
+    }
 }
 
 fn live(l: &LiveConfig, p: &mut Problems) {

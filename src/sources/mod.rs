@@ -6,6 +6,7 @@ pub mod reopen;
 pub mod replay;
 pub mod serial;
 pub mod sim;
+pub mod ublox_setup;
 
 /// Whether someone watches live (a client of the live view is connected): a busy CAN source
 /// then hands its frames over every [`can::LINGER`], otherwise every

@@ -1,15 +1,20 @@
 //! Serial GNSS source: reads a serial port (or pseudo-terminal) on its own thread and sends
 //! the bytes, stamped on the monotonic clock when each read returns, to the pipeline.
 //!
+//! A `[gnss.ublox]` set-up is sent right after each open (`sources::ublox_setup`), the bytes
+//! read meanwhile going to the pipeline as usual.
+//!
 //! On unplug, EOF or a read error it records a gap, and reopens the port with backoff
 //! (0.2 s doubling to 5 s) until the device is back — also under a `/dev/serial/by-id/`
 //! path, which the kernel recreates on re-plug. A full pipeline queue drops bytes and counts
 //! them (never blocks the reader, which would overflow the UART instead).
 
+use crate::core::decode::ubx_setup::UbloxSetup;
 use crate::core::event::{Notice, Status};
 use crate::core::stream::{Input, SourceId};
 use crate::os::clock;
 use crate::sources::reopen::Reopen;
+use crate::sources::ublox_setup;
 use crossbeam_channel::{Sender, TrySendError};
 use std::collections::BTreeMap;
 use std::io::Read;
@@ -22,6 +27,8 @@ pub struct SerialSource {
     pub path: PathBuf,
     pub baud: u32,
     pub source: SourceId,
+    /// `[gnss.ublox]`: sent at every (re)open (see `sources::ublox_setup`).
+    pub ublox: Option<UbloxSetup>,
 }
 
 #[derive(Default)]
@@ -31,6 +38,9 @@ struct Counters {
     dropped_bytes: u64,
     opens: u64,
     gaps: u64,
+    setup_acks: u64,
+    setup_naks: u64,
+    setup_timeouts: u64,
 }
 
 impl SerialSource {
@@ -58,10 +68,81 @@ impl SerialSource {
                     ("dropped_bytes".to_string(), c.dropped_bytes as f64),
                     ("opens".to_string(), c.opens as f64),
                     ("gaps".to_string(), c.gaps as f64),
+                    ("setup_acks".to_string(), c.setup_acks as f64),
+                    ("setup_naks".to_string(), c.setup_naks as f64),
+                    ("setup_timeouts".to_string(), c.setup_timeouts as f64),
                 ]),
                 detail: self.path.display().to_string(),
             },
         }
+    }
+
+    fn open(&self, baud: u32) -> serialport::Result<serialport::TTYPort> {
+        serialport::new(self.path.to_string_lossy(), baud)
+            .timeout(Duration::from_millis(200))
+            .open_native()
+    }
+
+    /// Bytes read from the port, to the pipeline (counted as dropped when it is full);
+    /// false when the pipeline hung up.
+    fn forward(&self, tx: &Sender<Input>, c: &mut Counters, data: &[u8]) -> bool {
+        c.reads += 1;
+        c.bytes += data.len() as u64;
+        let input = Input::Bytes {
+            source: self.source,
+            t_mono_ns: clock::mono_ns(),
+            data: data.to_vec(),
+        };
+        match tx.try_send(input) {
+            Ok(()) => true,
+            Err(TrySendError::Full(_)) => {
+                c.dropped_bytes += data.len() as u64;
+                true
+            }
+            Err(TrySendError::Disconnected(_)) => false,
+        }
+    }
+
+    /// The `[gnss.ublox]` exchange on a fresh port: the port to read from (reopened at the
+    /// new baud rate when one was asked for), `None` when that reopen failed.
+    fn set_up(
+        &self,
+        mut port: serialport::TTYPort,
+        setup: &UbloxSetup,
+        tx: &Sender<Input>,
+        c: &mut Counters,
+        stop: &AtomicBool,
+    ) -> Option<serialport::TTYPort> {
+        let mut fwd = |b: &[u8]| {
+            self.forward(tx, c, b);
+        };
+        let first = ublox_setup::configure(&mut port, setup, self.baud, stop, &mut fwd);
+        let outcome = match first.reopen_at {
+            Some(b) => {
+                drop(port);
+                std::thread::sleep(Duration::from_millis(100));
+                port = match self.open(b) {
+                    Ok(p) => p,
+                    Err(e) => {
+                        let detail = format!("{}: cannot reopen at {b} baud: {e}", first.detail);
+                        let _ = tx.send(self.notice("receiver_setup", detail));
+                        return None;
+                    }
+                };
+                ublox_setup::after_reopen(&mut port, setup, first, stop, &mut fwd)
+            }
+            None => first,
+        };
+        c.setup_acks += outcome.acks;
+        c.setup_naks += outcome.naks;
+        c.setup_timeouts += outcome.timeouts;
+        if outcome.naks + outcome.timeouts > 0 {
+            tracing::warn!("{}: {}", self.path.display(), outcome.detail);
+        } else {
+            tracing::info!("{}: {}", self.path.display(), outcome.detail);
+        }
+        let _ = tx.send(self.notice("receiver_setup", outcome.detail));
+        Some(port)
     }
 
     /// Read until `stop` is set or the pipeline hangs up.
@@ -70,9 +151,7 @@ impl SerialSource {
         let mut reopen = Reopen::default();
         let mut last_status = 0u64;
         while !stop.load(Ordering::Relaxed) {
-            let port = serialport::new(self.path.to_string_lossy(), self.baud)
-                .timeout(Duration::from_millis(200))
-                .open_native();
+            let port = self.open(self.baud);
             let mut port = match port {
                 Ok(p) => p,
                 Err(e) => {
@@ -100,6 +179,15 @@ impl SerialSource {
             {
                 return;
             }
+            if let Some(setup) = &self.ublox {
+                match self.set_up(port, setup, &tx, &mut c, &stop) {
+                    Some(p) => port = p,
+                    None => {
+                        reopen.lost(&stop);
+                        continue;
+                    }
+                }
+            }
             let mut buf = vec![0u8; 4096];
             let reason = loop {
                 if stop.load(Ordering::Relaxed) {
@@ -115,17 +203,8 @@ impl SerialSource {
                 match port.read(&mut buf) {
                     Ok(0) => break "end of file".to_string(),
                     Ok(n) => {
-                        c.reads += 1;
-                        c.bytes += n as u64;
-                        let input = Input::Bytes {
-                            source: self.source,
-                            t_mono_ns: clock::mono_ns(),
-                            data: buf[..n].to_vec(),
-                        };
-                        match tx.try_send(input) {
-                            Ok(()) => {}
-                            Err(TrySendError::Full(_)) => c.dropped_bytes += n as u64,
-                            Err(TrySendError::Disconnected(_)) => return,
+                        if !self.forward(&tx, &mut c, &buf[..n]) {
+                            return;
                         }
                     }
                     Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {}

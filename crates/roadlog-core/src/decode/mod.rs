@@ -7,6 +7,7 @@ pub mod gnss;
 pub mod nmea;
 pub mod ubx;
 pub mod ubx_messages;
+pub mod ubx_setup;
 pub mod vbo;
 pub mod vbox3i;
 pub mod vbox_can;

@@ -2,9 +2,9 @@
 """pyubx2 (an independent UBX decoder and encoder) beside roadlog's UBX reading.
 
 Usage:
-  ubx_reference.py compare RAW MCAP
+  ubx_reference.py compare RAW MCAP [MCAP ...]
       Decode every NAV-PVT of the raw capture RAW with pyubx2 and compare it value for value
-      with the fixes on /gnss/fields of roadlog's recording MCAP (time, position, speeds,
+      with the fixes on /gnss/fields of roadlog's recording (its files in order) (time, position, speeds,
       accuracies, flags). Prints a JSON summary; exits 1 with the first difference.
   ubx_reference.py counts RAW
       What pyubx2 finds in RAW: UBX messages by identity, NMEA and RTCM3 counts (JSON).
@@ -125,9 +125,9 @@ def got(m):
     }
 
 
-def compare(raw_path, mcap_path):
+def compare(raw_path, *mcap_paths):
     want = [expected(p) for p in nav_pvts(raw_path)]
-    have = [got(m) for m in mcap_fixes(mcap_path)]
+    have = [got(m) for path in mcap_paths for m in mcap_fixes(path)]
     if len(want) != len(have):
         print(f"ubx_reference: {len(want)} NAV-PVT in {raw_path}, {len(have)} fixes recorded",
               file=sys.stderr)
@@ -231,7 +231,7 @@ def from_mcap(mcap_path, out):
 def main():
     cmd = sys.argv[1] if len(sys.argv) > 1 else ""
     args = sys.argv[2:]
-    if cmd == "compare" and len(args) == 2:
+    if cmd == "compare" and len(args) >= 2:
         compare(*args)
     elif cmd == "counts" and len(args) == 1:
         counts(*args)

@@ -193,3 +193,58 @@ fn damaged_captures_never_invent_a_fix() {
         }
     }
 }
+
+/// The same simulated 25 Hz coast-down session as VBOX frames and as u-blox frames (every fix
+/// re-encoded as a NAV-PVT by pyubx2, imported from the raw capture): the coast-down and the
+/// power agree within the coast-down work's tolerances (docs/analyses.md: 1 % on Crr and
+/// Cd), though the u-blox session has no brake flag.
+#[test]
+fn a_pyubx2_encoded_25_hz_session_gives_the_vbox_sessions_coast_down_and_power() {
+    let tmp = tempfile::tempdir().unwrap();
+    let vbox = common::seeded_demo_with(&tmp.path().join("v"), "coastdown", &["--gnss-hz", "25"]);
+    let raw = tmp.path().join("session.ubx");
+    let mut args: Vec<&OsStr> = vec!["from-mcap".as_ref()];
+    args.extend(vbox.iter().map(|p| p.as_os_str()));
+    args.push(raw.as_os_str());
+    let out = Command::new("python3")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/py/ubx_reference.py"
+        ))
+        .args(&args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let ubx = tmp.path().join("u.mcap");
+    let summary = import(&raw, &ubx);
+    assert_eq!(count(&summary, "bad checksums"), 0, "{summary}");
+    let analyze = |files: &[PathBuf]| -> serde_json::Value {
+        let mut a = vec![OsStr::new("analyze"), OsStr::new("--json")];
+        a.extend(files.iter().map(|p| p.as_os_str()));
+        serde_json::from_slice(&roadlog_ok(a).stdout).unwrap()
+    };
+    let (v, u) = (analyze(&vbox), analyze(&[ubx]));
+    let (cv, cu) = (&v["coastdown"], &u["coastdown"]);
+    assert_eq!(cv["accepted"], true, "{cv}");
+    assert_eq!(cu["accepted"], true, "{cu}");
+    assert_eq!(cu["valid_runs"], cv["valid_runs"]);
+    let off = |k: &str, a: &serde_json::Value, b: &serde_json::Value| {
+        let (x, y) = (a[k].as_f64().unwrap(), b[k].as_f64().unwrap());
+        ((x - y) / y).abs() * 100.0
+    };
+    for k in ["crr", "cd"] {
+        let pct = off(k, cu, cv);
+        eprintln!("{k}: u-blox {} VBOX {} ({pct:.4} % apart)", cu[k], cv[k]);
+        assert!(pct < 1.0, "{k} {pct} %");
+    }
+    let wind = (cu["wind_mps"].as_f64().unwrap() - cv["wind_mps"].as_f64().unwrap()).abs();
+    assert!(wind < 0.05, "wind {wind} m/s apart");
+    for k in ["rms_kw", "rms_positive_kw"] {
+        let pct = off(k, &u["power"], &v["power"]);
+        assert!(pct < 0.5, "power {k} {pct} %");
+    }
+}

@@ -108,6 +108,10 @@ fn variants(setup: &AnalysisSetup) -> sensitivity::Variants {
     sensitivity::Variants::new(&setup.vehicle, |v| estimator_for(setup, v))
 }
 
+/// A heading accuracy (UBX `headAcc`) beyond this, degrees, makes the heading unusable (a
+/// u-blox moving at coast-down speeds reports 0.3–2°; at a standstill tens of degrees).
+pub const MAX_HEADING_ACC_DEG: f64 = 15.0;
+
 /// The time of a fix, seconds: GNSS UTC when known, else the envelope's log time.
 pub fn fix_time_s(env: &Envelope, f: &GnssFix) -> f64 {
     f.utc_ns.unwrap_or(env.log_time_ns) as f64 / 1e9
@@ -169,6 +173,11 @@ impl Analyses {
     }
 
     /// Feed one envelope; results are appended to `out`.
+    ///
+    /// A fix's own accuracies are used as the receiver states them: `sAcc` weighs its speed
+    /// in the smoothing and the coast-down fit, a heading less sure than
+    /// [`MAX_HEADING_ACC_DEG`] is not used; a large `hAcc` (a standalone receiver's metres)
+    /// costs nothing (the analyses use speed, not position).
     pub fn on_envelope(&mut self, env: &Envelope, out: &mut Vec<Output>) {
         match &env.payload {
             Payload::Gnss(f) => {
@@ -180,8 +189,14 @@ impl Analyses {
                     t_s: fix_time_s(env, f),
                     v_mps: v.max(0.0),
                     grade: f.grade.unwrap_or(0.0),
-                    heading_deg: f.heading_deg,
+                    // A heading the receiver itself doubts (UBX headAcc) is no heading: the
+                    // coast-down's turning check would end runs on its noise.
+                    heading_deg: f.heading_deg.filter(|_| {
+                        f.heading_accuracy_deg
+                            .is_none_or(|a| a <= MAX_HEADING_ACC_DEG)
+                    }),
                     brake: f.brake_trigger,
+                    speed_acc_mps: f.speed_accuracy_mps,
                 };
                 self.smoother.push(raw, &mut self.kin);
                 self.drain(out, false);

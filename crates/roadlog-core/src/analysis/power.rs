@@ -322,6 +322,7 @@ mod tests {
                 grade,
                 heading_deg: None,
                 brake: None,
+                speed_acc_mps: None,
             },
             v_mps: v,
             a_mps2: a,

@@ -42,6 +42,21 @@ pub struct Raw {
     pub grade: f64,
     pub heading_deg: Option<f64>,
     pub brake: Option<bool>,
+    /// The receiver's speed accuracy estimate (UBX `sAcc`), m/s: the sample's weight in the
+    /// fit is `1/sAcc²` (relative to [`REFERENCE_SPEED_ACC`]); none weighs 1.
+    pub speed_acc_mps: Option<f64>,
+}
+
+/// The speed accuracy that weighs 1 in the local fit, m/s (weights are relative: a stream
+/// with one `sAcc` throughout gives the unweighted fit exactly).
+pub const REFERENCE_SPEED_ACC: f64 = 0.1;
+
+/// A sample's weight in the local fit: `(REFERENCE_SPEED_ACC / sAcc)²`, `sAcc` held to
+/// 0.01–10 m/s; 1 without one.
+pub fn weight(r: &Raw) -> f64 {
+    r.speed_acc_mps
+        .filter(|s| s.is_finite())
+        .map_or(1.0, |s| (REFERENCE_SPEED_ACC / s.clamp(0.01, 10.0)).powi(2))
 }
 
 /// One output sample: the raw sample plus the fitted speed and its slope at the sample time.
@@ -205,7 +220,7 @@ impl Smoother {
             return;
         };
         if self.lo == 0 && self.hi > 0 {
-            self.sums.add(f.t_s - self.t_ref, f.v_mps, -1.0);
+            self.sums.add(f.t_s - self.t_ref, f.v_mps, -weight(&f));
             self.hi -= 1;
         } else if self.lo > 0 {
             self.lo -= 1;
@@ -253,13 +268,13 @@ impl Smoother {
             self.t_ref = t;
             self.sums = Moments::default();
             for s in self.buf.range(lo..hi) {
-                self.sums.add(s.t_s - t, s.v_mps, 1.0);
+                self.sums.add(s.t_s - t, s.v_mps, weight(s));
             }
             (self.lo, self.hi) = (lo, hi);
             return;
         }
         let r = self.t_ref;
-        let add = |m: &mut Moments, s: &Raw, sign: f64| m.add(s.t_s - r, s.v_mps, sign);
+        let add = |m: &mut Moments, s: &Raw, sign: f64| m.add(s.t_s - r, s.v_mps, sign * weight(s));
         while self.lo > lo {
             self.lo -= 1;
             add(&mut self.sums, &self.buf[self.lo], 1.0);
@@ -311,6 +326,7 @@ pub(crate) fn test_kin(t: f64, v: f64, a: f64) -> Kin {
             grade: 0.0,
             heading_deg: None,
             brake: None,
+            speed_acc_mps: None,
         },
         v_mps: v,
         a_mps2: a,
@@ -377,6 +393,7 @@ mod tests {
             grade: 0.0,
             heading_deg: None,
             brake: None,
+            speed_acc_mps: None,
         }
     }
 
@@ -514,5 +531,28 @@ mod tests {
         assert_eq!(out.len(), 200);
         assert!(out.iter().all(|k| k.a_mps2.abs() < 1e-9));
         assert_eq!(out[99].dt_s, 0.0, "no weight across the gap");
+    }
+
+    #[test]
+    fn the_receivers_speed_accuracy_weighs_each_fix() {
+        // 10 Hz at 10 m/s; one fix 2 m/s off, which its receiver flags with sAcc 3 m/s.
+        let run = |acc: &dyn Fn(usize) -> Option<f64>, off: f64| {
+            let mut s = Smoother::default();
+            let mut out = vec![];
+            for i in 0..40 {
+                let mut r = raw(i as f64 * 0.1, if i == 20 { 10.0 + off } else { 10.0 });
+                r.speed_acc_mps = acc(i);
+                s.push(r, &mut out);
+            }
+            s.flush(&mut out);
+            out[20].v_mps
+        };
+        let flagged = run(&|i| Some(if i == 20 { 3.0 } else { 0.05 }), 2.0);
+        let unweighted = run(&|_| None, 2.0);
+        assert!((flagged - 10.0).abs() < 0.001, "{flagged}");
+        assert!((unweighted - 10.0).abs() > 0.1, "{unweighted}");
+        // One accuracy throughout: the unweighted fit.
+        let same = run(&|_| Some(0.3), 2.0);
+        assert!((same - unweighted).abs() < 1e-9, "{same} {unweighted}");
     }
 }

@@ -156,6 +156,7 @@ pub fn session(c: &Case, seed: u64) -> Vec<(Raw, Option<f64>)> {
                         grade: sign * c.grade + vz_noise / v.max(1.0),
                         heading_deg: Some(heading + 0.3 * normal(&mut rng)),
                         brake: Some(false),
+                        speed_acc_mps: None,
                     },
                     air,
                 ));

@@ -65,7 +65,8 @@ impl CoastDown {
                     (None, None) => 0.0,
                 };
                 let model = fit::coast_speeds_in_wind(rl, w, v0, &d.t, &d.sin, m_eff, m_g);
-                r.extend(model.iter().zip(&d.v).map(|(m, v)| m - v));
+                let each = model.iter().zip(&d.v).enumerate();
+                r.extend(each.map(|(i, (m, v))| (m - v) * d.factor(i)));
             }
             r
         };

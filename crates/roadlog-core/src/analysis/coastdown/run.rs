@@ -17,6 +17,32 @@ pub(super) struct FitData {
     /// The head wind per sample from an anemometer (air speed − GNSS speed), when every
     /// sample has a reading.
     pub wind: Option<Vec<f64>>,
+    /// Each sample's residual factor `median(sAcc)/sAcc` when every sample carries the
+    /// receiver's speed accuracy (UBX): the fit then weighs each speed by `1/sAcc²`. One
+    /// accuracy throughout gives factors of exactly 1.
+    pub scale: Option<Vec<f64>>,
+}
+
+impl FitData {
+    /// Sample `i`'s residual factor (1 without accuracies).
+    pub fn factor(&self, i: usize) -> f64 {
+        self.scale.as_ref().map_or(1.0, |s| s[i])
+    }
+}
+
+/// The residual factors of [`FitData::scale`].
+fn accuracy_scale(core: &[&Kin]) -> Option<Vec<f64>> {
+    let acc: Vec<f64> = core
+        .iter()
+        .map(|k| k.raw.speed_acc_mps.filter(|a| a.is_finite() && *a > 0.0))
+        .collect::<Option<Vec<f64>>>()?
+        .into_iter()
+        .map(|a| a.clamp(0.01, 10.0))
+        .collect();
+    let mut sorted = acc.clone();
+    sorted.sort_by(f64::total_cmp);
+    let median = *sorted.get(sorted.len() / 2)?;
+    Some(acc.iter().map(|a| median / a).collect())
 }
 
 /// The fit leaves this much out at each end of a run: the kinks that place its ends are
@@ -177,6 +203,7 @@ impl CoastDown {
                 .iter()
                 .map(|k| Some(self.air_at(k.raw.t_s)? - k.raw.v_mps))
                 .collect(),
+            scale: accuracy_scale(&core),
         }
     }
 
@@ -204,7 +231,8 @@ impl CoastDown {
             fit::coast_speeds_in_wind(to_rl(p), wind, p[0], &d.t, &d.sin, m_eff, m * g)
                 .iter()
                 .zip(&d.v)
-                .map(|(a, b)| a - b)
+                .enumerate()
+                .map(|(i, (a, b))| (a - b) * d.factor(i))
                 .collect()
         };
         let mut start = vec![d.v.first().copied().unwrap_or(0.0), prior_f0, prior_f2];

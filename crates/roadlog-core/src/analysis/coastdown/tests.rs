@@ -33,6 +33,7 @@ fn coast(brake_from: Option<f64>) -> Vec<Kin> {
             grade: 0.0,
             heading_deg: Some(90.0),
             brake: Some(brake_from.is_some_and(|b| *t >= b)),
+            speed_acc_mps: None,
         };
         s.push(raw, &mut out);
     }

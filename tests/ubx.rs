@@ -248,3 +248,42 @@ fn a_pyubx2_encoded_25_hz_session_gives_the_vbox_sessions_coast_down_and_power()
         assert!(pct < 0.5, "power {k} {pct} %");
     }
 }
+
+/// A u-blox session exports to `.vbo` (positions West-positive minutes, the distance the
+/// integrated one) and imports back to the same fixes within the format's resolution.
+#[test]
+fn a_ublox_session_exports_to_vbo_and_back() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mcap = tmp.path().join("u.mcap");
+    import(&fixture("pygpsdata-MIXED.log"), &mcap);
+    let vbo = tmp.path().join("u.vbo");
+    roadlog_ok([
+        OsStr::new("export"),
+        "--format".as_ref(),
+        "vbo".as_ref(),
+        "--out".as_ref(),
+        vbo.as_os_str(),
+        mcap.as_os_str(),
+    ]);
+    let back = tmp.path().join("back.mcap");
+    import(&vbo, &back);
+    let (a, b) = (fixes_of(&mcap), fixes_of(&back));
+    assert_eq!(a.len(), b.len());
+    for (x, y) in a.iter().zip(&b) {
+        for (k, tol) in [
+            ("latitude_deg", 1e-7),
+            ("longitude_deg", 1e-7),
+            ("speed_mps", 0.001),
+            ("height_m", 0.001),
+        ] {
+            let (p, q) = (x[k].as_f64().unwrap(), y[k].as_f64().unwrap());
+            assert!((p - q).abs() <= tol, "{k}: {p} vs {q}");
+        }
+    }
+    // Near 53.45 N 2.24 W (West is negative in roadlog, positive minutes in the file).
+    assert!((a[0]["longitude_deg"].as_f64().unwrap() + 2.24).abs() < 0.01);
+    let text = std::fs::read_to_string(&vbo).unwrap();
+    let last = text.lines().last().unwrap();
+    let distance: f64 = last.split_whitespace().last().unwrap().parse().unwrap();
+    assert!(distance > 0.0, "the integrated distance, not 0: {last}");
+}

@@ -280,3 +280,33 @@ fn mqtt_section_problems_are_each_reported_at_their_key() {
     );
     assert_eq!((m.keepalive_s, m.queue), (10, 256));
 }
+
+#[test]
+fn a_ublox_set_up_is_read_and_its_bad_values_are_reported_at_their_keys() {
+    let good = "[gnss]\ndevice = \"/dev/ttyACM0\"\n[gnss.ublox]\nrate_hz = 25\ndynamic_model = \"automotive\"\nnav_pvt = true\nnmea = false\nbaud = 460800\nport = \"usb\"\n";
+    let c = Config::from_str_at(good, Path::new("u.toml")).unwrap();
+    let u = c.gnss.unwrap().ublox.unwrap();
+    assert_eq!(
+        (u.rate_hz, u.nmea, u.baud),
+        (Some(25), Some(false), Some(460800))
+    );
+    let text = "[gnss]\ndevice = \"/dev/ttyACM0\"\nprotocol = \"vbox3i\"\n[gnss.ublox]\nrate_hz = 40\nbaud = 12345\n";
+    let s = Config::from_str_at(text, Path::new("u.toml"))
+        .unwrap_err()
+        .to_string();
+    for (pos, key) in [
+        ("u.toml:3:", "gnss.protocol"),
+        ("u.toml:5:", "gnss.ublox.rate_hz"),
+        ("u.toml:6:", "gnss.ublox.baud"),
+    ] {
+        assert!(
+            s.lines().any(|l| l.starts_with(pos) && l.contains(key)),
+            "{key} at {pos}: {s}"
+        );
+    }
+    let bad = "[gnss]\ndevice = \"/dev/ttyACM0\"\n[gnss.ublox]\ndynamic_model = \"rocket\"\n";
+    let s = Config::from_str_at(bad, Path::new("u.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(s.starts_with("u.toml:4:") && s.contains("rocket"), "{s}");
+}

@@ -236,6 +236,16 @@ fn json<T: serde::Serialize>(v: &T) -> Vec<u8> {
     serde_json::to_vec(v).unwrap_or_default()
 }
 
+/// ENU position covariance, m², from the receiver's accuracy estimates: hAcc is the 2-D
+/// figure, so east and north each get (hAcc/√2)²; zeros without them.
+fn covariance(f: &GnssFix) -> Vec<f64> {
+    let mut c = vec![0.0; 9];
+    if let (Some(h), Some(v)) = (f.horizontal_accuracy_m, f.vertical_accuracy_m) {
+        (c[0], c[4], c[8]) = (h * h / 2.0, h * h / 2.0, v * v);
+    }
+    c
+}
+
 fn location_fix(env: &Envelope, f: &GnssFix) -> Option<Vec<u8>> {
     let (lat, lon) = (f.latitude_deg?, f.longitude_deg?);
     let t = env.source_time_ns.unwrap_or(env.log_time_ns);
@@ -248,8 +258,12 @@ fn location_fix(env: &Envelope, f: &GnssFix) -> Option<Vec<u8>> {
         latitude: lat,
         longitude: lon,
         altitude: f.height_m.unwrap_or(0.0),
-        position_covariance: vec![0.0; 9],
-        position_covariance_type: 0,
+        position_covariance: covariance(f),
+        // DIAGONAL_KNOWN with the receiver's accuracies (UBX), else UNKNOWN.
+        position_covariance_type: match (f.horizontal_accuracy_m, f.vertical_accuracy_m) {
+            (Some(_), Some(_)) => 2,
+            _ => 0,
+        },
         heading: f.heading_deg.map(f64::to_radians),
         velocity: None,
         color: None,

@@ -288,7 +288,7 @@ pub fn write(fixes: &[GnssFix], created_utc_ns: u64) -> String {
             f.vertical_velocity_mps.unwrap_or(0.0),
             f.longitudinal_accel_g.unwrap_or(0.0),
             f.lateral_accel_g.unwrap_or(0.0),
-            f.distance_m.unwrap_or(0.0),
+            f.distance_m.or(f.cumulative_distance_m).unwrap_or(0.0),
         ));
     }
     s

@@ -1,5 +1,6 @@
-//! `roadlog bench gnss`: decode throughput of the `$VBOX3i` framer and the NMEA decoder
-//! beside Python's `pynmea2`, on the same bytes in the same run.
+//! `roadlog bench gnss`: decode throughput of the `$VBOX3i` framer, the NMEA decoder beside
+//! Python's `pynmea2` and the UBX framer beside `pyubx2` (`bench::gnss_ubx`), on the same
+//! bytes in the same run.
 
 use super::{best_of, report};
 use crate::core::decode::nmea::NmeaDecoder;
@@ -83,6 +84,9 @@ pub fn run(fixes: usize, nmea: Option<&Path>) -> anyhow::Result<u8> {
     report("roadlog NMEA (epochs)", nmea_bytes.len(), n, secs);
 
     pynmea2(&nmea_bytes)?;
+    // pyubx2 reads about 5 000 NAV-PVT a second: both decode the first 20 000 fixes.
+    let ubx = super::gnss_ubx::ubx_of(&fixes[..fixes.len().min(20_000)]);
+    super::gnss_ubx::run(&ubx);
     Ok(0)
 }
 

@@ -6,6 +6,7 @@ mod analyze;
 mod can;
 mod daemon_cpu;
 mod gnss;
+mod gnss_ubx;
 mod live;
 pub mod soak;
 

@@ -204,3 +204,117 @@ impl<P: Read + Write> Exchange<'_, P> {
         None
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::core::decode::ubx::frame;
+    use crate::core::decode::ubx_setup::DynamicModel;
+
+    /// A receiver in memory: answers each UBX frame written with ACK-ACK (or ACK-NAK), a
+    /// MON-VER poll with its version.
+    struct FakeReceiver {
+        protver: &'static str,
+        ack: bool,
+        written: Vec<(u8, u8)>,
+        out: std::collections::VecDeque<u8>,
+    }
+
+    impl Write for FakeReceiver {
+        fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
+            let (class, id) = (b[2], b[3]);
+            self.written.push((class, id));
+            let reply = if (class, id) == (0x0A, 0x04) {
+                let mut p = vec![0u8; 70];
+                let ext = format!("PROTVER={}", self.protver);
+                p[40..40 + ext.len()].copy_from_slice(ext.as_bytes());
+                frame(0x0A, 0x04, &p)
+            } else {
+                frame(0x05, self.ack as u8, &[class, id])
+            };
+            self.out.extend(reply);
+            Ok(b.len())
+        }
+        fn flush(&mut self) -> std::io::Result<()> {
+            Ok(())
+        }
+    }
+
+    impl Read for FakeReceiver {
+        fn read(&mut self, b: &mut [u8]) -> std::io::Result<usize> {
+            if self.out.is_empty() {
+                return Err(std::io::ErrorKind::TimedOut.into());
+            }
+            let n = b.len().min(self.out.len());
+            for x in b.iter_mut().take(n) {
+                *x = self.out.pop_front().unwrap_or_default();
+            }
+            Ok(n)
+        }
+    }
+
+    fn setup() -> UbloxSetup {
+        UbloxSetup {
+            rate_hz: Some(25),
+            dynamic_model: Some(DynamicModel::Automotive),
+            nav_pvt: Some(true),
+            nmea: Some(false),
+            baud: Some(460_800),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn the_baud_rate_goes_first_then_the_rest_after_the_reopen() {
+        let stop = AtomicBool::new(false);
+        let mut rx = FakeReceiver {
+            protver: "27.11",
+            ack: true,
+            written: vec![],
+            out: Default::default(),
+        };
+        let seen = std::cell::Cell::new(0);
+        let mut fwd = |b: &[u8]| seen.set(seen.get() + b.len());
+        let first = configure(&mut rx, &setup(), 38_400, &stop, &mut fwd);
+        assert_eq!(first.reopen_at, Some(460_800));
+        assert_eq!((first.acks, first.protocol_x100), (1, Some(2711)));
+        assert_eq!(rx.written, [(0x0A, 0x04), (0x06, 0x8A)]);
+        let rest = after_reopen(&mut rx, &setup(), first, &stop, &mut fwd);
+        assert_eq!((rest.acks, rest.naks, rest.reopen_at), (2, 0, None));
+        assert!(
+            rest.detail.contains("baud 460800: acknowledged"),
+            "{}",
+            rest.detail
+        );
+        assert!(
+            rest.detail.contains("NMEA off): acknowledged"),
+            "{}",
+            rest.detail
+        );
+        assert!(seen.get() > 0, "the answers went to the pipeline too");
+        // Already at the asked rate: no baud message.
+        let again = configure(&mut rx, &setup(), 460_800, &stop, &mut fwd);
+        assert_eq!(again.reopen_at, None);
+    }
+
+    #[test]
+    fn an_m8_gets_its_own_messages_and_a_refusal_is_counted() {
+        let stop = AtomicBool::new(false);
+        let mut rx = FakeReceiver {
+            protver: "18.00",
+            ack: false,
+            written: vec![],
+            out: Default::default(),
+        };
+        let s = UbloxSetup {
+            baud: None,
+            ..setup()
+        };
+        let out = configure(&mut rx, &s, 9600, &stop, &mut |_| {});
+        assert!(!out.valset);
+        // CFG-RATE, CFG-NAV5, CFG-MSG NAV-PVT and six NMEA sentences.
+        assert_eq!(out.naks, 9, "{}", out.detail);
+        assert!(rx.written.iter().all(|&(c, i)| (c, i) != (0x06, 0x8A)));
+        assert!(out.detail.contains("refused (ACK-NAK)"));
+    }
+}

@@ -3,11 +3,12 @@
 //! damaged frame is rejected alone and damaged bytes never invent a fix.
 
 mod common;
+#[path = "support/ubx_reference.rs"]
+mod ubx_reference;
 
 use common::roadlog_ok;
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
-use std::process::Command;
 
 fn fixture(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR"))
@@ -15,22 +16,8 @@ fn fixture(name: &str) -> PathBuf {
         .join(name)
 }
 
-/// Run tests/py/ubx_reference.py and parse its JSON answer.
 fn reference(args: &[&OsStr]) -> serde_json::Value {
-    let out = Command::new("python3")
-        .arg(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/tests/py/ubx_reference.py"
-        ))
-        .args(args)
-        .output()
-        .expect("python3 runs (pip install pyubx2==1.4.0 mcap==1.6.0 mcap-protobuf-support)");
-    assert!(
-        out.status.success(),
-        "ubx_reference.py {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
+    ubx_reference::json(args)
 }
 
 /// `roadlog import` of one file: the summary line it printed.
@@ -206,19 +193,7 @@ fn a_pyubx2_encoded_25_hz_session_gives_the_vbox_sessions_coast_down_and_power()
     let mut args: Vec<&OsStr> = vec!["from-mcap".as_ref()];
     args.extend(vbox.iter().map(|p| p.as_os_str()));
     args.push(raw.as_os_str());
-    let out = Command::new("python3")
-        .arg(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/tests/py/ubx_reference.py"
-        ))
-        .args(&args)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    ubx_reference::run(&args);
     let ubx = tmp.path().join("u.mcap");
     let summary = import(&raw, &ubx);
     assert_eq!(count(&summary, "bad checksums"), 0, "{summary}");

@@ -6,6 +6,8 @@
 //! the receiver's ACK or NAK.
 
 mod common;
+#[path = "support/ubx_reference.rs"]
+mod ubx_reference;
 
 use common::mcaps;
 use std::io::Write;
@@ -77,18 +79,9 @@ fn finish(mut rx: Child, mut daemon: Child) -> String {
 fn compare(sent: &Path, rec: &Path) -> serde_json::Value {
     let files = mcaps(rec);
     assert!(!files.is_empty(), "nothing recorded");
-    let out = py("ubx_reference.py")
-        .arg("compare")
-        .arg(sent)
-        .args(&files)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    serde_json::from_slice(&out.stdout).unwrap()
+    let mut args = vec![std::ffi::OsString::from("compare"), sent.into()];
+    args.extend(files.into_iter().map(Into::into));
+    ubx_reference::json(&args)
 }
 
 /// The recorded events (kind, detail) and the last GNSS status's counters.

@@ -48,14 +48,7 @@ pub fn configure<P: Read + Write>(
     stop: &AtomicBool,
     forward: &mut dyn FnMut(&[u8]),
 ) -> SetupOutcome {
-    let mut x = Exchange {
-        port,
-        framer: UbxFramer::default(),
-        stop,
-        forward,
-        out: SetupOutcome::default(),
-        lines: vec![],
-    };
+    let mut x = Exchange::new(port, stop, forward, SetupOutcome::default(), vec![]);
     x.out.valset = match setup.interface {
         SetupInterface::Valset => true,
         SetupInterface::Legacy => false,
@@ -84,17 +77,11 @@ pub fn after_reopen<P: Read + Write>(
     stop: &AtomicBool,
     forward: &mut dyn FnMut(&[u8]),
 ) -> SetupOutcome {
-    let mut x = Exchange {
-        port,
-        framer: UbxFramer::default(),
-        stop,
-        forward,
-        out: SetupOutcome {
-            reopen_at: None,
-            ..first.clone()
-        },
-        lines: vec![first.detail],
+    let out = SetupOutcome {
+        reopen_at: None,
+        ..first.clone()
     };
+    let mut x = Exchange::new(port, stop, forward, out, vec![first.detail]);
     x.send_all(setup);
     x.finish()
 }
@@ -108,7 +95,24 @@ struct Exchange<'a, P> {
     lines: Vec<String>,
 }
 
-impl<P: Read + Write> Exchange<'_, P> {
+impl<'a, P: Read + Write> Exchange<'a, P> {
+    fn new(
+        port: &'a mut P,
+        stop: &'a AtomicBool,
+        forward: &'a mut dyn FnMut(&[u8]),
+        out: SetupOutcome,
+        lines: Vec<String>,
+    ) -> Self {
+        Self {
+            port,
+            framer: UbxFramer::default(),
+            stop,
+            forward,
+            out,
+            lines,
+        }
+    }
+
     fn send_all(&mut self, setup: &UbloxSetup) {
         let auto = setup.interface == SetupInterface::Auto && self.out.protocol_x100.is_none();
         let before = (self.out.acks, self.out.naks);

@@ -121,8 +121,6 @@ fn nmea_of(fixes: &[GnssFix]) -> Vec<u8> {
 
 /// The peer: pynmea2 parsing every line of the same bytes, timed inside Python.
 fn pynmea2(nmea_bytes: &[u8]) -> anyhow::Result<()> {
-    let tmp = std::env::temp_dir().join(format!("roadlog-bench-{}.nmea", std::process::id()));
-    std::fs::write(&tmp, nmea_bytes)?;
     let script = r#"
 import sys, time
 import pynmea2
@@ -138,34 +136,45 @@ for _ in range(5):
     best = min(best, time.perf_counter() - t)
 print(ok, best)
 "#;
-    match std::process::Command::new("python3")
+    match python_peer(script, nmea_bytes, "nmea") {
+        Ok((ok, secs)) => println!(
+            "{:<28} {:>9.1} MB/s {:>12.0} sentences/s ({ok} sentences, {:.3} s)",
+            "pynmea2 (per sentence)",
+            nmea_bytes.len() as f64 / 1e6 / secs,
+            ok as f64 / secs,
+            secs
+        ),
+        Err(why) => {
+            println!("pynmea2: not measured ({why}); install it with `pip install pynmea2`")
+        }
+    }
+    Ok(())
+}
+
+/// Run a Python peer `script` on `bytes` (written to a temporary file, its path the
+/// script's argument); the script prints `COUNT SECONDS`.
+pub(super) fn python_peer(script: &str, bytes: &[u8], ext: &str) -> Result<(u64, f64), String> {
+    let tmp = std::env::temp_dir().join(format!("roadlog-bench-{}.{ext}", std::process::id()));
+    std::fs::write(&tmp, bytes).map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
+    let out = std::process::Command::new("python3")
         .arg("-c")
         .arg(script)
         .arg(&tmp)
-        .output()
-    {
+        .output();
+    let _ = std::fs::remove_file(&tmp);
+    match out {
         Ok(o) if o.status.success() => {
             let out = String::from_utf8_lossy(&o.stdout);
             let mut it = out.split_whitespace();
             let ok: u64 = it.next().and_then(|x| x.parse().ok()).unwrap_or(0);
             let secs: f64 = it.next().and_then(|x| x.parse().ok()).unwrap_or(f64::NAN);
-            println!(
-                "{:<28} {:>9.1} MB/s {:>12.0} sentences/s ({ok} sentences, {:.3} s)",
-                "pynmea2 (per sentence)",
-                nmea_bytes.len() as f64 / 1e6 / secs,
-                ok as f64 / secs,
-                secs
-            );
+            Ok((ok, secs))
         }
-        Ok(o) => println!(
-            "pynmea2: not measured ({}); install it with `pip install pynmea2`",
-            String::from_utf8_lossy(&o.stderr)
-                .lines()
-                .last()
-                .unwrap_or("")
-        ),
-        Err(e) => println!("pynmea2: not measured (python3: {e})"),
+        Ok(o) => Err(String::from_utf8_lossy(&o.stderr)
+            .lines()
+            .last()
+            .unwrap_or("")
+            .to_string()),
+        Err(e) => Err(format!("python3: {e}")),
     }
-    let _ = std::fs::remove_file(&tmp);
-    Ok(())
 }

@@ -38,11 +38,6 @@ pub fn run(bytes: &[u8]) {
 
 /// The peer: pyubx2 reading the same bytes, timed inside Python (best of 3: it is slow).
 fn pyubx2(bytes: &[u8]) {
-    let tmp = std::env::temp_dir().join(format!("roadlog-bench-{}.ubx", std::process::id()));
-    if std::fs::write(&tmp, bytes).is_err() {
-        println!("pyubx2: not measured (cannot write {})", tmp.display());
-        return;
-    }
     let script = r#"
 import io, sys, time
 from pyubx2 import UBXReader, UBX_PROTOCOL
@@ -55,27 +50,10 @@ for _ in range(3):
     best = min(best, time.perf_counter() - t)
 print(ok, best)
 "#;
-    match std::process::Command::new("python3")
-        .arg("-c")
-        .arg(script)
-        .arg(&tmp)
-        .output()
-    {
-        Ok(o) if o.status.success() => {
-            let out = String::from_utf8_lossy(&o.stdout);
-            let mut it = out.split_whitespace();
-            let ok: u64 = it.next().and_then(|x| x.parse().ok()).unwrap_or(0);
-            let secs: f64 = it.next().and_then(|x| x.parse().ok()).unwrap_or(f64::NAN);
-            report("pyubx2 UBXReader", bytes.len(), ok, secs);
+    match super::gnss::python_peer(script, bytes, "ubx") {
+        Ok((ok, secs)) => report("pyubx2 UBXReader", bytes.len(), ok, secs),
+        Err(why) => {
+            println!("pyubx2: not measured ({why}); install it with `pip install pyubx2==1.4.0`")
         }
-        Ok(o) => println!(
-            "pyubx2: not measured ({}); install it with `pip install pyubx2==1.4.0`",
-            String::from_utf8_lossy(&o.stderr)
-                .lines()
-                .last()
-                .unwrap_or("")
-        ),
-        Err(e) => println!("pyubx2: not measured (python3: {e})"),
     }
-    let _ = std::fs::remove_file(&tmp);
 }

@@ -224,6 +224,17 @@ mod tests {
         out: std::collections::VecDeque<u8>,
     }
 
+    impl FakeReceiver {
+        fn new(protver: &'static str, ack: bool) -> Self {
+            Self {
+                protver,
+                ack,
+                written: vec![],
+                out: Default::default(),
+            }
+        }
+    }
+
     impl Write for FakeReceiver {
         fn write(&mut self, b: &[u8]) -> std::io::Result<usize> {
             let (class, id) = (b[2], b[3]);
@@ -271,12 +282,7 @@ mod tests {
     #[test]
     fn the_baud_rate_goes_first_then_the_rest_after_the_reopen() {
         let stop = AtomicBool::new(false);
-        let mut rx = FakeReceiver {
-            protver: "27.11",
-            ack: true,
-            written: vec![],
-            out: Default::default(),
-        };
+        let mut rx = FakeReceiver::new("27.11", true);
         let seen = std::cell::Cell::new(0);
         let mut fwd = |b: &[u8]| seen.set(seen.get() + b.len());
         let first = configure(&mut rx, &setup(), 38_400, &stop, &mut fwd);
@@ -304,12 +310,7 @@ mod tests {
     #[test]
     fn an_m8_gets_its_own_messages_and_a_refusal_is_counted() {
         let stop = AtomicBool::new(false);
-        let mut rx = FakeReceiver {
-            protver: "18.00",
-            ack: false,
-            written: vec![],
-            out: Default::default(),
-        };
+        let mut rx = FakeReceiver::new("18.00", false);
         let s = UbloxSetup {
             baud: None,
             ..setup()

@@ -315,19 +315,26 @@ impl Smoother {
     }
 }
 
+/// A raw sample for the unit tests: speed `v` at `t`, level, without heading, brake flag or
+/// speed accuracy.
+#[cfg(test)]
+pub(crate) fn test_raw(t: f64, v: f64) -> Raw {
+    Raw {
+        t_s: t,
+        v_mps: v,
+        grade: 0.0,
+        heading_deg: None,
+        brake: None,
+        speed_acc_mps: None,
+    }
+}
+
 /// A smoothed sample for the analyses' unit tests: speed `v` at `t`, slope `a`, 0.1 s to the
 /// next, level and without heading or brake flag.
 #[cfg(test)]
 pub(crate) fn test_kin(t: f64, v: f64, a: f64) -> Kin {
     Kin {
-        raw: Raw {
-            t_s: t,
-            v_mps: v,
-            grade: 0.0,
-            heading_deg: None,
-            brake: None,
-            speed_acc_mps: None,
-        },
+        raw: test_raw(t, v),
         v_mps: v,
         a_mps2: a,
         dt_s: 0.1,
@@ -387,14 +394,7 @@ mod tests {
     use super::*;
 
     fn raw(t: f64, v: f64) -> Raw {
-        Raw {
-            t_s: t,
-            v_mps: v,
-            grade: 0.0,
-            heading_deg: None,
-            brake: None,
-            speed_acc_mps: None,
-        }
+        test_raw(t, v)
     }
 
     #[test]

@@ -2,10 +2,12 @@
 //! 0183, fixed by config or detected (`auto`).
 //!
 //! Detection feeds the same bytes to the three decoders and commits to the first CRC-checked
-//! VBOX frame or checksum-checked UBX frame. NMEA wins only after [`NMEA_EPOCHS_TO_COMMIT`]
-//! whole epochs with no UBX frame among them, because a u-blox that sends both is read as UBX
-//! (its NMEA counted): a receiver sends its UBX within every epoch. At 115200 baud VBOX and
-//! UBX are decided within the first frame, NMEA within two epochs. Nothing is lost by
+//! VBOX frame or checksum-checked UBX NAV-PVT. NMEA wins only after [`NMEA_EPOCHS_TO_COMMIT`]
+//! whole epochs with no NAV-PVT among them, because a u-blox that sends both is read as UBX
+//! (its NMEA counted): a receiver sends its NAV-PVT within every epoch. Other UBX messages
+//! (an ACK to roadlog's set-up, INF text) decide nothing: a u-blox whose fixes come as NMEA
+//! only is read as NMEA, as `import` reads such a capture. At 115200 baud VBOX and UBX are
+//! decided within the first frame, NMEA within two epochs. Nothing is lost by
 //! detecting: the winner has seen every byte.
 
 use crate::decode::frame::GnssFrame;
@@ -15,7 +17,7 @@ use crate::decode::ubx_messages::UbxMessage;
 use crate::decode::vbox3i::{VboxFramer, VboxOptions};
 use std::collections::{BTreeMap, VecDeque};
 
-/// NMEA epochs decoded, with no UBX or VBOX frame seen, before `auto` settles on NMEA.
+/// NMEA epochs decoded, with no NAV-PVT or VBOX frame seen, before `auto` settles on NMEA.
 pub const NMEA_EPOCHS_TO_COMMIT: u64 = 2;
 
 /// What a GNSS byte stream speaks (`[gnss] protocol` in the config: auto, vbox3i, ubx, nmea).
@@ -88,7 +90,7 @@ impl GnssStream {
             self.mode = Protocol::Vbox3i;
             self.nmea = NmeaDecoder::default();
             self.ubx = UbxFramer::default();
-        } else if self.ubx.counters.ubx_frames > 0 {
+        } else if self.ubx.counters.nav_pvt > 0 {
             self.mode = Protocol::Ubx;
             self.pending
                 .extend(ubx_frames.into_iter().filter_map(ubx_frame));
@@ -318,5 +320,23 @@ mod tests {
             n += 1;
         }
         assert_eq!(n, 5);
+    }
+
+    #[test]
+    fn ubx_answers_without_nav_pvt_leave_nmea_fixes_read_as_nmea() {
+        use crate::decode::ubx::frame;
+        let mut s = frame(0x05, 0x01, &[0x06, 0x8A]); // ACK-ACK of a set-up
+        for k in 0..4 {
+            s.extend(rmc(&format!("1200{k:02}")).bytes());
+        }
+        let mut g = GnssStream::new(Protocol::Auto, VboxOptions::default());
+        let mut n = 0;
+        g.push(&s);
+        g.flush();
+        while g.next_frame().is_some() {
+            n += 1;
+        }
+        assert_eq!(g.protocol(), Protocol::Nmea);
+        assert_eq!(n, 4);
     }
 }

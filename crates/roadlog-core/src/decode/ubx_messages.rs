@@ -92,7 +92,7 @@ fn protocol_version(p: &[u8]) -> Option<u32> {
         let (major, minor) = v.trim().split_once('.').unwrap_or((v.trim(), "0"));
         let major: u32 = major.parse().ok()?;
         let minor: u32 = minor.get(..2.min(minor.len()))?.parse().ok()?;
-        Some(major * 100 + minor)
+        major.checked_mul(100)?.checked_add(minor)
     })
 }
 
@@ -222,9 +222,10 @@ impl NavPvt {
     }
 
     /// UTC in ns since the epoch, when date and time are flagged valid and form a calendar
-    /// time (`sec` 60 is a leap second; `nano` is signed).
+    /// time of the GNSS era (years 1980–2200; `sec` 60 is a leap second; `nano` is signed).
     pub fn utc_ns(&self) -> Option<u64> {
         if self.valid & 0x03 != 0x03
+            || !(1980..=2200).contains(&self.year)
             || self.hour > 23
             || self.min > 59
             || self.sec > 60

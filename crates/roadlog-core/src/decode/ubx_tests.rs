@@ -101,6 +101,12 @@ fn a_fix_without_valid_time_or_date_carries_no_time_and_invalid_llh_no_position(
     let m = ubx_messages::decode(0x01, 0x07, &p.payload(), &mut c);
     assert!(matches!(m, Some(UbxMessage::Fix(f)) if f.utc_ns.is_none()));
     assert_eq!(c.bad_time, 1);
+    // A year no receiver sends, with the valid flags set: no time, and no overflow.
+    for year in [1970, 2201, u16::MAX] {
+        let mut p = pvt(0);
+        p.year = year;
+        assert_eq!(p.to_fix().utc_ns, None, "{year}");
+    }
     let mut p = pvt(0);
     p.flags3 = 1;
     let x = p.to_fix();

@@ -60,6 +60,11 @@ const FIT_PERIOD_S: f64 = 0.01;
 /// A longer silence between fixes ends a candidate (shorter ones are coasted through: the
 /// fit integrates across them).
 const MAX_RUN_GAP_S: f64 = 2.0;
+/// The lowest smoothed speed of `s`, km/h.
+fn lowest_kmh(s: &[Kin]) -> f64 {
+    s.iter().map(|k| k.v_mps).fold(f64::INFINITY, f64::min) * 3.6
+}
+
 /// Air speeds are kept this long (longer than any coast) and at most this many.
 const AIR_KEEP_S: f64 = 900.0;
 const AIR_KEEP_MAX: usize = 200_000;
@@ -269,12 +274,7 @@ impl CoastDown {
         if v_top * 3.6 < self.cfg.gate_high_kmh {
             return self.not_a_run("started below the high gate".into());
         }
-        let v_min = c
-            .samples
-            .iter()
-            .map(|k| k.v_mps)
-            .fold(f64::INFINITY, f64::min);
-        if v_min * 3.6 > self.cfg.gate_low_kmh {
+        if lowest_kmh(&c.samples) > self.cfg.gate_low_kmh {
             return self.not_a_run(format!("did not reach the low gate (ended by {ended_by})"));
         }
         let samples = segment::trim_start(&c.samples);
@@ -288,11 +288,8 @@ impl CoastDown {
                 (same, false) => (same, ended_by),
             },
         };
-        let v_min = samples
-            .iter()
-            .map(|k| k.v_mps)
-            .fold(f64::INFINITY, f64::min);
-        if v_min * 3.6 > self.cfg.gate_low_kmh {
+        // Again after the trims: a run cut at its braking may end above the gate.
+        if lowest_kmh(samples) > self.cfg.gate_low_kmh {
             return self.not_a_run(format!("did not reach the low gate (ended by {ended_by})"));
         }
         let c = Candidate {

@@ -4,6 +4,7 @@
 use crate::config::load_vehicle;
 use crate::core::analysis::setup::Vehicle;
 use crate::runtime::demo::{self, DemoSession};
+use crate::sinks::live::LiveSettings;
 use crate::sources::sim::scenario::SimReceiver;
 use std::path::PathBuf;
 
@@ -74,6 +75,14 @@ pub struct DemoArgs {
     /// No live server.
     #[arg(long)]
     pub no_live: bool,
+    /// Every live-view client must present the token in this file (`?token=…` or
+    /// `Authorization: Bearer …`), as `[live] token_file` asks of `run`'s clients.
+    #[arg(long, value_name = "FILE")]
+    pub live_token_file: Option<PathBuf>,
+    /// Serve a non-loopback `--live` address without a token: anyone who can reach it
+    /// watches.
+    #[arg(long)]
+    pub allow_anyone: bool,
     /// Start the simulated session at this UTC time (seconds since 1970) instead of now:
     /// two runs with the same seed and start are then identical, times included.
     #[arg(long)]
@@ -181,6 +190,11 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
         Some(p) => load_vehicle(p)?,
         None => Vehicle::default(),
     };
+    let live = if a.no_live {
+        None
+    } else {
+        Some(live_settings(&a)?)
+    };
     let session = DemoSession {
         out: a.out,
         vehicle,
@@ -202,7 +216,7 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
         speed_noise_mps: a.speed_noise,
         wind_mps: a.wind,
         analyses: !a.no_analysis,
-        live: (!a.no_live).then_some(a.live),
+        live,
         start_unix_s: a.start_unix_s,
         repeat: a.repeat,
         can_hz: a.can_hz,
@@ -220,6 +234,27 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
         return Ok(super::EXIT_LOSSY);
     }
     Ok(0)
+}
+
+/// The demo's live view: `--live`, with the token of `--live-token-file`; refused on a
+/// non-loopback address without a token unless `--allow-anyone`.
+fn live_settings(a: &DemoArgs) -> anyhow::Result<LiveSettings> {
+    let mut s = LiveSettings::plain(&a.live);
+    if let Some(p) = &a.live_token_file {
+        let t = crate::config::live_access::read_server_token(p)
+            .map_err(|e| anyhow::anyhow!("--live-token-file: {e}"))?;
+        s.token = Some(t);
+    }
+    s.allow_anyone = a.allow_anyone;
+    let addr = a.live.parse().map_err(|_| {
+        anyhow::anyhow!("--live `{}` is not HOST:PORT (e.g. 127.0.0.1:8765)", a.live)
+    })?;
+    if let Some(why) =
+        crate::config::live_access::open_to_anyone(addr, s.token.is_some(), false, s.allow_anyone)
+    {
+        anyhow::bail!("--live: {why} (demo: --live-token-file FILE or --allow-anyone)");
+    }
+    Ok(s)
 }
 
 fn print_outcome(done: &demo::DemoOutcome, live: bool, receiver: SimReceiver) {

@@ -7,7 +7,7 @@ use crate::core::stream::StreamOptions;
 use crate::os::clock;
 use crate::os::shutdown::Signals;
 use crate::runtime::pipeline::{Input, Pipeline, PipelineOptions};
-use crate::sinks::live::{LiveSink, session_info};
+use crate::sinks::live::{LiveSettings, LiveSink, session_info};
 use crate::sinks::mcap::{Recorder, RecorderConfig};
 use crate::sources::can::CanSource;
 use crate::sources::serial::SerialSource;
@@ -54,8 +54,11 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
     let crate::config::named_files::NamedFiles {
         dbc,
         live_tls,
+        live_token,
         mqtt,
     } = named;
+    let live = live_settings(&cfg, &a, live_tls, live_token)
+        .map_err(|e| anyhow::anyhow!("{}: {e}", a.config.display()))?;
     let dbc = mapped_dbc(&cfg, &a.config, dbc)?;
     let mut dbc_ids = dbc.as_ref().map(|d| d.message_ids());
     if cfg.can.as_ref().is_some_and(|c| c.vbox)
@@ -70,7 +73,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         recorder.as_ref().map(|r| r.session()),
         cfg.recorder.as_ref().map(|r| r.dir.as_path()),
     );
-    let mut opts = pipeline_options(&cfg, &a, dbc, info, live_tls.as_ref());
+    let mut opts = pipeline_options(&cfg, &a, dbc, info, live);
     opts.mqtt = start_mqtt(&cfg, recorder.as_ref().map(|r| r.session()), &mqtt)?;
     let pipeline = Pipeline::new(clock::sample(), opts, recorder);
     let (tx, rx) = crossbeam_channel::bounded::<Input>(16_384);
@@ -187,14 +190,13 @@ fn pipeline_options(
     a: &RunArgs,
     dbc: Option<DbcDecoder>,
     info: BTreeMap<String, String>,
-    live_tls: Option<&crate::sinks::live::LiveTls>,
+    live: Option<LiveSettings>,
 ) -> PipelineOptions {
     let gnss = cfg.gnss.as_ref();
     let vbox = VboxOptions {
         accel_0x100_longitudinal: gnss
             .is_none_or(|g| g.accel_0x100 == crate::config::AccelOrder::Longitudinal),
     };
-    let live = cfg.live.as_ref();
     PipelineOptions {
         stream: StreamOptions {
             gnss_sources: 1,
@@ -209,17 +211,47 @@ fn pipeline_options(
             analyses: Some(cfg.analysis_setup()),
         },
         live_print: !a.quiet,
-        live: LiveSink::start_or_warn(
-            a.live.as_deref().or_else(|| live.map(|l| l.bind.as_str())),
-            live.map_or(1024, |l| l.backlog),
-            live.map_or(crate::config::DEFAULT_MAX_CLIENTS, |l| l.max_clients),
-            info,
-            live_tls,
-        ),
+        live: LiveSink::start_or_warn(live, info),
         mqtt: None,
         systemd_notify: true,
         gather_unwatched: Some(crate::runtime::pipeline::GATHER_UNWATCHED),
     }
+}
+
+/// The live view `run` serves: `--live` over `[live] bind` (none without either), with the
+/// TLS set-up and token the config's files hold. An error when it would let anyone who can
+/// reach a non-loopback address watch and `[live] allow_anyone` does not say so.
+fn live_settings(
+    cfg: &Config,
+    a: &RunArgs,
+    tls: Option<crate::sinks::live::LiveTls>,
+    token: Option<crate::config::live_access::LiveToken>,
+) -> anyhow::Result<Option<LiveSettings>> {
+    let l = cfg.live.as_ref();
+    let Some(bind) = a.live.clone().or_else(|| l.map(|l| l.bind.clone())) else {
+        return Ok(None);
+    };
+    let mut s = LiveSettings::plain(&bind);
+    if let Some(l) = l {
+        s.backlog = l.backlog;
+        s.max_clients = l.max_clients;
+        s.client_certs = l.client_ca.is_some();
+        s.allow_anyone = l.allow_anyone;
+    }
+    s.tls = tls;
+    s.token = token;
+    if let Ok(addr) = bind.parse()
+        && let Some(why) = crate::config::live_access::open_to_anyone(
+            addr,
+            s.token.is_some(),
+            s.client_certs,
+            s.allow_anyone,
+        )
+    {
+        let flag = if a.live.is_some() { " (--live)" } else { "" };
+        anyhow::bail!("{why}{flag}");
+    }
+    Ok(Some(s))
 }
 
 /// One thread per source (serial GNSS, SocketCAN) and the clock thread, all feeding `tx`.

@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 
 pub mod credentials;
 mod devices;
+pub mod live_access;
 mod mqtt;
 pub mod named_files;
 mod problems;
@@ -193,6 +194,18 @@ pub struct LiveConfig {
     pub tls_cert: Option<PathBuf>,
     #[serde(default)]
     pub tls_key: Option<PathBuf>,
+    /// A file holding the token every client must present (`?token=…` in the URL or
+    /// `Authorization: Bearer …`). Relative paths: `$CREDENTIALS_DIRECTORY` first, then
+    /// beside the config.
+    #[serde(default)]
+    pub token_file: Option<PathBuf>,
+    /// With `tls_cert`: only clients whose certificate chains to this CA (PEM) get in.
+    #[serde(default)]
+    pub client_ca: Option<PathBuf>,
+    /// Serve a non-loopback `bind` with neither a token nor client certificates: anyone who
+    /// can reach the port watches. Off unless set on purpose.
+    #[serde(default)]
+    pub allow_anyone: bool,
 }
 
 /// Live connections admitted at once by default (`[live] max_clients`).
@@ -299,7 +312,13 @@ impl Config {
             m.resolve_paths(base);
         }
         if let Some(l) = cfg.live.as_mut() {
-            for p in [&mut l.tls_cert, &mut l.tls_key].into_iter().flatten() {
+            let files = [
+                &mut l.tls_cert,
+                &mut l.tls_key,
+                &mut l.token_file,
+                &mut l.client_ca,
+            ];
+            for p in files.into_iter().flatten() {
                 *p = resolve_credentials(p, base);
             }
         }

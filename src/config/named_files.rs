@@ -41,8 +41,11 @@ pub struct Finding {
 #[derive(Default)]
 pub struct NamedFiles {
     pub dbc: Option<DbcDecoder>,
-    /// The live view's TLS set-up (certificate and key matched).
+    /// The live view's TLS set-up (certificate and key matched; with `client_ca`, a
+    /// verifier that admits only clients with a certificate from that CA).
     pub live_tls: Option<Arc<rustls::ServerConfig>>,
+    /// The live view's token (`[live] token_file`), as its digest.
+    pub live_token: Option<super::live_access::LiveToken>,
     pub mqtt: MqttFiles,
 }
 
@@ -61,10 +64,20 @@ pub fn load(cfg: &Config) -> (NamedFiles, Vec<Finding>) {
     if let Some(p) = cfg.can.as_ref().and_then(|c| c.dbc.as_ref()) {
         out.dbc = f.ok("can", "dbc", dbc(p));
     }
-    if let Some(l) = &cfg.live
-        && let (Some(c), Some(k)) = (&l.tls_cert, &l.tls_key)
-    {
-        out.live_tls = live_tls(c, k, &mut f);
+    if let Some(l) = &cfg.live {
+        if let (Some(c), Some(k)) = (&l.tls_cert, &l.tls_key) {
+            out.live_tls = live_tls(c, k, l.client_ca.as_deref(), &mut f);
+        }
+        if let Some(t) = &l.token_file {
+            out.live_token = f.ok(
+                "live",
+                "token_file",
+                super::live_access::read_server_token(t),
+            );
+            if let Some(w) = super::live_access::token_file_mode_warning(t) {
+                f.warn("live", "token_file", w);
+            }
+        }
     }
     if let Some(u) = &cfg.upload
         && let Err(e) = super::credentials::read(&u.credentials_file)
@@ -242,19 +255,33 @@ pub fn validity(cert: &CertificateDer, now_s: i64) -> Result<Option<String>, Str
     }))
 }
 
-/// The live view's server TLS: the certificate chain and its key, matched.
-fn live_tls(cert: &Path, key: &Path, f: &mut Findings) -> Option<Arc<rustls::ServerConfig>> {
+/// The live view's server TLS: the certificate chain and its key, matched; with a client
+/// CA, clients must present a certificate that chains to it (rustls' WebPKI verifier: the
+/// chain, its dates and the client-auth key usage are checked in every handshake).
+fn live_tls(
+    cert: &Path,
+    key: &Path,
+    client_ca: Option<&Path>,
+    f: &mut Findings,
+) -> Option<Arc<rustls::ServerConfig>> {
     let certs = certificates("live", "tls_cert", cert, f);
     let k = private_key("live", "tls_key", key, f);
-    let ((_, certs), (_, k)) = (certs?, k?);
     let provider = Arc::new(rustls::crypto::aws_lc_rs::default_provider());
+    let verifier = match client_ca {
+        Some(p) => Some(client_verifier(p, provider.clone(), f)?),
+        None => None,
+    };
+    let ((_, certs), (_, k)) = (certs?, k?);
     let built = rustls::ServerConfig::builder_with_provider(provider)
         .with_safe_default_protocol_versions()
         .map_err(|e| e.to_string())
         .and_then(|b| {
-            b.with_no_client_auth()
-                .with_single_cert(certs, k)
-                .map_err(|e| e.to_string())
+            match verifier {
+                Some(v) => b.with_client_cert_verifier(v),
+                None => b.with_no_client_auth(),
+            }
+            .with_single_cert(certs, k)
+            .map_err(|e| e.to_string())
         });
     match built {
         Ok(c) => Some(Arc::new(c)),
@@ -265,6 +292,37 @@ fn live_tls(cert: &Path, key: &Path, f: &mut Findings) -> Option<Arc<rustls::Ser
                 key.display()
             );
             f.error("live", "tls_key", msg);
+            None
+        }
+    }
+}
+
+/// The verifier of the live view's client certificates: every certificate of `p` is a
+/// trusted root.
+fn client_verifier(
+    p: &Path,
+    provider: Arc<rustls::crypto::CryptoProvider>,
+    f: &mut Findings,
+) -> Option<Arc<dyn rustls::server::danger::ClientCertVerifier>> {
+    let (_, cas) = certificates("live", "client_ca", p, f)?;
+    let mut roots = rustls::RootCertStore::empty();
+    let (added, _) = roots.add_parsable_certificates(cas);
+    let built = (added > 0)
+        .then_some(())
+        .ok_or_else(|| "no usable CA certificate in it".to_string())
+        .and_then(|()| {
+            rustls::server::WebPkiClientVerifier::builder_with_provider(Arc::new(roots), provider)
+                .build()
+                .map_err(|e| e.to_string())
+        });
+    match built {
+        Ok(v) => Some(v),
+        Err(e) => {
+            f.error(
+                "live",
+                "client_ca",
+                format!("[live] client_ca {}: {e}", p.display()),
+            );
             None
         }
     }

@@ -317,9 +317,23 @@ fn live(l: &LiveConfig, p: &mut Problems) {
             "tls_cert and tls_key go together; set both or neither".into(),
         );
     }
-    if l.bind.parse::<std::net::SocketAddr>().is_err() {
-        let msg = format!("`{}` is not HOST:PORT (e.g. 127.0.0.1:8765)", l.bind);
-        p.bad("live", "bind", msg);
+    if l.client_ca.is_some() && l.tls_cert.is_none() {
+        let msg = "client certificates are checked in the TLS handshake: set tls_cert and \
+                   tls_key too"
+            .into();
+        p.bad("live", "client_ca", msg);
+    }
+    match l.bind.parse::<std::net::SocketAddr>() {
+        Err(_) => {
+            let msg = format!("`{}` is not HOST:PORT (e.g. 127.0.0.1:8765)", l.bind);
+            p.bad("live", "bind", msg);
+        }
+        Ok(bind) => {
+            let (token, ca) = (l.token_file.is_some(), l.client_ca.is_some());
+            if let Some(why) = super::live_access::open_to_anyone(bind, token, ca, l.allow_anyone) {
+                p.bad("live", "bind", why);
+            }
+        }
     }
     if !(1..=1_000_000).contains(&l.backlog) {
         let msg = format!(

@@ -51,8 +51,8 @@ pub struct DemoSession {
     pub wind_mps: Option<f64>,
     /// Run the analyses live.
     pub analyses: bool,
-    /// Serve the live view on HOST:PORT.
-    pub live: Option<String>,
+    /// Serve the live view (`None`: no live view).
+    pub live: Option<crate::sinks::live::LiveSettings>,
     /// Start at this UTC time instead of now (then two runs are identical).
     pub start_unix_s: Option<u64>,
     pub repeat: bool,
@@ -148,11 +148,8 @@ pub fn run(s: &DemoSession) -> anyhow::Result<DemoOutcome> {
             },
             live_print: s.live_line,
             live: LiveSink::start_or_warn(
-                s.live.as_deref(),
-                1024,
-                crate::config::DEFAULT_MAX_CLIENTS,
+                s.live.clone(),
                 session_info("demo", Some(recorder.session()), Some(&s.out)),
-                None,
             ),
             mqtt: None,
             systemd_notify: false,

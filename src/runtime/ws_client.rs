@@ -125,31 +125,106 @@ pub fn live_url(given: &str) -> Result<String, ConnectError> {
     Ok(format!("{scheme}://{rest}"))
 }
 
+/// A live-view token on the client side (`watch --token-file`, `ROADLOG_LIVE_TOKEN`), sent
+/// as `Authorization: Bearer`; `Debug` never shows it.
+#[derive(Clone)]
+pub struct ClientToken(pub String);
+
+impl std::fmt::Debug for ClientToken {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("ClientToken(hidden)")
+    }
+}
+
+/// How a client connects: the TLS set-up of a `wss://` URL (`None`: the system's roots, no
+/// client certificate) and the token to present.
+#[derive(Default)]
+pub struct ClientOptions {
+    pub tls: Option<tokio_tungstenite::Connector>,
+    pub token: Option<ClientToken>,
+}
+
+/// `url` as it may be shown: a `token=` query value replaced by `…` (an error, a screen or
+/// a log line never carries the token).
+pub fn shown_url(url: &str) -> String {
+    let Some((base, query)) = url.split_once('?') else {
+        return url.to_string();
+    };
+    let kept: Vec<String> = query
+        .split('&')
+        .map(|p| match p.split_once('=') {
+            Some((k, _)) if k.eq_ignore_ascii_case("token") => format!("{k}=…"),
+            _ => p.to_string(),
+        })
+        .collect();
+    format!("{base}?{}", kept.join("&"))
+}
+
 /// The TLS client set-up for `wss://` trusting only the CA certificates (PEM) in `ca`.
 pub fn trusting(ca: &std::path::Path) -> Result<tokio_tungstenite::Connector, ConnectError> {
-    use rustls::pki_types::{CertificateDer, pem::PemObject};
+    client_tls(Some(ca), None)
+}
+
+/// The TLS client set-up for `wss://`: trusting the CA certificates (PEM) in `ca` (`None`:
+/// the system's), presenting the certificate chain and key of `identity` (PEM files) when
+/// the live view asks for client certificates.
+pub fn client_tls(
+    ca: Option<&std::path::Path>,
+    identity: Option<(&std::path::Path, &std::path::Path)>,
+) -> Result<tokio_tungstenite::Connector, ConnectError> {
+    use rustls::pki_types::{CertificateDer, PrivateKeyDer, pem::PemObject};
     use tokio_rustls::rustls;
     let fatal = |message: String| ConnectError {
         retry: false,
         message,
     };
     let mut roots = rustls::RootCertStore::empty();
-    let certs = CertificateDer::pem_file_iter(ca)
-        .and_then(|i| i.collect::<Result<Vec<_>, _>>())
-        .map_err(|e| fatal(format!("--ca {}: {e}", ca.display())))?;
-    let (added, _) = roots.add_parsable_certificates(certs);
-    if added == 0 {
-        return Err(fatal(format!(
-            "--ca {}: no CA certificate in it",
-            ca.display()
-        )));
+    match ca {
+        Some(ca) => {
+            let certs = CertificateDer::pem_file_iter(ca)
+                .and_then(|i| i.collect::<Result<Vec<_>, _>>())
+                .map_err(|e| fatal(format!("--ca {}: {e}", ca.display())))?;
+            let (added, _) = roots.add_parsable_certificates(certs);
+            if added == 0 {
+                return Err(fatal(format!(
+                    "--ca {}: no CA certificate in it",
+                    ca.display()
+                )));
+            }
+        }
+        None => {
+            let found = rustls_native_certs::load_native_certs();
+            roots.add_parsable_certificates(found.certs);
+        }
     }
     let provider = Arc::new(rustls::crypto::aws_lc_rs::default_provider());
-    let cfg = rustls::ClientConfig::builder_with_provider(provider)
+    let builder = rustls::ClientConfig::builder_with_provider(provider)
         .with_safe_default_protocol_versions()
         .map_err(|e| fatal(format!("TLS set-up: {e}")))?
-        .with_root_certificates(roots)
-        .with_no_client_auth();
+        .with_root_certificates(roots);
+    let cfg = match identity {
+        None => builder.with_no_client_auth(),
+        Some((cert, key)) => {
+            let chain = CertificateDer::pem_file_iter(cert)
+                .and_then(|i| i.collect::<Result<Vec<_>, _>>())
+                .map_err(|e| fatal(format!("--cert {}: {e}", cert.display())))?;
+            if chain.is_empty() {
+                return Err(fatal(format!(
+                    "--cert {}: no PEM certificate in it",
+                    cert.display()
+                )));
+            }
+            let k = PrivateKeyDer::from_pem_file(key)
+                .map_err(|e| fatal(format!("--key {}: {e}", key.display())))?;
+            builder.with_client_auth_cert(chain, k).map_err(|e| {
+                fatal(format!(
+                    "--cert {} and --key {} do not go together: {e}",
+                    cert.display(),
+                    key.display()
+                ))
+            })?
+        }
+    };
     Ok(tokio_tungstenite::Connector::Rustls(Arc::new(cfg)))
 }
 
@@ -183,20 +258,39 @@ pub async fn session_with(
     url: &str,
     tls: Option<tokio_tungstenite::Connector>,
     want: impl Fn(&str) -> bool,
+    on_event: impl FnMut(Event) -> Flow,
+) -> Result<bool, ConnectError> {
+    let opts = ClientOptions { tls, token: None };
+    session_opts(url, opts, want, on_event).await
+}
+
+/// [`session`] with a TLS set-up and a token ([`ClientOptions`]).
+pub async fn session_opts(
+    given_url: &str,
+    opts: ClientOptions,
+    want: impl Fn(&str) -> bool,
     mut on_event: impl FnMut(Event) -> Flow,
 ) -> Result<bool, ConnectError> {
+    let shown = shown_url(given_url);
+    let url = shown.as_str();
     let fatal = |message: String| ConnectError {
         retry: false,
         message,
     };
-    let mut req = url
+    let mut req = given_url
         .into_client_request()
         .map_err(|e| fatal(format!("{url}: not a WebSocket URL ({e})")))?;
     req.headers_mut().insert(
         "Sec-WebSocket-Protocol",
         HeaderValue::from_static(SUBPROTOCOL),
     );
-    let (ws, _) = tokio_tungstenite::connect_async_tls_with_config(req, None, false, tls)
+    if let Some(ClientToken(t)) = &opts.token {
+        let mut v = HeaderValue::from_str(&format!("Bearer {t}"))
+            .map_err(|_| fatal("the token has characters a header cannot carry".into()))?;
+        v.set_sensitive(true);
+        req.headers_mut().insert("Authorization", v);
+    }
+    let (ws, _) = tokio_tungstenite::connect_async_tls_with_config(req, None, false, opts.tls)
         .await
         .map_err(|e| connect_error(url, e))?;
     let (mut tx, mut rx) = ws.split();
@@ -283,6 +377,25 @@ where
 /// view listens there (not worth retrying); an I/O error may pass (nothing listening yet).
 fn connect_error(url: &str, e: tungstenite::Error) -> ConnectError {
     match e {
+        tungstenite::Error::Http(resp) if resp.status() == 401 => ConnectError {
+            retry: false,
+            message: format!(
+                "{url}: {} (HTTP 401); give the live view's token with --token-file FILE or \
+                 ROADLOG_LIVE_TOKEN",
+                Some(http_body_line(resp.body()))
+                    .filter(|b| b.starts_with("token refused"))
+                    .unwrap_or_else(|| "token refused".into())
+            ),
+        },
+        tungstenite::Error::Http(resp) if resp.status() == 429 => ConnectError {
+            retry: false,
+            message: format!(
+                "{url}: {} (HTTP 429)",
+                Some(http_body_line(resp.body()))
+                    .filter(|b| !b.is_empty())
+                    .unwrap_or_else(|| "too many wrong tokens from this address; wait".into())
+            ),
+        },
         tungstenite::Error::Http(resp) => ConnectError {
             retry: false,
             message: format!(
@@ -318,6 +431,20 @@ fn connect_error(url: &str, e: tungstenite::Error) -> ConnectError {
                 ),
             }
         }
+        // The live view asked for a client certificate and refused ours (or none).
+        tungstenite::Error::Io(io)
+            if io
+                .get_ref()
+                .and_then(|e| e.downcast_ref::<tokio_rustls::rustls::Error>())
+                .is_some_and(is_certificate_alert) =>
+        {
+            ConnectError {
+                retry: false,
+                message: format!(
+                    "{url}: TLS: {io}; the live view refused this client's certificate (give one from its client CA with --cert and --key, and check its dates)"
+                ),
+            }
+        }
         tungstenite::Error::Io(io) if io.kind() == std::io::ErrorKind::ConnectionRefused => {
             ConnectError {
                 retry: true,
@@ -329,6 +456,40 @@ fn connect_error(url: &str, e: tungstenite::Error) -> ConnectError {
             message: format!("{url}: {other}"),
         },
     }
+}
+
+/// The first line of an HTTP error body, short and printable.
+fn http_body_line(body: &Option<Vec<u8>>) -> String {
+    let text = body
+        .as_deref()
+        .map(String::from_utf8_lossy)
+        .unwrap_or_default();
+    text.lines()
+        .next()
+        .unwrap_or("")
+        .trim()
+        .chars()
+        .filter(|c| !c.is_control())
+        .take(200)
+        .collect()
+}
+
+/// A TLS alert a server sends when it refuses the client's certificate.
+fn is_certificate_alert(e: &tokio_rustls::rustls::Error) -> bool {
+    use tokio_rustls::rustls::{AlertDescription as A, Error};
+    matches!(
+        e,
+        Error::AlertReceived(
+            A::CertificateRequired
+                | A::BadCertificate
+                | A::UnknownCA
+                | A::CertificateExpired
+                | A::CertificateUnknown
+                | A::CertificateRevoked
+                | A::UnsupportedCertificate
+                | A::AccessDenied
+        )
+    )
 }
 
 fn server_info(v: &serde_json::Value) -> ServerInfo {

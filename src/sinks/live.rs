@@ -119,6 +119,51 @@ pub fn session_info(
 /// `config::named_files`).
 pub type LiveTls = Arc<tokio_rustls::rustls::ServerConfig>;
 
+/// How the live view is served: `[live]` (or `--live`) and what its files hold.
+#[derive(Debug, Clone)]
+pub struct LiveSettings {
+    /// `HOST:PORT`; port 0 picks one.
+    pub bind: String,
+    /// Messages queued per client before its oldest are dropped.
+    pub backlog: usize,
+    /// Connections admitted at once.
+    pub max_clients: usize,
+    pub tls: Option<LiveTls>,
+    /// The token every client must present.
+    pub token: Option<crate::config::live_access::LiveToken>,
+    /// `tls` asks every client for a certificate from the client CA.
+    pub client_certs: bool,
+    /// A non-loopback bind without token or certificates, served on purpose.
+    pub allow_anyone: bool,
+}
+
+impl LiveSettings {
+    /// A plain live view on `bind` that lets in whoever reaches it (a loopback address, or
+    /// the caller has checked [`crate::config::live_access::open_to_anyone`]).
+    pub fn plain(bind: &str) -> Self {
+        Self {
+            bind: bind.to_string(),
+            backlog: 1024,
+            max_clients: crate::config::DEFAULT_MAX_CLIENTS,
+            tls: None,
+            token: None,
+            client_certs: false,
+            allow_anyone: false,
+        }
+    }
+
+    /// Who gets in, as the status and the log say it.
+    fn access(&self, bind: std::net::SocketAddr) -> &'static str {
+        match (self.token.is_some(), self.client_certs) {
+            (true, true) => "token and client certificate",
+            (true, false) => "token",
+            (false, true) => "client certificate",
+            (false, false) if bind.ip().is_loopback() => "this box only (loopback)",
+            (false, false) => "anyone who can reach it (allow_anyone = true)",
+        }
+    }
+}
+
 /// The running live server.
 pub struct LiveSink {
     tx: Option<Sender<Envelope>>,
@@ -130,31 +175,32 @@ pub struct LiveSink {
     pub addr: std::net::SocketAddr,
     /// Clients connect with `wss://`.
     tls: bool,
+    /// Who gets in ([`LiveSettings::access`]).
+    access: &'static str,
 }
 
 impl LiveSink {
-    /// Start the server on `bind` (`HOST:PORT`; port 0 picks one) with a per-client backlog
-    /// and the default connection cap.
-    /// Start the server when a bind address is given. A failure (port in use, bad address)
-    /// is reported and the run goes on without it: recording matters more than the live view.
+    /// Start the server when settings are given. A failure (port in use, bad address) is
+    /// reported and the run goes on without it: recording matters more than the live view.
     /// `info` is served as the `serverInfo` metadata (see [`session_info`]).
     pub fn start_or_warn(
-        bind: Option<&str>,
-        backlog: usize,
-        max_clients: usize,
+        settings: Option<LiveSettings>,
         info: BTreeMap<String, String>,
-        tls: Option<&LiveTls>,
     ) -> Option<Self> {
-        let bind = bind?;
-        let acceptor = tls.map(|t| super::live_gate::TlsAcceptor::from(t.clone()));
-        let started = Self::start_with(bind, backlog, max_clients, info, acceptor);
-        match started {
+        match Self::start_with(&settings?, info) {
             Ok(l) => {
-                // Machine-readable for tests and scripts (port 0 picks a port).
+                // Machine-readable for tests and scripts (port 0 picks a port). Never the
+                // token: stderr goes to the journal.
                 eprintln!(
                     "live view: {} (Foxglove: open connection, Foxglove WebSocket)",
                     l.url()
                 );
+                if l.access.starts_with("anyone") {
+                    tracing::warn!(
+                        "live view on {} is open to anyone who can reach it ([live] allow_anyone = true)",
+                        l.addr
+                    );
+                }
                 Some(l)
             }
             Err(e) => {
@@ -164,14 +210,11 @@ impl LiveSink {
         }
     }
 
+    /// A plain live view on `bind` with a per-client backlog (benchmarks and tests).
     pub fn start(bind: &str, backlog: usize) -> anyhow::Result<Self> {
-        Self::start_with(
-            bind,
-            backlog,
-            crate::config::DEFAULT_MAX_CLIENTS,
-            BTreeMap::new(),
-            None,
-        )
+        let mut s = LiveSettings::plain(bind);
+        s.backlog = backlog;
+        Self::start_with(&s, BTreeMap::new())
     }
 
     /// `ws://HOST:PORT`, or `wss://` with TLS.
@@ -180,16 +223,9 @@ impl LiveSink {
         format!("{scheme}://{}", self.addr)
     }
 
-    /// [`LiveSink::start`] admitting at most `max_clients` connections at once, serving
-    /// `info` in its `serverInfo`.
-    pub fn start_with(
-        bind: &str,
-        backlog: usize,
-        max_clients: usize,
-        info: BTreeMap<String, String>,
-        tls: Option<super::live_gate::TlsAcceptor>,
-    ) -> anyhow::Result<Self> {
-        let with_tls = tls.is_some();
+    /// Start the server as `s` says, serving `info` in its `serverInfo`.
+    pub fn start_with(s: &LiveSettings, info: BTreeMap<String, String>) -> anyhow::Result<Self> {
+        let bind = s.bind.as_str();
         let public: std::net::SocketAddr = bind.parse().map_err(|_| {
             anyhow::anyhow!("live bind `{bind}` is not HOST:PORT (e.g. 127.0.0.1:8765)")
         })?;
@@ -208,17 +244,22 @@ impl LiveSink {
             .session_id(session_id)
             .bind("127.0.0.1", 0)
             .context(&ctx)
-            .message_backlog_size(backlog.max(1))
+            .message_backlog_size(s.backlog.max(1))
             .start_blocking()
             .map_err(|e| anyhow::anyhow!("live server on {bind}: {e}; is the port in use?"))?;
         let inner = std::net::SocketAddr::from(([127, 0, 0, 1], server.port()));
         let nodelay = set_listener_nodelay(server.port());
+        let access = super::live_gate::GateAccess {
+            token: s.token.clone(),
+            client_certs: s.client_certs,
+        };
         let gate = match super::live_gate::Gate::start(
             public,
             inner,
-            max_clients,
+            s.max_clients,
             super::live_gate::HANDSHAKE_TIMEOUT,
-            tls,
+            s.tls.clone().map(super::live_gate::TlsAcceptor::from),
+            access,
         ) {
             Ok(g) => g,
             Err(e) => {
@@ -246,7 +287,8 @@ impl LiveSink {
             thread: Some(thread),
             gate,
             addr,
-            tls: with_tls,
+            tls: s.tls.is_some(),
+            access: s.access(addr),
         })
     }
 
@@ -327,8 +369,24 @@ impl LiveSink {
                         .handshake_timeouts
                         .load(Ordering::Relaxed) as f64,
                 ),
+                (
+                    "auth_failures".to_string(),
+                    self.gate.counters.auth_failures.load(Ordering::Relaxed) as f64,
+                ),
+                (
+                    "auth_throttled".to_string(),
+                    self.gate.counters.auth_throttled.load(Ordering::Relaxed) as f64,
+                ),
+                (
+                    "open_to_anyone".to_string(),
+                    if self.access.starts_with("anyone") {
+                        1.0
+                    } else {
+                        0.0
+                    },
+                ),
             ]),
-            detail: self.url(),
+            detail: format!("{}; who may watch: {}", self.url(), self.access),
         }
     }
 

@@ -15,9 +15,12 @@
 //! read the upgrade request to keep its handshake deadline and to answer the legacy
 //! subprotocol, so TLS ends here and the SDK stays plain on 127.0.0.1.
 
+use super::live_auth::{self, Throttle};
+use crate::config::live_access::LiveToken;
+use std::net::{IpAddr, SocketAddr};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 pub use tokio_rustls::TlsAcceptor;
 
@@ -25,6 +28,10 @@ pub use tokio_rustls::TlsAcceptor;
 pub const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(5);
 /// The largest upgrade request read (browsers send about 1 KiB).
 const MAX_REQUEST_BYTES: usize = 16 * 1024;
+/// Connections of waiting addresses answered `429` at once (more are closed unanswered).
+const THROTTLED_ANSWERS: usize = 32;
+/// Time a waiting address's connection has to send its request before it gets its `429`.
+const THROTTLED_READ: Duration = Duration::from_secs(1);
 
 /// What the gate counts, for `/roadlog/status`.
 #[derive(Debug, Default)]
@@ -34,10 +41,34 @@ pub struct GateCounters {
     pub handshake_timeouts: AtomicU64,
     /// Connections whose TLS handshake failed (a plain `ws://` client among them).
     pub tls_failures: AtomicU64,
+    /// Requests without the right token, and TLS clients without a certificate from the
+    /// client CA.
+    pub auth_failures: AtomicU64,
+    /// Connections of an address that made too many refused attempts, refused unchecked.
+    pub auth_throttled: AtomicU64,
+}
+
+/// Who the gate lets in: every client must present `token` when there is one, and a
+/// certificate from the client CA when the TLS set-up asks for one.
+#[derive(Clone, Default)]
+pub struct GateAccess {
+    pub token: Option<LiveToken>,
+    pub client_certs: bool,
+}
+
+/// What every connection's task shares.
+struct Shared {
+    inner: SocketAddr,
+    counters: Arc<GateCounters>,
+    handshake_timeout: Duration,
+    tls: Option<TlsAcceptor>,
+    access: GateAccess,
+    throttle: Throttle,
+    throttled_answers: Arc<tokio::sync::Semaphore>,
 }
 
 pub struct Gate {
-    pub addr: std::net::SocketAddr,
+    pub addr: SocketAddr,
     pub counters: Arc<GateCounters>,
     stop: Option<tokio::sync::oneshot::Sender<()>>,
     thread: Option<std::thread::JoinHandle<()>>,
@@ -46,18 +77,27 @@ pub struct Gate {
 impl Gate {
     /// Listen on `public` and pass admitted connections to `inner`.
     pub fn start(
-        public: std::net::SocketAddr,
-        inner: std::net::SocketAddr,
+        public: SocketAddr,
+        inner: SocketAddr,
         max_clients: usize,
         handshake_timeout: Duration,
         tls: Option<TlsAcceptor>,
+        access: GateAccess,
     ) -> anyhow::Result<Self> {
         let std_listener = std::net::TcpListener::bind(public)
             .map_err(|e| anyhow::anyhow!("live server on {public}: {e}; is the port in use?"))?;
         std_listener.set_nonblocking(true)?;
         let addr = std_listener.local_addr()?;
         let counters = Arc::new(GateCounters::default());
-        let c = counters.clone();
+        let shared = Arc::new(Shared {
+            inner,
+            counters: counters.clone(),
+            handshake_timeout,
+            tls,
+            access,
+            throttle: Throttle::default(),
+            throttled_answers: Arc::new(tokio::sync::Semaphore::new(THROTTLED_ANSWERS)),
+        });
         let (stop_tx, stop_rx) = tokio::sync::oneshot::channel();
         let rt = tokio::runtime::Builder::new_current_thread()
             .enable_all()
@@ -71,7 +111,7 @@ impl Gate {
                     };
                     let slots = Arc::new(tokio::sync::Semaphore::new(max_clients.max(1)));
                     tokio::select! {
-                        _ = accept_loop(listener, inner, slots, c, handshake_timeout, tls) => {}
+                        _ = accept_loop(listener, slots, shared) => {}
                         _ = stop_rx => {}
                     }
                 });
@@ -102,36 +142,46 @@ impl Drop for Gate {
 
 async fn accept_loop(
     listener: tokio::net::TcpListener,
-    inner: std::net::SocketAddr,
     slots: Arc<tokio::sync::Semaphore>,
-    c: Arc<GateCounters>,
-    handshake_timeout: Duration,
-    tls: Option<TlsAcceptor>,
+    sh: Arc<Shared>,
 ) {
+    let c = sh.counters.clone();
     loop {
-        let Ok((sock, _)) = listener.accept().await else {
+        let Ok((sock, peer)) = listener.accept().await else {
             // EMFILE and the like: wait a little instead of spinning.
             tokio::time::sleep(Duration::from_millis(50)).await;
             continue;
         };
+        // A guesser waits before it takes a slot: it never crowds out anyone else.
+        if let Some(wait) = sh.throttle.wait(peer.ip(), Instant::now()) {
+            c.auth_throttled.fetch_add(1, Ordering::Relaxed);
+            answer_throttled(sock, wait, &sh);
+            continue;
+        }
         let Ok(permit) = slots.clone().try_acquire_owned() else {
             c.refused_full.fetch_add(1, Ordering::Relaxed);
             drop(sock);
             continue;
         };
-        let (c, tls) = (c.clone(), tls.clone());
+        let sh = sh.clone();
         tokio::spawn(async move {
+            let c = &sh.counters;
             c.open.fetch_add(1, Ordering::Relaxed);
             let _ = sock.set_nodelay(true);
-            match tls {
-                None => serve(sock, inner, &c, handshake_timeout).await,
+            let ip = peer.ip();
+            match &sh.tls {
+                None => serve(sock, ip, &sh, sh.handshake_timeout).await,
                 // The TLS handshake counts against the same deadline as the upgrade request.
                 Some(t) => {
                     let t0 = tokio::time::Instant::now();
-                    match tokio::time::timeout(handshake_timeout, t.accept(sock)).await {
+                    match tokio::time::timeout(sh.handshake_timeout, t.accept(sock)).await {
                         Ok(Ok(s)) => {
-                            let left = handshake_timeout.saturating_sub(t0.elapsed());
-                            serve(s, inner, &c, left).await;
+                            let left = sh.handshake_timeout.saturating_sub(t0.elapsed());
+                            serve(s, ip, &sh, left).await;
+                        }
+                        Ok(Err(e)) if is_client_certificate_refusal(&e) => {
+                            c.auth_failures.fetch_add(1, Ordering::Relaxed);
+                            sh.throttle.failed(ip, Instant::now());
                         }
                         Ok(Err(_)) => {
                             c.tls_failures.fetch_add(1, Ordering::Relaxed);
@@ -148,40 +198,97 @@ async fn accept_loop(
     }
 }
 
-/// Wait for the complete upgrade request, then join the client to the SDK's server.
+/// A TLS handshake that failed on the client's certificate: none, or not from the CA,
+/// expired, or not for client authentication.
+fn is_client_certificate_refusal(e: &std::io::Error) -> bool {
+    use tokio_rustls::rustls::Error;
+    e.get_ref()
+        .and_then(|i| i.downcast_ref::<Error>())
+        .is_some_and(|r| {
+            matches!(
+                r,
+                Error::NoCertificatesPresented | Error::InvalidCertificate(_)
+            )
+        })
+}
+
+/// A waiting address's connection: plain, it gets its `429` once its request is in (or a
+/// second has passed); with TLS it is closed. At most [`THROTTLED_ANSWERS`] at once.
+fn answer_throttled(sock: tokio::net::TcpStream, wait: Duration, sh: &Shared) {
+    if sh.tls.is_some() {
+        return;
+    }
+    let Ok(permit) = sh.throttled_answers.clone().try_acquire_owned() else {
+        return;
+    };
+    tokio::spawn(async move {
+        let mut sock = sock;
+        let _ = tokio::time::timeout(THROTTLED_READ, read_head(&mut sock)).await;
+        let _ = sock.write_all(&live_auth::too_many_response(wait)).await;
+        let _ = sock.shutdown().await;
+        drop(permit);
+    });
+}
+
+/// Read until the end of an HTTP head (`None`: the peer closed, failed or sent too much).
+async fn read_head<S: AsyncRead + Unpin>(sock: &mut S) -> Option<Vec<u8>> {
+    let mut req = Vec::with_capacity(1024);
+    let mut buf = [0u8; 2048];
+    loop {
+        let n = sock.read(&mut buf).await.ok()?;
+        if n == 0 {
+            return None;
+        }
+        req.extend_from_slice(&buf[..n]);
+        if req.windows(4).any(|w| w == b"\r\n\r\n") {
+            return Some(req);
+        }
+        if req.len() > MAX_REQUEST_BYTES {
+            return None;
+        }
+    }
+}
+
+/// Wait for the complete upgrade request, check its token, then join the client to the
+/// SDK's server.
 async fn serve<S: AsyncRead + AsyncWrite + Unpin>(
     mut sock: S,
-    inner: std::net::SocketAddr,
-    c: &GateCounters,
+    ip: IpAddr,
+    sh: &Shared,
     handshake_timeout: Duration,
 ) {
-    let mut req = Vec::with_capacity(1024);
-    let got = tokio::time::timeout(handshake_timeout, async {
-        let mut buf = [0u8; 2048];
-        loop {
-            let n = sock.read(&mut buf).await.ok()?;
-            if n == 0 {
-                return None;
-            }
-            req.extend_from_slice(&buf[..n]);
-            if req.windows(4).any(|w| w == b"\r\n\r\n") {
-                return Some(());
-            }
-            if req.len() > MAX_REQUEST_BYTES {
-                return None;
-            }
-        }
-    })
-    .await;
-    match got {
-        Ok(Some(())) => {}
+    let c = &sh.counters;
+    let req = match tokio::time::timeout(handshake_timeout, read_head(&mut sock)).await {
+        Ok(Some(r)) => r,
         Ok(None) => return,
         Err(_) => {
             c.handshake_timeouts.fetch_add(1, Ordering::Relaxed);
             return;
         }
+    };
+    let req = match &sh.access.token {
+        None => req,
+        Some(token) => {
+            let end = head_end(&req).unwrap_or(req.len());
+            match live_auth::check_token(&req[..end], token) {
+                Ok(mut head) => {
+                    head.extend_from_slice(&req[end..]);
+                    head
+                }
+                Err(refusal) => {
+                    c.auth_failures.fetch_add(1, Ordering::Relaxed);
+                    sh.throttle.failed(ip, Instant::now());
+                    let _ = sock.write_all(&refusal.response()).await;
+                    let _ = sock.shutdown().await;
+                    return;
+                }
+            }
+        }
+    };
+    if sh.access.token.is_some() || sh.access.client_certs {
+        sh.throttle.succeeded(ip);
     }
-    let Ok(mut up) = tokio::net::TcpStream::connect(inner).await else {
+    let Ok(mut up) = tokio::net::TcpStream::connect(sh.inner).await else {
         return;
     };
     let _ = up.set_nodelay(true);
@@ -192,20 +299,10 @@ async fn serve<S: AsyncRead + AsyncWrite + Unpin>(
     if legacy {
         // Answer with the subprotocol the client offered: read the SDK's response head,
         // name the legacy protocol in it, pass on what follows unchanged.
-        let mut head = Vec::with_capacity(512);
-        let mut buf = [0u8; 2048];
-        let end = loop {
-            match up.read(&mut buf).await {
-                Ok(0) | Err(_) => return,
-                Ok(n) => head.extend_from_slice(&buf[..n]),
-            }
-            if let Some(i) = head.windows(4).position(|w| w == b"\r\n\r\n") {
-                break i + 4;
-            }
-            if head.len() > MAX_REQUEST_BYTES {
-                return;
-            }
+        let Some(head) = read_head(&mut up).await else {
+            return;
         };
+        let end = head_end(&head).unwrap_or(head.len());
         let (h, rest) = head.split_at(end);
         let h = replace_protocol(h, LEGACY_SUBPROTOCOL);
         if sock.write_all(&h).await.is_err() || sock.write_all(rest).await.is_err() {
@@ -213,6 +310,11 @@ async fn serve<S: AsyncRead + AsyncWrite + Unpin>(
         }
     }
     let _ = tokio::io::copy_bidirectional(&mut sock, &mut up).await;
+}
+
+/// Where an HTTP head ends (after its blank line).
+fn head_end(b: &[u8]) -> Option<usize> {
+    b.windows(4).position(|w| w == b"\r\n\r\n").map(|i| i + 4)
 }
 
 /// The subprotocol the SDK speaks, and the older name of the same protocol that
@@ -263,7 +365,7 @@ fn replace_protocol(head: &[u8], protocol: &str) -> Vec<u8> {
 /// A request that offers only the legacy subprotocol is passed on offering the SDK's (true:
 /// the response must name the legacy one again); any other request passes unchanged.
 fn offer_sdk_subprotocol(req: Vec<u8>) -> (Vec<u8>, bool) {
-    let Some(end) = req.windows(4).position(|w| w == b"\r\n\r\n").map(|i| i + 4) else {
+    let Some(end) = head_end(&req) else {
         return (req, false);
     };
     let offered = offered_protocols(&req[..end]);

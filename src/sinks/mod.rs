@@ -1,6 +1,7 @@
 //! Sinks: where the event stream goes — the MCAP recorder and the live WebSocket server.
 
 pub mod live;
+pub mod live_auth;
 pub mod live_gate;
 pub mod log_order;
 pub mod mcap;

@@ -29,6 +29,16 @@ pub struct WatchArgs {
     /// For wss://: trust only the CA certificate(s) in this PEM file (default: the system's).
     #[arg(long, value_name = "FILE")]
     pub ca: Option<std::path::PathBuf>,
+    /// For wss:// with `[live] client_ca`: this client's certificate (PEM; with --key).
+    #[arg(long, value_name = "FILE", requires = "key")]
+    pub cert: Option<std::path::PathBuf>,
+    /// The private key (PEM) of --cert.
+    #[arg(long, value_name = "FILE", requires = "cert")]
+    pub key: Option<std::path::PathBuf>,
+    /// The live view's token (`[live] token_file`): its first line is sent as
+    /// `Authorization: Bearer`. Without it, the environment's ROADLOG_LIVE_TOKEN.
+    #[arg(long, value_name = "FILE")]
+    pub token_file: Option<std::path::PathBuf>,
     /// Redraw at most this often, seconds.
     #[arg(long, default_value_t = 0.5)]
     pub interval_s: f64,
@@ -373,15 +383,35 @@ impl View {
     }
 }
 
+/// The environment variable `watch` takes the live view's token from.
+pub const TOKEN_ENV: &str = "ROADLOG_LIVE_TOKEN";
+
 pub fn run(a: WatchArgs) -> anyhow::Result<u8> {
     let url = ws_client::live_url(&a.url).map_err(|e| anyhow::anyhow!("{e}"))?;
-    if a.ca.is_some() && !url.starts_with("wss://") {
-        anyhow::bail!("--ca is for a wss:// live view; {url} is not one");
+    let shown = ws_client::shown_url(&url);
+    for (given, flag) in [(a.ca.is_some(), "--ca"), (a.cert.is_some(), "--cert")] {
+        if given && !url.starts_with("wss://") {
+            anyhow::bail!("{flag} is for a wss:// live view; {shown} is not one");
+        }
     }
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;
     rt.block_on(watch(url, a))
+}
+
+/// The token to present: `--token-file`'s first line, else `ROADLOG_LIVE_TOKEN`.
+fn client_token(a: &WatchArgs) -> anyhow::Result<Option<ws_client::ClientToken>> {
+    if let Some(p) = &a.token_file {
+        let t = crate::config::live_access::read_token_text("--token-file", p)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        return Ok(Some(ws_client::ClientToken(t)));
+    }
+    Ok(std::env::var(TOKEN_ENV)
+        .ok()
+        .map(|t| t.trim().to_string())
+        .filter(|t| !t.is_empty())
+        .map(ws_client::ClientToken))
 }
 
 async fn watch(url: String, a: WatchArgs) -> anyhow::Result<u8> {
@@ -392,7 +422,7 @@ async fn watch(url: String, a: WatchArgs) -> anyhow::Result<u8> {
     let mut last = Instant::now() - Duration::from_secs(10);
     let interval = Duration::from_secs_f64(a.interval_s.max(0.05));
     let draw = |view: &View, link: &Link, screens: &mut u64| {
-        let text = view.render(&url, link);
+        let text = view.render(&ws_client::shown_url(&url), link);
         let mut out = std::io::stdout().lock();
         if tty {
             // Home, clear to the end, draw.
@@ -410,12 +440,22 @@ async fn watch(url: String, a: WatchArgs) -> anyhow::Result<u8> {
     use tokio::signal::unix::{SignalKind, signal};
     let mut sigint = signal(SignalKind::interrupt())?;
     let mut sigterm = signal(SignalKind::terminate())?;
+    let token = client_token(&a)?;
     let result = loop {
-        let tls = match &a.ca {
-            Some(ca) => Some(ws_client::trusting(ca).map_err(|e| anyhow::anyhow!("{e}"))?),
-            None => None,
+        let identity = a.cert.as_deref().zip(a.key.as_deref());
+        let tls = if a.ca.is_some() || identity.is_some() {
+            Some(
+                ws_client::client_tls(a.ca.as_deref(), identity)
+                    .map_err(|e| anyhow::anyhow!("{e}"))?,
+            )
+        } else {
+            None
         };
-        let session = ws_client::session_with(&url, tls, want, |e| {
+        let opts = ws_client::ClientOptions {
+            tls,
+            token: token.clone(),
+        };
+        let session = ws_client::session_opts(&url, opts, want, |e| {
             match e {
                 Event::Info(info) => {
                     // A new connection: nothing of the last one stays on screen.

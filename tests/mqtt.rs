@@ -90,6 +90,20 @@ impl Drop for Daemon {
 
 /// `roadlog run` on a pty receiver, recording to `DIR/rec`, with `mqtt` as its `[mqtt]`.
 fn daemon(dir: &Path, mqtt: &str) -> (Daemon, Receiver) {
+    let (d, rx, _, _) = daemon_with(dir, "", mqtt, &[]);
+    (d, rx)
+}
+
+/// The daemon's stderr, kept as it comes.
+type Log = Arc<std::sync::Mutex<String>>;
+
+/// [`daemon`] with more `[live]` keys and environment; also returns the live URL.
+fn daemon_with(
+    dir: &Path,
+    live: &str,
+    mqtt: &str,
+    env: &[(&str, &str)],
+) -> (Daemon, Receiver, String, Log) {
     use serialport::SerialPort;
     let (master, slave) = common::pty_pair();
     let device = slave.name().unwrap();
@@ -99,19 +113,20 @@ fn daemon(dir: &Path, mqtt: &str) -> (Daemon, Receiver) {
         format!(
             "[gnss]\ndevice = \"{device}\"\nprotocol = \"vbox3i\"\n\
              [recorder]\ndir = \"rec\"\nflush_interval_s = 0.5\n\
-             [live]\nbind = \"127.0.0.1:0\"\n{mqtt}"
+             [live]\nbind = \"127.0.0.1:0\"\n{live}{mqtt}"
         ),
     )
     .unwrap();
     let mut child = bin()
         .args(["run", "--quiet", "--config"])
         .arg(&cfg)
+        .envs(env.iter().copied())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let _url = common::live_url(&mut child);
+    let (url, log) = common::live_url_keeping_log(&mut child);
     drop(slave);
-    (Daemon(child), Receiver::start(master))
+    (Daemon(child), Receiver::start(master), url, log)
 }
 
 fn status_is(m: &Message, vehicle: &str, state: &str) -> bool {
@@ -310,4 +325,104 @@ fn a_box_logged_in_as_one_vehicle_cannot_publish_as_another() {
         .filter(|m| m.topic == "/gnss/fix")
         .count();
     assert!(fixes > 20, "{fixes} fixes recorded; {err}");
+}
+
+/// The live view's token is a secret: with clients presenting it (a Bearer header, the URL's
+/// query) and a wrong one refused, it is in no recording, no stderr line (at debug level),
+/// no live status message and no MQTT message.
+#[test]
+fn the_live_token_is_in_no_recording_log_status_or_mqtt_message() {
+    use roadlog::runtime::ws_client::{self, ClientOptions, ClientToken, Event, Flow};
+    let t = tempfile::tempdir().unwrap();
+    let token = common::random_token();
+    std::fs::write(t.path().join("live.token"), format!("{token}\n")).unwrap();
+    let broker = Mosquitto::start(&t.path().join("broker"));
+    let sub = broker.subscribe("roadlog/v1/#");
+    let section = broker.password_section(t.path(), "rick-01", "rick-01", 5);
+    let (mut child, rx, url, log) = daemon_with(
+        t.path(),
+        "token_file = \"live.token\"\n",
+        &section,
+        &[("RUST_LOG", "debug")],
+    );
+    sub.wait_for(Duration::from_secs(20), |m| {
+        status_is(m, "rick-01", "online")
+    })
+    .unwrap_or_else(|| panic!("no online status: {}", broker.log()));
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .unwrap();
+    // Status messages over the live view, the token in a header, then in the query.
+    let mut statuses: Vec<Vec<u8>> = vec![];
+    for (u, header) in [
+        (url.clone(), Some(ClientToken(token.clone()))),
+        (format!("{url}/?token={token}"), None),
+    ] {
+        let opts = ClientOptions {
+            tls: None,
+            token: header,
+        };
+        let mut n = 0;
+        let ok = rt.block_on(ws_client::session_opts(
+            &u,
+            opts,
+            |t| t == "/roadlog/status",
+            |e| {
+                if let Event::Message(m) = e {
+                    statuses.push(m.data);
+                    n += 1;
+                }
+                if n >= 6 { Flow::Stop } else { Flow::Continue }
+            },
+        ));
+        assert_eq!(ok, Ok(true), "{}", ws_client::shown_url(&u));
+    }
+    let wrong = rt.block_on(ws_client::session(
+        &format!("{url}/?token=x{token}"),
+        |_| true,
+        |_| Flow::Stop,
+    ));
+    let e = wrong.unwrap_err();
+    assert!(
+        e.message.contains("token refused") && !e.message.contains(&token),
+        "{e}"
+    );
+    drop(rx);
+    stop(&mut child);
+    std::thread::sleep(Duration::from_millis(300)); // the last lines reach the log
+    let err = log.lock().unwrap().clone();
+    assert!(err.contains("live view: ws://127.0.0.1:"), "{err}");
+    assert!(err.contains("DEBUG"), "debug logging was on: {err}");
+    let mut files = 0;
+    for f in common::mcaps(&t.path().join("rec")) {
+        let bytes = std::fs::read(&f).unwrap();
+        files += 1;
+        assert!(
+            !bytes.windows(token.len()).any(|w| w == token.as_bytes()),
+            "{} holds the live token",
+            f.display()
+        );
+    }
+    assert!(files >= 1);
+    assert!(sub.messages().len() >= 3);
+    assert!(sub.messages().iter().all(|m| !m.payload.contains(&token)));
+    assert!(!err.contains(&token), "the token is in the daemon's log");
+    assert!(statuses.len() >= 12);
+    for s in &statuses {
+        assert!(!String::from_utf8_lossy(s).contains(&token));
+    }
+    // The live status shows who may watch, never the token itself.
+    let live = statuses
+        .iter()
+        .map(|s| common::payload_json("/roadlog/status", s))
+        .find(|v| v["component"] == "live")
+        .expect("a live status");
+    assert!(
+        live["detail"]
+            .as_str()
+            .unwrap()
+            .ends_with("who may watch: token"),
+        "{live}"
+    );
 }

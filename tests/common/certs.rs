@@ -84,3 +84,25 @@ pub fn test_ca(dir: &Path) {
         ],
     );
 }
+
+/// `NAME.key` and `NAME.pem`: a client certificate signed by the CA in `dir` that expired
+/// yesterday (made by Python's `cryptography`: openssl 3.0 takes no dates in the past).
+pub fn expired_client_cert(dir: &Path, name: &str) {
+    let out = Command::new("python3")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/py/make_cert.py"
+        ))
+        .arg(dir.join(format!("{name}.pem")))
+        .arg(dir.join(format!("{name}.key")))
+        .args(["-3", "-1", "rsa"])
+        .arg(dir.join("ca.pem"))
+        .arg(dir.join("ca.key"))
+        .output()
+        .expect("python3 with cryptography (pip install moto brings it)");
+    assert!(
+        out.status.success(),
+        "make_cert.py: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}

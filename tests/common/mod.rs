@@ -147,6 +147,13 @@ pub fn python_check(file: &Path, extra: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
+/// A fresh live-view token: 32 random bytes from the kernel as 64 hex digits.
+pub fn random_token() -> String {
+    let mut b = [0u8; 32];
+    std::io::Read::read_exact(&mut std::fs::File::open("/dev/urandom").unwrap(), &mut b).unwrap();
+    b.iter().map(|x| format!("{x:02x}")).collect()
+}
+
 /// A pseudo-terminal's device name, held open for the whole test binary: the GNSS device of
 /// configs that must pass the check that a serial device is a terminal.
 pub fn held_tty() -> &'static str {
@@ -309,9 +316,18 @@ pub const REPORT_FIGURES: [&str; 6] = [
 /// The URL a daemon or demo prints on its `live view: …` line (stderr piped, then drained
 /// on a thread), within 30 s.
 pub fn live_url(child: &mut std::process::Child) -> String {
+    live_url_keeping_log(child).0
+}
+
+/// [`live_url`], and every line the child writes to stderr, kept as it comes.
+pub fn live_url_keeping_log(
+    child: &mut std::process::Child,
+) -> (String, std::sync::Arc<std::sync::Mutex<String>>) {
     use std::io::BufRead;
     let stderr = child.stderr.take().unwrap();
     let (tx, rx) = std::sync::mpsc::channel();
+    let log = std::sync::Arc::new(std::sync::Mutex::new(String::new()));
+    let kept = log.clone();
     std::thread::spawn(move || {
         for line in std::io::BufReader::new(stderr)
             .lines()
@@ -321,8 +337,14 @@ pub fn live_url(child: &mut std::process::Child) -> String {
                 let url = rest.split_whitespace().next().unwrap_or("").to_string();
                 let _ = tx.send(url);
             }
+            if let Ok(mut l) = kept.lock() {
+                l.push_str(&line);
+                l.push('\n');
+            }
         }
     });
-    rx.recv_timeout(std::time::Duration::from_secs(30))
-        .expect("the daemon prints its live URL")
+    let url = rx
+        .recv_timeout(std::time::Duration::from_secs(30))
+        .expect("the daemon prints its live URL");
+    (url, log)
 }

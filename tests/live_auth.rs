@@ -181,7 +181,11 @@ fn a_guesser_waits_while_a_right_client_elsewhere_gets_in() {
     assert_eq!(again["status"], 429, "{again}");
     let live = py(&["status", &good, "127.0.0.3"]);
     let c = &live["counters"];
-    assert_eq!(c["auth_failures"].as_f64(), Some(count("401") as f64), "{live}");
+    assert_eq!(
+        c["auth_failures"].as_f64(),
+        Some(count("401") as f64),
+        "{live}"
+    );
     assert!(c["auth_throttled"].as_f64().unwrap() >= 900.0, "{live}");
 }
 

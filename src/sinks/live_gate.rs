@@ -14,6 +14,11 @@
 //! own `websocket-tls` is not used: behind it the gate would see only ciphertext, and it must
 //! read the upgrade request to keep its handshake deadline and to answer the legacy
 //! subprotocol, so TLS ends here and the SDK stays plain on 127.0.0.1.
+//!
+//! Who gets in is decided here too (`live_auth.rs`): with `[live] token_file` every
+//! request must carry the token (else `401`, counted), with `[live] client_ca` the TLS
+//! handshake wants a certificate from that CA, and an address that keeps failing waits
+//! (`429`) before it takes a slot.
 
 use super::live_auth::{self, Throttle};
 use crate::config::live_access::LiveToken;

@@ -3,5 +3,6 @@
 pub mod live;
 pub mod live_auth;
 pub mod live_gate;
+mod live_nodelay;
 pub mod log_order;
 pub mod mcap;

@@ -213,17 +213,6 @@ fn live_log_times_never_step_back_when_the_time_base_anchors_to_gnss() {
     );
 }
 
-/// Counts per topic of a finished recording.
-fn topic_counts(dir: &std::path::Path) -> std::collections::BTreeMap<String, u64> {
-    let mut c = std::collections::BTreeMap::new();
-    for f in common::mcaps(dir) {
-        for m in common::read_messages(&f) {
-            *c.entry(m.topic).or_insert(0) += 1;
-        }
-    }
-    c
-}
-
 #[test]
 fn a_stalled_client_costs_the_recording_nothing() {
     // 600 s of the session at 10× real time: a client that subscribes to everything and
@@ -262,8 +251,8 @@ fn a_stalled_client_costs_the_recording_nothing() {
     without_args.extend(["--speedup", "max"]);
     let (mut child, _) = demo_with_live(without.path(), &without_args);
     assert!(child.wait().unwrap().success());
-    let a = topic_counts(with.path());
-    let b = topic_counts(without.path());
+    let a = common::topic_counts(with.path());
+    let b = common::topic_counts(without.path());
     assert!(a["/gnss/fields"] >= 59_000, "{a:?}");
     assert_eq!(a, b, "the stalled client changed what was recorded");
     // The live server reported itself on the status channel, with the stalled client.

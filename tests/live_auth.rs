@@ -205,41 +205,21 @@ fn tls_daemon(dir: &Path, certs: &Path) -> (Killed, String) {
         ),
     )
     .unwrap();
+    let (d, url, _) = run_daemon(&cfg);
+    (d, url)
+}
+
+/// `roadlog run --config CFG`: the daemon, its live URL and its stderr as it comes.
+fn run_daemon(cfg: &Path) -> (Killed, String, common::Log) {
     let mut child = bin()
         .args(["run", "--quiet", "--config"])
-        .arg(&cfg)
+        .arg(cfg)
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let url = common::live_url(&mut child);
-    (Killed(child), url)
+    let (url, log) = common::live_url_keeping_log(&mut child);
+    (Killed(child), url, log)
 }
-
-/// A WebSocket upgrade over Python's `ssl`, trusting CA and presenting CERT/KEY when given:
-/// prints the response's status line, or the TLS error.
-const PY_UPGRADE: &str = r#"
-import socket, ssl, sys, base64, os
-port, ca = int(sys.argv[1]), sys.argv[2]
-ctx = ssl.create_default_context(cafile=ca)
-if len(sys.argv) > 4:
-    ctx.load_cert_chain(sys.argv[3], sys.argv[4])
-try:
-    with socket.create_connection(("127.0.0.1", port), timeout=10) as raw:
-        with ctx.wrap_socket(raw, server_hostname="127.0.0.1") as s:
-            key = base64.b64encode(os.urandom(16)).decode()
-            s.sendall((f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
-                       f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n"
-                       "Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n").encode())
-            head = b""
-            while b"\r\n" not in head:
-                chunk = s.recv(4096)
-                if not chunk:
-                    break
-                head += chunk
-            print(head.split(b"\r\n")[0].decode() or "closed")
-except (ssl.SSLError, OSError) as e:
-    print(f"refused: {e}")
-"#;
 
 #[test]
 fn only_certificates_from_the_client_ca_get_in() {
@@ -248,7 +228,8 @@ fn only_certificates_from_the_client_ca_get_in() {
     common::certs::test_ca(&certs);
     common::certs::signed_cert(&certs, "live", "127.0.0.1", Some("IP:127.0.0.1"));
     common::certs::signed_cert(&certs, "client", "laptop", None);
-    common::certs::expired_client_cert(&certs, "expired");
+    common::certs::dated_client_cert(&certs, "expired", -3, -1);
+    common::certs::dated_client_cert(&certs, "fresh", -1, 1);
     let other = t.path().join("other");
     common::certs::test_ca(&other);
     common::certs::signed_cert(&other, "client", "laptop", None);
@@ -258,7 +239,11 @@ fn only_certificates_from_the_client_ca_get_in() {
     let ca = certs.join("ca.pem");
     let upgrade = |pair: Option<(&Path, &str)>| {
         let mut c = Command::new("python3");
-        c.arg("-c").arg(PY_UPGRADE).arg(&port).arg(&ca);
+        c.arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/py/tls_upgrade.py"
+        ));
+        c.arg(&port).arg(&ca);
         if let Some((dir, name)) = pair {
             c.arg(dir.join(format!("{name}.pem")));
             c.arg(dir.join(format!("{name}.key")));
@@ -277,7 +262,8 @@ fn only_certificates_from_the_client_ca_get_in() {
         ("an expired one", Some((certs.as_path(), "expired"))),
     ] {
         let got = upgrade(pair);
-        assert!(!got.starts_with("HTTP/1.1 101"), "{what} got in: {got}");
+        eprintln!("{what}: {got}");
+        assert!(got.starts_with("refused"), "{what} got in: {got}");
     }
     // `roadlog watch --cert --key` gets in; without them it says why, once, exit 1.
     let cert = certs.join("client.pem");
@@ -394,14 +380,7 @@ fn a_reachable_address_without_a_token_or_certificates_is_refused_at_start() {
         format!("{base}[live]\nbind = \"0.0.0.0:0\"\nallow_anyone = true\n"),
     )
     .unwrap();
-    let mut child = bin()
-        .args(["run", "--quiet", "--config"])
-        .arg(&cfg)
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let (url, log) = common::live_url_keeping_log(&mut child);
-    let _d = Killed(child);
+    let (_d, url, log) = run_daemon(&cfg);
     let port = url.rsplit(':').next().unwrap();
     let live = py(&["status", &format!("ws://127.0.0.1:{port}"), "127.0.0.1"]);
     assert_eq!(live["counters"]["open_to_anyone"], 1.0, "{live}");
@@ -468,17 +447,6 @@ fn check_config_judges_the_token_without_showing_it() {
     );
 }
 
-/// Counts per topic of a finished recording.
-fn topic_counts(dir: &Path) -> std::collections::BTreeMap<String, u64> {
-    let mut c = std::collections::BTreeMap::new();
-    for f in common::mcaps(dir) {
-        for m in common::read_messages(&f) {
-            *c.entry(m.topic).or_insert(0) += 1;
-        }
-    }
-    c
-}
-
 #[test]
 fn refused_and_admitted_clients_leave_the_recording_as_it_was() {
     let args = [
@@ -515,8 +483,8 @@ fn refused_and_admitted_clients_leave_the_recording_as_it_was() {
         .unwrap();
     assert!(out.status.success(), "{}", common::output_text(&out));
     let (x, y) = (
-        topic_counts(&with.path().join("rec")),
-        topic_counts(&without.path().join("rec")),
+        common::topic_counts(&with.path().join("rec")),
+        common::topic_counts(&without.path().join("rec")),
     );
     assert!(x["/gnss/fields"] >= 11_000, "{x:?}");
     assert_eq!(x, y, "the live view's clients changed what was recorded");

@@ -115,8 +115,10 @@ fn wss_with_the_test_ca_is_served_and_plain_ws_is_refused() {
     // Python's ssl against the test CA, then the WebSocket upgrade over it.
     let port = url.rsplit(':').next().unwrap().trim_end_matches('/');
     let out = std::process::Command::new("python3")
-        .arg("-c")
-        .arg(PY_UPGRADE)
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/py/tls_upgrade.py"
+        ))
         .args([port, ca.to_str().unwrap()])
         .output()
         .unwrap();
@@ -132,23 +134,3 @@ fn wss_with_the_test_ca_is_served_and_plain_ws_is_refused() {
         "{text}"
     );
 }
-
-/// A WebSocket upgrade over Python's `ssl` (verifying the server against the given CA).
-const PY_UPGRADE: &str = r#"
-import socket, ssl, sys, base64, os
-port, ca = int(sys.argv[1]), sys.argv[2]
-ctx = ssl.create_default_context(cafile=ca)
-with socket.create_connection(("127.0.0.1", port), timeout=10) as raw:
-    with ctx.wrap_socket(raw, server_hostname="127.0.0.1") as s:
-        key = base64.b64encode(os.urandom(16)).decode()
-        s.sendall((f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\n"
-                   f"Connection: Upgrade\r\nSec-WebSocket-Key: {key}\r\n"
-                   "Sec-WebSocket-Version: 13\r\nSec-WebSocket-Protocol: foxglove.sdk.v1\r\n\r\n").encode())
-        head = b""
-        while b"\r\n\r\n" not in head:
-            chunk = s.recv(4096)
-            if not chunk:
-                break
-            head += chunk
-        print(head.split(b"\r\n\r\n")[0].decode())
-"#;

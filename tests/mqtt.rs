@@ -94,8 +94,7 @@ fn daemon(dir: &Path, mqtt: &str) -> (Daemon, Receiver) {
     (d, rx)
 }
 
-/// The daemon's stderr, kept as it comes.
-type Log = Arc<std::sync::Mutex<String>>;
+use common::Log;
 
 /// [`daemon`] with more `[live]` keys and environment; also returns the live URL.
 fn daemon_with(

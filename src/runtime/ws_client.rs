@@ -488,6 +488,7 @@ fn is_certificate_alert(e: &tokio_rustls::rustls::Error) -> bool {
                 | A::CertificateRevoked
                 | A::UnsupportedCertificate
                 | A::AccessDenied
+                | A::DecryptError
         )
     )
 }

@@ -85,9 +85,10 @@ pub fn test_ca(dir: &Path) {
     );
 }
 
-/// `NAME.key` and `NAME.pem`: a client certificate signed by the CA in `dir` that expired
-/// yesterday (made by Python's `cryptography`: openssl 3.0 takes no dates in the past).
-pub fn expired_client_cert(dir: &Path, name: &str) {
+/// `NAME.key` and `NAME.pem`: a client certificate signed by the CA in `dir`, valid from
+/// `from` to `to` days from now (made by Python's `cryptography`: openssl 3.0 takes no
+/// dates in the past).
+pub fn dated_client_cert(dir: &Path, name: &str, from: i32, to: i32) {
     let out = Command::new("python3")
         .arg(concat!(
             env!("CARGO_MANIFEST_DIR"),
@@ -95,7 +96,7 @@ pub fn expired_client_cert(dir: &Path, name: &str) {
         ))
         .arg(dir.join(format!("{name}.pem")))
         .arg(dir.join(format!("{name}.key")))
-        .args(["-3", "-1", "rsa"])
+        .args([from.to_string(), to.to_string(), "rsa".into()])
         .arg(dir.join("ca.pem"))
         .arg(dir.join("ca.key"))
         .output()

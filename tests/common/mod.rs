@@ -313,6 +313,20 @@ pub const REPORT_FIGURES: [&str; 6] = [
     "fig5-dyno-torque",
 ];
 
+/// A child's stderr, kept as it comes ([`live_url_keeping_log`]).
+pub type Log = std::sync::Arc<std::sync::Mutex<String>>;
+
+/// Counts per topic of the recordings in a folder.
+pub fn topic_counts(dir: &Path) -> std::collections::BTreeMap<String, u64> {
+    let mut c = std::collections::BTreeMap::new();
+    for f in mcaps(dir) {
+        for m in read_messages(&f) {
+            *c.entry(m.topic).or_insert(0) += 1;
+        }
+    }
+    c
+}
+
 /// The URL a daemon or demo prints on its `live view: …` line (stderr piped, then drained
 /// on a thread), within 30 s.
 pub fn live_url(child: &mut std::process::Child) -> String {
@@ -320,9 +334,7 @@ pub fn live_url(child: &mut std::process::Child) -> String {
 }
 
 /// [`live_url`], and every line the child writes to stderr, kept as it comes.
-pub fn live_url_keeping_log(
-    child: &mut std::process::Child,
-) -> (String, std::sync::Arc<std::sync::Mutex<String>>) {
+pub fn live_url_keeping_log(child: &mut std::process::Child) -> (String, Log) {
     use std::io::BufRead;
     let stderr = child.stderr.take().unwrap();
     let (tx, rx) = std::sync::mpsc::channel();

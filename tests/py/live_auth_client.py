@@ -15,23 +15,15 @@ Usage:
       The first /roadlog/status message of component "live", from LOCAL_ADDRESS.
 """
 import asyncio
-import base64
 import json
 import sys
 import time
 
 import websockets
-from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+from ws_client import message_class
 
 SUBPROTOCOLS = ["foxglove.sdk.v1"]
-
-
-def message_class(schema_name, schema_b64):
-    fds = descriptor_pb2.FileDescriptorSet.FromString(base64.b64decode(schema_b64))
-    pool = descriptor_pool.DescriptorPool()
-    for f in fds.file:
-        pool.Add(f)
-    return message_factory.GetMessageClass(pool.FindMessageTypeByName(schema_name))
 
 
 async def first_fix(ws):

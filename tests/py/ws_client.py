@@ -66,4 +66,5 @@ async def main(url):
     print(json.dumps({"fix": fix, "power": power, "lat": lat, "max_power_kw": max_power}))
 
 
-asyncio.run(asyncio.wait_for(main(sys.argv[1]), timeout=60))
+if __name__ == "__main__":
+    asyncio.run(asyncio.wait_for(main(sys.argv[1]), timeout=60))

@@ -224,8 +224,8 @@ fn a_pyubx2_encoded_25_hz_session_gives_the_vbox_sessions_coast_down_and_power()
     }
 }
 
-/// A u-blox session exports to `.vbo` (positions West-positive minutes, the distance the
-/// integrated one) and imports back to the same fixes within the format's resolution.
+/// A u-blox session exports to `.vbo` (positions West-positive minutes, only the columns the
+/// receiver sends) and imports back to the same fixes within the format's resolution.
 #[test]
 fn a_ublox_session_exports_to_vbo_and_back() {
     let tmp = tempfile::tempdir().unwrap();
@@ -257,8 +257,19 @@ fn a_ublox_session_exports_to_vbo_and_back() {
     }
     // Near 53.45 N 2.24 W (West is negative in roadlog, positive minutes in the file).
     assert!((a[0]["longitude_deg"].as_f64().unwrap() + 2.24).abs() < 0.01);
+    // A u-blox sends no accelerations and no distance: no such columns (zeros were
+    // written before, then an integrated distance the receiver never sent).
     let text = std::fs::read_to_string(&vbo).unwrap();
-    let last = text.lines().last().unwrap();
-    let distance: f64 = last.split_whitespace().last().unwrap().parse().unwrap();
-    assert!(distance > 0.0, "the integrated distance, not 0: {last}");
+    let names = text
+        .lines()
+        .skip_while(|l| *l != "[column names]")
+        .nth(1)
+        .unwrap();
+    assert!(
+        names.starts_with("sats time lat long velocity heading height"),
+        "{names}"
+    );
+    for invented in ["Longacc", "Latacc", "distance"] {
+        assert!(!names.contains(invented), "{names}");
+    }
 }

@@ -3,7 +3,6 @@
 //! can-utils' `canplayer` replays, or the drive cycle as a 1 Hz speed–time CSV (ours, or
 //! FASTSim's).
 
-use crate::core::decode::vbo;
 use crate::core::event::Payload;
 use crate::sources::candump;
 use crate::sources::replay::Replay;
@@ -69,20 +68,22 @@ pub fn run(mut a: ExportArgs) -> anyhow::Result<u8> {
         eprintln!("roadlog: warning: {n}");
     }
     let mut replay = Replay::open(&a.files)?;
-    let mut fixes = vec![];
+    let mut vbo = crate::offline::vbo_export::VboCollector::default();
     let mut lines = String::new();
     let (mut frames, mut unexpressible) = (0u64, 0u64);
     let mut first = None;
+    let want_vbo = matches!(a.format, ExportFormat::Vbo);
     for r in replay.by_ref() {
         match r
             .envelope()
             .map(|e| (e.log_time_ns, e.source_time_ns, e.payload))
         {
-            Some((t, _, Payload::Gnss(f))) => {
+            Some((t, _, Payload::Gnss(f))) if want_vbo => {
                 first.get_or_insert(t);
-                fixes.push(*f);
+                vbo.fix(*f);
             }
-            Some((t, src, Payload::CanFrame(f))) => {
+            Some((_, _, Payload::CanSignals(s))) if want_vbo => vbo.signals(&s),
+            Some((t, src, Payload::CanFrame(f))) if !want_vbo => {
                 match candump::format_line(src.unwrap_or(t), &f) {
                     Some(l) => {
                         lines.push_str(&l);
@@ -118,14 +119,19 @@ pub fn run(mut a: ExportArgs) -> anyhow::Result<u8> {
         }
         ExportFormat::CycleCsv | ExportFormat::FastsimCsv => unreachable!("handled above"),
         ExportFormat::Vbo => {
-            if fixes.is_empty() {
+            let n = vbo.fixes.len();
+            if n == 0 {
                 bail!("no GNSS fixes (/gnss/fields) in the input");
             }
-            let text = vbo::write(&fixes, first.unwrap_or(0));
+            let meta = crate::storage::read::read_metadata(&a.files[0]).unwrap_or_default();
+            let (text, warnings) = vbo.write(first.unwrap_or(0), &meta);
+            for w in warnings {
+                eprintln!("roadlog: warning: {}: {w}", a.files[0].display());
+            }
             std::fs::write(&a.out, text)
                 .with_context(|| format!("{}: cannot write", a.out.display()))?;
+            println!("wrote {n} fixes to {}", a.out.display());
         }
     }
-    println!("wrote {} fixes to {}", fixes.len(), a.out.display());
     Ok(code)
 }

@@ -67,7 +67,13 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         dbc_ids.get_or_insert_with(Vec::new).extend(v.message_ids());
     }
     let signals = Signals::install().context("cannot install signal handlers")?;
-    let recorder = start_recorder(&cfg, &a.config)?;
+    let vbox_dbc = cfg
+        .can
+        .as_ref()
+        .filter(|c| c.vbox)
+        .and_then(|_| DbcDecoder::from_text(crate::core::decode::vbox_can::VBOX_CAN_DBC).ok());
+    let units = crate::storage::metadata::can_units_entry(dbc.iter().chain(vbox_dbc.iter()));
+    let recorder = start_recorder(&cfg, &a.config, units)?;
     let info = session_info(
         "run",
         recorder.as_ref().map(|r| r.session()),
@@ -161,7 +167,11 @@ fn mapped_dbc(
 }
 
 /// The recorder `[recorder]` asks for (none without the section).
-fn start_recorder(cfg: &Config, config: &Path) -> anyhow::Result<Option<Recorder>> {
+fn start_recorder(
+    cfg: &Config,
+    config: &Path,
+    can_units: Option<(String, String)>,
+) -> anyhow::Result<Option<Recorder>> {
     let Some(r) = &cfg.recorder else {
         tracing::warn!("no [recorder] section: nothing will be recorded");
         return Ok(None);
@@ -174,13 +184,14 @@ fn start_recorder(cfg: &Config, config: &Path) -> anyhow::Result<Option<Recorder
     rc.max_file_duration_ns = r.max_file_minutes.map(|m| (m * 60e9) as u64);
     rc.uploading = cfg.upload.is_some();
     let text = crate::config::read_config_text(config).unwrap_or_default();
-    let meta = session_metadata(
+    let mut meta = session_metadata(
         &text,
         &cfg.analysis_setup(),
         true,
         "run",
         crate::os::new_recording_id(),
     );
+    meta.extend(can_units);
     Ok(Some(Recorder::start(rc, meta)?.0))
 }
 

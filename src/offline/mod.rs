@@ -11,4 +11,5 @@ pub mod replay_check;
 pub mod session;
 pub mod tables;
 pub mod trace;
+pub mod vbo_export;
 pub mod write;

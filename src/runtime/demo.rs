@@ -131,7 +131,8 @@ pub fn run(s: &DemoSession) -> anyhow::Result<DemoOutcome> {
         start.wall_ns = t.saturating_mul(1_000_000_000);
     }
     let id = demo_recording_id(s, &demo_cfg, start.wall_ns);
-    let meta = session_metadata(&demo_cfg, &setup, s.analyses, "demo", id);
+    let mut meta = session_metadata(&demo_cfg, &setup, s.analyses, "demo", id);
+    meta.extend(crate::storage::metadata::can_units_entry([&dbc]));
     let (recorder, _) = Recorder::start(recorder_config(s), meta)?;
     let pipeline = Pipeline::new(
         start,

@@ -32,6 +32,24 @@ pub const ANALYSIS_SETUP: &str = "analysis_setup";
 pub const LIVE_ANALYSES: &str = "live_analyses";
 /// How `log_time` was made.
 pub const TIME_BASE: &str = "time_base";
+/// The units of the DBC's signals as JSON (`{"Message.Signal": "unit"}`), for exports.
+pub const CAN_SIGNAL_UNITS: &str = "can_signal_units";
+/// An imported `.vbo` file's extra channels as JSON (`[{column, title, unit}]`, in its
+/// column order), so an export writes them back as they were.
+pub const VBO_CHANNELS: &str = "vbo_channels";
+
+/// The [`CAN_SIGNAL_UNITS`] entry of the DBCs a session decodes with.
+pub fn can_units_entry<'a>(
+    dbcs: impl IntoIterator<Item = &'a crate::core::decode::dbc::DbcDecoder>,
+) -> Option<(String, String)> {
+    let units: BTreeMap<String, String> = dbcs.into_iter().flat_map(|d| d.signal_units()).collect();
+    (!units.is_empty()).then(|| {
+        (
+            CAN_SIGNAL_UNITS.to_string(),
+            serde_json::to_string(&units).unwrap_or_default(),
+        )
+    })
+}
 
 /// Vehicle parameters as metadata entries.
 pub fn vehicle_metadata(v: &Vehicle) -> BTreeMap<String, String> {

@@ -16,7 +16,7 @@ use crate::core::event::{Envelope, GnssFix, Notice, Payload};
 use crate::core::time::{resolve_following, resolve_time_of_day};
 use crate::sinks::mcap::{Recorder, RecorderConfig};
 use crate::sources::candump;
-use anyhow::{Context, bail};
+use anyhow::bail;
 use input::{BLOCK_BYTES, Input};
 pub use input::{Format, SNIFF_BYTES, detect};
 use std::path::{Path, PathBuf};
@@ -357,6 +357,27 @@ impl<'a> FileStream<'a> {
     }
 }
 
+/// The [`VBO_CHANNELS`](crate::storage::metadata::VBO_CHANNELS) entry: the extra channels of
+/// the `.vbo` inputs, in the first one's order (another's new channels after).
+fn vbo_channels_entry(streams: &[FileStream]) -> Option<(String, String)> {
+    let mut all: Vec<vbo::VboChannel> = vec![];
+    for s in streams {
+        if let Decoder::Vbo(p) = &s.decoder {
+            for c in vbo::extra_channels(&p.file) {
+                if !all.iter().any(|a| a.column == c.column) {
+                    all.push(c);
+                }
+            }
+        }
+    }
+    (!all.is_empty()).then(|| {
+        (
+            crate::storage::metadata::VBO_CHANNELS.to_string(),
+            serde_json::to_string(&all).unwrap_or_default(),
+        )
+    })
+}
+
 /// Write `envs` into the one MCAP file `out` (the recorder's format and channels), with
 /// `mode` and `sources` in its metadata.
 pub fn run(a: ImportArgs) -> anyhow::Result<u8> {
@@ -369,12 +390,12 @@ pub fn run(a: ImportArgs) -> anyhow::Result<u8> {
     if a.out.exists() {
         bail!("{}: already exists; choose another --out", a.out.display());
     }
+    // Read as `run` reads the config's DBC: a regular file, size-limited.
     let dbc = match &a.dbc {
-        Some(p) => {
-            let bytes = std::fs::read(p)
-                .with_context(|| format!("{}: cannot read the DBC", p.display()))?;
-            Some(DbcDecoder::from_bytes(&bytes).with_context(|| format!("{}", p.display()))?)
-        }
+        Some(p) => Some(
+            crate::config::named_files::dbc(p)
+                .map_err(|e| anyhow::anyhow!("--dbc: {}", e.trim_start_matches("[can] dbc ")))?,
+        ),
         None => None,
     };
     let mut streams = vec![];
@@ -389,12 +410,16 @@ pub fn run(a: ImportArgs) -> anyhow::Result<u8> {
     };
     let mut rc = RecorderConfig::new(out_dir);
     rc.single_file = Some(a.out.clone());
-    let meta = crate::offline::write::import_metadata("import", &a.files)?;
-    let (mut rec, _) = Recorder::start(rc, meta)?;
+    // Each input's first envelope before the file starts: a `.vbo` input's header has been
+    // read by then, and its channels go into the metadata.
     let mut heads: Vec<Option<Envelope>> = vec![];
     for s in &mut streams {
         heads.push(s.next()?);
     }
+    let mut meta = crate::offline::write::import_metadata("import", &a.files)?;
+    meta.extend(crate::storage::metadata::can_units_entry(dbc.iter()));
+    meta.extend(vbo_channels_entry(&streams));
+    let (mut rec, _) = Recorder::start(rc, meta)?;
     let mut written = 0u64;
     let mut ended = vec![false; streams.len()];
     loop {

@@ -220,6 +220,24 @@ impl DbcDecoder {
             .any(|d| &*d.name == m && d.signals.iter().any(|s| &*s.name == sig))
     }
 
+    /// `(Message.Signal, unit)` of every signal with a unit, in name order (recorded so a
+    /// `.vbo` export can name its CAN channels' units).
+    pub fn signal_units(&self) -> Vec<(String, String)> {
+        let mut v: Vec<(String, String)> = self
+            .messages
+            .values()
+            .flat_map(|m| {
+                m.signals
+                    .iter()
+                    .filter(|s| !s.unit.trim().is_empty())
+                    .map(|s| (format!("{}.{}", m.name, s.name), s.unit.clone()))
+            })
+            .collect();
+        v.sort();
+        v.dedup();
+        v
+    }
+
     /// (id, extended) of every message, for kernel receive filters.
     pub fn message_ids(&self) -> Vec<(u32, bool)> {
         let mut v: Vec<_> = self.messages.keys().copied().collect();

@@ -9,5 +9,6 @@ pub mod ubx;
 pub mod ubx_messages;
 pub mod ubx_setup;
 pub mod vbo;
+mod vbo_write;
 pub mod vbox3i;
 pub mod vbox_can;

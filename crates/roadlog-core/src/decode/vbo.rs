@@ -7,16 +7,22 @@
 //! without seconds, and may be local time; files are Latin-1 or UTF-8 with CRLF and trailing
 //! spaces; column names may repeat (a repeat gets `_2`, `_3`...) and come in any order; the
 //! velocity unit comes from the `[header]` line `velocity kmh` / `velocity mph`. Every other
-//! numeric column is kept in `GnssFix::extra` under its column name.
+//! numeric column is kept in `GnssFix::extra` under its column name, and its title and unit
+//! are told by [`extra_channels`]. Writing is `vbo_write.rs`.
+
+pub use super::vbo_write::{VboColumn, VboWrite, hold_at, log_rate_hz, sci, write, write_file};
 
 use crate::event::GnssFix;
-use crate::time::civil_from_days;
 use crate::time::{resolve_following, resolve_time_of_day};
 
 /// A parsed file.
 #[derive(Debug, Default, Clone)]
 pub struct VboFile {
     pub columns: Vec<String>,
+    /// The `[header]` lines (channel titles, one per column in real files).
+    pub header: Vec<String>,
+    /// The `[channel units]` lines (one per non-standard channel).
+    pub units: Vec<String>,
     /// Creation stamp from the first line, as UTC-ish ns (may really be local time).
     pub created_ns: Option<u64>,
     pub fixes: Vec<GnssFix>,
@@ -127,7 +133,12 @@ impl VboParser {
             return None;
         }
         match self.section.as_str() {
+            "channel units" => {
+                self.file.units.push(t.to_string());
+                None
+            }
             "header" => {
+                self.file.header.push(t.to_string());
                 let h = t.to_ascii_lowercase();
                 if h.starts_with("velocity") {
                     if h.contains("mph") {
@@ -181,6 +192,99 @@ impl VboParser {
     }
 }
 
+/// A channel of a `.vbo` file that no [`GnssFix`] field holds (kept in `GnssFix::extra`):
+/// its column name, its `[header]` title and its `[channel units]` unit (`(null)` when the
+/// file has none for it).
+#[derive(Debug, Clone, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct VboChannel {
+    pub column: String,
+    pub title: String,
+    pub unit: String,
+}
+
+/// The unit Racelogic writes for a channel without one.
+pub const NO_UNIT: &str = "(null)";
+
+/// The `[header]` titles of the standard channels, which have no line in `[channel units]`
+/// (lower case). A real HD2 file has 33 titles and 22 units: the 8 GNSS channels and
+/// `solution type`, `avifileindex`, `avisynctime` have none, `sampleperiod` has `s`.
+const STANDARD_TITLES: [&str; 9] = [
+    "satellites",
+    "time",
+    "latitude",
+    "longitude",
+    "heading",
+    "height",
+    "solution type",
+    "avifileindex",
+    "avisynctime",
+];
+/// Standard titles that name their unit after them (`velocity kmh`, `vertical velocity
+/// m/s`, roadlog's `Long accel g`, `Lat accel g`, `distance m`).
+const STANDARD_TITLE_PREFIXES: [&str; 5] = [
+    "velocity ",
+    "vertical velocity",
+    "long accel",
+    "lat accel",
+    "distance ",
+];
+
+/// Whether a `[header]` title is a standard channel's (no unit line).
+pub fn is_standard_title(title: &str) -> bool {
+    let t = title.trim().to_ascii_lowercase();
+    STANDARD_TITLES.contains(&t.as_str())
+        || STANDARD_TITLE_PREFIXES.iter().any(|p| t.starts_with(p))
+}
+
+/// Whether a column is read into a [`GnssFix`] field (not `extra`).
+pub fn is_mapped_column(name: &str) -> bool {
+    matches!(
+        name,
+        "time" | "sats" | "lat" | "long" | "velocity" | "heading" | "height" | "vert-vel"
+    ) || [
+        COL_HACC,
+        COL_VACC,
+        COL_SACC,
+        COL_HEADACC,
+        COL_PDOP,
+        COL_FIX_TYPE,
+    ]
+    .contains(&name)
+        || [COL_LONG_ACC, COL_LAT_ACC, COL_DISTANCE]
+            .iter()
+            .any(|c| name.eq_ignore_ascii_case(c))
+}
+
+/// The file's channels that go into `GnssFix::extra`, in column order, with the titles and
+/// units the file gives them (a title is the header line at the column's position when
+/// there is one per column; the units go to the non-standard titles in order when their
+/// counts agree, else every unit is `(null)`).
+pub fn extra_channels(file: &VboFile) -> Vec<VboChannel> {
+    let titles: Vec<String> = if file.header.len() == file.columns.len() {
+        file.header.clone()
+    } else {
+        file.columns.clone()
+    };
+    let non_standard = titles.iter().filter(|t| !is_standard_title(t)).count();
+    let mut units = (non_standard == file.units.len()).then(|| file.units.iter());
+    let mut out = vec![];
+    for (column, title) in file.columns.iter().zip(&titles) {
+        let unit = if is_standard_title(title) {
+            None
+        } else {
+            units.as_mut().and_then(|u| u.next()).cloned()
+        };
+        if !is_mapped_column(column) {
+            out.push(VboChannel {
+                column: column.clone(),
+                title: title.clone(),
+                unit: unit.unwrap_or_else(|| NO_UNIT.to_string()),
+            });
+        }
+    }
+    out
+}
+
 fn parse_row(columns: &[String], line: &str, vel_factor: f64) -> Option<GnssFix> {
     let fields: Vec<&str> = line.split_whitespace().collect();
     if columns.is_empty() || fields.len() != columns.len() {
@@ -210,6 +314,12 @@ fn parse_row(columns: &[String], line: &str, vel_factor: f64) -> Option<GnssFix>
             }
             n if n.eq_ignore_ascii_case(COL_LAT_ACC) => f.lateral_accel_g = Some(v.parse().ok()?),
             n if n.eq_ignore_ascii_case(COL_DISTANCE) => f.distance_m = Some(v.parse().ok()?),
+            COL_HACC => f.horizontal_accuracy_m = Some(v.parse().ok()?),
+            COL_VACC => f.vertical_accuracy_m = Some(v.parse().ok()?),
+            COL_SACC => f.speed_accuracy_mps = Some(v.parse().ok()?),
+            COL_HEADACC => f.heading_accuracy_deg = Some(v.parse().ok()?),
+            COL_PDOP => f.pdop = Some(v.parse().ok()?),
+            COL_FIX_TYPE => f.fix_type = Some(v.parse().ok()?),
             "lat" => f.latitude_deg = Some(v.parse::<f64>().ok()? / 60.0),
             "long" => f.longitude_deg = Some(-v.parse::<f64>().ok()? / 60.0),
             "velocity" => f.speed_mps = Some(v.parse::<f64>().ok()? * vel_factor),
@@ -230,69 +340,21 @@ fn parse_row(columns: &[String], line: &str, vel_factor: f64) -> Option<GnssFix>
 }
 
 /// The `sats` column's satellite count (low 6 bits) and flags.
-const SATS_COUNT: u32 = 0x3f;
-const SATS_BRAKE: u32 = 64;
-const SATS_DGPS: u32 = 128;
-/// Column names of the VBOX 3i's accelerations (g) and our distance (m, the receiver's).
-const COL_LONG_ACC: &str = "Longacc";
-const COL_LAT_ACC: &str = "Latacc";
-const COL_DISTANCE: &str = "distance";
-
-/// `HHMMSS.SSS`: milliseconds, as the VBOX 3i writes at 100 Hz.
-fn fmt_time(tod: f64) -> String {
-    let ms = (tod * 1000.0).round() as u64;
-    let (h, m, s, c) = (
-        ms / 3_600_000,
-        (ms / 60_000) % 60,
-        (ms / 1000) % 60,
-        ms % 1000,
-    );
-    format!("{h:02}{m:02}{s:02}.{c:03}")
-}
-
-/// The `sats` column of a fix: the count with the brake-trigger and DGPS flags.
-fn sats_value(f: &GnssFix) -> u32 {
-    let flag = |b: Option<bool>, bit: u32| if b == Some(true) { bit } else { 0 };
-    f.satellites.unwrap_or(0).min(SATS_COUNT)
-        | flag(f.brake_trigger, SATS_BRAKE)
-        | flag(f.dgps, SATS_DGPS)
-}
-
-/// Write fixes as a `.vbo` file (VBOX Tools conventions: CRLF, total minutes, West positive).
-pub fn write(fixes: &[GnssFix], created_utc_ns: u64) -> String {
-    let secs = created_utc_ns / 1_000_000_000;
-    let days = (secs / 86_400) as i64;
-    let (y, mo, d) = civil_from_days(days);
-    let tod = secs % 86_400;
-    let mut s = format!(
-        "File created on {d:02}/{mo:02}/{y:04} @ {:02}:{:02}:{:02}\r\n\r\n",
-        tod / 3600,
-        (tod / 60) % 60,
-        tod % 60
-    );
-    s.push_str("[header]\r\nsatellites\r\ntime\r\nlatitude\r\nlongitude\r\nvelocity kmh\r\nheading\r\nheight\r\nvertical velocity m/s\r\nLong accel g\r\nLat accel g\r\ndistance m\r\n\r\n");
-    s.push_str("[comments]\r\nWritten by roadlog\r\n\r\n");
-    s.push_str(&format!(
-        "[column names]\r\nsats time lat long velocity heading height vert-vel {COL_LONG_ACC} {COL_LAT_ACC} {COL_DISTANCE}\r\n\r\n[data]\r\n"
-    ));
-    for f in fixes {
-        s.push_str(&format!(
-            "{:03} {} {:+014.8} {:+014.8} {:07.3} {:07.3} {:+09.3} {:+09.3} {:+08.4} {:+08.4} {:+011.3}\r\n",
-            sats_value(f),
-            fmt_time(f.time_of_day_s.unwrap_or(0.0)),
-            f.latitude_deg.unwrap_or(0.0) * 60.0,
-            -f.longitude_deg.unwrap_or(0.0) * 60.0,
-            f.speed_mps.unwrap_or(0.0) * 3.6,
-            f.heading_deg.unwrap_or(0.0),
-            f.height_m.unwrap_or(0.0),
-            f.vertical_velocity_mps.unwrap_or(0.0),
-            f.longitudinal_accel_g.unwrap_or(0.0),
-            f.lateral_accel_g.unwrap_or(0.0),
-            f.distance_m.or(f.cumulative_distance_m).unwrap_or(0.0),
-        ));
-    }
-    s
-}
+pub(crate) const SATS_COUNT: u32 = 0x3f;
+pub(crate) const SATS_BRAKE: u32 = 64;
+pub(crate) const SATS_DGPS: u32 = 128;
+/// Column names of the VBOX 3i's accelerations (g) and its distance (m).
+pub(crate) const COL_LONG_ACC: &str = "Longacc";
+pub(crate) const COL_LAT_ACC: &str = "Latacc";
+pub(crate) const COL_DISTANCE: &str = "distance";
+/// Columns roadlog writes for a u-blox's NAV-PVT accuracies (m, m, m/s, deg), pDOP and fix
+/// type, read back into their fields.
+pub(crate) const COL_HACC: &str = "HAcc";
+pub(crate) const COL_VACC: &str = "VAcc";
+pub(crate) const COL_SACC: &str = "SAcc";
+pub(crate) const COL_HEADACC: &str = "HeadAcc";
+pub(crate) const COL_PDOP: &str = "PDOP";
+pub(crate) const COL_FIX_TYPE: &str = "FixType";
 
 #[cfg(test)]
 mod tests {
@@ -362,28 +424,5 @@ mod tests {
             f.utc_ns.unwrap() / 1_000_000_000 % 86_400,
             9 * 3600 + 3 * 60 + 58
         );
-    }
-
-    #[test]
-    fn write_then_parse_round_trips() {
-        let fix = GnssFix {
-            satellites: Some(9),
-            time_of_day_s: Some(45_296.12),
-            latitude_deg: Some(12.9716),
-            longitude_deg: Some(77.5946),
-            speed_mps: Some(12.345),
-            heading_deg: Some(271.5),
-            height_m: Some(920.4),
-            vertical_velocity_mps: Some(-0.12),
-            ..Default::default()
-        };
-        let text = write(std::slice::from_ref(&fix), 1_765_000_000_000_000_000);
-        let v = parse(text.as_bytes());
-        assert_eq!(v.fixes.len(), 1);
-        let g = &v.fixes[0];
-        assert!((g.latitude_deg.unwrap() - 12.9716).abs() < 1e-9);
-        assert!((g.longitude_deg.unwrap() - 77.5946).abs() < 1e-9);
-        assert!((g.speed_mps.unwrap() - 12.345).abs() < 0.001 / 3.6 + 1e-9);
-        assert_eq!(g.time_of_day_s, Some(45_296.12));
     }
 }

@@ -408,3 +408,147 @@ fn classes_from_the_config_and_bad_input() {
     assert!(!o.status.success());
     assert!(String::from_utf8_lossy(&o.stderr).contains("time_s,speed_kmh"));
 }
+
+/// The steepest rise and fall (m/s²) of a `time_s,speed_kmh` CSV, its last speed (km/h), and
+/// the steepest fall of its last 10 s.
+fn steps(csv: &str) -> (f64, f64, f64, f64) {
+    let v: Vec<f64> = csv
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split(',').nth(1)?.parse::<f64>().ok())
+        .map(|k| k / 3.6)
+        .collect();
+    let (up, down) = roadlog::core::analysis::cycle_schedule::steepest(&v);
+    let tail = &v[v.len().saturating_sub(10)..];
+    let (_, tail_down) = roadlog::core::analysis::cycle_schedule::steepest(tail);
+    (
+        up,
+        down,
+        v.last().copied().unwrap_or(f64::NAN) * 3.6,
+        tail_down,
+    )
+}
+
+/// A recording stopped on the move (as by SIGINT): its last micro-trip is ended on a ramp
+/// within the braking envelope, not forced to rest in one second (−3.94 m/s² before), in
+/// `export --format cycle-csv`, in `cycle build` from the files and from the lake; no step of
+/// a schedule exceeds the `[cycle]` limits; the statistics are those of the written CSV.
+#[test]
+fn a_recording_cut_on_the_move_ends_within_the_braking_envelope() {
+    let dir = tempfile::tempdir().unwrap();
+    let rec = dir.path().join("rec");
+    roadlog_ok([
+        "demo",
+        "--speedup",
+        "max",
+        "--parts",
+        "drive",
+        "--duration",
+        "320s",
+        "--no-live",
+        "--quiet",
+        "--start-unix-s",
+        "1765800000",
+        "--out",
+        rec.to_str().unwrap(),
+    ]);
+    let files = mcaps(&rec);
+    let last_speed = files
+        .iter()
+        .flat_map(|f| common::read_messages(f))
+        .filter_map(|m| match m.payload() {
+            Some(roadlog::core::event::Payload::Gnss(g)) => g.speed_mps,
+            _ => None,
+        })
+        .last()
+        .unwrap();
+    assert!(
+        last_speed > 1.8,
+        "the recording ends on the move: {last_speed} m/s"
+    );
+    let csv = dir.path().join("c.csv");
+    roadlog_ok([
+        "export",
+        rec.to_str().unwrap(),
+        "--format",
+        "cycle-csv",
+        "--out",
+        csv.to_str().unwrap(),
+    ]);
+    let (up, down, last, tail) = steps(&std::fs::read_to_string(&csv).unwrap());
+    assert!(up <= 3.0 && down <= 3.0, "+{up} -{down}");
+    assert_eq!(last, 0.0);
+    let ramp = roadlog::core::analysis::cycle_schedule::TRUNCATED_RAMP_MPS2;
+    assert!(tail <= ramp + 0.01, "the cut trip ends at {tail} m/s²");
+    // `cycle build` from the recording, with the default limits and stricter ones.
+    let cfg = dir.path().join("c.toml");
+    std::fs::write(
+        &cfg,
+        "[cycle]\ncandidates = 50\nmax_accel_mps2 = 1.2\nmax_decel_mps2 = 1.0\n",
+    )
+    .unwrap();
+    let lake = dir.path().join("lake");
+    roadlog_ok([
+        "index",
+        rec.to_str().unwrap(),
+        "--out",
+        lake.to_str().unwrap(),
+    ]);
+    for (input, extra, limit_up, limit_down) in [
+        (&rec, vec![], 3.0, 3.0),
+        (&rec, vec!["--config", cfg.to_str().unwrap()], 1.2, 1.0),
+        (&lake, vec![], 3.0, 3.0),
+    ] {
+        let out = dir
+            .path()
+            .join(format!("cyc{limit_down}{}", input.ends_with("lake")));
+        let mut args = vec![
+            "cycle",
+            "build",
+            input.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ];
+        args.extend(["--duration", "5m", "--candidates", "50"]);
+        args.extend(extra.iter().copied());
+        roadlog_ok(args);
+        let text = std::fs::read_to_string(out.join("cycle.csv")).unwrap();
+        let (up, down, last, _) = steps(&text);
+        assert!(
+            up <= limit_up && down <= limit_down,
+            "{input:?}: +{up} -{down}"
+        );
+        assert_eq!(last, 0.0);
+        let j: Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("cycle.json")).unwrap())
+                .unwrap();
+        assert!(
+            (f(&j["max_decel_mps2"]) - down).abs() < 1e-9,
+            "{}",
+            j["max_decel_mps2"]
+        );
+        assert!(j["ramped_microtrips"].as_u64().unwrap() >= 1, "{input:?}");
+        // The statistics are the written CSV's.
+        let o = roadlog_ok([
+            "cycle",
+            "stats",
+            out.join("cycle.csv").to_str().unwrap(),
+            "--json",
+        ]);
+        let s: Value = serde_json::from_slice(&o.stdout).unwrap();
+        for k in [
+            "duration_s",
+            "distance_km",
+            "mean_speed_kmh",
+            "rpa_mps2",
+            "pke_mps2",
+        ] {
+            assert!(
+                (f(&s[k]) - f(&j["cycle"][k])).abs() < 1e-9,
+                "{k}: {} vs {}",
+                s[k],
+                j["cycle"][k]
+            );
+        }
+    }
+}

@@ -125,11 +125,15 @@ fn lake_input(files: &[PathBuf]) -> Option<String> {
 }
 
 /// The micro-trips a lake offers, and from how many recordings.
-fn lake_trips(a: &BuildArgs, lake: &str) -> anyhow::Result<(Vec<Trip>, usize, Vec<String>)> {
+fn lake_trips(
+    a: &BuildArgs,
+    lake: &str,
+    cfg: &CycleConfig,
+) -> anyhow::Result<(Vec<Trip>, usize, Vec<String>)> {
     let place = crate::lake::store::open(&crate::lake::store::lake_root(lake), &a.s3, false)?;
     let f = a.lake.filter()?;
     let rt = crate::lake::read::runtime()?;
-    rt.block_on(crate::lake::trips::lake_trips(&place, &f))
+    rt.block_on(crate::lake::trips::lake_trips(&place, &f, &cfg.limits()))
 }
 
 fn build(mut a: BuildArgs) -> anyhow::Result<u8> {
@@ -158,7 +162,7 @@ fn build(mut a: BuildArgs) -> anyhow::Result<u8> {
         .with_context(|| format!("{}: cannot create the output folder", a.out.display()))?;
     let (trips, lossy, sessions_read) = match &lake {
         Some(l) => {
-            let (t, n, skipped) = lake_trips(&a, l)?;
+            let (t, n, skipped) = lake_trips(&a, l, &cfg)?;
             for s in &skipped {
                 eprintln!("roadlog: warning: {s}");
             }
@@ -171,15 +175,19 @@ fn build(mut a: BuildArgs) -> anyhow::Result<u8> {
             }
             let groups: Vec<Vec<PathBuf>> =
                 grouped.recordings.into_iter().map(|r| r.files).collect();
-            let (t, lossy) = offered_trips(&a, &groups)?;
+            let (t, lossy) = offered_trips(&a, &groups, &cfg)?;
             (t, lossy, groups.len())
         }
     };
     let trips = in_one_order(trips);
-    let Some(b) = cycle_build::build(&trips, &cfg, a.duration, a.seed) else {
+    let Some(mut b) = cycle_build::build(&trips, &cfg, a.duration, a.seed) else {
         bail!("no drive-cycle micro-trip in the input (a GNSS speed with stops is needed)");
     };
-    write_cycle(&a, &trips, &b)?;
+    // The statistics of what is written (the CSV's 0.01 km/h), not of the search's trace.
+    let written = write_cycle(&a, &trips, &b)?;
+    b.cycle = cycle_build::Sums::of(&written).stats();
+    let ramped = b.chosen.iter().filter(|&&i| trips[i].ramped).count();
+    let (up, down) = crate::core::analysis::cycle_schedule::steepest(&written);
     let chosen = chosen_rows(&trips, &b, &cfg);
     let offered = offered_rows(&trips, &b, &cfg)?;
     write_tables(&a.out, &chosen, &offered, &b, &cfg)?;
@@ -198,6 +206,10 @@ fn build(mut a: BuildArgs) -> anyhow::Result<u8> {
         "class_share_data_set": b.class_share_data,
         "cycle": b.cycle,
         "data_set": b.data,
+        "max_accel_mps2": up,
+        "max_decel_mps2": down,
+        "limits_mps2": cfg.limits(),
+        "ramped_microtrips": ramped,
         "microtrips": chosen,
         "offered": offered,
     });
@@ -220,6 +232,19 @@ fn build(mut a: BuildArgs) -> anyhow::Result<u8> {
     );
     print_side_by_side(&b, &cfg);
     println!(
+        "steepest step: +{up:.2} / -{down:.2} m/s² (limits +{:.1} / -{:.1}){}",
+        cfg.max_accel_mps2,
+        cfg.max_decel_mps2,
+        if ramped > 0 {
+            format!(
+                "; {ramped} micro-trip(s) cut by the start or end of their recording begun or ended on a {:.1} m/s² ramp",
+                crate::core::analysis::cycle_schedule::TRUNCATED_RAMP_MPS2
+            )
+        } else {
+            String::new()
+        }
+    );
+    println!(
         "wrote {}: cycle.csv, cycle.mcap, microtrips.csv, all-microtrips.csv, stats.csv, classes.csv, cycle.json",
         a.out.display()
     );
@@ -228,7 +253,11 @@ fn build(mut a: BuildArgs) -> anyhow::Result<u8> {
 
 /// Every session analysed (with a progress bar): the drive-cycle micro-trips it offers to
 /// the search, and whether something could not be read.
-fn offered_trips(a: &BuildArgs, groups: &[Vec<PathBuf>]) -> anyhow::Result<(Vec<Trip>, bool)> {
+fn offered_trips(
+    a: &BuildArgs,
+    groups: &[Vec<PathBuf>],
+    cfg: &CycleConfig,
+) -> anyhow::Result<(Vec<Trip>, bool)> {
     let pb = crate::offline::progress::progress_bar(&a.files);
     let mut done = 0u64;
     let mut lossy = false;
@@ -250,7 +279,7 @@ fn offered_trips(a: &BuildArgs, groups: &[Vec<PathBuf>]) -> anyhow::Result<(Vec<
             "the micro-trips of what could be read are used",
         );
         lossy |= !an.unfinished.is_empty();
-        trips.extend(trips_of(&an));
+        trips.extend(trips_of(&an, &cfg.limits()));
     }
     pb.finish_and_clear();
     Ok((trips, lossy))
@@ -269,7 +298,8 @@ fn in_one_order(mut trips: Vec<Trip>) -> Vec<Trip> {
 }
 
 /// cycle.csv, and cycle.mcap driving the CSV's (rounded) speeds as `import cycle.csv` would.
-fn write_cycle(a: &BuildArgs, trips: &[Trip], b: &Built) -> anyhow::Result<()> {
+/// Write `cycle.csv` and `cycle.mcap`; the speeds written (m/s, as the CSV reads back).
+fn write_cycle(a: &BuildArgs, trips: &[Trip], b: &Built) -> anyhow::Result<Vec<f64>> {
     let speeds = cycle_build::assemble(trips, &b.chosen);
     let mut csv = String::from("time_s,speed_kmh\n");
     for (i, v) in speeds.iter().enumerate() {
@@ -278,10 +308,11 @@ fn write_cycle(a: &BuildArgs, trips: &[Trip], b: &Built) -> anyhow::Result<()> {
     write(&a.out.join("cycle.csv"), &csv)?;
     // The MCAP drives the CSV's (rounded) speeds, as `import cycle.csv` would.
     let rows = cycle_csv::parse(&csv).map(|r| r.0).unwrap_or_default();
+    let written = cycle_csv::speeds_1hz(&rows);
     let start_ns = trips[b.chosen[0]]
         .start_utc_s
         .map_or(946_684_800_000_000_000, |s| (s.max(0.0) * 1e9) as u64);
-    let envs: Vec<Envelope> = cycle_csv::fixes(&cycle_csv::speeds_1hz(&rows), start_ns)
+    let envs: Vec<Envelope> = cycle_csv::fixes(&written, start_ns)
         .into_iter()
         .map(|f| {
             let t = f.utc_ns.unwrap_or(start_ns);
@@ -294,7 +325,7 @@ fn write_cycle(a: &BuildArgs, trips: &[Trip], b: &Built) -> anyhow::Result<()> {
             .with_context(|| format!("{}: cannot replace", mcap_path.display()))?;
     }
     crate::offline::write::write_mcap(&mcap_path, &envs, "cycle build", &a.files)?;
-    Ok(())
+    Ok(written)
 }
 
 /// The chosen micro-trips in cycle order (Table 1's columns).

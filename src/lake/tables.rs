@@ -115,6 +115,7 @@ fn trip_speeds(a: &Analysis, t: &crate::core::analysis::cycle::MicroTrip) -> Vec
         a.trip_seconds(t.index, t.start_s, t.duration_s)
             .iter()
             .map(|&(_, v)| v),
+        &crate::offline::trace::ScheduleLimits::default(),
     )
 }
 

@@ -6,7 +6,7 @@
 use super::read::{Filter, Part, for_each_part};
 use super::store::Place;
 use crate::core::analysis::cycle_build::Trip;
-use crate::offline::trace::schedule;
+use crate::offline::trace::{ScheduleLimits, schedule_trip};
 use std::collections::{BTreeMap, HashSet};
 
 type TripKey = (String, String, i64);
@@ -16,6 +16,7 @@ type TripKey = (String, String, i64);
 pub async fn lake_trips(
     lake: &Place,
     f: &Filter,
+    limits: &ScheduleLimits,
 ) -> anyhow::Result<(Vec<Trip>, usize, Vec<String>)> {
     // One table at a time, each part folded in as it arrives: what is held is the trips'
     // speeds, not the tables' rows.
@@ -67,13 +68,15 @@ pub async fn lake_trips(
                     .get(&(p.vehicle.clone(), rec.clone()))
                     .cloned()
                     .unwrap_or_else(|| rec.clone());
+                let s = schedule_trip(v.iter().map(|&(_, s)| s), limits);
                 trips.insert(
                     (p.vehicle.clone(), p.date.clone(), rec, idx),
                     Trip {
                         source,
                         start_s: start[i].unwrap_or(0.0),
                         start_utc_s: start_utc[i].map(|n| n as f64 / 1e9),
-                        speeds: schedule(v.iter().map(|&(_, s)| s)),
+                        ramped: s.ramped_start || s.ramped_end,
+                        speeds: s.speeds,
                     },
                 );
             }

@@ -17,21 +17,7 @@ pub struct CycleSecond {
     pub microtrip: usize,
 }
 
-/// A micro-trip's 1 Hz speeds as a dyno schedule drives them: below the idle threshold
-/// (`IDLE_KMH`) the vehicle stands, so exactly 0; and a trip whose last whole second still
-/// moves ends with one second at rest (the stop it ends in falls just after it), so that a
-/// cycle of micro-trips stops between them and at its end.
-pub fn schedule(speeds: impl IntoIterator<Item = f64>) -> Vec<f64> {
-    let idle = crate::core::analysis::cycle::IDLE_KMH / 3.6;
-    let mut v: Vec<f64> = speeds
-        .into_iter()
-        .map(|x| if x < idle { 0.0 } else { x })
-        .collect();
-    if v.last().is_some_and(|&x| x > 0.0) {
-        v.push(0.0);
-    }
-    v
-}
+pub use crate::core::analysis::cycle_schedule::{ScheduleLimits, schedule, schedule_trip};
 
 /// The drive cycle's micro-trips (coast-down runs left out) second by second, re-timed from
 /// 0, as a dyno schedule drives them ([`schedule`]).
@@ -43,7 +29,7 @@ pub fn cycle_seconds(r: &Analysis) -> Option<Vec<CycleSecond>> {
         let Some(&(last_s, _)) = secs.last() else {
             continue;
         };
-        let speeds = schedule(secs.iter().map(|&(_, v)| v));
+        let speeds = schedule(secs.iter().map(|&(_, v)| v), &ScheduleLimits::default());
         for (k, v) in speeds.into_iter().enumerate() {
             out.push(CycleSecond {
                 time_s: out.len(),
@@ -89,8 +75,9 @@ pub fn fastsim_csv(files: &[PathBuf]) -> anyhow::Result<(String, usize, bool)> {
     Ok((out, secs.len(), lossy))
 }
 
-/// The drive-cycle micro-trips of one analysed session, with their 1 Hz speed.
-pub fn trips_of(a: &Analysis) -> Vec<Trip> {
+/// The drive-cycle micro-trips of one analysed session, with their 1 Hz speed as a schedule
+/// within `limits`.
+pub fn trips_of(a: &Analysis, limits: &ScheduleLimits) -> Vec<Trip> {
     let Some(dc) = &a.report.drive_cycle else {
         return vec![];
     };
@@ -102,16 +89,18 @@ pub fn trips_of(a: &Analysis) -> Vec<Trip> {
                 .trip_file(m.index, m.start_s)
                 .and_then(|s| s.path.file_name())
                 .map_or_else(|| "?".into(), |n| n.to_string_lossy().into_owned());
-            let speeds = schedule(
+            let s = schedule_trip(
                 a.trip_seconds(m.index, m.start_s, m.duration_s)
                     .iter()
                     .map(|&(_, v)| v),
+                limits,
             );
             Trip {
                 source,
                 start_s: m.start_s,
                 start_utc_s: a.origin_s.map(|o| o + m.start_s),
-                speeds,
+                ramped: s.ramped_start || s.ramped_end,
+                speeds: s.speeds,
             }
         })
         .filter(|t| !t.speeds.is_empty())

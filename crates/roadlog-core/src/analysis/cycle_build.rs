@@ -248,6 +248,10 @@ pub struct CycleConfig {
     pub weights: Weights,
     pub candidates: usize,
     pub improvements: usize,
+    /// No step of the written schedule rises faster than this (m/s²).
+    pub max_accel_mps2: f64,
+    /// No step of the written schedule falls faster than this (m/s²).
+    pub max_decel_mps2: f64,
 }
 
 impl Default for CycleConfig {
@@ -266,6 +270,8 @@ impl Default for CycleConfig {
             weights: Weights::default(),
             candidates: 20_000,
             improvements: 20_000,
+            max_accel_mps2: super::cycle_schedule::DEFAULT_LIMIT_MPS2,
+            max_decel_mps2: super::cycle_schedule::DEFAULT_LIMIT_MPS2,
         }
     }
 }
@@ -306,7 +312,26 @@ impl CycleConfig {
         if self.candidates == 0 {
             p.push(("candidates", "use at least 1".into()));
         }
+        for (key, x) in [
+            ("max_accel_mps2", self.max_accel_mps2),
+            ("max_decel_mps2", self.max_decel_mps2),
+        ] {
+            if !(0.1..=10.0).contains(&x) {
+                p.push((
+                    key,
+                    format!("{x} is out of range; use 0.1 to 10 m/s² (default 3.0)"),
+                ));
+            }
+        }
         p
+    }
+
+    /// The schedule limits of the written cycle.
+    pub fn limits(&self) -> super::cycle_schedule::ScheduleLimits {
+        super::cycle_schedule::ScheduleLimits {
+            max_accel_mps2: self.max_accel_mps2,
+            max_decel_mps2: self.max_decel_mps2,
+        }
     }
 }
 
@@ -319,6 +344,9 @@ pub struct Trip {
     pub start_utc_s: Option<f64>,
     /// Smoothed speed at 1 Hz (m/s), idle at the start, a stop at the end.
     pub speeds: Vec<f64>,
+    /// Cut by the start or end of its recording: begun or ended on a ramp
+    /// (`cycle_schedule`).
+    pub ramped: bool,
 }
 
 /// The chosen cycle and how it compares with the data set.
@@ -537,6 +565,7 @@ mod tests {
                 _ => (11.0, 100 + 3 * i),
             };
             t.push(Trip {
+                ramped: false,
                 source: format!("f{}", i / 20),
                 start_s: i as f64 * 100.0,
                 start_utc_s: None,

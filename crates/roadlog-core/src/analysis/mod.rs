@@ -13,6 +13,7 @@ pub mod battery;
 pub mod coastdown;
 pub mod cycle;
 pub mod cycle_build;
+pub mod cycle_schedule;
 pub mod dyno;
 pub mod fit;
 pub mod mapped;

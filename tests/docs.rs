@@ -160,7 +160,14 @@ fn every_channel_is_documented() {
 
 /// The subcommands `roadlog --help` lists.
 fn subcommands() -> Vec<String> {
-    let out = common::roadlog_ok(["--help"]);
+    commands_of(&[])
+}
+
+/// The subcommands `roadlog PATH... --help` lists.
+fn commands_of(path: &[&str]) -> Vec<String> {
+    let mut args = path.to_vec();
+    args.push("--help");
+    let out = common::roadlog_ok(args);
     let text = String::from_utf8_lossy(&out.stdout).into_owned();
     text.split("Commands:")
         .nth(1)
@@ -173,6 +180,101 @@ fn subcommands() -> Vec<String> {
         .filter(|c| *c != "help")
         .map(str::to_string)
         .collect()
+}
+
+/// Every command and subcommand (`cycle build`, `fleet summary`, …), as argument lists.
+fn every_command() -> Vec<Vec<String>> {
+    let mut out = vec![];
+    for c in subcommands() {
+        let subs = commands_of(&[&c]);
+        out.push(vec![c.clone()]);
+        out.extend(subs.into_iter().map(|s| vec![c.clone(), s]));
+    }
+    out
+}
+
+/// The long options a help text lists.
+fn long_options(help: &str) -> Vec<String> {
+    let mut v: Vec<String> = help
+        .lines()
+        .filter_map(|l| {
+            let t = l.trim_start();
+            let t = t
+                .strip_prefix("-")
+                .filter(|r| r.chars().nth(1) == Some(','))
+                .map_or(t, |r| r[2..].trim_start());
+            let name = t.strip_prefix("--")?;
+            let name: String = name
+                .chars()
+                .take_while(|c| c.is_ascii_alphanumeric() || *c == '-')
+                .collect();
+            (!name.is_empty() && name != "help").then(|| format!("--{name}"))
+        })
+        .collect();
+    v.sort();
+    v.dedup();
+    v
+}
+
+/// Every `--help` of every command and subcommand is for users: it points to its section of
+/// docs/commands.md (`cycle build`, `cycle stats` and `fleet summary` did not), has no note
+/// for developers (`--s3-config` ended with "(Its own id: a command may also take
+/// `--config`, and two arguments must not share one.)", its value was `<s3_config>`), and
+/// every option it lists is named in that section (`demo` left out five).
+#[test]
+fn every_help_is_for_users_and_every_option_is_documented() {
+    let page = doc("docs/commands.md");
+    let section = |c: &str| -> String {
+        let head = format!("## {c}");
+        page.lines()
+            .skip_while(|l| *l != head)
+            .skip(1)
+            .take_while(|l| !l.starts_with("## "))
+            .collect::<Vec<_>>()
+            .join("\n")
+    };
+    let not_for_users = [
+        "Its own id",
+        "must not share",
+        "TODO",
+        "FIXME",
+        "XXX",
+        "unwrap",
+        "clap",
+        "#[",
+        "struct ",
+        "fn ",
+        "<s3_config>",
+        "_config>",
+        "id = \"",
+    ];
+    let cmds = every_command();
+    assert!(cmds.len() >= 18, "{cmds:?}");
+    for c in &cmds {
+        let mut args: Vec<&str> = c.iter().map(String::as_str).collect();
+        args.push("--help");
+        let help = String::from_utf8_lossy(&common::roadlog_ok(&args).stdout).into_owned();
+        let name = c.join(" ");
+        let pointer = format!("Reference: docs/commands.md#{}", c[0]);
+        assert!(
+            help.contains(&pointer),
+            "`roadlog {name} --help` lacks {pointer}"
+        );
+        for bad in not_for_users {
+            assert!(
+                !help.contains(bad),
+                "`roadlog {name} --help` has {bad:?}:\n{help}"
+            );
+        }
+        let text = section(&c[0]);
+        for o in long_options(&help) {
+            assert!(
+                text.contains(&o),
+                "docs/commands.md#{} does not name `{name} {o}`",
+                c[0]
+            );
+        }
+    }
 }
 
 #[test]

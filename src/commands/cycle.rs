@@ -32,10 +32,16 @@ pub enum CycleCmd {
     /// Build a representative cycle from recordings' micro-trips: DIR/cycle.csv (1 Hz),
     /// DIR/cycle.mcap, DIR/microtrips.csv (the chosen ones), DIR/all-microtrips.csv (every
     /// one, with statistics and class), DIR/stats.csv, DIR/classes.csv, DIR/cycle.json.
+    #[command(after_help = REFERENCE)]
     Build(Box<BuildArgs>),
     /// The statistics of a cycle: a `time_s,speed_kmh` CSV or a recording (its drive cycle).
+    #[command(after_help = REFERENCE)]
     Stats(StatsArgs),
 }
+
+/// Where `cycle build` and `cycle stats` are told about.
+const REFERENCE: &str =
+    "Reference: docs/commands.md#cycle (in the source tree and on the project page)";
 
 #[derive(Debug, clap::Args)]
 pub struct BuildArgs {

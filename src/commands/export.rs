@@ -9,11 +9,16 @@ use crate::sources::replay::Replay;
 use anyhow::{Context, bail};
 use std::path::PathBuf;
 
+/// The suffix candump logs are known by (python-can's `LogReader`, can-utils' examples).
+const CANDUMP_SUFFIX: &str = "log";
+
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 pub enum ExportFormat {
     /// Racelogic .vbo (GNSS fixes).
     Vbo,
-    /// candump -L log (CAN frames), replayable by can-utils' canplayer.
+    /// candump -L log (CAN frames), replayable by can-utils' canplayer and read by
+    /// python-can's `LogReader`, which knows the format by the `.log` suffix: an `--out`
+    /// without one gets `.log`.
     Candump,
     /// The drive cycle as a 1 Hz speed–time CSV for a dyno schedule: the smoothed speed of
     /// the drive-cycle micro-trips (coast-down runs left out), time counted from 0.
@@ -31,7 +36,7 @@ pub struct ExportArgs {
     /// What to write.
     #[arg(long, value_enum)]
     pub format: ExportFormat,
-    /// The file to write.
+    /// The file to write (`--format candump`: `.log` is added when it has no suffix).
     #[arg(long)]
     pub out: PathBuf,
 }
@@ -106,6 +111,16 @@ pub fn run(mut a: ExportArgs) -> anyhow::Result<u8> {
         ExportFormat::Candump => {
             if frames == 0 {
                 bail!("no CAN frames (/can/raw) in the input");
+            }
+            match a.out.extension().and_then(|e| e.to_str()) {
+                None => {
+                    a.out.set_extension(CANDUMP_SUFFIX);
+                }
+                Some(CANDUMP_SUFFIX) => {}
+                Some(other) => eprintln!(
+                    "roadlog: warning: {}: python-can's LogReader reads a candump log only by the .{CANDUMP_SUFFIX} suffix (not .{other}); rename it for python-can",
+                    a.out.display()
+                ),
             }
             std::fs::write(&a.out, lines)
                 .with_context(|| format!("{}: cannot write", a.out.display()))?;

@@ -15,6 +15,9 @@ pub struct FleetArgs {
 pub enum FleetCmd {
     /// Days, km, hours, micro-trips, class shares, RMS power, Crr/Cd per vehicle; fleet
     /// percentiles of daily distance and energy.
+    #[command(
+        after_help = "Reference: docs/commands.md#fleet (in the source tree and on the project page)"
+    )]
     Summary(SummaryArgs),
 }
 

@@ -25,9 +25,9 @@ pub struct S3Args {
     /// The server's region (default: the `--s3-config` file's, else `us-east-1`).
     #[arg(long)]
     pub region: Option<String>,
-    /// A roadlog config file whose `[upload]` section names the server. (Its own id: a
-    /// command may also take `--config`, and two arguments must not share one.)
-    #[arg(long = "s3-config", id = "s3_config")]
+    /// A roadlog config file whose `[upload]` section names the server.
+    // Its own id: a command may also take `--config`, and two arguments must not share one.
+    #[arg(long = "s3-config", id = "s3_config", value_name = "FILE")]
     pub config: Option<PathBuf>,
 }
 

@@ -101,7 +101,9 @@ enum Command {
 
 fn init_logging(quiet: bool) {
     let tty = std::io::stderr().is_terminal();
-    let default = if quiet { "warn" } else { "info" };
+    // The Foxglove SDK's own info lines ("Started server on 127.0.0.1:33707", its internal
+    // port behind the live gate; "Shutting down") are not for users: warnings only.
+    let default = if quiet { "warn" } else { "info,foxglove=warn" };
     let filter = tracing_subscriber::EnvFilter::try_from_default_env()
         .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
     let b = tracing_subscriber::fmt()

@@ -523,3 +523,38 @@ fn the_pipeline_wakes_seldom_while_nobody_watches() {
         "{unwatched:.1} wake-ups a second with nobody watching"
     );
 }
+
+/// A live port already in use gives one warning of ours, and the Foxglove SDK's internal
+/// lines ("Started server on 127.0.0.1:45833", "Shutting down": the port behind the gate) are
+/// not shown, whether the port is free or not.
+#[test]
+fn a_busy_live_port_is_one_warning_and_the_sdks_own_lines_are_not_shown() {
+    let busy = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = busy.local_addr().unwrap().to_string();
+    let dir = tempfile::tempdir().unwrap();
+    for live in [addr.as_str(), "127.0.0.1:0"] {
+        let o = Command::new(env!("CARGO_BIN_EXE_roadlog"))
+            .args([
+                "demo",
+                "--speedup",
+                "max",
+                "--duration",
+                "2s",
+                "--live",
+                live,
+                "--out",
+            ])
+            .arg(dir.path().join(live.replace(':', "_")))
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{err}");
+        assert!(
+            !err.contains("Started server") && !err.contains("Shutting down"),
+            "{err}"
+        );
+        let warned = err.contains("no live view") && err.contains("is the port in use");
+        assert_eq!(warned, live == addr, "{live}: {err}");
+    }
+    drop(busy);
+}

@@ -80,10 +80,17 @@ fn every_file_lands_once_byte_identical_and_a_rerun_adds_nothing() {
     assert_eq!(out.matches(": uploaded").count(), 3, "{out}");
     assert_bucket_holds(&s, &want);
 
-    // Again: the markers say done, nothing is sent.
+    // Again: the markers say done, nothing is sent; each file says so (it said only
+    // "nothing to upload").
     let o = upload(&cfg, &[&rec]);
     assert!(o.status.success(), "{}", text(&o));
-    assert!(text(&o).contains("nothing to upload"), "{}", text(&o));
+    assert_eq!(
+        text(&o).matches(": already uploaded").count(),
+        3,
+        "{}",
+        text(&o)
+    );
+    assert!(text(&o).contains("nothing new to upload"), "{}", text(&o));
     // Without the markers (a new SD card with the old files, a laptop backfill): HEAD finds
     // each object with the same size and SHA-256, and no second copy is made.
     std::fs::remove_dir_all(rec.join(".upload")).unwrap();

@@ -139,7 +139,15 @@ fn lake_trips(
     let place = crate::lake::store::open(&crate::lake::store::lake_root(lake), &a.s3, false)?;
     let f = a.lake.filter()?;
     let rt = crate::lake::read::runtime()?;
-    rt.block_on(crate::lake::trips::lake_trips(&place, &f, &cfg.limits()))
+    rt.block_on(async {
+        let got = crate::lake::trips::lake_trips(&place, &f, &cfg.limits()).await?;
+        let filtered = !f.vehicles.is_empty() || f.from.is_some() || f.to.is_some();
+        if got.0.is_empty() && filtered {
+            let why = crate::lake::read::nothing_found(&place, "microtrips", &f).await;
+            bail!("{lake}: {why}");
+        }
+        Ok(got)
+    })
 }
 
 fn build(mut a: BuildArgs) -> anyhow::Result<u8> {

@@ -43,13 +43,25 @@ pub fn fleet_summary(lake: &str, s3: &S3Args, f: &Filter) -> anyhow::Result<Flee
     // A part that fails its check is left out and named (`skipped_parts`).
     let (totals, skipped) = rt.block_on(async {
         let mut t = Totals::default();
-        let mut skipped = for_each_part(&place, "recordings", f, |p| t.recordings(&p)).await?.0;
-        anyhow::ensure!(
-            t.recordings_known() > 0,
-            "{lake}: no derived/recordings tables (run `roadlog index RECORDINGS --out {lake}` first){}",
-            if skipped.is_empty() { String::new() } else { format!("; skipped: {}", skipped.join("; ")) }
+        let mut skipped = for_each_part(&place, "recordings", f, |p| t.recordings(&p))
+            .await?
+            .0;
+        if t.recordings_known() == 0 {
+            let why = crate::lake::read::nothing_found(&place, "recordings", f).await;
+            anyhow::bail!(
+                "{lake}: {why}{}",
+                if skipped.is_empty() {
+                    String::new()
+                } else {
+                    format!("; skipped: {}", skipped.join("; "))
+                }
+            );
+        }
+        skipped.extend(
+            for_each_part(&place, "microtrips", f, |p| t.microtrips(&p))
+                .await?
+                .0,
         );
-        skipped.extend(for_each_part(&place, "microtrips", f, |p| t.microtrips(&p)).await?.0);
         skipped.extend(for_each_part(&place, "power", f, |p| t.power(&p)).await?.0);
         skipped.extend(
             for_each_part(&place, "coastdown_sets", f, |p| t.coastdown_sets(&p))

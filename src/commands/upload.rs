@@ -25,9 +25,11 @@ pub fn run(a: UploadArgs) -> anyhow::Result<u8> {
     };
     let mut files = vec![];
     let mut dirs = vec![];
+    let mut done = vec![];
     for i in &a.inputs {
         if i.is_dir() {
             files.extend(crate::upload::pending(i));
+            done.extend(crate::upload::uploaded(i));
             dirs.push(i.clone());
         } else if i.is_file() {
             files.push(i.clone());
@@ -77,8 +79,20 @@ pub fn run(a: UploadArgs) -> anyhow::Result<u8> {
             }
         }
     }
+    // What an earlier run uploaded (its marker in `.upload/`), one line each, as fleet.md
+    // describes; only then "nothing new".
+    for f in &done {
+        say(&format!(
+            "{}: already uploaded (its marker is in .upload/)",
+            f.display()
+        ));
+    }
     if files.is_empty() {
-        say("nothing to upload");
+        say(if done.is_empty() {
+            "nothing to upload: no closed .mcap file in the input"
+        } else {
+            "nothing new to upload"
+        });
     }
     Ok(if failed > 0 { super::EXIT_LOSSY } else { 0 })
 }

@@ -180,6 +180,48 @@ fn check_part(
     Ok((!many).then_some(kept))
 }
 
+/// Why a filtered read of `table` found nothing, for the user: the lake has no such parts
+/// at all (run `index` first), or it has some but none the filter keeps (then which
+/// vehicles and days it holds).
+pub async fn nothing_found(lake: &Place, table: &str, f: &Filter) -> String {
+    let all = part_keys(lake, table, &Filter::default())
+        .await
+        .map(|k| k.0)
+        .unwrap_or_default();
+    if all.is_empty() {
+        return format!(
+            "no derived/{table} tables (run `roadlog index RECORDINGS --out {}` first)",
+            lake.shown
+        );
+    }
+    let mut vehicles: Vec<&str> = all.iter().map(|k| k.0.as_str()).collect();
+    vehicles.sort_unstable();
+    vehicles.dedup();
+    let (first, last) = (
+        all.iter().map(|k| k.1.as_str()).min().unwrap_or(""),
+        all.iter().map(|k| k.1.as_str()).max().unwrap_or(""),
+    );
+    let mut asked = vec![];
+    if !f.vehicles.is_empty() {
+        asked.push(format!("--vehicles {}", f.vehicles.join(",")));
+    }
+    if let Some(d) = &f.from {
+        asked.push(format!("--from {d}"));
+    }
+    if let Some(d) = &f.to {
+        asked.push(format!("--to {d}"));
+    }
+    format!(
+        "nothing matches {}: the lake holds vehicle(s) {} from {first} to {last}",
+        if asked.is_empty() {
+            "the filter".to_string()
+        } else {
+            asked.join(" ")
+        },
+        vehicles.join(", ")
+    )
+}
+
 /// The keys of `table`'s parts the filter keeps, with their partition and recording,
 /// sorted; keys that are not a part's are skipped and named.
 async fn part_keys(

@@ -229,6 +229,7 @@ impl LiveSink {
         let public: std::net::SocketAddr = bind.parse().map_err(|_| {
             anyhow::anyhow!("live bind `{bind}` is not HOST:PORT (e.g. 127.0.0.1:8765)")
         })?;
+        let listener = super::live_gate::Gate::bind(public)?;
         let ctx = foxglove::Context::new();
         // The SDK listens on loopback only; the gate (live_gate.rs) is the public door.
         // A session id per start: Foxglove clients (and `watch`) clear what they show when
@@ -254,7 +255,7 @@ impl LiveSink {
             client_certs: s.client_certs,
         };
         let gate = match super::live_gate::Gate::start(
-            public,
+            listener,
             inner,
             s.max_clients,
             super::live_gate::HANDSHAKE_TIMEOUT,

@@ -80,18 +80,24 @@ pub struct Gate {
 }
 
 impl Gate {
-    /// Listen on `public` and pass admitted connections to `inner`.
+    /// The public listener on `public` (bound before the SDK starts, so a port in use is
+    /// one warning and nothing else).
+    pub fn bind(public: SocketAddr) -> anyhow::Result<std::net::TcpListener> {
+        let l = std::net::TcpListener::bind(public)
+            .map_err(|e| anyhow::anyhow!("live server on {public}: {e}; is the port in use?"))?;
+        l.set_nonblocking(true)?;
+        Ok(l)
+    }
+
+    /// Serve `std_listener` ([`Gate::bind`]) and pass admitted connections to `inner`.
     pub fn start(
-        public: SocketAddr,
+        std_listener: std::net::TcpListener,
         inner: SocketAddr,
         max_clients: usize,
         handshake_timeout: Duration,
         tls: Option<TlsAcceptor>,
         access: GateAccess,
     ) -> anyhow::Result<Self> {
-        let std_listener = std::net::TcpListener::bind(public)
-            .map_err(|e| anyhow::anyhow!("live server on {public}: {e}; is the port in use?"))?;
-        std_listener.set_nonblocking(true)?;
         let addr = std_listener.local_addr()?;
         let counters = Arc::new(GateCounters::default());
         let shared = Arc::new(Shared {

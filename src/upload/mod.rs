@@ -74,6 +74,16 @@ pub fn target(u: &UploadSection) -> anyhow::Result<Target> {
 /// The closed recordings in `dir` not yet uploaded and verified, oldest first (by name:
 /// session then split). Open `.active` files, `damaged/` and `.upload/` are not looked at.
 pub fn pending(dir: &Path) -> Vec<PathBuf> {
+    closed_files(dir, false)
+}
+
+/// The closed recordings in `dir` already uploaded (their `.upload/NAME.done` marker
+/// matches), sorted.
+pub fn uploaded(dir: &Path) -> Vec<PathBuf> {
+    closed_files(dir, true)
+}
+
+fn closed_files(dir: &Path, uploaded: bool) -> Vec<PathBuf> {
     let Ok(rd) = std::fs::read_dir(dir) else {
         return vec![];
     };
@@ -83,7 +93,7 @@ pub fn pending(dir: &Path) -> Vec<PathBuf> {
         .filter(|p| {
             p.is_file()
                 && p.extension().is_some_and(|x| x == "mcap")
-                && !crate::storage::upload_ledger::is_uploaded(p)
+                && crate::storage::upload_ledger::is_uploaded(p) == uploaded
         })
         .collect();
     v.sort();

@@ -180,6 +180,11 @@ fn wrong_credentials_and_a_missing_bucket_keep_the_file_and_exit_3() {
     let o = upload(&cfg, &[&small]);
     assert_eq!(o.status.code(), Some(3), "{}", text(&o));
     assert!(text(&o).contains("not uploaded"), "{}", text(&o));
+    // One line that says what to check, the server's answer once (it was repeated three
+    // times, and credentials_file was not named).
+    let said = text(&o);
+    assert_eq!(said.matches("403 Forbidden").count(), 1, "{said}");
+    assert!(said.contains("credentials_file"), "{said}");
     assert!(
         !text(&o).contains("wrong\n"),
         "the secret was printed: {}",

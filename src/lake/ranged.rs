@@ -40,7 +40,10 @@ impl RangedObject {
         let b = self
             .rt
             .block_on(async move { store.get_range(&key, start..end).await })
-            .map_err(|e| std::io::Error::other(format!("{}: {e}", self.key)))?;
+            .map_err(|e| {
+                let why = super::store::store_error(&format!("GET {}", self.key), &e);
+                std::io::Error::other(format!("{why:#}"))
+            })?;
         self.requests += 1;
         self.fetched += b.len() as u64;
         // Keep the newer of the two: the block just used moves to slot 0.
@@ -115,7 +118,7 @@ pub fn register(s3: &S3Args) -> anyhow::Result<()> {
         let (store, k) = (place.store.clone(), key.clone());
         let meta = rt
             .block_on(async move { store.head(&k).await })
-            .map_err(|e| anyhow::anyhow!("{url}: {e}"))?;
+            .map_err(|e| super::store::store_error(&format!("{url}: HEAD"), &e))?;
         let obj = RangedObject {
             rt: rt.clone(),
             store: place.store,

@@ -105,7 +105,10 @@ pub async fn for_each_part(
                 let got = async { store.get(&loc).await?.bytes().await }.await;
                 let bytes = match got {
                     Ok(b) => b,
-                    Err(e) => return (loc, Err(format!("cannot read it: {e}"))),
+                    Err(e) => {
+                        let why = super::store::store_error("cannot read it", &e);
+                        return (loc, Err(format!("{why:#}")));
+                    }
                 };
                 let b = bytes.clone();
                 let checked =
@@ -237,7 +240,9 @@ async fn part_keys(
     let mut skipped = Skipped::default();
     let mut list = lake.store.list(Some(&dir));
     while let Some(m) = list.next().await {
-        let m = m.map_err(|e| anyhow::anyhow!("{}: cannot list {dir}: {e}", lake.shown))?;
+        let m = m.map_err(|e| {
+            super::store::store_error(&format!("{}: cannot list {dir}", lake.shown), &e)
+        })?;
         let k = m.location.to_string();
         if !k.ends_with(".parquet") {
             continue;

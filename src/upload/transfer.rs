@@ -16,6 +16,7 @@
 
 use super::key::{content_key, object_key, recording_date};
 use super::pace::Pace;
+use crate::lake::store::{StoreResult, store_error};
 use crate::storage::file::sync_dir;
 use crate::storage::upload_ledger::{self as ledger, Done, JournalHead, JournalWriter};
 use anyhow::Context;
@@ -149,7 +150,7 @@ async fn head(store: &AmazonS3, key: &Key) -> anyhow::Result<Head> {
             Ok(Some((r.meta.size, sha)))
         }
         Err(object_store::Error::NotFound { .. }) => Ok(None),
-        Err(e) => Err(e).with_context(|| format!("HEAD {key}")),
+        Err(e) => Err(store_error(&format!("HEAD {key}"), &e)),
     }
 }
 
@@ -171,11 +172,11 @@ async fn holds(
             let r = store
                 .get(key)
                 .await
-                .with_context(|| format!("GET {key} (to compare it with the local file)"))?;
+                .during(|| format!("GET {key} (to compare it with the local file)"))?;
             let mut stream = r.into_stream();
             let mut hash = sha2::Sha256::new();
             while let Some(chunk) = stream.next().await {
-                hash.update(&chunk.with_context(|| format!("GET {key}"))?);
+                hash.update(&chunk.during(|| format!("GET {key}"))?);
             }
             Ok(crate::core::event::hex_encode(&hash.finalize()) == sha)
         }
@@ -309,7 +310,7 @@ impl Target {
                 self.store
                     .put(&parse_key(&key)?, PutPayload::from(data))
                     .await
-                    .with_context(|| format!("cannot put {key}"))?;
+                    .during(|| format!("PUT {key}"))?;
             }
             anyhow::Ok(n)
         }
@@ -366,7 +367,7 @@ impl Target {
             // Someone (an earlier try whose reply was lost) put it: the HEAD decides.
             Ok(_) | Err(object_store::Error::AlreadyExists { .. }) => Ok(()),
             Err(object_store::Error::Precondition { .. }) => Ok(()),
-            Err(e) => Err(e).with_context(|| format!("PUT {key}")),
+            Err(e) => Err(store_error(&format!("PUT {key}"), &e)),
         }
     }
 
@@ -436,7 +437,7 @@ impl Target {
                     .store
                     .create_multipart_opts(&k, opts)
                     .await
-                    .with_context(|| format!("starting the multipart upload of {key}"))?;
+                    .during(|| format!("starting the multipart upload of {key}"))?;
                 let head = JournalHead {
                     key: key.to_string(),
                     upload_id: id.clone(),
@@ -476,7 +477,7 @@ impl Target {
                         "{key}: the server no longer knows upload {id}; the upload starts over"
                     ))));
                 }
-                Err(e) => return Err(e).with_context(|| format!("part {} of {key}", i + 1)),
+                Err(e) => return Err(store_error(&format!("part {} of {key}", i + 1), &e)),
             }
         }
         let parts = etags
@@ -498,7 +499,7 @@ impl Target {
                         "completing {key}: the server refused the journal's parts ({e}); the upload starts over"
                     ))));
                 }
-                _ => return Err(e).with_context(|| format!("completing {key}")),
+                _ => return Err(store_error(&format!("completing {key}"), &e)),
             }
         }
         Ok(How::Multipart {

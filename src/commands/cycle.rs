@@ -150,19 +150,26 @@ fn lake_trips(
     })
 }
 
+/// The recordings `cycle build` was given (not a lake): folders expanded, each a regular
+/// file, and no lake filter.
+fn recording_files(a: &BuildArgs) -> anyhow::Result<Vec<PathBuf>> {
+    let files = crate::offline::recordings::expand_folders(&a.files)?;
+    anyhow::ensure!(
+        a.lake.vehicles.is_empty() && a.lake.from.is_none() && a.lake.to.is_none(),
+        "--vehicles, --from and --to choose from a lake; give one lake (a folder with derived/ or s3://…) instead of files"
+    );
+    for f in &files {
+        if let Some(why) = crate::storage::regular::not_regular(f) {
+            bail!("{why}");
+        }
+    }
+    Ok(files)
+}
+
 fn build(mut a: BuildArgs) -> anyhow::Result<u8> {
     let lake = lake_input(&a.files);
     if lake.is_none() {
-        a.files = crate::offline::recordings::expand_folders(&a.files)?;
-        anyhow::ensure!(
-            a.lake.vehicles.is_empty() && a.lake.from.is_none() && a.lake.to.is_none(),
-            "--vehicles, --from and --to choose from a lake; give one lake (a folder with derived/ or s3://…) instead of files"
-        );
-        for f in &a.files {
-            if let Some(why) = crate::storage::regular::not_regular(f) {
-                bail!("{why}");
-            }
-        }
+        a.files = recording_files(&a)?;
     }
     let mut cfg = match &a.setup.config {
         Some(c) => Config::load(c)?.cycle,
@@ -245,24 +252,28 @@ fn build(mut a: BuildArgs) -> anyhow::Result<u8> {
         b.first_score
     );
     print_side_by_side(&b, &cfg);
-    println!(
-        "steepest step: +{up:.2} / -{down:.2} m/s² (limits +{:.1} / -{:.1}){}",
-        cfg.max_accel_mps2,
-        cfg.max_decel_mps2,
-        if ramped > 0 {
-            format!(
-                "; {ramped} micro-trip(s) cut by the start or end of their recording begun or ended on a {:.1} m/s² ramp",
-                crate::core::analysis::cycle_schedule::TRUNCATED_RAMP_MPS2
-            )
-        } else {
-            String::new()
-        }
-    );
+    print_steepest((up, down), &cfg, ramped);
     println!(
         "wrote {}: cycle.csv, cycle.mcap, microtrips.csv, all-microtrips.csv, stats.csv, classes.csv, cycle.json",
         a.out.display()
     );
     Ok(if lossy { super::EXIT_LOSSY } else { 0 })
+}
+
+/// The written cycle's steepest steps against the limits, and the ramped micro-trips.
+fn print_steepest((up, down): (f64, f64), cfg: &CycleConfig, ramped: usize) {
+    let ramps = if ramped > 0 {
+        format!(
+            "; {ramped} micro-trip(s) cut by the start or end of their recording begun or ended on a {:.1} m/s² ramp",
+            crate::core::analysis::cycle_schedule::TRUNCATED_RAMP_MPS2
+        )
+    } else {
+        String::new()
+    };
+    println!(
+        "steepest step: +{up:.2} / -{down:.2} m/s² (limits +{:.1} / -{:.1}){ramps}",
+        cfg.max_accel_mps2, cfg.max_decel_mps2,
+    );
 }
 
 /// Every session analysed (with a progress bar): the drive-cycle micro-trips it offers to

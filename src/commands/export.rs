@@ -133,20 +133,28 @@ pub fn run(mut a: ExportArgs) -> anyhow::Result<u8> {
             return Ok(code);
         }
         ExportFormat::CycleCsv | ExportFormat::FastsimCsv => unreachable!("handled above"),
-        ExportFormat::Vbo => {
-            let n = vbo.fixes.len();
-            if n == 0 {
-                bail!("no GNSS fixes (/gnss/fields) in the input");
-            }
-            let meta = crate::storage::read::read_metadata(&a.files[0]).unwrap_or_default();
-            let (text, warnings) = vbo.write(first.unwrap_or(0), &meta);
-            for w in warnings {
-                eprintln!("roadlog: warning: {}: {w}", a.files[0].display());
-            }
-            std::fs::write(&a.out, text)
-                .with_context(|| format!("{}: cannot write", a.out.display()))?;
-            println!("wrote {n} fixes to {}", a.out.display());
-        }
+        ExportFormat::Vbo => write_vbo(vbo, first.unwrap_or(0), &a)?,
     }
     Ok(code)
+}
+
+/// Write the gathered fixes and signals as a `.vbo` file, with the channels and units the
+/// first file's metadata names.
+fn write_vbo(
+    vbo: crate::offline::vbo_export::VboCollector,
+    created_ns: u64,
+    a: &ExportArgs,
+) -> anyhow::Result<()> {
+    let n = vbo.fixes.len();
+    if n == 0 {
+        bail!("no GNSS fixes (/gnss/fields) in the input");
+    }
+    let meta = crate::storage::read::read_metadata(&a.files[0]).unwrap_or_default();
+    let (text, warnings) = vbo.write(created_ns, &meta);
+    for w in warnings {
+        eprintln!("roadlog: warning: {}: {w}", a.files[0].display());
+    }
+    std::fs::write(&a.out, text).with_context(|| format!("{}: cannot write", a.out.display()))?;
+    println!("wrote {n} fixes to {}", a.out.display());
+    Ok(())
 }

@@ -10,6 +10,7 @@ pub use crate::config::credentials;
 pub mod daemon;
 pub mod key;
 mod pace;
+pub mod store_error;
 pub mod transfer;
 
 use crate::config::UploadSection;

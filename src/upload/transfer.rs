@@ -16,7 +16,7 @@
 
 use super::key::{content_key, object_key, recording_date};
 use super::pace::Pace;
-use crate::lake::store::{StoreResult, store_error};
+use super::store_error::{StoreResult, store_error};
 use crate::storage::file::sync_dir;
 use crate::storage::upload_ledger::{self as ledger, Done, JournalHead, JournalWriter};
 use anyhow::Context;

@@ -377,7 +377,7 @@ fn power_agrees_with_fastsim_within_1_percent() {
 }
 
 /// `export --format cycle-csv` writes the drive cycle at 1 Hz: one row per second of the
-/// micro-trips (and a second at rest where one ends moving), and its integral is the
+/// micro-trips (and a ramp to rest where one is cut on the move), and its integral is the
 /// cycle's distance.
 #[test]
 fn cycle_csv_export_is_the_1hz_drive_cycle() {
@@ -401,10 +401,24 @@ fn cycle_csv_export_is_the_1hz_drive_cycle() {
         })
         .collect();
     assert_eq!(text.lines().next(), Some("time_s,speed_kmh"));
-    // The fixture's one micro-trip is 60 s and ends moving: a 61st second at rest ends the
-    // schedule at a stop (issue 16).
-    assert_eq!(rows.len(), 61);
+    // The fixture's one micro-trip is 60 s, cut by the end of the file on the move: it is
+    // ended on the 1.5 m/s² ramp to a stop (issue 34; it dropped to rest in one second).
+    let ramp = roadlog::core::analysis::cycle_schedule::TRUNCATED_RAMP_MPS2;
+    let last_moving = rows[59].1 / 3.6;
+    assert!(
+        last_moving > ramp,
+        "the fixture ends on the move: {last_moving} m/s"
+    );
+    let ramp_s = (last_moving / ramp).ceil() as usize;
+    assert!(
+        (60 + ramp_s - 1..=60 + ramp_s + 1).contains(&rows.len()),
+        "{}",
+        rows.len()
+    );
     assert_eq!(rows.last().map(|r| r.1), Some(0.0));
+    for w in rows[59..].windows(2) {
+        assert!((w[0].1 - w[1].1) / 3.6 <= ramp + 0.01, "{w:?}");
+    }
     assert!(rows.iter().enumerate().all(|(i, r)| r.0 == i as u64));
     let km: f64 = rows.iter().map(|r| r.1 / 3600.0).sum();
     let rep = roadlog::offline::session::analyze_files(&[fx], None)

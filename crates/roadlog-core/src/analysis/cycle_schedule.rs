@@ -40,9 +40,11 @@ impl Default for ScheduleLimits {
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Scheduled {
     pub speeds: Vec<f64>,
-    /// The trip began on the move: a ramp from rest was put before it.
+    /// The trip began on the move (faster than one ramp step): a ramp from rest was put
+    /// before it.
     pub ramped_start: bool,
-    /// The trip ended on the move: a ramp to rest was put after it.
+    /// The trip ended on the move (faster than one ramp step): a ramp to rest was put
+    /// after it. A trip whose last whole second moves slower gets one second at rest.
     pub ramped_end: bool,
     /// Seconds lowered to keep the limits.
     pub limited_s: usize,
@@ -59,27 +61,24 @@ pub fn schedule_trip(speeds: impl IntoIterator<Item = f64>, limits: &ScheduleLim
     }
     let up = TRUNCATED_RAMP_MPS2.min(limits.max_accel_mps2).max(0.1);
     let down = TRUNCATED_RAMP_MPS2.min(limits.max_decel_mps2).max(0.1);
+    // Ramps of equal steps no steeper than `up`/`down`, not zeroed below idle: they are
+    // made, not measured.
     if v[0] > 0.0 {
         let first = v[0];
-        let ramp: Vec<f64> = (0..)
-            .map(|k| k as f64 * up)
-            .take_while(|x| *x < first)
-            .map(at_rest)
-            .collect();
+        let n = (first / up).ceil().max(1.0) as usize;
+        let ramp: Vec<f64> = (0..n).map(|k| first * k as f64 / n as f64).collect();
         v.splice(0..0, ramp);
-        out.ramped_start = true;
+        // Within one step of rest it is an ordinary start (the second before it stood).
+        out.ramped_start = first > up;
     }
     if let Some(&last) = v.last()
         && last > 0.0
     {
-        v.extend(
-            (1..)
-                .map(|k| last - k as f64 * down)
-                .take_while(|x| *x > 0.0)
-                .map(at_rest),
-        );
-        v.push(0.0);
-        out.ramped_end = true;
+        let n = (last / down).ceil().max(1.0) as usize;
+        v.extend((1..=n).map(|k| last * (n - k) as f64 / n as f64));
+        // Within one step of rest it is an ordinary stop that falls just after the trip's
+        // last whole second; only a trip cut on the move needs a ramp.
+        out.ramped_end = last > down;
     }
     let a = (limits.max_accel_mps2 - CSV_STEP_MPS).max(0.01);
     let d = (limits.max_decel_mps2 - CSV_STEP_MPS).max(0.01);
@@ -162,5 +161,9 @@ mod tests {
         // Already followable: unchanged.
         let calm = [0.0, 1.0, 2.0, 2.0, 1.0, 0.0];
         assert_eq!(schedule(calm, &ScheduleLimits::default()), calm);
+        // An ordinary stop just after the last whole second: one second at rest, no ramp.
+        let s = schedule_trip([0.0, 1.0, 2.0, 0.8], &ScheduleLimits::default());
+        assert_eq!(s.speeds, [0.0, 1.0, 2.0, 0.8, 0.0]);
+        assert!(!s.ramped_end);
     }
 }

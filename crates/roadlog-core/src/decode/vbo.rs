@@ -134,11 +134,15 @@ impl VboParser {
         }
         match self.section.as_str() {
             "channel units" => {
-                self.file.units.push(t.to_string());
+                if self.file.units.len() < MAX_HEADER_LINES {
+                    self.file.units.push(t.to_string());
+                }
                 None
             }
             "header" => {
-                self.file.header.push(t.to_string());
+                if self.file.header.len() < MAX_HEADER_LINES {
+                    self.file.header.push(t.to_string());
+                }
                 let h = t.to_ascii_lowercase();
                 if h.starts_with("velocity") {
                     if h.contains("mph") {
@@ -191,6 +195,10 @@ impl VboParser {
         }
     }
 }
+
+/// The most `[header]` and `[channel units]` lines kept (a file streams through the parser:
+/// a damaged one with millions of them must not grow memory without end).
+pub const MAX_HEADER_LINES: usize = 4096;
 
 /// A channel of a `.vbo` file that no [`GnssFix`] field holds (kept in `GnssFix::extra`):
 /// its column name, its `[header]` title and its `[channel units]` unit (`(null)` when the
@@ -407,6 +415,22 @@ mod tests {
         // across midnight: 0.2 s apart
         let dt = v.fixes[1].utc_ns.unwrap() - v.fixes[0].utc_ns.unwrap();
         assert_eq!(dt, 200_000_000);
+    }
+
+    #[test]
+    fn header_and_unit_lines_are_kept_to_a_bound() {
+        let mut p = VboParser::default();
+        p.line("File created on 01/08/2025 @ 14:52:19");
+        p.line("[header]");
+        for _ in 0..(MAX_HEADER_LINES + 10) {
+            p.line("x");
+        }
+        p.line("[channel units]");
+        for _ in 0..(MAX_HEADER_LINES + 10) {
+            p.line("s");
+        }
+        assert_eq!(p.file.header.len(), MAX_HEADER_LINES);
+        assert_eq!(p.file.units.len(), MAX_HEADER_LINES);
     }
 
     #[test]

@@ -336,14 +336,8 @@ fn raw_frame_json(data: &[u8]) -> serde_json::Value {
 fn python_can_reads_the_candump_export() {
     let dir = tempfile::tempdir().unwrap();
     let rec = Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/sim-coastdown-dyno.mcap");
-    let out = roadlog_ok([
-        OsStr::new("export"),
-        rec.as_os_str(),
-        "--format".as_ref(),
-        "candump".as_ref(),
-        "--out".as_ref(),
-        dir.path().join("dyno").as_os_str(),
-    ]);
+    let rec = vec![rec];
+    let out = common::export(&rec, "candump", &dir.path().join("dyno"));
     let log = dir.path().join("dyno.log");
     assert!(log.is_file(), "{}", common::output_text(&out));
     let py = "import can, json, sys\nrows = [[m.arbitration_id, m.is_extended_id, m.data.hex()] for m in can.LogReader(sys.argv[1])]\nprint(json.dumps(rows))";
@@ -354,7 +348,7 @@ fn python_can_reads_the_candump_export() {
         .expect("python3 with python-can (pip install python-can==4.5.0)");
     assert!(o.status.success(), "{}", common::output_text(&o));
     let theirs: Vec<serde_json::Value> = serde_json::from_slice(&o.stdout).unwrap();
-    let ours: Vec<serde_json::Value> = read_messages(&rec)
+    let ours: Vec<serde_json::Value> = read_messages(&rec[0])
         .into_iter()
         .filter(|m| m.topic == "/can/raw")
         .map(|m| {
@@ -364,13 +358,6 @@ fn python_can_reads_the_candump_export() {
         .collect();
     assert!(ours.len() > 1000);
     assert_eq!(theirs, ours);
-    let o = roadlog_ok([
-        OsStr::new("export"),
-        rec.as_os_str(),
-        "--format".as_ref(),
-        "candump".as_ref(),
-        "--out".as_ref(),
-        dir.path().join("x.candump").as_os_str(),
-    ]);
+    let o = common::export(&rec, "candump", &dir.path().join("x.candump"));
     assert!(String::from_utf8_lossy(&o.stderr).contains(".log suffix"));
 }

@@ -109,15 +109,7 @@ fn vbo_export_then_import_gives_the_same_analyses() {
 }
 
 fn export(files: &[std::path::PathBuf], format: &str, out: &Path) -> String {
-    let mut args = vec![OsStr::new("export")];
-    args.extend(files.iter().map(|f| f.as_os_str()));
-    args.extend([
-        OsStr::new("--format"),
-        OsStr::new(format),
-        OsStr::new("--out"),
-        out.as_os_str(),
-    ]);
-    roadlog_ok(args);
+    common::export(files, format, out);
     std::fs::read_to_string(out).unwrap()
 }
 

@@ -489,3 +489,44 @@ fn refused_and_admitted_clients_leave_the_recording_as_it_was() {
     assert!(x["/gnss/fields"] >= 11_000, "{x:?}");
     assert_eq!(x, y, "the live view's clients changed what was recorded");
 }
+
+/// Files the live view's set-up names are read bounded, under a 4 GiB address-space limit:
+/// `token_file = "/dev/zero"` is refused by `check-config`, and `watch --ca /dev/zero`
+/// (or `--cert`, `--key`) says so in one line instead of reading without end.
+#[test]
+fn the_live_views_files_are_read_bounded() {
+    let t = tempfile::tempdir().unwrap();
+    let cfg = t.path().join("roadlog.toml");
+    std::fs::write(
+        &cfg,
+        "[live]\nbind = \"127.0.0.1:8765\"\ntoken_file = \"/dev/zero\"\n",
+    )
+    .unwrap();
+    let o = common::bin_within(4096)
+        .arg("check-config")
+        .arg(&cfg)
+        .output()
+        .unwrap();
+    let text = common::output_text(&o);
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    assert!(
+        text.contains("token_file") && text.contains("/dev/zero"),
+        "{text}"
+    );
+    for flags in [
+        vec!["--ca", "/dev/zero"],
+        vec!["--cert", "/dev/zero", "--key", "/dev/zero"],
+    ] {
+        let o = common::bin_within(4096)
+            .args(["watch", "wss://127.0.0.1:9", "--count", "1"])
+            .args(&flags)
+            .output()
+            .unwrap();
+        let text = common::output_text(&o);
+        assert_eq!(o.status.code(), Some(1), "{flags:?}: {text}");
+        assert!(
+            text.contains(flags[0]) && text.contains("/dev/zero"),
+            "{text}"
+        );
+    }
+}

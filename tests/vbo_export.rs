@@ -28,15 +28,7 @@ fn import(input: &Path, out: &Path) {
 
 /// `export --format vbo` of `files` to `out`; its stderr.
 fn export_vbo(files: &[PathBuf], out: &Path) -> String {
-    let mut args = vec![OsStr::new("export")];
-    args.extend(files.iter().map(|f| f.as_os_str()));
-    args.extend([
-        OsStr::new("--format"),
-        OsStr::new("vbo"),
-        OsStr::new("--out"),
-        out.as_os_str(),
-    ]);
-    String::from_utf8_lossy(&roadlog_ok(args).stderr).into_owned()
+    String::from_utf8_lossy(&common::export(files, "vbo", out).stderr).into_owned()
 }
 
 fn compare(a: &Path, b: &Path) -> Value {

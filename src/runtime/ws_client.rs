@@ -178,11 +178,16 @@ pub fn client_tls(
         retry: false,
         message,
     };
+    // Each file read as a regular file, size-limited (`--ca /dev/zero` read forever).
+    let read = |flag: &str, p: &std::path::Path| {
+        crate::storage::regular::read_limited(p, crate::config::named_files::SMALL_FILE_LIMIT)
+            .map_err(|e| fatal(format!("{flag} {}: {e}", p.display())))
+    };
     let mut roots = rustls::RootCertStore::empty();
     match ca {
         Some(ca) => {
-            let certs = CertificateDer::pem_file_iter(ca)
-                .and_then(|i| i.collect::<Result<Vec<_>, _>>())
+            let certs = CertificateDer::pem_slice_iter(&read("--ca", ca)?)
+                .collect::<Result<Vec<_>, _>>()
                 .map_err(|e| fatal(format!("--ca {}: {e}", ca.display())))?;
             let (added, _) = roots.add_parsable_certificates(certs);
             if added == 0 {
@@ -205,8 +210,8 @@ pub fn client_tls(
     let cfg = match identity {
         None => builder.with_no_client_auth(),
         Some((cert, key)) => {
-            let chain = CertificateDer::pem_file_iter(cert)
-                .and_then(|i| i.collect::<Result<Vec<_>, _>>())
+            let chain = CertificateDer::pem_slice_iter(&read("--cert", cert)?)
+                .collect::<Result<Vec<_>, _>>()
                 .map_err(|e| fatal(format!("--cert {}: {e}", cert.display())))?;
             if chain.is_empty() {
                 return Err(fatal(format!(
@@ -214,7 +219,7 @@ pub fn client_tls(
                     cert.display()
                 )));
             }
-            let k = PrivateKeyDer::from_pem_file(key)
+            let k = PrivateKeyDer::from_pem_slice(&read("--key", key)?)
                 .map_err(|e| fatal(format!("--key {}: {e}", key.display())))?;
             builder.with_client_auth_cert(chain, k).map_err(|e| {
                 fatal(format!(

@@ -152,14 +152,38 @@ impl LiveSettings {
         }
     }
 
-    /// Who gets in, as the status and the log say it.
-    fn access(&self, bind: std::net::SocketAddr) -> &'static str {
+    /// Who gets in on `bind`.
+    fn access(&self, bind: std::net::SocketAddr) -> Access {
         match (self.token.is_some(), self.client_certs) {
-            (true, true) => "token and client certificate",
-            (true, false) => "token",
-            (false, true) => "client certificate",
-            (false, false) if bind.ip().is_loopback() => "this box only (loopback)",
-            (false, false) => "anyone who can reach it (allow_anyone = true)",
+            (true, true) => Access::TokenAndCertificate,
+            (true, false) => Access::Token,
+            (false, true) => Access::Certificate,
+            (false, false) if bind.ip().is_loopback() => Access::Loopback,
+            (false, false) => Access::Anyone,
+        }
+    }
+}
+
+/// Who may watch a running live view.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Access {
+    TokenAndCertificate,
+    Token,
+    Certificate,
+    Loopback,
+    /// A non-loopback bind served on purpose (`allow_anyone`).
+    Anyone,
+}
+
+impl Access {
+    /// As the status and the log say it.
+    fn said(self) -> &'static str {
+        match self {
+            Access::TokenAndCertificate => "token and client certificate",
+            Access::Token => "token",
+            Access::Certificate => "client certificate",
+            Access::Loopback => "this box only (loopback)",
+            Access::Anyone => "anyone who can reach it (allow_anyone = true)",
         }
     }
 }
@@ -176,7 +200,7 @@ pub struct LiveSink {
     /// Clients connect with `wss://`.
     tls: bool,
     /// Who gets in ([`LiveSettings::access`]).
-    access: &'static str,
+    access: Access,
 }
 
 impl LiveSink {
@@ -195,7 +219,7 @@ impl LiveSink {
                     "live view: {} (Foxglove: open connection, Foxglove WebSocket)",
                     l.url()
                 );
-                if l.access.starts_with("anyone") {
+                if l.access == Access::Anyone {
                     tracing::warn!(
                         "live view on {} is open to anyone who can reach it ([live] allow_anyone = true)",
                         l.addr
@@ -380,14 +404,14 @@ impl LiveSink {
                 ),
                 (
                     "open_to_anyone".to_string(),
-                    if self.access.starts_with("anyone") {
+                    if self.access == Access::Anyone {
                         1.0
                     } else {
                         0.0
                     },
                 ),
             ]),
-            detail: format!("{}; who may watch: {}", self.url(), self.access),
+            detail: format!("{}; who may watch: {}", self.url(), self.access.said()),
         }
     }
 

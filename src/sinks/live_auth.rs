@@ -202,12 +202,11 @@ impl Throttle {
     pub fn wait(&self, ip: IpAddr, now: Instant) -> Option<Duration> {
         let map = self.failures.lock().ok()?;
         let times = map.get(&address_key(ip))?;
-        let recent: Vec<&Instant> = times
-            .iter()
-            .filter(|t| now.duration_since(**t) < WINDOW)
-            .collect();
-        (recent.len() >= MAX_FAILURES)
-            .then(|| WINDOW.saturating_sub(now.duration_since(*recent[0])))
+        // At most MAX_FAILURES are kept, oldest first: the address waits while all of them
+        // are recent, until the oldest is a WINDOW old.
+        let oldest = times.front()?;
+        let recent = times.len() >= MAX_FAILURES && now.duration_since(*oldest) < WINDOW;
+        recent.then(|| WINDOW.saturating_sub(now.duration_since(*oldest)))
     }
 
     /// Note a refused attempt of `ip`.
@@ -242,7 +241,8 @@ impl Throttle {
     }
 
     /// Addresses remembered now.
-    pub fn addresses(&self) -> usize {
+    #[cfg(test)]
+    fn addresses(&self) -> usize {
         self.failures.lock().map_or(0, |m| m.len())
     }
 }

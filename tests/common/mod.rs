@@ -147,6 +147,19 @@ pub fn python_check(file: &Path, extra: &[&str]) -> serde_json::Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
+/// `roadlog export FILES --format FORMAT --out OUT`, which must succeed.
+pub fn export(files: &[PathBuf], format: &str, out: &Path) -> Output {
+    let mut args = vec![OsStr::new("export")];
+    args.extend(files.iter().map(|f| f.as_os_str()));
+    args.extend([
+        OsStr::new("--format"),
+        OsStr::new(format),
+        OsStr::new("--out"),
+        out.as_os_str(),
+    ]);
+    roadlog_ok(args)
+}
+
 /// A fresh live-view token: 32 random bytes from the kernel as 64 hex digits.
 pub fn random_token() -> String {
     let mut b = [0u8; 32];

@@ -49,82 +49,107 @@ struct Standard {
 }
 
 fn standard_columns() -> [Standard; 13] {
-    let acc = |column, title, unit, value| Standard {
+    let col = |column, title, unit, value, text| Standard {
         column,
         title,
-        unit: Some(unit),
+        unit,
         value,
-        text: |v: f64| format!("{v:.3}"),
+        text,
     };
+    // Racelogic's own channels (no unit line), then a u-blox's accuracies and fix type
+    // (NAV-PVT), read back by `vbo::parse`.
     [
-        Standard {
-            column: "velocity",
-            title: "velocity kmh",
-            unit: None,
-            value: |f| f.speed_mps.map(|v| v * 3.6),
-            text: |v| format!("{v:07.3}"),
-        },
-        Standard {
-            column: "heading",
-            title: "heading",
-            unit: None,
-            value: |f| f.heading_deg,
-            text: |v| format!("{v:07.3}"),
-        },
-        Standard {
-            column: "height",
-            title: "height",
-            unit: None,
-            value: |f| f.height_m,
-            text: |v| format!("{v:+09.3}"),
-        },
-        Standard {
-            column: "vert-vel",
-            title: "vertical velocity m/s",
-            unit: None,
-            value: |f| f.vertical_velocity_mps,
-            text: |v| format!("{v:+09.3}"),
-        },
-        Standard {
-            column: COL_LONG_ACC,
-            title: "Long accel g",
-            unit: None,
-            value: |f| f.longitudinal_accel_g,
-            text: |v| format!("{v:+08.4}"),
-        },
-        Standard {
-            column: COL_LAT_ACC,
-            title: "Lat accel g",
-            unit: None,
-            value: |f| f.lateral_accel_g,
-            text: |v| format!("{v:+08.4}"),
-        },
-        Standard {
-            column: COL_DISTANCE,
-            title: "distance m",
-            unit: None,
-            value: |f| f.distance_m,
-            text: |v| format!("{v:+011.3}"),
-        },
-        // A u-blox's accuracies and fix type (NAV-PVT), read back by `vbo::parse`.
-        acc(COL_HACC, COL_HACC, "m", |f| f.horizontal_accuracy_m),
-        acc(COL_VACC, COL_VACC, "m", |f| f.vertical_accuracy_m),
-        acc(COL_SACC, COL_SACC, "m/s", |f| f.speed_accuracy_mps),
-        acc(COL_HEADACC, COL_HEADACC, "deg", |f| f.heading_accuracy_deg),
-        Standard {
-            column: COL_PDOP,
-            title: COL_PDOP,
-            unit: Some(NO_UNIT),
-            value: |f| f.pdop,
-            text: |v| format!("{v:.2}"),
-        },
-        Standard {
-            column: COL_FIX_TYPE,
-            title: COL_FIX_TYPE,
-            unit: Some(NO_UNIT),
-            value: |f| f.fix_type.map(f64::from),
-            text: |v| format!("{v:.0}"),
-        },
+        col(
+            "velocity",
+            "velocity kmh",
+            None,
+            |f| f.speed_mps.map(|v| v * 3.6),
+            |v| format!("{v:07.3}"),
+        ),
+        col(
+            "heading",
+            "heading",
+            None,
+            |f| f.heading_deg,
+            |v| format!("{v:07.3}"),
+        ),
+        col(
+            "height",
+            "height",
+            None,
+            |f| f.height_m,
+            |v| format!("{v:+09.3}"),
+        ),
+        col(
+            "vert-vel",
+            "vertical velocity m/s",
+            None,
+            |f| f.vertical_velocity_mps,
+            |v| format!("{v:+09.3}"),
+        ),
+        col(
+            COL_LONG_ACC,
+            "Long accel g",
+            None,
+            |f| f.longitudinal_accel_g,
+            |v| format!("{v:+08.4}"),
+        ),
+        col(
+            COL_LAT_ACC,
+            "Lat accel g",
+            None,
+            |f| f.lateral_accel_g,
+            |v| format!("{v:+08.4}"),
+        ),
+        col(
+            COL_DISTANCE,
+            "distance m",
+            None,
+            |f| f.distance_m,
+            |v| format!("{v:+011.3}"),
+        ),
+        col(
+            COL_HACC,
+            COL_HACC,
+            Some("m"),
+            |f| f.horizontal_accuracy_m,
+            |v| format!("{v:.3}"),
+        ),
+        col(
+            COL_VACC,
+            COL_VACC,
+            Some("m"),
+            |f| f.vertical_accuracy_m,
+            |v| format!("{v:.3}"),
+        ),
+        col(
+            COL_SACC,
+            COL_SACC,
+            Some("m/s"),
+            |f| f.speed_accuracy_mps,
+            |v| format!("{v:.3}"),
+        ),
+        col(
+            COL_HEADACC,
+            COL_HEADACC,
+            Some("deg"),
+            |f| f.heading_accuracy_deg,
+            |v| format!("{v:.3}"),
+        ),
+        col(
+            COL_PDOP,
+            COL_PDOP,
+            Some(NO_UNIT),
+            |f| f.pdop,
+            |v| format!("{v:.2}"),
+        ),
+        col(
+            COL_FIX_TYPE,
+            COL_FIX_TYPE,
+            Some(NO_UNIT),
+            |f| f.fix_type.map(f64::from),
+            |v| format!("{v:.0}"),
+        ),
     ]
 }
 

@@ -48,16 +48,29 @@ struct Standard {
     text: fn(f64) -> String,
 }
 
-fn standard_columns() -> [Standard; 13] {
-    let col = |column, title, unit, value, text| Standard {
+fn col(
+    column: &'static str,
+    title: &'static str,
+    unit: Option<&'static str>,
+    value: fn(&GnssFix) -> Option<f64>,
+    text: fn(f64) -> String,
+) -> Standard {
+    Standard {
         column,
         title,
         unit,
         value,
         text,
-    };
-    // Racelogic's own channels (no unit line), then a u-blox's accuracies and fix type
-    // (NAV-PVT), read back by `vbo::parse`.
+    }
+}
+
+/// Racelogic's own channels (no unit line), then a u-blox's accuracies and fix type
+/// (NAV-PVT), read back by `vbo::parse`.
+fn standard_columns() -> impl Iterator<Item = Standard> {
+    racelogic_columns().into_iter().chain(ublox_columns())
+}
+
+fn racelogic_columns() -> [Standard; 7] {
     [
         col(
             "velocity",
@@ -108,6 +121,11 @@ fn standard_columns() -> [Standard; 13] {
             |f| f.distance_m,
             |v| format!("{v:+011.3}"),
         ),
+    ]
+}
+
+fn ublox_columns() -> [Standard; 6] {
+    [
         col(
             COL_HACC,
             COL_HACC,

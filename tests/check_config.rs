@@ -59,27 +59,35 @@ fn a_good_config_is_ok() {
 }
 
 #[test]
-fn every_named_thing_that_is_missing_is_reported_at_its_line() {
+fn what_is_missing_now_is_a_warning_and_what_can_never_work_an_error() {
+    // `run` waits for a device or interface that is not there yet (a USB receiver plugged in
+    // later); a signal the DBC lacks and a folder under a file can never work.
     let text = "[gnss]\ndevice = \"/dev/does-not-exist\"\n\n[can]\ninterface = \"nosuchcan9\"\ndbc = \"dyno.dbc\"\n\n[can.signals]\ntorque = \"DynoTorque.Nope\"\nspeed = \"DynoTorque.EngineSpeed\"\n\n[recorder]\ndir = \"afile/rec\"\n";
     let (code, _, err, cfg) = check(text, &[("dyno.dbc", DBC), ("afile", "not a folder")]);
     assert_eq!(code, 1);
-    let lines: Vec<&str> = err.lines().collect();
     let f = cfg.display().to_string();
-    assert_eq!(lines.len(), 4, "{err}");
+    let warnings: Vec<&str> = err.lines().filter(|l| l.contains(": warning: ")).collect();
+    let errors: Vec<&str> = err.lines().filter(|l| !l.contains(": warning: ")).collect();
+    assert_eq!(warnings.len(), 2, "{err}");
     assert!(
-        lines[0].starts_with(&format!("{f}:2:10: /dev/does-not-exist does not exist")),
+        warnings[0].starts_with(&format!(
+            "{f}:2:10: warning: /dev/does-not-exist does not exist now; run waits for it"
+        )),
         "{err}"
     );
     assert!(
-        lines[1].starts_with(&format!("{f}:5:13: no network interface `nosuchcan9`")),
+        warnings[1].starts_with(&format!(
+            "{f}:5:13: warning: no network interface `nosuchcan9`"
+        )),
         "{err}"
     );
+    assert_eq!(errors.len(), 2, "{err}");
     assert!(
-        lines[2].starts_with(&format!("{f}:9:10: `DynoTorque.Nope` is not a signal")),
+        errors[0].starts_with(&format!("{f}:9:10: `DynoTorque.Nope` is not a signal")),
         "{err}"
     );
-    assert!(lines[3].starts_with(&format!("{f}:13:7: ")), "{err}");
-    assert!(lines[3].contains("afile is not a folder"), "{err}");
+    assert!(errors[1].starts_with(&format!("{f}:13:7: ")), "{err}");
+    assert!(errors[1].contains("afile is not a folder"), "{err}");
 }
 
 #[test]
@@ -209,13 +217,16 @@ fn an_unreadable_or_incomplete_credentials_file_is_reported_without_its_values()
     let key = "access_key_id = AKIA\nsecret_access_key = hunter2\n";
     let (code, out, err, _) = check(&text, &[("s3.key", key)]);
     assert_eq!(code, 0, "{out}{err}");
-    // Without [recorder] there is nothing to upload.
+    // Without [recorder] the daemon uploads nothing: a warning (`run` takes it).
     let (code, _, err, _) = check(
         &format!("[gnss]\ndevice = \"/dev/null\"\n{upload}"),
         &[("s3.key", key)],
     );
-    assert_eq!(code, 1);
-    assert!(err.contains("needs a [recorder] section"), "{err}");
+    assert_eq!(code, 0, "{err}");
+    assert!(
+        err.contains("warning: [upload] without [recorder]"),
+        "{err}"
+    );
 }
 
 #[test]

@@ -1,6 +1,7 @@
 //! `roadlog run --config FILE`: the daemon.
 
 use crate::config::Config;
+use crate::config::checked::Purpose;
 use crate::core::decode::dbc::DbcDecoder;
 use crate::core::decode::vbox3i::VboxOptions;
 use crate::core::stream::StreamOptions;
@@ -16,7 +17,7 @@ use crate::upload::daemon::DaemonUploader;
 use anyhow::Context;
 use crossbeam_channel::Sender;
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::atomic::Ordering;
 use std::thread::JoinHandle;
 
@@ -34,32 +35,20 @@ pub struct RunArgs {
 }
 
 pub fn run(a: RunArgs) -> anyhow::Result<u8> {
-    let cfg = Config::load(&a.config)?;
-    if let Some(why) = crate::config::fatal_problem(&cfg) {
-        anyhow::bail!("{}: {why}", a.config.display());
-    }
-    // The files the config names, read and checked as `check-config` does.
-    let (named, findings) = crate::config::named_files::load(&cfg);
-    let mut errors = vec![];
-    for f in findings {
-        if f.warning {
-            tracing::warn!("{}: {}", a.config.display(), f.message);
-        } else {
-            errors.push(format!("{}: {}", a.config.display(), f.message));
-        }
-    }
-    if !errors.is_empty() {
-        anyhow::bail!("{}", errors.join("\n"));
-    }
+    // The one config check (`check-config` makes the same): every problem at once.
+    let checked = crate::config::checked::load(&a.config, Purpose::Run)?;
+    let crate::config::checked::Checked {
+        cfg, named, text, ..
+    } = checked;
     let crate::config::named_files::NamedFiles {
         dbc,
         live_tls,
         live_token,
         mqtt,
+        upload_credentials,
     } = named;
     let live = live_settings(&cfg, &a, live_tls, live_token)
         .map_err(|e| anyhow::anyhow!("{}: {e}", a.config.display()))?;
-    let dbc = mapped_dbc(&cfg, &a.config, dbc)?;
     let mut dbc_ids = dbc.as_ref().map(|d| d.message_ids());
     if cfg.can.as_ref().is_some_and(|c| c.vbox)
         && let Ok(v) = DbcDecoder::from_text(crate::core::decode::vbox_can::VBOX_CAN_DBC)
@@ -73,7 +62,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         .filter(|c| c.vbox)
         .and_then(|_| DbcDecoder::from_text(crate::core::decode::vbox_can::VBOX_CAN_DBC).ok());
     let units = crate::storage::metadata::can_units_entry(dbc.iter().chain(vbox_dbc.iter()));
-    let recorder = start_recorder(&cfg, &a.config, units)?;
+    let recorder = start_recorder(&cfg, &text, units)?;
     let info = session_info(
         "run",
         recorder.as_ref().map(|r| r.session()),
@@ -87,14 +76,12 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
     let uploader = match (&cfg.upload, &cfg.recorder) {
         (Some(u), Some(r)) => Some(DaemonUploader::spawn(
             u,
+            upload_credentials.context("the upload key pair was not read")?,
             r.dir.clone(),
             tx.clone(),
             crate::lake::index::derive_for(u),
         )?),
-        (Some(_), None) => {
-            tracing::warn!("[upload] without [recorder]: there is nothing to upload");
-            None
-        }
+        (Some(_), None) => None, // the config check warned
         _ => None,
     };
     drop(tx);
@@ -147,29 +134,10 @@ fn start_mqtt(
 
 /// The DBC `[can] dbc` names (read by `config::named_files`), with every `[can.signals]`
 /// entry in it.
-fn mapped_dbc(
-    cfg: &Config,
-    config: &Path,
-    dbc: Option<DbcDecoder>,
-) -> anyhow::Result<Option<DbcDecoder>> {
-    let Some(d) = dbc else {
-        return Ok(None);
-    };
-    if let Some(c) = &cfg.can
-        && let Some((key, q)) = crate::config::unmapped_signals(&c.signals, &d).first()
-    {
-        anyhow::bail!(
-            "{}: [can.signals] {key} = \"{q}\" is not a signal of the DBC; use Message.Signal as the DBC names them",
-            config.display()
-        );
-    }
-    Ok(Some(d))
-}
-
 /// The recorder `[recorder]` asks for (none without the section).
 fn start_recorder(
     cfg: &Config,
-    config: &Path,
+    config_text: &str,
     can_units: Option<(String, String)>,
 ) -> anyhow::Result<Option<Recorder>> {
     let Some(r) = &cfg.recorder else {
@@ -183,9 +151,8 @@ fn start_recorder(
     rc.max_total_bytes = r.max_total_gb.map(|g| (g * 1e9) as u64);
     rc.max_file_duration_ns = r.max_file_minutes.map(|m| (m * 60e9) as u64);
     rc.uploading = cfg.upload.is_some();
-    let text = crate::config::read_config_text(config).unwrap_or_default();
     let mut meta = session_metadata(
-        &text,
+        config_text,
         &cfg.analysis_setup(),
         true,
         "run",

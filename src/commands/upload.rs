@@ -2,7 +2,7 @@
 //! recording folders or to upload from a laptop. Exit 3 when a file could not be uploaded
 //! (it is kept, and the next run resumes it).
 
-use crate::config::Config;
+use crate::config::checked::Purpose;
 use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
@@ -16,12 +16,13 @@ pub struct UploadArgs {
 }
 
 pub fn run(a: UploadArgs) -> anyhow::Result<u8> {
-    let cfg = Config::load(&a.config)?;
-    let Some(u) = cfg.upload.as_ref() else {
-        anyhow::bail!(
-            "{}: no [upload] section; add endpoint, bucket, vehicle_id and credentials_file",
-            a.config.display()
-        );
+    // The one config check (`check-config --for upload` makes the same).
+    let checked = crate::config::checked::load(&a.config, Purpose::Upload)?;
+    let (Some(u), Some(key_pair)) = (
+        checked.cfg.upload.as_ref(),
+        checked.named.upload_credentials,
+    ) else {
+        anyhow::bail!("{}: no [upload] section", a.config.display());
     };
     let mut files = vec![];
     let mut dirs = vec![];
@@ -40,7 +41,7 @@ pub fn run(a: UploadArgs) -> anyhow::Result<u8> {
             }
         }
     }
-    let mut target = crate::upload::target(u)?;
+    let mut target = crate::upload::target(u, key_pair)?;
     target.derive = crate::lake::index::derive_for(u);
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()

@@ -1,37 +1,12 @@
-//! Checks of what a config names on this machine, shared by `run` and `check-config`: a
-//! device that can never work (fatal at once, not retried), and `[can.signals]` entries the
-//! DBC does not have.
+//! Checks of what a config names on this machine (used by `config::machine`): a device that
+//! can never be a serial port, and `[can.signals]` entries the DBC does not have.
 
-use super::Config;
 use crate::core::analysis::setup::SignalMap;
 use crate::core::decode::dbc::DbcDecoder;
 use std::path::Path;
 
 /// `ARPHRD_CAN`: the link type of CAN interfaces in /sys/class/net/IF/type.
 pub const CAN_LINK_TYPE: &str = "280";
-
-/// Why a config cannot run at all (not merely "not plugged in yet"): a CAN interface that is
-/// not CAN (`lo`), a GNSS device that is a folder. `run` refuses these at once instead of
-/// retrying forever.
-pub fn fatal_problem(cfg: &Config) -> Option<String> {
-    if let Some(g) = &cfg.gnss
-        && let Some(why) = not_a_serial_device(&g.device)
-    {
-        return Some(format!("[gnss] device {why}"));
-    }
-    for name in cfg.can.iter().flat_map(|c| c.interface.names()) {
-        let t = std::fs::read_to_string(Path::new("/sys/class/net").join(name).join("type"));
-        if let Ok(t) = t
-            && t.trim() != CAN_LINK_TYPE
-        {
-            return Some(format!(
-                "[can] interface `{name}` is not a CAN interface (link type {}); name a CAN interface such as can0",
-                t.trim()
-            ));
-        }
-    }
-    None
-}
 
 /// Why `path`, when it exists, can never be a serial port: a folder, a regular file, a FIFO,
 /// or a character device that is not a terminal (`/dev/null`: `run` retried "Not a

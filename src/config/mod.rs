@@ -9,9 +9,11 @@ use crate::core::decode::gnss::Protocol;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
+pub mod checked;
 pub mod credentials;
 mod devices;
 pub mod live_access;
+mod machine;
 mod mqtt;
 pub mod named_files;
 mod problems;
@@ -19,7 +21,7 @@ pub mod urls;
 mod validate;
 pub use validate::validate_setup;
 
-pub use devices::{CAN_LINK_TYPE, fatal_problem, not_a_serial_device, unmapped_signals};
+pub use devices::{CAN_LINK_TYPE, not_a_serial_device, unmapped_signals};
 pub use mqtt::{BrokerAddress, MqttSection};
 pub use problems::{ConfigError, Problem, locate};
 use problems::{parse_problems, toml_problem};
@@ -284,34 +286,64 @@ fn default_request_timeout() -> f64 {
 }
 
 impl Config {
-    /// Parse and validate config text; relative paths are resolved against `base_dir`.
+    /// Parse and validate config text; relative paths are resolved against `file`'s folder.
     pub fn from_str_at(text: &str, file: &Path) -> Result<Self, ConfigError> {
-        let mut cfg: Config = toml::from_str(text).map_err(|_| ConfigError {
-            file: file.to_path_buf(),
-            problems: parse_problems(text),
-        })?;
+        match Self::parse_checked(text, file) {
+            (Some(cfg), problems) if problems.is_empty() => Ok(cfg),
+            (_, problems) => Err(ConfigError {
+                file: file.to_path_buf(),
+                problems,
+            }),
+        }
+    }
+
+    /// Every type, unknown-key and range problem of config text in one pass, and the part
+    /// of the config that could be read (all of it when there is no type error; without the
+    /// sections whose required keys are wrong otherwise), its paths resolved, for the
+    /// checks of what it names. `None` when the TOML does not parse.
+    pub(crate) fn parse_checked(text: &str, file: &Path) -> (Option<Self>, Vec<Problem>) {
+        let (cfg, mut problems) = match toml::from_str::<Config>(text) {
+            Ok(c) => (Some(c), vec![]),
+            Err(_) => {
+                let p = parse_problems(text);
+                (problems::usable_part(text, &p), p)
+            }
+        };
+        let Some(mut cfg) = cfg else {
+            return (None, problems);
+        };
         let base = match file.parent() {
             Some(p) if !p.as_os_str().is_empty() => p,
             _ => Path::new("."),
         };
-        if let Some(can) = cfg.can.as_mut()
+        cfg.resolve_paths(base);
+        problems.extend(validate::validate(&cfg, text));
+        problems.sort_by_key(|x| (x.line, x.column));
+        problems.dedup();
+        (Some(cfg), problems)
+    }
+
+    /// Relative paths: the DBC and the recording folder beside the config; credentials
+    /// (`$CREDENTIALS_DIRECTORY` first) as [`resolve_credentials`] finds them.
+    fn resolve_paths(&mut self, base: &Path) {
+        if let Some(can) = self.can.as_mut()
             && let Some(d) = can.dbc.as_mut()
             && d.is_relative()
         {
             *d = base.join(&*d);
         }
-        if let Some(r) = cfg.recorder.as_mut()
+        if let Some(r) = self.recorder.as_mut()
             && r.dir.is_relative()
         {
             r.dir = base.join(&r.dir);
         }
-        if let Some(u) = cfg.upload.as_mut() {
+        if let Some(u) = self.upload.as_mut() {
             u.credentials_file = resolve_credentials(&u.credentials_file, base);
         }
-        if let Some(m) = cfg.mqtt.as_mut() {
+        if let Some(m) = self.mqtt.as_mut() {
             m.resolve_paths(base);
         }
-        if let Some(l) = cfg.live.as_mut() {
+        if let Some(l) = self.live.as_mut() {
             let files = [
                 &mut l.tls_cert,
                 &mut l.tls_key,
@@ -321,15 +353,6 @@ impl Config {
             for p in files.into_iter().flatten() {
                 *p = resolve_credentials(p, base);
             }
-        }
-        let problems = validate::validate(&cfg, text);
-        if problems.is_empty() {
-            Ok(cfg)
-        } else {
-            Err(ConfigError {
-                file: file.to_path_buf(),
-                problems,
-            })
         }
     }
 
@@ -349,9 +372,10 @@ impl Config {
         }
     }
 
-    /// Read a config file.
+    /// Read a config file for an offline analysis (`config::checked` with
+    /// [`checked::Purpose::Analysis`]: its values, not the files and devices it names).
     pub fn load(file: &Path) -> Result<Self, ConfigError> {
-        Self::from_str_at(&read_config_text(file)?, file)
+        checked::load(file, checked::Purpose::Analysis).map(|c| c.cfg)
     }
 }
 

@@ -47,6 +47,8 @@ pub struct NamedFiles {
     /// The live view's token (`[live] token_file`), as its digest.
     pub live_token: Option<super::live_access::LiveToken>,
     pub mqtt: MqttFiles,
+    /// The `[upload] credentials_file` key pair.
+    pub upload_credentials: Option<super::credentials::Credentials>,
 }
 
 /// The MQTT section's files, as `rumqttc` takes them.
@@ -57,10 +59,22 @@ pub struct MqttFiles {
     pub client: Option<(Vec<u8>, Vec<u8>)>,
 }
 
-/// Read and check every file `cfg` names.
-pub fn load(cfg: &Config) -> (NamedFiles, Vec<Finding>) {
+/// Read and check every file `cfg` names that `purpose` uses: all of them for the daemon,
+/// the S3 key pair for `upload`, none for an analysis.
+pub fn load(cfg: &Config, purpose: super::checked::Purpose) -> (NamedFiles, Vec<Finding>) {
+    use super::checked::Purpose;
     let mut out = NamedFiles::default();
     let mut f = Findings(vec![]);
+    if purpose == Purpose::Analysis {
+        return (out, f.0);
+    }
+    if let Some(u) = &cfg.upload {
+        let key_pair = super::credentials::read(&u.credentials_file).map_err(|e| format!("{e:#}"));
+        out.upload_credentials = f.ok("upload", "credentials_file", key_pair);
+    }
+    if purpose == Purpose::Upload {
+        return (out, f.0);
+    }
     if let Some(p) = cfg.can.as_ref().and_then(|c| c.dbc.as_ref()) {
         out.dbc = f.ok("can", "dbc", dbc(p));
     }
@@ -78,11 +92,6 @@ pub fn load(cfg: &Config) -> (NamedFiles, Vec<Finding>) {
                 f.warn("live", "token_file", w);
             }
         }
-    }
-    if let Some(u) = &cfg.upload
-        && let Err(e) = super::credentials::read(&u.credentials_file)
-    {
-        f.error("upload", "credentials_file", format!("{e:#}"));
     }
     if let Some(m) = &cfg.mqtt {
         out.mqtt = mqtt(m, &mut f);

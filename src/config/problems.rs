@@ -86,20 +86,11 @@ pub(super) fn toml_problem(text: &str, e: &toml::de::Error) -> Problem {
     }
 }
 
-/// Every type and unknown-key error of a config that does not deserialize (serde stops at
-/// the first): each top-level section is deserialized alone (the other lines blanked, so
-/// line numbers stay), and within it the line of each error is blanked and the section tried
-/// again. A "missing field" caused by blanking a key that was wrong is not reported twice,
-/// and a blanked line that breaks the TOML itself (a multi-line value) ends that section.
-pub(super) fn parse_problems(text: &str) -> Vec<Problem> {
-    if let Err(e) = toml::from_str::<toml::Table>(text) {
-        return vec![toml_problem(text, &e)]; // TOML syntax: one error, where it is
-    }
-    let lines: Vec<&str> = text.lines().collect();
-    // The top-level section each line belongs to ("" before the first header).
+/// The top-level section each line belongs to ("" before the first header).
+fn section_owners(lines: &[&str]) -> Vec<String> {
     let mut owner = Vec::with_capacity(lines.len());
     let mut current = String::new();
-    for l in &lines {
+    for l in lines {
         let t = l.trim_start();
         if t.starts_with('[') {
             let name = t.trim_start_matches('[');
@@ -112,6 +103,51 @@ pub(super) fn parse_problems(text: &str) -> Vec<Problem> {
         }
         owner.push(current.clone());
     }
+    owner
+}
+
+/// What of a config that does not deserialize can still be checked, so that its range, file
+/// and device problems come in the same run as its type errors: the lines of `problems`
+/// blanked, and every top-level section that then still fails (a required key was the wrong
+/// one) left out. `None` when even that does not parse.
+pub(super) fn usable_part(text: &str, problems: &[Problem]) -> Option<Config> {
+    let lines: Vec<&str> = text.lines().collect();
+    let owner = section_owners(&lines);
+    let bad: std::collections::BTreeSet<usize> = problems.iter().map(|p| p.line).collect();
+    // The text with the bad lines and the sections `keep` refuses blanked (lines stay put).
+    let kept = |keep: &dyn Fn(&str) -> bool| -> String {
+        let out: Vec<&str> = (lines.iter().zip(&owner).enumerate())
+            .map(|(i, (l, o))| {
+                if keep(o) && !bad.contains(&(i + 1)) {
+                    *l
+                } else {
+                    ""
+                }
+            })
+            .collect();
+        out.join("\n")
+    };
+    if let Ok(c) = toml::from_str::<Config>(&kept(&|_| true)) {
+        return Some(c);
+    }
+    let names: std::collections::BTreeSet<&str> = owner.iter().map(String::as_str).collect();
+    let good: std::collections::BTreeSet<&str> = (names.into_iter())
+        .filter(|n| toml::from_str::<Config>(&kept(&|o| o == *n)).is_ok())
+        .collect();
+    toml::from_str::<Config>(&kept(&|o| good.contains(o))).ok()
+}
+
+/// Every type and unknown-key error of a config that does not deserialize (serde stops at
+/// the first): each top-level section is deserialized alone (the other lines blanked, so
+/// line numbers stay), and within it the line of each error is blanked and the section tried
+/// again. A "missing field" caused by blanking a key that was wrong is not reported twice,
+/// and a blanked line that breaks the TOML itself (a multi-line value) ends that section.
+pub(super) fn parse_problems(text: &str) -> Vec<Problem> {
+    if let Err(e) = toml::from_str::<toml::Table>(text) {
+        return vec![toml_problem(text, &e)]; // TOML syntax: one error, where it is
+    }
+    let lines: Vec<&str> = text.lines().collect();
+    let owner = section_owners(&lines);
     let mut sections: Vec<&String> = owner.iter().collect();
     sections.dedup();
     let mut out: Vec<Problem> = vec![];

@@ -76,11 +76,12 @@ impl DaemonUploader {
     /// `derive` makes each verified file's derived lake tables (`None`: none are put).
     pub fn spawn(
         u: &UploadSection,
+        key_pair: super::credentials::Credentials,
         dir: PathBuf,
         tx: Sender<Input>,
         derive: Option<Arc<dyn super::transfer::Derive>>,
     ) -> anyhow::Result<Self> {
-        let mut target = super::target(u)?;
+        let mut target = super::target(u, key_pair)?;
         target.derive = derive;
         let closing = Arc::new(AtomicBool::new(false));
         let c = closing.clone();

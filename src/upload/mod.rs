@@ -22,9 +22,9 @@ use std::sync::Arc;
 use std::time::Duration;
 pub use transfer::{How, Target, Uploaded};
 
-/// Build the uploader of an `[upload]` section (reads its credentials file).
-pub fn target(u: &UploadSection) -> anyhow::Result<Target> {
-    let c = credentials::read(&u.credentials_file)?;
+/// Build the uploader of a checked `[upload]` section (`config::checked`: its endpoint and
+/// region are checked, its key pair `c` read).
+pub fn target(u: &UploadSection, c: credentials::Credentials) -> anyhow::Result<Target> {
     let client = ClientOptions::new()
         .with_timeout(Duration::from_secs_f64(u.request_timeout_s))
         .with_connect_timeout(Duration::from_secs(10))
@@ -40,9 +40,6 @@ pub fn target(u: &UploadSection) -> anyhow::Result<Target> {
         max_retries: 2,
         retry_timeout: Duration::from_secs(60),
     };
-    crate::config::urls::check_endpoint(&u.endpoint)
-        .and_then(|()| crate::config::urls::check_region(&u.region))
-        .map_err(|e| anyhow::anyhow!("[upload] {e}"))?;
     let mut b = AmazonS3Builder::new()
         .with_endpoint(&u.endpoint)
         .with_bucket_name(&u.bucket)

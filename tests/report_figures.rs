@@ -415,9 +415,14 @@ fn key_value_tables_keep_a_logical_order() {
 fn crr_and_cd_are_shown_with_their_intervals() {
     let r = report();
     let c = &r.json()["coastdown"];
-    let f = |k: &str, d: usize| format!("{:.d$}", c[k].as_f64().unwrap());
-    let crr = format!("{} ± {}", f("crr", 5), f("crr_ci95", 5));
-    let cd = format!("{} ± {}", f("cd", 4), f("cd_ci95", 4));
+    // The half-width to two significant digits, the value to the same decimal.
+    let pm = |k: &str, ci: &str| {
+        let (x, u) = (c[k].as_f64().unwrap(), c[ci].as_f64().unwrap());
+        let d = (1 - u.log10().floor() as i32).max(0) as usize;
+        format!("{x:.d$} ± {u:.d$}")
+    };
+    let crr = pm("crr", "crr_ci95");
+    let cd = pm("cd", "cd_ci95");
     let html = std::fs::read_to_string(r.dir.path().join("r").join("index.html")).unwrap();
     assert!(
         html.matches(&crr).count() >= 2,
@@ -431,9 +436,8 @@ fn crr_and_cd_are_shown_with_their_intervals() {
     let text = String::from_utf8_lossy(&out.stdout);
     assert!(text.contains(&format!("Crr {crr}, Cd {cd}")), "{text}");
     let wind = format!(
-        "wind along the road {} ± {} m/s",
-        f("wind_mps", 2),
-        f("wind_ci95_mps", 2)
+        "wind along the road {} m/s",
+        pm("wind_mps", "wind_ci95_mps")
     );
     assert!(text.contains(&wind), "{text}");
 }

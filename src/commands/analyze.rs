@@ -224,9 +224,11 @@ fn print_coastdown(rep: &Report) {
 fn wind_and_grade(s: &crate::core::analysis::coastdown::CoastSet) -> String {
     let wind = match (s.wind_mps, s.wind_heading_deg) {
         (Some(w), h) => format!(
-            "wind along the road {w:.2}{} m/s (a head wind on {}), f2·w² taken out of f0",
-            s.wind_ci95_mps
-                .map_or(String::new(), |c| format!(" ± {c:.2}")),
+            "wind along the road {} m/s (a head wind on {}), f2·w² taken out of f0",
+            s.wind_ci95_mps.map_or_else(
+                || crate::core::numbers::fixed(w, 2),
+                |c| crate::core::numbers::plus_minus(w, c)
+            ),
             h.map_or("the first run's heading".into(), |h| format!("{h:.0}°")),
         ),
         (None, _) => "wind not estimated (no pair): f2·w² is in f0".to_string(),

@@ -76,7 +76,7 @@ pub fn fleet_summary(lake: &str, s3: &S3Args, f: &Filter) -> anyhow::Result<Flee
 }
 
 fn opt(v: Option<f64>, digits: usize) -> String {
-    v.map_or("-".into(), |v| format!("{v:.digits$}"))
+    v.map_or("-".into(), |v| crate::core::numbers::fixed(v, digits))
 }
 
 fn print(f: &Fleet) {
@@ -110,7 +110,7 @@ fn print(f: &Fleet) {
         s(&f.daily_battery_wh_per_km, 1)
     );
     println!(
-        "{:<14} {:>4} {:>9} {:>7} {:>6} {:>7} {:>7} {:>8} {:>18} {:>18}",
+        "{:<14} {:>4} {:>9} {:>7} {:>6} {:>7} {:>7} {:>8} {:>21} {:>19}",
         "vehicle",
         "days",
         "km",
@@ -124,11 +124,14 @@ fn print(f: &Fleet) {
     );
     for v in &f.vehicles {
         let pm = |x: Option<f64>, ci: Option<f64>, d| match x {
-            Some(_) => format!("{} ± {}", opt(x, d), opt(ci, d)),
+            Some(v) => match ci {
+                Some(c) => crate::core::numbers::plus_minus(v, c),
+                None => opt(x, d),
+            },
             None => "-".into(),
         };
         println!(
-            "{:<14} {:>4} {:>9.1} {:>7.2} {:>6} {:>7} {:>7} {:>8} {:>18} {:>18}",
+            "{:<14} {:>4} {:>9.1} {:>7.2} {:>6} {:>7} {:>7} {:>8} {:>21} {:>19}",
             v.vehicle,
             v.days,
             v.distance_km,

@@ -2,6 +2,7 @@
 //! results came from, histogram bin labels; and writing an output file with a clear error.
 
 use super::session::{Analysis, FileSpan};
+use crate::core::numbers;
 use anyhow::Context;
 use std::path::Path;
 
@@ -93,16 +94,16 @@ pub fn write(path: &Path, data: impl AsRef<[u8]>) -> anyhow::Result<()> {
 pub fn value(x: Option<f64>, digits: usize, unit: &str) -> String {
     match (x, unit) {
         (None, _) => "n/a".into(),
-        (Some(v), "") => format!("{v:.digits$}"),
-        (Some(v), u) => format!("{v:.digits$} {u}"),
+        (Some(v), "") => numbers::fixed(v, digits),
+        (Some(v), u) => format!("{} {u}", numbers::fixed(v, digits)),
     }
 }
 
-/// A value with its 95 % half-width when there is one (`0.01127 ± 0.00008`), else as
-/// [`value`].
+/// A value with its 95 % half-width when there is one, to the digits the half-width allows
+/// (`0.011265 ± 0.000081`), else as [`value`] with `digits` decimals.
 pub fn value_ci(x: Option<f64>, ci95: Option<f64>, digits: usize) -> String {
     match (x, ci95) {
-        (Some(v), Some(h)) => format!("{v:.digits$} ± {h:.digits$}"),
+        (Some(v), Some(h)) => numbers::plus_minus(v, h),
         _ => value(x, digits, ""),
     }
 }
@@ -140,7 +141,7 @@ mod tests {
         assert_eq!(count(1u64, "pair"), "1 pair");
         assert_eq!(
             value_ci(Some(0.011265), Some(0.000081), 5),
-            "0.01127 ± 0.00008"
+            "0.011265 ± 0.000081"
         );
         assert_eq!(value_ci(Some(0.4798), None, 4), "0.4798");
         assert_eq!(count(3u64, "pair"), "3 pairs");

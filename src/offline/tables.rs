@@ -2,6 +2,7 @@
 //! as HTML (numbers rounded for reading, by the unit their key names) and as CSV (every
 //! number exactly as in the JSON, so a spreadsheet gets the same values).
 
+use crate::core::numbers;
 use serde_json::Value;
 
 /// A table: named columns, rows of JSON values.
@@ -237,6 +238,8 @@ pub fn decimals(key: &str) -> Option<usize> {
         ("_v", 1),
     ];
     match last {
+        // A grade is a fraction (rise over run); GNSS heights resolve about 0.0001.
+        "grade" | "mean_grade" => return Some(4),
         "crr" | "time_in_band_crr" => return Some(5),
         "cd" | "time_in_band_cd" => return Some(4),
         _ => {}
@@ -303,6 +306,13 @@ fn words(key: &str) -> String {
         .join(" ")
 }
 
+/// A 95 % half-width (`crr_ci95`, `f1_ci95_n_per_mps`) or a standard error (`fit_se.f0_n`):
+/// shown to [`numbers::UNCERTAINTY_DIGITS`] significant digits.
+fn is_uncertainty(key: &str) -> bool {
+    let last = key.rsplit('.').next().unwrap_or(key);
+    last.contains("ci95") || key.starts_with("fit_se.") || last.ends_with("_se")
+}
+
 /// A value as the page shows it.
 pub fn display(key: &str, v: &Value) -> String {
     match v {
@@ -314,28 +324,17 @@ pub fn display(key: &str, v: &Value) -> String {
                 return i.to_string();
             }
             let x = n.as_f64().unwrap_or(f64::NAN);
+            if is_uncertainty(key) {
+                return numbers::significant(x, numbers::UNCERTAINTY_DIGITS);
+            }
             match decimals(key) {
-                // Coarse units keep 4 significant digits below 1 (a 0.2365 m wheel radius).
-                Some(d) if d <= 1 && x != 0.0 && x.abs() < 1.0 => {
-                    let d = (-x.abs().log10()).ceil() as usize + 3;
-                    format!("{x:.d$}")
-                }
-                Some(d) => format!("{x:.d$}"),
+                Some(d) => numbers::in_unit(x, d),
                 None if x == x.trunc() && x.abs() < 1e15 => format!("{x:.0}"),
-                None => format!("{}", significant(x, 4)),
+                None => numbers::significant(x, 4),
             }
         }
         other => other.to_string(),
     }
-}
-
-/// `x` rounded to `n` significant digits.
-fn significant(x: f64, n: i32) -> f64 {
-    if x == 0.0 || !x.is_finite() {
-        return x;
-    }
-    let k = 10f64.powi(n - 1 - x.abs().log10().floor() as i32);
-    (x * k).round() / k
 }
 
 #[cfg(test)]

@@ -5,6 +5,7 @@ pub mod certs;
 pub mod damaged;
 pub mod lake_fleet;
 pub mod mosquitto;
+pub mod numbers;
 pub mod power_trace;
 pub mod proxy;
 pub mod s3;

@@ -11,6 +11,7 @@ pub mod decode;
 pub mod derive;
 pub mod event;
 pub mod fix_watch;
+pub mod numbers;
 pub mod results;
 pub mod stream;
 pub mod time;

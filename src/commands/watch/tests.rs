@@ -111,7 +111,7 @@ fn the_fit_line_says_whether_the_fit_is_accepted() {
     let text = v.render("ws://x:1", &Link::Connected);
     assert!(text.contains("fit: 3 pairs, "), "{text}");
     assert!(
-        text.contains("Crr 0.01130 ± 0.00040, Cd 0.4800 ± 0.0200"),
+        text.contains("Crr 0.01130 ± 0.00040, Cd 0.480 ± 0.020"),
         "{text}"
     );
     assert!(text.contains(": accepted"), "{text}");

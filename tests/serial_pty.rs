@@ -114,12 +114,14 @@ fn every_good_frame_once_through_garbage_and_replug() {
     };
     send(&mut master, 0..300, &mut rng);
     std::thread::sleep(Duration::from_millis(400)); // let the daemon read everything
-    // Unplug: close both ends; plug back: a new pty behind the same name.
+    // Unplug: the name goes (as udev removes it), then both ends close; plug back: a new pty
+    // behind the same name. (Closing first would leave the name on a freed /dev/pts/N that
+    // another test's pty may get.)
+    std::fs::remove_file(&link).unwrap();
     drop(master);
     drop(slave);
     let (mut master2, slave2) = pty_pair();
     let name2 = serialport::SerialPort::name(&slave2).unwrap();
-    std::fs::remove_file(&link).unwrap();
     std::os::unix::fs::symlink(&name2, &link).unwrap();
     std::thread::sleep(Duration::from_millis(1500)); // reopen backoff
     send(&mut master2, 300..600, &mut rng);

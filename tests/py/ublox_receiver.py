@@ -62,6 +62,11 @@ class Pty:
         os.replace(tmp, link)
 
     def close(self):
+        # Unplugged: the link goes first, as a /dev/serial/by-id/ name does. Closing first
+        # would leave the link naming a freed /dev/pts/N that another test's pty may get,
+        # and roadlog's reopen would read that one (seen as fixes from two receivers).
+        if os.path.lexists(self.link):
+            os.unlink(self.link)
         os.close(self.master)
         os.close(self.slave)
 

@@ -485,68 +485,34 @@ fn page_shows_the_json_numbers() {
 
 #[test]
 fn page_renders_in_headless_chromium() {
+    use common::chromium;
     let s = session();
-    let Some(chromium) = ["chromium", "chromium-browser"].into_iter().find(|c| {
-        std::process::Command::new(c)
-            .arg("--version")
-            .output()
-            .is_ok_and(|o| o.status.success())
-    }) else {
-        assert!(
-            std::env::var_os("ROADLOG_REQUIRE_CHROMIUM").is_none(),
-            "chromium is not installed (apt-get install chromium)"
-        );
-        eprintln!("skipped: no chromium (CI installs it)");
+    let Some(browser) = chromium::find() else {
         return;
     };
     let shot = s.report.with_file_name("screenshot.png");
-    let profile = s.report.with_file_name("chromium-profile");
+    let scratch = s.report.parent().unwrap();
     let url = format!("file://{}", s.report.join("index.html").display());
-    let flags = [
-        "--headless",
-        "--no-sandbox",
-        "--disable-gpu",
-        "--no-first-run",
-        "--disable-background-networking",
-        "--enable-logging=stderr",
-        "--v=0",
-        "--window-size=1280,9000",
-    ];
-    let out = std::process::Command::new(chromium)
-        .args(flags)
-        .arg(format!("--user-data-dir={}", profile.display()))
-        .arg(format!("--screenshot={}", shot.display()))
-        .arg(&url)
-        .output()
-        .unwrap();
+    let out = chromium::run(
+        browser,
+        &url,
+        (1280, 9000),
+        scratch,
+        &[format!("--screenshot={}", shot.display())],
+    );
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "chromium failed: {err}");
     for bad in ["CONSOLE", "Uncaught", "net::ERR", "Failed to load"] {
         let lines: Vec<&str> = err.lines().filter(|l| l.contains(bad)).collect();
         assert!(lines.is_empty(), "the page logged errors: {lines:?}");
     }
-    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&shot).unwrap()));
-    let mut r = dec.read_info().unwrap();
-    let mut buf = vec![0; r.output_buffer_size()];
-    let info = r.next_frame(&mut buf).unwrap();
-    assert_eq!(info.width, 1280);
+    let image = chromium::Image::read(&shot);
+    assert_eq!(image.width, 1280);
     // Something was drawn all the way down: each 1000-pixel band is not blank.
-    let row = info.line_size;
-    let used_rows = (0..info.height as usize)
-        .filter(|y| {
-            let line = &buf[y * row..(y + 1) * row];
-            line.chunks(info.color_type.samples()).any(|p| p[0] < 200)
-        })
-        .count();
+    let used_rows = image.used_rows();
     assert!(used_rows > 3000, "only {used_rows} rows hold anything");
     // The DOM chromium built holds every figure as SVG and every table.
-    let dom = std::process::Command::new(chromium)
-        .args(flags)
-        .arg(format!("--user-data-dir={}", profile.display()))
-        .arg("--dump-dom")
-        .arg(&url)
-        .output()
-        .unwrap();
+    let dom = chromium::run(browser, &url, (1280, 9000), scratch, &["--dump-dom".into()]);
     let dom = String::from_utf8_lossy(&dom.stdout);
     for f in FIGURES {
         assert!(

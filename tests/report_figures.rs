@@ -88,6 +88,31 @@ fn tags<'a>(svg: &'a str, name: &str) -> Vec<&'a str> {
     out
 }
 
+/// The legend's box (the translucent white rectangle with a black border): left, top, right,
+/// bottom, px.
+fn legend_box(svg: &str) -> (f64, f64, f64, f64) {
+    tags(svg, "rect")
+        .into_iter()
+        .filter(|r| attr(r, "stroke").as_deref() == Some("#000000"))
+        .map(|r| {
+            let (x, y) = (num(r, "x"), num(r, "y"));
+            (x, y, x + num(r, "width"), y + num(r, "height"))
+        })
+        .next()
+        .expect("a legend box")
+}
+
+/// Every tag `<NAME ...>` with its byte offset in the SVG: later in the file is drawn on top.
+fn tags_at<'a>(svg: &'a str, name: &str) -> Vec<(usize, &'a str)> {
+    let open = format!("<{name} ");
+    svg.match_indices(&open)
+        .map(|(i, _)| {
+            let close = svg[i..].find('>').map_or(svg.len(), |c| i + c);
+            (i, &svg[i..close])
+        })
+        .collect()
+}
+
 fn points(polyline: &str) -> Vec<(f64, f64)> {
     attr(polyline, "points")
         .unwrap_or_default()
@@ -294,24 +319,36 @@ fn road_load_fits_stay_over_the_measured_speeds_and_say_their_unit() {
 fn the_rms_lines_are_told_apart_and_the_legend_is_off_the_data() {
     let svg = report().svg("fig4a-power");
     let all = texts(&svg);
+    // Named with their values in the legend, and nowhere over the trace: two names at the
+    // lines' ends printed over each other when the values were close.
     let named: Vec<&Text> = all
         .iter()
-        .filter(|t| t.text.starts_with("RMS of") && t.anchor == "end")
+        .filter(|t| t.text.starts_with("RMS of"))
         .collect();
-    assert_eq!(named.len(), 2, "each RMS line named at its end: {all:?}");
-    let (a, b) = (named[0].rows(), named[1].rows());
-    assert!(a.1 <= b.0 || b.1 <= a.0, "the two names overlap: {named:?}");
+    assert_eq!(named.len(), 2, "each RMS line named once: {named:?}");
+    assert!(
+        named
+            .iter()
+            .all(|t| t.text.ends_with(" kW") && t.anchor == "start"),
+        "the names are the legend's entries, with the value: {named:?}"
+    );
+    let dashes: Vec<&str> = tags(&svg, "polyline")
+        .into_iter()
+        .filter(|t| attr(t, "stroke-width").as_deref() == Some("2") && points(t).len() == 2)
+        .collect();
+    let colours: std::collections::BTreeSet<String> =
+        dashes.iter().filter_map(|t| attr(t, "stroke")).collect();
+    assert!(
+        colours.len() >= 2,
+        "two RMS lines in two colours: {colours:?}"
+    );
     // The legend's box (the translucent white rectangle with a border) holds no point of
     // the power trace.
-    let legend = tags(&svg, "rect")
-        .into_iter()
-        .filter(|r| attr(r, "stroke").as_deref() == Some("#000000"))
-        .map(|r| {
-            let (x, y) = (num(r, "x"), num(r, "y"));
-            (x, y, x + num(r, "width"), y + num(r, "height"))
-        })
-        .next()
-        .expect("a legend box");
+    let legend = legend_box(&svg);
+    for t in &named {
+        let inside = t.x > legend.0 && t.x < legend.2 && t.y > legend.1 && t.y < legend.3;
+        assert!(inside, "an RMS name outside the legend: {t:?}");
+    }
     let trace: Vec<(f64, f64)> = tags(&svg, "polyline")
         .iter()
         .filter(|t| attr(t, "stroke").as_deref() == Some("#1F77B4"))
@@ -328,6 +365,107 @@ fn the_rms_lines_are_told_apart_and_the_legend_is_off_the_data() {
 }
 
 #[test]
+fn coast_down_speeds_are_open_beads_over_their_fits() {
+    let svg = report().svg("fig3a-coastdown-runs");
+    let fits: Vec<(usize, String)> = tags_at(&svg, "polyline")
+        .into_iter()
+        .filter(|(_, t)| attr(t, "stroke-width").as_deref() == Some("2") && points(t).len() > 20)
+        .filter_map(|(at, t)| Some((at, attr(t, "stroke")?)))
+        .collect();
+    assert!(fits.len() >= 6, "a fit per run: {}", fits.len());
+    let circles = tags_at(&svg, "circle");
+    for (at, colour) in &fits {
+        // The run's rings: its colour around, big enough to see, each over a white disc at
+        // the same centre, all drawn after (over) the run's fitted line.
+        let rings: Vec<(usize, &str)> = circles
+            .iter()
+            .copied()
+            .filter(|(_, c)| attr(c, "stroke").as_deref() == Some(colour.as_str()))
+            .filter(|(_, c)| attr(c, "fill").as_deref() == Some("none"))
+            .collect();
+        assert!(rings.len() >= 20, "run in {colour}: {} rings", rings.len());
+        for (ring_at, ring) in &rings {
+            assert!(num(ring, "r") >= 2.5, "a dot too small to see: {ring}");
+            assert!(ring_at > at, "a dot of {colour} drawn under its fit");
+            let centre = (num(ring, "cx"), num(ring, "cy"));
+            let disc = circles.iter().any(|(_, c)| {
+                attr(c, "fill").as_deref() == Some("#FFFFFF")
+                    && (num(c, "cx"), num(c, "cy")) == centre
+            });
+            assert!(
+                disc,
+                "a ring of {colour} at {centre:?} is not open (no white inside)"
+            );
+        }
+    }
+}
+
+#[test]
+fn road_load_legend_names_each_direction_the_set_and_the_coefficients() {
+    let r = report();
+    let set = &r.json()["coastdown"];
+    let svg = r.svg("fig3b-road-load");
+    let all = texts(&svg);
+    let directions: Vec<&Text> = all
+        .iter()
+        .filter(|t| t.text.starts_with("heading ") && t.text.ends_with("(points and fits)"))
+        .collect();
+    assert_eq!(
+        directions.len(),
+        2,
+        "one legend entry per direction: {directions:?}"
+    );
+    for d in &directions {
+        assert!(
+            d.text.contains("runs "),
+            "the direction's runs are named: {}",
+            d.text
+        );
+    }
+    let set_line: Vec<&Text> = all.iter().filter(|t| t.text.starts_with("set: ")).collect();
+    assert_eq!(set_line.len(), 1, "{set_line:?}");
+    let f1_fixed = set["f1_significant"].is_null();
+    let text = &set_line[0].text;
+    assert_eq!(
+        text.contains("f1 fixed at 0"),
+        f1_fixed,
+        "the set says whether f1 was fitted: {text}"
+    );
+    if f1_fixed {
+        assert!(
+            !text.contains("·v "),
+            "a term fixed at zero is printed: {text}"
+        );
+    }
+    // Crr and Cd on the figure itself, as the PNG is often seen without the page.
+    let crr = set["crr"].as_f64().expect("a fitted Crr");
+    let coefficients = all
+        .iter()
+        .find(|t| t.text.starts_with("Crr ") && t.text.contains("Cd "))
+        .unwrap_or_else(|| panic!("no Crr/Cd line in Fig. 3b: {all:?}"));
+    let shown: f64 = coefficients.text["Crr ".len()..]
+        .split_whitespace()
+        .next()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(f64::NAN);
+    assert!(
+        (shown - crr).abs() <= 5e-4 * crr.abs().max(1e-3) + 1e-5,
+        "Crr shown {shown}, fitted {crr}"
+    );
+    // Written where no measured point is.
+    let (left, right) = extent(coefficients);
+    let (top, bottom) = coefficients.rows();
+    let covered = tags(&svg, "circle")
+        .iter()
+        .filter(|c| {
+            let (x, y) = (num(c, "cx"), num(c, "cy"));
+            x >= left && x <= right && y >= top && y <= bottom
+        })
+        .count();
+    assert_eq!(covered, 0, "the Crr/Cd line covers {covered} points");
+}
+
+#[test]
 fn histogram_bars_are_as_wide_as_their_bins() {
     let r = report();
     let edges: Vec<f64> = r.json()["power"]["hist_edges_kw"]
@@ -337,12 +475,17 @@ fn histogram_bars_are_as_wide_as_their_bins() {
         .map(|v| v.as_f64().unwrap())
         .collect();
     let svg = r.svg("fig4b-power-histogram");
-    // Bars: filled rectangles of the two bar colours, in x order.
+    // Bars: filled rectangles of the two bar colours, in x order (not the legend's swatches).
+    let legend = legend_box(&svg);
     let mut bars: Vec<(f64, f64)> = tags(&svg, "rect")
         .iter()
         .filter(|t| {
             matches!(attr(t, "fill").as_deref(), Some("#1F77B4" | "#FF7F0E"))
                 && num(t, "width") > 0.0
+                && !(num(t, "x") > legend.0
+                    && num(t, "x") < legend.2
+                    && num(t, "y") > legend.1
+                    && num(t, "y") < legend.3)
         })
         .map(|t| (num(t, "x"), num(t, "width")))
         .collect();
@@ -365,6 +508,65 @@ fn histogram_bars_are_as_wide_as_their_bins() {
     assert!(
         texts(&svg).iter().any(|t| t.text.contains("%/kW")),
         "the axis says the bar height is per kW"
+    );
+}
+
+#[test]
+fn standing_still_is_not_counted_as_traction() {
+    let r = report();
+    let power = &r.json()["power"];
+    let standing = power["standstill_s"]
+        .as_f64()
+        .expect("standstill_s in report.json");
+    assert!(
+        standing > 1.0,
+        "the seeded drive stands at its stops: {standing}"
+    );
+    let edges: Vec<f64> = power["hist_edges_kw"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap())
+        .collect();
+    let zero_bin = edges.iter().position(|&e| e == 0.0).unwrap() + 1;
+    let in_bin = power["hist_seconds"][zero_bin].as_f64().unwrap();
+    let svg = r.svg("fig4b-power-histogram");
+    let bar = |fill: &str| -> Vec<(f64, f64, f64, f64)> {
+        tags(&svg, "rect")
+            .into_iter()
+            .filter(|t| attr(t, "fill").as_deref() == Some(fill) && num(t, "width") > 20.0)
+            .map(|t| (num(t, "x"), num(t, "y"), num(t, "width"), num(t, "height")))
+            .collect()
+    };
+    let grey = bar("#969696");
+    assert_eq!(grey.len(), 1, "one grey standing part: {grey:?}");
+    let g = grey[0];
+    let traction = bar("#FF7F0E")
+        .into_iter()
+        .find(|o| (o.0 - g.0).abs() < 0.5)
+        .expect("the moving part sits on the standing part");
+    assert!(
+        (traction.1 + traction.3 - g.1).abs() <= 1.0,
+        "stacked: {traction:?} on {g:?}"
+    );
+    // Heights in the ratio of the seconds.
+    let share = g.3 / (g.3 + traction.3);
+    assert!(
+        (share - standing / in_bin).abs() < 0.02,
+        "grey is {share:.3} of the bar, standing is {:.3} of its seconds",
+        standing / in_bin
+    );
+    let all = texts(&svg);
+    let label = format!(
+        "{} s moving + {} s standing",
+        (in_bin - standing).round(),
+        standing.round()
+    );
+    assert!(all.iter().any(|t| t.text == label), "no label {label:?}");
+    assert!(
+        all.iter().any(|t| t.text.starts_with("standing still")
+            && t.text.ends_with(&format!("{} s", standing.round()))),
+        "the legend names the standing time"
     );
 }
 
@@ -440,4 +642,65 @@ fn crr_and_cd_are_shown_with_their_intervals() {
         pm("wind_mps", "wind_ci95_mps")
     );
     assert!(text.contains(&wind), "{text}");
+}
+
+/// What Chromium draws of the figures, pixel by pixel: the open dots of Fig. 3a are white
+/// inside and in their run's colour around (over the fitted line, which crosses each
+/// centre), and the standing part of Fig. 4b's 0 kW bar is grey.
+#[test]
+fn figures_read_right_in_chromium() {
+    use common::chromium;
+    let Some(browser) = chromium::find() else {
+        return;
+    };
+    let r = report();
+    let scratch = tempfile::tempdir().unwrap();
+    let file = |name: &str| r.dir.path().join("r").join(format!("{name}.svg"));
+    let size = (1100, 460);
+
+    let svg = r.svg("fig3a-coastdown-runs");
+    let shot = chromium::figure(browser, &file("fig3a-coastdown-runs"), size, scratch.path());
+    let rings: Vec<&str> = tags(&svg, "circle")
+        .into_iter()
+        .filter(|c| attr(c, "fill").as_deref() == Some("none"))
+        .collect();
+    assert!(rings.len() > 100, "{} rings", rings.len());
+    let open = rings
+        .iter()
+        .filter(|c| {
+            let (x, y, rad) = (num(c, "cx"), num(c, "cy"), num(c, "r"));
+            let colour = chromium::hex(&attr(c, "stroke").unwrap_or_default());
+            let centre_white = chromium::near(shot.at(x, y), [255, 255, 255], 40);
+            let ring_coloured = [(rad, 0.0), (-rad, 0.0), (0.0, rad), (0.0, -rad)]
+                .iter()
+                .any(|(dx, dy)| chromium::near(shot.at(x + dx, y + dy), colour, 90));
+            centre_white && ring_coloured
+        })
+        .count();
+    assert!(
+        open * 10 >= rings.len() * 9,
+        "only {open} of {} dots are seen as open rings in the run's colour",
+        rings.len()
+    );
+
+    let svg = r.svg("fig4b-power-histogram");
+    let shot = chromium::figure(
+        browser,
+        &file("fig4b-power-histogram"),
+        size,
+        scratch.path(),
+    );
+    let grey = tags(&svg, "rect")
+        .into_iter()
+        .find(|t| attr(t, "fill").as_deref() == Some("#969696") && num(t, "width") > 20.0)
+        .expect("a standing part");
+    let (x, y) = (
+        num(grey, "x") + num(grey, "width") / 2.0,
+        num(grey, "y") + num(grey, "height") / 2.0,
+    );
+    assert!(
+        chromium::near(shot.at(x, y), [150, 150, 150], 20),
+        "the standing part at ({x}, {y}) is drawn {:?}",
+        shot.at(x, y)
+    );
 }

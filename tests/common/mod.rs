@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod certs;
+pub mod chromium;
 pub mod damaged;
 pub mod lake_fleet;
 pub mod mosquitto;

@@ -46,6 +46,9 @@ pub struct PowerStats {
     pub hist_edges_kw: Vec<f64>,
     /// Seconds in each bin: `(-inf, e0), [e0, e1), …, [e_last, inf)`.
     pub hist_seconds: Vec<f64>,
+    /// Of those, the seconds standing still (below `analysis::cycle::IDLE_KMH`, where P is 0,
+    /// so all in the `[0, 1)` kW bin): idle, not traction (`None` in files from before it).
+    pub standstill_s: Option<f64>,
     /// Distance over the same samples (∫v·dt), km (`None` in files from before it).
     pub distance_km: Option<f64>,
     /// Energy at the wheel while pulling, per km (`energy_traction_wh / distance_km`).

@@ -130,6 +130,7 @@ pub struct PowerEstimator {
     peak_torque: Option<f64>,
     samples: u64,
     hist: Vec<f64>,
+    standstill_s: f64,
     distance_m: f64,
     /// Takes each sample to the battery when set ([`Self::with_drivetrain`]).
     drivetrain: Option<super::battery::Drivetrain>,
@@ -153,6 +154,7 @@ impl PowerEstimator {
             peak_torque: None,
             samples: 0,
             hist: vec![0.0; HIST_EDGES_KW.len() + 1],
+            standstill_s: 0.0,
             distance_m: 0.0,
             drivetrain: None,
             batt_out_j: 0.0,
@@ -173,7 +175,7 @@ impl PowerEstimator {
     /// rolls, the brakes hold it on a slope and the wind pushes a parked vehicle without any
     /// tractive demand, so every force, the torque and the power are 0.
     pub fn forces(v: &Vehicle, k: &Kin) -> PowerSample {
-        if k.v_mps < super::cycle::IDLE_KMH / 3.6 {
+        if Self::standing(k) {
             return PowerSample {
                 t_s: k.raw.t_s,
                 speed_mps: k.v_mps,
@@ -215,6 +217,11 @@ impl PowerEstimator {
         }
     }
 
+    /// Below the idle threshold: standing still.
+    fn standing(k: &Kin) -> bool {
+        k.v_mps < super::cycle::IDLE_KMH / 3.6
+    }
+
     pub fn push(&mut self, k: &Kin) -> PowerSample {
         let s = Self::forces(&self.v, k);
         let w = k.dt_s;
@@ -236,6 +243,9 @@ impl PowerEstimator {
         );
         let bin = HIST_EDGES_KW.partition_point(|&e| e <= p);
         self.hist[bin] += w;
+        if Self::standing(k) {
+            self.standstill_s += w;
+        }
         self.distance_m += s.speed_mps * w;
         if let Some(d) = &self.drivetrain {
             let pb = d.battery_kw(&s);
@@ -267,6 +277,7 @@ impl PowerEstimator {
         self.peak_kw = max(self.peak_kw, o.peak_kw);
         self.peak_torque = max(self.peak_torque, o.peak_torque);
         self.distance_m += o.distance_m;
+        self.standstill_s += o.standstill_s;
         self.batt_out_j += o.batt_out_j;
         self.batt_in_j += o.batt_in_j;
         self.batt_sum2 += o.batt_sum2;
@@ -294,6 +305,7 @@ impl PowerEstimator {
             peak_wheel_torque_nm: self.peak_torque,
             hist_edges_kw: HIST_EDGES_KW.to_vec(),
             hist_seconds: self.hist.clone(),
+            standstill_s: Some(self.standstill_s),
             distance_km: Some(km),
             wheel_wh_per_km: per_km(self.e_pos_j / 3600.0),
             battery_out_wh: batt.then_some(self.batt_out_j / 3600.0),
@@ -362,6 +374,26 @@ mod tests {
         // Rolling at the idle threshold, the road load is back.
         let s = PowerEstimator::forces(&v, &kin(1.0 / 3.6, 0.0, 0.0, 0.01));
         assert!((s.f_roll_n - 700.0 * 9.81 * 0.0109).abs() < 1e-9);
+    }
+
+    #[test]
+    fn standing_time_is_counted_apart_from_traction() {
+        // 3 s standing, 2 s rolling at 5 m/s on the flat: all 5 s land in the [0, 1) kW bin
+        // or above, but only 3 s of them are standing still; merging adds them.
+        let mut e = PowerEstimator::new(Vehicle::default());
+        for _ in 0..300 {
+            e.push(&kin(0.0, 0.0, 0.0, 0.01));
+        }
+        for _ in 0..200 {
+            e.push(&kin(5.0, 0.0, 0.0, 0.01));
+        }
+        let s = e.stats();
+        let zero_bin = HIST_EDGES_KW.partition_point(|&x| x <= 0.0);
+        assert!((s.standstill_s.unwrap_or(0.0) - 3.0).abs() < 1e-9);
+        assert!(s.hist_seconds[zero_bin] >= 3.0 - 1e-9);
+        let mut m = e.clone();
+        m.merge(&e);
+        assert!((m.stats().standstill_s.unwrap_or(0.0) - 6.0).abs() < 1e-9);
     }
 
     #[test]

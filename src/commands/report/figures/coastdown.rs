@@ -41,6 +41,10 @@ fn by_direction<'a>(
 /// Each next run of a panel is drawn this much higher (km/h), and its legend says so: repeats
 /// of one manoeuvre coincide and would hide each other.
 pub(super) const RUN_OFFSET_KMH: f64 = 4.0;
+/// GNSS dots drawn per run in Fig. 3a (about one a second of a one-minute run: beads a few
+/// pixels apart, not a solid band) and their radius, px.
+const RUN_DOTS: usize = 70;
+const DOT_PX: i32 = 3;
 
 impl Figure for CoastRunsFig<'_> {
     fn name(&self) -> &'static str {
@@ -51,8 +55,8 @@ impl Figure for CoastRunsFig<'_> {
     where
         DB::ErrorType: 'static,
     {
-        let title = "Fig. 3a  Coast-down runs per direction: GNSS speed (dots) and fitted v(t) \
-                     (lines), each next run offset by +4 km/h";
+        let title = "Fig. 3a  Coast-down runs per direction: GNSS speed (open dots) and fitted \
+                     v(t) (lines), each next run offset by +4 km/h";
         let runs = plotted_runs(self.runs, self.traces);
         if runs.is_empty() {
             return empty(root, title, "no valid coast-down run in the input");
@@ -72,7 +76,6 @@ impl Figure for CoastRunsFig<'_> {
             * 1.1;
         let body = root.titled(title, ("sans-serif", 17))?;
         let panels = body.split_evenly((1, groups.len()));
-        let every = stride(runs.iter().map(|(_, t)| t.t_s.len()).sum(), MAX_DOTS);
         let every_fit = stride(runs.iter().map(|(_, t)| t.fit_t_s.len()).sum(), MAX_DOTS);
         let mut colour_index = 0;
         for (panel, group) in panels.iter().zip(&groups) {
@@ -97,13 +100,6 @@ impl Figure for CoastRunsFig<'_> {
                 colour_index += 1;
                 let t0 = r.start_s;
                 let dv = RUN_OFFSET_KMH * j as f64;
-                chart.draw_series(
-                    t.t_s
-                        .iter()
-                        .zip(&t.v_kmh)
-                        .step_by(every)
-                        .map(|(&x, &v)| Circle::new((x - t0, v + dv), 1, c.mix(0.6).filled())),
-                )?;
                 let anno = chart.draw_series(LineSeries::new(
                     t.fit_t_s
                         .iter()
@@ -123,6 +119,14 @@ impl Figure for CoastRunsFig<'_> {
                         PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
                     });
                 }
+                // The GNSS speeds over the fit, as open beads (white inside, the run's colour
+                // around): dots in the line's colour under it could not be seen.
+                let every = stride(t.t_s.len(), RUN_DOTS);
+                chart.draw_series(t.t_s.iter().zip(&t.v_kmh).step_by(every).map(|(&x, &v)| {
+                    EmptyElement::at((x - t0, v + dv))
+                        + Circle::new((0, 0), DOT_PX, WHITE.filled())
+                        + Circle::new((0, 0), DOT_PX, c.stroke_width(1))
+                }))?;
             }
             legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         }
@@ -137,6 +141,57 @@ pub(super) fn signed_term(x: f64, digits: usize, what: &str) -> String {
     } else {
         format!(" + {x:.digits$}{what}")
     }
+}
+
+/// A direction's legend entry: `heading 60°: runs 0, 2, 4 (points and fits)`.
+fn direction_label(group: &[(&CoastRun, &RunTrace)]) -> String {
+    let heading = group
+        .iter()
+        .find_map(|(r, _)| r.heading_deg)
+        .map_or("all runs".to_string(), |h| format!("heading {h:.0}°"));
+    let names: Vec<String> = group.iter().map(|(r, _)| r.index.to_string()).collect();
+    let runs = if names.len() > LEGEND_RUNS {
+        format!("{} runs", names.len())
+    } else if names.len() == 1 {
+        format!("run {}", names[0])
+    } else {
+        format!("runs {}", names.join(", "))
+    };
+    format!("{heading}: {runs} (points and fits)")
+}
+
+/// The set's legend entry; a term fixed at zero is not written (`f1 fixed at 0` said).
+fn set_label(set: &CoastSet, f0: f64, f1: f64, f2: f64) -> String {
+    let fitted_f1 = set.f1_significant.is_some();
+    let f1_term = if fitted_f1 {
+        signed_term(f1, 2, "·v")
+    } else {
+        String::new()
+    };
+    format!(
+        "set: {f0:.1}{f1_term}{} N (v in m/s{}){}",
+        signed_term(f2, 4, "·v²"),
+        if fitted_f1 { "" } else { "; f1 fixed at 0" },
+        if set.paired { "" } else { " (unpaired)" }
+    )
+}
+
+/// Crr and Cd with their 95 % intervals, and the wind, as the figure states them.
+fn coefficients_line(set: &CoastSet) -> Option<String> {
+    use crate::offline::format::value_ci;
+    let crr = set.crr?;
+    let mut s = format!(
+        "Crr {}   Cd {}",
+        value_ci(Some(crr), set.crr_ci95, 5),
+        value_ci(set.cd, set.cd_ci95, 4)
+    );
+    if let Some(w) = set.wind_mps {
+        s.push_str(&format!(
+            "   wind {} m/s",
+            value_ci(Some(w), set.wind_ci95_mps, 2)
+        ));
+    }
+    Some(s)
 }
 
 /// 400 speeds from `lo` to `hi`: a smooth curve at the figure's width (a coarse grid drew
@@ -195,15 +250,21 @@ impl Figure for RoadLoadFig<'_> {
             },
         )?;
         let every = stride(runs.iter().map(|(_, t)| t.force.len()).sum(), MAX_DOTS);
-        for (i, (r, t)) in runs.iter().enumerate() {
-            let c = colour(i);
-            chart.draw_series(
-                t.force
-                    .iter()
-                    .step_by(every)
-                    .map(|p| Circle::new((p[0], p[1]), 2, c.mix(0.5).filled())),
-            )?;
-            if let Some(f) = r.fit.filter(|_| !t.force.is_empty()) {
+        // One colour per direction: its points and its runs' fits, one legend entry each
+        // (three fits per direction coincide; a legend entry per run showed 2 of 6).
+        for (g, group) in by_direction(&runs).iter().enumerate() {
+            let c = colour(g);
+            let mut named = false;
+            for (r, t) in group {
+                chart.draw_series(
+                    t.force
+                        .iter()
+                        .step_by(every)
+                        .map(|p| Circle::new((p[0], p[1]), 2, c.mix(0.5).filled())),
+                )?;
+                let Some(f) = r.fit.filter(|_| !t.force.is_empty()) else {
+                    continue;
+                };
                 // Over this run's own speeds only: a fit says nothing outside its data.
                 let (lo, hi) = range(t.force.iter().map(|p| p[0]), 0.0);
                 let anno = chart.draw_series(LineSeries::new(
@@ -211,8 +272,9 @@ impl Figure for RoadLoadFig<'_> {
                         .map(|v| (v, road_load(f.f0_n, f.f1_n_per_mps, f.f2_n_per_mps2, v))),
                     c.stroke_width(1),
                 ))?;
-                if let Some(label) = legend_entry(i, runs.len(), format!("run {} fit", r.index)) {
-                    anno.label(label)
+                if !named {
+                    named = true;
+                    anno.label(direction_label(group))
                         .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c));
                 }
             }
@@ -228,15 +290,20 @@ impl Figure for RoadLoadFig<'_> {
                     curve_grid(lo, hi).map(|v| (v, road_load(f0, f1, f2, v))),
                     BLACK.stroke_width(2),
                 ))?
-                .label(format!(
-                    "set: {f0:.1}{}{} N (v in m/s){}",
-                    signed_term(f1, 2, "·v"),
-                    signed_term(f2, 4, "·v²"),
-                    if self.set.paired { "" } else { " (unpaired)" }
-                ))
+                .label(set_label(self.set, f0, f1, f2))
                 .legend(|(x, y)| {
                     PathElement::new(vec![(x, y), (x + 20, y)], BLACK.stroke_width(2))
                 });
+        }
+        if let Some(text) = coefficients_line(self.set) {
+            // Lower right: under the curves, which rise with speed.
+            let style = TextStyle::from(("sans-serif", 15).into_font())
+                .pos(Pos::new(HPos::Right, VPos::Bottom));
+            chart.draw_series(std::iter::once(Text::new(
+                text,
+                (vmax * 0.985, fmax * 0.03),
+                style,
+            )))?;
         }
         legend(&mut chart, SeriesLabelPosition::UpperLeft)?;
         Ok(())

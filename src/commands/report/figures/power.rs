@@ -62,7 +62,7 @@ impl Figure for PowerFig<'_> {
             }
         }
         if let Some(st) = self.stats {
-            self.rms_lines(root, &mut chart, st, end / k)?;
+            self.rms_lines(&mut chart, st, end / k)?;
         }
         legend(&mut chart, SeriesLabelPosition::UpperRight)?;
         Ok(())
@@ -70,12 +70,11 @@ impl Figure for PowerFig<'_> {
 }
 
 impl PowerFig<'_> {
-    /// The two RMS values as lines of different dash patterns, each named at its right end:
-    /// the higher one's name above its line, the lower one's below, so the two stay apart
-    /// however close the values are.
+    /// The two RMS values as lines of different dash patterns, named with their values in the
+    /// legend only: names at the lines' ends printed over each other and over the trace when
+    /// the two values are close (2.12 and 1.90 kW on the study's cycle).
     fn rms_lines<'a, DB: DrawingBackend + 'a>(
         &self,
-        root: &DrawingArea<DB, Shift>,
         chart: &mut Chart<'a, DB>,
         st: &PowerStats,
         x_end: f64,
@@ -87,11 +86,7 @@ impl PowerFig<'_> {
             (st.rms_kw, "RMS of P", colour(3), (12, 6)),
             (st.rms_positive_kw, "RMS of max(P, 0)", colour(2), (3, 4)),
         ];
-        let higher = match (st.rms_kw, st.rms_positive_kw) {
-            (Some(a), Some(b)) => usize::from(b > a),
-            _ => 0,
-        };
-        for (i, (v, name, c, (dash, gap))) in lines.into_iter().enumerate() {
+        for (v, name, c, (dash, gap)) in lines {
             let Some(v) = v else { continue };
             chart
                 .draw_series(DashedLineSeries::new(
@@ -100,28 +95,10 @@ impl PowerFig<'_> {
                     gap,
                     c.stroke_width(2),
                 ))?
-                .label(format!("{name}: {v:.2} kW"))
+                .label(format!("{name}: {} kW", crate::core::numbers::fixed(v, 2)))
                 .legend(move |(x, y)| {
                     PathElement::new(vec![(x, y), (x + 20, y)], c.stroke_width(2))
                 });
-            let (px, py) = chart.backend_coord(&(x_end, v));
-            let (vpos, dy) = if i == higher {
-                (VPos::Bottom, -3)
-            } else {
-                (VPos::Top, 3)
-            };
-            let style = TextStyle::from(("sans-serif", 14).into_font())
-                .color(&c)
-                .pos(Pos::new(HPos::Right, vpos));
-            let text = format!("{name} {v:.2} kW");
-            let (w, h) = root.estimate_text_size(&text, &style)?;
-            let (w, h) = (w as i32, h as i32);
-            let y0 = if i == higher { py + dy - h } else { py + dy };
-            root.draw(&Rectangle::new(
-                [(px - 4 - w - 2, y0 - 1), (px - 2, y0 + h + 1)],
-                WHITE.mix(0.85).filled(),
-            ))?;
-            root.draw(&Text::new(text, (px - 4, py + dy), style))?;
         }
         Ok(())
     }
@@ -165,29 +142,90 @@ impl Figure for HistogramFig<'_> {
                 title_px: 22,
             },
         )?;
+        let standing = st.standstill_s.unwrap_or(0.0);
         for b in &bins {
-            let c = if b.hi <= 0.0 { colour(0) } else { colour(1) };
-            let fill = if b.open { c.mix(0.45) } else { c.mix(1.0) };
-            chart.draw_series(std::iter::once(Rectangle::new(
-                [(b.lo, 0.0), (b.hi, b.density)],
-                fill.filled(),
-            )))?;
-            chart.draw_series(std::iter::once(Rectangle::new(
-                [(b.lo, 0.0), (b.hi, b.density)],
-                WHITE.stroke_width(1),
-            )))?;
-            let style = TextStyle::from(("sans-serif", 12).into_font())
-                .pos(Pos::new(HPos::Center, VPos::Bottom));
-            let (px, py) = chart.backend_coord(&((b.lo + b.hi) / 2.0, b.density));
-            let text = if b.open {
-                format!("{} s ({})", b.seconds.round(), b.label)
-            } else {
-                format!("{} s", b.seconds.round())
-            };
-            root.draw(&Text::new(text, (px, py - 2), style))?;
+            draw_bar(root, &mut chart, b, bar_standing_s(b, standing))?;
         }
+        bar_legend(&mut chart, standing)?;
         Ok(())
     }
+}
+
+/// The seconds of `b` spent standing still: all of them are in the bar that starts at 0 kW
+/// (P is 0 when standing), none anywhere else.
+fn bar_standing_s(b: &Bin, standing_s: f64) -> f64 {
+    if b.lo == 0.0 && !b.open {
+        standing_s.min(b.seconds)
+    } else {
+        0.0
+    }
+}
+
+/// Grey of the standing-still part of the 0 kW bar.
+const STANDING: RGBColor = RGBColor(150, 150, 150);
+
+/// One bar: blue when braking, orange when pulling; the 0 kW bar stacked, its standing-still
+/// seconds grey at the bottom (idle is not traction), each part labelled with its seconds.
+fn draw_bar<'a, DB: DrawingBackend + 'a>(
+    root: &DrawingArea<DB, Shift>,
+    chart: &mut Chart<'a, DB>,
+    b: &Bin,
+    standing_s: f64,
+) -> Drawn
+where
+    DB::ErrorType: 'static,
+{
+    let c = if b.hi <= 0.0 { colour(0) } else { colour(1) };
+    let fill = if b.open { c.mix(0.45) } else { c.mix(1.0) };
+    let split = b.density * standing_s / b.seconds.max(1e-9);
+    let parts = [(0.0, split, STANDING.mix(1.0)), (split, b.density, fill)];
+    for (y0, y1, fill) in parts.into_iter().filter(|(y0, y1, _)| y1 > y0) {
+        chart.draw_series(std::iter::once(Rectangle::new(
+            [(b.lo, y0), (b.hi, y1)],
+            fill.filled(),
+        )))?;
+    }
+    chart.draw_series(std::iter::once(Rectangle::new(
+        [(b.lo, 0.0), (b.hi, b.density)],
+        WHITE.stroke_width(1),
+    )))?;
+    let style =
+        TextStyle::from(("sans-serif", 12).into_font()).pos(Pos::new(HPos::Center, VPos::Bottom));
+    let (px, py) = chart.backend_coord(&((b.lo + b.hi) / 2.0, b.density));
+    let moving = (b.seconds - standing_s).round();
+    let text = match (b.open, standing_s > 0.0) {
+        (true, _) => format!("{} s ({})", b.seconds.round(), b.label),
+        (false, true) => format!("{moving} s moving + {} s standing", standing_s.round()),
+        (false, false) => format!("{} s", b.seconds.round()),
+    };
+    root.draw(&Text::new(text, (px, py - 2), style))?;
+    Ok(())
+}
+
+/// What the colours mean, with the standing-still seconds.
+fn bar_legend<'a, DB: DrawingBackend + 'a>(chart: &mut Chart<'a, DB>, standing_s: f64) -> Drawn
+where
+    DB::ErrorType: 'static,
+{
+    let entries = [
+        ("braking (P < 0)".to_string(), colour(0)),
+        ("pulling or rolling (P ≥ 0, moving)".to_string(), colour(1)),
+        (
+            format!(
+                "standing still (below 1 km/h, P = 0): {} s",
+                standing_s.round()
+            ),
+            STANDING,
+        ),
+    ];
+    for (name, c) in entries {
+        // An empty series carries each legend entry: the bars are drawn one by one.
+        chart
+            .draw_series(std::iter::empty::<Rectangle<(f64, f64)>>())?
+            .label(name)
+            .legend(move |(x, y)| Rectangle::new([(x, y - 5), (x + 16, y + 5)], c.filled()));
+    }
+    legend(chart, SeriesLabelPosition::UpperLeft)
 }
 
 /// One bar of Fig. 4b: its power range, whether it is an open end bin (drawn as wide as its

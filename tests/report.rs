@@ -525,50 +525,14 @@ fn page_renders_in_headless_chromium() {
 
 #[test]
 fn progress_bar_is_drawn_on_a_terminal() {
-    use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
     let s = session();
-    let (mut master, slave) = common::pty_pair();
-    // SAFETY: a duplicate of the slave's descriptor, owned by the child's stderr from here.
-    let fd = unsafe { OwnedFd::from_raw_fd(libc::dup(slave.as_raw_fd())) };
-    let out = s.report.with_file_name("report-tty");
-    // The terminal is read while the report runs: a pty holds only a few KiB, and a slow
-    // machine redraws the bar often enough to fill it and block the child on its write.
-    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let finished = done.clone();
-    let reader = std::thread::spawn(move || {
-        use std::io::Read;
-        serialport::SerialPort::set_timeout(&mut master, std::time::Duration::from_millis(300))
-            .unwrap();
-        let (mut seen, mut buf) = (vec![], [0u8; 4096]);
-        loop {
-            match master.read(&mut buf) {
-                Ok(0) => break,
-                Ok(n) => seen.extend_from_slice(&buf[..n]),
-                Err(e) if e.kind() == std::io::ErrorKind::TimedOut => {
-                    if finished.load(std::sync::atomic::Ordering::Relaxed) {
-                        break;
-                    }
-                }
-                Err(_) => break,
-            }
-        }
-        seen
-    });
-    let status = bin()
-        .arg("report")
+    let mut cmd = bin();
+    cmd.arg("report")
         .args(&s.files)
         .arg("--out")
-        .arg(&out)
-        .env("TERM", "xterm")
-        .stderr(std::process::Stdio::from(fd))
-        .stdout(std::process::Stdio::null())
-        .status()
-        .unwrap();
-    done.store(true, std::sync::atomic::Ordering::Relaxed);
-    let seen = reader.join().unwrap();
+        .arg(s.report.with_file_name("report-tty"));
+    let (status, text) = common::terminal::stderr_on_a_terminal(cmd);
     assert!(status.success());
-    drop(slave);
-    let text = String::from_utf8_lossy(&seen);
     assert!(
         text.contains("reading"),
         "no progress bar on the terminal: {text:?}"

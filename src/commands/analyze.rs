@@ -11,7 +11,7 @@
 use super::SetupArgs;
 use crate::core::analysis::Report;
 use crate::offline::format::{count, f1_warning, value as opt, value_ci};
-use crate::offline::session::{Analysis, analyze_files, warn_skipped};
+use crate::offline::session::{Analysis, warn_skipped};
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, clap::Args)]
@@ -283,7 +283,7 @@ pub fn run(mut a: AnalyzeArgs) -> anyhow::Result<u8> {
         }
     }
     let (setup, _) = a.setup.resolve(&a.files)?;
-    let r = analyze_files(&a.files, setup)?;
+    let r = crate::offline::progress::analyze_with_bar(&a.files, setup)?;
     if a.json {
         let mut v = serde_json::to_value(&r.report)?;
         if let serde_json::Value::Object(m) = &mut v {

@@ -78,7 +78,13 @@ pub fn run(mut a: ExportArgs) -> anyhow::Result<u8> {
     let (mut frames, mut unexpressible) = (0u64, 0u64);
     let mut first = None;
     let want_vbo = matches!(a.format, ExportFormat::Vbo);
-    for r in replay.by_ref() {
+    let pb = crate::offline::progress::labelled_progress_bar(&a.files, "exporting");
+    let mut seen = 0u64;
+    while let Some(r) = replay.next() {
+        seen += 1;
+        if seen.is_multiple_of(4096) {
+            pb.set_position(replay.bytes_read());
+        }
         match r
             .envelope()
             .map(|e| (e.log_time_ns, e.source_time_ns, e.payload))
@@ -101,6 +107,7 @@ pub fn run(mut a: ExportArgs) -> anyhow::Result<u8> {
             _ => {}
         }
     }
+    pb.finish_and_clear();
     crate::offline::session::warn_skipped(&replay.report.unfinished, "exported what could be read");
     let code = if replay.report.lossy() {
         super::EXIT_LOSSY
@@ -108,34 +115,40 @@ pub fn run(mut a: ExportArgs) -> anyhow::Result<u8> {
         0
     };
     match a.format {
-        ExportFormat::Candump => {
-            if frames == 0 {
-                bail!("no CAN frames (/can/raw) in the input");
-            }
-            match a.out.extension().and_then(|e| e.to_str()) {
-                None => {
-                    a.out.set_extension(CANDUMP_SUFFIX);
-                }
-                Some(CANDUMP_SUFFIX) => {}
-                Some(other) => eprintln!(
-                    "roadlog: warning: {}: python-can's LogReader reads a candump log only by the .{CANDUMP_SUFFIX} suffix (not .{other}); rename it for python-can",
-                    a.out.display()
-                ),
-            }
-            std::fs::write(&a.out, lines)
-                .with_context(|| format!("{}: cannot write", a.out.display()))?;
-            println!("wrote {frames} CAN frames to {}", a.out.display());
-            if unexpressible > 0 {
-                eprintln!(
-                    "roadlog: warning: {unexpressible} frames could not be written as candump"
-                );
-            }
-            return Ok(code);
-        }
+        ExportFormat::Candump => write_candump(&lines, frames, unexpressible, &mut a.out)?,
         ExportFormat::CycleCsv | ExportFormat::FastsimCsv => unreachable!("handled above"),
         ExportFormat::Vbo => write_vbo(vbo, first.unwrap_or(0), &a)?,
     }
     Ok(code)
+}
+
+/// Write the candump lines to `out` (`.log` added when it has no suffix, as python-can reads
+/// a candump log only by that suffix).
+fn write_candump(
+    lines: &str,
+    frames: u64,
+    unexpressible: u64,
+    out: &mut std::path::PathBuf,
+) -> anyhow::Result<()> {
+    if frames == 0 {
+        bail!("no CAN frames (/can/raw) in the input");
+    }
+    match out.extension().and_then(|e| e.to_str()) {
+        None => {
+            out.set_extension(CANDUMP_SUFFIX);
+        }
+        Some(CANDUMP_SUFFIX) => {}
+        Some(other) => eprintln!(
+            "roadlog: warning: {}: python-can's LogReader reads a candump log only by the .{CANDUMP_SUFFIX} suffix (not .{other}); rename it for python-can",
+            out.display()
+        ),
+    }
+    std::fs::write(&*out, lines).with_context(|| format!("{}: cannot write", out.display()))?;
+    println!("wrote {frames} CAN frames to {}", out.display());
+    if unexpressible > 0 {
+        eprintln!("roadlog: warning: {unexpressible} frames could not be written as candump");
+    }
+    Ok(())
 }
 
 /// Write the gathered fixes and signals as a `.vbo` file, with the channels and units the

@@ -6,7 +6,7 @@
 //! worker indexes one recording at a time: it fetches that recording's objects to temporary
 //! files, analyses them as one stream, puts the parts and removes its copies.
 
-use crate::lake::index::{Indexed, parts, put_parts, recording_of, sweep_staging};
+use crate::lake::index::{Indexed, parts_with_progress, put_parts, recording_of, sweep_staging};
 use crate::lake::store::{Place, S3Args, is_url, open};
 use crate::offline::recordings::{FileKey, key_of};
 use anyhow::Context;
@@ -36,11 +36,22 @@ pub struct IndexArgs {
     pub s3: S3Args,
 }
 
-/// One file to index: a local file, or an object (in the bucket named last).
+/// One file to index: a local file, or an object (in the bucket named last) and its size.
 #[derive(Clone)]
 enum Input {
     File(PathBuf),
-    Object(Place, object_store::path::Path, String),
+    Object(Place, object_store::path::Path, String, u64),
+}
+
+impl Input {
+    /// Its size in bytes, for the progress bar (0 when a local file cannot be looked at: the
+    /// error comes when it is read).
+    fn size(&self) -> u64 {
+        match self {
+            Input::File(p) => p.metadata().map_or(0, |m| m.len()),
+            Input::Object(.., size) => *size,
+        }
+    }
 }
 
 async fn inputs(a: &IndexArgs) -> anyhow::Result<Vec<Input>> {
@@ -55,7 +66,7 @@ async fn inputs(a: &IndexArgs) -> anyhow::Result<Vec<Input>> {
             while let Some(m) = list.next().await {
                 let m = m.map_err(|e| anyhow::anyhow!("{s}: cannot list: {e}"))?;
                 if m.location.as_ref().ends_with(".mcap") {
-                    keys.push(m.location);
+                    keys.push((m.location, m.size));
                 }
             }
             keys.sort();
@@ -66,7 +77,7 @@ async fn inputs(a: &IndexArgs) -> anyhow::Result<Vec<Input>> {
                 .to_string();
             out.extend(
                 keys.into_iter()
-                    .map(|k| Input::Object(place.clone(), k, bucket.clone())),
+                    .map(|(k, size)| Input::Object(place.clone(), k, bucket.clone(), size)),
             );
         } else {
             let p = PathBuf::from(s);
@@ -145,13 +156,13 @@ struct Known {
 fn know(rt: &tokio::runtime::Handle, input: &Input) -> anyhow::Result<Known> {
     let (path, shown) = match input {
         Input::File(p) => (p.clone(), p.display().to_string()),
-        Input::Object(_, key, bucket) => (
+        Input::Object(_, key, bucket, _) => (
             PathBuf::from(format!("s3://{bucket}/{key}")),
             key.to_string(),
         ),
     };
     let key = key_of(&path)?;
-    if let Input::Object(place, object, _) = input
+    if let Input::Object(place, object, ..) = input
         && key.0.who.from_content
     {
         let copy = fetch_copy(rt, place, object)?;
@@ -178,6 +189,7 @@ fn index_known(
     files: &[&Known],
     a: &IndexArgs,
     cycle: &crate::core::analysis::cycle_build::CycleConfig,
+    pb: &indicatif::ProgressBar,
 ) -> anyhow::Result<Indexed> {
     let mut held = vec![];
     let mut local = vec![];
@@ -185,7 +197,7 @@ fn index_known(
         let path = match (&k.copy, &k.input) {
             (Some(c), _) => c.0.clone(),
             (None, Input::File(p)) => p.clone(),
-            (None, Input::Object(place, object, _)) => {
+            (None, Input::Object(place, object, ..)) => {
                 let copy = fetch_copy(rt, place, object)?;
                 let path = copy.0.clone();
                 held.push(copy);
@@ -199,7 +211,16 @@ fn index_known(
     };
     let rec = recording_of(&first.key.0.who.id, &local, a.vehicle.as_deref())?;
     let paths: Vec<PathBuf> = local.iter().map(|(p, _)| p.clone()).collect();
-    let (objects, done) = parts(&paths, &rec, cycle).with_context(|| first.shown.clone())?;
+    // Workers share one bar: each adds what it read since it last said.
+    let told = std::cell::Cell::new(0u64);
+    let on_progress = |b: u64| {
+        pb.inc(b.saturating_sub(told.get()));
+        told.set(told.get().max(b));
+    };
+    let result = parts_with_progress(&paths, &rec, cycle, Some(&on_progress));
+    let all: u64 = files.iter().map(|k| k.input.size()).sum();
+    pb.inc(all.saturating_sub(told.get()));
+    let (objects, done) = result.with_context(|| first.shown.clone())?;
     rt.block_on(put_parts(lake, objects))?;
     Ok(done)
 }
@@ -274,9 +295,12 @@ pub fn run(a: IndexArgs) -> anyhow::Result<u8> {
                 .collect()
         })
         .collect();
+    let total = recordings.iter().flatten().map(|k| k.input.size()).sum();
+    let pb = crate::offline::progress::bytes_bar(Some(total), "indexing");
     let results = on_workers(&recordings, jobs, |files| {
-        index_known(rt.handle(), &lake, files, &a, &cycle)
+        index_known(rt.handle(), &lake, files, &a, &cycle, &pb)
     });
+    pb.finish_and_clear();
     for r in results {
         match r {
             Ok(d) => {

@@ -127,12 +127,22 @@ pub fn parts(
     rec: &Recording,
     cycle: &CycleConfig,
 ) -> anyhow::Result<(Vec<Part>, Indexed)> {
+    parts_with_progress(files, rec, cycle, None)
+}
+
+/// [`parts`], calling `progress` now and then with the bytes of `files` read so far.
+pub fn parts_with_progress(
+    files: &[PathBuf],
+    rec: &Recording,
+    cycle: &CycleConfig,
+    progress: Option<&dyn Fn(u64)>,
+) -> anyhow::Result<(Vec<Part>, Indexed)> {
     let a = analyze_files_with(
         files,
         None,
         &Collect {
             traces: true,
-            progress: None,
+            progress,
         },
     )?;
     let mut out = vec![];

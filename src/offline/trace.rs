@@ -2,7 +2,7 @@
 //! speed sliced into micro-trips (coast-down runs left out), re-timed from 0, as `export`,
 //! `cycle` and `report` use it; and the 1 Hz speed of a cycle file (CSV or recording).
 
-use super::session::{Analysis, analyze_files, warn_skipped};
+use super::session::{Analysis, warn_skipped};
 use crate::core::analysis::cycle_build::Trip;
 use crate::core::decode::cycle_csv;
 use anyhow::{Context, bail};
@@ -45,7 +45,7 @@ pub fn cycle_seconds(r: &Analysis) -> Option<Vec<CycleSecond>> {
 
 /// The drive cycle's seconds of `files`; also whether something was skipped (damaged input).
 fn cycle_of(files: &[PathBuf]) -> anyhow::Result<(Vec<CycleSecond>, bool)> {
-    let r = analyze_files(files, None)?;
+    let r = super::progress::analyze_with_bar(files, None)?;
     warn_skipped(&r.unfinished, "exported what could be read");
     let Some(secs) = cycle_seconds(&r) else {
         bail!("no drive-cycle micro-trip in the input (a GNSS speed is needed)");
@@ -113,7 +113,7 @@ pub fn trips_of(a: &Analysis, limits: &ScheduleLimits) -> Vec<Trip> {
 pub fn cycle_speeds(path: &Path) -> anyhow::Result<(Vec<f64>, bool)> {
     let head = read_prefix(path, 64 * 1024)?;
     if head.starts_with(b"\x89MCAP") {
-        let a = analyze_files(&[path.to_path_buf()], None)?;
+        let a = super::progress::analyze_with_bar(&[path.to_path_buf()], None)?;
         warn_skipped(&a.unfinished, "its micro-trips are used");
         let Some(secs) = cycle_seconds(&a) else {
             bail!(

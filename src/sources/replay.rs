@@ -97,6 +97,11 @@ impl Replay {
         })
     }
 
+    /// Bytes read so far, of all files (for a progress bar).
+    pub fn bytes_read(&self) -> u64 {
+        self.files.iter().map(|f| f.reader.position()).sum()
+    }
+
     /// Yield only messages whose topic `keep` accepts.
     pub fn with_topic_filter(mut self, keep: fn(&str) -> bool) -> Self {
         self.filter = Some(keep);

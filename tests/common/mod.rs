@@ -10,6 +10,7 @@ pub mod numbers;
 pub mod power_trace;
 pub mod proxy;
 pub mod s3;
+pub mod terminal;
 
 use std::ffi::OsStr;
 use std::path::{Path, PathBuf};

@@ -277,6 +277,24 @@ fn a_fleet_lake_equals_analyze_and_duckdb_and_spark_give_the_fleet_summary() {
         close(&row["distance_km"], &r["drive_cycle"]["distance_km"], stem);
         let runs = r["coastdown"]["runs"].as_array().unwrap().len() as u64;
         assert_eq!(row["coastdown_runs_rows"].as_u64().unwrap(), runs, "{stem}");
+        assert_eq!(
+            row["recorded_coastdown_runs"].as_u64().unwrap(),
+            runs,
+            "{stem}"
+        );
+        let drive = trips.iter().filter(|t| t["coastdown"] == false).count() as u64;
+        assert_eq!(
+            row["recorded_microtrips"].as_u64().unwrap(),
+            drive,
+            "{stem}"
+        );
+        // The SAFD as a SQL user reads it: each micro-trip's cells, shares summing to 1.
+        assert_eq!(
+            row["safd_microtrips"].as_u64().unwrap(),
+            trips.len() as u64,
+            "{stem}: every micro-trip has its SAFD cells"
+        );
+        assert_eq!(row["safd_bad_sums"].as_u64().unwrap(), 0, "{stem}");
         let bins: usize = r["dyno"]["gears"].as_array().map_or(0, |g| {
             g.iter().map(|g| g["curve"].as_array().unwrap().len()).sum()
         });
@@ -500,7 +518,11 @@ fn a_lake_in_a_real_s3_server_gives_the_same_figures_to_roadlog_and_duckdb() {
         String::from_utf8_lossy(&o.stdout),
         String::from_utf8_lossy(&o.stderr)
     );
-    assert_eq!(log.matches("7 derived table parts put").count(), 2, "{log}");
+    let per_file = format!(
+        "{} derived table parts put",
+        roadlog::lake::tables::TABLES.len()
+    );
+    assert_eq!(log.matches(&per_file).count(), 2, "{log}");
     let (objs, _) = s.objects("study/derived/recordings/");
     assert_eq!(objs.len(), 2, "{objs:?}");
     // Indexed again from the bucket's raw objects into another prefix, and locally.
@@ -609,8 +631,8 @@ fn the_fleet_benchmark_runs_short_recorded_uploaded_indexed_and_summarized_from_
         assert_eq!(st.raw_objects as u64, st.recordings);
         assert_eq!(
             st.derived_objects as u64,
-            7 * st.recordings,
-            "seven tables each"
+            roadlog::lake::tables::TABLES.len() as u64 * st.recordings,
+            "a part of every table each"
         );
         assert!(st.derived_bytes > 0 && st.derived_bytes < st.raw_bytes);
         assert!(st.recording_hours > 0.15 * n as f64, "{st:?}");

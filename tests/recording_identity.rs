@@ -128,6 +128,19 @@ fn docs_sql_agrees(rows: &[Value], s: &Value, what: &str) {
                 let want = s["daily_distance_km"][p].as_f64().unwrap();
                 near(data[0][k].as_f64().unwrap(), want, 1e-9, &w);
             }
+        } else if cols == ["speed_from_kmh", "accel_from_mps2", "share"] {
+            // The fleet's SAFD: shares of the driving time, summing to 1 (none when nothing
+            // drove).
+            let total: f64 = data.iter().map(|r| r[2].as_f64().unwrap()).sum();
+            let drove = s["distance_km"].as_f64().unwrap_or(0.0) > 0.0;
+            assert!(
+                !drove || (total - 1.0).abs() < 1e-9,
+                "{w}: shares sum to {total}"
+            );
+            assert!(
+                data.iter().all(|r| r[0].as_f64().is_some_and(|v| v >= 0.0)),
+                "{w}: every cell has its lower speed"
+            );
         } else if cols.contains(&"crr") {
             let accepted: u64 = s["vehicles"]
                 .as_array()

@@ -3,7 +3,8 @@
 //! every column as text, partitions `vehicle=`, `date=notadate`, `date=2026-13-45` and
 //! `date=…/vehicle=…`, rows naming another recording — are each skipped with one line, the
 //! summary and the cycle build give exactly the figures of the clean lake and exit 3; a
-//! 4.2 M-row part is read in bounded memory.
+//! 4.2 M-row part is read in bounded memory; a part of a newer schema says to upgrade, and
+//! parts of the previous schema read as before.
 
 mod common;
 
@@ -23,10 +24,9 @@ fn fleet_summary(lake: &Path) -> (i32, Value, String) {
     (o.status.code().unwrap_or(-1), v, err)
 }
 
-#[test]
-fn bad_lake_parts_are_skipped_named_and_change_no_figure() {
-    let t = tempfile::tempdir().unwrap();
-    let rec = t.path().join("rec");
+/// A lake of one 15-minute drive of `rick-03`, indexed by this roadlog.
+fn indexed_demo(t: &Path) -> std::path::PathBuf {
+    let rec = t.join("rec");
     common::roadlog_ok([
         "demo",
         "--speedup",
@@ -42,7 +42,7 @@ fn bad_lake_parts_are_skipped_named_and_change_no_figure() {
         "--out",
         rec.to_str().unwrap(),
     ]);
-    let lake = t.path().join("lake");
+    let lake = t.join("lake");
     common::roadlog_ok([
         "index",
         rec.to_str().unwrap(),
@@ -51,17 +51,27 @@ fn bad_lake_parts_are_skipped_named_and_change_no_figure() {
         "--out",
         lake.to_str().unwrap(),
     ]);
+    lake
+}
+
+/// `cycle build` over `lake` into `t/out`.
+fn cycle_build(t: &Path, lake: &Path, out: &str) -> std::process::Output {
+    common::bin_within(4096)
+        .args(["cycle", "build", "--out"])
+        .arg(t.join(out))
+        .arg(lake)
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn bad_lake_parts_are_skipped_named_and_change_no_figure() {
+    let t = tempfile::tempdir().unwrap();
+    let lake = indexed_demo(t.path());
     let (code, clean, err) = fleet_summary(&lake);
     assert_eq!(code, 0, "{err}");
     assert_eq!(clean["recordings"], 1, "{clean}");
-    let cycle = |out: &str| {
-        common::bin_within(4096)
-            .args(["cycle", "build", "--out"])
-            .arg(t.path().join(out))
-            .arg(&lake)
-            .output()
-            .unwrap()
-    };
+    let cycle = |out: &str| cycle_build(t.path(), &lake, out);
     let clean_cycle = cycle("clean-cycle");
     assert!(
         clean_cycle.status.success(),
@@ -108,6 +118,12 @@ fn bad_lake_parts_are_skipped_named_and_change_no_figure() {
         );
     }
     assert!(err.contains("failed their check"), "{err}");
+    assert!(
+        skipped.iter().any(|s| s.contains("bad-future")
+            && s.contains("schema 4")
+            && s.contains("upgrade roadlog")),
+        "a part of a newer schema says to upgrade: {skipped:#?}"
+    );
     let mut same = dirty.clone();
     same["skipped_parts"] = clean["skipped_parts"].clone();
     assert_eq!(same, clean, "the figures of the clean lake");
@@ -126,4 +142,42 @@ fn bad_lake_parts_are_skipped_named_and_change_no_figure() {
         std::fs::read(t.path().join("dirty-cycle/cycle.csv")).ok(),
         std::fs::read(t.path().join("clean-cycle/cycle.csv")).ok()
     );
+}
+
+/// Parts of schema 2 (before the SAFD became `microtrip_safd` and the count columns of
+/// `recordings` were renamed), rewritten by pyarrow from this roadlog's, are read as before:
+/// the same fleet summary and the same cycle.
+#[test]
+fn a_lake_of_the_previous_schema_gives_the_same_figures() {
+    let t = tempfile::tempdir().unwrap();
+    let lake = indexed_demo(t.path());
+    let (code, now, err) = fleet_summary(&lake);
+    assert_eq!(code, 0, "{err}");
+    let made = cycle_build(t.path(), &lake, "cycle-3");
+    assert!(
+        made.status.success(),
+        "{}",
+        String::from_utf8_lossy(&made.stderr)
+    );
+    let o = Command::new("python3")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/py/lake_schema2.py"
+        ))
+        .arg(&lake)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(!lake.join("derived/microtrip_safd").exists());
+    let (code, before, err) = fleet_summary(&lake);
+    assert_eq!(code, 0, "schema 2 parts are read without a warning: {err}");
+    assert_eq!(before, now, "the same summary from schema 2 parts");
+    let made = cycle_build(t.path(), &lake, "cycle-2");
+    assert!(
+        made.status.success(),
+        "{}",
+        String::from_utf8_lossy(&made.stderr)
+    );
+    let read = |d: &str| std::fs::read(t.path().join(d).join("cycle.csv")).unwrap();
+    assert_eq!(read("cycle-2"), read("cycle-3"), "the same cycle");
 }

@@ -90,11 +90,15 @@ pub fn check(file: &Path, purpose: Purpose) -> Report {
     Report { result, warnings }
 }
 
-/// Read and check `file` for `purpose`, its warnings logged.
+/// Read and check `file` for `purpose`, its warnings logged when it is taken.
 pub fn load(file: &Path, purpose: Purpose) -> Result<Checked, ConfigError> {
     let r = check(file, purpose);
-    for w in &r.warnings {
-        tracing::warn!("{w}");
+    // Warnings of a config that is taken; a refused one is its error lines alone (the run
+    // does not start: `check-config` shows the warnings beside them).
+    if r.result.is_ok() {
+        for w in &r.warnings {
+            tracing::warn!("{w}");
+        }
     }
     r.result
 }

@@ -14,7 +14,7 @@
 //! others are read as if it were not there.
 
 use super::index::partition_of;
-use arrow::array::{Array, Float64Array, RecordBatch, StringArray};
+use arrow::array::{Array, Float64Array, Int32Array, RecordBatch, StringArray};
 use arrow::datatypes::{DataType, SchemaRef};
 use std::collections::BTreeMap;
 use std::sync::OnceLock;
@@ -119,6 +119,7 @@ pub fn check_rows(batch: &RecordBatch, recording: &str) -> Result<(), String> {
             ));
         }
     }
+    check_version(batch)?;
     for (f, c) in batch.schema().fields().iter().zip(batch.columns()) {
         let Some(a) = c.as_any().downcast_ref::<Float64Array>() else {
             continue;
@@ -139,6 +140,34 @@ pub fn check_rows(batch: &RecordBatch, recording: &str) -> Result<(), String> {
         }
     }
     Ok(())
+}
+
+/// Whether every row's `schema_version` is one this roadlog reads (2 and 3 alike: it reads
+/// none of the columns 3 renamed). A newer part would be read by names it may have changed.
+fn check_version(batch: &RecordBatch) -> Result<(), String> {
+    use super::tables::{OLDEST_READ_SCHEMA, SCHEMA_VERSION};
+    let Some(c) = batch.column_by_name("schema_version") else {
+        return Ok(());
+    };
+    let Some(a) = c.as_any().downcast_ref::<Int32Array>() else {
+        return Err("its `schema_version` column is not a 32-bit integer".into());
+    };
+    let Some(v) = (0..a.len())
+        .filter(|&i| a.is_valid(i))
+        .map(|i| a.value(i))
+        .find(|v| !(OLDEST_READ_SCHEMA..=SCHEMA_VERSION).contains(v))
+    else {
+        return Ok(());
+    };
+    Err(if v > SCHEMA_VERSION {
+        format!(
+            "a part of schema {v}, newer than this roadlog reads ({OLDEST_READ_SCHEMA} to {SCHEMA_VERSION}): upgrade roadlog"
+        )
+    } else {
+        format!(
+            "a part of schema {v} (this roadlog reads {OLDEST_READ_SCHEMA} to {SCHEMA_VERSION}): run `roadlog index` over the recordings again"
+        )
+    })
 }
 
 #[cfg(test)]

@@ -1,6 +1,7 @@
 //! The derived tables of one recording, from its analysis: `recordings` (one row),
-//! `microtrips`, `trace_1hz`, `coastdown_runs`, `coastdown_sets` (one row), `power` (one
-//! row) and `dyno` (curve bins). A recording is all the files of one session, analysed as
+//! `microtrips`, `microtrip_safd` (each micro-trip's speed–acceleration cells),
+//! `trace_1hz`, `coastdown_runs`, `coastdown_sets` (one row), `power` (one row) and `dyno`
+//! (curve bins). A recording is all the files of one session, analysed as
 //! one stream (`storage::identity`). Every row carries `schema_version` and `recording_id`; the
 //! vehicle and the day are the hive partition of the object's key, not columns (Athena and
 //! Spark refuse a column that is also a partition).
@@ -13,13 +14,22 @@ use arrow::array::RecordBatch;
 
 /// Version of the tables' columns. 2: parts are per recording (all its files) and keyed by
 /// `recording_id`; parts of version 1 (per file, keyed by the file's stem) are refused by
-/// `part_check` with a line that says to index again.
-pub const SCHEMA_VERSION: i32 = 2;
+/// `part_check` with a line that says to index again. 3: names a SQL user reads — the SAFD
+/// as the long table `microtrip_safd` (a row per cell with its bounds) instead of 42
+/// columns `safd_<i>_<j>`, `recordings.microtrip_count` and `coastdown_run_count` (they were
+/// `microtrips` and `coastdown_runs`, the names of two tables), `coastdown_runs.
+/// f1_se_n_per_mps`. roadlog reads parts of 2 and 3 alike (it reads none of the renamed
+/// columns); a part of a newer version is skipped with a line that says to upgrade.
+pub const SCHEMA_VERSION: i32 = 3;
+
+/// The oldest version roadlog's readers take.
+pub const OLDEST_READ_SCHEMA: i32 = 2;
 
 /// The tables, in the order they are written: `recordings` last, so a recording whose
 /// `recordings` row is in the lake has every other table there too.
-pub const TABLES: [&str; 7] = [
+pub const TABLES: [&str; 8] = [
     "microtrips",
+    "microtrip_safd",
     "trace_1hz",
     "coastdown_runs",
     "coastdown_sets",
@@ -52,12 +62,19 @@ pub struct RecordingFile {
     pub bytes: u64,
 }
 
-/// The names of the SAFD cells: `safd_<speed bin>_<acceleration bin>`, shares of time.
-pub fn safd_columns() -> Vec<String> {
+/// The SAFD cells' bounds: speed from–to (km/h) and acceleration from–to (m/s²), in the
+/// order of `Sums::safd`; an open end is `None` (below the first or from the last edge).
+pub fn safd_cells() -> Vec<[Option<f64>; 4]> {
+    let bounds = |edges: &[f64], i: usize, lowest: Option<f64>| {
+        let from = if i == 0 { lowest } else { Some(edges[i - 1]) };
+        (from, edges.get(i).copied())
+    };
     let mut v = vec![];
     for s in 0..=SAFD_SPEED_EDGES_KMH.len() {
         for a in 0..=SAFD_ACCEL_EDGES_MPS2.len() {
-            v.push(format!("safd_{s}_{a}"));
+            let (v0, v1) = bounds(&SAFD_SPEED_EDGES_KMH, s, Some(0.0));
+            let (a0, a1) = bounds(&SAFD_ACCEL_EDGES_MPS2, a, None);
+            v.push([v0, v1, a0, a1]);
         }
     }
     v
@@ -89,6 +106,7 @@ pub fn tables(
 ) -> anyhow::Result<Vec<(&'static str, RecordBatch)>> {
     Ok(vec![
         ("microtrips", microtrips(a, rec, cycle)?),
+        ("microtrip_safd", microtrip_safd(a, rec)?),
         ("trace_1hz", trace(a, rec)?),
         ("coastdown_runs", coast_runs(a, rec)?),
         ("coastdown_sets", coast_set(a, rec)?),
@@ -129,10 +147,6 @@ fn microtrips(
         .drive_cycle
         .as_ref()
         .map_or(&[], |d| &d.microtrips[..]);
-    let safd: Vec<Vec<f64>> = m
-        .iter()
-        .map(|t| Sums::of(&trip_speeds(a, t)).safd)
-        .collect();
     let mut c = Columns::default();
     head(&mut c, m.len(), rec);
     c.i64("microtrip", m.iter().map(|t| Some(t.index as i64)))
@@ -155,9 +169,39 @@ fn microtrips(
             "class",
             m.iter().map(|t| Some(class_name(cycle, t.mean_speed_kmh))),
         );
-    for (k, name) in safd_columns().iter().enumerate() {
-        c.f64(name, safd.iter().map(|s| s.get(k).copied()));
-    }
+    c.batch()
+}
+
+/// Each micro-trip's share of time in each speed–acceleration cell it visited (cells with
+/// no time are left out: the shares of a micro-trip sum to 1), with the cell's bounds.
+fn microtrip_safd(a: &Analysis, rec: &Recording) -> anyhow::Result<RecordBatch> {
+    let m: &[_] = a
+        .report
+        .drive_cycle
+        .as_ref()
+        .map_or(&[], |d| &d.microtrips[..]);
+    let cells = safd_cells();
+    let rows: Vec<(i64, [Option<f64>; 4], f64)> = m
+        .iter()
+        .flat_map(|t| {
+            // Shares (`stats`), not the seconds `Sums` counts: schema 2's columns said
+            // "shares of time" and held seconds.
+            let safd = Sums::of(&trip_speeds(a, t)).stats().safd;
+            let cells = &cells;
+            safd.into_iter()
+                .enumerate()
+                .filter(|(_, share)| *share > 0.0)
+                .filter_map(move |(k, share)| Some((t.index as i64, *cells.get(k)?, share)))
+        })
+        .collect();
+    let mut c = Columns::default();
+    head(&mut c, rows.len(), rec);
+    c.i64("microtrip", rows.iter().map(|r| Some(r.0)))
+        .f64("speed_from_kmh", rows.iter().map(|r| r.1[0]))
+        .f64("speed_to_kmh", rows.iter().map(|r| r.1[1]))
+        .f64("accel_from_mps2", rows.iter().map(|r| r.1[2]))
+        .f64("accel_to_mps2", rows.iter().map(|r| r.1[3]))
+        .f64("share", rows.iter().map(|r| Some(r.2)));
     c.batch()
 }
 
@@ -211,6 +255,7 @@ fn trace(a: &Analysis, rec: &Recording) -> anyhow::Result<RecordBatch> {
 
 fn coast_runs(a: &Analysis, rec: &Recording) -> anyhow::Result<RecordBatch> {
     let r = &a.report.coastdown.runs;
+    let fit_f1 = a.setup.coastdown.fit_f1;
     let mut c = Columns::default();
     head(&mut c, r.len(), rec);
     c.i64("run", r.iter().map(|x| Some(x.index as i64)))
@@ -234,6 +279,12 @@ fn coast_runs(a: &Analysis, rec: &Recording) -> anyhow::Result<RecordBatch> {
             r.iter().map(|x| x.fit.map(|f| f.f2_n_per_mps2)),
         )
         .f64("f0_se_n", r.iter().map(|x| x.fit_se.map(|f| f.f0_n)))
+        .f64(
+            "f1_se_n_per_mps",
+            // Null when f1 is fixed at 0 (`[coastdown] fit_f1 = false`): not fitted.
+            r.iter()
+                .map(|x| x.fit_se.filter(|_| fit_f1).map(|f| f.f1_n_per_mps)),
+        )
         .f64(
             "f2_se_n_per_mps2",
             r.iter().map(|x| x.fit_se.map(|f| f.f2_n_per_mps2)),
@@ -342,9 +393,9 @@ fn recording(a: &Analysis, rec: &Recording) -> anyhow::Result<RecordBatch> {
             "can_signal_messages",
             [Some(sum(|f| f.can_signal_messages))],
         )
-        .i64("microtrips", [Some(trips as i64)])
+        .i64("microtrip_count", [Some(trips as i64)])
         .i64(
-            "coastdown_runs",
+            "coastdown_run_count",
             [Some(a.report.coastdown.runs.len() as i64)],
         )
         .i64("problems", [Some(a.unfinished.len() as i64)]);

@@ -2,7 +2,8 @@
 """Damaged and hostile parts beside the good ones of a local lake, written with pyarrow (an
 independent Parquet writer) from the lake's own first `recordings` and `microtrips` parts:
 numbers that are NaN, infinite or -1e308, every column as text, partitions that are empty,
-not a day, an impossible day or in the wrong order, a row naming another recording, and a
+not a day, an impossible day or in the wrong order, a row naming another recording, a part
+of schema 4 (newer than roadlog reads), and a
 small `microtrips` part of 4.2 M rows. Prints the keys it wrote, one per line.
 
 Usage: bad_lake_parts.py LAKE
@@ -51,6 +52,8 @@ put("recordings", good, "bad-text", renamed(as_text, "bad-text") if "recording_i
 for part in ["vehicle=/date=2025-12-16", f"vehicle={vehicle}/date=notadate",
              f"vehicle={vehicle}/date=2026-13-45", f"date=2025-12-16/vehicle={vehicle}"]:
     put("recordings", part, "bad-key", renamed(rec, "bad-key"))
+# A part of a schema newer than roadlog reads: its columns may mean something else.
+put("recordings", good, "bad-future", with_column(renamed(rec, "bad-future"), "schema_version", [4]))
 # A part whose rows name the first recording: it would replace that recording's row.
 first = rec.column("recording_id")[0].as_py()
 put("recordings", good, "bad-other", rec)

@@ -16,8 +16,8 @@ import duckdb
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from lake_sql import duckdb_local, duckdb_s3, plain  # noqa: E402
 
-TABLES = ["recordings", "microtrips", "power", "coastdown_sets", "coastdown_runs",
-          "trace_1hz", "dyno"]
+TABLES = ["recordings", "microtrips", "microtrip_safd", "power", "coastdown_sets",
+          "coastdown_runs", "trace_1hz", "dyno"]
 
 
 def statements(markdown):

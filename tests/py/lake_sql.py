@@ -15,7 +15,7 @@ import os
 import re
 import sys
 
-TABLES = ["recordings", "microtrips", "power", "coastdown_sets", "trace_1hz"]
+TABLES = ["recordings", "microtrips", "microtrip_safd", "power", "coastdown_sets", "trace_1hz"]
 
 
 def queries():
@@ -123,7 +123,10 @@ def run_spark(lake):
 
 
 COUNTS = """
-SELECT r.vehicle, r.recording_id, r.distance_km, r.microtrips AS recorded_microtrips,
+SELECT r.vehicle, r.recording_id, r.distance_km, r.microtrip_count AS recorded_microtrips,
+  r.coastdown_run_count AS recorded_coastdown_runs,
+  (SELECT count(*) FROM (SELECT s.microtrip FROM microtrip_safd s WHERE s.vehicle = r.vehicle AND s.recording_id = r.recording_id GROUP BY s.microtrip) x) AS safd_microtrips,
+  (SELECT count(*) FROM (SELECT s.microtrip, sum(s.share) AS total FROM microtrip_safd s WHERE s.vehicle = r.vehicle AND s.recording_id = r.recording_id GROUP BY s.microtrip) x WHERE abs(x.total - 1) > 1e-9) AS safd_bad_sums,
   (SELECT count(*) FROM microtrips m WHERE m.vehicle = r.vehicle AND m.recording_id = r.recording_id) AS microtrips_rows,
   (SELECT sum(m.distance_m) FROM microtrips m WHERE m.vehicle = r.vehicle AND m.recording_id = r.recording_id) AS microtrips_distance_m,
   (SELECT count(*) FROM coastdown_runs c WHERE c.vehicle = r.vehicle AND c.recording_id = r.recording_id) AS coastdown_runs_rows,
@@ -137,7 +140,7 @@ FROM recordings r ORDER BY r.vehicle, r.recording_id
 
 def counts(lake):
     con = duckdb_local(lake)
-    for t in ["coastdown_runs", "dyno"]:
+    for t in ["coastdown_runs", "dyno", "microtrip_safd"]:
         path = os.path.join(lake, "derived", t)
         con.execute(
             f"CREATE OR REPLACE VIEW {t} AS SELECT * FROM read_parquet('{path}/*/*/*.parquet', "

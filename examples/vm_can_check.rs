@@ -3,7 +3,10 @@
 //! up, injects a bus-off error frame, unplugs and replugs a serial VBOX (a pseudo-terminal
 //! closed and reopened behind the same name) while CAN frames keep coming, then reads the
 //! recording back and prints one line `VMRESULT {json}` for the host-side test
-//! (tests/can_vm.rs) to check.
+//! (tests/it/can_vm.rs) to check.
+
+#[path = "../tests/it/common/vbox.rs"]
+mod vbox;
 
 use roadlog::core::decode::gnss::Protocol;
 use roadlog::core::event::Payload;
@@ -63,15 +66,10 @@ fn pace(sock: &CanSocket, from: u32, rate: u32, secs: u32) -> u32 {
 
 /// A VBOX 3i frame with the fix time `t` (UTC ns).
 fn vbox_frame(t: u64) -> Vec<u8> {
-    let fix = roadlog::core::event::GnssFix {
-        satellites: Some(10),
-        time_of_day_s: Some((t % 86_400_000_000_000) as f64 / 1e9),
-        latitude_deg: Some(12.97),
-        longitude_deg: Some(77.59),
-        speed_mps: Some(5.0),
-        ..Default::default()
-    };
-    roadlog::core::decode::vbox3i::encode_frame(0xff, &fix)
+    vbox::VboxFrame::at_utc_ns(t)
+        .position(12.97, 77.59)
+        .speed(5.0)
+        .bytes()
 }
 
 /// A pseudo-terminal behind the name `link` (as udev's `/dev/serial/by-id/` link).

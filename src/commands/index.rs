@@ -209,7 +209,7 @@ fn index_known(
     let Some(first) = files.first() else {
         anyhow::bail!("a recording without files");
     };
-    let rec = recording_of(&first.key.0.who.id, &local, a.vehicle.as_deref())?;
+    let rec = recording_of(&first.key.0.who.id, &local, a.vehicle.as_deref(), None)?;
     let paths: Vec<PathBuf> = local.iter().map(|(p, _)| p.clone()).collect();
     // Workers share one bar: each adds what it read since it last said.
     let told = std::cell::Cell::new(0u64);

@@ -79,7 +79,7 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
             upload_credentials.context("the upload key pair was not read")?,
             r.dir.clone(),
             tx.clone(),
-            crate::lake::index::derive_for(u),
+            crate::lake::index::lake_hook_for(u),
         )?),
         (Some(_), None) => None, // the config check warned
         _ => None,

@@ -42,7 +42,7 @@ pub fn run(a: UploadArgs) -> anyhow::Result<u8> {
         }
     }
     let mut target = crate::upload::target(u, key_pair)?;
-    target.derive = crate::lake::index::derive_for(u);
+    target.lake_hook = crate::lake::index::lake_hook_for(u);
     let rt = tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()?;

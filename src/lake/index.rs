@@ -62,11 +62,13 @@ pub fn safe_name(s: &str) -> String {
 }
 
 /// What identifies the recording `id` of `files` (in recording order, each with how it is
-/// shown: its raw object key when it came from one) in the lake.
+/// shown: its raw object key when it came from one) in the lake; `known_sha256` is a file's
+/// hash already computed (the uploader's), not read again.
 pub fn recording_of(
     id: &str,
     files: &[(PathBuf, String)],
     vehicle: Option<&str>,
+    known_sha256: Option<(&Path, &str)>,
 ) -> anyhow::Result<Recording> {
     let Some((path, shown)) = files.first() else {
         anyhow::bail!("a recording without files");
@@ -95,8 +97,11 @@ pub fn recording_of(
         out.files.push(RecordingFile {
             file_name: name,
             split,
-            sha256: crate::upload::transfer::sha256_file(path)
-                .with_context(|| format!("{}: cannot read", path.display()))?,
+            sha256: match known_sha256 {
+                Some((p, sha)) if p == path.as_path() => sha.to_string(),
+                _ => crate::upload::transfer::sha256_file(path)
+                    .with_context(|| format!("{}: cannot read", path.display()))?,
+            },
             bytes: std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
         });
     }
@@ -207,15 +212,14 @@ pub fn sweep_staging(dir: &Path) -> usize {
 /// The upload's hook: the parts of the recording a verified file belongs to, from every
 /// finished file of that recording still in the file's folder (so they are replaced, whole,
 /// as each split is uploaded). The part's day is the recording's first file's.
-struct LakeDerive;
+struct LakeParts;
 
-impl crate::upload::transfer::Derive for LakeDerive {
+impl crate::upload::transfer::LakeHook for LakeParts {
     fn parts(
         &self,
-        path: &Path,
-        key: &str,
-        vehicle: &str,
+        file: &crate::upload::transfer::VerifiedFile,
     ) -> anyhow::Result<Vec<(String, Vec<u8>)>> {
+        let (path, key, vehicle) = (file.path.as_path(), file.key.as_str(), &file.vehicle);
         let (id, files) = same_recording(path)?;
         let shown: Vec<(PathBuf, String)> = files
             .iter()
@@ -228,7 +232,8 @@ impl crate::upload::transfer::Derive for LakeDerive {
                 (f.clone(), k)
             })
             .collect();
-        let mut rec = recording_of(&id, &shown, Some(vehicle))?;
+        // The uploaded file's hash is the upload's: each file is read for it once.
+        let mut rec = recording_of(&id, &shown, Some(vehicle), Some((path, &file.sha256)))?;
         if let Some(first) = files.first() {
             rec.date = crate::upload::key::recording_date(first);
         }
@@ -278,10 +283,10 @@ fn same_recording(path: &Path) -> anyhow::Result<(String, Vec<PathBuf>)> {
 }
 
 /// The hook an `[upload]` section asks for (`derived_tables`, on by default).
-pub fn derive_for(
+pub fn lake_hook_for(
     u: &crate::config::UploadSection,
-) -> Option<std::sync::Arc<dyn crate::upload::transfer::Derive>> {
+) -> Option<std::sync::Arc<dyn crate::upload::transfer::LakeHook>> {
     u.derived_tables.then(|| {
-        std::sync::Arc::new(LakeDerive) as std::sync::Arc<dyn crate::upload::transfer::Derive>
+        std::sync::Arc::new(LakeParts) as std::sync::Arc<dyn crate::upload::transfer::LakeHook>
     })
 }

@@ -73,16 +73,16 @@ fn thread_failed(tx: &Sender<Input>, why: &str) {
 impl DaemonUploader {
     /// Start uploading the closed recordings of `dir`. Fails only if the `[upload]` section
     /// cannot make a client (its credentials file unreadable).
-    /// `derive` makes each verified file's derived lake tables (`None`: none are put).
+    /// `lake_hook` makes each verified file's derived lake tables (`None`: none are put).
     pub fn spawn(
         u: &UploadSection,
         key_pair: super::credentials::Credentials,
         dir: PathBuf,
         tx: Sender<Input>,
-        derive: Option<Arc<dyn super::transfer::Derive>>,
+        lake_hook: Option<Arc<dyn super::transfer::LakeHook>>,
     ) -> anyhow::Result<Self> {
         let mut target = super::target(u, key_pair)?;
-        target.derive = derive;
+        target.lake_hook = lake_hook;
         let closing = Arc::new(AtomicBool::new(false));
         let c = closing.clone();
         let failed = Arc::new(AtomicBool::new(false));

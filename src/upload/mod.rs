@@ -65,7 +65,7 @@ pub fn target(u: &UploadSection, c: credentials::Credentials) -> anyhow::Result<
         part_size: (u.part_mb * 1024.0 * 1024.0) as u64,
         pace: pace::Pace::new(u.max_kbps),
         delete_after_upload: u.delete_after_upload,
-        derive: None,
+        lake_hook: None,
     })
 }
 

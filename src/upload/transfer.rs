@@ -43,18 +43,23 @@ pub struct Target {
     pub pace: Pace,
     pub delete_after_upload: bool,
     /// Makes the derived lake tables of each file it verifies (`None`: none put).
-    pub derive: Option<Arc<dyn Derive>>,
+    pub lake_hook: Option<Arc<dyn LakeHook>>,
 }
 
-/// The derived tables of a recording uploaded at a key, as `(key under the prefix, bytes)`
-/// in the order to put them (the lake, which uses this room, provides it).
-pub trait Derive: Send + Sync {
-    fn parts(
-        &self,
-        path: &Path,
-        key: &str,
-        vehicle: &str,
-    ) -> anyhow::Result<Vec<(String, Vec<u8>)>>;
+/// A file the uploader has verified in the bucket: where it is, its key, its vehicle and the
+/// SHA-256 the upload computed (the hook need not read the file again for it).
+#[derive(Debug, Clone)]
+pub struct VerifiedFile {
+    pub path: PathBuf,
+    pub key: String,
+    pub vehicle: String,
+    pub sha256: String,
+}
+
+/// The derived tables of the recording a verified file belongs to, as `(key under the
+/// prefix, bytes)` in the order to put them (the lake, which uses this room, provides it).
+pub trait LakeHook: Send + Sync {
+    fn parts(&self, file: &VerifiedFile) -> anyhow::Result<Vec<(String, Vec<u8>)>>;
 }
 
 /// How a file reached the bucket.
@@ -259,7 +264,7 @@ impl Target {
             let h = head(&self.store, &k).await?;
             if holds(&self.store, &k, &h, size, &sha).await? {
                 progress(size);
-                let d = self.derive(path, &key).await;
+                let d = self.put_lake_parts(path, &key, &sha).await;
                 return self.finish(done(key, How::FoundInBucket), d).await;
             }
             if h.is_none() {
@@ -286,17 +291,27 @@ impl Target {
                 path.display()
             ),
         }
-        let d = self.derive(path, &key).await;
+        let d = self.put_lake_parts(path, &key, &sha).await;
         self.finish(done(key, how), d).await
     }
 
     /// Put the derived lake tables of `path`, uploaded at `key` (its partitions and name
     /// name the parts), when asked. Runs on a blocking thread: it analyses the whole file.
-    async fn derive(&self, path: &Path, key: &str) -> Option<Result<usize, String>> {
-        let d = self.derive.clone()?;
-        let (p, k, v) = (path.to_path_buf(), key.to_string(), self.vehicle_id.clone());
+    async fn put_lake_parts(
+        &self,
+        path: &Path,
+        key: &str,
+        sha: &str,
+    ) -> Option<Result<usize, String>> {
+        let hook = self.lake_hook.clone()?;
+        let file = VerifiedFile {
+            path: path.to_path_buf(),
+            key: key.to_string(),
+            vehicle: self.vehicle_id.clone(),
+            sha256: sha.to_string(),
+        };
         let r = async {
-            let parts = tokio::task::spawn_blocking(move || d.parts(&p, &k, &v))
+            let parts = tokio::task::spawn_blocking(move || hook.parts(&file))
                 .await
                 .map_err(|e| anyhow::anyhow!("the analysis stopped: {e}"))??;
             let n = parts.len();
@@ -398,17 +413,18 @@ impl Target {
         }
     }
 
-    async fn multipart_once(
+    /// The multipart upload to continue for `path`: its journal's when the journal is for this
+    /// key, size, hash and part size (its upload id, the parts done, the journal to append
+    /// to), else a new one (another journal's upload is aborted first).
+    async fn journal_for(
         &self,
         path: &Path,
         key: &str,
+        k: &object_store::path::Path,
         sha: &str,
         size: u64,
-        progress: &(dyn Fn(u64) + Send + Sync),
-    ) -> anyhow::Result<How> {
-        let k = parse_key(key)?;
+    ) -> anyhow::Result<(String, Vec<Option<String>>, JournalWriter)> {
         let ps = self.part_size;
-        let n_parts = size.div_ceil(ps) as usize;
         let journal = ledger::read_journal(path);
         let resumable = journal.filter(|j| {
             j.head.key == key
@@ -426,7 +442,7 @@ impl Target {
                 .await;
             ledger::remove_journal(path);
         }
-        let (id, mut etags, mut writer) = match resumable {
+        Ok(match resumable {
             Some(j) => (j.head.upload_id, j.parts, JournalWriter::append_to(path)?),
             None => {
                 let opts = PutMultipartOptions {
@@ -435,7 +451,7 @@ impl Target {
                 };
                 let id = self
                     .store
-                    .create_multipart_opts(&k, opts)
+                    .create_multipart_opts(k, opts)
                     .await
                     .during(|| format!("starting the multipart upload of {key}"))?;
                 let head = JournalHead {
@@ -447,7 +463,21 @@ impl Target {
                 };
                 (id, vec![], JournalWriter::create(path, &head)?)
             }
-        };
+        })
+    }
+
+    async fn multipart_once(
+        &self,
+        path: &Path,
+        key: &str,
+        sha: &str,
+        size: u64,
+        progress: &(dyn Fn(u64) + Send + Sync),
+    ) -> anyhow::Result<How> {
+        let k = parse_key(key)?;
+        let ps = self.part_size;
+        let n_parts = size.div_ceil(ps) as usize;
+        let (id, mut etags, mut writer) = self.journal_for(path, key, &k, sha, size).await?;
         etags.resize(n_parts, None);
         let resumed = etags.iter().flatten().count();
         for (i, etag) in etags.iter_mut().enumerate() {

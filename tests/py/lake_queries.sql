@@ -1,7 +1,7 @@
 -- The fleet queries of docs/fleet-lake.md, as DuckDB and Spark SQL both run them (the
 -- tables are views over the lake's hive-partitioned Parquet: recordings, microtrips,
 -- power, coastdown_sets, trace_1hz, with the partition columns vehicle and date).
--- tests/lake.rs checks that each gives the numbers of `roadlog fleet summary --json`.
+-- tests/it/lake.rs checks that each gives the numbers of `roadlog fleet summary --json`.
 
 -- name: vehicles
 SELECT vehicle, count(*) AS recordings, count(DISTINCT date) AS days,

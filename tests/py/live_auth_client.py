@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Python `websockets` against a live view that wants a token (tests/live_auth.rs).
+"""Python `websockets` against a live view that wants a token (tests/it/live_auth.rs).
 
 Usage:
   live_auth_client.py try URL [BEARER_TOKEN]

@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """A fake u-blox receiver on a pseudo-terminal, built on pyubx2 (an independent UBX encoder
-and decoder), for tests/ubx_receiver.rs.
+and decoder), for tests/it/ubx_receiver.rs.
 
 Usage: ublox_receiver.py --link PATH --hz HZ --seconds S [--answer ack|nak|silent]
                          [--protver 27.11|none] [--nmea] [--garbage SEED]

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The real-kernel CAN test: boots Debian's kernel under qemu (software emulation; KVM hangs
 # here) with a busybox initramfs carrying the host build of examples/vm_can_check.rs (and its
-# glibc), which creates vcan0 and drives roadlog's CAN source; then checks its result with tests/can_vm.rs.
+# glibc), which creates vcan0 and drives roadlog's CAN source; then checks its result with tests/it/can_vm.rs.
 #
 #   tests/vm/run.sh      (needs: qemu-system-x86, busybox-static, cpio; apt access for the kernel)
 set -euo pipefail
@@ -60,4 +60,4 @@ grep -a "^VMRESULT " console.log | sed 's/^VMRESULT //' > result.json || true
 cat result.json
 grep -aq "VMEXIT rc=0" console.log || { echo "vm: guest failed"; tail -30 console.log; exit 1; }
 cd "$root"
-ROADLOG_VM_RESULT="$work/result.json" cargo test --release --test can_vm -- --nocapture
+ROADLOG_VM_RESULT="$work/result.json" cargo test --release --test it -- can_vm:: --nocapture

@@ -15,12 +15,12 @@
 mod can_frame;
 mod can_signals;
 mod descriptors;
+pub mod location_fix;
 
 pub use descriptors::{can_frame_descriptor, gnss_fix_descriptor};
 
 use crate::can_schema::CanLayout;
 use crate::event::*;
-use foxglove::Encode;
 use std::borrow::Cow;
 use std::sync::Arc;
 
@@ -159,12 +159,11 @@ const NOTICE_SCHEMA: &str = obj_schema!("roadlog.Notice", {
 });
 
 fn fix_spec(_: &Encoded) -> ChannelSpec {
-    let s = foxglove::messages::LocationFix::get_schema();
     ChannelSpec {
-        schema_name: s.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
-        schema_encoding: s.as_ref().map(|s| s.encoding.clone()).unwrap_or_default(),
-        schema_data: s.map(|s| s.data).unwrap_or_default(),
-        message_encoding: foxglove::messages::LocationFix::get_message_encoding(),
+        schema_name: location_fix::SCHEMA_NAME.into(),
+        schema_encoding: "protobuf".into(),
+        schema_data: Cow::Owned(location_fix::descriptor()),
+        message_encoding: "protobuf".into(),
     }
 }
 fn can_frame_spec(_: &Encoded) -> ChannelSpec {
@@ -249,11 +248,11 @@ fn covariance(f: &GnssFix) -> Vec<f64> {
 fn location_fix(env: &Envelope, f: &GnssFix) -> Option<Vec<u8>> {
     let (lat, lon) = (f.latitude_deg?, f.longitude_deg?);
     let t = env.source_time_ns.unwrap_or(env.log_time_ns);
-    let msg = foxglove::messages::LocationFix {
-        timestamp: Some(foxglove::messages::Timestamp::new(
-            (t / 1_000_000_000).min(u32::MAX as u64) as u32,
-            (t % 1_000_000_000) as u32,
-        )),
+    let msg = location_fix::LocationFix {
+        timestamp: Some(location_fix::Timestamp {
+            seconds: (t / 1_000_000_000).min(u32::MAX as u64) as i64,
+            nanos: (t % 1_000_000_000) as i32,
+        }),
         frame_id: "gnss".into(),
         latitude: lat,
         longitude: lon,
@@ -265,13 +264,8 @@ fn location_fix(env: &Envelope, f: &GnssFix) -> Option<Vec<u8>> {
             _ => 0,
         },
         heading: f.heading_deg.map(f64::to_radians),
-        velocity: None,
-        color: None,
-        metadata: vec![],
     };
-    let mut buf = Vec::with_capacity(96);
-    msg.encode(&mut buf).ok()?;
-    Some(buf)
+    Some(prost::Message::encode_to_vec(&msg))
 }
 
 /// The MCAP messages for one envelope (a GNSS fix gives two: Map view and full fields).

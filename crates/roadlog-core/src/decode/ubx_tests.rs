@@ -1,5 +1,5 @@
 //! Unit tests of the UBX framer and NAV-PVT mapping (the real captures and pyubx2 are checked
-//! in the root package's tests/ubx.rs).
+//! in the root package's tests/it/ubx.rs).
 
 use super::*;
 use crate::decode::ubx_messages::{NavPvt, UbxMessage};

@@ -1,0 +1,169 @@
+//! The fleet lake in a real S3 server (SeaweedFS): the uploader's parts and `index` from the
+//! bucket give roadlog and DuckDB the same figures as a local lake, and the fleet benchmark
+//! runs end to end, short.
+
+use crate::common;
+use crate::lake::{DAY1, index, python, same_as_summary, summary};
+
+use common::{bin, mcaps, roadlog_ok};
+use serde_json::Value;
+use std::path::Path;
+
+#[test]
+fn a_lake_in_a_real_s3_server_gives_the_same_figures_to_roadlog_and_duckdb() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = common::s3::SeaweedFs::start(&tmp.path().join("weed"));
+    let cfg = common::s3::upload_config(tmp.path(), &s.endpoint(), "");
+    let rec = tmp.path().join("rec");
+    for seed in 1..=2 {
+        roadlog_ok([
+            "demo",
+            "--speedup",
+            "max",
+            "--quiet",
+            "--no-live",
+            "--out",
+            rec.to_str().unwrap(),
+            "--duration",
+            "25m",
+            "--parts",
+            "drive,coastdown",
+            "--seed",
+            &seed.to_string(),
+            "--start-unix-s",
+            &(DAY1 + seed * 86_400).to_string(),
+        ]);
+    }
+    // The uploader puts each verified file's derived tables beside it.
+    let o = roadlog_ok([
+        "upload",
+        "--config",
+        cfg.to_str().unwrap(),
+        rec.to_str().unwrap(),
+    ]);
+    let log = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let per_file = format!(
+        "{} derived table parts put",
+        roadlog::lake::tables::TABLES.len()
+    );
+    assert_eq!(log.matches(&per_file).count(), 2, "{log}");
+    let (objs, _) = s.objects("study/derived/recordings/");
+    assert_eq!(objs.len(), 2, "{objs:?}");
+    // Indexed again from the bucket's raw objects into another prefix, and locally.
+    let c = cfg.to_str().unwrap();
+    roadlog_ok([
+        "index",
+        "s3://fleet/study/raw",
+        "--out",
+        "s3://fleet/again",
+        "--s3-config",
+        c,
+    ]);
+    let local = tmp.path().join("local");
+    index(&[&rec], &local, "rick-07");
+    let from_upload = summary("s3://fleet/study/derived", &["--s3-config", c]);
+    assert_eq!(from_upload["vehicles"][0]["vehicle"], "rick-07");
+    assert_eq!(from_upload["vehicle_days"], 2);
+    assert_eq!(
+        summary("s3://fleet/again", &["--s3-config", c]),
+        from_upload
+    );
+    assert_eq!(summary(local.to_str().unwrap(), &[]), from_upload);
+    // DuckDB over the bucket (through pyarrow's S3 filesystem: DuckDB's httpfs extension
+    // downloads from a host this machine cannot reach).
+    let key = tmp.path().join("s3.key");
+    let q = python(&[
+        "duckdb-s3",
+        "s3://fleet/study",
+        &s.endpoint(),
+        key.to_str().unwrap(),
+    ]);
+    same_as_summary("duckdb over S3", &q, &from_upload);
+    // `analyze` reads a raw object by ranged requests and finds what it finds locally.
+    let file = mcaps(&rec).remove(0);
+    let url = format!(
+        "s3://fleet/study/raw/vehicle=rick-07/date=2026-12-17/{}",
+        file.file_name().unwrap().to_str().unwrap()
+    );
+    let o = bin()
+        .args(["analyze", &url, "--json", "--s3-config", c])
+        .env("RUST_LOG", "debug")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let remote: Value = serde_json::from_slice(&o.stdout).unwrap();
+    let here: Value = serde_json::from_slice(
+        &roadlog_ok([Path::new("analyze"), &file, Path::new("--json")]).stdout,
+    )
+    .unwrap();
+    assert_eq!(remote, here);
+    let err = String::from_utf8_lossy(&o.stderr);
+    let reads: u64 = err
+        .lines()
+        .filter_map(|l| {
+            l.split(" in ")
+                .nth(1)?
+                .strip_suffix(" ranged reads")?
+                .parse()
+                .ok()
+        })
+        .max()
+        .unwrap_or_else(|| panic!("no ranged-read line: {err}"));
+    let size = std::fs::metadata(&file).unwrap().len();
+    assert!(
+        reads >= size / (4 << 20),
+        "{reads} ranged reads of {size} bytes"
+    );
+    // The representative cycle over the bucket is the one the local lake gives.
+    let (a, b) = (tmp.path().join("c-s3"), tmp.path().join("c-local"));
+    for (lake, out) in [
+        ("s3://fleet/study/derived", &a),
+        (local.to_str().unwrap(), &b),
+    ] {
+        roadlog_ok([
+            "cycle",
+            "build",
+            lake,
+            "--out",
+            out.to_str().unwrap(),
+            "--duration",
+            "20m",
+            "--candidates",
+            "300",
+            "--s3-config",
+            c,
+        ]);
+    }
+    let read = |d: &Path| std::fs::read_to_string(d.join("cycle.csv")).unwrap();
+    assert_eq!(read(&a), read(&b));
+}
+
+#[test]
+fn the_fleet_benchmark_runs_short_recorded_uploaded_indexed_and_summarized_from_the_bucket() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = common::s3::SeaweedFs::start(&tmp.path().join("weed"));
+    let stages = common::lake_fleet::run(
+        tmp.path(),
+        &s,
+        &[1, 3],
+        &["--duration", "12m", "--parts", "drive"],
+    );
+    common::lake_fleet::print(&stages);
+    for (st, n) in stages.iter().zip([1, 3]) {
+        assert_eq!(st.vehicles, n);
+        assert_eq!(st.vehicle_days, n as u64);
+        assert_eq!(st.raw_objects as u64, st.recordings);
+        assert_eq!(
+            st.derived_objects as u64,
+            roadlog::lake::tables::TABLES.len() as u64 * st.recordings,
+            "a part of every table each"
+        );
+        assert!(st.derived_bytes > 0 && st.derived_bytes < st.raw_bytes);
+        assert!(st.recording_hours > 0.15 * n as f64, "{st:?}");
+    }
+    assert_eq!(stages[1].indexed, 2, "only the new vehicles are indexed");
+}

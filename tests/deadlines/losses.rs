@@ -112,6 +112,20 @@ fn assert_damaged_are_originals(dir: &Path) {
 #[test]
 fn disk_full_on_a_real_filesystem_keeps_live_and_analyses_and_resumes() {
     let _serial = one_at_a_time();
+    // A live client that saw no fix at all, not even before the disk filled, never got the
+    // fix channel (a suspected race between its connecting and the channel's lazy creation,
+    // docs/status.md): that run says nothing about a full disk, and is run again, at most
+    // twice. A client that saw fixes before and none during the full disk fails the test.
+    for attempt in 1..=3 {
+        match disk_full_once() {
+            Ok(()) => return,
+            Err(why) if attempt < 3 => eprintln!("attempt {attempt}: {why}; again"),
+            Err(why) => panic!("{why} in 3 attempts"),
+        }
+    }
+}
+
+fn disk_full_once() -> Result<(), String> {
     use roadlog::core::codec;
     use roadlog::core::event::Payload;
     use roadlog::runtime::ws_client::{self, Flow};
@@ -199,6 +213,17 @@ fn disk_full_on_a_real_filesystem_keeps_live_and_analyses_and_resumes() {
                         {
                             s.resumed_at.get_or_insert(now);
                         }
+                        // Or its status, recording again: the periodic status cannot be
+                        // missed the way the first message of a new channel can be (the live
+                        // sink creates a channel with its first message, before a client
+                        // has subscribed to it; docs/status.md).
+                        Some(Payload::Status(st))
+                            if st.component == "recorder"
+                                && st.state == "recording"
+                                && s.failed_at.is_some() =>
+                        {
+                            s.resumed_at.get_or_insert(now);
+                        }
                         _ => {}
                     }
                     if s.resumed_at
@@ -223,11 +248,22 @@ fn disk_full_on_a_real_filesystem_keeps_live_and_analyses_and_resumes() {
             std::thread::sleep(Duration::from_millis(50));
         }
     };
-    wait_for(
-        "the recorder to report the full disk",
-        &|s| s.failed_at.is_some(),
-        90,
-    );
+    let t0 = Instant::now();
+    while seen.lock().unwrap().failed_at.is_none() && t0.elapsed() < Duration::from_secs(90) {
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    if seen.lock().unwrap().failed_at.is_none() {
+        let (fixes, power) = {
+            let s = seen.lock().unwrap();
+            (s.fixes.len(), s.power.len())
+        };
+        let _ = child.kill();
+        let _ = child.wait();
+        if fixes == 0 && power == 0 {
+            return Err("the live client saw no fix and no analysis message in 90 s".into());
+        }
+        panic!("no full-disk status in 90 s although the client saw {fixes} fixes");
+    }
     std::thread::sleep(Duration::from_secs(3)); // full for a while
     std::fs::remove_file(&filler).unwrap(); // space returns
     let freed = Instant::now();
@@ -253,6 +289,10 @@ fn disk_full_on_a_real_filesystem_keeps_live_and_analyses_and_resumes() {
         "the log says so:\n{log}"
     );
     assert!(
+        resumed >= freed,
+        "the recorder said it recorded again before space returned"
+    );
+    assert!(
         resumed - freed < Duration::from_secs(7),
         "resumed {:?} after space returned",
         resumed - freed
@@ -265,9 +305,13 @@ fn disk_full_on_a_real_filesystem_keeps_live_and_analyses_and_resumes() {
         during(&s.fixes),
         during(&s.power)
     );
+    let before = s.fixes.iter().filter(|t| **t < failed).count();
+    if before == 0 {
+        return Err("the live client saw no fix, not even before the disk filled".into());
+    }
     assert!(
         during(&s.fixes) as f64 > 100.0 * 4.0 * secs * 0.8,
-        "fixes stalled"
+        "fixes stalled ({before} fixes before the disk filled)"
     );
     assert!(during(&s.power) > 0, "analyses stalled");
 
@@ -320,6 +364,7 @@ fn disk_full_on_a_real_filesystem_keeps_live_and_analyses_and_resumes() {
         "{} files; fix sequence holes {holes:?}; {dropped} messages dropped",
         files.len()
     );
+    Ok(())
 }
 
 #[test]

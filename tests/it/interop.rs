@@ -194,7 +194,7 @@ print(json.dumps({"microtrips": len(trips), "moving": len(moving), "distance_m":
 /// `since_s` and `v_start_kmh` as numbers, and idle states carry null. (The coast-down and
 /// dyno parts hold every kind of channel; the 80-minute drive would only add 100 Hz power
 /// messages, and 60 s of validation.) The decoded CAN channels are protobuf since issue 18;
-/// Python's protobuf runtime reads them by their own schema in `tests/it/foundation.rs`.
+/// Python's protobuf runtime reads them by their own schema in `tests/it/end_to_end.rs`.
 #[test]
 fn every_json_message_validates_against_its_channel_schema() {
     let dir = tempfile::tempdir().unwrap();

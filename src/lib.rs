@@ -2,12 +2,14 @@
 //! studies. See ARCHITECTURE.md for the rooms and the data flow; `core` (the `roadlog-core`
 //! crate) is the pure part, the rest is the I/O shell.
 
+pub mod bench;
 pub mod commands;
 pub mod config;
 pub mod lake;
 pub mod mqtt;
 pub mod offline;
 pub mod os;
+pub mod report;
 pub use roadlog_core as core;
 pub mod runtime;
 pub mod sinks;

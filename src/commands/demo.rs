@@ -4,7 +4,6 @@
 use crate::config::load_vehicle;
 use crate::core::analysis::setup::Vehicle;
 use crate::runtime::demo::{self, DemoSession};
-use crate::sinks::live::LiveSettings;
 use crate::sources::sim::scenario::SimReceiver;
 use std::path::PathBuf;
 
@@ -178,14 +177,10 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
     {
         anyhow::bail!("--parts: `{bad}` is not one of drive, coastdown, dyno");
     }
-    let gnss_hz = match (a.gnss, a.gnss_hz) {
-        (SimReceiver::Vbox3i, hz) => hz.unwrap_or(100),
-        (SimReceiver::Ublox, None) => 10,
-        (SimReceiver::Ublox, Some(hz @ (10 | 20 | 25))) => hz,
-        (SimReceiver::Ublox, Some(hz)) => anyhow::bail!(
-            "--gnss-hz {hz}: a u-blox sends at most 25 Hz; use 10, 20 or 25 with --gnss ublox"
-        ),
-    };
+    let gnss_hz = a
+        .gnss
+        .rate_hz(a.gnss_hz)
+        .map_err(|e| anyhow::anyhow!("--gnss-hz {e}"))?;
     let vehicle = match &a.vehicle {
         Some(p) => load_vehicle(p)?,
         None => Vehicle::default(),
@@ -193,7 +188,11 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
     let live = if a.no_live {
         None
     } else {
-        Some(live_settings(&a)?)
+        Some(demo::live_settings(
+            &a.live,
+            a.live_token_file.as_deref(),
+            a.allow_anyone,
+        )?)
     };
     let session = DemoSession {
         out: a.out,
@@ -224,7 +223,10 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
         progress_every_s: a.progress_every_s,
     };
     let done = demo::run(&session)?;
-    print_outcome(&done, session.live.is_some(), session.receiver);
+    print!(
+        "{}",
+        done.describe(session.live.is_some(), session.receiver)
+    );
     let summary = &done.summary;
     if summary.recorder_files_lost > 0 || summary.recorder_dropped > 0 {
         eprintln!(
@@ -234,72 +236,4 @@ pub fn run(a: DemoArgs) -> anyhow::Result<u8> {
         return Ok(super::EXIT_LOSSY);
     }
     Ok(0)
-}
-
-/// The demo's live view: `--live`, with the token of `--live-token-file`; refused on a
-/// non-loopback address without a token unless `--allow-anyone`.
-fn live_settings(a: &DemoArgs) -> anyhow::Result<LiveSettings> {
-    let mut s = LiveSettings::plain(&a.live);
-    if let Some(p) = &a.live_token_file {
-        let t = crate::config::live_access::read_server_token(p)
-            .map_err(|e| anyhow::anyhow!("--live-token-file: {e}"))?;
-        s.token = Some(t);
-    }
-    s.allow_anyone = a.allow_anyone;
-    let addr = a.live.parse().map_err(|_| {
-        anyhow::anyhow!("--live `{}` is not HOST:PORT (e.g. 127.0.0.1:8765)", a.live)
-    })?;
-    if let Some(why) =
-        crate::config::live_access::open_to_anyone(addr, s.token.is_some(), false, s.allow_anyone)
-    {
-        anyhow::bail!("--live: {why} (demo: --live-token-file FILE or --allow-anyone)");
-    }
-    Ok(s)
-}
-
-fn print_outcome(done: &demo::DemoOutcome, live: bool, receiver: SimReceiver) {
-    let (summary, totals) = (&done.summary, &done.totals);
-    let bytes: u64 = summary
-        .files
-        .iter()
-        .filter_map(|f| std::fs::metadata(f).ok())
-        .map(|m| m.len())
-        .sum();
-    println!(
-        "simulated {:.1} min in {:.1} s: {} GNSS fixes, {} CAN frames, max {:.1} km/h, {:.2} km",
-        totals.simulated_s / 60.0,
-        done.wall_s,
-        summary.gnss_fixes,
-        summary.can_frames,
-        summary.max_speed_mps * 3.6,
-        summary.last_distance_m / 1000.0
-    );
-    println!(
-        "recorded {} events into {} file(s), {:.1} MB (an event is one or more messages: a fix is /gnss/fix and /gnss/fields, a CAN frame /can/raw and its signals):",
-        summary.envelopes,
-        summary.files.len(),
-        bytes as f64 / 1e6
-    );
-    println!(
-        "simulator: sent {} {} frames, {} CAN frames",
-        totals.vbox_frames,
-        match receiver {
-            SimReceiver::Vbox3i => "VBOX",
-            SimReceiver::Ublox => "UBX NAV-PVT",
-        },
-        totals.can_frames
-    );
-    println!(
-        "recorder: {} messages written, {} dropped, {} old file(s) deleted for the quota",
-        summary.recorder_written, summary.recorder_dropped, summary.recorder_deleted
-    );
-    if live {
-        println!(
-            "live: {} envelopes queued for the live view, {} dropped (queue full)",
-            summary.live_queued, summary.live_dropped
-        );
-    }
-    for f in &summary.files {
-        println!("  {}", f.display());
-    }
 }

@@ -36,7 +36,21 @@ impl SetupArgs {
         &self,
         files: &[PathBuf],
     ) -> anyhow::Result<(Option<crate::core::analysis::AnalysisSetup>, String)> {
-        crate::offline::session::setup_for(self.config.as_deref(), self.vehicle.as_deref(), files)
+        self.resolve_with(files, &crate::storage::read::Opener::local())
+    }
+
+    /// [`SetupArgs::resolve`] of paths `opener` opens (local files or objects).
+    pub fn resolve_with(
+        &self,
+        files: &[PathBuf],
+        opener: &crate::storage::read::Opener,
+    ) -> anyhow::Result<(Option<crate::core::analysis::AnalysisSetup>, String)> {
+        crate::offline::session::setup_for(
+            self.config.as_deref(),
+            self.vehicle.as_deref(),
+            files,
+            opener,
+        )
     }
 }
 

@@ -148,6 +148,7 @@ pub fn parts_with_progress(
         &Collect {
             traces: true,
             progress,
+            opener: Default::default(),
         },
     )?;
     let mut out = vec![];

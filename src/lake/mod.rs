@@ -5,6 +5,7 @@
 
 pub mod columns;
 pub mod index;
+pub mod indexing;
 pub mod parquet_file;
 pub mod part_check;
 pub mod ranged;

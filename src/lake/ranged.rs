@@ -99,8 +99,9 @@ impl Drop for RangedObject {
     }
 }
 
-/// Let the MCAP reader open `s3://BUCKET/KEY` paths through `s3`'s server.
-pub fn register(s3: &S3Args) -> anyhow::Result<()> {
+/// An opener for the MCAP reader: local files, and `s3://BUCKET/KEY` paths by ranged
+/// reads from `s3`'s server.
+pub fn opener(s3: &S3Args) -> anyhow::Result<crate::storage::read::Opener> {
     let rt = Arc::new(
         tokio::runtime::Builder::new_multi_thread()
             .worker_threads(2)
@@ -108,7 +109,7 @@ pub fn register(s3: &S3Args) -> anyhow::Result<()> {
             .build()?,
     );
     let s3 = s3.clone();
-    crate::storage::read::source::set_remote_opener(Box::new(move |url: &str| {
+    let remote = move |url: &str| {
         let rest = url.strip_prefix("s3://").unwrap_or(url);
         let (bucket, key) = rest
             .split_once('/')
@@ -133,6 +134,6 @@ pub fn register(s3: &S3Args) -> anyhow::Result<()> {
             Box::new(obj) as Box<dyn crate::storage::read::source::RemoteBytes>,
             meta.size,
         ))
-    }));
-    Ok(())
+    };
+    Ok(crate::storage::read::Opener::with_remote(Arc::new(remote)))
 }

@@ -62,6 +62,15 @@ pub fn is_url(s: &str) -> bool {
     s.starts_with("s3://")
 }
 
+/// The one lake among the inputs of `cycle build` (or `fleet`), if they are one: a
+/// folder with `derived/` or an `s3://` URL.
+pub fn lake_input(files: &[std::path::PathBuf]) -> Option<String> {
+    let [f] = files else { return None };
+    let s = f.to_string_lossy().into_owned();
+    let root = std::path::PathBuf::from(lake_root(&s));
+    (is_url(&s) || root.join("derived").is_dir()).then_some(s)
+}
+
 /// The lake's root from what the user wrote (`…/derived` is accepted too).
 pub fn lake_root(s: &str) -> String {
     let t = s.trim_end_matches('/');

@@ -116,3 +116,24 @@ fn add_speeds(
         }
     }
 }
+
+/// The micro-trips a lake offers, and from how many recordings.
+/// (`lake` as the user wrote it; an error names the filter that found nothing).
+pub fn offered_by(
+    lake: &str,
+    s3: &crate::lake::store::S3Args,
+    f: &Filter,
+    limits: &ScheduleLimits,
+) -> anyhow::Result<(Vec<Trip>, usize, Vec<String>)> {
+    let place = crate::lake::store::open(&crate::lake::store::lake_root(lake), s3, false)?;
+    let rt = crate::lake::read::runtime()?;
+    rt.block_on(async {
+        let got = crate::lake::trips::lake_trips(&place, f, limits).await?;
+        let filtered = !f.vehicles.is_empty() || f.from.is_some() || f.to.is_some();
+        if got.0.is_empty() && filtered {
+            let why = crate::lake::read::nothing_found(&place, "microtrips", f).await;
+            anyhow::bail!("{lake}: {why}");
+        }
+        Ok(got)
+    })
+}

@@ -143,14 +143,9 @@ impl Summary {
     }
 
     fn notice_event(&self, t_ns: u64, n: &Notice) -> Value {
-        let extra = match (
-            n.kind.as_str(),
-            crate::upload::parse_uploaded_detail(&n.detail),
-        ) {
-            ("file_uploaded", Some(u)) => {
-                json!({ "key": u.key, "bytes": u.size, "sha256": u.sha256 })
-            }
-            _ => json!({}),
+        let extra = match &n.uploaded {
+            Some(u) => json!({ "key": u.key, "bytes": u.bytes, "sha256": u.sha256 }),
+            None => json!({}),
         };
         self.event(t_ns, &n.component, &n.kind, &n.detail, extra)
     }
@@ -253,22 +248,21 @@ mod tests {
     #[test]
     fn uploaded_files_and_lost_fixes_are_events_and_can_frames_are_not_wanted() {
         let mut s = Summary::default();
-        let detail = crate::upload::uploaded_detail(
-            std::path::Path::new("/rec/a.mcap"),
-            "raw/vehicle=r1/date=2026-12-16/a.mcap",
-            1234,
-            "ab".repeat(32).as_str(),
-            "1.0 s",
-            false,
+        let detail = format!(
+            "/rec/a.mcap → raw/vehicle=r1/date=2026-12-16/a.mcap (1234 bytes, SHA-256 {}, verified 1.0 s after the file closed)",
+            "ab".repeat(32)
         );
-        let e = Envelope::at(
-            0,
-            Payload::Event(Notice {
-                component: "upload".into(),
-                kind: "file_uploaded".into(),
-                detail,
-            }),
-        );
+        // The text alone carries no fields: nothing is parsed back from it.
+        let mut n = Notice::new("upload", "file_uploaded", detail);
+        let text_only = Envelope::at(0, Payload::Event(n.clone()));
+        let v = s.update(&text_only).unwrap();
+        assert!(v.get("key").is_none() && v.get("sha256").is_none(), "{v}");
+        n.uploaded = Some(crate::core::event::Uploaded {
+            key: "raw/vehicle=r1/date=2026-12-16/a.mcap".into(),
+            bytes: 1234,
+            sha256: "ab".repeat(32),
+        });
+        let e = Envelope::at(0, Payload::Event(n));
         assert!(wanted(&e.payload));
         let v = s.update(&e).unwrap();
         assert_eq!(v["key"], "raw/vehicle=r1/date=2026-12-16/a.mcap");
@@ -279,6 +273,7 @@ mod tests {
             component: "recorder".into(),
             kind: "opened".into(),
             detail: String::new(),
+            uploaded: None,
         });
         assert!(!wanted(&other));
         let can = Payload::CanFrame(Default::default());

@@ -2,7 +2,6 @@
 //! results came from, histogram bin labels; and writing an output file with a clear error.
 
 use super::session::{Analysis, FileSpan};
-use crate::core::numbers;
 use anyhow::Context;
 use std::path::Path;
 
@@ -89,45 +88,7 @@ pub fn write(path: &Path, data: impl AsRef<[u8]>) -> anyhow::Result<()> {
     std::fs::write(path, data).with_context(|| format!("{}: cannot write", path.display()))
 }
 
-/// A value with its unit (`0.01127`, `2.28 kW`), `n/a` when there is none: no space is left
-/// hanging when the unit is empty.
-pub fn value(x: Option<f64>, digits: usize, unit: &str) -> String {
-    match (x, unit) {
-        (None, _) => "n/a".into(),
-        (Some(v), "") => numbers::fixed(v, digits),
-        (Some(v), u) => format!("{} {u}", numbers::fixed(v, digits)),
-    }
-}
-
-/// A value with its 95 % half-width when there is one, to the digits the half-width allows
-/// (`0.011265 ± 0.000081`), else as [`value`] with `digits` decimals.
-pub fn value_ci(x: Option<f64>, ci95: Option<f64>, digits: usize) -> String {
-    match (x, ci95) {
-        (Some(v), Some(h)) => numbers::plus_minus(v, h),
-        _ => value(x, digits, ""),
-    }
-}
-
-/// The warning for a fitted f1 whose 95 % interval holds 0, `None` otherwise.
-pub fn f1_warning(set: &crate::core::analysis::coastdown::CoastSet) -> Option<String> {
-    if set.f1_significant != Some(false) {
-        return None;
-    }
-    Some(format!(
-        "f1 {} N/(m/s) is not significantly different from 0 (95 %): fix it (fit_f1 = false)",
-        value_ci(set.f1_n_per_mps, set.f1_ci95_n_per_mps, 3)
-    ))
-}
-
-/// `1 pair`, `3 pairs`.
-pub fn count(n: impl Into<u64>, noun: &str) -> String {
-    let n = n.into();
-    if n == 1 {
-        format!("1 {noun}")
-    } else {
-        format!("{n} {noun}s")
-    }
-}
+pub use crate::core::numbers::{count, f1_warning, value, value_ci};
 
 #[cfg(test)]
 mod tests {

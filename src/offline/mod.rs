@@ -3,8 +3,11 @@
 //! formatting of times and names, progress bars, writing envelopes to a new MCAP file. Each
 //! command parses its arguments and calls in here; no command imports another.
 
+pub mod analysis_text;
+pub mod cycle_output;
 pub mod cycle_stats;
 pub mod format;
+pub mod inspect;
 pub mod progress;
 pub mod recordings;
 pub mod replay_check;

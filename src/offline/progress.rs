@@ -49,6 +49,7 @@ pub fn bytes_bar(total: Option<u64>, label: &str) -> ProgressBar {
 pub fn analyze_with_bar(
     files: &[PathBuf],
     setup: Option<AnalysisSetup>,
+    opener: crate::storage::read::Opener,
 ) -> anyhow::Result<Analysis> {
     let files = super::recordings::expand_folders(files)?;
     let pb = labelled_progress_bar(&files, "analysing");
@@ -56,6 +57,7 @@ pub fn analyze_with_bar(
     let collect = Collect {
         traces: false,
         progress: Some(&on_progress),
+        opener,
     };
     let r = analyze_files_with(&files, setup, &collect);
     pb.finish_and_clear();

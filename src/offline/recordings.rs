@@ -6,7 +6,7 @@
 
 use crate::storage::identity::{self, Identity};
 use crate::storage::metadata;
-use crate::storage::read::{McapFile, read_metadata};
+use crate::storage::read::{McapFile, Opener, read_metadata_with};
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
@@ -109,10 +109,10 @@ pub struct FileKey {
 
 /// The [`FileKey`] of `f` (its session record and first message are read), and a note when
 /// its recorded id was refused.
-pub fn key_of(f: &Path) -> anyhow::Result<(FileKey, Option<String>)> {
-    let m = read_metadata(f).unwrap_or_default();
+pub fn key_of(f: &Path, opener: &Opener) -> anyhow::Result<(FileKey, Option<String>)> {
+    let m = read_metadata_with(f, opener).unwrap_or_default();
     let (who, refused) = identity_of(f, &m)?;
-    let first_log = McapFile::open(f)?
+    let first_log = McapFile::open_with(f, opener)?
         .next_message()
         .map_or(u64::MAX, |m| m.log_time);
     let key = FileKey {
@@ -127,9 +127,14 @@ pub fn key_of(f: &Path) -> anyhow::Result<(FileKey, Option<String>)> {
 
 /// Group `files` into recordings.
 pub fn group(files: &[PathBuf]) -> anyhow::Result<Grouped> {
+    group_with(files, &Opener::local())
+}
+
+/// [`group`] of paths `opener` opens (local files or objects).
+pub fn group_with(files: &[PathBuf], opener: &Opener) -> anyhow::Result<Grouped> {
     let mut keys = vec![];
     for f in files {
-        keys.push(key_of(f)?);
+        keys.push(key_of(f, opener)?);
     }
     Ok(group_keys(keys))
 }

@@ -11,7 +11,7 @@ use crate::core::analysis::{Analyses, AnalysisSetup, Output, Report};
 use crate::core::codec;
 use crate::core::event::{Envelope, Payload};
 use crate::storage::metadata;
-use crate::storage::read::{Item, McapFile, read_metadata};
+use crate::storage::read::{Item, McapFile, Opener, read_metadata_with};
 use crate::storage::recover::{RECOVERY_METADATA, RECOVERY_ONLY_THE_TAIL};
 use std::path::{Path, PathBuf};
 
@@ -106,14 +106,20 @@ pub struct Collect<'a> {
     pub traces: bool,
     /// Called now and then with the bytes read so far (of all files).
     pub progress: Option<&'a dyn Fn(u64)>,
+    /// How the files are opened (local only unless a command that takes `s3://` says).
+    pub opener: Opener,
 }
 
 /// The setup recorded in the first file that has one, checked exactly as a config's
 /// sections are (`config::validate_setup`). A recorded setup that does not parse or does not
 /// check is never used: the second value names the file and why, for the caller to report.
-pub fn recorded_setup(files: &[PathBuf]) -> (Option<AnalysisSetup>, Option<(PathBuf, String)>) {
+pub fn recorded_setup(
+    files: &[PathBuf],
+    opener: &Opener,
+) -> (Option<AnalysisSetup>, Option<(PathBuf, String)>) {
     for f in files {
-        let Some(text) = read_metadata(f).and_then(|mut m| m.remove(metadata::ANALYSIS_SETUP))
+        let Some(text) =
+            read_metadata_with(f, opener).and_then(|mut m| m.remove(metadata::ANALYSIS_SETUP))
         else {
             continue;
         };
@@ -137,9 +143,9 @@ pub fn recorded_setup(files: &[PathBuf]) -> (Option<AnalysisSetup>, Option<(Path
 
 /// Whether the files say the daemon ran no analyses live (then there is nothing to compare
 /// and the recomputed messages need not be kept). Unknown (older files): assume it did.
-fn recorded_without_analyses(files: &[PathBuf]) -> bool {
+fn recorded_without_analyses(files: &[PathBuf], opener: &Opener) -> bool {
     files.iter().all(|f| {
-        read_metadata(f)
+        read_metadata_with(f, opener)
             .is_some_and(|m| m.get(metadata::LIVE_ANALYSES).is_some_and(|v| v == "false"))
     })
 }
@@ -163,14 +169,15 @@ pub fn analyze_files_with(
     setup: Option<AnalysisSetup>,
     collect: &Collect,
 ) -> anyhow::Result<Analysis> {
-    let grouped = super::recordings::group(&super::recordings::expand_folders(files)?)?;
+    let grouped =
+        super::recordings::group_with(&super::recordings::expand_folders(files)?, &collect.opener)?;
     let mut notes = grouped.notes.clone();
     notes.extend(grouped.setup_note());
     let all = grouped.files();
-    let (recorded, invalid) = recorded_setup(&all);
+    let (recorded, invalid) = recorded_setup(&all, &collect.opener);
     let compare = invalid.is_none()
         && (setup.is_none() || setup == recorded)
-        && !recorded_without_analyses(&all);
+        && !recorded_without_analyses(&all, &collect.opener);
     let scope = session_scope(&grouped);
     let instead = if setup.is_some() {
         "the given setup was used instead"
@@ -261,7 +268,7 @@ impl Run<'_> {
         is_last: bool,
         read_before: u64,
     ) -> anyhow::Result<FileSpan> {
-        let mut reader = McapFile::open(file)?;
+        let mut reader = McapFile::open_with(file, &self.collect.opener)?;
         let mut span = FileSpan {
             path: file.to_path_buf(),
             bytes: reader.len(),
@@ -440,6 +447,7 @@ pub fn setup_for(
     config: Option<&Path>,
     vehicle: Option<&Path>,
     files: &[PathBuf],
+    opener: &Opener,
 ) -> anyhow::Result<(Option<AnalysisSetup>, String)> {
     let mut setup = None;
     let mut source = vec![];
@@ -450,7 +458,7 @@ pub fn setup_for(
     }
     if let Some(v) = vehicle {
         let vehicle = load_vehicle(v)?;
-        let base = setup.or_else(|| recorded_setup(files).0);
+        let base = setup.or_else(|| recorded_setup(files, opener).0);
         if source.is_empty() {
             source.push(if base.is_some() {
                 "signals, coast-down rules and motor as recorded".to_string()
@@ -464,9 +472,10 @@ pub fn setup_for(
         source.push(format!("vehicle from {}", v.display()));
     }
     if setup.is_none() {
-        source.push(match recorded_setup(files) {
+        source.push(match recorded_setup(files, opener) {
             (Some(_), _) => match files.iter().find(|f| {
-                read_metadata(f).is_some_and(|m| m.contains_key(metadata::ANALYSIS_SETUP))
+                read_metadata_with(f, opener)
+                    .is_some_and(|m| m.contains_key(metadata::ANALYSIS_SETUP))
             }) {
                 Some(f) => format!("as recorded (analysis_setup in {})", f.display()),
                 None => "as recorded".to_string(),

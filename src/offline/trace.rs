@@ -45,7 +45,7 @@ pub fn cycle_seconds(r: &Analysis) -> Option<Vec<CycleSecond>> {
 
 /// The drive cycle's seconds of `files`; also whether something was skipped (damaged input).
 fn cycle_of(files: &[PathBuf]) -> anyhow::Result<(Vec<CycleSecond>, bool)> {
-    let r = super::progress::analyze_with_bar(files, None)?;
+    let r = super::progress::analyze_with_bar(files, None, Default::default())?;
     warn_skipped(&r.unfinished, "exported what could be read");
     let Some(secs) = cycle_seconds(&r) else {
         bail!("no drive-cycle micro-trip in the input (a GNSS speed is needed)");
@@ -113,7 +113,7 @@ pub fn trips_of(a: &Analysis, limits: &ScheduleLimits) -> Vec<Trip> {
 pub fn cycle_speeds(path: &Path) -> anyhow::Result<(Vec<f64>, bool)> {
     let head = read_prefix(path, 64 * 1024)?;
     if head.starts_with(b"\x89MCAP") {
-        let a = super::progress::analyze_with_bar(&[path.to_path_buf()], None)?;
+        let a = super::progress::analyze_with_bar(&[path.to_path_buf()], None, Default::default())?;
         warn_skipped(&a.unfinished, "its micro-trips are used");
         let Some(secs) = cycle_seconds(&a) else {
             bail!(
@@ -160,7 +160,7 @@ pub fn cycle_speeds(path: &Path) -> anyhow::Result<(Vec<f64>, bool)> {
 }
 
 /// The largest cycle CSV read.
-pub const MAX_CYCLE_CSV_BYTES: u64 = 64 << 20;
+pub use crate::core::decode::cycle_csv::MAX_BYTES as MAX_CYCLE_CSV_BYTES;
 
 /// At most `limit` bytes from the start of `path` (read once: pipes and FIFOs work).
 pub fn read_prefix(path: &Path, limit: u64) -> anyhow::Result<Vec<u8>> {

@@ -71,6 +71,90 @@ pub struct DemoOutcome {
     pub wall_s: f64,
 }
 
+impl DemoOutcome {
+    /// What the demo did, as it prints it: the simulated time, the recording, the
+    /// simulator's and the recorder's counts (the live queue's with `live`), the files.
+    pub fn describe(&self, live: bool, receiver: SimReceiver) -> String {
+        use std::fmt::Write;
+        let mut out = String::new();
+        let (summary, totals, done) = (&self.summary, &self.totals, self);
+        let bytes: u64 = summary
+            .files
+            .iter()
+            .filter_map(|f| std::fs::metadata(f).ok())
+            .map(|m| m.len())
+            .sum();
+        let _ = writeln!(
+            out,
+            "simulated {:.1} min in {:.1} s: {} GNSS fixes, {} CAN frames, max {:.1} km/h, {:.2} km",
+            totals.simulated_s / 60.0,
+            done.wall_s,
+            summary.gnss_fixes,
+            summary.can_frames,
+            summary.max_speed_mps * 3.6,
+            summary.last_distance_m / 1000.0
+        );
+        let _ = writeln!(
+            out,
+            "recorded {} events into {} file(s), {:.1} MB (an event is one or more messages: a fix is /gnss/fix and /gnss/fields, a CAN frame /can/raw and its signals):",
+            summary.envelopes,
+            summary.files.len(),
+            bytes as f64 / 1e6
+        );
+        let _ = writeln!(
+            out,
+            "simulator: sent {} {} frames, {} CAN frames",
+            totals.vbox_frames,
+            match receiver {
+                SimReceiver::Vbox3i => "VBOX",
+                SimReceiver::Ublox => "UBX NAV-PVT",
+            },
+            totals.can_frames
+        );
+        let _ = writeln!(
+            out,
+            "recorder: {} messages written, {} dropped, {} old file(s) deleted for the quota",
+            summary.recorder_written, summary.recorder_dropped, summary.recorder_deleted
+        );
+        if live {
+            let _ = writeln!(
+                out,
+                "live: {} envelopes queued for the live view, {} dropped (queue full)",
+                summary.live_queued, summary.live_dropped
+            );
+        }
+        for f in &summary.files {
+            let _ = writeln!(out, "  {}", f.display());
+        }
+        out
+    }
+}
+
+/// The demo's live view: `--live`, with the token of `--live-token-file`; refused on a
+/// non-loopback address without a token unless `--allow-anyone`.
+pub fn live_settings(
+    bind: &str,
+    token_file: Option<&std::path::Path>,
+    allow_anyone: bool,
+) -> anyhow::Result<crate::sinks::live::LiveSettings> {
+    let mut s = crate::sinks::live::LiveSettings::plain(bind);
+    if let Some(p) = token_file {
+        let t = crate::config::live_access::read_server_token(p)
+            .map_err(|e| anyhow::anyhow!("--live-token-file: {e}"))?;
+        s.token = Some(t);
+    }
+    s.allow_anyone = allow_anyone;
+    let addr = bind
+        .parse()
+        .map_err(|_| anyhow::anyhow!("--live `{}` is not HOST:PORT (e.g. 127.0.0.1:8765)", bind))?;
+    if let Some(why) =
+        crate::config::live_access::open_to_anyone(addr, s.token.is_some(), false, s.allow_anyone)
+    {
+        anyhow::bail!("--live: {why} (demo: --live-token-file FILE or --allow-anyone)");
+    }
+    Ok(s)
+}
+
 fn recorder_config(s: &DemoSession) -> RecorderConfig {
     let mut rc = RecorderConfig::new(&s.out);
     rc.prefix = "demo".into();

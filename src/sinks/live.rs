@@ -515,6 +515,7 @@ mod tests {
                 component: "analysis".into(),
                 kind: "x".into(),
                 detail: String::new(),
+                uploaded: None,
             };
             offer(&tx, &rx, Envelope::at(t, Payload::Event(n)), &c);
         }

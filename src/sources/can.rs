@@ -207,6 +207,7 @@ impl CanSource {
                 component: "can".into(),
                 kind: kind.into(),
                 detail,
+                uploaded: None,
             },
             reset: None,
         }

@@ -2,6 +2,7 @@
 
 pub mod can;
 pub mod candump;
+pub mod import;
 pub mod reopen;
 pub mod replay;
 pub mod serial;

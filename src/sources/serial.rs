@@ -51,6 +51,7 @@ impl SerialSource {
                 component: format!("gnss{}", self.source),
                 kind: kind.into(),
                 detail,
+                uploaded: None,
             },
             reset: Some(self.source),
         }

@@ -56,6 +56,7 @@ fn thread_failed(tx: &Sender<Input>, why: &str) {
             component: "upload".into(),
             kind: "upload_failed".into(),
             detail: detail.clone(),
+            uploaded: None,
         },
         reset: None,
     });
@@ -293,10 +294,17 @@ impl Worker {
                         ),
                     );
                 }
-                self.event(
+                let mut n = Notice::new(
+                    "upload",
                     "file_uploaded",
                     super::uploaded_detail(&u.path, &u.key, u.size, &u.sha256, &after, u.deleted),
                 );
+                n.uploaded = Some(crate::core::event::Uploaded {
+                    key: u.key.clone(),
+                    bytes: u.size,
+                    sha256: u.sha256.clone(),
+                });
+                self.notice(n);
             }
             Err(e) => {
                 self.state.failures += 1;
@@ -382,13 +390,13 @@ impl Worker {
     }
 
     fn event(&self, kind: &str, detail: String) {
+        self.notice(Notice::new("upload", kind, detail));
+    }
+
+    fn notice(&self, notice: Notice) {
         let _ = self.tx.try_send(Input::Notice {
             t_mono_ns: clock::mono_ns(),
-            notice: Notice {
-                component: "upload".into(),
-                kind: kind.into(),
-                detail,
-            },
+            notice,
             reset: None,
         });
     }

@@ -98,7 +98,7 @@ fn closed_files(dir: &Path, uploaded: bool) -> Vec<PathBuf> {
     v
 }
 
-/// The `file_uploaded` event's text (read back by [`parse_uploaded_detail`] for MQTT).
+/// The `file_uploaded` event's text (its facts travel typed too: `Notice::uploaded`).
 pub fn uploaded_detail(
     path: &Path,
     key: &str,
@@ -112,24 +112,4 @@ pub fn uploaded_detail(
         path.display(),
         if deleted { "; local file deleted" } else { "" }
     )
-}
-
-/// Key, size and SHA-256 of an uploaded file, from its `file_uploaded` event text.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct UploadedFacts {
-    pub key: String,
-    pub size: u64,
-    pub sha256: String,
-}
-
-pub fn parse_uploaded_detail(detail: &str) -> Option<UploadedFacts> {
-    let (_, rest) = detail.split_once(" → ")?;
-    let (key, rest) = rest.split_once(" (")?;
-    let (size, rest) = rest.split_once(" bytes, SHA-256 ")?;
-    let (sha, _) = rest.split_once(',')?;
-    Some(UploadedFacts {
-        key: key.to_string(),
-        size: size.parse().ok()?,
-        sha256: sha.to_string(),
-    })
 }

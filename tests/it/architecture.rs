@@ -1,52 +1,73 @@
 //! The house rules of ARCHITECTURE.md, checked on the source text:
 //! * each room of the root package uses only the rooms its row of the table allows, and no
 //!   command uses another command;
+//! * ARCHITECTURE.md's two room tables say what the code does (each listed use is real);
+//! * every command file is at most 250 lines;
 //! * no import circle between the rooms of the core crate;
 //! * no source file over 600 lines and no function over 100 lines, except those
 //!   ARCHITECTURE.md names (with the reason) under "Long functions and files".
 //!
 //! A reference is any `crate::ROOM` (or `roadlog_core::`) outside comments; `super::` stays
-//! inside a room by construction. Run alone: `cargo test --test architecture`.
+//! inside a room by construction. The crates' dependency rules are in `architecture_deps`.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
-/// Room → the rooms it may use (the table in ARCHITECTURE.md). `core` is the
-/// `roadlog-core` crate, re-exported as `roadlog::core`.
-const ROOT_RULES: &[(&str, &[&str])] = &[
-    ("os", &["core"]),
-    ("config", &["core", "os", "storage"]),
-    ("storage", &["core", "os"]),
-    ("sources", &["core", "os", "config", "storage"]),
-    ("sinks", &["core", "os", "config", "storage"]),
-    ("upload", &["core", "os", "config", "storage"]),
-    ("mqtt", &["core", "os", "config", "storage", "upload"]),
-    (
-        "lake",
-        &["core", "os", "config", "storage", "upload", "offline"],
-    ),
-    (
-        "runtime",
-        &[
-            "core", "os", "config", "storage", "sources", "sinks", "mqtt",
-        ],
-    ),
-    (
-        "offline",
-        &["core", "os", "config", "storage", "sources", "sinks"],
-    ),
-    (
-        "commands",
-        &[
-            "core", "os", "config", "storage", "sources", "sinks", "upload", "mqtt", "runtime",
-            "offline", "lake",
-        ],
-    ),
-];
+/// Room → the rooms it may use and must not use, read from the table under "In the root
+/// package" in ARCHITECTURE.md (`all of the above`: every room in a row above; a note in
+/// parentheses is the reason, not a room). `core` is the `roadlog-core` crate, re-exported as
+/// `roadlog::core`.
+fn root_rules() -> Vec<(String, BTreeSet<String>, BTreeSet<String>)> {
+    let md = std::fs::read_to_string(Path::new(ROOT).join("ARCHITECTURE.md")).unwrap();
+    let table = md
+        .split("### In the root package")
+        .nth(1)
+        .and_then(|s| s.split("\n###").next())
+        .expect("ARCHITECTURE.md: the section `### In the root package`");
+    let names = |cell: &str, above: &[String]| -> BTreeSet<String> {
+        if cell.trim() == "all of the above" {
+            return above.iter().cloned().collect();
+        }
+        let mut s = String::new();
+        let mut depth = 0;
+        for c in cell.chars() {
+            match c {
+                '(' => depth += 1,
+                ')' => depth -= 1,
+                _ if depth == 0 => s.push(c),
+                _ => {}
+            }
+        }
+        s.split(',')
+            .map(|n| n.trim().trim_matches('`').to_string())
+            .filter(|n| !n.is_empty() && n != "—")
+            .collect()
+    };
+    let mut rows = vec![];
+    let mut above: Vec<String> = vec!["core".into()];
+    for line in table.lines().filter(|l| l.starts_with("| `")) {
+        let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+        let room = cells[1].trim_matches('`').to_string();
+        let may = names(cells[3], &above);
+        let must_not = if cells[4].trim() == "another command" {
+            BTreeSet::new()
+        } else {
+            names(cells[4], &above)
+        };
+        above.push(room.clone());
+        rows.push((room, may, must_not));
+    }
+    assert!(
+        rows.len() > 5,
+        "ARCHITECTURE.md: the room table was not found"
+    );
+    rows
+}
 
 const MAX_FILE_LINES: usize = 600;
+const MAX_COMMAND_LINES: usize = 250;
 const MAX_FN_LINES: usize = 100;
 
 fn rust_files(dir: &Path, out: &mut Vec<PathBuf>) {
@@ -112,13 +133,16 @@ fn each_room_uses_only_what_its_row_allows_and_no_command_uses_another() {
     let src = Path::new(ROOT).join("src");
     let mut files = vec![];
     rust_files(&src, &mut files);
-    let rules: BTreeMap<&str, &[&str]> = ROOT_RULES.iter().copied().collect();
+    let rows = root_rules();
+    let rules: BTreeMap<&str, &BTreeSet<String>> =
+        rows.iter().map(|(r, may, _)| (r.as_str(), may)).collect();
     let commands: BTreeSet<String> = std::fs::read_dir(src.join("commands"))
         .unwrap()
         .map(|e| room_of(&src.join("commands"), &e.unwrap().path()))
         .filter(|c| c != "mod")
         .collect();
     let mut broken = vec![];
+    let mut used_by: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
     for f in &files {
         let room = room_of(&src, f);
         if room == "main" || room == "lib" {
@@ -133,21 +157,27 @@ fn each_room_uses_only_what_its_row_allows_and_no_command_uses_another() {
         };
         let code = code_of(&std::fs::read_to_string(f).unwrap());
         for used in rooms_used(&code) {
-            if used != room && used != "VERSION" && !allowed.contains(&used.as_str()) {
+            if used == room || used == "VERSION" {
+                continue;
+            }
+            used_by
+                .entry(room.clone())
+                .or_default()
+                .insert(used.clone());
+            if !allowed.contains(&used) {
                 broken.push(format!("{}: {room} uses {used}", f.display()));
             }
         }
-        // A command's own files (commands/X.rs, commands/X/…) may not reach another command.
+        // A command's own file (commands/X.rs) may not reach another command.
         if room == "commands" {
-            let rel = f.strip_prefix(src.join("commands")).unwrap();
-            let own = room_of(&src.join("commands"), &src.join("commands").join(rel));
+            let own = room_of(&src.join("commands"), f);
             for other in &commands {
                 if *other == own || own == "mod" {
                     continue;
                 }
-                let top_level = rel.components().count() == 1;
-                let via_super = top_level && code.contains(&format!("super::{other}::"));
-                if via_super || code.contains(&format!("crate::commands::{other}")) {
+                if code.contains(&format!("super::{other}::"))
+                    || code.contains(&format!("crate::commands::{other}"))
+                {
                     broken.push(format!(
                         "{}: command {own} uses command {other}",
                         f.display()
@@ -156,7 +186,57 @@ fn each_room_uses_only_what_its_row_allows_and_no_command_uses_another() {
             }
         }
     }
+    // The table says what the code does: every room it lists is used, and "must not use"
+    // names every other room.
+    let all: BTreeSet<String> = rows
+        .iter()
+        .map(|r| r.0.clone())
+        .chain(["core".into()])
+        .collect();
+    for (room, may, must_not) in &rows {
+        let used = used_by.get(room).cloned().unwrap_or_default();
+        // `all of the above` is what a command may reach, not what each one does.
+        for m in may.difference(&used).filter(|_| room != "commands") {
+            broken.push(format!(
+                "ARCHITECTURE.md: {room} may use {m}, but no file of it does"
+            ));
+        }
+        if room != "commands" {
+            let rest: BTreeSet<String> = all
+                .iter()
+                .filter(|r| *r != room && !may.contains(*r))
+                .cloned()
+                .collect();
+            if &rest != must_not {
+                broken.push(format!(
+                    "ARCHITECTURE.md: {room}'s \"must not use\" should be {}",
+                    rest.into_iter().collect::<Vec<_>>().join(", ")
+                ));
+            }
+        }
+    }
     assert!(broken.is_empty(), "{}", broken.join("\n"));
+}
+
+/// No file of `src/commands/` is over 250 lines: a command parses its arguments, calls
+/// the library and prints; what it computes lives in a room below it.
+#[test]
+fn every_command_is_a_thin_shell() {
+    let dir = Path::new(ROOT).join("src/commands");
+    let mut files = vec![];
+    rust_files(&dir, &mut files);
+    let long: Vec<String> = files
+        .iter()
+        .filter_map(|f| {
+            let n = std::fs::read_to_string(f).unwrap().lines().count();
+            (n > MAX_COMMAND_LINES).then(|| format!("{}: {n} lines", f.display()))
+        })
+        .collect();
+    assert!(
+        long.is_empty(),
+        "command files over {MAX_COMMAND_LINES} lines (move the work into a room):\n{}",
+        long.join("\n")
+    );
 }
 
 /// The core's rooms and whom each uses.
@@ -178,6 +258,58 @@ fn core_graph() -> BTreeMap<String, BTreeSet<String>> {
         g.entry(room).or_default().extend(used);
     }
     g
+}
+
+/// The core's table in ARCHITECTURE.md ("In the core"): room → the rooms it uses
+/// (`nothing` and `—`: none; `all of the above`: every room in a row above).
+fn core_table() -> BTreeMap<String, BTreeSet<String>> {
+    let md = std::fs::read_to_string(Path::new(ROOT).join("ARCHITECTURE.md")).unwrap();
+    let table = md
+        .split("### In the core")
+        .nth(1)
+        .and_then(|s| s.split("\n## ").next())
+        .expect("ARCHITECTURE.md: the section `### In the core`");
+    let mut out: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+    for line in table.lines().filter(|l| l.starts_with("| `")) {
+        let cells: Vec<&str> = line.split('|').map(str::trim).collect();
+        let room = cells[1].trim_matches('`').to_string();
+        let uses: BTreeSet<String> = match cells[3] {
+            "all of the above" => out.keys().cloned().collect(),
+            c => c
+                .split(',')
+                .map(|n| n.trim().trim_matches('`').to_string())
+                .filter(|n| !n.is_empty() && n != "nothing" && n != "—")
+                .collect(),
+        };
+        out.insert(room, uses);
+    }
+    out
+}
+
+#[test]
+fn architecture_md_lists_each_core_room_with_what_it_uses() {
+    let g = core_graph();
+    let table = core_table();
+    let mut broken = vec![];
+    for (room, used) in &g {
+        match table.get(room) {
+            None => broken.push(format!(
+                "core room `{room}` is not in ARCHITECTURE.md's table"
+            )),
+            Some(listed) if listed != used => broken.push(format!(
+                "core room `{room}` uses {} but ARCHITECTURE.md says {}",
+                used.iter().cloned().collect::<Vec<_>>().join(", "),
+                listed.iter().cloned().collect::<Vec<_>>().join(", ")
+            )),
+            Some(_) => {}
+        }
+    }
+    for room in table.keys().filter(|r| !g.contains_key(*r)) {
+        broken.push(format!(
+            "ARCHITECTURE.md lists core room `{room}`, which does not exist"
+        ));
+    }
+    assert!(broken.is_empty(), "{}", broken.join("\n"));
 }
 
 /// A circle in `g`, if there is one (depth-first search).
@@ -225,9 +357,9 @@ fn no_import_circle_inside_the_core_or_between_the_rooms() {
         "the results are plain data: {:?}",
         g["results"]
     );
-    let root: BTreeMap<String, BTreeSet<String>> = ROOT_RULES
-        .iter()
-        .map(|(r, a)| (r.to_string(), a.iter().map(|s| s.to_string()).collect()))
+    let root: BTreeMap<String, BTreeSet<String>> = root_rules()
+        .into_iter()
+        .map(|(r, may, _)| (r, may))
         .collect();
     assert_eq!(find_cycle(&root), None, "the table itself has a circle");
     // The search can fail: a circle is found when there is one.
@@ -398,120 +530,6 @@ fn the_function_scanner_measures_what_it_should() {
     );
 }
 
-/// `cargo tree` of the core (normal dependencies), one crate name per line.
-fn core_tree(depth: Option<u32>) -> Vec<String> {
-    package_tree("roadlog-core", depth)
-}
-
-fn package_tree(package: &str, depth: Option<u32>) -> Vec<String> {
-    let mut cmd = std::process::Command::new(env!("CARGO"));
-    cmd.current_dir(ROOT).args([
-        "tree",
-        "--offline",
-        "-p",
-        package,
-        "-e",
-        "normal",
-        "--prefix",
-        "none",
-        "--format",
-        "{p}",
-    ]);
-    if let Some(d) = depth {
-        cmd.args(["--depth", &d.to_string()]);
-    }
-    let out = cmd.output().expect("cargo tree runs");
-    crate::common::assert_success(&out);
-    String::from_utf8_lossy(&out.stdout)
-        .lines()
-        .filter_map(|l| l.split_whitespace().next())
-        .map(str::to_string)
-        .collect()
-}
-
-/// `package`'s whole dependency tree (normal edges) holds it and none of `banned`.
-fn assert_tree_free_of(package: &str, banned: &[&str]) {
-    let all = package_tree(package, None);
-    assert!(all.iter().any(|c| c == package), "{all:?}");
-    for b in banned {
-        assert!(
-            !all.iter().any(|c| c == b),
-            "{package} pulls in {b}: {all:?}"
-        );
-    }
-}
-
-#[test]
-fn the_core_depends_on_no_io_crate_and_architecture_md_lists_its_dependencies() {
-    assert_tree_free_of(
-        "roadlog-core",
-        &[
-            "tokio",
-            "mio",
-            "serialport",
-            "socketcan",
-            "tracing-subscriber",
-            "tempfile",
-            "walkdir",
-            "notify",
-            "tokio-tungstenite",
-            "getrandom",
-            "foxglove",
-            "mcap",
-            "tracing",
-            "parking_lot",
-        ],
-    );
-    let page = std::fs::read_to_string(Path::new(ROOT).join("ARCHITECTURE.md")).unwrap();
-    let direct: Vec<String> = core_tree(Some(1))
-        .into_iter()
-        .filter(|c| c != "roadlog-core")
-        .collect();
-    assert!(direct.len() >= 8, "{direct:?}");
-    for c in &direct {
-        assert!(
-            page.contains(&format!("`{c}`")),
-            "ARCHITECTURE.md does not list the core's dependency `{c}`"
-        );
-    }
-}
-
-/// The MCAP reader crate is what the `mcap` fuzz target builds with sanitizers: it must stay
-/// free of the daemon's and the fleet's crates (the whole root package took 30 min 49 s of
-/// CI to build that way), and the fuzz crate must not depend on the root package.
-#[test]
-fn the_mcap_reader_crate_and_the_fuzz_targets_stay_light() {
-    assert_tree_free_of(
-        "roadlog-mcap",
-        &[
-            "roadlog",
-            "tokio",
-            "arrow",
-            "parquet",
-            "object_store",
-            "rumqttc",
-            "tokio-tungstenite",
-            "plotters",
-            "serialport",
-            "socketcan",
-        ],
-    );
-    let fuzz = std::fs::read_to_string(Path::new(ROOT).join("fuzz/Cargo.toml")).unwrap();
-    let deps = fuzz
-        .split("[dependencies]")
-        .nth(1)
-        .and_then(|d| d.split("\n[").next())
-        .unwrap_or_default();
-    assert!(
-        !deps
-            .lines()
-            .any(|l| l.trim_start().starts_with("roadlog ")
-                || l.trim_start().starts_with("roadlog=")),
-        "fuzz/Cargo.toml depends on the root package: {deps}"
-    );
-    assert!(deps.contains("roadlog-mcap"), "{deps}");
-}
-
 /// The test map of ARCHITECTURE.md names every test file and every harness module, so a
 /// newcomer finds where a behaviour is pinned.
 #[test]
@@ -536,4 +554,45 @@ fn the_test_map_names_every_test_module() {
         missing.is_empty(),
         "not in ARCHITECTURE.md's test map: {missing:?}"
     );
+}
+
+/// The module-level statics there are, and why each is one per process.
+const STATICS: &[(&str, &str)] = &[
+    // The allocator is the process's.
+    ("src/main.rs", "ALLOC"),
+    // The terminal is the process's: the log's writer must know whether the live line is
+    // drawn (both in this file).
+    ("src/runtime/live_print.rs", "LINE_DRAWN"),
+];
+
+/// No process-wide state couples two rooms: no `static` at a module's top level (a value
+/// one room sets and another reads, like the reader's remote opener once was) but those of
+/// `STATICS`. A `static` inside a function caches what that function alone computes.
+#[test]
+fn no_module_level_static_couples_rooms() {
+    let mut files = vec![];
+    for dir in ["src", "crates/roadlog-core/src", "crates/roadlog-mcap/src"] {
+        rust_files(&Path::new(ROOT).join(dir), &mut files);
+    }
+    let mut found = vec![];
+    for f in &files {
+        let code = code_of(&std::fs::read_to_string(f).unwrap());
+        for (i, l) in code.lines().enumerate() {
+            let l = l
+                .trim_start_matches("pub(crate) ")
+                .trim_start_matches("pub ");
+            let Some(rest) = l.strip_prefix("static ") else {
+                continue;
+            };
+            let name: String = rest
+                .chars()
+                .take_while(|c| c.is_ascii_alphanumeric() || *c == '_')
+                .collect();
+            let rel = f.strip_prefix(ROOT).unwrap().to_string_lossy().into_owned();
+            if !STATICS.contains(&(rel.as_str(), name.as_str())) {
+                found.push(format!("{rel}:{}: static {name}", i + 1));
+            }
+        }
+    }
+    assert!(found.is_empty(), "module-level statics: {found:?}");
 }

@@ -97,6 +97,7 @@ fn every_payload() -> Vec<Payload> {
         component: "gnss0".into(),
         kind: "gap".into(),
         detail: String::new(),
+        uploaded: None,
     };
     let status = Status {
         component: "can".into(),

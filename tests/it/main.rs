@@ -7,6 +7,7 @@ mod common;
 
 mod analysis;
 mod architecture;
+mod architecture_deps;
 mod can;
 mod can_vm;
 mod check_config;

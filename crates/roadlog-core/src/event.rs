@@ -481,6 +481,31 @@ pub struct Notice {
     pub component: String,
     pub kind: String,
     pub detail: String,
+    /// A `file_uploaded` notice's facts as fields (its detail says them in words): what
+    /// MQTT's event carries, never parsed back from the text.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub uploaded: Option<Uploaded>,
+}
+
+impl Notice {
+    /// A notice without typed facts.
+    pub fn new(component: &str, kind: &str, detail: impl Into<String>) -> Self {
+        Self {
+            component: component.into(),
+            kind: kind.into(),
+            detail: detail.into(),
+            uploaded: None,
+        }
+    }
+}
+
+/// An uploaded file: its object key, size and SHA-256 (hex), as verified after the upload.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Uploaded {
+    pub key: String,
+    pub bytes: u64,
+    pub sha256: String,
 }
 
 pub fn hex_encode(data: &[u8]) -> String {

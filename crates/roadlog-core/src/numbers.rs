@@ -10,6 +10,16 @@ pub const UNCERTAINTY_DIGITS: usize = 2;
 /// The most decimals shown before a value switches to scientific form.
 pub const MAX_DECIMALS: usize = 6;
 
+/// `1 message`, `3 messages`: a count with its noun.
+pub fn count(n: impl Into<u64>, noun: &str) -> String {
+    let n = n.into();
+    if n == 1 {
+        format!("1 {noun}")
+    } else {
+        format!("{n} {noun}s")
+    }
+}
+
 /// `x` with `decimals` decimals, `-0.00` written `0.00`; NaN and infinities as `n/a`, `∞`.
 pub fn fixed(x: f64, decimals: usize) -> String {
     if !x.is_finite() {
@@ -112,6 +122,36 @@ fn unsigned_zero(s: String) -> String {
         Some(rest) if rest.chars().all(|c| c == '0' || c == '.') => rest.to_string(),
         _ => s,
     }
+}
+
+/// A value with its unit (`0.01127`, `2.28 kW`), `n/a` when there is none: no space is left
+/// hanging when the unit is empty.
+pub fn value(x: Option<f64>, digits: usize, unit: &str) -> String {
+    match (x, unit) {
+        (None, _) => "n/a".into(),
+        (Some(v), "") => fixed(v, digits),
+        (Some(v), u) => format!("{} {u}", fixed(v, digits)),
+    }
+}
+
+/// A value with its 95 % half-width when there is one, to the digits the half-width allows
+/// (`0.011265 ± 0.000081`), else as [`value`] with `digits` decimals.
+pub fn value_ci(x: Option<f64>, ci95: Option<f64>, digits: usize) -> String {
+    match (x, ci95) {
+        (Some(v), Some(h)) => plus_minus(v, h),
+        _ => value(x, digits, ""),
+    }
+}
+
+/// The warning for a fitted f1 whose 95 % interval holds 0, `None` otherwise.
+pub fn f1_warning(set: &crate::results::CoastSet) -> Option<String> {
+    if set.f1_significant != Some(false) {
+        return None;
+    }
+    Some(format!(
+        "f1 {} N/(m/s) is not significantly different from 0 (95 %): fix it (fit_f1 = false)",
+        value_ci(set.f1_n_per_mps, set.f1_ci95_n_per_mps, 3)
+    ))
 }
 
 #[cfg(test)]

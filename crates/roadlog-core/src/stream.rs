@@ -217,6 +217,7 @@ impl Stream {
             component,
             kind: kind.into(),
             detail,
+            uploaded: None,
         };
         self.stamp(t, None, Payload::Event(n));
     }

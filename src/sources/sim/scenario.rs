@@ -64,6 +64,21 @@ pub enum SimReceiver {
     Ublox,
 }
 
+impl SimReceiver {
+    /// The rate it sends at: `asked` (Hz) or its default, 100 Hz for a VBOX 3i and 10 Hz
+    /// for a u-blox, which sends at most 25 Hz (the error names the rates it takes).
+    pub fn rate_hz(self, asked: Option<u32>) -> Result<u32, String> {
+        match (self, asked) {
+            (SimReceiver::Vbox3i, hz) => Ok(hz.unwrap_or(100)),
+            (SimReceiver::Ublox, None) => Ok(10),
+            (SimReceiver::Ublox, Some(hz @ (10 | 20 | 25))) => Ok(hz),
+            (SimReceiver::Ublox, Some(hz)) => Err(format!(
+                "{hz}: a u-blox sends at most 25 Hz; use 10, 20 or 25 with --gnss ublox"
+            )),
+        }
+    }
+}
+
 impl SimParams {
     pub fn new(vehicle: Vehicle) -> Self {
         Self {

@@ -156,6 +156,7 @@ const NOTICE_SCHEMA: &str = obj_schema!("roadlog.Notice", {
     "component": r#"{"type":"string"}"#,
     "kind": r#"{"type":"string"}"#,
     "detail": r#"{"type":"string"}"#,
+    "uploaded": r#"{"type":"object","description":"file_uploaded only","properties":{"key":{"type":"string"},"bytes":{"type":"integer"},"sha256":{"type":"string"}}}"#,
 });
 
 fn fix_spec(_: &Encoded) -> ChannelSpec {

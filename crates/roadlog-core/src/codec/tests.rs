@@ -46,6 +46,7 @@ fn every_payload_round_trips_through_its_channel() {
             component: "x".into(),
             kind: "gap".into(),
             detail: "d".into(),
+            uploaded: None,
         }),
     ];
     for p in payloads {

@@ -9,6 +9,9 @@
 use crate::event::GnssFix;
 
 /// Where the synthetic track starts (Bengaluru, the study's city).
+/// The largest cycle CSV read (a week at 1 Hz is 10 MiB).
+pub const MAX_BYTES: u64 = 64 << 20;
+
 pub const ORIGIN_LAT_DEG: f64 = 12.9716;
 pub const ORIGIN_LON_DEG: f64 = 77.5946;
 const RATE_HZ: u32 = 10;

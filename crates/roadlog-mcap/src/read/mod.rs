@@ -24,7 +24,7 @@
 
 use roadlog_core::can_schema::CanLayout;
 use roadlog_core::codec;
-pub use source::Source;
+pub use source::{Opener, Source};
 use std::collections::{BTreeMap, HashMap};
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
@@ -150,11 +150,18 @@ fn not_mcap(path: &Path, why: &str) -> anyhow::Error {
 }
 
 impl McapFile {
-    /// Open `path`; an error when it is not an MCAP file at all (no magic, no header).
+    /// Open the local file `path`; an error when it is not an MCAP file at all (no magic,
+    /// no header), or when it names an object (`s3://`: see [`McapFile::open_with`]).
     pub fn open(path: &Path) -> anyhow::Result<Self> {
+        Self::open_with(path, &Opener::local())
+    }
+
+    /// Open `path` as `opener` opens it: a local file, or an object through its remote
+    /// opener.
+    pub fn open_with(path: &Path, opener: &Opener) -> anyhow::Result<Self> {
         use anyhow::Context;
         if source::is_remote(path) {
-            let (bytes, len) = source::open_remote(path)?;
+            let (bytes, len) = opener.open_remote(path)?;
             return Self::from_reader(Source::Remote(bytes), len, path);
         }
         let f = crate::regular::open_regular(path).map_err(|e| match e.kind() {
@@ -543,9 +550,14 @@ pub fn read_all_metadata(path: &Path) -> Vec<(String, BTreeMap<String, String>)>
     out
 }
 
-/// The `roadlog` metadata record of a file (written right after the header), if any.
+/// The `roadlog` metadata record of a local file (written right after the header), if any.
 pub fn read_metadata(path: &Path) -> Option<BTreeMap<String, String>> {
-    let mut r = McapFile::open(path).ok()?;
+    read_metadata_with(path, &Opener::local())
+}
+
+/// [`read_metadata`] of a path `opener` opens (a local file or an object).
+pub fn read_metadata_with(path: &Path, opener: &Opener) -> Option<BTreeMap<String, String>> {
+    let mut r = McapFile::open_with(path, opener).ok()?;
     loop {
         match r.next_item()? {
             Item::Metadata { name, metadata } if name == crate::SESSION_RECORD => {

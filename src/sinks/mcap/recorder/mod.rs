@@ -146,11 +146,7 @@ fn chain(err: &dyn std::error::Error) -> String {
 }
 
 fn notice(kind: &str, detail: String) -> Notice {
-    Notice {
-        component: "recorder".into(),
-        kind: kind.into(),
-        detail,
-    }
+    Notice::new("recorder", kind, detail)
 }
 
 /// Session numbers already used in `dir` (from file names `PREFIX-sNNNN-…`).

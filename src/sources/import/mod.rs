@@ -1,5 +1,5 @@
-//! `roadlog import FILE... --out X.mcap`: recordings from other tools into one MCAP file,
-//! format detected from the content: Racelogic `.vbo` text, a drive cycle as
+//! Recordings of other tools read as one stream of envelopes (what `roadlog import` writes
+//! to MCAP), the format detected from the content: Racelogic `.vbo` text, a drive cycle as
 //! `time_s,speed_kmh` CSV (driven as 10 Hz fixes), a raw VBOX 3i serial capture
 //! (`$VBOX3i` binary), a raw u-blox capture (UBX NAV-PVT, with NMEA/RTCM3 counted), an NMEA
 //! 0183 log, or a candump log (`--dbc` decodes its signals). Derived values (grade, cumulative distance) are
@@ -14,33 +14,14 @@ use crate::core::decode::vbox3i::{VboxFramer, VboxOptions};
 use crate::core::derive::Derive;
 use crate::core::event::{Envelope, GnssFix, Notice, Payload};
 use crate::core::time::{resolve_following, resolve_time_of_day};
-use crate::sinks::mcap::{Recorder, RecorderConfig};
 use crate::sources::candump;
 use anyhow::bail;
 use input::{BLOCK_BYTES, Input};
 pub use input::{Format, SNIFF_BYTES, detect};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 mod input;
 mod ubx;
-
-#[derive(Debug, clap::Args)]
-pub struct ImportArgs {
-    /// Input files, each `.vbo`, a raw VBOX 3i or u-blox UBX serial capture, an NMEA log, a candump log
-    /// (`candump -L`) or a `time_s,speed_kmh` cycle CSV (the format is taken from the
-    /// content); several are merged in time order.
-    #[arg(required = true)]
-    pub files: Vec<PathBuf>,
-    /// Output MCAP file (a new file: an existing one is never replaced).
-    #[arg(long)]
-    pub out: PathBuf,
-    /// UTC date (YYYY-MM-DD) for inputs that carry only a time of day (raw VBOX captures).
-    #[arg(long)]
-    pub date: Option<String>,
-    /// DBC file to decode candump logs with (signals on `/can/<Message>`).
-    #[arg(long)]
-    pub dbc: Option<PathBuf>,
-}
 
 /// The decoder of one input's format, with its state.
 enum Decoder {
@@ -61,7 +42,7 @@ enum Decoder {
 }
 
 /// One input's envelopes in its own order, decoded as the bytes are read.
-struct FileStream<'a> {
+pub struct ImportedFile<'a> {
     input: Input,
     decoder: Decoder,
     out: Out<'a>,
@@ -124,8 +105,8 @@ fn envelope(t: u64, p: Payload) -> Envelope {
     Envelope::at(t, p).with_source_time(Some(t))
 }
 
-impl<'a> FileStream<'a> {
-    fn open(
+impl<'a> ImportedFile<'a> {
+    pub fn open(
         path: &Path,
         date_noon_ns: Option<u64>,
         dbc: Option<&'a DbcDecoder>,
@@ -138,17 +119,15 @@ impl<'a> FileStream<'a> {
             Some(Format::CycleCsv) => {
                 // Small by nature (a week at 1 Hz is 10 MiB): read whole, bounded.
                 let mut text = std::mem::take(&mut input.pending);
-                while !input.eof
-                    && (text.len() as u64) <= crate::offline::trace::MAX_CYCLE_CSV_BYTES
-                {
+                while !input.eof && (text.len() as u64) <= cycle_csv::MAX_BYTES {
                     input.fill(BLOCK_BYTES)?;
                     text.append(&mut input.pending);
                 }
-                if text.len() as u64 > crate::offline::trace::MAX_CYCLE_CSV_BYTES {
+                if text.len() as u64 > cycle_csv::MAX_BYTES {
                     bail!(
                         "{}: a cycle CSV larger than {} MiB",
                         path.display(),
-                        crate::offline::trace::MAX_CYCLE_CSV_BYTES >> 20
+                        cycle_csv::MAX_BYTES >> 20
                     );
                 }
                 let (rows, bad) =
@@ -303,7 +282,7 @@ impl<'a> FileStream<'a> {
         Ok(true)
     }
 
-    fn next(&mut self) -> anyhow::Result<Option<Envelope>> {
+    pub fn next_envelope(&mut self) -> anyhow::Result<Option<Envelope>> {
         while self.out.pending.is_empty() && !self.done {
             if !self.refill()? {
                 self.done = true;
@@ -313,7 +292,7 @@ impl<'a> FileStream<'a> {
     }
 
     /// Rows, sentences, lines or frames that could not be used.
-    fn malformed(&self) -> u64 {
+    pub fn malformed(&self) -> u64 {
         let decoder = match &self.decoder {
             Decoder::Vbo(p) => p.file.malformed_rows,
             Decoder::Vbox { framer, .. } => {
@@ -329,7 +308,7 @@ impl<'a> FileStream<'a> {
         self.out.malformed + decoder + self.input.long_lines
     }
 
-    fn summary(&self) -> String {
+    pub fn summary(&self) -> String {
         let p = self.input.path.display();
         match &self.decoder {
             Decoder::Candump => format!(
@@ -352,14 +331,14 @@ impl<'a> FileStream<'a> {
         }
     }
 
-    fn is_empty(&self) -> bool {
+    pub fn is_empty(&self) -> bool {
         self.out.fixes == 0 && self.out.frames == 0
     }
 }
 
 /// The [`VBO_CHANNELS`](crate::storage::metadata::VBO_CHANNELS) entry: the extra channels of
 /// the `.vbo` inputs, in the first one's order (another's new channels after).
-fn vbo_channels_entry(streams: &[FileStream]) -> Option<(String, String)> {
+pub fn vbo_channels_entry(streams: &[ImportedFile]) -> Option<(String, String)> {
     let mut all: Vec<vbo::VboChannel> = vec![];
     for s in streams {
         if let Decoder::Vbo(p) = &s.decoder {
@@ -378,102 +357,71 @@ fn vbo_channels_entry(streams: &[FileStream]) -> Option<(String, String)> {
     })
 }
 
-/// Write `envs` into the one MCAP file `out` (the recorder's format and channels), with
-/// `mode` and `sources` in its metadata.
-pub fn run(a: ImportArgs) -> anyhow::Result<u8> {
-    let noon = match a.date.as_deref() {
-        Some(d) => Some(crate::core::time::parse_date_noon(d).ok_or_else(|| {
-            anyhow::anyhow!("--date `{d}`: not a date; use YYYY-MM-DD (e.g. 2025-02-28)")
-        })?),
-        None => None,
-    };
-    if a.out.exists() {
-        bail!("{}: already exists; choose another --out", a.out.display());
+impl ImportedFile<'_> {
+    /// The file read.
+    pub fn path(&self) -> &Path {
+        &self.input.path
     }
-    // Read as `run` reads the config's DBC: a regular file, size-limited.
-    let dbc = match &a.dbc {
-        Some(p) => Some(
-            crate::config::named_files::dbc(p)
-                .map_err(|e| anyhow::anyhow!("--dbc: {}", e.trim_start_matches("[can] dbc ")))?,
-        ),
-        None => None,
-    };
-    let mut streams = vec![];
-    for f in &a.files {
-        streams.push(FileStream::open(f, noon, dbc.as_ref())?);
+}
+
+/// What [`Merge::next`] gives: an envelope, or an input's end with its summary line (and
+/// the `imported` notice that records it, at the input's last time).
+pub enum Merged {
+    Envelope(Envelope),
+    Ended { summary: String, notice: Envelope },
+}
+
+/// Several inputs as one stream in time order: a merge of each input's own order (ties keep
+/// the inputs' order), so nothing is held but one envelope per input.
+pub struct Merge<'a> {
+    pub inputs: Vec<ImportedFile<'a>>,
+    heads: Vec<Option<Envelope>>,
+    ended: Vec<bool>,
+}
+
+impl<'a> Merge<'a> {
+    /// Reads each input's first envelope: a `.vbo` input's header has been read by then, so
+    /// [`vbo_channels_entry`] has its channels.
+    pub fn start(mut inputs: Vec<ImportedFile<'a>>) -> anyhow::Result<Self> {
+        let mut heads = vec![];
+        for s in &mut inputs {
+            heads.push(s.next_envelope()?);
+        }
+        let ended = vec![false; inputs.len()];
+        Ok(Self {
+            inputs,
+            heads,
+            ended,
+        })
     }
-    // Several inputs become one stream in time order: a merge of each input's own order
-    // (ties keep the inputs' order), so nothing is held but one envelope per input.
-    let out_dir = match a.out.parent() {
-        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
-        _ => PathBuf::from("."),
-    };
-    let mut rc = RecorderConfig::new(out_dir);
-    rc.single_file = Some(a.out.clone());
-    // Each input's first envelope before the file starts: a `.vbo` input's header has been
-    // read by then, and its channels go into the metadata.
-    let mut heads: Vec<Option<Envelope>> = vec![];
-    for s in &mut streams {
-        heads.push(s.next()?);
-    }
-    let mut meta = crate::offline::write::import_metadata("import", &a.files)?;
-    meta.extend(crate::storage::metadata::can_units_entry(dbc.iter()));
-    meta.extend(vbo_channels_entry(&streams));
-    let (mut rec, _) = Recorder::start(rc, meta)?;
-    let mut written = 0u64;
-    let mut ended = vec![false; streams.len()];
-    loop {
-        let next = heads
-            .iter()
-            .enumerate()
-            .filter_map(|(i, h)| h.as_ref().map(|e| (e.log_time_ns, i)))
-            .min();
+
+    pub fn next_merged(&mut self) -> anyhow::Result<Option<Merged>> {
         // An input that has ended adds its summary notice at its last time.
-        for (i, s) in streams.iter().enumerate() {
-            if heads[i].is_none() && !ended[i] {
-                ended[i] = true;
+        for (i, s) in self.inputs.iter().enumerate() {
+            if self.heads[i].is_none() && !self.ended[i] {
+                self.ended[i] = true;
                 let summary = s.summary();
-                println!("{summary}");
-                rec.write(&Envelope::at(
+                let notice = Envelope::at(
                     s.out.last_t,
                     Payload::Event(Notice {
                         component: "import".into(),
                         kind: "imported".into(),
-                        detail: summary,
+                        detail: summary.clone(),
+                        uploaded: None,
                     }),
-                ));
-                written += 1;
+                );
+                return Ok(Some(Merged::Ended { summary, notice }));
             }
         }
-        let Some((_, i)) = next else { break };
-        if let Some(e) = heads[i].take() {
-            rec.write(&e);
-            written += 1;
-        }
-        heads[i] = streams[i].next()?;
+        let next = self
+            .heads
+            .iter()
+            .enumerate()
+            .filter_map(|(i, h)| h.as_ref().map(|e| (e.log_time_ns, i)))
+            .min();
+        let Some((_, i)) = next else { return Ok(None) };
+        let e = self.heads[i].take();
+        self.heads[i] = self.inputs[i].next_envelope()?;
+        Ok(e.map(Merged::Envelope))
     }
-    let files = rec.close();
-    let Some(out) = files.first() else {
-        bail!("{}: the output could not be written", a.out.display());
-    };
-    if streams.iter().all(|s| s.is_empty()) {
-        let _ = std::fs::remove_file(out);
-        let s = &streams[0];
-        bail!(
-            "{}: nothing usable ({} malformed rows, sentences or lines); nothing written",
-            s.input.path.display(),
-            s.malformed()
-        );
-    }
-    println!("wrote {written} events to {}", out.display());
-    let mut code = 0;
-    for s in streams.iter().filter(|s| s.is_empty()) {
-        eprintln!(
-            "roadlog: warning: {}: nothing usable ({} malformed); the others were imported",
-            s.input.path.display(),
-            s.malformed()
-        );
-        code = super::EXIT_LOSSY;
-    }
-    Ok(code)
 }

@@ -1,17 +1,9 @@
 //! `roadlog bench gnss|can|analyze|live|soak|daemon-cpu`: speed and memory figures, each beside its peer
 //! on the same input in the same run (pynmea2, cantools, the `mcap` writer alone, …). Prints
-//! figures; asserts nothing (timings are not tests).
+//! figures; asserts nothing (timings are not tests). The workloads are the `bench` room.
 
-mod analyze;
-mod can;
-mod daemon_cpu;
-mod gnss;
-mod gnss_ubx;
-mod live;
-pub mod soak;
-
+use crate::bench::{analyze, can, daemon_cpu, gnss, live, soak};
 use std::path::PathBuf;
-use std::time::Instant;
 
 #[derive(Debug, clap::Args)]
 pub struct BenchArgs {
@@ -71,29 +63,7 @@ pub enum BenchWhat {
     DaemonCpu,
 }
 
-pub(crate) fn report(name: &str, bytes: usize, items: u64, secs: f64) {
-    println!(
-        "{name:<28} {:>9.1} MB/s {:>12.0} fixes/s   ({items} fixes, {:.1} MB, {:.3} s)",
-        bytes as f64 / 1e6 / secs,
-        items as f64 / secs,
-        bytes as f64 / 1e6,
-        secs
-    );
-}
-
-/// Best of several runs (the least disturbed by the rest of the machine).
-pub(crate) fn best_of<F: FnMut() -> u64>(runs: usize, mut f: F) -> (u64, f64) {
-    let mut best = f64::INFINITY;
-    let mut items = 0;
-    for _ in 0..runs {
-        let t = Instant::now();
-        items = f();
-        best = best.min(t.elapsed().as_secs_f64());
-    }
-    (items, best)
-}
-
-/// candump log → DBC decode → MCAP file, against `python3 -m cantools decode` on the same log.
+/// Checks the arguments of the chosen workload and runs it (the `bench` room).
 pub fn run(a: BenchArgs) -> anyhow::Result<u8> {
     if let BenchWhat::Live = a.what {
         return live::run();

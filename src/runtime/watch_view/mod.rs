@@ -1,51 +1,18 @@
-//! `roadlog watch [ws://HOST:PORT]`: a terminal live view over the Foxglove WebSocket
-//! protocol, for a laptop without Foxglove.
-//!
-//! Shows which box and session answered, speed, grade, tractive power and RMS so far, wheel
+//! The screen of `roadlog watch`, the terminal live view: what the live messages of one
+//! connection show. It shows which box and session answered, speed, grade, tractive power and RMS so far, wheel
 //! torque, the dyno's CAN signals (value-table labels as text), the coast-down state and
 //! last fit, the recording state and what each source is doing ("gnss0 waiting for
 //! /dev/ttyUSB0", "can0 down"). Values older than a few seconds, or from a lost connection,
-//! are marked stale; a new connection starts from an empty screen. Redraws in place on a
-//! terminal (plain screens separated by blank lines otherwise), reconnects when the daemon
-//! restarts, exits cleanly on Ctrl-C, and exits with an error for an address that is not a
-//! live view (`http://…`, a web server's port).
+//! are marked stale; a new connection starts from an empty screen.
 
 use crate::core::analysis::Output;
 use crate::core::codec;
 use crate::core::event::{Payload, Status};
-use crate::offline::format::count;
-use crate::runtime::ws_client::{self, ConnectError, Event, Flow, ServerInfo};
+use crate::core::numbers::count;
+use crate::runtime::ws_client::{self, ServerInfo};
 use crate::sinks::live::{INFO_HOST, INFO_MODE, INFO_RECORDING, INFO_SESSION};
 use std::collections::BTreeMap;
-use std::io::{IsTerminal, Write};
 use std::time::{Duration, Instant};
-
-#[derive(Debug, clap::Args)]
-pub struct WatchArgs {
-    /// The daemon's live view: ws://HOST:PORT (wss:// with `[live] tls_cert`), or just
-    /// HOST:PORT.
-    #[arg(default_value = "ws://127.0.0.1:8765")]
-    pub url: String,
-    /// For wss://: trust only the CA certificate(s) in this PEM file (default: the system's).
-    #[arg(long, value_name = "FILE")]
-    pub ca: Option<std::path::PathBuf>,
-    /// For wss:// with `[live] client_ca`: this client's certificate (PEM; with --key).
-    #[arg(long, value_name = "FILE", requires = "key")]
-    pub cert: Option<std::path::PathBuf>,
-    /// The private key (PEM) of --cert.
-    #[arg(long, value_name = "FILE", requires = "cert")]
-    pub key: Option<std::path::PathBuf>,
-    /// The live view's token (`[live] token_file`): its first line is sent as
-    /// `Authorization: Bearer`. Without it, the environment's ROADLOG_LIVE_TOKEN.
-    #[arg(long, value_name = "FILE")]
-    pub token_file: Option<std::path::PathBuf>,
-    /// Redraw at most this often, seconds.
-    #[arg(long, default_value_t = 0.5)]
-    pub interval_s: f64,
-    /// Exit after this many screens (for scripts and tests).
-    #[arg(long)]
-    pub count: Option<u64>,
-}
 
 /// A periodic value older than this is marked stale.
 const STALE: Duration = Duration::from_secs(3);
@@ -66,7 +33,7 @@ impl<T> Seen<T> {
 }
 
 /// Where the connection stands.
-enum Link {
+pub enum Link {
     /// Never connected; the last attempt's error.
     NotYet(String),
     Connected,
@@ -82,7 +49,7 @@ struct GnssShown {
 
 /// What the screen shows: everything from one connection (cleared on the next).
 #[derive(Default)]
-struct View {
+pub struct View {
     info: Option<ServerInfo>,
     gnss: Option<Seen<GnssShown>>,
     power: Option<Seen<crate::core::analysis::power::PowerSample>>,
@@ -97,7 +64,7 @@ struct View {
     messages: u64,
 }
 
-fn want(topic: &str) -> bool {
+pub fn want(topic: &str) -> bool {
     topic == codec::TOPIC_GNSS_FIELDS
         || topic == codec::TOPIC_STATUS
         || (topic.starts_with("/analysis/") && topic != "/analysis/report")
@@ -110,7 +77,15 @@ fn num(x: Option<f64>, d: usize) -> String {
 }
 
 impl View {
-    fn update(&mut self, m: ws_client::Received) {
+    /// The screen of a new connection: nothing of the last one stays.
+    pub fn connected(info: ServerInfo) -> Self {
+        Self {
+            info: Some(info),
+            ..Self::default()
+        }
+    }
+
+    pub fn update(&mut self, m: ws_client::Received) {
         self.messages += 1;
         match codec::decode_in(&m.topic, m.layout.as_ref(), &m.data) {
             Some(Payload::Gnss(f)) => {
@@ -195,7 +170,7 @@ impl View {
         }
     }
 
-    fn render(&self, url: &str, link: &Link) -> String {
+    pub fn render(&self, url: &str, link: &Link) -> String {
         let connected = matches!(link, Link::Connected);
         let mut s = String::new();
         let state = match link {
@@ -290,8 +265,8 @@ impl View {
             s.push_str(&format!(
                 "           fit: {}, Crr {}, Cd {}, precision {} %: {}\n",
                 count(c.pairs as u64, "pair"),
-                crate::offline::format::value_ci(c.crr, c.crr_ci95, 5),
-                crate::offline::format::value_ci(c.cd, c.cd_ci95, 4),
+                crate::core::numbers::value_ci(c.crr, c.crr_ci95, 5),
+                crate::core::numbers::value_ci(c.cd, c.cd_ci95, 4),
                 num(c.precision_pct, 2),
                 if c.accepted {
                     "accepted"
@@ -302,7 +277,7 @@ impl View {
             if !c.accepted {
                 s.push_str(&format!("           needs {}\n", c.rule));
             }
-            if let Some(w) = crate::offline::format::f1_warning(c) {
+            if let Some(w) = crate::core::numbers::f1_warning(c) {
                 s.push_str(&format!("           warning: {w}\n"));
             }
             if let Some(g) = &c.guidance {
@@ -381,137 +356,6 @@ impl View {
             ));
         }
     }
-}
-
-/// The environment variable `watch` takes the live view's token from.
-pub const TOKEN_ENV: &str = "ROADLOG_LIVE_TOKEN";
-
-pub fn run(a: WatchArgs) -> anyhow::Result<u8> {
-    let url = ws_client::live_url(&a.url).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let shown = ws_client::shown_url(&url);
-    for (given, flag) in [(a.ca.is_some(), "--ca"), (a.cert.is_some(), "--cert")] {
-        if given && !url.starts_with("wss://") {
-            anyhow::bail!("{flag} is for a wss:// live view; {shown} is not one");
-        }
-    }
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .build()?;
-    rt.block_on(watch(url, a))
-}
-
-/// The token to present: `--token-file`'s first line, else `ROADLOG_LIVE_TOKEN`.
-fn client_token(a: &WatchArgs) -> anyhow::Result<Option<ws_client::ClientToken>> {
-    if let Some(p) = &a.token_file {
-        let t = crate::config::live_access::read_token_text("--token-file", p)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
-        return Ok(Some(ws_client::ClientToken(t)));
-    }
-    Ok(std::env::var(TOKEN_ENV)
-        .ok()
-        .map(|t| t.trim().to_string())
-        .filter(|t| !t.is_empty())
-        .map(ws_client::ClientToken))
-}
-
-async fn watch(url: String, a: WatchArgs) -> anyhow::Result<u8> {
-    let tty = std::io::stdout().is_terminal();
-    let mut view = View::default();
-    let mut link = Link::NotYet("connecting".into());
-    let mut screens = 0u64;
-    let mut last = Instant::now() - Duration::from_secs(10);
-    let interval = Duration::from_secs_f64(a.interval_s.max(0.05));
-    let draw = |view: &View, link: &Link, screens: &mut u64| {
-        let text = view.render(&ws_client::shown_url(&url), link);
-        let mut out = std::io::stdout().lock();
-        if tty {
-            // Home, clear to the end, draw.
-            let _ = write!(out, "\x1b[H\x1b[J{text}");
-        } else {
-            let _ = writeln!(out, "{text}");
-        }
-        let _ = out.flush();
-        *screens += 1;
-    };
-    if tty {
-        print!("\x1b[?25l\x1b[2J");
-    }
-    // One listener for the whole run: a Ctrl-C while reconnecting is not lost.
-    use tokio::signal::unix::{SignalKind, signal};
-    let mut sigint = signal(SignalKind::interrupt())?;
-    let mut sigterm = signal(SignalKind::terminate())?;
-    let token = client_token(&a)?;
-    let result = loop {
-        let identity = a.cert.as_deref().zip(a.key.as_deref());
-        let tls = if a.ca.is_some() || identity.is_some() {
-            Some(
-                ws_client::client_tls(a.ca.as_deref(), identity)
-                    .map_err(|e| anyhow::anyhow!("{e}"))?,
-            )
-        } else {
-            None
-        };
-        let opts = ws_client::ClientOptions {
-            tls,
-            token: token.clone(),
-        };
-        let session = ws_client::session_opts(&url, opts, want, |e| {
-            match e {
-                Event::Info(info) => {
-                    // A new connection: nothing of the last one stays on screen.
-                    view = View {
-                        info: Some(info),
-                        ..View::default()
-                    };
-                    link = Link::Connected;
-                }
-                Event::Message(m) => {
-                    link = Link::Connected;
-                    view.update(m);
-                }
-            }
-            if last.elapsed() >= interval {
-                last = Instant::now();
-                draw(&view, &link, &mut screens);
-            }
-            if a.count.is_some_and(|c| screens >= c) {
-                Flow::Stop
-            } else {
-                Flow::Continue
-            }
-        });
-        let ended = tokio::select! {
-            r = session => r,
-            _ = sigint.recv() => break Ok(0),
-            _ = sigterm.recv() => break Ok(0),
-        };
-        let why = match ended {
-            Ok(true) => break Ok(0),
-            Ok(false) => "the daemon closed the connection".to_string(),
-            Err(ConnectError {
-                retry: false,
-                message,
-            }) => break Err(anyhow::anyhow!("{message}")),
-            Err(e) => e.message,
-        };
-        link = match link {
-            Link::NotYet(_) => Link::NotYet(why),
-            _ => Link::Lost(why),
-        };
-        draw(&view, &link, &mut screens);
-        if a.count.is_some_and(|c| screens >= c) {
-            break Ok(0);
-        }
-        tokio::select! {
-            _ = tokio::time::sleep(Duration::from_secs(1)) => {}
-            _ = sigint.recv() => break Ok(0),
-            _ = sigterm.recv() => break Ok(0),
-        }
-    };
-    if tty {
-        println!("\x1b[?25h");
-    }
-    result
 }
 
 #[cfg(test)]

@@ -1,37 +1,12 @@
-//! `roadlog report FILE.mcap... --out DIR`: the study's figures and tables from recordings.
-//!
-//! Runs the same analyses as `roadlog analyze` (same setup rules, same code) keeping what
-//! the figures need, then writes `DIR/index.html` (one page, figures inlined as SVG, nothing
-//! fetched), each figure as SVG and PNG, the tables and series as CSV, and `report.json`
-//! (what `analyze --json` prints). Every number on the page comes from that JSON.
+//! The report's content: what the study's tables and series hold, as JSON, tables and CSV
+//! text, computed from one analysis (and a built cycle given with `--cycle`). Every number
+//! on the page comes from this JSON.
 
-pub mod figures;
-pub mod page;
-
-use super::SetupArgs;
-use crate::offline::format::{file_at, file_name, stem, utc, write};
-use crate::offline::progress::progress_bar;
-use crate::offline::session::{Analysis, Collect, analyze_files_with, warn_skipped};
+use crate::offline::format::{file_at, file_name, stem, utc};
+use crate::offline::session::Analysis;
 use crate::offline::tables::Table;
-use anyhow::Context;
 use serde_json::{Value, json};
 use std::path::{Path, PathBuf};
-
-#[derive(Debug, clap::Args)]
-pub struct ReportArgs {
-    /// Recorded MCAP files (one or more sessions, any order).
-    #[arg(required = true)]
-    pub files: Vec<PathBuf>,
-    #[command(flatten)]
-    pub setup: SetupArgs,
-    /// Folder for index.html, the figures and the CSV files (created if missing).
-    #[arg(long)]
-    pub out: PathBuf,
-    /// A built cycle to show beside the recordings' drive cycle: `cycle build`'s cycle.csv
-    /// (its cycle.json beside it names the micro-trips) or any `time_s,speed_kmh` CSV.
-    #[arg(long)]
-    pub cycle: Option<PathBuf>,
-}
 
 /// A cycle given with `--cycle`.
 pub struct BuiltCycle {
@@ -438,66 +413,6 @@ fn built_cycle(a: &Analysis, b: &BuiltCycle, out: &mut Content) {
 /// The CSV file each table is written to.
 pub fn table_file(id: &str) -> String {
     format!("{id}.csv")
-}
-
-pub fn run(mut a: ReportArgs) -> anyhow::Result<u8> {
-    a.files = crate::offline::recordings::expand_folders(&a.files)?;
-    for f in &a.files {
-        if let Some(why) = crate::storage::regular::not_regular(f) {
-            anyhow::bail!("{why}");
-        }
-    }
-    figures::register_font()?;
-    std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("{}: cannot create the report folder", a.out.display()))?;
-    let (setup, setup_source) = a.setup.resolve(&a.files)?;
-    let pb = progress_bar(&a.files);
-    let on_progress = |b: u64| pb.set_position(b);
-    let analysis = analyze_files_with(
-        &a.files,
-        setup,
-        &Collect {
-            traces: true,
-            progress: Some(&on_progress),
-        },
-    )?;
-    pb.finish_and_clear();
-    let built = a.cycle.as_deref().map(BuiltCycle::load).transpose()?;
-    let c = content(&analysis, built.as_ref())?;
-    let figs = page::Figures::render(&analysis, built.as_ref(), &a.out)?;
-    for t in &c.tables {
-        write(&a.out.join(table_file(t.id)), t.csv())?;
-    }
-    for (name, text) in &c.series {
-        write(&a.out.join(name), text)?;
-    }
-    write(
-        &a.out.join("report.json"),
-        serde_json::to_string_pretty(&c.json)?,
-    )?;
-    let html = page::html(&analysis, &c, &figs, &setup_source, built.as_ref());
-    let index = a.out.join("index.html");
-    write(&index, html)?;
-    println!(
-        "report: {} ({} figures as SVG and PNG, {} tables and {} series as CSV, report.json)",
-        index.display(),
-        figs.count(),
-        c.tables.len(),
-        c.series.len()
-    );
-    warn_skipped(&analysis.unfinished, "the report covers what could be read");
-    if let Some(k) = analysis.check.as_ref().filter(|k| k.differing > 0) {
-        eprintln!(
-            "roadlog: warning: {} recomputed analysis messages differ from the recorded ones ({})",
-            k.differing,
-            k.first_difference.as_deref().unwrap_or("")
-        );
-    }
-    Ok(if analysis.unfinished.is_empty() {
-        0
-    } else {
-        crate::commands::EXIT_LOSSY
-    })
 }
 
 #[cfg(test)]

@@ -136,7 +136,7 @@ for _ in range(5):
     best = min(best, time.perf_counter() - t)
 print(ok, best)
 "#;
-    match python_peer(script, nmea_bytes, "nmea") {
+    match super::python_peer(script, nmea_bytes, "nmea") {
         Ok((ok, secs)) => println!(
             "{:<28} {:>9.1} MB/s {:>12.0} sentences/s ({ok} sentences, {:.3} s)",
             "pynmea2 (per sentence)",
@@ -149,32 +149,4 @@ print(ok, best)
         }
     }
     Ok(())
-}
-
-/// Run a Python peer `script` on `bytes` (written to a temporary file, its path the
-/// script's argument); the script prints `COUNT SECONDS`.
-pub(super) fn python_peer(script: &str, bytes: &[u8], ext: &str) -> Result<(u64, f64), String> {
-    let tmp = std::env::temp_dir().join(format!("roadlog-bench-{}.{ext}", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
-    let out = std::process::Command::new("python3")
-        .arg("-c")
-        .arg(script)
-        .arg(&tmp)
-        .output();
-    let _ = std::fs::remove_file(&tmp);
-    match out {
-        Ok(o) if o.status.success() => {
-            let out = String::from_utf8_lossy(&o.stdout);
-            let mut it = out.split_whitespace();
-            let ok: u64 = it.next().and_then(|x| x.parse().ok()).unwrap_or(0);
-            let secs: f64 = it.next().and_then(|x| x.parse().ok()).unwrap_or(f64::NAN);
-            Ok((ok, secs))
-        }
-        Ok(o) => Err(String::from_utf8_lossy(&o.stderr)
-            .lines()
-            .last()
-            .unwrap_or("")
-            .to_string()),
-        Err(e) => Err(format!("python3: {e}")),
-    }
 }

@@ -50,7 +50,7 @@ for _ in range(3):
     best = min(best, time.perf_counter() - t)
 print(ok, best)
 "#;
-    match super::gnss::python_peer(script, bytes, "ubx") {
+    match super::python_peer(script, bytes, "ubx") {
         Ok((ok, secs)) => report("pyubx2 UBXReader", bytes.len(), ok, secs),
         Err(why) => {
             println!("pyubx2: not measured ({why}); install it with `pip install pyubx2==1.4.0`")

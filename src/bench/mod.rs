@@ -33,3 +33,31 @@ pub(crate) fn best_of<F: FnMut() -> u64>(runs: usize, mut f: F) -> (u64, f64) {
     }
     (items, best)
 }
+
+/// Run a Python peer `script` on `bytes` (written to a temporary file, its path the
+/// script's argument); the script prints `COUNT SECONDS`.
+pub(crate) fn python_peer(script: &str, bytes: &[u8], ext: &str) -> Result<(u64, f64), String> {
+    let tmp = std::env::temp_dir().join(format!("roadlog-bench-{}.{ext}", std::process::id()));
+    std::fs::write(&tmp, bytes).map_err(|e| format!("cannot write {}: {e}", tmp.display()))?;
+    let out = std::process::Command::new("python3")
+        .arg("-c")
+        .arg(script)
+        .arg(&tmp)
+        .output();
+    let _ = std::fs::remove_file(&tmp);
+    match out {
+        Ok(o) if o.status.success() => {
+            let out = String::from_utf8_lossy(&o.stdout);
+            let mut it = out.split_whitespace();
+            let ok: u64 = it.next().and_then(|x| x.parse().ok()).unwrap_or(0);
+            let secs: f64 = it.next().and_then(|x| x.parse().ok()).unwrap_or(f64::NAN);
+            Ok((ok, secs))
+        }
+        Ok(o) => Err(String::from_utf8_lossy(&o.stderr)
+            .lines()
+            .last()
+            .unwrap_or("")
+            .to_string()),
+        Err(e) => Err(format!("python3: {e}")),
+    }
+}

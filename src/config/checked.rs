@@ -11,16 +11,7 @@ use super::problems::{ConfigError, Problem, locate};
 use super::{Config, read_config_text};
 use std::path::{Path, PathBuf};
 
-/// What a config is read for: which of the things it names must work.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Purpose {
-    /// The daemon: every file, device and folder it names.
-    Run,
-    /// `roadlog upload`: an `[upload]` section with a readable key pair.
-    Upload,
-    /// Offline analyses (`--config`): the values alone.
-    Analysis,
-}
+pub use super::reading::Purpose;
 
 /// A config that passed: its values, the files it names read and parsed, its text (recorded
 /// into every file) and its warnings (`FILE:LINE:COLUMN: warning: …`).

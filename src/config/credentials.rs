@@ -28,7 +28,7 @@ impl std::fmt::Debug for Credentials {
 pub fn read(path: &Path) -> anyhow::Result<Credentials> {
     let text = crate::storage::regular::read_text_limited(
         path,
-        super::named_files::SMALL_FILE_LIMIT,
+        super::reading::SMALL_FILE_LIMIT,
     )
     .map_err(|e| {
         anyhow::anyhow!(

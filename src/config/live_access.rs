@@ -50,7 +50,7 @@ impl LiveToken {
 /// The token text of a file: its first line without surrounding white space. The error
 /// names the file, never its content.
 pub fn read_token_text(what: &str, p: &Path) -> Result<String, String> {
-    let text = crate::storage::regular::read_text_limited(p, super::named_files::SMALL_FILE_LIMIT)
+    let text = crate::storage::regular::read_text_limited(p, super::reading::SMALL_FILE_LIMIT)
         .map_err(|e| format!("{what} {}: cannot read ({e})", p.display()))?;
     let line = text.lines().next().unwrap_or("").trim();
     if line.is_empty() {

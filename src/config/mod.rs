@@ -17,6 +17,7 @@ mod machine;
 mod mqtt;
 pub mod named_files;
 mod problems;
+pub mod reading;
 pub mod urls;
 mod validate;
 pub use validate::validate_setup;

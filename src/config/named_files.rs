@@ -19,9 +19,7 @@ use std::sync::Arc;
 use tokio_rustls::rustls;
 use tokio_rustls::rustls::pki_types::{CertificateDer, PrivateKeyDer};
 
-/// The largest certificate, key, password or credentials file read (a PEM chain of a few
-/// certificates is a few KiB).
-pub const SMALL_FILE_LIMIT: u64 = 1 << 20;
+pub use super::reading::SMALL_FILE_LIMIT;
 /// The largest DBC file read (large production DBCs are a few MB).
 pub const DBC_LIMIT: u64 = 64 << 20;
 /// A certificate that expires within this many days gives a warning.
@@ -61,8 +59,8 @@ pub struct MqttFiles {
 
 /// Read and check every file `cfg` names that `purpose` uses: all of them for the daemon,
 /// the S3 key pair for `upload`, none for an analysis.
-pub fn load(cfg: &Config, purpose: super::checked::Purpose) -> (NamedFiles, Vec<Finding>) {
-    use super::checked::Purpose;
+pub fn load(cfg: &Config, purpose: super::reading::Purpose) -> (NamedFiles, Vec<Finding>) {
+    use super::reading::Purpose;
     let mut out = NamedFiles::default();
     let mut f = Findings(vec![]);
     if purpose == Purpose::Analysis {

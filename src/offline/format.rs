@@ -1,22 +1,10 @@
 //! Formatting shared by the offline commands: UTC times, file names, where a span of the
 //! results came from, histogram bin labels; and writing an output file with a clear error.
 
-use super::session::{Analysis, FileSpan};
+use super::session::Analysis;
+pub use super::spans::file_at;
 use anyhow::Context;
 use std::path::Path;
-
-/// The file a time (seconds since the first fix) falls in.
-pub fn file_at(spans: &[FileSpan], origin: Option<f64>, t: f64) -> Option<&FileSpan> {
-    let abs = origin? + t;
-    spans
-        .iter()
-        .filter(|s| s.first_fix_s.is_some_and(|f| f <= abs + 1e-6))
-        .max_by(|a, b| {
-            a.first_fix_s
-                .unwrap_or(0.0)
-                .total_cmp(&b.first_fix_s.unwrap_or(0.0))
-        })
-}
 
 pub fn stem(p: &Path) -> String {
     p.file_stem().map_or_else(

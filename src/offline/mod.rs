@@ -12,6 +12,7 @@ pub mod progress;
 pub mod recordings;
 pub mod replay_check;
 pub mod session;
+pub mod spans;
 pub mod tables;
 pub mod trace;
 pub mod vbo_export;

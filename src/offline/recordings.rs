@@ -230,10 +230,10 @@ pub fn expand_folders(given: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
 /// A note for each two recordings of one vehicle whose messages overlap in time (two boxes
 /// on one vehicle, or a clock set wrong): they are analysed as two recordings, not merged.
 pub fn overlaps(
-    recordings: &[super::session::RecordingSpan],
-    spans: &[super::session::FileSpan],
+    recordings: &[super::spans::RecordingSpan],
+    spans: &[super::spans::FileSpan],
 ) -> Vec<String> {
-    let range = |r: &super::session::RecordingSpan| {
+    let range = |r: &super::spans::RecordingSpan| {
         let s = &spans[r.files.clone()];
         let first = s.iter().filter_map(|f| f.first_log_ns).min()?;
         let last = s.iter().filter_map(|f| f.last_log_ns).max()?;
@@ -253,7 +253,7 @@ pub fn overlaps(
             };
             let overlap = a1.min(b1).saturating_sub(a0.max(b0));
             if a0.max(b0) <= a1.min(b1) {
-                let name = |r: &super::session::RecordingSpan| {
+                let name = |r: &super::spans::RecordingSpan| {
                     spans[r.files.start].path.display().to_string()
                 };
                 notes.push(format!(

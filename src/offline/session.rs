@@ -4,6 +4,7 @@
 //! recordings through here.
 
 use super::replay_check::{CheckScope, Comparer, ReplayCheck, narrow, session_scope};
+pub use super::spans::{FileSpan, RecordingSpan};
 use crate::config::{Config, load_vehicle};
 use crate::core::analysis::coastdown::RunTrace;
 use crate::core::analysis::power::{PerSecond, PowerSecond};
@@ -38,21 +39,6 @@ pub struct Analysis {
     pub position_1hz: Vec<(i64, f64, f64)>,
 }
 
-/// One recording of an analysis: its id and where its files, micro-trips and seconds of the
-/// 1 Hz trace are in the [`Analysis`]. Recordings are analysed one after the other, each as
-/// a stream of its own, so their seconds may overlap: a micro-trip's seconds are looked up in
-/// its own recording's part of the trace ([`Analysis::trip_seconds`]).
-#[derive(Debug, Clone, Default, serde::Serialize)]
-pub struct RecordingSpan {
-    pub id: String,
-    pub vehicle: Option<String>,
-    /// Ranges into `files`, the report's micro-trips and `trace_1hz`.
-    pub files: std::ops::Range<usize>,
-    pub microtrips: std::ops::Range<usize>,
-    #[serde(skip)]
-    pub trace: std::ops::Range<usize>,
-}
-
 impl Analysis {
     /// The recording of the micro-trip with index `index`.
     fn recording_of_trip(&self, index: usize) -> Option<&RecordingSpan> {
@@ -78,25 +64,8 @@ impl Analysis {
         let range = self
             .recording_of_trip(index)
             .map_or(0..self.files.len(), |r| r.files.clone());
-        super::format::file_at(&self.files[range], self.origin_s, start_s)
+        super::spans::file_at(&self.files[range], self.origin_s, start_s)
     }
-}
-
-/// What one file contributed: where each number of a report came from.
-#[derive(Debug, Clone, Default, serde::Serialize)]
-pub struct FileSpan {
-    pub path: PathBuf,
-    pub bytes: u64,
-    pub messages: u64,
-    /// Log times (ns since the Unix epoch) of the first and last message.
-    pub first_log_ns: Option<u64>,
-    pub last_log_ns: Option<u64>,
-    /// GNSS fixes the analyses read, and their times on the results' time base (seconds).
-    pub fixes: u64,
-    pub first_fix_s: Option<f64>,
-    pub last_fix_s: Option<f64>,
-    /// Decoded CAN signal messages.
-    pub can_signal_messages: u64,
 }
 
 /// What to keep beyond the report, and whom to tell how far the reading is.

@@ -5,8 +5,7 @@ use crate::common;
 
 use common::rel;
 use roadlog::core::analysis::setup::Vehicle;
-use roadlog::core::analysis::{Analyses, AnalysisSetup, Output};
-use roadlog::core::event::{Envelope, Payload};
+use roadlog::core::analysis::{AnalysisSetup, Output};
 
 const T0: u64 = 1_765_000_000_000_000_000;
 
@@ -35,33 +34,23 @@ fn power_agrees_with_fastsim_within_1_percent() {
             "{k}: same parameters as the reference"
         );
     }
-    let mut a = Analyses::new(AnalysisSetup {
-        vehicle,
-        ..Default::default()
-    });
-    let mut out = vec![];
-    let mut ours = vec![];
-    for line in trace.lines().skip(1) {
+    let fixes = trace.lines().skip(1).map(|line| {
         let f: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
         let t = T0 + (f[0] * 1e9).round() as u64;
-        let fix = roadlog::core::event::GnssFix {
+        roadlog::core::event::GnssFix {
             protocol: "sim".into(),
             utc_ns: Some(t),
             speed_mps: Some(f[1]),
             grade: Some(f[2]),
             ..Default::default()
-        };
-        let env = Envelope {
-            t_mono_ns: t,
-            log_time_ns: t,
-            source_time_ns: Some(t),
-            payload: Payload::Gnss(Box::new(fix)),
-        };
-        a.on_envelope(&env, &mut out);
-        ours.append(&mut out);
-    }
-    a.finish(&mut out);
-    ours.append(&mut out);
+        }
+    });
+    let setup = AnalysisSetup {
+        vehicle,
+        ..Default::default()
+    };
+    // The trace's own grade: FASTSim is given it.
+    let (_, ours) = common::power_trace::analyses_over(setup, fixes, false);
     // All samples, idle included, as FASTSim averages (the report's `power` leaves the
     // trailing idle out, being the drive cycle's micro-trips).
     let p = ours

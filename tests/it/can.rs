@@ -2,6 +2,7 @@
 
 use crate::common;
 
+use common::pipeline::{WALL0, recording_pipeline, vbox_stream};
 use common::{read_messages, roadlog_ok};
 use rand::{Rng, SeedableRng};
 use roadlog::core::decode::dbc::DbcDecoder;
@@ -253,28 +254,15 @@ fn vbox_on_can_feeds_gnss_fix() {
     use roadlog::core::decode::dbc::encode;
     use roadlog::core::decode::vbox_can::VBOX_CAN_DBC;
     use roadlog::core::event::CanFrame;
-    use roadlog::core::time::ClockSample;
-    use roadlog::runtime::pipeline::{Input, Pipeline, PipelineOptions};
-    use roadlog::sinks::mcap::{Recorder, RecorderConfig};
+
+    use roadlog::runtime::pipeline::Input;
+
     let dir = tempfile::tempdir().unwrap();
-    let (rec, _) = Recorder::start(RecorderConfig::new(dir.path()), Default::default()).unwrap();
-    let mut p = Pipeline::new(
-        ClockSample {
-            mono_ns: 0,
-            wall_ns: 1_765_000_000_000_000_000,
-        },
-        PipelineOptions {
-            stream: roadlog::core::stream::StreamOptions {
-                gnss_protocol: roadlog::core::decode::gnss::Protocol::Vbox3i,
-                vbox: Default::default(),
-                dbc: None,
-                vbox_can: true,
-                ..Default::default()
-            },
-            ..Default::default()
-        },
-        Some(rec),
-    );
+    let stream = roadlog::core::stream::StreamOptions {
+        vbox_can: true,
+        ..vbox_stream()
+    };
+    let mut p = recording_pipeline(dir.path(), WALL0, stream);
     let d = DbcDecoder::from_text(VBOX_CAN_DBC).unwrap();
     for i in 0..100u64 {
         let t = i * 10_000_000;

@@ -7,9 +7,7 @@ use crate::common;
 
 use common::rel;
 use roadlog::core::analysis::setup::{CoastdownConfig, Vehicle};
-use roadlog::core::analysis::{Analyses, AnalysisSetup, Output, Report};
-use roadlog::core::derive::Derive;
-use roadlog::core::event::{Envelope, Payload};
+use roadlog::core::analysis::{AnalysisSetup, Output, Report};
 use roadlog::sources::sim::fix_of;
 use roadlog::sources::sim::scenario::{Scenario, SimParams};
 
@@ -17,26 +15,12 @@ const T0: u64 = 1_765_000_000_000_000_000;
 
 fn run_sim(p: SimParams, setup: AnalysisSetup) -> (Report, Vec<Output>) {
     let g = p.vehicle.g_mps2;
-    let mut a = Analyses::new(setup);
-    let mut d = Derive::default();
-    let mut out = vec![];
-    let mut all = vec![];
-    for s in Scenario::new(p) {
+    let fixes = Scenario::new(p).map(|s| {
         let mut f = fix_of(&s, g, T0);
         f.utc_ns = Some(T0 + (s.t_s * 1e9).round() as u64);
-        let t = f.utc_ns.unwrap_or(T0);
-        d.apply(&mut f, t);
-        let env = Envelope {
-            t_mono_ns: t,
-            log_time_ns: t,
-            source_time_ns: Some(t),
-            payload: Payload::Gnss(Box::new(f)),
-        };
-        a.on_envelope(&env, &mut out);
-        all.append(&mut out);
-    }
-    a.finish(&mut out);
-    all.append(&mut out);
+        f
+    });
+    let (a, all) = common::power_trace::analyses_over(setup, fixes, true);
     (a.report(), all)
 }
 

@@ -267,7 +267,5 @@ fn a_good_config_passes_both_and_the_daemon_starts() {
         assert!(start.elapsed() < Duration::from_secs(60), "no recording");
         std::thread::sleep(Duration::from_millis(100));
     }
-    // SAFETY: a signal to our child.
-    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-    assert!(child.wait().unwrap().success());
+    common::stop_cleanly(&mut child);
 }

@@ -3,6 +3,7 @@
 
 use crate::common;
 
+use common::pipeline::{WALL0, recording_pipeline, vbox_stream};
 use common::{bin, demo, mcaps, pty_pair, python_check, read_messages};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
@@ -206,11 +207,8 @@ fn daemon_records_a_serial_vbox_and_closes_cleanly_on_sigterm() {
     master.flush().unwrap();
     std::thread::sleep(Duration::from_millis(800));
     let t0 = std::time::Instant::now();
-    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-    let status = child.wait().unwrap();
+    let (status, err) = common::sigterm(&mut child);
     let took = t0.elapsed();
-    let mut err = String::new();
-    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
     assert!(status.success(), "{err}");
     assert!(took < Duration::from_secs(2), "closed in {took:?}");
     let files = mcaps(&dir.path().join("rec"));
@@ -235,26 +233,11 @@ fn daemon_records_a_serial_vbox_and_closes_cleanly_on_sigterm() {
 #[test]
 fn an_impossible_live_fix_is_counted_not_recorded() {
     use roadlog::core::event::Payload;
-    use roadlog::core::time::ClockSample;
-    use roadlog::runtime::pipeline::{Input, Pipeline, PipelineOptions};
-    use roadlog::sinks::mcap::{Recorder, RecorderConfig};
+
+    use roadlog::runtime::pipeline::Input;
+
     let dir = tempfile::tempdir().unwrap();
-    let (rec, _) = Recorder::start(RecorderConfig::new(dir.path()), Default::default()).unwrap();
-    let mut p = Pipeline::new(
-        ClockSample {
-            mono_ns: 0,
-            wall_ns: 1_765_000_000_000_000_000,
-        },
-        PipelineOptions {
-            stream: roadlog::core::stream::StreamOptions {
-                gnss_protocol: roadlog::core::decode::gnss::Protocol::Vbox3i,
-                dbc: None,
-                ..Default::default()
-            },
-            ..Default::default()
-        },
-        Some(rec),
-    );
+    let mut p = recording_pipeline(dir.path(), WALL0, vbox_stream());
     let fix = common::vbox::VboxFrame::at_time_of_day(30_000.0)
         .satellites(9)
         .position(12.97, 77.59);

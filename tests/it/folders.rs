@@ -48,8 +48,7 @@ fn a_second_instance_on_one_folder_refuses_naming_the_first() {
     // The first one's file was not touched.
     assert!(has_active(dir.path()));
     std::thread::sleep(Duration::from_millis(1500)); // some fixes recorded
-    unsafe { libc::kill(first.id() as i32, libc::SIGTERM) };
-    assert!(first.wait().unwrap().success());
+    common::stop_cleanly(&mut first);
     let files = mcaps(dir.path());
     assert_eq!(files.len(), 1, "{files:?}");
     python_check(&files[0], &["--expect-topic", "/gnss/fields"]);

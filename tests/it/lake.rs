@@ -390,23 +390,7 @@ fn reindexing_replaces_rows_and_an_interrupted_index_leaves_no_partial_rows() {
     let tmp = tempfile::tempdir().unwrap();
     let rec = tmp.path().join("rec");
     for seed in 1..=4 {
-        roadlog_ok([
-            "demo",
-            "--speedup",
-            "max",
-            "--quiet",
-            "--no-live",
-            "--out",
-            rec.to_str().unwrap(),
-            "--duration",
-            "15m",
-            "--parts",
-            "drive",
-            "--seed",
-            &seed.to_string(),
-            "--start-unix-s",
-            &(DAY1 + seed * 3600).to_string(),
-        ]);
+        common::fleet_demo(&rec, seed, DAY1 + seed * 3600, "15m", "drive");
     }
     let clean = tmp.path().join("clean");
     index(&[&rec], &clean, "rick-k");

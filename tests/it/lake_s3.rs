@@ -16,23 +16,7 @@ fn a_lake_in_a_real_s3_server_gives_the_same_figures_to_roadlog_and_duckdb() {
     let cfg = common::s3::upload_config(tmp.path(), &s.endpoint(), "");
     let rec = tmp.path().join("rec");
     for seed in 1..=2 {
-        roadlog_ok([
-            "demo",
-            "--speedup",
-            "max",
-            "--quiet",
-            "--no-live",
-            "--out",
-            rec.to_str().unwrap(),
-            "--duration",
-            "25m",
-            "--parts",
-            "drive,coastdown",
-            "--seed",
-            &seed.to_string(),
-            "--start-unix-s",
-            &(DAY1 + seed * 86_400).to_string(),
-        ]);
+        common::fleet_demo(&rec, seed, DAY1 + seed * 86_400, "25m", "drive,coastdown");
     }
     // The uploader puts each verified file's derived tables beside it.
     let o = roadlog_ok([

@@ -105,15 +105,7 @@ fn run_with_live_on_pty(dir: &std::path::Path) -> (Child, String, serialport::TT
     use serialport::SerialPort;
     let (master, slave) = common::pty_pair();
     let device = slave.name().unwrap();
-    let cfg = dir.join("roadlog.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "[gnss]\ndevice = \"{device}\"\nprotocol = \"vbox3i\"\n\
-             [recorder]\ndir = \"rec\"\n[live]\nbind = \"127.0.0.1:0\"\n"
-        ),
-    )
-    .unwrap();
+    let cfg = common::pty_daemon_config(dir, &device, "vbox3i", "[live]\nbind = \"127.0.0.1:0\"\n");
     let mut child = common::spawn_run(&cfg);
     let url = live_url(&mut child);
     drop(slave);

@@ -185,18 +185,12 @@ fn a_guesser_waits_while_a_right_client_elsewhere_gets_in() {
 fn tls_daemon(dir: &Path, certs: &Path) -> (Daemon, String) {
     use serialport::SerialPort;
     let (_master, slave) = common::pty_pair();
-    let cfg = dir.join("roadlog.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "[gnss]\ndevice = \"{}\"\nprotocol = \"vbox3i\"\n[recorder]\ndir = \"rec\"\n\
-             [live]\nbind = \"127.0.0.1:0\"\ntls_cert = \"{c}/live.pem\"\n\
-             tls_key = \"{c}/live.key\"\nclient_ca = \"{c}/ca.pem\"\n",
-            slave.name().unwrap(),
-            c = certs.display()
-        ),
-    )
-    .unwrap();
+    let live = format!(
+        "[live]\nbind = \"127.0.0.1:0\"\ntls_cert = \"{c}/live.pem\"\n\
+         tls_key = \"{c}/live.key\"\nclient_ca = \"{c}/ca.pem\"\n",
+        c = certs.display()
+    );
+    let cfg = common::pty_daemon_config(dir, &slave.name().unwrap(), "vbox3i", &live);
     let (d, url, _) = run_daemon(&cfg);
     (d, url)
 }

@@ -48,16 +48,8 @@ fn wss_with_the_test_ca_is_served_and_plain_ws_is_refused() {
     common::certs::test_ca(&certs);
     common::certs::signed_cert(&certs, "live", "127.0.0.1", Some("IP:127.0.0.1"));
     let (_master, slave) = common::pty_pair();
-    let cfg = t.path().join("roadlog.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "[gnss]\ndevice = \"{}\"\nprotocol = \"vbox3i\"\n[recorder]\ndir = \"rec\"\n\
-             [live]\nbind = \"127.0.0.1:0\"\ntls_cert = \"certs/live.pem\"\ntls_key = \"certs/live.key\"\n",
-            slave.name().unwrap()
-        ),
-    )
-    .unwrap();
+    let live = "[live]\nbind = \"127.0.0.1:0\"\ntls_cert = \"certs/live.pem\"\ntls_key = \"certs/live.key\"\n";
+    let cfg = common::pty_daemon_config(t.path(), &slave.name().unwrap(), "vbox3i", live);
     let mut child = common::spawn_run(&cfg);
     let url = common::live_url(&mut child);
     let _d = Daemon(child);

@@ -86,16 +86,8 @@ fn daemon_with(
     use serialport::SerialPort;
     let (master, slave) = common::pty_pair();
     let device = slave.name().unwrap();
-    let cfg = dir.join("roadlog.toml");
-    std::fs::write(
-        &cfg,
-        format!(
-            "[gnss]\ndevice = \"{device}\"\nprotocol = \"vbox3i\"\n\
-             [recorder]\ndir = \"rec\"\nflush_interval_s = 0.5\n\
-             [live]\nbind = \"127.0.0.1:0\"\n{live}{mqtt}"
-        ),
-    )
-    .unwrap();
+    let more = format!("[live]\nbind = \"127.0.0.1:0\"\n{live}{mqtt}");
+    let cfg = common::pty_daemon_config(dir, &device, "vbox3i", &more);
     let mut child = common::run_command(&cfg)
         .envs(env.iter().copied())
         .spawn()
@@ -110,15 +102,7 @@ fn status_is(m: &Message, vehicle: &str, state: &str) -> bool {
 }
 
 fn stop(d: &mut Daemon) -> String {
-    let child = &mut d.0;
-    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-    let out = child.wait().unwrap();
-    let mut err = String::new();
-    if let Some(mut e) = child.stderr.take() {
-        let _ = std::io::Read::read_to_string(&mut e, &mut err);
-    }
-    assert!(out.success(), "the daemon failed: {err}");
-    err
+    common::stop_cleanly(&mut d.0)
 }
 
 #[test]

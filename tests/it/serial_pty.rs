@@ -112,10 +112,7 @@ fn every_good_frame_once_through_garbage_and_replug() {
     std::thread::sleep(Duration::from_millis(1500)); // reopen backoff
     send(&mut master2, 300..600, &mut rng);
     std::thread::sleep(Duration::from_millis(600));
-    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-    assert!(child.wait().unwrap().success());
-    let mut err = String::new();
-    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    let err = common::stop_cleanly(&mut child);
 
     let rec = dir.path().join("rec");
     // The fake GNSS clock of this test pauses while the device is unplugged, so the time base
@@ -190,8 +187,7 @@ fn auto_detects_nmea_on_a_pty() {
     }
     paced_write(&mut master, text.as_bytes());
     std::thread::sleep(Duration::from_millis(600));
-    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
-    assert!(child.wait().unwrap().success());
+    common::stop_cleanly(&mut child);
     let files = mcaps(&dir.path().join("rec"));
     let mut epochs = 0;
     let mut state = String::new();

@@ -4,6 +4,7 @@
 
 use crate::common;
 
+use common::pipeline::{WALL0, recording_pipeline, vbox_stream};
 use common::vbox::VboxFrame;
 use common::{demo, mcaps, read_messages};
 use std::path::PathBuf;
@@ -14,28 +15,12 @@ use std::path::PathBuf;
 #[test]
 fn clock_steps_keep_log_time_monotonic_per_channel_in_every_file() {
     use roadlog::core::time::ClockSample;
-    use roadlog::runtime::pipeline::{Input, Pipeline, PipelineOptions};
-    use roadlog::sinks::mcap::{Recorder, RecorderConfig};
+    use roadlog::runtime::pipeline::Input;
 
     let dir = tempfile::tempdir().unwrap();
-    let (rec, _) = Recorder::start(RecorderConfig::new(dir.path()), Default::default()).unwrap();
-    let wall0: u64 = 1_765_000_000_000_000_000;
+    let wall0: u64 = WALL0;
     let hour: i64 = 3_600_000_000_000;
-    let mut p = Pipeline::new(
-        ClockSample {
-            mono_ns: 0,
-            wall_ns: wall0,
-        },
-        PipelineOptions {
-            stream: roadlog::core::stream::StreamOptions {
-                gnss_protocol: roadlog::core::decode::gnss::Protocol::Vbox3i,
-                dbc: None,
-                ..Default::default()
-            },
-            ..Default::default()
-        },
-        Some(rec),
-    );
+    let mut p = recording_pipeline(dir.path(), wall0, vbox_stream());
     let mut step: i64 = 0;
     for i in 1..=3000u64 {
         let mono = i * 10_000_000;
@@ -135,28 +120,17 @@ fn replay_merges_files_in_log_time_order() {
 #[test]
 fn configured_date_dates_vbox_fixes() {
     use roadlog::core::event::Payload;
-    use roadlog::core::time::ClockSample;
-    use roadlog::runtime::pipeline::{Input, Pipeline, PipelineOptions};
-    use roadlog::sinks::mcap::{Recorder, RecorderConfig};
+
+    use roadlog::runtime::pipeline::Input;
+
     let dir = tempfile::tempdir().unwrap();
-    let (rec, _) = Recorder::start(RecorderConfig::new(dir.path()), Default::default()).unwrap();
     let noon = roadlog::core::time::parse_date_noon("2018-10-18").unwrap();
-    let mut p = Pipeline::new(
-        ClockSample {
-            mono_ns: 0,
-            wall_ns: 1_765_000_000_000_000_000,
-        }, // host says 2025
-        PipelineOptions {
-            stream: roadlog::core::stream::StreamOptions {
-                gnss_protocol: roadlog::core::decode::gnss::Protocol::Vbox3i,
-                gnss_date_noon_ns: Some(noon),
-                dbc: None,
-                ..Default::default()
-            },
-            ..Default::default()
-        },
-        Some(rec),
-    );
+    // The host says 2025.
+    let stream = roadlog::core::stream::StreamOptions {
+        gnss_date_noon_ns: Some(noon),
+        ..vbox_stream()
+    };
+    let mut p = recording_pipeline(dir.path(), WALL0, stream);
     let fix = VboxFrame::at_time_of_day(30_000.0)
         .satellites(2)
         .position(12.97, 77.59);
@@ -182,28 +156,16 @@ fn configured_date_dates_vbox_fixes() {
 #[test]
 fn configured_date_follows_a_real_midnight_and_ignores_glitches() {
     use roadlog::core::event::Payload;
-    use roadlog::core::time::ClockSample;
-    use roadlog::runtime::pipeline::{Input, Pipeline, PipelineOptions};
-    use roadlog::sinks::mcap::{Recorder, RecorderConfig};
+
+    use roadlog::runtime::pipeline::Input;
+
     let dir = tempfile::tempdir().unwrap();
-    let (rec, _) = Recorder::start(RecorderConfig::new(dir.path()), Default::default()).unwrap();
     let noon = roadlog::core::time::parse_date_noon("2018-10-18").unwrap();
-    let mut p = Pipeline::new(
-        ClockSample {
-            mono_ns: 0,
-            wall_ns: 1_765_000_000_000_000_000,
-        },
-        PipelineOptions {
-            stream: roadlog::core::stream::StreamOptions {
-                gnss_protocol: roadlog::core::decode::gnss::Protocol::Vbox3i,
-                gnss_date_noon_ns: Some(noon),
-                dbc: None,
-                ..Default::default()
-            },
-            ..Default::default()
-        },
-        Some(rec),
-    );
+    let stream = roadlog::core::stream::StreamOptions {
+        gnss_date_noon_ns: Some(noon),
+        ..vbox_stream()
+    };
+    let mut p = recording_pipeline(dir.path(), WALL0, stream);
     // 23:59:59.8, 23:59:59.9, 00:00:00.0, a glitch at 12:00, then 00:00:00.1.
     for (k, tod) in [86_399.8, 86_399.9, 0.0, 43_200.0, 0.1]
         .into_iter()

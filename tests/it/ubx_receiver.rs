@@ -62,11 +62,7 @@ fn daemon(dir: &Path, link: &Path, extra: &str) -> Child {
 fn finish(mut rx: Child, mut daemon: Child) -> String {
     assert!(rx.wait().unwrap().success(), "the fake receiver failed");
     std::thread::sleep(Duration::from_millis(800));
-    unsafe { libc::kill(daemon.id() as i32, libc::SIGTERM) };
-    assert!(daemon.wait().unwrap().success());
-    let mut err = String::new();
-    std::io::Read::read_to_string(daemon.stderr.as_mut().unwrap(), &mut err).unwrap();
-    err
+    common::stop_cleanly(&mut daemon)
 }
 
 /// pyubx2's value-for-value comparison of the frames sent with the recording.

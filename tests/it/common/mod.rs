@@ -7,6 +7,7 @@ pub mod damaged;
 pub mod lake_fleet;
 pub mod mosquitto;
 pub mod numbers;
+pub mod pipeline;
 pub mod power_trace;
 pub mod proxy;
 pub mod s3;
@@ -217,23 +218,50 @@ pub fn run_command(cfg: &Path) -> Command {
     c
 }
 
+/// SIGTERM to `child`, then its end: the exit status and its stderr (when piped and not
+/// taken by a reader).
+pub fn sigterm(child: &mut std::process::Child) -> (std::process::ExitStatus, String) {
+    // SAFETY: a signal to our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let status = child.wait().expect("the child ends");
+    let mut err = String::new();
+    if let Some(mut e) = child.stderr.take() {
+        let _ = std::io::Read::read_to_string(&mut e, &mut err);
+    }
+    (status, err)
+}
+
+/// [`sigterm`], failing the test (with the stderr) unless the child exited 0; its stderr.
+pub fn stop_cleanly(child: &mut std::process::Child) -> String {
+    let (status, err) = sigterm(child);
+    assert!(status.success(), "{status:?}: {err}");
+    err
+}
+
 /// [`run_command`], spawned.
 pub fn spawn_run(cfg: &Path) -> std::process::Child {
     run_command(cfg).spawn().expect("roadlog run starts")
 }
 
-/// `roadlog run` reading a GNSS receiver of `protocol` on the pty `slave_path`, recording to
-/// `DIR/rec` with a 0.5 s flush; stderr piped. Waits 0.7 s for it to open the port.
-pub fn run_daemon_on_pty(dir: &Path, slave_path: &str, protocol: &str) -> std::process::Child {
+/// `DIR/roadlog.toml` of a daemon reading a GNSS receiver of `protocol` on the pty
+/// `slave_path`, recording to `DIR/rec` with a 0.5 s flush, then the sections of `more`.
+pub fn pty_daemon_config(dir: &Path, slave_path: &str, protocol: &str, more: &str) -> PathBuf {
     let cfg = dir.join("roadlog.toml");
     std::fs::write(
         &cfg,
         format!(
             "[gnss]\ndevice = \"{slave_path}\"\nprotocol = \"{protocol}\"\n\
-             [recorder]\ndir = \"rec\"\nflush_interval_s = 0.5\n"
+             [recorder]\ndir = \"rec\"\nflush_interval_s = 0.5\n{more}"
         ),
     )
     .unwrap();
+    cfg
+}
+
+/// `roadlog run` reading a GNSS receiver of `protocol` on the pty `slave_path`, recording to
+/// `DIR/rec` with a 0.5 s flush; stderr piped. Waits 0.7 s for it to open the port.
+pub fn run_daemon_on_pty(dir: &Path, slave_path: &str, protocol: &str) -> std::process::Child {
+    let cfg = pty_daemon_config(dir, slave_path, protocol, "");
     let child = spawn_run(&cfg);
     std::thread::sleep(std::time::Duration::from_millis(700)); // let it open the port
     child
@@ -449,6 +477,26 @@ pub const ONE_SECOND_DEMO: [&str; 7] = [
     "--duration",
     "1s",
 ];
+
+/// A demo session at full speed into `out` (a folder), with its seed, start, length and
+/// parts: one of the many recordings a fleet test makes. Fails the test if it fails.
+pub fn fleet_demo(out: &Path, seed: u64, start_unix_s: u64, duration: &str, parts: &str) {
+    let (seed, start) = (seed.to_string(), start_unix_s.to_string());
+    let args = [
+        "--speedup",
+        "max",
+        "--no-live",
+        "--duration",
+        duration,
+        "--parts",
+        parts,
+        "--seed",
+        &seed,
+        "--start-unix-s",
+        &start,
+    ];
+    demo(out, &args);
+}
 
 /// [`ONE_SECOND_DEMO`] into `dir`; its output, whatever its exit.
 pub fn one_second_demo(dir: &Path) -> Output {

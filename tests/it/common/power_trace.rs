@@ -28,18 +28,22 @@ pub fn stated_vehicle(r: &serde_json::Value) -> Vehicle {
     }
 }
 
-/// The power samples of `fixes` (each with its UTC) and the statistics over all of them:
-/// (samples, RMS kW, traction energy Wh).
-pub fn power_over(fixes: Vec<GnssFix>, v: Vehicle) -> (Vec<PowerSample>, f64, f64) {
-    let mut a = Analyses::new(AnalysisSetup {
-        vehicle: v,
-        ..Default::default()
-    });
+/// The analyses with `setup`, finished, over `fixes` (each logged at its UTC), and every
+/// output they gave; with the daemon's derived distance and grade when `derive` (a fix's
+/// own grade stays otherwise).
+pub fn analyses_over(
+    setup: AnalysisSetup,
+    fixes: impl IntoIterator<Item = GnssFix>,
+    derive: bool,
+) -> (Analyses, Vec<Output>) {
+    let mut a = Analyses::new(setup);
     let mut d = Derive::default();
     let (mut out, mut all) = (vec![], vec![]);
     for mut f in fixes {
         let t = f.utc_ns.expect("each fix has its UTC");
-        d.apply(&mut f, t);
+        if derive {
+            d.apply(&mut f, t);
+        }
         let env = Envelope {
             t_mono_ns: t,
             log_time_ns: t,
@@ -51,6 +55,17 @@ pub fn power_over(fixes: Vec<GnssFix>, v: Vehicle) -> (Vec<PowerSample>, f64, f6
     }
     a.finish(&mut out);
     all.append(&mut out);
+    (a, all)
+}
+
+/// The power samples of `fixes` (each with its UTC) and the statistics over all of them:
+/// (samples, RMS kW, traction energy Wh).
+pub fn power_over(fixes: Vec<GnssFix>, v: Vehicle) -> (Vec<PowerSample>, f64, f64) {
+    let setup = AnalysisSetup {
+        vehicle: v,
+        ..Default::default()
+    };
+    let (_, all) = analyses_over(setup, fixes, true);
     let stats = all
         .iter()
         .rev()

@@ -8,6 +8,7 @@ pub mod nmea;
 pub mod ubx;
 pub mod ubx_messages;
 pub mod ubx_setup;
+pub mod ubx_wire;
 pub mod vbo;
 mod vbo_write;
 pub mod vbox3i;

@@ -17,16 +17,13 @@
 //! also drops garbage without counting it. See ARCHITECTURE.md, "Designs tried and dropped".
 
 use crate::decode::ubx_messages::{self, UbxMessage};
-use crc::{CRC_24_LTE_A, Crc};
+use crate::decode::ubx_wire::{CRC24Q, RTCM3_PREAMBLE};
+pub use crate::decode::ubx_wire::{SYNC, UbxCounters, checksum, frame, rtcm3_frame};
 
-/// CRC-24Q of RTCM3 (poly 0x864CFB, init 0, not reflected): the catalogue's CRC-24/LTE-A.
-const CRC24Q: Crc<u32> = Crc::<u32>::new(&CRC_24_LTE_A);
-pub const SYNC: [u8; 2] = [0xB5, 0x62];
 /// Longest UBX payload taken as a frame (RXM-RAWX with 255 measurements is 8 176 bytes).
 pub const MAX_PAYLOAD: usize = 8192;
 /// Longest NMEA sentence looked for (NMEA says 82; u-blox `PUBX` lines run longer).
 const MAX_NMEA: usize = 160;
-const RTCM3_PREAMBLE: u8 = 0xD3;
 
 /// The UBX classes a u-blox receiver sends (NAV, RXM, INF, ACK, CFG, UPD, MON, AID, TIM, ESF,
 /// MGA, LOG, SEC, HNR, NAV2). A header of another class is no frame.
@@ -48,27 +45,6 @@ pub fn known_class(class: u8) -> bool {
             | 0x28
             | 0x29
     )
-}
-
-/// Counters, published on the status channel.
-#[derive(Debug, Clone, Default, PartialEq, Eq)]
-pub struct UbxCounters {
-    /// UBX frames with a good checksum, of any class.
-    pub ubx_frames: u64,
-    pub nav_pvt: u64,
-    /// Good UBX frames of other messages (skipped).
-    pub ubx_other: u64,
-    /// NAV-PVT frames too short to be one (counted, not used).
-    pub nav_pvt_malformed: u64,
-    /// NAV-PVT claiming a valid date and time that is not a calendar time.
-    pub bad_time: u64,
-    pub acks: u64,
-    pub naks: u64,
-    pub crc_failures: u64,
-    pub nmea_sentences: u64,
-    pub nmea_checksum_errors: u64,
-    pub rtcm3_frames: u64,
-    pub bytes_skipped: u64,
 }
 
 /// Push bytes in, take messages out.
@@ -196,16 +172,6 @@ impl UbxFramer {
     }
 }
 
-/// Fletcher-8 over `bytes` (class through payload).
-pub fn checksum(bytes: &[u8]) -> [u8; 2] {
-    let (mut a, mut b) = (0u8, 0u8);
-    for &x in bytes {
-        a = a.wrapping_add(x);
-        b = b.wrapping_add(a);
-    }
-    [a, b]
-}
-
 enum Ubx {
     Found(Found),
     /// A whole frame of this many bytes whose checksum fails.
@@ -290,28 +256,6 @@ fn rtcm3_at(a: &[u8]) -> Found {
     } else {
         Found::Skip
     }
-}
-
-/// One UBX frame: sync, class, id, length, payload, checksum.
-pub fn frame(class: u8, id: u8, payload: &[u8]) -> Vec<u8> {
-    let mut f = Vec::with_capacity(8 + payload.len());
-    f.extend_from_slice(&SYNC);
-    f.extend_from_slice(&[class, id]);
-    f.extend_from_slice(&(payload.len() as u16).to_le_bytes());
-    f.extend_from_slice(payload);
-    let ck = checksum(&f[2..]);
-    f.extend_from_slice(&ck);
-    f
-}
-
-/// One RTCM3 frame around `payload` (at most 1023 bytes), for tests and the simulator.
-pub fn rtcm3_frame(payload: &[u8]) -> Vec<u8> {
-    let len = payload.len().min(1023);
-    let mut f = vec![RTCM3_PREAMBLE, (len >> 8) as u8, len as u8];
-    f.extend_from_slice(&payload[..len]);
-    let crc = CRC24Q.checksum(&f);
-    f.extend_from_slice(&crc.to_be_bytes()[1..]);
-    f
 }
 
 #[cfg(test)]

@@ -13,7 +13,7 @@
 //! * accuracies (`hAcc`, `vAcc`, `sAcc`, `headAcc`), `pDOP`, fix type and `numSV` in their own
 //!   fields; iTOW, tAcc, nano, the flag bytes and the NED velocities in `extra`.
 
-use crate::decode::ubx::{UbxCounters, frame};
+use crate::decode::ubx_wire::{UbxCounters, frame};
 use crate::event::GnssFix;
 use chrono::NaiveDate;
 

@@ -77,12 +77,6 @@ fn refused_by(mut c: Command, cfg: &Path) -> (i32, Vec<String>, String) {
     )
 }
 
-fn run_command(cfg: &Path) -> Command {
-    let mut c = common::bin();
-    c.args(["run", "--quiet", "--config"]).arg(cfg);
-    c
-}
-
 fn upload_command(cfg: &Path, recordings: &Path) -> Command {
     let mut c = common::bin();
     c.arg("upload").arg(recordings).arg("--config").arg(cfg);
@@ -149,7 +143,7 @@ fn check_config_refuses_exactly_what_run_refuses_with_the_same_lines() {
             checked.iter().any(|l| l.contains(what)),
             "{text:?}: no line names {what:?}: {err}"
         );
-        let (code, refused, err) = refused_by(run_command(&cfg), &cfg);
+        let (code, refused, err) = refused_by(common::run_command(&cfg), &cfg);
         assert_ne!(code, 0, "run took {text:?}: {err}");
         assert_eq!(refused, checked, "run and check-config differ on {text:?}");
     }
@@ -183,7 +177,7 @@ fn every_problem_of_a_file_comes_in_one_run_types_ranges_files_and_folders() {
         let place = format!("{}:{line}:", cfg.display());
         assert!(l.starts_with(&place) && l.contains(what), "{l}\n{err}");
     }
-    let (_, refused, _) = refused_by(run_command(&cfg), &cfg);
+    let (_, refused, _) = refused_by(common::run_command(&cfg), &cfg);
     assert_eq!(refused, lines);
     // A section whose required key has the wrong type is left out; the others are still
     // checked.
@@ -259,7 +253,10 @@ fn a_good_config_passes_both_and_the_daemon_starts() {
     // check-config made nothing (its probe folder is gone).
     let left: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
     assert_eq!(left.len(), 1, "{left:?}");
-    let mut child = run_command(&cfg).stderr(Stdio::null()).spawn().unwrap();
+    let mut child = common::run_command(&cfg)
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
     let start = Instant::now();
     let rec = dir.path().join("rec");
     while std::fs::read_dir(&rec).map_or(0, |d| d.count()) == 0 {

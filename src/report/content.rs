@@ -22,9 +22,12 @@ impl BuiltCycle {
     pub fn load(path: &Path) -> anyhow::Result<Self> {
         let (speeds, _) = crate::offline::trace::cycle_speeds(path)?;
         let json = path.with_file_name("cycle.json");
-        let mut microtrips = std::fs::read_to_string(&json)
+        // Read bounded, like the CSV: a cycle.json past the limit is not `cycle build`'s.
+        let limit = crate::offline::trace::MAX_CYCLE_CSV_BYTES;
+        let mut microtrips = crate::offline::trace::read_prefix(&json, limit + 1)
             .ok()
-            .and_then(|t| serde_json::from_str::<Value>(&t).ok())
+            .filter(|b| b.len() as u64 <= limit)
+            .and_then(|b| serde_json::from_slice::<Value>(&b).ok())
             .and_then(|v| v.get("microtrips").and_then(|m| m.as_array()).cloned())
             .unwrap_or_default();
         // Only the cycle.json of this cycle: its micro-trips last as long as the CSV.

@@ -2,13 +2,15 @@
 
 use clap::{Parser, Subcommand};
 use roadlog::commands;
+#[cfg(not(all(feature = "report", feature = "upload", feature = "lake")))]
+use std::ffi::OsString;
 use std::io::IsTerminal;
 use std::process::ExitCode;
 
 #[derive(Parser)]
 #[command(
     name = "roadlog",
-    version,
+    version = roadlog::LONG_VERSION,
     about = "Vehicle data logger for electric-powertrain retrofit studies"
 )]
 struct Cli {
@@ -16,6 +18,8 @@ struct Cli {
     command: Command,
 }
 
+// Parsed once per process: the size of its largest variant costs nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Subcommand)]
 enum Command {
     /// Run the daemon (sources from the config file, recorder, live line).
@@ -46,6 +50,7 @@ enum Command {
     )]
     Export(commands::export::ExportArgs),
     /// The study's figures and tables from recordings: DIR/index.html, SVG/PNG figures, CSV.
+    #[cfg(feature = "report")]
     #[command(
         after_help = "Reference: docs/commands.md#report (in the source tree and on the project page)"
     )]
@@ -83,39 +88,68 @@ enum Command {
     Recover(commands::recover::RecoverArgs),
     /// Upload closed recordings to the `[upload]` bucket, each once, verified (exit code 3
     /// if a file could not be uploaded).
+    #[cfg(feature = "upload")]
     #[command(
         after_help = "Reference: docs/commands.md#upload (in the source tree and on the project page)"
     )]
     Upload(commands::upload::UploadArgs),
     /// The lake's derived Parquet tables of recordings (a folder or s3://BUCKET/PREFIX).
+    #[cfg(feature = "lake")]
     #[command(
         after_help = "Reference: docs/commands.md#index and docs/fleet-lake.md (in the source tree and on the project page)"
     )]
     Index(commands::index::IndexArgs),
     /// Fleet figures from a lake's derived tables.
+    #[cfg(feature = "lake")]
     #[command(
         after_help = "Reference: docs/commands.md#fleet and docs/fleet-lake.md (in the source tree and on the project page)"
     )]
     Fleet(commands::fleet::FleetArgs),
+    /// A command of the whole tool that this build leaves out (built without its feature).
+    #[cfg(not(all(feature = "report", feature = "upload", feature = "lake")))]
+    #[command(external_subcommand)]
+    NotBuilt(Vec<OsString>),
 }
 
 fn init_logging(quiet: bool) {
+    use tracing_subscriber::filter::{LevelFilter, Targets};
+    use tracing_subscriber::layer::SubscriberExt;
+    use tracing_subscriber::util::SubscriberInitExt;
     let tty = std::io::stderr().is_terminal();
     // The Foxglove SDK's own info lines ("Started server on 127.0.0.1:33707", its internal
     // port behind the live gate; "Shutting down") are not for users: warnings only.
     let default = if quiet { "warn" } else { "info,foxglove=warn" };
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
-    let b = tracing_subscriber::fmt()
-        .with_env_filter(filter)
+    // RUST_LOG as `LEVEL,TARGET=LEVEL,…` (`Targets`: the env-filter's regular expressions
+    // cost a clean build two crates and the binary 0.4 MB for span filters nobody sets).
+    let parse = |s: &str| s.parse::<Targets>().ok();
+    let filter = std::env::var("RUST_LOG")
+        .ok()
+        .and_then(|s| parse(&s))
+        .or_else(|| parse(default))
+        .unwrap_or_else(|| Targets::new().with_default(LevelFilter::INFO));
+    let layer = tracing_subscriber::fmt::layer()
         .with_writer(roadlog::runtime::live_print::LogWriter)
         .with_ansi(tty)
         .with_target(false);
+    let registry = tracing_subscriber::registry().with(filter);
     if tty {
-        b.init();
+        registry.with(layer).init();
     } else {
         // journald stamps lines itself
-        b.without_time().init();
+        registry.with(layer.without_time()).init();
+    }
+}
+
+/// Whether the command keeps Rust's SIGPIPE disposition (ignored): the daemon, the demo, the
+/// live view and the network commands.
+fn keeps_ignoring_sigpipe(c: &Command) -> bool {
+    match c {
+        Command::Run(_) | Command::Demo(_) | Command::Watch(_) => true,
+        #[cfg(feature = "upload")]
+        Command::Upload(_) => true,
+        #[cfg(feature = "lake")]
+        Command::Index(_) | Command::Fleet(_) => true,
+        _ => false,
     }
 }
 
@@ -126,15 +160,7 @@ static ALLOC: mimalloc::MiMalloc = mimalloc::MiMalloc;
 fn main() -> ExitCode {
     roadlog::os::memory::return_freed_pages_at_once();
     let cli = Cli::parse();
-    if !matches!(
-        &cli.command,
-        Command::Run(_)
-            | Command::Demo(_)
-            | Command::Watch(_)
-            | Command::Upload(_)
-            | Command::Index(_)
-            | Command::Fleet(_)
-    ) {
+    if !keeps_ignoring_sigpipe(&cli.command) {
         // Offline commands end quietly when their reader goes away (`| head`), like other
         // Unix tools: Rust ignores SIGPIPE, and `println!` then panics on EPIPE. The daemon,
         // the demo and the live view keep ignoring it (a closed pipe must not stop recording),
@@ -153,15 +179,21 @@ fn main() -> ExitCode {
         Command::Recover(a) => commands::recover::run(a),
         Command::Import(a) => commands::import::run(a),
         Command::Export(a) => commands::export::run(a),
+        #[cfg(feature = "report")]
         Command::Report(a) => commands::report::run(a),
         Command::Cycle(a) => commands::cycle::run(a),
         Command::Bench(a) => commands::bench::run(a),
         Command::Analyze(a) => commands::analyze::run(a),
         Command::Watch(a) => commands::watch::run(a),
         Command::CheckConfig(a) => commands::check_config::run(a),
+        #[cfg(feature = "upload")]
         Command::Upload(a) => commands::upload::run(a),
+        #[cfg(feature = "lake")]
         Command::Index(a) => commands::index::run(a),
+        #[cfg(feature = "lake")]
         Command::Fleet(a) => commands::fleet::run(a),
+        #[cfg(not(all(feature = "report", feature = "upload", feature = "lake")))]
+        Command::NotBuilt(words) => Ok(commands::not_built(&words)),
     };
     if std::env::var_os("ROADLOG_PRINT_PEAK_RSS").is_some() {
         // For tests and benchmarks: this process's own peak, which a parent's wait4(2)

@@ -26,12 +26,15 @@ pub struct AnalyzeArgs {
     #[arg(long)]
     pub json: bool,
     /// The S3 server of `s3://` recordings.
+    #[cfg(feature = "lake")]
     #[command(flatten)]
     pub s3: crate::lake::store::S3Args,
 }
 
 pub fn run(mut a: AnalyzeArgs) -> anyhow::Result<u8> {
     a.files = crate::offline::recordings::expand_folders(&a.files)?;
+    super::remote_needs_lake(&a.files)?;
+    #[cfg(feature = "lake")]
     let opener = if a
         .files
         .iter()
@@ -41,6 +44,8 @@ pub fn run(mut a: AnalyzeArgs) -> anyhow::Result<u8> {
     } else {
         crate::storage::read::Opener::local()
     };
+    #[cfg(not(feature = "lake"))]
+    let opener = crate::storage::read::Opener::local();
     for f in &a.files {
         if !crate::storage::read::source::is_remote(f) && !Path::new(f).is_file() {
             anyhow::bail!(

@@ -53,8 +53,10 @@ pub struct BuildArgs {
     #[arg(required = true)]
     pub files: Vec<PathBuf>,
     /// A lake's vehicles and days to take.
+    #[cfg(feature = "lake")]
     #[command(flatten)]
     pub lake: crate::lake::read::LakeFilterArgs,
+    #[cfg(feature = "lake")]
     #[command(flatten)]
     pub s3: crate::lake::store::S3Args,
     /// Folder for the cycle and its tables (created if missing).
@@ -86,6 +88,7 @@ pub struct StatsArgs {
 /// file, and no lake filter.
 fn recording_files(a: &BuildArgs) -> anyhow::Result<Vec<PathBuf>> {
     let files = crate::offline::recordings::expand_folders(&a.files)?;
+    #[cfg(feature = "lake")]
     anyhow::ensure!(
         a.lake.vehicles.is_empty() && a.lake.from.is_none() && a.lake.to.is_none(),
         "--vehicles, --from and --to choose from a lake; give one lake (a folder with derived/ or s3://…) instead of files"
@@ -99,7 +102,11 @@ fn recording_files(a: &BuildArgs) -> anyhow::Result<Vec<PathBuf>> {
 }
 
 fn build(mut a: BuildArgs) -> anyhow::Result<u8> {
+    super::remote_needs_lake(&a.files)?;
+    #[cfg(feature = "lake")]
     let lake = crate::lake::store::lake_input(&a.files);
+    #[cfg(not(feature = "lake"))]
+    let lake: Option<String> = None;
     if lake.is_none() {
         a.files = recording_files(&a)?;
     }
@@ -114,6 +121,7 @@ fn build(mut a: BuildArgs) -> anyhow::Result<u8> {
     std::fs::create_dir_all(&a.out)
         .with_context(|| format!("{}: cannot create the output folder", a.out.display()))?;
     let (trips, lossy, sessions_read) = match &lake {
+        #[cfg(feature = "lake")]
         Some(l) => {
             let (t, n, skipped) =
                 crate::lake::trips::offered_by(l, &a.s3, &a.lake.filter()?, &cfg.limits())?;
@@ -122,7 +130,7 @@ fn build(mut a: BuildArgs) -> anyhow::Result<u8> {
             }
             (t, !skipped.is_empty(), n)
         }
-        None => {
+        _ => {
             let grouped = crate::offline::recordings::group(&a.files)?;
             for n in &grouped.notes {
                 eprintln!("roadlog: warning: {n}");

@@ -7,13 +7,17 @@ pub mod check_config;
 pub mod cycle;
 pub mod demo;
 pub mod export;
+#[cfg(feature = "lake")]
 pub mod fleet;
 pub mod import;
+#[cfg(feature = "lake")]
 pub mod index;
 pub mod inspect;
 pub mod recover;
+#[cfg(feature = "report")]
 pub mod report;
 pub mod run;
+#[cfg(feature = "upload")]
 pub mod upload;
 pub mod watch;
 
@@ -52,6 +56,46 @@ impl SetupArgs {
             opener,
         )
     }
+}
+
+/// The feature each command of the whole tool needs, when this build leaves it out.
+const LEFT_OUT: &[(&str, &str, bool)] = &[
+    ("report", "report", cfg!(feature = "report")),
+    ("upload", "upload", cfg!(feature = "upload")),
+    ("index", "lake", cfg!(feature = "lake")),
+    ("fleet", "lake", cfg!(feature = "lake")),
+];
+
+/// A command clap did not know: one of the whole tool's that this build leaves out (exit 2,
+/// with the feature to build it with), or a mistyped one.
+pub fn not_built(words: &[std::ffi::OsString]) -> u8 {
+    let name = words
+        .first()
+        .map(|w| w.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    match LEFT_OUT.iter().find(|(c, _, built)| *c == name && !built) {
+        Some((_, feature, _)) => eprintln!(
+            "roadlog: error: {}",
+            crate::config::not_built(&format!("`roadlog {name}`"), feature)
+        ),
+        None => eprintln!("roadlog: error: unknown command `{name}`; see `roadlog --help`"),
+    }
+    2
+}
+
+/// The feature a remote (`s3://`) input needs when this build leaves it out.
+pub fn remote_needs_lake(files: &[PathBuf]) -> anyhow::Result<()> {
+    if !cfg!(feature = "lake")
+        && let Some(f) = files
+            .iter()
+            .find(|f| crate::storage::read::source::is_remote(f))
+    {
+        anyhow::bail!(
+            "{}",
+            crate::config::not_built(&format!("{}: reading s3:// objects", f.display()), "lake")
+        );
+    }
+    Ok(())
 }
 
 /// Exit code: finished, but data was lost.

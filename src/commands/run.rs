@@ -10,7 +10,6 @@ use crate::runtime::daemon::{
 };
 use crate::runtime::pipeline::{Input, Pipeline};
 use crate::sinks::live::session_info;
-use crate::upload::daemon::DaemonUploader;
 use anyhow::Context;
 use std::path::PathBuf;
 use std::sync::atomic::Ordering;
@@ -63,21 +62,11 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         cfg.recorder.as_ref().map(|r| r.dir.as_path()),
     );
     let mut opts = pipeline_options(&cfg, !a.quiet, dbc, info, live);
-    opts.mqtt = start_mqtt(&cfg, recorder.as_ref().map(|r| r.session()), &mqtt)?;
+    opts.forward = start_mqtt(&cfg, recorder.as_ref().map(|r| r.session()), &mqtt)?;
     let pipeline = Pipeline::new(clock::sample(), opts, recorder);
     let (tx, rx) = crossbeam_channel::bounded::<Input>(16_384);
     let threads = start_sources(&cfg, dbc_ids, &tx, &signals, pipeline.watched())?;
-    let uploader = match (&cfg.upload, &cfg.recorder) {
-        (Some(u), Some(r)) => Some(DaemonUploader::spawn(
-            u,
-            upload_credentials.context("the upload key pair was not read")?,
-            r.dir.clone(),
-            tx.clone(),
-            crate::lake::index::lake_hook_for(u),
-        )?),
-        (Some(_), None) => None, // the config check warned
-        _ => None,
-    };
+    let uploader = start_uploader(&cfg, upload_credentials, &tx)?;
     drop(tx);
     let summary = pipeline.run(rx, &signals);
     signals.stop.store(true, Ordering::Relaxed);
@@ -85,7 +74,10 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         let _ = t.join();
     }
     // The files are closed: the uploader takes the last ones before the box powers off.
+    #[cfg(feature = "upload")]
     let upload_failed = uploader.is_some_and(|u| !u.finish());
+    #[cfg(not(feature = "upload"))]
+    let upload_failed = uploader.is_some_and(|never| match never {});
     tracing::info!(
         "stopped: {} events, {} file(s) closed",
         summary.envelopes,
@@ -103,4 +95,43 @@ pub fn run(a: RunArgs) -> anyhow::Result<u8> {
         return Ok(1);
     }
     Ok(0)
+}
+
+/// The upload thread `[upload]` asks for (with a `[recorder]` to take files from; the config
+/// check warned without one).
+#[cfg(feature = "upload")]
+fn start_uploader(
+    cfg: &crate::config::Config,
+    credentials: Option<crate::config::credentials::Credentials>,
+    tx: &crossbeam_channel::Sender<Input>,
+) -> anyhow::Result<Option<crate::upload::daemon::DaemonUploader>> {
+    let (Some(u), Some(r)) = (&cfg.upload, &cfg.recorder) else {
+        return Ok(None);
+    };
+    #[cfg(feature = "lake")]
+    let hook = crate::lake::index::lake_hook_for(u);
+    #[cfg(not(feature = "lake"))]
+    let hook = None;
+    Ok(Some(crate::upload::daemon::DaemonUploader::spawn(
+        u,
+        credentials.context("the upload key pair was not read")?,
+        r.dir.clone(),
+        tx.clone(),
+        hook,
+    )?))
+}
+
+/// Without the `upload` feature, `[upload]` is refused (the config check says so first).
+#[cfg(not(feature = "upload"))]
+fn start_uploader(
+    cfg: &crate::config::Config,
+    _credentials: Option<crate::config::credentials::Credentials>,
+    _tx: &crossbeam_channel::Sender<Input>,
+) -> anyhow::Result<Option<std::convert::Infallible>> {
+    anyhow::ensure!(
+        cfg.upload.is_none(),
+        "{}",
+        crate::config::not_built("[upload]", "upload")
+    );
+    Ok(None)
 }

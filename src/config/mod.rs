@@ -425,6 +425,14 @@ pub fn valid_segment(s: &str) -> bool {
     valid_prefix(s)
 }
 
+/// What a config section (or a command's input) this build leaves out gets: the feature to
+/// build with, or the full package.
+pub fn not_built(what: &str, feature: &str) -> String {
+    format!(
+        "{what} is not in this build (built without the `{feature}` feature): install the full package, or build with `cargo build --release --features {feature}`"
+    )
+}
+
 /// An S3 bucket name: 3–63 of lowercase letters, digits, `.` and `-`, starting and ending
 /// with a letter or digit.
 pub fn valid_bucket(b: &str) -> bool {

@@ -273,7 +273,7 @@ fn live_tls(
 ) -> Option<Arc<rustls::ServerConfig>> {
     let certs = certificates("live", "tls_cert", cert, f);
     let k = private_key("live", "tls_key", key, f);
-    let provider = Arc::new(rustls::crypto::aws_lc_rs::default_provider());
+    let provider = tls_provider();
     let verifier = match client_ca {
         Some(p) => Some(client_verifier(p, provider.clone(), f)?),
         None => None,
@@ -379,13 +379,34 @@ fn mqtt(m: &MqttSection, f: &mut Findings) -> MqttFiles {
     out
 }
 
+/// The cryptography of every TLS link roadlog makes or takes (the live view, `watch`, MQTT,
+/// S3): rustls with *ring*, one provider for all, so no link depends on which other crates
+/// are built in.
+///
+/// *ring* rather than aws-lc-rs, which rustls now prefers for its post-quantum key exchange
+/// (hence `allow(deprecated)`): *ring* is built anyway (rumqttc's certificate checks use
+/// it), while aws-lc-rs adds a C library of its own, 99 s of a clean build's CPU and 1.5 MB
+/// of the binary (docs/measured.md). The links go to the box's own laptop, broker and
+/// bucket; when a harvest-now-decrypt-later attacker matters to them, this function and the
+/// `tokio-rustls` feature are the two places to change.
+#[allow(deprecated)]
+pub fn tls_provider() -> Arc<rustls::crypto::CryptoProvider> {
+    Arc::new(rustls::crypto::ring::default_provider())
+}
+
+/// Make [`tls_provider`] the process's default too, for the libraries that take that one
+/// (reqwest, under object_store's S3 client). Idempotent.
+pub fn install_tls_provider() {
+    // An error only says a default is installed already.
+    let _ = Arc::unwrap_or_clone(tls_provider()).install_default();
+}
+
 /// Whether a client certificate chain and key belong together.
 fn client_pair_matches(
     certs: Vec<CertificateDer<'static>>,
     key: PrivateKeyDer<'static>,
 ) -> Result<(), String> {
-    let provider = rustls::crypto::aws_lc_rs::default_provider();
-    rustls::sign::CertifiedKey::from_der(certs, key, &provider)
+    rustls::sign::CertifiedKey::from_der(certs, key, &tls_provider())
         .map(|_| ())
         .map_err(|e| e.to_string())
 }

@@ -26,6 +26,19 @@ impl Problems<'_> {
         });
     }
 
+    /// A whole section this build cannot act on, placed at its header.
+    fn not_built(&mut self, section: &str, feature: &str) {
+        let (line, column) = locate(self.text, section, "");
+        self.out.push(Problem {
+            line,
+            column,
+            message: format!(
+                "{}; or remove the section",
+                super::not_built(&format!("[{section}]"), feature)
+            ),
+        });
+    }
+
     /// `key` must be a positive number no larger than `max` (a bound no real vehicle, motor
     /// or pack comes near: it stops a typo or a damaged recording from giving a 300-digit
     /// result).
@@ -57,9 +70,15 @@ pub(super) fn validate(cfg: &Config, text: &str) -> Vec<Problem> {
     }
     if let Some(u) = &cfg.upload {
         upload(u, &mut p);
+        if !cfg!(feature = "upload") {
+            p.not_built("upload", "upload");
+        }
     }
     if let Some(m) = &cfg.mqtt {
         mqtt(m, cfg.upload.as_ref(), &mut p);
+        if !cfg!(feature = "mqtt") {
+            p.not_built("mqtt", "mqtt");
+        }
     }
     vehicle(&cfg.vehicle, &mut p);
     motor(&cfg.motor, &mut p);

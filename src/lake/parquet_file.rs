@@ -1,7 +1,7 @@
 //! One table part as a Parquet file: written whole into memory (a recording's tables are
 //! small: a day at 1 Hz is 86 400 rows) with zstd, read back from bytes.
 
-use arrow::array::RecordBatch;
+use arrow_array::RecordBatch;
 use parquet::arrow::ArrowWriter;
 use parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder;
 use parquet::basic::{Compression, ZstdLevel};

@@ -14,8 +14,8 @@
 //! others are read as if it were not there.
 
 use super::index::partition_of;
-use arrow::array::{Array, Float64Array, Int32Array, RecordBatch, StringArray};
-use arrow::datatypes::{DataType, SchemaRef};
+use arrow_array::{Array, Float64Array, Int32Array, RecordBatch, StringArray};
+use arrow_schema::{DataType, SchemaRef};
 use std::collections::BTreeMap;
 use std::sync::OnceLock;
 

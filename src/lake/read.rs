@@ -6,7 +6,7 @@ use super::columns::Read;
 pub use super::part_check::Skipped;
 use super::store::Place;
 use super::{parquet_file, part_check};
-use arrow::array::RecordBatch;
+use arrow_array::RecordBatch;
 use futures_util::StreamExt;
 use object_store::ObjectStoreExt;
 
@@ -164,7 +164,7 @@ fn check_part(
 ) -> Result<Option<Vec<RecordBatch>>, String> {
     let reader =
         parquet_file::batches(bytes).map_err(|e| format!("not a readable Parquet file: {e}"))?;
-    use arrow::array::RecordBatchReader;
+    use arrow_array::RecordBatchReader;
     part_check::check_schema(table, &reader.schema())
         .map_err(|e| format!("not a {table} part: {e}"))?;
     let (mut kept, mut many) = (vec![], false);

@@ -144,6 +144,7 @@ fn s3_store(bucket: &str, a: &S3Args) -> anyhow::Result<object_store::aws::Amazo
     crate::config::urls::check_region(&region).map_err(|e| anyhow::anyhow!("S3 region: {e}"))?;
     let c = crate::upload::credentials::read(&cred_file)?;
     let http = endpoint.starts_with("http://");
+    crate::config::named_files::install_tls_provider();
     let mut b = AmazonS3Builder::new()
         .with_endpoint(&endpoint)
         .with_bucket_name(bucket)

@@ -10,7 +10,7 @@ use super::columns::Columns;
 use crate::core::analysis::cycle_build::{SAFD_ACCEL_EDGES_MPS2, SAFD_SPEED_EDGES_KMH, Sums};
 use crate::offline::session::Analysis;
 use crate::offline::trace::schedule;
-use arrow::array::RecordBatch;
+use arrow_array::RecordBatch;
 
 /// Version of the tables' columns. 2: parts are per recording (all its files) and keyed by
 /// `recording_id`; parts of version 1 (per file, keyed by the file's stem) are refused by
@@ -118,7 +118,7 @@ pub fn tables(
 
 /// Each table's columns and types, from the tables of an analysis of no recording: what a
 /// part read back is checked against (`part_check`).
-pub fn empty_tables() -> anyhow::Result<Vec<(&'static str, arrow::datatypes::SchemaRef)>> {
+pub fn empty_tables() -> anyhow::Result<Vec<(&'static str, arrow_schema::SchemaRef)>> {
     let a = crate::offline::session::analyze_files(&[], None)?;
     let cycle = crate::core::analysis::cycle_build::CycleConfig::default();
     Ok(tables(&a, &Recording::default(), &cycle)?

@@ -6,7 +6,11 @@
 use crate::config::MqttSection;
 use crate::config::named_files::MqttFiles;
 use rumqttc::{LastWill, MqttOptions, QoS, TlsConfiguration, Transport};
+use std::sync::Arc;
 use std::time::Duration;
+use tokio_rustls::rustls;
+use tokio_rustls::rustls::pki_types::pem::PemObject;
+use tokio_rustls::rustls::pki_types::{CertificateDer, PrivateKeyDer};
 
 /// `roadlog/v1/VEHICLE/NAME`.
 pub fn topic(vehicle: &str, name: &str) -> String {
@@ -49,18 +53,65 @@ pub fn options(
             (Some(_), Some(_)) => Some(files.client.clone().ok_or_else(|| missing("client_cert"))?),
             _ => None,
         };
-        let tls = match &m.ca_file {
-            Some(_) => TlsConfiguration::Simple {
-                ca: files.ca.clone().ok_or_else(|| missing("ca_file"))?,
-                alpn: None,
-                client_auth,
-            },
-            None if client_auth.is_none() => TlsConfiguration::default(),
+        let ca = match &m.ca_file {
+            Some(_) => Some(files.ca.as_deref().ok_or_else(|| missing("ca_file"))?),
+            None if client_auth.is_none() => None,
             None => anyhow::bail!("[mqtt] client_cert needs ca_file (the broker's CA)"),
         };
-        o.set_transport(Transport::tls_with_config(tls));
+        let tls = client_tls(ca, client_auth.as_ref())?;
+        o.set_transport(Transport::tls_with_config(TlsConfiguration::Rustls(
+            Arc::new(tls),
+        )));
     }
     Ok(o)
+}
+
+/// The TLS client of the broker link: trusting `ca` (PEM; `None`: the system's CA
+/// certificates), with the client certificate and key (PEM) when given. Built here rather
+/// than by rumqttc, whose own set-up panics when the system's certificates cannot be read
+/// and uses whichever cryptography provider is the process's default.
+fn client_tls(
+    ca: Option<&[u8]>,
+    client: Option<&(Vec<u8>, Vec<u8>)>,
+) -> anyhow::Result<rustls::ClientConfig> {
+    let mut roots = rustls::RootCertStore::empty();
+    match ca {
+        Some(pem) => {
+            for c in CertificateDer::pem_slice_iter(pem) {
+                let c = c.map_err(|e| anyhow::anyhow!("[mqtt] ca_file: {e}"))?;
+                roots
+                    .add(c)
+                    .map_err(|e| anyhow::anyhow!("[mqtt] ca_file: {e}"))?;
+            }
+            anyhow::ensure!(!roots.is_empty(), "[mqtt] ca_file: no CA certificate in it");
+        }
+        None => {
+            let found = rustls_native_certs::load_native_certs();
+            roots.add_parsable_certificates(found.certs);
+            anyhow::ensure!(
+                !roots.is_empty(),
+                "[mqtt]: no system CA certificate could be read; set ca_file to the broker's CA"
+            );
+        }
+    }
+    let builder =
+        rustls::ClientConfig::builder_with_provider(crate::config::named_files::tls_provider())
+            .with_safe_default_protocol_versions()
+            .map_err(|e| anyhow::anyhow!("[mqtt] TLS set-up: {e}"))?
+            .with_root_certificates(roots);
+    Ok(match client {
+        None => builder.with_no_client_auth(),
+        Some((cert, key)) => {
+            let chain = CertificateDer::pem_slice_iter(cert)
+                .collect::<Result<Vec<_>, _>>()
+                .map_err(|e| anyhow::anyhow!("[mqtt] client_cert: {e}"))?;
+            let key = PrivateKeyDer::from_pem_slice(key)
+                .map_err(|e| anyhow::anyhow!("[mqtt] client_key: {e}"))?;
+            builder
+                .with_client_auth_cert(chain, key)
+                .map_err(|e| anyhow::anyhow!("[mqtt] client_cert and client_key: {e}"))?
+        }
+    })
 }
 
 #[cfg(test)]

@@ -293,3 +293,15 @@ fn publish_loop(client: &Client, rx: &Receiver<Envelope>, vehicle: &str, c: &Cou
         }
     }
 }
+
+impl crate::sinks::forward::Forward for MqttSink {
+    fn send(&mut self, env: &Envelope) {
+        MqttSink::send(self, env)
+    }
+    fn status(&self) -> Status {
+        MqttSink::status(self)
+    }
+    fn stop(&mut self) {
+        MqttSink::stop(self)
+    }
+}

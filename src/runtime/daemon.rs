@@ -20,11 +20,12 @@ use std::sync::atomic::Ordering;
 use std::thread::JoinHandle;
 
 /// The MQTT publisher `[mqtt]` asks for (none without the section).
+#[cfg(feature = "mqtt")]
 pub fn start_mqtt(
     cfg: &Config,
     session: Option<u32>,
     files: &crate::config::named_files::MqttFiles,
-) -> anyhow::Result<Option<crate::mqtt::MqttSink>> {
+) -> anyhow::Result<Option<Box<dyn crate::sinks::forward::Forward>>> {
     let Some(m) = &cfg.mqtt else {
         return Ok(None);
     };
@@ -35,9 +36,24 @@ pub fn start_mqtt(
         session,
         mode: "run".into(),
     };
-    Ok(Some(crate::mqtt::MqttSink::start(
+    Ok(Some(Box::new(crate::mqtt::MqttSink::start(
         m, vehicle, birth, files,
-    )?))
+    )?)))
+}
+
+/// Without the `mqtt` feature, `[mqtt]` is refused (the config check says so first).
+#[cfg(not(feature = "mqtt"))]
+pub fn start_mqtt(
+    cfg: &Config,
+    _session: Option<u32>,
+    _files: &crate::config::named_files::MqttFiles,
+) -> anyhow::Result<Option<Box<dyn crate::sinks::forward::Forward>>> {
+    anyhow::ensure!(
+        cfg.mqtt.is_none(),
+        "{}",
+        crate::config::not_built("[mqtt]", "mqtt")
+    );
+    Ok(None)
 }
 
 /// The recorder `[recorder]` asks for (none without the section).
@@ -96,7 +112,7 @@ pub fn pipeline_options(
         },
         live_print,
         live: LiveSink::start_or_warn(live, info),
-        mqtt: None,
+        forward: None,
         systemd_notify: true,
         gather_unwatched: Some(crate::runtime::pipeline::GATHER_UNWATCHED),
     }

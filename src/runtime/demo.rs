@@ -236,7 +236,7 @@ pub fn run(s: &DemoSession) -> anyhow::Result<DemoOutcome> {
                 s.live.clone(),
                 session_info("demo", Some(recorder.session()), Some(&s.out)),
             ),
-            mqtt: None,
+            forward: None,
             systemd_notify: false,
             // A paced simulator waits between hand-overs anyway; at full speed it would
             // block on the full queue through every pause.

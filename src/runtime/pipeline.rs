@@ -52,8 +52,9 @@ pub struct PipelineOptions {
     pub live_print: bool,
     /// The live WebSocket server (`None`: off).
     pub live: Option<crate::sinks::live::LiveSink>,
-    /// Summaries, status and events to an MQTT broker (`None`: off).
-    pub mqtt: Option<crate::mqtt::MqttSink>,
+    /// A sink forwarding the stream elsewhere, e.g. summaries, status and events to an MQTT
+    /// broker (`None`: off).
+    pub forward: Option<Box<dyn crate::sinks::forward::Forward>>,
     /// Tell systemd (`sd_notify`): READY when running, STATUS every 5 s, WATCHDOG pings from
     /// the pipeline loop itself (a stuck pipeline stops them), STOPPING at the end. No-op
     /// outside systemd (no NOTIFY_SOCKET).
@@ -77,7 +78,7 @@ pub struct Pipeline {
     live: LivePrinter,
     last_tick_ns: u64,
     live_sink: Option<crate::sinks::live::LiveSink>,
-    mqtt: Option<crate::mqtt::MqttSink>,
+    forward: Option<Box<dyn crate::sinks::forward::Forward>>,
     notifier: Option<Notifier>,
     /// Files the recorder has closed (a summary needs them after the recorder is gone).
     files: Vec<std::path::PathBuf>,
@@ -109,7 +110,7 @@ impl Pipeline {
             live: LivePrinter::new(opts.live_print).with_signals(signals.as_ref()),
             last_tick_ns: 0,
             live_sink: opts.live,
-            mqtt: opts.mqtt,
+            forward: opts.forward,
             notifier: opts.systemd_notify.then(|| Notifier {
                 watchdog_ns: sd_notify::watchdog_enabled().map(|d| d.as_nanos() as u64),
                 last_ping_ns: 0,
@@ -140,7 +141,7 @@ impl Pipeline {
             if let Some(l) = &self.live_sink {
                 l.send(&env);
             }
-            if let Some(m) = self.mqtt.as_mut() {
+            if let Some(m) = self.forward.as_mut() {
                 m.send(&env);
             }
         }
@@ -193,7 +194,7 @@ impl Pipeline {
             .map(|r| r.status(clock::mono_ns()))
             .into_iter()
             .chain(self.live_sink.as_ref().map(|l| l.status()))
-            .chain(self.mqtt.as_ref().map(|m| m.status()))
+            .chain(self.forward.as_ref().map(|m| m.status()))
             .chain(std::iter::once(Status {
                 component: "process".into(),
                 state: "running".into(),
@@ -343,7 +344,7 @@ impl Pipeline {
             self.files = r.close();
         }
         summary.files = std::mem::take(&mut self.files);
-        if let Some(mut m) = self.mqtt.take() {
+        if let Some(mut m) = self.forward.take() {
             m.stop();
         }
         if let Some(mut l) = self.live_sink.take() {

@@ -40,6 +40,7 @@ pub fn target(u: &UploadSection, c: credentials::Credentials) -> anyhow::Result<
         max_retries: 2,
         retry_timeout: Duration::from_secs(60),
     };
+    crate::config::named_files::install_tls_provider();
     let mut b = AmazonS3Builder::new()
         .with_endpoint(&u.endpoint)
         .with_bucket_name(&u.bucket)

@@ -30,6 +30,7 @@ mod live_tls;
 mod messages;
 mod mqtt;
 mod numbers_shown;
+mod product;
 mod real_data;
 mod real_trace;
 mod recording_durability;

@@ -120,7 +120,7 @@ fn init_logging(quiet: bool) {
     // port behind the live gate; "Shutting down") are not for users: warnings only.
     let default = if quiet { "warn" } else { "info,foxglove=warn" };
     // RUST_LOG as `LEVEL,TARGET=LEVEL,…` (`Targets`: the env-filter's regular expressions
-    // cost a clean build two crates and the binary 0.4 MB for span filters nobody sets).
+    // cost a clean build two crates and the binary 0.8 MB, for span filters nobody sets).
     let parse = |s: &str| s.parse::<Targets>().ok();
     let filter = std::env::var("RUST_LOG")
         .ok()

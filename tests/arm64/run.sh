@@ -8,7 +8,8 @@
 #   - `recover` of the same cut file: the same exit code and the same recovered file;
 #   - a short `demo` made on ARM64, which the x86-64 build then reads and analyses;
 #   - `check-config` of the shipped configs: the same lines (the devices they name are
-#     absent here) and exit code; and the build's own refusals (`--version`, features).
+#     absent here) and exit code.
+# tests/arm64/minimal.sh checks the logging-only build's one-line refusals.
 #
 #   tests/arm64/run.sh      (after `cargo build --release` and the ARM64 build, see .ci/run)
 set -euo pipefail
@@ -90,15 +91,4 @@ for absent in "usb-Racelogic_VBOX_3i-if00 does not exist now" "no network interf
     grep -qF "$absent" "$work/cc.x86" || fail "check-config config/roadlog.toml: no line saying $absent"
 done
 
-# What this ARM64 build leaves out, it says so in one line (when built without the fleet).
-if ! arm --version | grep -q "upload"; then
-    printf '[upload]\nendpoint = "http://127.0.0.1:9"\nbucket = "roadlog"\nvehicle_id = "v1"\ncredentials_file = "s3.key"\n' > "$work/upload.toml"
-    set +e
-    out=$(arm check-config "$work/upload.toml" 2>&1)
-    set -e
-    echo "$out" | grep -q "not in this build" || fail "check-config of [upload] without the feature: $out"
-    out=$(arm report fixtures/sim-drive-60s.mcap --out "$work/r" 2>&1 || true)
-    echo "$out" | grep -q "not in this build" || fail "report without the feature: $out"
-    echo "arm64: the minimal build refuses [upload] and report in one line each"
-fi
 echo "arm64: all equal"

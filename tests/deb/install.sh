@@ -14,6 +14,8 @@ amd=$(ls target/debian/roadlog_*_amd64.deb | tail -1)
 arm=$(ls target/aarch64-unknown-linux-gnu/debian/roadlog_*_arm64.deb target/debian/roadlog_*_arm64.deb 2>/dev/null | tail -1 || true)
 [ "$(id -u)" = 0 ] || fail "run as root (it installs the package)"
 ! dpkg -s roadlog >/dev/null 2>&1 || fail "roadlog is installed already; remove it first"
+# A failed check leaves nothing installed (the package was not there before).
+trap 'dpkg --purge roadlog >/dev/null 2>&1 || true' EXIT
 
 echo "deb: $amd: $(dpkg-deb -f "$amd" Package Version Architecture Depends | tr '\n' ' ')"
 

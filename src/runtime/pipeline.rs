@@ -144,6 +144,7 @@ impl Pipeline {
             if let Some(m) = self.forward.as_mut() {
                 m.send(&env);
             }
+            self.stream.give_back(env);
         }
     }
 

@@ -5,6 +5,7 @@
 //! when the source has its own clock, the source's time (`source_time_ns`, becomes MCAP
 //! `publish_time`: GNSS UTC or the CAN kernel timestamp).
 
+pub use crate::can_payload::CanPayload;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -247,9 +248,9 @@ pub struct CanFrame {
     pub error: bool,
     #[serde(default)]
     pub fd: bool,
-    /// Payload bytes (JSON: lowercase hex).
+    /// Payload bytes, inline (JSON: lowercase hex).
     #[serde(with = "hex_bytes")]
-    pub data: Vec<u8>,
+    pub data: CanPayload,
     /// Data length code of a remote (RTR) frame, which carries no data.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub dlc: Option<u32>,
@@ -263,7 +264,8 @@ impl CanFrame {
         Self::on(Arc::from(interface), id, extended, data)
     }
 
-    /// A frame of a bus whose shared name the caller holds (no allocation for the name).
+    /// A frame of a bus whose shared name the caller holds (no allocation for the name, nor
+    /// for the payload). `data` is a kernel's or the CAN crate's payload, at most 64 bytes.
     pub fn on(interface: Arc<str>, id: u32, extended: bool, data: &[u8]) -> Self {
         Self {
             interface,
@@ -272,7 +274,7 @@ impl CanFrame {
             rtr: false,
             error: false,
             fd: false,
-            data: data.to_vec(),
+            data: CanPayload::from_prefix(data),
             dlc: None,
             fd_flags: None,
         }
@@ -285,10 +287,11 @@ mod hex_bytes {
     pub fn serialize<S: Serializer>(v: &[u8], s: S) -> Result<S::Ok, S::Error> {
         s.serialize_str(&super::hex_encode(v))
     }
-    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<u8>, D::Error> {
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<super::CanPayload, D::Error> {
         let s = String::deserialize(d)?;
-        super::hex_decode(&s)
-            .ok_or_else(|| D::Error::custom("CAN data is not an even-length hex string"))
+        super::CanPayload::from_hex(&s).ok_or_else(|| {
+            D::Error::custom("CAN data is not an even-length hex string of at most 64 bytes")
+        })
     }
 }
 
@@ -326,6 +329,21 @@ impl<V> Default for Named<V> {
 impl<V> Named<V> {
     pub fn with_capacity(n: usize) -> Self {
         Self(Vec::with_capacity(n))
+    }
+
+    /// Empty, keeping the room (a decoder refills it without allocating).
+    pub fn clear(&mut self) {
+        self.0.clear();
+    }
+
+    /// How many entries fit without allocating.
+    pub fn capacity(&self) -> usize {
+        self.0.capacity()
+    }
+
+    /// Room for `n` entries in all.
+    pub fn reserve_total(&mut self, n: usize) {
+        self.0.reserve(n.saturating_sub(self.0.len()));
     }
 
     fn find(&self, name: &str) -> Result<usize, usize> {
@@ -518,16 +536,6 @@ pub fn hex_encode(data: &[u8]) -> String {
     s
 }
 
-pub fn hex_decode(s: &str) -> Option<Vec<u8>> {
-    if !s.len().is_multiple_of(2) {
-        return None;
-    }
-    (0..s.len())
-        .step_by(2)
-        .map(|i| u8::from_str_radix(s.get(i..i + 2)?, 16).ok())
-        .collect()
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -536,8 +544,8 @@ mod tests {
     fn hex_round_trip() {
         let d = [0u8, 1, 0xab, 0xff];
         assert_eq!(hex_encode(&d), "0001abff");
-        assert_eq!(hex_decode("0001abff").as_deref(), Some(&d[..]));
-        assert_eq!(hex_decode("abc"), None);
-        assert_eq!(hex_decode("zz"), None);
+        assert_eq!(CanPayload::from_hex("0001abff").as_deref(), Some(&d[..]));
+        assert_eq!(CanPayload::from_hex("abc"), None);
+        assert_eq!(CanPayload::from_hex("zz"), None);
     }
 }

@@ -5,6 +5,7 @@
 //! lets every piece be tested on fixtures alone.
 
 pub mod analysis;
+pub mod can_payload;
 pub mod can_schema;
 pub mod codec;
 pub mod decode;

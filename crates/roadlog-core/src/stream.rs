@@ -9,7 +9,7 @@
 //! notices) are stamped on the same time base with [`Stream::stamp`].
 
 use crate::analysis::{Analyses, AnalysisSetup};
-use crate::decode::dbc::DbcDecoder;
+use crate::decode::dbc::{DbcDecoder, SpareSignals};
 use crate::decode::frame::GnssFrame;
 use crate::decode::gnss::{GnssStream, Protocol};
 use crate::decode::vbox_can::{VBOX_CAN_DBC, VboxCanAssembler};
@@ -132,6 +132,8 @@ pub struct Stream {
     sources: Vec<GnssSource>,
     gnss_date_noon_ns: Option<u64>,
     dbc: Option<DbcDecoder>,
+    /// Decoded frames' vectors handed back by the shell ([`Stream::give_back`]).
+    spare: SpareSignals,
     vbox_can: Option<(DbcDecoder, VboxCanAssembler)>,
     record_unknown_can: bool,
     analyses: Option<Analyses>,
@@ -157,6 +159,7 @@ impl Stream {
                 .collect(),
             gnss_date_noon_ns: opts.gnss_date_noon_ns,
             dbc: opts.dbc,
+            spare: SpareSignals::default(),
             vbox_can: opts
                 .vbox_can
                 .then(|| DbcDecoder::from_text(VBOX_CAN_DBC).ok())
@@ -176,6 +179,14 @@ impl Stream {
     /// The next envelope, in stream order.
     pub fn pop(&mut self) -> Option<Envelope> {
         self.queue.pop_front()
+    }
+
+    /// Hand back an envelope its sinks are done with: a decoded CAN frame's vectors are
+    /// refilled by the next frames (no allocation per frame on the daemon's hot path).
+    pub fn give_back(&mut self, env: Envelope) {
+        if let Payload::CanSignals(s) = env.payload {
+            self.spare.give_back(s);
+        }
     }
 
     pub fn counts(&self) -> &StreamCounts {
@@ -367,7 +378,7 @@ impl Stream {
         self.counts.can_frames += 1;
         let bytes = Some(&frame.data[..]).filter(|_| !frame.error && !frame.rtr);
         let mut decoded = match (&self.dbc, &bytes) {
-            (Some(d), Some(b)) => d.decode(frame.id, frame.extended, b),
+            (Some(d), Some(b)) => d.decode_into(frame.id, frame.extended, b, &mut self.spare),
             _ => None,
         };
         let mut vbox_fix = None;

@@ -5,6 +5,7 @@
 //! (`Arc<str>`) interface name. Tests compare both with a derived twin of the message, on
 //! random frames, both ways.
 
+use crate::can_payload::{CanPayload, MAX_CAN_PAYLOAD};
 use crate::event::CanFrame;
 use prost::DecodeError;
 use prost::bytes::{Buf, BufMut};
@@ -75,7 +76,7 @@ impl prost::Message for CanFrame {
             4 => encoding::bool::merge(wire_type, &mut self.rtr, buf, ctx),
             5 => encoding::bool::merge(wire_type, &mut self.error, buf, ctx),
             6 => encoding::bool::merge(wire_type, &mut self.fd, buf, ctx),
-            7 => encoding::bytes::merge(wire_type, &mut self.data, buf, ctx),
+            7 => merge_payload(wire_type, &mut self.data, buf),
             8 => optional(&mut self.dlc, buf),
             9 => optional(&mut self.fd_flags, buf),
             _ => encoding::skip_field(wire_type, tag, buf, ctx),
@@ -104,6 +105,32 @@ impl prost::Message for CanFrame {
     fn clear(&mut self) {
         *self = Self::default();
     }
+}
+
+/// Field 7 straight into the inline payload (a later value wins, as prost's `bytes`): more
+/// than 64 bytes is not a CAN frame and fails the message.
+fn merge_payload(
+    wire_type: WireType,
+    slot: &mut CanPayload,
+    buf: &mut impl Buf,
+) -> Result<(), DecodeError> {
+    encoding::check_wire_type(WireType::LengthDelimited, wire_type)?;
+    let len = encoding::decode_varint(buf)?;
+    let fits = usize::try_from(len)
+        .ok()
+        .filter(|&n| n <= MAX_CAN_PAYLOAD && n <= buf.remaining());
+    let Some(n) = fits else {
+        // prost marks `DecodeError::new` for removal and offers no other way for a
+        // hand-written message to refuse a field.
+        #[allow(deprecated)]
+        return Err(DecodeError::new(
+            "CAN payload longer than 64 bytes or past the message's end",
+        ));
+    };
+    let mut bytes = [0u8; MAX_CAN_PAYLOAD];
+    buf.copy_to_slice(&mut bytes[..n]);
+    *slot = CanPayload::from_prefix(&bytes[..n]);
+    Ok(())
 }
 
 #[cfg(test)]
@@ -143,7 +170,7 @@ mod tests {
             rtr: f.rtr,
             error: f.error,
             fd: f.fd,
-            data: f.data.clone(),
+            data: f.data.to_vec(),
             dlc: f.dlc,
             fd_flags: f.fd_flags,
         }
@@ -156,7 +183,7 @@ mod tests {
             "vcan3",
             "a-much-longer-interface-name-0123456789",
         ][rng.random_range(0..4)];
-        let len = [0, 1, 8, 12, 64, 200][rng.random_range(0..6)];
+        let len = [0, 1, 8, 12, 63, 64][rng.random_range(0..6)];
         let data: Vec<u8> = (0..len).map(|_| rng.random()).collect();
         let id = [0, 1, 0x7f, 0x80, 0x7ff, 0x1fff_ffff, u32::MAX][rng.random_range(0..7)];
         let mut f = CanFrame::new(iface, id, rng.random(), &data);
@@ -185,6 +212,24 @@ mod tests {
             ("can1", 6, &[1u8][..])
         );
         assert!(CanFrame::decode(&[0x0a, 0x05, b'c'][..]).is_err());
+    }
+
+    #[test]
+    fn a_payload_past_64_bytes_or_the_message_end_fails_the_message() {
+        let mut long = derived(&CanFrame::new("can0", 1, false, &[]));
+        for n in [65, 200, 100_000] {
+            long.data = vec![7; n];
+            assert!(CanFrame::decode(&long.encode_to_vec()[..]).is_err(), "{n}");
+        }
+        long.data = vec![7; 64];
+        let bytes = long.encode_to_vec();
+        assert_eq!(CanFrame::decode(&bytes[..]).unwrap().data.len(), 64);
+        assert!(CanFrame::decode(&bytes[..bytes.len() - 1]).is_err());
+        // The payload as a varint, and a second payload: the wire type is checked, the
+        // later value wins.
+        assert!(CanFrame::decode(&[0x38, 0x01][..]).is_err());
+        let two = [0x3a, 0x02, 1, 2, 0x3a, 0x01, 9];
+        assert_eq!(&CanFrame::decode(&two[..]).unwrap().data[..], &[9]);
     }
 
     #[test]

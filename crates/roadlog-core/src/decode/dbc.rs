@@ -6,7 +6,7 @@
 //! offset, value tables as text, standard and extended IDs, and simple multiplexing.
 
 use crate::can_schema::{CanLayout, SignalSpec};
-use crate::event::CanSignals;
+use crate::event::{CanSignals, Named};
 use can_dbc::{ByteOrder, Dbc, MessageId, MultiplexIndicator, SignalExtendedValueType, ValueType};
 use std::collections::{BTreeMap, HashMap};
 use std::sync::Arc;
@@ -93,6 +93,10 @@ pub struct DbcDecoder {
 pub enum DbcLoadError {
     #[error("the DBC does not parse: {0}")]
     Parse(String),
+    #[error(
+        "the DBC's message {0} is {1} bytes long; a CAN frame carries at most 64: fix its `BO_` line"
+    )]
+    TooLong(String, u64),
 }
 
 /// A parse error in one line: where, what was expected, and the line itself (the parser's
@@ -141,6 +145,9 @@ impl DbcDecoder {
         let dbc = Dbc::try_from(text).map_err(|e| DbcLoadError::Parse(describe_parse_error(&e)))?;
         let mut messages = HashMap::default();
         for m in &dbc.messages {
+            if m.size > crate::can_payload::MAX_CAN_PAYLOAD as u64 {
+                return Err(DbcLoadError::TooLong(m.name.clone(), m.size));
+            }
             let (id, extended) = match m.id {
                 MessageId::Standard(i) => (i as u32, false),
                 MessageId::Extended(i) => (i, true),
@@ -247,15 +254,33 @@ impl DbcDecoder {
 
     /// Decode a frame; `None` when the ID is not in the DBC.
     pub fn decode(&self, id: u32, extended: bool, data: &[u8]) -> Option<CanSignals> {
+        self.decode_into(id, extended, data, &mut SpareSignals::default())
+    }
+
+    /// Decode a frame into vectors from `spare` (decoded frames' vectors handed back with
+    /// [`SpareSignals::give_back`]): once warm, no allocation per frame.
+    pub fn decode_into(
+        &self,
+        id: u32,
+        extended: bool,
+        data: &[u8],
+        spare: &mut SpareSignals,
+    ) -> Option<CanSignals> {
         let m = self.messages.get(&(id, extended))?;
         let mux = m.multiplexor.and_then(|i| raw_bits(&m.signals[i], data));
         let mut out = CanSignals {
             message: m.name.clone(),
             id,
-            signals: crate::event::Named::with_capacity(m.signals.len()),
-            labels: crate::event::Named::with_capacity(m.labeled),
+            signals: spare.values.pop().unwrap_or_default(),
+            labels: if m.labeled == 0 {
+                Named::default()
+            } else {
+                spare.labels.pop().unwrap_or_default()
+            },
             layout: m.layout.clone(),
         };
+        out.signals.reserve_total(m.signals.len());
+        out.labels.reserve_total(m.labeled);
         for s in m.by_name.iter().map(|&k| &m.signals[k]) {
             if let Some(v) = s.mux_value
                 && mux != Some(v)
@@ -287,6 +312,37 @@ impl DbcDecoder {
             out.signals.push_in_order(s.name.clone(), value);
         }
         Some(out)
+    }
+}
+
+/// Emptied vectors of decoded frames, for the next frames to fill (the pipeline hands each
+/// decoded frame's back once its sinks are done with it). Holds at most
+/// [`SpareSignals::KEEP`] of each.
+#[derive(Debug, Default)]
+pub struct SpareSignals {
+    values: Vec<Named<f64>>,
+    labels: Vec<Named<Arc<str>>>,
+}
+
+impl SpareSignals {
+    /// Enough for the frames decoded between two hand-backs (one per envelope).
+    pub const KEEP: usize = 16;
+
+    /// Keep `s`'s vectors, emptied.
+    pub fn give_back(&mut self, s: CanSignals) {
+        let CanSignals {
+            mut signals,
+            mut labels,
+            ..
+        } = s;
+        if self.values.len() < Self::KEEP && signals.capacity() > 0 {
+            signals.clear();
+            self.values.push(signals);
+        }
+        if self.labels.len() < Self::KEEP && labels.capacity() > 0 {
+            labels.clear();
+            self.labels.push(labels);
+        }
     }
 }
 
@@ -426,6 +482,18 @@ VAL_ 256 Gear 0 "neutral" 1 "first" 2 "second" ;
         assert!((s.signals["Speed"] - 4500.0).abs() < 1e-9);
         assert_eq!(&*s.labels["Gear"], "second");
         assert!(d.decode(256, true, &data).is_none(), "extended differs");
+    }
+
+    #[test]
+    fn a_message_longer_than_64_bytes_is_refused_by_name() {
+        assert!(DbcDecoder::from_text(&DBC.replace("Muxed: 8", "Muxed: 64")).is_ok());
+        let e = DbcDecoder::from_text(&DBC.replace("Muxed: 8", "Muxed: 65"))
+            .err()
+            .map(|e| e.to_string());
+        assert!(
+            e.as_deref()
+                .is_some_and(|e| e.contains("Muxed") && e.contains("65"))
+        );
     }
 
     #[test]

@@ -54,7 +54,7 @@ pub fn run(a: IndexArgs) -> anyhow::Result<u8> {
     };
     // What recording each input belongs to, then the recordings among them.
     let mut known = vec![];
-    for r in on_workers(&todo, jobs, |i| know(rt.handle(), i, &opener)) {
+    for r in on_workers(&todo, jobs, |i| know(i, &opener)) {
         match r {
             Ok(k) => known.push(k),
             Err(e) => {
@@ -83,7 +83,15 @@ pub fn run(a: IndexArgs) -> anyhow::Result<u8> {
     let total = recordings.iter().flatten().map(|k| k.input.size()).sum();
     let pb = crate::offline::progress::bytes_bar(Some(total), "indexing");
     let results = on_workers(&recordings, jobs, |files| {
-        index_known(rt.handle(), &lake, files, a.vehicle.as_deref(), &cycle, &pb)
+        index_known(
+            rt.handle(),
+            &lake,
+            files,
+            a.vehicle.as_deref(),
+            &cycle,
+            &opener,
+            &pb,
+        )
     });
     pb.finish_and_clear();
     for r in results {

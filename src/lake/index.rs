@@ -14,9 +14,10 @@
 use super::store::Place;
 use super::tables::{Recording, RecordingFile, TABLES, tables};
 use crate::core::analysis::cycle_build::CycleConfig;
-use crate::offline::session::{Collect, analyze_files_with};
+use crate::offline::session::{Analysis, Collect, analyze_files_with};
 use crate::storage::metadata;
-use crate::storage::read::read_metadata;
+use crate::storage::read::source::is_remote;
+use crate::storage::read::{Opener, read_metadata, read_metadata_with};
 use anyhow::Context;
 use object_store::ObjectStoreExt;
 use std::path::{Path, PathBuf};
@@ -62,18 +63,21 @@ pub fn safe_name(s: &str) -> String {
 }
 
 /// What identifies the recording `id` of `files` (in recording order, each with how it is
-/// shown: its raw object key when it came from one) in the lake; `known_sha256` is a file's
-/// hash already computed (the uploader's), not read again.
+/// shown: its raw object key when it came from one) in the lake, their metadata read as
+/// `opener` opens them. `known` gives a file's SHA-256 and size already found (the
+/// uploader's hash, an object's hashed as the analysis read it); any other file is read
+/// for its hash here (local files only).
 pub fn recording_of(
     id: &str,
     files: &[(PathBuf, String)],
     vehicle: Option<&str>,
-    known_sha256: Option<(&Path, &str)>,
+    known: &dyn Fn(&Path) -> Option<(String, u64)>,
+    opener: &Opener,
 ) -> anyhow::Result<Recording> {
     let Some((path, shown)) = files.first() else {
         anyhow::bail!("a recording without files");
     };
-    let m = read_metadata(path).unwrap_or_default();
+    let m = read_metadata_with(path, opener).unwrap_or_default();
     let num = |k: &str| m.get(k).and_then(|v| v.parse::<i64>().ok());
     let mut out = Recording {
         vehicle: vehicle.map_or_else(|| vehicle_of(shown, &m), safe_name),
@@ -86,7 +90,7 @@ pub fn recording_of(
         software: m.get(metadata::SOFTWARE).cloned(),
     };
     for (path, shown) in files {
-        let split = read_metadata(path)
+        let split = read_metadata_with(path, opener)
             .map(|m| i64::from(crate::storage::identity::split_of(&m)))
             .filter(|&s| s > 0);
         let name = Path::new(shown)
@@ -94,15 +98,22 @@ pub fn recording_of(
             .or_else(|| path.file_name())
             .map(|n| n.to_string_lossy().into_owned())
             .unwrap_or_else(|| "recording.mcap".into());
+        let (sha256, bytes) = match known(path) {
+            Some(k) => k,
+            None if is_remote(path) => {
+                anyhow::bail!("{}: its hash was not taken as it was read", path.display())
+            }
+            None => (
+                crate::upload::transfer::sha256_file(path)
+                    .with_context(|| format!("{}: cannot read", path.display()))?,
+                std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
+            ),
+        };
         out.files.push(RecordingFile {
             file_name: name,
             split,
-            sha256: match known_sha256 {
-                Some((p, sha)) if p == path.as_path() => sha.to_string(),
-                _ => crate::upload::transfer::sha256_file(path)
-                    .with_context(|| format!("{}: cannot read", path.display()))?,
-            },
-            bytes: std::fs::metadata(path).map(|m| m.len()).unwrap_or(0),
+            sha256,
+            bytes,
         });
     }
     Ok(out)
@@ -126,35 +137,44 @@ pub struct Indexed {
 /// One encoded part: its key and its Parquet bytes.
 pub type Part = (String, Vec<u8>);
 
-/// The encoded parts of one recording (its files in recording order) in [`TABLES`] order.
-pub fn parts(
+/// The analysis of one recording's files (in recording order) that its tables are made
+/// of, read as `opener` opens them; `progress` is told now and then the bytes read so far.
+pub fn analyse(
     files: &[PathBuf],
-    rec: &Recording,
-    cycle: &CycleConfig,
-) -> anyhow::Result<(Vec<Part>, Indexed)> {
-    parts_with_progress(files, rec, cycle, None)
-}
-
-/// [`parts`], calling `progress` now and then with the bytes of `files` read so far.
-pub fn parts_with_progress(
-    files: &[PathBuf],
-    rec: &Recording,
-    cycle: &CycleConfig,
+    opener: &Opener,
     progress: Option<&dyn Fn(u64)>,
-) -> anyhow::Result<(Vec<Part>, Indexed)> {
-    let a = analyze_files_with(
+) -> anyhow::Result<Analysis> {
+    analyze_files_with(
         files,
         None,
         &Collect {
             traces: true,
             progress,
-            opener: Default::default(),
+            opener: opener.clone(),
         },
-    )?;
+    )
+}
+
+/// The SHA-256 and size of each file the analysis `a` read by ranges (hashed as read).
+pub fn hashed_as_read(a: &Analysis) -> impl Fn(&Path) -> Option<(String, u64)> + '_ {
+    |p: &Path| {
+        a.files
+            .iter()
+            .find(|f| f.path == p)
+            .and_then(|f| Some((f.sha256.clone()?, f.bytes)))
+    }
+}
+
+/// The encoded parts of the analysed recording `rec` in [`TABLES`] order.
+pub fn encode_parts(
+    a: &Analysis,
+    rec: &Recording,
+    cycle: &CycleConfig,
+) -> anyhow::Result<(Vec<Part>, Indexed)> {
     let mut out = vec![];
     let mut rows = vec![];
     let mut bytes = 0;
-    for (name, batch) in tables(&a, rec, cycle)? {
+    for (name, batch) in tables(a, rec, cycle)? {
         debug_assert!(TABLES.contains(&name));
         let data = super::parquet_file::encode(&batch)?;
         bytes += data.len() as u64;
@@ -234,11 +254,15 @@ impl crate::upload::transfer::LakeHook for LakeParts {
             })
             .collect();
         // The uploaded file's hash is the upload's: each file is read for it once.
-        let mut rec = recording_of(&id, &shown, Some(vehicle), Some((path, &file.sha256)))?;
+        let size = std::fs::metadata(path).map(|m| m.len()).unwrap_or(0);
+        let known = |p: &Path| (p == path).then(|| (file.sha256.clone(), size));
+        let local = Opener::local();
+        let mut rec = recording_of(&id, &shown, Some(vehicle), &known, &local)?;
         if let Some(first) = files.first() {
             rec.date = crate::upload::key::recording_date(first);
         }
-        Ok(parts(&files, &rec, &CycleConfig::default())?.0)
+        let a = analyse(&files, &local, None)?;
+        Ok(encode_parts(&a, &rec, &CycleConfig::default())?.0)
     }
 }
 

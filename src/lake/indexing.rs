@@ -1,14 +1,14 @@
 //! Indexing recordings that already exist (what `roadlog index` runs): the inputs (files,
 //! folders, `s3://` prefixes), each input's identity read first (an object's by ranged reads
-//! of its summary and first chunk; an object without a recorded id is fetched, its identity
-//! being its content), and one recording per worker: its objects fetched to temporary
-//! files, analysed as one stream, its parts put, its copies removed.
+//! of its summary and first chunk; an object without a recorded id is read through, its
+//! identity being its content), and one recording per worker: its objects read by ranges
+//! and hashed as they are read (no temporary copy: memory is a few blocks per worker,
+//! whatever the number and size of the objects), analysed as one stream, its parts put.
 
-use crate::lake::index::{Indexed, parts_with_progress, put_parts, recording_of};
+use crate::lake::index::{Indexed, analyse, encode_parts, hashed_as_read, put_parts, recording_of};
 use crate::lake::store::{Place, S3Args, is_url, open};
 use crate::offline::recordings::{FileKey, key_of};
 use anyhow::Context;
-use object_store::ObjectStoreExt;
 use std::path::{Path, PathBuf};
 use std::sync::Mutex;
 
@@ -74,68 +74,36 @@ pub async fn inputs(inputs: &[String], s3: &S3Args) -> anyhow::Result<Vec<Input>
     Ok(out)
 }
 
-/// A temporary file that is removed when dropped.
-struct TempFile(PathBuf);
-impl Drop for TempFile {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_file(&self.0);
+/// SHA-256 of an object, read front to back (by ranges: one block in memory at a time).
+fn sha256_streamed(path: &Path, opener: &crate::storage::read::Opener) -> anyhow::Result<String> {
+    use sha2::Digest;
+    use std::io::Read;
+    let (mut r, _) = opener.open_remote(path)?;
+    let mut hash = sha2::Sha256::new();
+    let mut buf = vec![0u8; 1 << 16];
+    loop {
+        match r.read(&mut buf) {
+            Ok(0) => break,
+            Ok(n) => hash.update(&buf[..n]),
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+            Err(e) => anyhow::bail!("{}: cannot read: {e}", path.display()),
+        }
     }
-}
-
-/// Copy an object to `to` chunk by chunk, as the server sends it: a job holds one chunk in
-/// memory, not the whole recording.
-async fn fetch_to(place: &Place, key: &object_store::path::Path, to: &Path) -> anyhow::Result<()> {
-    use futures_util::StreamExt;
-    use std::io::Write;
-    let fail =
-        |e: &dyn std::fmt::Display| anyhow::anyhow!("{}: cannot fetch {key}: {e}", place.shown);
-    let mut body = place
-        .store
-        .get(key)
-        .await
-        .map_err(|e| fail(&e))?
-        .into_stream();
-    let mut f = std::fs::File::create(to)
-        .with_context(|| format!("{}: cannot write a temporary copy", to.display()))?;
-    while let Some(chunk) = body.next().await {
-        let chunk = chunk.map_err(|e| fail(&e))?;
-        f.write_all(&chunk)
-            .with_context(|| format!("{}: cannot write a temporary copy", to.display()))?;
-    }
-    Ok(())
-}
-
-/// A temporary copy of an object (removed on drop).
-fn fetch_copy(
-    rt: &tokio::runtime::Handle,
-    place: &Place,
-    key: &object_store::path::Path,
-) -> anyhow::Result<TempFile> {
-    let name = format!(
-        "roadlog-index-{}-{}.mcap",
-        std::process::id(),
-        crate::lake::index::safe_name(key.as_ref())
-    );
-    let tmp = TempFile(std::env::temp_dir().join(name));
-    rt.block_on(fetch_to(place, key, &tmp.0))?;
-    Ok(tmp)
+    Ok(crate::core::event::hex_encode(&hash.finalize()))
 }
 
 /// An input read far enough to know its recording: its identity and first message (an
-/// object by ranged reads of its summary and first chunk; one without a recorded id is
-/// fetched, because its identity is its content), how it is shown, and the copy made.
+/// object by ranged reads of its summary and first chunk; one without a recorded id is read
+/// through once, because its identity is its content), how it is shown, and the path its
+/// reader opens (`s3://BUCKET/KEY` for an object).
 pub struct Known {
     pub key: (FileKey, Option<String>),
     pub shown: String,
-    copy: Option<TempFile>,
+    pub path: PathBuf,
     pub input: Input,
 }
 
-pub fn know(
-    rt: &tokio::runtime::Handle,
-    input: &Input,
-    opener: &crate::storage::read::Opener,
-) -> anyhow::Result<Known> {
+pub fn know(input: &Input, opener: &crate::storage::read::Opener) -> anyhow::Result<Known> {
     let (path, shown) = match input {
         Input::File(p) => (p.clone(), p.display().to_string()),
         Input::Object(_, key, bucket, _) => (
@@ -143,55 +111,37 @@ pub fn know(
             key.to_string(),
         ),
     };
-    let key = key_of(&path, opener)?;
-    if let Input::Object(place, object, ..) = input
-        && key.0.who.from_content
-    {
-        let copy = fetch_copy(rt, place, object)?;
-        return Ok(Known {
-            key: key_of(&copy.0, opener)?,
-            shown,
-            copy: Some(copy),
-            input: input.clone(),
-        });
+    let mut key = key_of(&path, opener)?;
+    if matches!(input, Input::Object(..)) && key.0.who.from_content {
+        let sha = sha256_streamed(&path, opener)?;
+        key.0.who = crate::storage::identity::of_content(&sha, key.0.who.split);
     }
     Ok(Known {
         key,
         shown,
-        copy: None,
+        path,
         input: input.clone(),
     })
 }
 
-/// Index one recording (its files in recording order): fetch the objects not yet copied
-/// (this job's copies are removed when it is done), analyse, encode, put.
+/// Index one recording (its files in recording order, objects read by ranges as `opener`
+/// opens them and hashed as they are read: no temporary copy): analyse, encode, put.
 pub fn index_known(
     rt: &tokio::runtime::Handle,
     lake: &Place,
     files: &[&Known],
     vehicle: Option<&str>,
     cycle: &crate::core::analysis::cycle_build::CycleConfig,
+    opener: &crate::storage::read::Opener,
     pb: &indicatif::ProgressBar,
 ) -> anyhow::Result<Indexed> {
-    let mut held = vec![];
-    let mut local = vec![];
-    for k in files {
-        let path = match (&k.copy, &k.input) {
-            (Some(c), _) => c.0.clone(),
-            (None, Input::File(p)) => p.clone(),
-            (None, Input::Object(place, object, ..)) => {
-                let copy = fetch_copy(rt, place, object)?;
-                let path = copy.0.clone();
-                held.push(copy);
-                path
-            }
-        };
-        local.push((path, k.shown.clone()));
-    }
     let Some(first) = files.first() else {
         anyhow::bail!("a recording without files");
     };
-    let rec = recording_of(&first.key.0.who.id, &local, vehicle, None)?;
+    let local: Vec<(PathBuf, String)> = files
+        .iter()
+        .map(|k| (k.path.clone(), k.shown.clone()))
+        .collect();
     let paths: Vec<PathBuf> = local.iter().map(|(p, _)| p.clone()).collect();
     // Workers share one bar: each adds what it read since it last said.
     let told = std::cell::Cell::new(0u64);
@@ -199,10 +149,18 @@ pub fn index_known(
         pb.inc(b.saturating_sub(told.get()));
         told.set(told.get().max(b));
     };
-    let result = parts_with_progress(&paths, &rec, cycle, Some(&on_progress));
+    let analysed = analyse(&paths, opener, Some(&on_progress));
     let all: u64 = files.iter().map(|k| k.input.size()).sum();
     pb.inc(all.saturating_sub(told.get()));
-    let (objects, done) = result.with_context(|| first.shown.clone())?;
+    let a = analysed.with_context(|| first.shown.clone())?;
+    let rec = recording_of(
+        &first.key.0.who.id,
+        &local,
+        vehicle,
+        &hashed_as_read(&a),
+        opener,
+    )?;
+    let (objects, done) = encode_parts(&a, &rec, cycle).with_context(|| first.shown.clone())?;
     rt.block_on(put_parts(lake, objects))?;
     Ok(done)
 }

@@ -1,7 +1,9 @@
 //! An object read by ranges, for the MCAP reader: `roadlog analyze s3://BUCKET/KEY.mcap`
 //! reads the footer and summary first (the chunk index, channels and schemas), then the
 //! data front to back, in blocks of [`BLOCK`] fetched with ranged GETs — never the whole
-//! object at once, and never more than two blocks in memory.
+//! object at once, and never more than two blocks in memory. What is read front to back is
+//! hashed on the way (SHA-256), so `roadlog index s3://…` reads an object once for both its
+//! messages and its hash, with no temporary copy (issue 36).
 
 use super::store::{S3Args, open};
 use object_store::ObjectStoreExt;
@@ -23,6 +25,9 @@ pub struct RangedObject {
     blocks: [(u64, bytes::Bytes); 2],
     pub requests: u64,
     pub fetched: u64,
+    /// SHA-256 of bytes `0..hashed_to`, fed as reads pass `hashed_to`.
+    hash: sha2::Sha256,
+    hashed_to: u64,
 }
 
 impl RangedObject {
@@ -46,6 +51,17 @@ impl RangedObject {
             })?;
         self.requests += 1;
         self.fetched += b.len() as u64;
+        if b.len() as u64 != end - start {
+            // The object changed, or a server that does not honour ranges.
+            return Err(std::io::Error::new(
+                std::io::ErrorKind::UnexpectedEof,
+                format!(
+                    "GET {} bytes {start}..{end}: the server sent {} bytes; the object changed while being read",
+                    self.key,
+                    b.len()
+                ),
+            ));
+        }
         // Keep the newer of the two: the block just used moves to slot 0.
         self.blocks.swap(0, 1);
         self.blocks[0] = (start, b);
@@ -65,7 +81,32 @@ impl Read for RangedObject {
         let n = buf.len().min(b.len() - off);
         buf[..n].copy_from_slice(&b[off..off + n]);
         self.pos += n as u64;
+        if (pos..self.pos).contains(&self.hashed_to) {
+            use sha2::Digest;
+            self.hash.update(&buf[(self.hashed_to - pos) as usize..n]);
+            self.hashed_to = self.pos;
+        }
         Ok(n)
+    }
+}
+
+impl crate::storage::read::source::RemoteBytes for RangedObject {
+    fn sha256_of_all(&mut self) -> Option<std::io::Result<String>> {
+        use sha2::Digest;
+        let mut rest = || {
+            while self.hashed_to < self.len {
+                let at = self.hashed_to;
+                let start = at - at % BLOCK;
+                let b = self.block_at(at)?.clone();
+                let off = (at - start) as usize;
+                self.hash.update(&b[off..]);
+                self.hashed_to = start + b.len() as u64;
+            }
+            std::io::Result::Ok(crate::core::event::hex_encode(
+                &self.hash.clone().finalize(),
+            ))
+        };
+        Some(rest())
     }
 }
 
@@ -129,6 +170,8 @@ pub fn opener(s3: &S3Args) -> anyhow::Result<crate::storage::read::Opener> {
             blocks: [(0, bytes::Bytes::new()), (0, bytes::Bytes::new())],
             requests: 0,
             fetched: 0,
+            hash: Default::default(),
+            hashed_to: 0,
         };
         Ok((
             Box::new(obj) as Box<dyn crate::storage::read::source::RemoteBytes>,

@@ -273,6 +273,10 @@ impl Run<'_> {
         for p in reader.report.problems() {
             self.unfinished.push((file.to_path_buf(), p));
         }
+        span.sha256 = reader
+            .sha256_of_all()
+            .transpose()
+            .map_err(|e| anyhow::anyhow!("{}: cannot read it whole: {e}", file.display()))?;
         Ok(span)
     }
 

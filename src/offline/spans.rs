@@ -33,6 +33,8 @@ pub struct FileSpan {
     pub last_fix_s: Option<f64>,
     /// Decoded CAN signal messages.
     pub can_signal_messages: u64,
+    /// SHA-256 of an object read by ranges, hashed as it was read (`None`: a local file).
+    pub sha256: Option<String>,
 }
 
 /// The file a time (seconds since the first fix) falls in.

@@ -102,12 +102,16 @@ pub fn of_file(
         Err(refused) => refused,
     };
     let sha = sha256_file(path)?;
-    let who = Identity {
-        id: format!("sha256-{}", &sha[..32]),
-        split: split_of(meta),
+    Ok((of_content(&sha, split_of(meta)), refused))
+}
+
+/// The identity of a file without a valid recorded id, from the SHA-256 (hex) of its bytes.
+pub fn of_content(sha256: &str, split: u32) -> Identity {
+    Identity {
+        id: format!("sha256-{}", sha256.get(..32).unwrap_or(sha256)),
+        split,
         from_content: true,
-    };
-    Ok((who, refused))
+    }
 }
 
 #[cfg(test)]

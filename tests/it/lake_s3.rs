@@ -151,3 +151,125 @@ fn the_fleet_benchmark_runs_short_recorded_uploaded_indexed_and_summarized_from_
     }
     assert_eq!(stages[1].indexed, 2, "only the new vehicles are indexed");
 }
+
+/// Put `file` at `key` in the test bucket with boto3 (another tool: no `sha256` metadata).
+fn put_object(s: &common::s3::SeaweedFs, key: &str, file: &Path) {
+    let o = std::process::Command::new("python3")
+        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/py/s3_put.py"))
+        .args([&s.endpoint(), common::s3::BUCKET, key])
+        .arg(file)
+        .env("AWS_ACCESS_KEY_ID", common::s3::KEY_ID)
+        .env("AWS_SECRET_ACCESS_KEY", common::s3::SECRET)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+fn lake_rows(lake: &Path, table: &str) -> Vec<Value> {
+    let o = std::process::Command::new("python3")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/py/lake_rows.py"
+        ))
+        .arg(lake)
+        .arg(table)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice::<Vec<Value>>(&o.stdout).unwrap()
+}
+
+#[test]
+fn index_of_objects_hashes_them_as_it_reads_them_once_with_no_temporary_copy() {
+    let tmp = tempfile::tempdir().unwrap();
+    let s = common::s3::SeaweedFs::start(&tmp.path().join("weed"));
+    let cfg = common::s3::upload_config(tmp.path(), &s.endpoint(), "");
+    let rec = tmp.path().join("rec");
+    // A recording with an id, larger than three of the reader's 4 MiB blocks, and one that
+    // records no id: its identity is its content, which the index reads through first.
+    let start = DAY1.to_string();
+    let args = ["--speedup", "max", "--no-live", "--duration", "2m"];
+    let more = [
+        "--can-hz",
+        "8000",
+        "--start-unix-s",
+        &start,
+        "--max-file-mb",
+        "100",
+    ];
+    common::demo(&rec, &[&args[..], &more[..]].concat());
+    let mut files = mcaps(&rec);
+    files.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/sim-drive-60s.mcap"));
+    for f in &files {
+        let name = f.file_name().unwrap().to_str().unwrap();
+        put_object(&s, &format!("raw/vehicle=v1/date=2026-12-17/{name}"), f);
+    }
+    // No temporary folder to copy into: the index must not need one.
+    let lake = tmp.path().join("lake");
+    let o = bin()
+        .args(["index", "s3://fleet/raw", "--out"])
+        .arg(&lake)
+        .args(["--s3-config", cfg.to_str().unwrap(), "--jobs", "1"])
+        .env("TMPDIR", tmp.path().join("no-such-folder"))
+        .env("RUST_LOG", "roadlog=debug")
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    // The recording is read through once; the other opens read its summary and first chunk.
+    for f in &files[..1] {
+        let name = f.file_name().unwrap().to_str().unwrap();
+        let size = std::fs::metadata(f).unwrap().len();
+        assert!(size > 12 << 20, "{size}");
+        let whole = err
+            .lines()
+            .filter(|l| l.contains(name) && l.contains(" ranged reads"))
+            .filter_map(|l| l.split(": ").last()?.split(' ').next()?.parse::<u64>().ok())
+            .filter(|&fetched| fetched >= size)
+            .count();
+        assert_eq!(whole, 1, "{name} ({size} bytes) read whole: {err}");
+    }
+    // The hashes the lake holds are the files' own, and the files the same as indexed from
+    // local copies.
+    let sha = |f: &Path| roadlog::upload::transfer::sha256_file(f).unwrap();
+    let rows = lake_rows(&lake, "recordings");
+    assert_eq!(rows.len(), 2, "{rows:?}");
+    let fixture = rows
+        .iter()
+        .find(|r| r["file_name"] == "sim-drive-60s.mcap")
+        .expect("the fixture's row");
+    let want = sha(files.last().unwrap());
+    assert_eq!(fixture["file_sha256s"], want.as_str());
+    assert_eq!(fixture["recording_id"], format!("sha256-{}", &want[..32]));
+    let mut hashes: Vec<String> = rows
+        .iter()
+        .flat_map(|r| r["file_sha256s"].as_str().unwrap().split(' '))
+        .map(str::to_string)
+        .collect();
+    let mut want: Vec<String> = files.iter().map(|f| sha(f)).collect();
+    hashes.sort();
+    want.sort();
+    assert_eq!(hashes, want);
+    let local = tmp.path().join("local");
+    let inputs: Vec<&Path> = files.iter().map(|f| f.as_path()).collect();
+    index(&inputs, &local, "v1");
+    for table in roadlog::lake::tables::TABLES {
+        let strip = |rows: Vec<Value>| -> Vec<String> {
+            let mut v: Vec<String> = rows
+                .into_iter()
+                .map(|mut r| {
+                    // The day of a local file is its first message's; of an object, its key's.
+                    r.as_object_mut().unwrap().remove("date");
+                    r.to_string()
+                })
+                .collect();
+            v.sort();
+            v
+        };
+        assert_eq!(
+            strip(lake_rows(&lake, table)),
+            strip(lake_rows(&local, table)),
+            "{table}"
+        );
+    }
+}

@@ -177,6 +177,15 @@ impl McapFile {
     }
 }
 
+impl McapFile {
+    /// The SHA-256 of the whole input when its source hashes as it is read (an object read
+    /// by ranges), reading what the messages did not need (the summary, a skipped region);
+    /// `None` for a local file.
+    pub fn sha256_of_all(&mut self) -> Option<std::io::Result<String>> {
+        self.file.get_mut().sha256_of_all()
+    }
+}
+
 impl<R: Read + Seek> McapFile<R> {
     /// Read `len` bytes of `inner` as an MCAP file called `path` in messages.
     pub fn from_reader(inner: R, len: u64, path: &Path) -> anyhow::Result<Self> {

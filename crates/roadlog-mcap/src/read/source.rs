@@ -8,8 +8,17 @@ use std::path::Path;
 use std::sync::Arc;
 
 /// Bytes that can be read and sought: what a remote opener returns.
-pub trait RemoteBytes: Read + Seek + Send {}
-impl<T: Read + Seek + Send> RemoteBytes for T {}
+pub trait RemoteBytes: Read + Seek + Send {
+    /// The SHA-256 (lowercase hex) of the whole object, for sources that hash what is read
+    /// front to back on the way (an object is then read once for both its messages and its
+    /// hash: `roadlog index s3://…`); what was skipped is read now. `None`: this source
+    /// does not hash.
+    fn sha256_of_all(&mut self) -> Option<std::io::Result<String>> {
+        None
+    }
+}
+
+impl RemoteBytes for std::io::Cursor<Vec<u8>> {}
 
 /// A reader's input.
 pub enum Source {
@@ -22,6 +31,16 @@ impl Read for Source {
         match self {
             Source::File(f) => f.read(buf),
             Source::Remote(r) => r.read(buf),
+        }
+    }
+}
+
+impl Source {
+    /// See [`RemoteBytes::sha256_of_all`]; a local file is hashed by whoever needs it.
+    pub fn sha256_of_all(&mut self) -> Option<std::io::Result<String>> {
+        match self {
+            Source::File(_) => None,
+            Source::Remote(r) => r.sha256_of_all(),
         }
     }
 }

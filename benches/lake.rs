@@ -27,4 +27,17 @@ fn main() {
         t0.elapsed().as_secs_f64()
     );
     common::lake_fleet::print(&stages);
+    println!(
+        "index s3:// of every raw object of the first N vehicles in one run (streamed, no copy):"
+    );
+    println!(
+        "{:>8} {:>8} {:>9} {:>9} {:>9}",
+        "vehicles", "objects", "raw MB", "index s", "peak MB"
+    );
+    for (n, objects, mb, secs, peak) in common::lake_fleet::index_memory(&s, tmp.path(), &sizes) {
+        println!(
+            "{n:>8} {objects:>8} {mb:>9.0} {secs:>9.1} {:>9.1}",
+            peak as f64 / 1024.0
+        );
+    }
 }

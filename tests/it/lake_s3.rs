@@ -150,6 +150,11 @@ fn the_fleet_benchmark_runs_short_recorded_uploaded_indexed_and_summarized_from_
         assert!(st.recording_hours > 0.15 * n as f64, "{st:?}");
     }
     assert_eq!(stages[1].indexed, 2, "only the new vehicles are indexed");
+    let mem = common::lake_fleet::index_memory(&s, tmp.path(), &[1, 3]);
+    for ((n, objects, mb, _, peak), want) in mem.into_iter().zip([1, 3]) {
+        assert_eq!((n, objects), (want, want), "one object a vehicle");
+        assert!(mb > 0.0 && peak > 0, "{mb} MB, {peak} KiB");
+    }
 }
 
 /// Put `file` at `key` in the test bucket with boto3 (another tool: no `sha256` metadata).

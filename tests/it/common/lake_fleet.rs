@@ -258,3 +258,39 @@ pub fn print(stages: &[Stage]) {
         );
     }
 }
+
+/// `index` of the raw objects of the first `n` vehicles, all in one run, into a prefix of
+/// its own, for each `n` in `sizes` (after [`run`] uploaded them): (n, objects, raw MB,
+/// seconds, peak KiB). The peak is what streaming the objects costs: it should not grow with
+/// their number or size.
+pub fn index_memory(
+    s: &SeaweedFs,
+    dir: &Path,
+    sizes: &[usize],
+) -> Vec<(usize, usize, f64, f64, u64)> {
+    let endpoint = s.endpoint();
+    let key = dir.join("s3.key");
+    sizes
+        .iter()
+        .map(|&n| {
+            let mut idx = vec!["index".to_string()];
+            let (mut objects, mut bytes) = (0, 0);
+            for i in 0..n {
+                let prefix = format!("bench/raw/vehicle={}/", vehicle_name(i));
+                let (o, b) = usage(&endpoint, &prefix);
+                (objects, bytes) = (objects + o, bytes + b);
+                idx.push(format!("s3://{BUCKET}/{prefix}"));
+            }
+            idx.extend([
+                "--out".into(),
+                format!("s3://{BUCKET}/again-{n}"),
+                "--endpoint".into(),
+                endpoint.clone(),
+                "--credentials".into(),
+                key.display().to_string(),
+            ]);
+            let (secs, peak, _) = timed(&idx);
+            (n, objects, bytes as f64 / 1e6, secs, peak)
+        })
+        .collect()
+}

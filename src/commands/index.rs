@@ -4,6 +4,7 @@
 //! this groups the inputs into recordings (`offline::recordings`) and prints what was
 //! written.
 
+use crate::lake::index::Indexed;
 use crate::lake::index::sweep_staging;
 use crate::lake::indexing::{Input, Known, index_known, inputs, know, on_workers};
 use crate::lake::store::{S3Args, open};
@@ -112,10 +113,22 @@ pub fn run(a: IndexArgs) -> anyhow::Result<u8> {
             }
         }
     }
-    if a.json {
-        println!("{}", serde_json::to_string_pretty(&done)?);
+    print_done(&done, &lake.shown, a.json)?;
+    Ok(if failed > 0 {
+        1
+    } else if lossy {
+        super::EXIT_LOSSY
     } else {
-        for d in &done {
+        0
+    })
+}
+
+/// What was written: one JSON array, or a line per recording and a count.
+fn print_done(done: &[Indexed], lake: &str, json: bool) -> anyhow::Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(done)?);
+    } else {
+        for d in done {
             let rows: Vec<String> = d.rows.iter().map(|(t, n)| format!("{t} {n}")).collect();
             println!(
                 "indexed {} ({}; vehicle={}, date={}): {}; {} bytes",
@@ -127,13 +140,7 @@ pub fn run(a: IndexArgs) -> anyhow::Result<u8> {
                 d.bytes
             );
         }
-        println!("{} recording(s) into {}", done.len(), lake.shown);
+        println!("{} recording(s) into {}", done.len(), lake);
     }
-    Ok(if failed > 0 {
-        1
-    } else if lossy {
-        super::EXIT_LOSSY
-    } else {
-        0
-    })
+    Ok(())
 }

@@ -10,6 +10,7 @@ pub use crate::config::credentials;
 pub mod daemon;
 pub mod key;
 mod pace;
+pub mod parts;
 pub mod store_error;
 pub mod transfer;
 
@@ -59,11 +60,15 @@ pub fn target(u: &UploadSection, c: credentials::Credentials) -> anyhow::Result<
             crate::config::urls::shown(&u.endpoint)
         )
     })?;
+    let part_size = (u.part_mb * 1024.0 * 1024.0) as u64;
     Ok(Target {
         store: Arc::new(store),
         prefix: u.prefix.clone(),
         vehicle_id: u.vehicle_id.clone(),
-        part_size: (u.part_mb * 1024.0 * 1024.0) as u64,
+        part_size,
+        parts_room: Arc::new(tokio::sync::Semaphore::new(parts::parts_in_budget(
+            part_size,
+        ))),
         pace: pace::Pace::new(u.max_kbps),
         delete_after_upload: u.delete_after_upload,
         lake_hook: None,

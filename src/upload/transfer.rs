@@ -16,6 +16,7 @@
 
 use super::key::{content_key, object_key, recording_date};
 use super::pace::Pace;
+use super::parts::{StartedOver, parts_in_budget, server_refused};
 use super::store_error::{StoreResult, store_error};
 use crate::storage::file::sync_dir;
 use crate::storage::upload_ledger::{self as ledger, Done, JournalHead, JournalWriter};
@@ -44,6 +45,9 @@ pub struct Target {
     pub delete_after_upload: bool,
     /// Makes the derived lake tables of each file it verifies (`None`: none put).
     pub lake_hook: Option<Arc<dyn LakeHook>>,
+    /// Room for the parts in memory, shared by every file of this uploader
+    /// ([`parts_in_budget`] permits).
+    pub parts_room: Arc<tokio::sync::Semaphore>,
 }
 
 /// A file the uploader has verified in the bucket: where it is, its key, its vehicle and the
@@ -474,30 +478,42 @@ impl Target {
         size: u64,
         progress: &(dyn Fn(u64) + Send + Sync),
     ) -> anyhow::Result<How> {
+        use futures_util::StreamExt;
         let k = parse_key(key)?;
         let ps = self.part_size;
         let n_parts = size.div_ceil(ps) as usize;
         let (id, mut etags, mut writer) = self.journal_for(path, key, &k, sha, size).await?;
         etags.resize(n_parts, None);
         let resumed = etags.iter().flatten().count();
-        for (i, etag) in etags.iter_mut().enumerate() {
-            let offset = i as u64 * ps;
-            let len = (size - offset).min(ps) as usize;
-            if etag.is_some() {
-                progress(len as u64);
-                continue;
-            }
-            let p = path.to_path_buf();
-            let data = blocking(move || read_range(&p, offset, len)).await?;
-            self.pace.wait(len as u64).await;
-            match self
-                .store
-                .put_part(&k, &id, i, PutPayload::from(data))
-                .await
-            {
+        let part_len = |i: usize| (size - i as u64 * ps).min(ps) as usize;
+        for i in (0..n_parts).filter(|&i| etags[i].is_some()) {
+            progress(part_len(i) as u64);
+        }
+        // The parts still to send, several at a time: each waits for room in the uploader's
+        // part budget (every file's parts share it), is read, paced and put; each part
+        // acknowledged is journaled before anything else is done with it.
+        let (store, k_ref, id_ref) = (&self.store, &k, &id);
+        let todo: Vec<usize> = (0..n_parts).filter(|&i| etags[i].is_none()).collect();
+        let sends = futures_util::stream::iter(todo)
+            .map(|i| async move {
+                let _room = self.parts_room.acquire().await;
+                let (offset, len) = (i as u64 * ps, part_len(i));
+                let p = path.to_path_buf();
+                let data = blocking(move || read_range(&p, offset, len)).await?;
+                self.pace.wait(len as u64).await;
+                let sent = store
+                    .put_part(k_ref, id_ref, i, PutPayload::from(data))
+                    .await;
+                anyhow::Ok((i, len, sent))
+            })
+            .buffer_unordered(self.parts_at_once());
+        futures_util::pin_mut!(sends);
+        while let Some(done) = sends.next().await {
+            let (i, len, sent) = done?;
+            match sent {
                 Ok(part) => {
                     writer.part_done(i, &part.content_id)?;
-                    *etag = Some(part.content_id);
+                    etags[i] = Some(part.content_id);
                     progress(len as u64);
                 }
                 Err(object_store::Error::NotFound { .. }) => {
@@ -539,6 +555,11 @@ impl Target {
         })
     }
 
+    /// How many parts of one file may be in flight: as many as the part budget holds.
+    fn parts_at_once(&self) -> usize {
+        parts_in_budget(self.part_size)
+    }
+
     /// Abort the multipart uploads of recordings that are gone from `dir`.
     pub async fn abort_orphans(&self, dir: &Path) -> usize {
         let mut n = 0;
@@ -556,38 +577,6 @@ impl Target {
         }
         n
     }
-}
-
-/// The server contradicted a multipart journal; its upload is aborted and starts over.
-#[derive(Debug)]
-struct StartedOver(String);
-
-impl std::fmt::Display for StartedOver {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for StartedOver {}
-
-/// Whether an S3 error is the server's answer about the request itself (the upload or a part
-/// it does not know, a part it will not take) rather than a network or server failure worth
-/// retrying as it is.
-fn server_refused(e: &object_store::Error) -> bool {
-    if matches!(e, object_store::Error::NotFound { .. }) {
-        return true;
-    }
-    let text = format!("{e:#}");
-    [
-        "InvalidPart",
-        "InvalidPartOrder",
-        "NoSuchUpload",
-        "EntityTooSmall",
-        "400 Bad Request",
-        "404 Not Found",
-    ]
-    .iter()
-    .any(|c| text.contains(c))
 }
 
 fn parse_key(key: &str) -> anyhow::Result<Key> {

@@ -129,6 +129,22 @@ pub(crate) fn python(args: &[&str]) -> Value {
     serde_json::from_slice(&o.stdout).unwrap()
 }
 
+/// Every row of `table` in the local lake `lake`, as pyarrow reads them, sorted, with the
+/// hive partitions as columns (`tests/py/lake_rows.py`).
+pub(crate) fn lake_rows(lake: &Path, table: &str) -> Vec<Value> {
+    let o = Command::new("python3")
+        .arg(concat!(
+            env!("CARGO_MANIFEST_DIR"),
+            "/tests/py/lake_rows.py"
+        ))
+        .arg(lake)
+        .arg(table)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    serde_json::from_slice::<Vec<Value>>(&o.stdout).unwrap()
+}
+
 pub(crate) fn summary(lake: &str, extra: &[&str]) -> Value {
     let o = roadlog_ok(
         ["fleet", "summary", lake, "--json"]

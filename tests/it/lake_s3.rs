@@ -3,7 +3,7 @@
 //! runs end to end, short.
 
 use crate::common;
-use crate::lake::{DAY1, index, python, same_as_summary, summary};
+use crate::lake::{DAY1, index, lake_rows, python, same_as_summary, summary};
 
 use common::{bin, mcaps, roadlog_ok};
 use serde_json::Value;
@@ -157,33 +157,6 @@ fn the_fleet_benchmark_runs_short_recorded_uploaded_indexed_and_summarized_from_
     }
 }
 
-/// Put `file` at `key` in the test bucket with boto3 (another tool: no `sha256` metadata).
-fn put_object(s: &common::s3::SeaweedFs, key: &str, file: &Path) {
-    let o = std::process::Command::new("python3")
-        .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/py/s3_put.py"))
-        .args([&s.endpoint(), common::s3::BUCKET, key])
-        .arg(file)
-        .env("AWS_ACCESS_KEY_ID", common::s3::KEY_ID)
-        .env("AWS_SECRET_ACCESS_KEY", common::s3::SECRET)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-}
-
-fn lake_rows(lake: &Path, table: &str) -> Vec<Value> {
-    let o = std::process::Command::new("python3")
-        .arg(concat!(
-            env!("CARGO_MANIFEST_DIR"),
-            "/tests/py/lake_rows.py"
-        ))
-        .arg(lake)
-        .arg(table)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    serde_json::from_slice::<Vec<Value>>(&o.stdout).unwrap()
-}
-
 #[test]
 fn index_of_objects_hashes_them_as_it_reads_them_once_with_no_temporary_copy() {
     let tmp = tempfile::tempdir().unwrap();
@@ -207,7 +180,7 @@ fn index_of_objects_hashes_them_as_it_reads_them_once_with_no_temporary_copy() {
     files.push(Path::new(env!("CARGO_MANIFEST_DIR")).join("fixtures/sim-drive-60s.mcap"));
     for f in &files {
         let name = f.file_name().unwrap().to_str().unwrap();
-        put_object(&s, &format!("raw/vehicle=v1/date=2026-12-17/{name}"), f);
+        s.put_with_boto3(&format!("raw/vehicle=v1/date=2026-12-17/{name}"), f);
     }
     // No temporary folder to copy into: the index must not need one.
     let lake = tmp.path().join("lake");

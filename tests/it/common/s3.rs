@@ -140,6 +140,20 @@ impl SeaweedFs {
         objects_at(&self.endpoint(), prefix)
     }
 
+    /// Put `file` at `key` in the test bucket with boto3 (another tool: no `sha256`
+    /// metadata), as `tests/py/s3_put.py` does.
+    pub fn put_with_boto3(&self, key: &str, file: &Path) {
+        let o = Command::new("python3")
+            .arg(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/py/s3_put.py"))
+            .args([&self.endpoint(), BUCKET, key])
+            .arg(file)
+            .env("AWS_ACCESS_KEY_ID", KEY_ID)
+            .env("AWS_SECRET_ACCESS_KEY", SECRET)
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+
     pub fn kill(&mut self) {
         if let Some(mut c) = self.child.take() {
             let _ = c.kill();

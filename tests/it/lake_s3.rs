@@ -85,22 +85,22 @@ fn a_lake_in_a_real_s3_server_gives_the_same_figures_to_roadlog_and_duckdb() {
     )
     .unwrap();
     assert_eq!(remote, here);
+    // By ranges (the footer and summary, then the data streamed front to back), each byte
+    // fetched once: never the whole object in one response collected in memory.
     let err = String::from_utf8_lossy(&o.stderr);
-    let reads: u64 = err
+    let (fetched, reads) = err
         .lines()
         .filter_map(|l| {
-            l.split(" in ")
-                .nth(1)?
-                .strip_suffix(" ranged reads")?
-                .parse()
-                .ok()
+            let (fetched, rest) = l.rsplit_once(": ")?.1.split_once(" bytes of ")?;
+            let reads = rest.split(" in ").nth(1)?.strip_suffix(" ranged reads")?;
+            Some((fetched.parse::<u64>().ok()?, reads.parse::<u64>().ok()?))
         })
         .max()
         .unwrap_or_else(|| panic!("no ranged-read line: {err}"));
     let size = std::fs::metadata(&file).unwrap().len();
     assert!(
-        reads >= size / (4 << 20),
-        "{reads} ranged reads of {size} bytes"
+        reads >= 2 && fetched >= size / 2 && fetched <= size + roadlog::lake::ranged::BLOCK,
+        "{fetched} bytes of {size} in {reads} ranged reads"
     );
     // The representative cycle over the bucket is the one the local lake gives.
     let (a, b) = (tmp.path().join("c-s3"), tmp.path().join("c-local"));
@@ -163,7 +163,7 @@ fn index_of_objects_hashes_them_as_it_reads_them_once_with_no_temporary_copy() {
     let s = common::s3::SeaweedFs::start(&tmp.path().join("weed"));
     let cfg = common::s3::upload_config(tmp.path(), &s.endpoint(), "");
     let rec = tmp.path().join("rec");
-    // A recording with an id, larger than three of the reader's 4 MiB blocks, and one that
+    // A recording with an id, larger than twelve of the reader's 1 MiB blocks, and one that
     // records no id: its identity is its content, which the index reads through first.
     let start = DAY1.to_string();
     let args = ["--speedup", "max", "--no-live", "--duration", "2m"];
@@ -250,4 +250,23 @@ fn index_of_objects_hashes_them_as_it_reads_them_once_with_no_temporary_copy() {
             "{table}"
         );
     }
+    // Reading by ranges costs a block and the stream's piece over reading the local file:
+    // not the 2 × 4 MiB blocks and the GET collected in memory of the first version (+16 MB
+    // over the local index then; +8 MB now).
+    let peak = |inputs: &[&str], out: &Path| {
+        let mut args = vec!["index"];
+        args.extend(inputs);
+        args.extend(["--out", out.to_str().unwrap(), "--jobs", "1"]);
+        args.extend(["--s3-config", cfg.to_str().unwrap()]);
+        let (code, kib, err) = common::run_peak_rss_within(&args, None);
+        assert_eq!(code, 0, "{err}");
+        kib
+    };
+    let local_inputs: Vec<&str> = files.iter().map(|f| f.to_str().unwrap()).collect();
+    let here = peak(&local_inputs, &tmp.path().join("peak-local"));
+    let remote = peak(&["s3://fleet/raw"], &tmp.path().join("peak-s3"));
+    assert!(
+        remote < here + 12 * 1024,
+        "index s3:// peaked at {remote} KiB, of the local files {here} KiB"
+    );
 }

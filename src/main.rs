@@ -105,6 +105,13 @@ enum Command {
         after_help = "Reference: docs/commands.md#fleet and docs/fleet-lake.md (in the source tree and on the project page)"
     )]
     Fleet(commands::fleet::FleetArgs),
+    /// The lake's upkeep: `lake compact` (each day's parts in a few large files),
+    /// `lake spark-job` (the same job for Spark).
+    #[cfg(feature = "lake")]
+    #[command(
+        after_help = "Reference: docs/commands.md#lake and docs/fleet-lake.md (in the source tree and on the project page)"
+    )]
+    Lake(commands::lake::LakeArgs),
     /// A command of the whole tool that this build leaves out (built without its feature).
     #[cfg(not(all(feature = "report", feature = "upload", feature = "lake")))]
     #[command(external_subcommand)]
@@ -148,7 +155,7 @@ fn keeps_ignoring_sigpipe(c: &Command) -> bool {
         #[cfg(feature = "upload")]
         Command::Upload(_) => true,
         #[cfg(feature = "lake")]
-        Command::Index(_) | Command::Fleet(_) => true,
+        Command::Index(_) | Command::Fleet(_) | Command::Lake(_) => true,
         _ => false,
     }
 }
@@ -192,6 +199,8 @@ fn main() -> ExitCode {
         Command::Index(a) => commands::index::run(a),
         #[cfg(feature = "lake")]
         Command::Fleet(a) => commands::fleet::run(a),
+        #[cfg(feature = "lake")]
+        Command::Lake(a) => commands::lake::run(a),
         #[cfg(not(all(feature = "report", feature = "upload", feature = "lake")))]
         Command::NotBuilt(words) => Ok(commands::not_built(&words)),
     };

@@ -13,6 +13,8 @@ pub mod import;
 #[cfg(feature = "lake")]
 pub mod index;
 pub mod inspect;
+#[cfg(feature = "lake")]
+pub mod lake;
 pub mod recover;
 #[cfg(feature = "report")]
 pub mod report;

@@ -4,6 +4,8 @@
 //! over a lake). The MCAP files stay the source of truth; the lake can be rebuilt from them.
 
 pub mod columns;
+pub mod compact;
+pub mod compacted;
 pub mod index;
 pub mod indexing;
 pub mod parquet_file;

@@ -45,12 +45,7 @@ pub fn key_parts(key: &str, table: &str) -> Result<(String, String, String), Str
         .strip_prefix("vehicle=")
         .filter(|v| crate::config::valid_segment(v))
         .ok_or_else(|| format!("{key}: `{v}` is not vehicle=ID with a plain ID"))?;
-    let date = d
-        .strip_prefix("date=")
-        .filter(|d| {
-            chrono::NaiveDate::parse_from_str(d, "%Y-%m-%d")
-                .is_ok_and(|x| x.format("%Y-%m-%d").to_string() == **d)
-        })
+    let date = day_segment(d)
         .ok_or_else(|| format!("{key}: `{d}` is not date=YYYY-MM-DD with a real day"))?;
     let recording = name
         .strip_suffix(".parquet")
@@ -58,6 +53,14 @@ pub fn key_parts(key: &str, table: &str) -> Result<(String, String, String), Str
         .ok_or_else(|| format!("{key}: not a .parquet part"))?;
     debug_assert_eq!(partition_of(key, "vehicle").as_deref(), Some(vehicle));
     Ok((vehicle.into(), date.into(), recording.into()))
+}
+
+/// The day of a key's `date=YYYY-MM-DD` segment, when it is a real day written so.
+pub fn day_segment(seg: &str) -> Option<&str> {
+    seg.strip_prefix("date=").filter(|d| {
+        chrono::NaiveDate::parse_from_str(d, "%Y-%m-%d")
+            .is_ok_and(|x| x.format("%Y-%m-%d").to_string() == **d)
+    })
 }
 
 /// The column types roadlog writes for `table` (from the tables of an empty analysis).
@@ -119,6 +122,42 @@ pub fn check_rows(batch: &RecordBatch, recording: &str) -> Result<(), String> {
             ));
         }
     }
+    check_values(batch)
+}
+
+/// Whether a compacted file's schema is its table's with a text `vehicle` column.
+pub fn check_compacted_schema(table: &str, schema: &SchemaRef) -> Result<(), String> {
+    match schema.field_with_name("vehicle").map(|f| f.data_type()) {
+        Ok(DataType::Utf8) => check_schema(table, schema),
+        Ok(t) => Err(format!("column `vehicle` is {t}, not text")),
+        Err(_) => Err("it has no `vehicle` column".into()),
+    }
+}
+
+/// Whether every row of a compacted batch names a plain vehicle and a recording, and holds
+/// plausible numbers.
+pub fn check_compacted_rows(batch: &RecordBatch) -> Result<(), String> {
+    for (name, plain) in [("vehicle", true), ("recording_id", false)] {
+        let Some(a) = batch
+            .column_by_name(name)
+            .and_then(|c| c.as_any().downcast_ref::<StringArray>())
+        else {
+            return Err(format!("its `{name}` column is missing or not text"));
+        };
+        if let Some(i) = (0..a.len()).find(|&i| {
+            !a.is_valid(i)
+                || a.value(i).is_empty()
+                || (plain && !crate::config::valid_segment(a.value(i)))
+        }) {
+            let got = if a.is_valid(i) { a.value(i) } else { "null" };
+            return Err(format!("row {i}: `{got}` is not a plain {name}"));
+        }
+    }
+    check_values(batch)
+}
+
+/// Whether every number of `batch` is plausible and its schema version one this reads.
+fn check_values(batch: &RecordBatch) -> Result<(), String> {
     check_version(batch)?;
     for (f, c) in batch.schema().fields().iter().zip(batch.columns()) {
         let Some(a) = c.as_any().downcast_ref::<Float64Array>() else {

@@ -1,6 +1,8 @@
 //! Reading a table of the lake: its parts are listed under `derived/<table>/`, kept by the
-//! hive partition of their key (`--vehicles`, `--from`, `--to`), fetched and decoded
-//! several at a time (the fetches overlap, the decoding runs on every core).
+//! hive partition of their key (`--vehicles`, `--from`, `--to`), with the compacted files
+//! of the days compacted (`compacted/<table>/`, read by the rule of [`super::compacted`]:
+//! each recording once), fetched and decoded several at a time (the fetches overlap, the
+//! decoding runs on every core).
 
 use super::columns::Read;
 pub use super::part_check::Skipped;
@@ -24,6 +26,12 @@ impl Filter {
     pub fn keeps(&self, vehicle: &str, date: &str) -> bool {
         (self.vehicles.is_empty() || self.vehicles.iter().any(|v| v == vehicle))
             && self.from.as_deref().is_none_or(|f| date >= f)
+            && self.to.as_deref().is_none_or(|t| date <= t)
+    }
+
+    /// Whether some vehicle's rows of `date` are kept.
+    pub fn keeps_day(&self, date: &str) -> bool {
+        self.from.as_deref().is_none_or(|f| date >= f)
             && self.to.as_deref().is_none_or(|t| date <= t)
     }
 }
@@ -82,6 +90,17 @@ struct Checked {
     date: String,
     bytes: bytes::Bytes,
     one: Option<Vec<RecordBatch>>,
+    compacted: bool,
+}
+
+/// A file to read: a landing part (vehicle, day, recording) or a compacted file (its day;
+/// `vehicle` and `recording` empty).
+struct ToRead {
+    vehicle: String,
+    date: String,
+    recording: String,
+    loc: object_store::path::Path,
+    compacted: bool,
 }
 
 /// Hands each part of `table` the filter keeps to `on`, in the order of vehicle, day and
@@ -96,32 +115,56 @@ pub async fn for_each_part(
     mut on: impl FnMut(Part),
 ) -> anyhow::Result<Skipped> {
     let (keys, mut skipped) = part_keys(lake, table, f).await?;
+    let (view, more) = super::compacted::View::load(lake, f).await?;
+    skipped.0.extend(more.0);
+    let (files, more) = super::compacted::current_files(lake, table, &view, f).await?;
+    skipped.0.extend(more.0);
+    let mut todo: Vec<ToRead> = keys
+        .into_iter()
+        .map(|(vehicle, date, recording, loc)| ToRead {
+            vehicle,
+            date,
+            recording,
+            loc,
+            compacted: false,
+        })
+        .collect();
+    todo.extend(files.into_iter().map(|(date, key)| ToRead {
+        vehicle: String::new(),
+        date,
+        recording: String::new(),
+        loc: object_store::path::Path::from(key),
+        compacted: true,
+    }));
     let parallel = 4 * std::thread::available_parallelism().map_or(2, |n| n.get());
-    let mut fetched = futures_util::stream::iter(keys)
-        .map(|(vehicle, date, recording, loc)| {
+    let mut fetched = futures_util::stream::iter(todo)
+        .map(|t| {
             let store = lake.store.clone();
             let table = table.to_string();
             async move {
-                let got = async { store.get(&loc).await?.bytes().await }.await;
+                let got = async { store.get(&t.loc).await?.bytes().await }.await;
                 let bytes = match got {
                     Ok(b) => b,
                     Err(e) => {
                         let why = super::store::store_error("cannot read it", &e);
-                        return (loc, Err(format!("{why:#}")));
+                        return (t.loc, Err(format!("{why:#}")));
                     }
                 };
                 let b = bytes.clone();
-                let checked =
-                    tokio::task::spawn_blocking(move || check_part(&table, &recording, b))
-                        .await
-                        .unwrap_or_else(|e| Err(format!("its check failed: {e}")));
+                let (rec, compacted) = (t.recording.clone(), t.compacted);
+                let checked = tokio::task::spawn_blocking(move || {
+                    check_part(&table, (!compacted).then_some(rec.as_str()), b)
+                })
+                .await
+                .unwrap_or_else(|e| Err(format!("its check failed: {e}")));
                 let r = checked.map(|one| Checked {
-                    vehicle,
-                    date,
+                    vehicle: t.vehicle,
+                    date: t.date,
                     bytes,
                     one,
+                    compacted,
                 });
-                (loc, r)
+                (t.loc, r)
             }
         })
         .buffered(parallel);
@@ -133,21 +176,30 @@ pub async fn for_each_part(
                 continue;
             }
         };
+        let mut hand = |batch: RecordBatch| {
+            if c.compacted {
+                for p in compacted_runs(&batch, &c.date, &view, f) {
+                    on(p);
+                }
+            } else {
+                on(Part {
+                    vehicle: c.vehicle.clone(),
+                    date: c.date.clone(),
+                    batches: vec![batch],
+                });
+            }
+        };
         match c.one {
-            Some(batches) => on(Part {
+            Some(batches) if !c.compacted => on(Part {
                 vehicle: c.vehicle,
                 date: c.date,
                 batches,
             }),
+            Some(batches) => batches.into_iter().for_each(&mut hand),
             None => {
                 // Checked whole before: each batch is handed on as it is decoded.
-                let reader = parquet_file::batches(c.bytes)?;
-                for batch in reader {
-                    on(Part {
-                        vehicle: c.vehicle.clone(),
-                        date: c.date.clone(),
-                        batches: vec![batch?],
-                    });
+                for batch in parquet_file::batches(c.bytes.clone())? {
+                    hand(batch?);
                 }
             }
         }
@@ -155,22 +207,72 @@ pub async fn for_each_part(
     Ok(skipped)
 }
 
-/// Check a part's schema and every row (a batch at a time); its rows when one batch holds
-/// them all.
+/// A compacted batch as parts: runs of rows of one vehicle that the view counts and the
+/// filter keeps (zero-copy slices).
+fn compacted_runs(
+    batch: &RecordBatch,
+    date: &str,
+    view: &super::compacted::View,
+    f: &Filter,
+) -> Vec<Part> {
+    use arrow_array::{Array, StringArray};
+    let col = |n: &str| {
+        batch
+            .column_by_name(n)
+            .and_then(|c| c.as_any().downcast_ref::<StringArray>())
+    };
+    let (Some(veh), Some(rec)) = (col("vehicle"), col("recording_id")) else {
+        return vec![];
+    };
+    let keep = |i: usize| {
+        veh.is_valid(i)
+            && rec.is_valid(i)
+            && f.keeps(veh.value(i), date)
+            && view.counts(veh.value(i), date, rec.value(i))
+    };
+    let mut out = vec![];
+    let mut i = 0;
+    while i < batch.num_rows() {
+        let (k, v) = (keep(i), veh.value(i));
+        let mut j = i + 1;
+        while j < batch.num_rows() && keep(j) == k && veh.value(j) == v {
+            j += 1;
+        }
+        if k {
+            out.push(Part {
+                vehicle: v.to_string(),
+                date: date.to_string(),
+                batches: vec![batch.slice(i, j - i)],
+            });
+        }
+        i = j;
+    }
+    out
+}
+
+/// Check a part's schema and every row (a batch at a time) — of a landing part, against
+/// its recording; of a compacted file (`recording` `None`), its vehicles and recordings —;
+/// its rows when one batch holds them all.
 fn check_part(
     table: &str,
-    recording: &str,
+    recording: Option<&str>,
     bytes: bytes::Bytes,
 ) -> Result<Option<Vec<RecordBatch>>, String> {
     let reader =
         parquet_file::batches(bytes).map_err(|e| format!("not a readable Parquet file: {e}"))?;
     use arrow_array::RecordBatchReader;
-    part_check::check_schema(table, &reader.schema())
-        .map_err(|e| format!("not a {table} part: {e}"))?;
+    match recording {
+        Some(_) => part_check::check_schema(table, &reader.schema()),
+        None => part_check::check_compacted_schema(table, &reader.schema()),
+    }
+    .map_err(|e| format!("not a {table} part: {e}"))?;
     let (mut kept, mut many) = (vec![], false);
     for b in reader {
         let b = b.map_err(|e| format!("not a readable Parquet file: {e}"))?;
-        part_check::check_rows(&b, recording)?;
+        match recording {
+            Some(r) => part_check::check_rows(&b, r)?,
+            None => part_check::check_compacted_rows(&b)?,
+        }
         if !many {
             kept.push(b);
             if kept.len() > 1 {
@@ -192,6 +294,17 @@ pub async fn nothing_found(lake: &Place, table: &str, f: &Filter) -> String {
         .map(|k| k.0)
         .unwrap_or_default();
     if all.is_empty() {
+        let compacted = super::compacted::View::load(lake, &Filter::default())
+            .await
+            .map(|v| v.0.current)
+            .unwrap_or_default();
+        if let (Some((first, _)), Some((last, _))) =
+            (compacted.first_key_value(), compacted.last_key_value())
+        {
+            return format!(
+                "nothing matches the filter: the lake's compacted days are {first} to {last}"
+            );
+        }
         return format!(
             "no derived/{table} tables (run `roadlog index RECORDINGS --out {}` first)",
             lake.shown

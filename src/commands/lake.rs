@@ -15,10 +15,13 @@ pub enum LakeCmd {
     /// Merge the days' per-recording parts of every vehicle into a few large files per
     /// table (a new generation); the parts go once the files are read back and checked.
     #[command(
-        after_help = "Reference: docs/fleet-lake.md#compaction (in the source tree and on the project page)"
+        after_help = "Reference: docs/commands.md#lake and docs/fleet-lake.md#compaction (in the source tree and on the project page)"
     )]
     Compact(CompactArgs),
     /// Print the same compaction as a PySpark script (`spark-submit compact.py LAKE DAY…`).
+    #[command(
+        after_help = "Reference: docs/commands.md#lake and docs/fleet-lake.md#compaction (in the source tree and on the project page)"
+    )]
     SparkJob,
 }
 

@@ -84,7 +84,8 @@ pub async fn compact_day(lake: &Place, date: &str, work: &Path) -> anyhow::Resul
         date: date.to_string(),
         ..Default::default()
     };
-    if view.landing.is_empty() && stale.is_empty() {
+    let landing = landing_of_day(lake, date).await?;
+    if landing.is_empty() && stale.is_empty() {
         return Ok(done);
     }
     let generation = next_generation(current.as_deref());
@@ -141,22 +142,19 @@ pub async fn compact_day(lake: &Place, date: &str, work: &Path) -> anyhow::Resul
         .iter()
         .filter_map(|l| l.split(": ").next())
         .collect();
-    let mut landing: Vec<&(String, String, String)> = view
-        .landing
-        .iter()
-        .filter(|(v, _, r)| counted.contains(&(v.clone(), r.clone())))
+    // Every landing part of a compacted recording — also the rest of one a stopped run
+    // began to remove —, a recording's `recordings` part first.
+    let mut landing: Vec<_> = landing
+        .into_iter()
+        .filter(|(v, r, _, k)| {
+            counted.contains(&(v.clone(), r.clone())) && !unread.contains(k.as_str())
+        })
         .collect();
     landing.sort();
-    for (v, d, r) in landing {
-        for table in super::tables::TABLES.iter().rev() {
-            let key = lake.key(&format!("derived/{table}/vehicle={v}/date={d}/{r}.parquet"));
-            if unread.contains(key.as_ref()) {
-                continue;
-            }
-            remove(lake, &key).await?;
-            done.removed += 1;
-            steps.done_one();
-        }
+    for (.., key) in landing {
+        remove(lake, &object_store::path::Path::from(key)).await?;
+        done.removed += 1;
+        steps.done_one();
     }
     for key in stale_files(lake, date, Some(&generation)).await? {
         remove(lake, &object_store::path::Path::from(key)).await?;
@@ -172,6 +170,25 @@ pub async fn compact_day(lake: &Place, date: &str, work: &Path) -> anyhow::Resul
     done.skipped_parts.sort();
     done.skipped_parts.dedup();
     Ok(done)
+}
+
+/// Every landing part of `date`: (vehicle, recording, rank, key), a recording's
+/// `recordings` part ranked first (it goes first).
+async fn landing_of_day(
+    lake: &Place,
+    date: &str,
+) -> anyhow::Result<Vec<(String, String, usize, String)>> {
+    let mut out = vec![];
+    for (rank, table) in super::tables::TABLES.iter().rev().enumerate() {
+        for (k, _) in list(lake, &format!("derived/{table}")).await? {
+            if let Ok((v, d, r)) = super::part_check::key_parts(&k, table)
+                && d == date
+            {
+                out.push((v, r, rank, k));
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// The compacted files of `date` that are not of generation `keep`.
@@ -411,8 +428,14 @@ async fn put_verified(lake: &Place, key: &str, path: &Path) -> anyhow::Result<()
     Ok(())
 }
 
-/// Remove `key`; one already gone is fine.
+/// Remove `key`; one already gone is fine. In a local folder, the checksum file Hadoop
+/// writes beside a file (`.NAME.crc`, Spark's) goes with it.
 async fn remove(lake: &Place, key: &object_store::path::Path) -> anyhow::Result<()> {
+    if let (Some(dir), Some(name)) = (&lake.local, key.filename()) {
+        let mut p = dir.join(key.as_ref());
+        p.set_file_name(format!(".{name}.crc"));
+        let _ = std::fs::remove_file(p);
+    }
     match lake.store.delete(key).await {
         Ok(()) | Err(object_store::Error::NotFound { .. }) => Ok(()),
         Err(e) => Err(super::store::store_error(

@@ -114,28 +114,7 @@ pub async fn for_each_part(
     f: &Filter,
     mut on: impl FnMut(Part),
 ) -> anyhow::Result<Skipped> {
-    let (keys, mut skipped) = part_keys(lake, table, f).await?;
-    let (view, more) = super::compacted::View::load(lake, f).await?;
-    skipped.0.extend(more.0);
-    let (files, more) = super::compacted::current_files(lake, table, &view, f).await?;
-    skipped.0.extend(more.0);
-    let mut todo: Vec<ToRead> = keys
-        .into_iter()
-        .map(|(vehicle, date, recording, loc)| ToRead {
-            vehicle,
-            date,
-            recording,
-            loc,
-            compacted: false,
-        })
-        .collect();
-    todo.extend(files.into_iter().map(|(date, key)| ToRead {
-        vehicle: String::new(),
-        date,
-        recording: String::new(),
-        loc: object_store::path::Path::from(key),
-        compacted: true,
-    }));
+    let (todo, view, mut skipped) = to_read(lake, table, f).await?;
     let parallel = 4 * std::thread::available_parallelism().map_or(2, |n| n.get());
     let mut fetched = futures_util::stream::iter(todo)
         .map(|t| {
@@ -205,6 +184,45 @@ pub async fn for_each_part(
         }
     }
     Ok(skipped)
+}
+
+/// The files of `table` to read, the view that says which rows count, and the keys
+/// skipped: the landing parts the filter keeps, then the compacted files of the days
+/// compacted.
+async fn to_read(
+    lake: &Place,
+    table: &str,
+    f: &Filter,
+) -> anyhow::Result<(Vec<ToRead>, super::compacted::View, Skipped)> {
+    let (keys, mut skipped) = part_keys(lake, table, f).await?;
+    let (view, more) = super::compacted::View::load(lake, f).await?;
+    skipped.0.extend(more.0);
+    let (files, more) = super::compacted::current_files(lake, table, &view, f).await?;
+    skipped.0.extend(more.0);
+    // A landing part counts with its recording's `recordings` part: without it, it is an
+    // orphan of an unfinished index, or the rest of a recording being compacted (whose
+    // `recordings` part goes first), which its compacted rows now give.
+    let mut todo: Vec<ToRead> = keys
+        .into_iter()
+        .filter(|(v, d, r, _)| {
+            table == "recordings" || view.landing.contains(&(v.clone(), d.clone(), r.clone()))
+        })
+        .map(|(vehicle, date, recording, loc)| ToRead {
+            vehicle,
+            date,
+            recording,
+            loc,
+            compacted: false,
+        })
+        .collect();
+    todo.extend(files.into_iter().map(|(date, key)| ToRead {
+        vehicle: String::new(),
+        date,
+        recording: String::new(),
+        loc: object_store::path::Path::from(key),
+        compacted: true,
+    }));
+    Ok((todo, view, skipped))
 }
 
 /// A compacted batch as parts: runs of rows of one vehicle that the view counts and the

@@ -23,6 +23,7 @@ mod foxglove_schemas;
 mod hostile_input;
 mod interop;
 mod lake;
+mod lake_compact;
 mod lake_s3;
 mod live;
 mod live_auth;

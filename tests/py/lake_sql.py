@@ -6,7 +6,9 @@ query's rows as one JSON object ({name: [row, ...]}).
                                            DuckDB over the bucket through pyarrow's S3FileSystem
     lake_sql.py spark LAKE_DIR             Apache Spark (local mode) over the local folder
 
-Partition values are read as strings (a vehicle named 007 stays "007").
+Partition values are read as strings (a vehicle named 007 stays "007"). A compacted lake
+(`roadlog lake compact`, compacted/<table>/date=D/generation=G/) is read by the rule of
+docs/fleet-lake.md#compaction, in views (`reader_views`): each recording once.
 """
 import datetime
 import decimal
@@ -15,7 +17,51 @@ import os
 import re
 import sys
 
-TABLES = ["recordings", "microtrips", "microtrip_safd", "power", "coastdown_sets", "trace_1hz"]
+TABLES = ["recordings", "microtrips", "microtrip_safd", "power", "coastdown_sets", "trace_1hz",
+          "coastdown_runs", "dyno"]
+
+
+def has_parquet(path):
+    for _, _, files in os.walk(path):
+        if any(f.endswith(".parquet") and not f.startswith(".") for f in files):
+            return True
+    return False
+
+
+def reader_views(run, columns, landing, compacted):
+    """The SQL of docs/fleet-lake.md#compaction: each table's view is its landing parts and
+    the current generation's compacted rows of the recordings the landing zone has not.
+    `run(sql)` runs a statement, `columns(view)` lists a view's columns; `landing` and
+    `compacted` are the tables present as landing_<t> and compacted_<t> views."""
+    if "recordings" in compacted:
+        run("CREATE OR REPLACE TEMP VIEW current_generation AS SELECT date, max(generation) "
+            "AS generation FROM compacted_recordings GROUP BY date")
+    for t in TABLES:
+        if t not in landing and t not in compacted:
+            continue
+        cols = columns(f"landing_{t}") if t in landing else [
+            c for c in columns(f"compacted_{t}") if c != "generation"]
+        branches = []
+        if t in landing:
+            # A landing part counts with its `recordings` part (not: an orphan, or the rest
+            # of a recording being compacted, whose `recordings` part goes first).
+            own = ""
+            if t != "recordings":
+                own = (" x WHERE EXISTS (SELECT 1 FROM landing_recordings l WHERE "
+                       "l.vehicle = x.vehicle AND l.date = x.date AND "
+                       "l.recording_id = x.recording_id)") if "recordings" in landing else " x WHERE false"
+            branches.append(f"SELECT {', '.join(cols)} FROM landing_{t}{own}")
+        if t in compacted and "recordings" in compacted:
+            have = set(columns(f"compacted_{t}"))
+            sel = ", ".join(c if c in have else f"NULL AS {c}" for c in cols)
+            cond = ("EXISTS (SELECT 1 FROM current_generation g WHERE g.date = c.date "
+                    "AND g.generation = c.generation)")
+            if "recordings" in landing:
+                cond += (" AND NOT EXISTS (SELECT 1 FROM landing_recordings l WHERE "
+                         "l.vehicle = c.vehicle AND l.date = c.date AND "
+                         "l.recording_id = c.recording_id)")
+            branches.append(f"SELECT {sel} FROM compacted_{t} c WHERE {cond}")
+        run(f"CREATE OR REPLACE TEMP VIEW {t} AS " + " UNION ALL ".join(branches))
 
 
 def queries():
@@ -41,14 +87,24 @@ def duckdb_local(lake):
     import duckdb
 
     con = duckdb.connect()
+    have = {"derived": set(), "compacted": set()}
     for t in TABLES:
-        path = os.path.join(lake, "derived", t)
-        if not os.path.isdir(path):
-            continue
-        con.execute(
-            f"CREATE VIEW {t} AS SELECT * FROM read_parquet('{path}/*/*/*.parquet', "
-            "hive_partitioning = true, hive_types_autocast = false)"
-        )
+        for root, name in [("derived", "landing"), ("compacted", "compacted")]:
+            path = os.path.join(lake, root, t)
+            if not has_parquet(path):
+                continue
+            depth = "/*/*/*.parquet"
+            con.execute(
+                f"CREATE VIEW {name}_{t} AS SELECT * FROM read_parquet('{path}{depth}', "
+                "hive_partitioning = true, hive_types_autocast = false)"
+            )
+            have[root].add(t)
+    reader_views(
+        con.execute,
+        lambda v: [c[0] for c in con.execute(f"SELECT * FROM {v} LIMIT 0").description],
+        have["derived"],
+        have["compacted"],
+    )
     return con
 
 
@@ -110,10 +166,19 @@ def run_spark(lake):
         .getOrCreate()
     )
     spark.sparkContext.setLogLevel("ERROR")
+    have = {"derived": set(), "compacted": set()}
     for t in TABLES:
-        path = os.path.join(lake, "derived", t)
-        if os.path.isdir(path):
-            spark.read.parquet(path).createOrReplaceTempView(t)
+        for root, name in [("derived", "landing"), ("compacted", "compacted")]:
+            path = os.path.join(lake, root, t)
+            if has_parquet(path):
+                spark.read.parquet(path).createOrReplaceTempView(f"{name}_{t}")
+                have[root].add(t)
+    reader_views(
+        spark.sql,
+        lambda v: spark.table(v).columns,
+        have["derived"],
+        have["compacted"],
+    )
     out = {}
     for name, sql in queries():
         rows = spark.sql(sql).collect()
@@ -140,12 +205,6 @@ FROM recordings r ORDER BY r.vehicle, r.recording_id
 
 def counts(lake):
     con = duckdb_local(lake)
-    for t in ["coastdown_runs", "dyno", "microtrip_safd"]:
-        path = os.path.join(lake, "derived", t)
-        con.execute(
-            f"CREATE OR REPLACE VIEW {t} AS SELECT * FROM read_parquet('{path}/*/*/*.parquet', "
-            "hive_partitioning = true, hive_types_autocast = false)"
-        )
     cur = con.execute(COUNTS)
     cols = [c[0] for c in cur.description]
     return [{c: plain(v) for c, v in zip(cols, row)} for row in cur.fetchall()]

@@ -112,3 +112,47 @@ pub fn unreadable_numbers(text: &str) -> Vec<String> {
     }
     out
 }
+
+/// Two JSON trees equal, numbers to a relative 1e-9 (sums folded in another order), the
+/// first difference named by its path.
+pub fn same_json(a: &serde_json::Value, b: &serde_json::Value, at: &str) {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let mut keys: Vec<&String> = x.keys().chain(y.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            for k in keys {
+                let null = Value::Null;
+                same_json(
+                    x.get(k).unwrap_or(&null),
+                    y.get(k).unwrap_or(&null),
+                    &format!("{at}.{k}"),
+                );
+            }
+        }
+        (Value::Array(x), Value::Array(y)) => {
+            assert_eq!(
+                x.len(),
+                y.len(),
+                "{at}: {} against {} items",
+                x.len(),
+                y.len()
+            );
+            for (i, (u, v)) in x.iter().zip(y).enumerate() {
+                same_json(u, v, &format!("{at}[{i}]"));
+            }
+        }
+        (Value::Number(x), Value::Number(y)) => {
+            let (x, y) = (
+                x.as_f64().unwrap_or(f64::NAN),
+                y.as_f64().unwrap_or(f64::NAN),
+            );
+            assert!(
+                (x - y).abs() <= 1e-9 * x.abs().max(y.abs()).max(1e-12),
+                "{at}: {x} against {y}"
+            );
+        }
+        _ => assert_eq!(a, b, "{at}"),
+    }
+}

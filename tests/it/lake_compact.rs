@@ -75,6 +75,27 @@ fn cycle(lake: &Path, out: &Path) -> String {
     std::fs::read_to_string(out.join("cycle.csv")).unwrap()
 }
 
+/// Each SQL statement of README.md and docs/fleet-lake.md over the lake (DuckDB): its rows,
+/// in an order of their own (ties of an ORDER BY may come either way).
+fn docs_sql(lake: &str) -> Value {
+    let mut out = vec![];
+    for st in crate::recording_identity::docs_sql(lake, None) {
+        let mut rows = st["rows"].as_array().unwrap().clone();
+        rows.sort_by_key(|r| {
+            r.as_array()
+                .unwrap()
+                .iter()
+                .map(|v| match v.as_f64() {
+                    Some(x) => format!("{x:.6e}"),
+                    None => v.to_string(),
+                })
+                .collect::<Vec<_>>()
+        });
+        out.push(serde_json::json!({"sql": st["sql"], "rows": rows}));
+    }
+    Value::Array(out)
+}
+
 fn copy_dir(from: &Path, to: &Path) {
     let st = std::process::Command::new("cp")
         .arg("-a")
@@ -92,6 +113,7 @@ fn a_compacted_day_reads_the_same_in_roadlog_and_duckdb_and_its_parts_are_gone()
     let l = lake.to_str().unwrap();
     let before = summary(l, &[]);
     let cycle_before = cycle(&lake, &tmp.path().join("c0"));
+    let sql_before = docs_sql(l);
     let o = compact(l, None);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let done: Value = serde_json::from_slice(&o.stdout).unwrap();
@@ -121,6 +143,7 @@ fn a_compacted_day_reads_the_same_in_roadlog_and_duckdb_and_its_parts_are_gone()
         "the cycle"
     );
     same_as_summary("duckdb, compacted", &python(&["duckdb", l]), &after);
+    same_json(&sql_before, &docs_sql(l), "the docs' SQL");
     // Again: nothing to do.
     let o = compact(l, None);
     let again: Value = serde_json::from_slice(&o.stdout).unwrap();

@@ -79,7 +79,7 @@ fn summary(lake: &str, extra: &[&str]) -> Value {
 
 /// Every SQL statement of README.md and docs/fleet-lake.md, run by DuckDB over the lake
 /// (`s3`: endpoint and key file of a bucket).
-fn docs_sql(lake: &str, s3: Option<(&str, &Path)>) -> Vec<Value> {
+pub(crate) fn docs_sql(lake: &str, s3: Option<(&str, &Path)>) -> Vec<Value> {
     let root = env!("CARGO_MANIFEST_DIR");
     let mut c = Command::new("python3");
     c.arg(format!("{root}/tests/py/docs_sql.py")).arg(lake);

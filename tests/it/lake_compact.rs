@@ -298,3 +298,24 @@ fn a_compaction_in_a_bucket_stopped_and_run_again_gives_the_same_figures() {
         .collect();
     assert_eq!(gens.len(), 1, "{keys:?}");
 }
+
+#[test]
+fn the_scale_benchmark_runs_short_and_its_figures_are_the_same_after_compaction() {
+    use common::lake_scale::{measure, seed_lake, subset, synthesise};
+    let tmp = tempfile::tempdir().unwrap();
+    let seed = seed_lake(tmp.path(), 2, "4m");
+    let base = tmp.path().join("base");
+    let (parts, bytes) = synthesise(&seed, &base, 4, 3);
+    assert_eq!(parts, 4 * 3 * 8, "{parts} parts");
+    assert!(bytes > 0);
+    let lake = tmp.path().join("lake-3");
+    subset(&base, &lake, 3);
+    let m = measure("folder", lake.to_str().unwrap(), 3, 3, None);
+    assert_eq!(m.before.objects, 3 * 3 * 4, "{m:?}");
+    assert_eq!(m.after.objects, 3 * 4, "one file per table and day: {m:?}");
+    assert!(m.after.bytes > 0 && m.before.summary_kib > 0 && m.compact_kib > 0);
+    same_json(&m.before.summary, &m.after.summary, "summary");
+    assert_eq!(m.before.summary["vehicles"].as_array().unwrap().len(), 3);
+    let (a, b) = (m.before.query_rows.unwrap(), m.after.query_rows.unwrap());
+    same_json(&a, &b, "year query");
+}

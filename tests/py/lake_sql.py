@@ -5,6 +5,7 @@ query's rows as one JSON object ({name: [row, ...]}).
     lake_sql.py duckdb-s3 s3://BUCKET/PREFIX ENDPOINT KEYFILE
                                            DuckDB over the bucket through pyarrow's S3FileSystem
     lake_sql.py spark LAKE_DIR             Apache Spark (local mode) over the local folder
+    lake_sql.py year LAKE_DIR              a year-style query in DuckDB: seconds, peak memory, rows
 
 Partition values are read as strings (a vehicle named 007 stays "007"). A compacted lake
 (`roadlog lake compact`, compacted/<table>/date=D/generation=G/) is read by the rule of
@@ -210,9 +211,37 @@ def counts(lake):
     return [{c: plain(v) for c, v in zip(cols, row)} for row in cur.fetchall()]
 
 
+YEAR = [
+    # The daily distance percentiles of the whole period, and the fleet's class shares.
+    "SELECT percentile_cont(0.5) WITHIN GROUP (ORDER BY km), percentile_cont(0.95) WITHIN GROUP "
+    "(ORDER BY km) FROM (SELECT r.vehicle, r.date, sum(r.distance_km) AS km FROM recordings r "
+    "GROUP BY r.vehicle, r.date)",
+    "SELECT m.class, sum(m.duration_s) / sum(sum(m.duration_s)) OVER () FROM microtrips m JOIN "
+    "recordings r USING (vehicle, date, recording_id) WHERE NOT m.coastdown GROUP BY m.class "
+    "ORDER BY m.class",
+]
+
+
+def year(lake):
+    """A year-style query over the whole lake in DuckDB: its seconds, peak memory and rows."""
+    import resource
+    import time
+
+    t0 = time.monotonic()
+    con = duckdb_local(lake)
+    rows = [[list(map(plain, r)) for r in con.execute(q).fetchall()] for q in YEAR]
+    return {
+        "seconds": time.monotonic() - t0,
+        "peak_kib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss,
+        "rows": rows,
+    }
+
+
 def main():
     engine = sys.argv[1]
-    if engine == "counts":
+    if engine == "year":
+        out = year(sys.argv[2])
+    elif engine == "counts":
         out = counts(sys.argv[2])
     elif engine == "duckdb":
         out = run_duckdb(duckdb_local(sys.argv[2]))

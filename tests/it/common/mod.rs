@@ -5,6 +5,7 @@ pub mod certs;
 pub mod chromium;
 pub mod damaged;
 pub mod lake_fleet;
+pub mod lake_scale;
 pub mod mosquitto;
 pub mod numbers;
 pub mod pipeline;

@@ -29,6 +29,8 @@ use std::sync::Arc;
 pub const FILE_ROWS: usize = 2 << 20;
 /// Rows per row group.
 const GROUP_ROWS: usize = 128 * 1024;
+/// Bytes the Parquet writer's buffer holds before they go to the file.
+const DRAIN: usize = 1 << 20;
 /// Bytes per part of a multipart put.
 const PUT_PART: usize = 8 << 20;
 
@@ -251,12 +253,32 @@ fn compacted_schema(table: &str) -> anyhow::Result<SchemaRef> {
     Ok(Arc::new(Schema::new(fields)))
 }
 
+/// `n` nulls of a lake column's type (the types `lake::columns` writes; arrow's
+/// `new_null_array`, for every type there is, added 0.25 MB to the binary).
+fn nulls(t: &DataType, n: usize) -> ArrayRef {
+    use arrow_array::{
+        BooleanArray, Float64Array, Int32Array, Int64Array, TimestampMicrosecondArray,
+    };
+    match t {
+        DataType::Float64 => Arc::new(Float64Array::from(vec![None; n])),
+        DataType::Int64 => Arc::new(Int64Array::from(vec![None; n])),
+        DataType::Int32 => Arc::new(Int32Array::from(vec![None; n])),
+        DataType::Boolean => Arc::new(BooleanArray::from(vec![None; n])),
+        DataType::Timestamp(_, tz) => {
+            Arc::new(TimestampMicrosecondArray::from(vec![None; n]).with_timezone_opt(tz.clone()))
+        }
+        _ => Arc::new(StringArray::from(vec![None::<&str>; n])),
+    }
+}
+
 /// Local Parquet files of one table, a new one every [`FILE_ROWS`] rows.
 struct Rolling<'a> {
     work: &'a Path,
     table: &'a str,
     schema: SchemaRef,
-    writer: Option<parquet::arrow::ArrowWriter<std::fs::File>>,
+    /// The Parquet writer over a buffer drained into the file as it grows (over a `File`,
+    /// the writer's code would be in the binary twice: +0.7 MB).
+    writer: Option<(parquet::arrow::ArrowWriter<Vec<u8>>, std::fs::File)>,
     in_file: usize,
     rows: usize,
     files: Vec<std::path::PathBuf>,
@@ -313,7 +335,7 @@ impl<'a> Rolling<'a> {
                     .column_by_name(name)
                     .filter(|c| c.data_type() == f.data_type())
                     .cloned()
-                    .unwrap_or_else(|| arrow_array::new_null_array(f.data_type(), n)),
+                    .unwrap_or_else(|| nulls(f.data_type(), n)),
             })
             .collect();
         let batch = RecordBatch::try_new(self.schema.clone(), cols)?;
@@ -331,16 +353,20 @@ impl<'a> Rolling<'a> {
                 .build();
             let file = std::fs::File::create(&path)
                 .with_context(|| format!("{}: cannot write", path.display()))?;
-            self.writer = Some(parquet::arrow::ArrowWriter::try_new(
+            self.writer = Some((
+                parquet::arrow::ArrowWriter::try_new(Vec::new(), self.schema.clone(), Some(props))?,
                 file,
-                self.schema.clone(),
-                Some(props),
-            )?);
+            ));
             self.files.push(path);
             self.in_file = 0;
         }
-        if let Some(w) = self.writer.as_mut() {
+        if let Some((w, file)) = self.writer.as_mut() {
             w.write(&batch)?;
+            // Only bytes the writer has counted leave its buffer: its offsets stay right.
+            if w.inner().len() >= DRAIN {
+                use std::io::Write;
+                file.write_all(&std::mem::take(w.inner_mut()))?;
+            }
         }
         self.in_file += n;
         self.rows += n;
@@ -348,8 +374,11 @@ impl<'a> Rolling<'a> {
     }
 
     fn close_file(&mut self) -> anyhow::Result<()> {
-        if let Some(w) = self.writer.take() {
-            w.close()?;
+        if let Some((mut w, mut file)) = self.writer.take() {
+            use std::io::Write;
+            w.finish()?;
+            file.write_all(&std::mem::take(w.inner_mut()))?;
+            file.sync_all()?;
         }
         Ok(())
     }
@@ -395,19 +424,36 @@ async fn put_verified(lake: &Place, key: &str, path: &Path) -> anyhow::Result<()
             .await
             .map_err(cannot)?;
     } else {
-        let upload = lake.store.put_multipart(&k).await.map_err(cannot)?;
-        let mut w = object_store::WriteMultipart::new_with_chunk_size(upload, PUT_PART);
+        // Part after part, each awaited (no task pool: the file is on local disk).
+        let mut upload = lake.store.put_multipart(&k).await.map_err(cannot)?;
         let mut f = std::fs::File::open(path)?;
-        let mut buf = vec![0u8; PUT_PART];
-        loop {
-            let n = f.read(&mut buf)?;
-            if n == 0 {
-                break;
+        let sent = async {
+            loop {
+                let mut buf = vec![0u8; PUT_PART];
+                let mut n = 0;
+                while n < PUT_PART {
+                    match f.read(&mut buf[n..])? {
+                        0 => break,
+                        k => n += k,
+                    }
+                }
+                if n == 0 {
+                    break;
+                }
+                buf.truncate(n);
+                upload
+                    .put_part(object_store::PutPayload::from(buf))
+                    .await
+                    .map_err(cannot)?;
             }
-            w.wait_for_capacity(2).await.map_err(cannot)?;
-            w.write(&buf[..n]);
+            upload.complete().await.map_err(cannot)?;
+            anyhow::Ok(())
         }
-        w.finish().await.map_err(cannot)?;
+        .await;
+        if let Err(e) = sent {
+            let _ = upload.abort().await;
+            return Err(e);
+        }
     }
     // Read back.
     use sha2::Digest;

@@ -13,11 +13,12 @@ pub fn encode(batch: &RecordBatch) -> anyhow::Result<Vec<u8>> {
         .set_compression(Compression::ZSTD(ZstdLevel::try_new(3)?))
         .set_created_by(format!("roadlog {}", crate::VERSION))
         .build();
-    let mut out = Vec::new();
-    let mut w = ArrowWriter::try_new(&mut out, batch.schema(), Some(props))?;
+    // The writer over a `Vec<u8>`, as `lake::compact`'s: one instance of the Parquet writer
+    // in the binary (each writer type is a copy of its code).
+    let mut w = ArrowWriter::try_new(Vec::new(), batch.schema(), Some(props))?;
     w.write(batch)?;
-    w.close()?;
-    Ok(out)
+    w.finish()?;
+    Ok(std::mem::take(w.inner_mut()))
 }
 
 /// Rows per batch read back.

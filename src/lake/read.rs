@@ -114,6 +114,17 @@ pub async fn for_each_part(
     f: &Filter,
     mut on: impl FnMut(Part),
 ) -> anyhow::Result<Skipped> {
+    // One copy of the reader for every caller (each closure type would be a copy of its
+    // whole state machine: 0.1–0.2 MB of the binary each).
+    read_parts(lake, table, f, &mut on).await
+}
+
+async fn read_parts(
+    lake: &Place,
+    table: &str,
+    f: &Filter,
+    on: &mut dyn FnMut(Part),
+) -> anyhow::Result<Skipped> {
     let (todo, view, mut skipped) = to_read(lake, table, f).await?;
     let parallel = 4 * std::thread::available_parallelism().map_or(2, |n| n.get());
     let mut fetched = futures_util::stream::iter(todo)

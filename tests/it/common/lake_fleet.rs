@@ -65,7 +65,7 @@ pub fn usage(endpoint: &str, prefix: &str) -> (usize, u64) {
 }
 
 /// Run `roadlog ARGS` for its peak memory and wall time; stdout returned.
-fn timed(args: &[String]) -> (f64, u64, String) {
+pub fn timed<S: AsRef<std::ffi::OsStr> + std::fmt::Debug>(args: &[S]) -> (f64, u64, String) {
     let t0 = Instant::now();
     let out = super::bin()
         .args(args)

@@ -8,7 +8,6 @@
 use super::s3::{BUCKET, SeaweedFs};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 /// The tables `fleet summary` reads.
 pub const SUMMARY_TABLES: [&str; 4] = ["recordings", "microtrips", "power", "coastdown_sets"];
@@ -82,24 +81,7 @@ pub struct Reading {
     pub query_rows: Option<Value>,
 }
 
-/// Run `roadlog ARGS`: (seconds, peak KiB, stdout).
-fn timed(args: &[&str]) -> (f64, u64, String) {
-    let t0 = Instant::now();
-    let out = super::bin()
-        .args(args)
-        .env("ROADLOG_PRINT_PEAK_RSS", "1")
-        .output()
-        .unwrap();
-    let s = t0.elapsed().as_secs_f64();
-    let err = String::from_utf8_lossy(&out.stderr).into_owned();
-    assert!(out.status.success(), "roadlog {args:?}: {err}");
-    let kib = err
-        .lines()
-        .find_map(|l| l.strip_prefix("peak_rss_kib "))
-        .and_then(|v| v.trim().parse().ok())
-        .unwrap_or(0);
-    (s, kib, String::from_utf8_lossy(&out.stdout).into_owned())
-}
+use super::lake_fleet::timed;
 
 /// The objects and bytes of the summary's tables in a local lake (landing and compacted).
 fn local_usage(lake: &Path) -> (u64, u64) {
